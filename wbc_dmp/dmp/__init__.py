@@ -1,0 +1,22 @@
+"""The paper's contribution: DMPs whose execution time is controlled in real time (numpy only).
+
+Public API::
+
+    dmp = Dmp.fit(t, Y, system="polynomial")          # learn from one demonstration
+    ex = dmp.start(deadline=2.0)                       # one run (mutable state)
+    ref = ex.step(dt, deadline, goal, goal_velocity)   # Reference(x, xd, xdd), shape (d,) each
+    run = dmp.rollout(dt, deadline=..., goal=...)      # a whole profile at once
+"""
+from .basis import Forcing, activations, features, fit_weights, kernel_widths
+from .goal import GoalEstimator, goal_estimate
+from .phase import ExponentialPhase, PolynomialPhase, make_phase
+from .primitive import Dmp, DmpConfig, Execution, Reference, Rollout
+from .spatial import rotodilation
+from .transform import Discretisation
+
+__all__ = [
+    "Dmp", "DmpConfig", "Execution", "Reference", "Rollout",
+    "ExponentialPhase", "PolynomialPhase", "make_phase",
+    "Forcing", "activations", "features", "fit_weights", "kernel_widths",
+    "GoalEstimator", "goal_estimate", "rotodilation", "Discretisation",
+]

@@ -1,0 +1,139 @@
+"""Moving-goal estimate (eq. 22) and goal velocity from noisy, intermittent position samples."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validate import positive
+
+
+def goal_estimate(x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """Estimated final goal ``x_g + xd_g (T_hat - t) t / T_hat`` (eq. 22).
+
+    Parameters
+    ----------
+    x_g, xd_g : array, shape (d,)
+        Measured goal position (m) and velocity (m/s).
+    t : float
+        Elapsed time (s).
+    deadline : float
+        Current desired execution time T_hat (s), > 0.
+    out : array, shape (d,), optional
+
+    Notes
+    -----
+    The remaining time ``T_hat - t`` is clamped at zero: past the deadline the printed formula
+    would extrapolate backwards along the goal's path (NOTES.md).
+    """
+    k = max(deadline - t, 0.0) * t / deadline
+    if out is None:
+        return x_g + k * xd_g
+    np.multiply(xd_g, k, out=out)
+    out += x_g
+    return out
+
+
+@dataclass
+class GoalFaults:
+    """Counts of rejected sensor samples."""
+
+    nonfinite: int = 0
+    jumps: int = 0
+    dropouts: int = 0
+    events: list = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return self.nonfinite + self.jumps + self.dropouts
+
+
+class GoalEstimator:
+    """Goal position and velocity from a position sensor (an optical tracker at ~60 Hz).
+
+    Position is low-passed lightly; velocity is a first-order filtered finite difference. Bad
+    samples never raise: a NaN/inf sample or one that implies a speed above ``max_speed`` is
+    rejected (the last valid estimate is held) and counted in :attr:`faults`; after
+    ``hold_timeout`` seconds without a valid sample, the velocity estimate decays to zero.
+
+    Parameters
+    ----------
+    d : int
+        Number of coordinates.
+    velocity_cutoff_hz : float
+        Cut-off of the velocity filter (Hz).
+    position_cutoff_hz : float
+        Cut-off of the position filter (Hz); ``inf`` passes samples through.
+    max_speed : float
+        Samples implying a faster motion than this (m/s) are rejected as jumps.
+    hold_timeout : float
+        Time (s) after which a silent sensor is a dropout and the velocity is zeroed.
+    """
+
+    def __init__(self, d: int, velocity_cutoff_hz: float = 3.0, position_cutoff_hz: float = math.inf,
+                 max_speed: float = 3.0, hold_timeout: float = 0.25):
+        if int(d) < 1:
+            raise ValueError(f"d must be >= 1, got {d!r}")
+        self.d = int(d)
+        self.velocity_cutoff_hz = positive("velocity_cutoff_hz", velocity_cutoff_hz) if math.isfinite(
+            velocity_cutoff_hz) else math.inf
+        self.position_cutoff_hz = math.inf if position_cutoff_hz == math.inf else positive(
+            "position_cutoff_hz", position_cutoff_hz)
+        self.max_speed = positive("max_speed", max_speed)
+        self.hold_timeout = positive("hold_timeout", hold_timeout)
+        self.position = np.full(self.d, np.nan)
+        self.velocity = np.zeros(self.d)
+        self.faults = GoalFaults()
+        self._t_last = -math.inf
+        self._raw_last = np.full(self.d, np.nan)
+        self._dropout = False
+
+    @property
+    def valid(self) -> bool:
+        """True once one valid sample has been received."""
+        return bool(np.isfinite(self.position[0]))
+
+    def update(self, t: float, sample) -> bool:
+        """Feed one sample taken at time ``t``; return whether it was accepted."""
+        x = np.asarray(sample, dtype=float) if sample is not None else None
+        if x is None or x.shape != (self.d,) or not np.all(np.isfinite(x)):
+            self.faults.nonfinite += 1
+            self.faults.events.append((t, "nonfinite"))
+            self.check_timeout(t)
+            return False
+        if not self.valid:
+            self.position[:] = x
+            self._raw_last[:] = x
+            self._t_last = t
+            return True
+        dt = t - self._t_last
+        if dt <= 0.0:
+            return False
+        step = float(np.linalg.norm(x - self._raw_last))
+        if step > self.max_speed * dt + 1e-3:
+            self.faults.jumps += 1
+            self.faults.events.append((t, "jump"))
+            self.check_timeout(t)
+            return False
+        raw_v = (x - self._raw_last) / dt
+        a_v = 1.0 if math.isinf(self.velocity_cutoff_hz) else 1.0 - math.exp(-2 * math.pi * self.velocity_cutoff_hz * dt)
+        if self._dropout:
+            self.velocity[:] = 0.0
+            a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
+            self._dropout = False
+        self.velocity += a_v * (raw_v - self.velocity)
+        a_p = 1.0 if math.isinf(self.position_cutoff_hz) else 1.0 - math.exp(-2 * math.pi * self.position_cutoff_hz * dt)
+        self.position += a_p * (x - self.position)
+        self._raw_last[:] = x
+        self._t_last = t
+        return True
+
+    def check_timeout(self, t: float) -> None:
+        """Declare a dropout (velocity zeroed, position held) when the sensor has been silent."""
+        if self.valid and not self._dropout and t - self._t_last > self.hold_timeout:
+            self._dropout = True
+            self.velocity[:] = 0.0
+            self.faults.dropouts += 1
+            self.faults.events.append((t, "dropout"))

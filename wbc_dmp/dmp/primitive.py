@@ -1,0 +1,713 @@
+"""Dmp: learn from one demonstration; Execution: step it in a control loop; rollout().
+
+The learned :class:`Dmp` is immutable (like a Pinocchio ``model``); an :class:`Execution` holds the
+mutable state of one run (like ``data``) and preallocates every array its :meth:`Execution.step`
+uses.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import timing
+from ._validate import choice, finite_array, positive
+from .basis import Forcing, fit_weights, kernel_widths
+from .goal import goal_estimate
+from .phase import ExponentialPhase, PolynomialPhase, make_phase
+from .spatial import rotodilation
+from .transform import Discretisation
+
+
+@dataclass(frozen=True)
+class DmpConfig:
+    """Parameters of a DMP and of its temporal law (defaults: section IV-A of the paper).
+
+    Attributes
+    ----------
+    system : {"polynomial", "exponential"}
+        Canonical system: (15)-(17) or (2).
+    law : {"auto", "adaptive", "polynomial", "forward_simulation", "constant"}
+        Temporal law. ``"auto"``: ``"polynomial"`` (16) for the polynomial system and
+        ``"adaptive"`` (10)-(14) for the exponential one. ``"forward_simulation"`` is the baseline
+        (9) (exponential system); ``"constant"`` keeps tau from the initial deadline.
+    K, D : float
+        Stiffness (1/s^2 in phase time) and damping; ``D=None`` means ``2 sqrt(K)``.
+    alpha, delta : float
+        Phase decay constant and switching phase.
+    n_kernels : int
+        N >= 2 Gaussian kernels.
+    k_tau : float
+        Gain of (10), 1/s.
+    mu : float
+        Convergence tolerance: converged when ``|g - x| < mu |g - x0|``.
+    regression : {"lwr", "ridge"}
+        Weight fit (locally weighted regression by default).
+    ridge : float
+        Tikhonov term of the ridge fit.
+    tau_reading, tau_response, desired_phase, baseline_sign : str
+        Readings of (16), (10), (13) and (9), see :mod:`.timing`.
+    goal_feedback : {"scaled", "printed"}
+        (21): ``D (v - tau gd)`` (consistent with ``tau x' = v``) or ``D (v - gd)`` as printed.
+    spatial : {"rotodilation", "none"}
+        Generalisation of the forcing term to new goals: eq. (8), or the demonstrated forcing as is.
+    baseline_kp, baseline_kd : float or None
+        Gains of (9) in 1/s; ``kp=None`` means ``1 / T_demo``.
+    tau_min_ratio, tau_max_ratio : float
+        tau is kept within ``[ratio_min, ratio_max] * tau_demo``.
+    fraction_axis_tol : float
+        Axes whose goal displacement is below this fraction of the total are left out of (12).
+    max_deadline_rate : float
+        Deadline changes faster than this (s/s) are jumps: they move tau at once, and the
+        returned acceleration does not contain their (impulsive) derivative.
+    substep_theta : float or None
+        Largest phase-time sub-step; ``None`` means one kernel spacing of the demonstration.
+    """
+
+    system: str = "polynomial"
+    law: str = "auto"
+    K: float = 1000.0
+    D: float | None = None
+    alpha: float = 4.0
+    delta: float = 0.01
+    n_kernels: int = 100
+    k_tau: float = 1.0
+    mu: float = 0.01
+    regression: str = "lwr"
+    ridge: float = 1e-8
+    tau_reading: str = "consistent"
+    tau_response: str = "first_order"
+    desired_phase: str = "analytic"
+    baseline_sign: str = "corrected"
+    goal_feedback: str = "scaled"
+    spatial: str = "rotodilation"
+    baseline_kp: float | None = None
+    baseline_kd: float = 0.0
+    tau_min_ratio: float = 0.01
+    tau_max_ratio: float = 100.0
+    fraction_axis_tol: float = 0.05
+    max_deadline_rate: float = 2.0
+    substep_theta: float | None = None
+
+    def __post_init__(self):
+        choice("system", self.system, {"polynomial", "exponential"})
+        choice("law", self.law, timing.LAWS | {"auto"})
+        positive("K", self.K)
+        if self.D is not None:
+            positive("D", self.D)
+        positive("alpha", self.alpha)
+        positive("delta", self.delta)
+        if not self.delta < 1.0:
+            raise ValueError(f"delta must be < 1, got {self.delta!r}")
+        if isinstance(self.n_kernels, bool) or not isinstance(self.n_kernels, (int, np.integer)) or self.n_kernels < 2:
+            raise ValueError(f"n_kernels must be an integer >= 2, got {self.n_kernels!r}")
+        positive("k_tau", self.k_tau)
+        positive("mu", self.mu)
+        choice("regression", self.regression, {"lwr", "ridge"})
+        positive("ridge", self.ridge)
+        choice("tau_reading", self.tau_reading, {"consistent", "literal"})
+        choice("tau_response", self.tau_response, {"first_order", "direct"})
+        choice("desired_phase", self.desired_phase, {"analytic", "integrated"})
+        choice("baseline_sign", self.baseline_sign, {"corrected", "literal"})
+        choice("goal_feedback", self.goal_feedback, {"scaled", "printed"})
+        choice("spatial", self.spatial, {"rotodilation", "none"})
+        if self.baseline_kp is not None:
+            positive("baseline_kp", self.baseline_kp)
+        if not (self.baseline_kd >= 0.0 and math.isfinite(self.baseline_kd)):
+            raise ValueError(f"baseline_kd must be >= 0, got {self.baseline_kd!r}")
+        positive("tau_min_ratio", self.tau_min_ratio)
+        positive("tau_max_ratio", self.tau_max_ratio)
+        if self.tau_min_ratio >= self.tau_max_ratio:
+            raise ValueError(f"tau_min_ratio must be < tau_max_ratio, got {self.tau_min_ratio!r}")
+        positive("fraction_axis_tol", self.fraction_axis_tol)
+        positive("max_deadline_rate", self.max_deadline_rate)
+        if self.substep_theta is not None:
+            positive("substep_theta", self.substep_theta)
+        law = self.resolved_law
+        if law == "polynomial" and self.system != "polynomial":
+            raise ValueError("law 'polynomial' (eq. 16) needs system='polynomial', got system='exponential'")
+        if law in ("adaptive", "forward_simulation") and self.system != "exponential":
+            raise ValueError(f"law {law!r} (eqs. 9-14) needs system='exponential', got system={self.system!r}")
+
+    @property
+    def resolved_law(self) -> str:
+        if self.law != "auto":
+            return self.law
+        return "polynomial" if self.system == "polynomial" else "adaptive"
+
+    @property
+    def damping(self) -> float:
+        return 2.0 * math.sqrt(self.K) if self.D is None else float(self.D)
+
+
+def _check_demo(t, Y):
+    t = finite_array("t", t, 1)
+    Y = finite_array("Y", Y)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    if Y.ndim != 2:
+        raise ValueError(f"Y must have shape (n_samples, n_dims), got {Y.shape}")
+    if Y.shape[0] != t.shape[0]:
+        raise ValueError(f"t and Y disagree: t has {t.shape[0]} samples, Y has shape {Y.shape}")
+    if t.shape[0] < 5:
+        raise ValueError(f"a demonstration needs at least 5 samples, got {t.shape[0]}")
+    dt = np.diff(t)
+    if np.any(dt <= 0.0):
+        k = int(np.argmax(dt <= 0.0))
+        raise ValueError(f"t must be strictly increasing; t[{k}]={t[k]!r} >= t[{k + 1}]={t[k + 1]!r}")
+    if np.all(Y[-1] == Y[0]):
+        raise ValueError(f"the demonstration's start equals its goal on every axis ({Y[0].tolist()}): "
+                         "the fractions of eq. (12) divide by zero")
+    return t, Y
+
+
+@dataclass
+class Reference:
+    """Cartesian reference handed to a tracking controller, shape (d,) each (SI units)."""
+
+    x: np.ndarray
+    xd: np.ndarray
+    xdd: np.ndarray
+
+    @classmethod
+    def zeros(cls, d: int) -> "Reference":
+        return cls(np.zeros(d), np.zeros(d), np.zeros(d))
+
+
+class Dmp:
+    """A discrete DMP learned from one demonstration, formulation (7)/(21).
+
+    Build with :meth:`fit`. Run with :meth:`start` (step by step) or :meth:`rollout`.
+
+    Attributes
+    ----------
+    config : DmpConfig
+    t_demo : array, shape (n,)
+        Demonstration times shifted to start at 0 (s).
+    y_demo : array, shape (n, d)
+    duration : float
+        Demonstration length T_d (s).
+    tau_demo : float
+        tau that reproduces the demonstration in T_d (s).
+    s_demo : array, shape (n,)
+        Phase along the demonstration.
+    forcing : Forcing
+        Learned forcing term (demonstration frame).
+    """
+
+    def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing):
+        self.config = config
+        self.t_demo = t_demo
+        self.y_demo = y_demo
+        self.duration = float(t_demo[-1])
+        self.s_demo = s_demo
+        self.tau_demo_profile = tau_demo_profile
+        self.tau_demo = float(tau_demo_profile[0])
+        self.forcing = forcing
+        self.phase = make_phase(config.system, config.alpha, config.delta, config.tau_reading)
+        self.x0_demo = y_demo[0].copy()
+        self.goal_demo = y_demo[-1].copy()
+        self.n_dims = y_demo.shape[1]
+        # remaining-way table for eq. (12): phase ascending, rows g_d - x_d(s)
+        order = np.argsort(s_demo, kind="stable")
+        self._s_table = np.ascontiguousarray(s_demo[order])
+        self._r_table = np.ascontiguousarray((self.goal_demo - y_demo)[order])
+        self._dtheta_demo = float(np.trapezoid(1.0 / tau_demo_profile, t_demo))
+
+    # ------------------------------------------------------------------ learning
+    @classmethod
+    def fit(cls, t, Y, config: DmpConfig | None = None, **overrides) -> "Dmp":
+        """Learn a DMP from one demonstration.
+
+        Parameters
+        ----------
+        t : array, shape (n,)
+            Sample times (s), strictly increasing, n >= 5.
+        Y : array, shape (n, d) or (n,)
+            Positions (m or any unit); start and goal must differ on at least one axis.
+        config : DmpConfig, optional
+            Defaults from the paper's simulation setup; keyword ``overrides`` replace fields.
+
+        Returns
+        -------
+        Dmp
+        """
+        config = replace(config or DmpConfig(), **overrides) if overrides else (config or DmpConfig())
+        t, Y = _check_demo(t, Y)
+        t = t - t[0]
+        T = float(t[-1])
+        phase = make_phase(config.system, config.alpha, config.delta, config.tau_reading)
+        s, tau = cls._demo_phase(phase, t, T)
+        K, D = config.K, config.damping
+        g, x0 = Y[-1], Y[0]
+        xd = np.gradient(Y, t, axis=0, edge_order=2)
+        v = tau[:, None] * xd
+        vd = np.gradient(v, t, axis=0, edge_order=2)
+        # tau dv/dt = K (g - x) - D v - K (g - x0) s + K f   (eq. 7)
+        f_target = (tau[:, None] * vd - K * (g - Y) + D * v) / K + (g - x0) * s[:, None]
+        # centres: the demonstration's phase at N instants uniform in time
+        tc = np.linspace(0.0, T, config.n_kernels)
+        centres = np.interp(tc, t, s)
+        if np.any(np.diff(centres) >= 0.0):
+            raise ValueError("the phase system does not decrease along the demonstration; "
+                             f"cannot place {config.n_kernels} distinct kernel centres")
+        widths = kernel_widths(centres)
+        W = fit_weights(s, f_target, centres, widths, config.regression, config.ridge)
+        return cls(config, t, Y, s, tau, Forcing(centres, widths, W))
+
+    @staticmethod
+    def _demo_phase(phase, t, T):
+        """Phase and tau along a demonstration of length T executed by the system's own law."""
+        if isinstance(phase, ExponentialPhase) or phase.tau_reading == "consistent":
+            tau0 = phase.tau_for_duration(T)
+            return phase.analytical_solution(t, tau0), np.full_like(t, tau0)
+        # literal (16): tau recomputed as time passes -> the printed (17)
+        s = np.maximum(phase.paper_solution(t, T), 1e-12)
+        remaining = np.maximum(T - t, t[1] - t[0])
+        return s, np.array([phase.tau_for_deadline(si, r) for si, r in zip(s, remaining)])
+
+    # ------------------------------------------------------------------ running
+    def start(self, deadline: float | None = None, x0=None, goal=None) -> "Execution":
+        """A fresh execution from ``x0`` (default: the demonstration's start) towards ``goal``.
+
+        Parameters
+        ----------
+        deadline : float, optional
+            Initial desired execution time T_hat (s); default the demonstration's duration.
+        x0, goal : array, shape (d,), optional
+        """
+        return Execution(self, self.duration if deadline is None else deadline, x0, goal)
+
+    def rollout(self, dt: float, deadline=None, goal=None, goal_velocity=None, t_end: float | None = None,
+                x0=None, stop_on_convergence: bool = False) -> "Rollout":
+        """Run a whole deadline profile and goal trajectory in one call.
+
+        Parameters
+        ----------
+        dt : float
+            Control period (s).
+        deadline : float, callable ``t -> T_hat`` or array (n_steps,), optional
+            Desired execution time seen at each step (default: constant, the demonstration's).
+        goal : array (d,), callable ``t -> (d,)`` or array (n_steps, d), optional
+            Measured goal at each step (default: the demonstration's goal).
+        goal_velocity : callable or array (n_steps, d), optional
+            Goal velocity at each step; when given, the goal estimate (22) and the velocity
+            feedback of (21) are used.
+        t_end : float, optional
+            Duration simulated; default ``1.5 * max(T_hat(0), T_d) + 0.5``.
+        stop_on_convergence : bool
+            Stop at the first step where the convergence criterion holds.
+
+        Returns
+        -------
+        Rollout
+        """
+        dt = positive("dt", dt)
+        T0 = _sample(deadline, 0, 0.0, 1) if deadline is not None else self.duration
+        if t_end is None:
+            t_end = 1.5 * max(float(T0), self.duration) + 0.5
+        n = int(round(positive("t_end", t_end) / dt))
+        ex = self.start(T0, x0, _sample(goal, 0, 0.0, 2) if goal is not None else None)
+        d = self.n_dims
+        rec = Rollout.empty(n + 1, d)
+        ref = Reference.zeros(d)
+        rec.record(0, ex, ex.x, ex.v / ex.tau, np.zeros(d), float(T0))
+        k_last = n
+        for k in range(n):
+            tk = k * dt
+            Tk = float(_sample(deadline, k, tk, 1)) if deadline is not None else self.duration
+            gk = _sample(goal, k, tk, 2) if goal is not None else None
+            gv = _sample(goal_velocity, k, tk, 2) if goal_velocity is not None else None
+            ex.step(dt, Tk, gk, gv, out=ref)
+            rec.record(k + 1, ex, ref.x, ref.xd, ref.xdd, Tk)
+            if stop_on_convergence and ex.converged:
+                k_last = k + 1
+                break
+        rec.truncate(k_last + 1)
+        rec.final_time = ex.final_time
+        rec.converged = ex.converged
+        rec.deadline_missed = ex.deadline_missed
+        return rec
+
+
+def _sample(spec, k, t, profile_ndim):
+    """Value of a rollout input at step k (time t): callable, constant, or per-step array."""
+    if callable(spec):
+        return spec(t)
+    a = np.asarray(spec, dtype=float)
+    if a.ndim == profile_ndim:
+        return a[min(k, a.shape[0] - 1)]
+    return a if a.ndim else float(a)
+
+
+@dataclass
+class Rollout:
+    """Everything one run produced, sampled at each control step (row 0 = initial state).
+
+    Attributes
+    ----------
+    t, s, tau, deadline : array, shape (n,)
+    x, xd, xdd : array, shape (n, d)
+        Reference position (m), velocity (m/s), acceleration (m/s^2).
+    v : array, shape (n, d)
+        tau-scaled velocity ``tau xd`` (the DMP's own state).
+    goal : array, shape (n, d)
+        Goal used by the transformation system (the estimate (22) when velocities are given).
+    final_time : float or None
+        Time of first convergence (s).
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    tau: np.ndarray
+    deadline: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    xdd: np.ndarray
+    v: np.ndarray
+    goal: np.ndarray
+    final_time: float | None = None
+    converged: bool = False
+    deadline_missed: bool = False
+
+    @classmethod
+    def empty(cls, n, d):
+        z1 = lambda: np.full(n, np.nan)  # noqa: E731
+        z2 = lambda: np.full((n, d), np.nan)  # noqa: E731
+        return cls(z1(), z1(), z1(), z1(), z2(), z2(), z2(), z2(), z2())
+
+    def record(self, k, ex, x, xd, xdd, deadline):
+        self.t[k] = ex.t
+        self.s[k] = ex.s
+        self.tau[k] = ex.tau
+        self.deadline[k] = deadline
+        self.x[k] = x
+        self.xd[k] = xd
+        self.xdd[k] = xdd
+        self.v[k] = ex.v
+        self.goal[k] = ex.goal
+
+    def truncate(self, n):
+        for name in ("t", "s", "tau", "deadline", "x", "xd", "xdd", "v", "goal"):
+            setattr(self, name, getattr(self, name)[:n])
+
+
+class Execution:
+    """State of one DMP run, advanced by :meth:`step` in a control loop.
+
+    Attributes (read them; do not write them)
+    ----------
+    t : float
+        Elapsed time (s).
+    s, tau : float
+        Phase and temporal scaling (s).
+    x, v : array, shape (d,)
+        Position and tau-scaled velocity of the transformation system.
+    goal : array, shape (d,)
+        Goal currently used (estimate (22) when a goal velocity is given).
+    converged : bool
+        Whether ``|g - x| < mu |g - x0|`` has held at some step; ``final_time`` is the first such time.
+    deadline_missed : bool
+        True once the DMP was still running at a time later than the deadline, or was asked
+        to finish in less than one control step.
+    goal_faults : int
+        Steps whose goal measurement was not finite (the last valid goal was held).
+    """
+
+    def __init__(self, dmp: Dmp, deadline: float, x0=None, goal=None):
+        cfg = dmp.config
+        self.dmp = dmp
+        self.cfg = cfg
+        self.law = cfg.resolved_law
+        self.phase = dmp.phase
+        d = dmp.n_dims
+        self.d = d
+        deadline = positive("deadline", deadline)
+        self.x0 = dmp.x0_demo.copy() if x0 is None else _vec("x0", x0, d)
+        self.goal = dmp.goal_demo.copy() if goal is None else _vec("goal", goal, d)
+        self._goal_meas = self.goal.copy()
+        self.t = 0.0
+        self.s = 1.0
+        self.tau0 = self.phase.tau_for_duration(deadline) if self.law != "constant" else \
+            dmp.tau_demo * deadline / dmp.duration
+        if cfg.system == "polynomial" and cfg.tau_reading == "literal":
+            self.tau0 = dmp.tau_demo * deadline / dmp.duration
+        self.tau = self.tau0
+        self.T0 = deadline
+        self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
+        self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
+        self.x = self.x0.copy()
+        self.v = np.zeros(d)
+        self.converged = False
+        self.final_time: float | None = None
+        self.deadline_missed = False
+        self.goal_faults = 0
+        self.substeps_taken = 0
+        self._last_deadline = deadline
+        self._s_hat = 1.0
+        self._lam = 1.0
+        self._t_pred_prev = math.nan
+        self._K = cfg.K
+        self._D = cfg.damping
+        self._disc = Discretisation(cfg.K, cfg.damping)
+        self._theta_max = cfg.substep_theta or dmp._dtheta_demo / cfg.n_kernels
+        # preallocated work arrays
+        self._S = np.eye(d)
+        self._delta = np.empty(d)
+        self._delta_demo = dmp.goal_demo - dmp.x0_demo
+        self._f = np.empty(d)
+        self._Sf = np.empty(d)
+        self._Fa = np.empty(d)
+        self._Fb = np.empty(d)
+        self._e = np.empty(d)
+        self._tmp = np.empty(d)
+        self._gd = np.zeros(d)
+        self._ghat = np.empty(d)
+        self._rd = np.empty(d)
+        self._set_goal_frame()
+        dmp.forcing(self.s, self._f)
+
+    # -------------------------------------------------------------- helpers
+    def _set_goal_frame(self):
+        np.subtract(self.goal, self.x0, out=self._delta)
+        if self.cfg.spatial == "rotodilation":
+            rotodilation(self._delta_demo, self._delta, out=self._S)
+        nd = math.sqrt(float(self._delta @ self._delta))
+        self._delta_norm = nd
+        self._axes = np.abs(self._delta) > self.cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(self.d, bool)
+
+    def _input(self, s, f, tau, out):
+        """F = K S f(s) - K (g - x0) s + D tau gd  (eq. 21 in phase time), written into out."""
+        if self.cfg.spatial == "rotodilation":
+            np.dot(self._S, f, out=out)
+        else:
+            out[:] = f
+        out -= s * self._delta
+        out *= self._K
+        if self._has_gd:
+            k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
+            out += k * self._gd
+        return out
+
+    def _ratio(self):
+        """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined)."""
+        dmp = self.dmp
+        st, rt = dmp._s_table, dmp._r_table
+        i = int(np.searchsorted(st, self.s))
+        if i <= 0:
+            rd = rt[0]
+        elif i >= st.shape[0]:
+            rd = rt[-1]
+        else:
+            w = (self.s - st[i - 1]) / (st[i] - st[i - 1])
+            rd = self._rd
+            np.subtract(rt[i], rt[i - 1], out=rd)
+            rd *= w
+            rd += rt[i - 1]
+        m = self._axes
+        if not m.any():
+            return 1.0
+        if self.cfg.spatial == "rotodilation":
+            rd = self._S @ rd
+        dl = self._delta[m]
+        xbar_d = math.sqrt(float(np.sum((rd[m] / dl) ** 2)))
+        if xbar_d <= self.cfg.mu:
+            return 1.0
+        xbar = math.sqrt(float(np.sum(((self.goal[m] - self.x[m]) / dl) ** 2)))
+        return xbar / xbar_d
+
+    # -------------------------------------------------------------- temporal laws
+    def _advance_time(self, dt, deadline):
+        """Advance tau over one step; return (dtheta, taudot at the end of the step)."""
+        cfg = self.cfg
+        tau = self.tau
+        law = self.law
+        if law == "polynomial":
+            jump = abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt
+            rate = 0.0 if jump else (deadline - self._last_deadline) / dt
+            if self.s > self.phase.delta:
+                tau, missed = timing.polynomial_tau(self.phase, self.s, self.t, deadline, dt,
+                                                    self.tau_min, self.tau_max)
+                if missed:
+                    self.deadline_missed = True
+                taudot = 2.0 * rate / (cfg.alpha * self.s * self.s) if cfg.tau_reading == "consistent" \
+                    else 2.0 * cfg.alpha * rate / (self.s * self.s)
+            else:
+                taudot = 0.0
+            self.tau = tau
+            return dt / tau, taudot
+        if law == "constant":
+            return dt / tau, 0.0
+        tau_hat = self.dmp.tau_demo * deadline / self.dmp.duration  # eq. (14)
+        if law == "adaptive":
+            if cfg.desired_phase == "analytic":
+                s_hat = math.exp(-cfg.alpha * self.t / tau_hat)
+            else:
+                s_hat = self._s_hat
+                self._s_hat = s_hat * math.exp(-cfg.alpha * dt / tau_hat)
+            ratio = self._ratio() if self.s > cfg.delta else 1.0
+            u = timing.adaptive_control(self.s, s_hat, ratio, tau_hat, cfg.delta, self.tau_min, self.tau_max)
+            if cfg.tau_response == "first_order":
+                tau_end, dtheta, taudot = timing.first_order_response(tau, u, cfg.k_tau, dt)
+            else:
+                tau_end, dtheta, taudot = u, dt / u, (u - tau) / dt
+            self.tau = tau_end
+            return dtheta, taudot
+        # forward-simulation baseline (9)
+        t_pred = self.predict_finish_time(self._lam * self.tau0, dt)
+        prev = t_pred if math.isnan(self._t_pred_prev) else self._t_pred_prev
+        kp = cfg.baseline_kp if cfg.baseline_kp is not None else 1.0 / self.dmp.duration
+        lam = timing.baseline_update(self._lam, t_pred, prev, deadline, kp, cfg.baseline_kd, cfg.baseline_sign)
+        lam = min(max(lam, self.tau_min / self.tau0), self.tau_max / self.tau0)
+        self._lam = lam
+        self._t_pred_prev = t_pred
+        new_tau = lam * self.tau0
+        taudot = (new_tau - tau) / dt
+        self.tau = new_tau
+        return dt / new_tau, taudot
+
+    def predict_finish_time(self, tau: float, dt: float, max_time: float | None = None) -> float:
+        """Forward-simulate the rest of the run with constant ``tau`` (the baseline's (9) predictor).
+
+        Returns the predicted time (s, from the start) of convergence, or ``t + max_time`` when
+        it does not converge within ``max_time`` (default ``10 T_d``).
+        """
+        max_time = 10.0 * self.dmp.duration if max_time is None else max_time
+        disc = Discretisation(self._K, self._D)
+        disc.update(dt / tau)
+        e = self.x - self.goal
+        v = self.v.copy()
+        f = self._f.copy()
+        Fa = self._input(self.s, f, tau, np.empty(self.d))
+        Fb = np.empty(self.d)
+        tmp = np.empty(self.d)
+        s = self.s
+        tol2 = (self.cfg.mu * self._delta_norm) ** 2
+        forcing = self.dmp.forcing
+        n_max = int(max_time / dt)
+        dtheta = dt / tau
+        for k in range(1, n_max + 1):
+            s = self.phase.integrate_step(s, dtheta)
+            forcing(s, f)
+            self._input(s, f, tau, Fb)
+            disc.step(e, v, Fa, Fb, tmp)
+            Fa, Fb = Fb, Fa
+            if float(e @ e) < tol2:
+                return self.t + k * dt
+        return self.t + max_time
+
+    # -------------------------------------------------------------- the step
+    def step(self, dt: float, deadline: float, goal=None, goal_velocity=None,
+             out: Reference | None = None) -> Reference:
+        """Advance the DMP by one control period.
+
+        Parameters
+        ----------
+        dt : float
+            Control period (s), > 0.
+        deadline : float
+            Current desired execution time T_hat (s, counted from the start), > 0. A deadline
+            earlier than the elapsed time is not an error: the DMP finishes as fast as its
+            dynamics allow and ``deadline_missed`` is set.
+        goal : array, shape (d,), optional
+            Measured goal; a non-finite measurement is ignored (the last valid goal is held and
+            ``goal_faults`` counts it). ``None`` keeps the previous goal.
+        goal_velocity : array, shape (d,), optional
+            Goal velocity (m/s). When given, the goal estimate (22) and the velocity feedback
+            of (21) are used; non-finite values count as zero.
+        out : Reference, optional
+            Written in place (no allocation). Otherwise a new Reference is returned.
+
+        Returns
+        -------
+        Reference
+            Position, velocity ``v / tau`` and acceleration ``dv/dt / tau - v taudot / tau^2``
+            at the end of the step. The values are copies, never views of the state.
+        """
+        if not dt > 0.0 or not math.isfinite(dt):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        if not deadline > 0.0 or not math.isfinite(deadline):
+            raise ValueError(f"deadline must be a finite number > 0, got {deadline!r}")
+        cfg = self.cfg
+        # --- goal
+        goal_changed = False
+        if goal is not None:
+            g = np.asarray(goal, dtype=float)
+            if g.shape == (self.d,) and np.isfinite(g).all():
+                if not np.array_equal(g, self._goal_meas):
+                    self._goal_meas[:] = g
+                    goal_changed = True
+            else:
+                self.goal_faults += 1
+        self._has_gd = goal_velocity is not None
+        if self._has_gd:
+            gv = np.asarray(goal_velocity, dtype=float)
+            if gv.shape == (self.d,) and np.isfinite(gv).all():
+                self._gd[:] = gv
+            else:
+                self._gd[:] = 0.0
+                self.goal_faults += 1
+            goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
+            goal_changed = not np.array_equal(self._ghat, self.goal)
+            if goal_changed:
+                self.goal[:] = self._ghat
+        elif goal_changed:
+            self.goal[:] = self._goal_meas
+        if goal_changed:
+            self._set_goal_frame()
+        # --- time
+        tau_a = self.tau
+        dtheta, taudot = self._advance_time(dt, deadline)
+        tau_b = self.tau
+        # --- transformation system, exact in phase time, sub-stepped when the phase runs fast
+        n_sub = 1 if dtheta <= self._theta_max else min(int(math.ceil(dtheta / self._theta_max)), 1000)
+        self.substeps_taken += n_sub - 1
+        h = dtheta / n_sub
+        disc = self._disc
+        disc.update(h)
+        e = self._e
+        np.subtract(self.x, self.goal, out=e)
+        forcing = self.dmp.forcing
+        Fa = self._input(self.s, self._f, tau_a, self._Fa)
+        Fb = self._Fb
+        s = self.s
+        for j in range(1, n_sub + 1):
+            s = self.phase.integrate_step(s, h)
+            forcing(s, self._f)
+            tau_j = tau_a + (tau_b - tau_a) * (j / n_sub)
+            self._input(s, self._f, tau_j, Fb)
+            disc.step(e, self.v, Fa, Fb, self._tmp)
+            if j < n_sub:
+                Fa[:] = Fb
+        self.s = s
+        np.add(self.goal, e, out=self.x)
+        self.t += dt
+        self._last_deadline = deadline
+        # --- outputs
+        if out is None:
+            out = Reference.zeros(self.d)
+        out.x[:] = self.x
+        np.divide(self.v, tau_b, out=out.xd)
+        # dv/dtheta = -K e - D v + F ; xdd = (dv/dtheta - v taudot) / tau^2
+        xdd = out.xdd
+        np.multiply(e, -self._K, out=xdd)
+        xdd -= self._D * self.v
+        xdd += Fb
+        xdd -= taudot * self.v
+        xdd *= 1.0 / (tau_b * tau_b)
+        # --- convergence and deadline
+        if not self.converged:
+            if float(e @ e) < (cfg.mu * self._delta_norm) ** 2:
+                self.converged = True
+                self.final_time = self.t
+            elif self.t > deadline + 1e-9:
+                self.deadline_missed = True
+        return out
+
+
+def _vec(name, value, d):
+    a = finite_array(name, value, 1)
+    if a.shape != (d,):
+        raise ValueError(f"{name} must have shape ({d},), got {a.shape}")
+    return a.copy()

@@ -1,0 +1,87 @@
+"""Temporal laws: how tau follows the desired execution time T_hat while the DMP runs.
+
+Each law advances tau over one control step and returns the phase-time increment
+``dtheta = integral dt / tau`` of that step, computed exactly, so the phase and the
+transformation system are integrated without error from the temporal law itself.
+
+* :func:`adaptive_control` + :func:`first_order_response`: the adaptive law (10)-(14) for the
+  exponential system.
+* :func:`polynomial_tau`: tau of (16), recomputed whenever the deadline changes (polynomial system).
+* :func:`baseline_update`: the forward-simulation baseline (9) that the paper replaces.
+
+Readings chosen where the printed equations do not hold together (NOTES.md):
+
+* (10) with ``k_tau = 1 s^-1`` lags tau by about a second. ``tau_response="first_order"`` is the
+  literal law (default); ``"direct"`` sets tau = u every step (no lag), the reading some of the
+  paper's exponential-system figures look like.
+* (13)-(14): the desired phase ``s_hat`` is the phase the DMP would have now had the current
+  T_hat been known from the start, ``exp(-alpha t / tau_hat)`` (``desired_phase="analytic"``,
+  default); ``"integrated"`` integrates (13) with the current tau_hat instead.
+* (11)-(12): the spatial ratio ``|x_bar| / |x_bar_d|`` is used only while the demonstration still
+  has more than ``mu`` of its way to go (``|x_bar_d| > mu``); at the end of the demonstration
+  ``|x_bar_d| -> 0`` and the printed ratio is unbounded. u is clamped to ``[tau_min, tau_max]``.
+* (16): alpha in the denominator (``"consistent"``, default) or as printed (``"literal"``), see
+  :class:`.phase.PolynomialPhase`. Once ``s <= delta`` tau is held. A deadline already past
+  (or closer than one control step) is treated as one control step away: the DMP finishes as fast
+  as the discrete dynamics allow, and the execution is flagged ``deadline_missed``.
+* (9): with ``tau' = lambda tau``, the printed ``+ k_p (T_pred - T)`` makes a late prediction slow
+  the DMP down further (unstable); ``baseline_sign="corrected"`` (default) uses ``- k_p``.
+"""
+from __future__ import annotations
+
+import math
+
+LAWS = {"adaptive", "polynomial", "forward_simulation", "constant"}
+
+
+def adaptive_control(s: float, s_hat: float, ratio: float, tau_hat: float, delta: float,
+                     tau_min: float, tau_max: float) -> float:
+    """Control input u of eq. (11), clamped to ``[tau_min, tau_max]``.
+
+    Parameters
+    ----------
+    s, s_hat : float
+        Current and desired phase.
+    ratio : float
+        ``|x_bar| / |x_bar_d|`` of eq. (12).
+    tau_hat : float
+        Desired tau of eq. (14) (s).
+    """
+    u = (s_hat / s) * ratio * tau_hat if s > delta else tau_hat
+    return min(max(u, tau_min), tau_max)
+
+
+def first_order_response(tau: float, u: float, k_tau: float, dt: float):
+    """Exact step of ``dtau/dt = -k_tau (tau - u)`` (eq. 10) with u held over ``dt``.
+
+    Returns
+    -------
+    tau_end : float
+    dtheta : float
+        ``integral_0^dt ds / tau(s) = dt/u + ln(tau_end / tau) / (u k_tau)``.
+    taudot_end : float
+        ``dtau/dt`` at the end of the step.
+    """
+    tau_end = u + (tau - u) * math.exp(-k_tau * dt)
+    dtheta = dt / u + math.log(tau_end / tau) / (u * k_tau)
+    return tau_end, dtheta, -k_tau * (tau_end - u)
+
+
+def polynomial_tau(phase, s: float, t: float, deadline: float, dt: float,
+                   tau_min: float, tau_max: float):
+    """tau of eq. (16) for the polynomial system; returns ``(tau, missed)``.
+
+    ``missed`` is True when the deadline is less than one control step ahead (or past).
+    """
+    remaining = deadline - t
+    missed = remaining < dt
+    tau = phase.tau_for_deadline(s, max(remaining, dt))
+    return min(max(tau, tau_min), tau_max), missed
+
+
+def baseline_update(lam: float, t_pred: float, t_pred_prev: float, deadline: float,
+                    kp: float, kd: float, sign: str) -> float:
+    """Scaling factor of eq. (9): ``lambda <- lambda -/+ k_p (T_pred - T_hat) - k_d dT_pred``."""
+    p = kp * (t_pred - deadline)
+    lam = lam - p if sign == "corrected" else lam + p
+    return lam - kd * (t_pred - t_pred_prev)

@@ -1,0 +1,113 @@
+"""Transformation systems (1), (7) and the moving-goal form (21), and their exact discretisation.
+
+In phase time ``theta`` (``d theta = dt / tau``) every transformation system here is the
+time-invariant linear system ``dx/dtheta = v``, ``dv/dtheta = -K (x - g) - D v + F(theta)``
+driven by an input F. The linear part is therefore discretised *exactly*, for any tau, with the
+closed-form matrix exponential of ``[[0, 1], [-K, -D]] h``; F is held first-order (linear in
+phase time) over a step. This is why a stiff K = 1000 stays stable when tau becomes small
+(a late 2 s -> 1 s deadline cut): an explicit Euler step of the same system diverges once
+``sqrt(K) dt / tau`` exceeds about 2.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def forcing_input(form: str, K: float, D: float, s: float, f: np.ndarray, x0: np.ndarray,
+                  g: np.ndarray, tau: float = 1.0, gd: np.ndarray | None = None,
+                  goal_feedback: str = "scaled") -> np.ndarray:
+    """Input F of the phase-time system for the printed forms (for tests and clarity).
+
+    Parameters
+    ----------
+    form : {"1", "7", "21"}
+        (1): ``F = (g - x0) f``; (7): ``F = -K (g - x0) s + K f``; (21): (7) plus goal-velocity
+        feedback ``D tau gd`` (``"scaled"``, the consistent reading) or ``D gd`` (``"printed"``).
+    """
+    if form == "1":
+        return (g - x0) * f
+    F = -K * (g - x0) * s + K * f
+    if form == "21" and gd is not None:
+        F = F + D * (tau if goal_feedback == "scaled" else 1.0) * gd
+    return F
+
+
+def differential_equation(x: np.ndarray, v: np.ndarray, g: np.ndarray, F: np.ndarray,
+                          K: float, D: float, tau: float):
+    """Time derivatives ``(dx/dt, dv/dt) = (v / tau, (K (g - x) - D v + F) / tau)``."""
+    return v / tau, (K * (g - x) - D * v + F) / tau
+
+
+class Discretisation:
+    """Exact zero/first-order-hold discretisation of ``[[0, 1], [-K, -D]]`` over phase time h.
+
+    After :meth:`update`, one step is
+    ``[e', v'] = Phi [e, v] + G0 F_a + G1 (F_b - F_a)`` with ``e = x - g``, where F is linear in
+    phase time between ``F_a`` (start) and ``F_b`` (end). All coefficients are Python floats:
+    the same 2x2 system applies to every coordinate.
+
+    Parameters
+    ----------
+    K, D : float
+        Stiffness and damping (> 0).
+    """
+
+    def __init__(self, K: float, D: float):
+        self.K = float(K)
+        self.D = float(D)
+        self.h = -1.0
+        self.p00 = self.p01 = self.p10 = self.p11 = 0.0
+        self.g0e = self.g0v = self.g1e = self.g1v = 0.0
+
+    def update(self, h: float) -> None:
+        """Compute the coefficients for a phase-time step ``h`` (> 0); cached when h repeats."""
+        if h == self.h:
+            return
+        self.h = h
+        K, D = self.K, self.D
+        mu = -0.5 * D
+        disc = 0.25 * D * D - K
+        z = disc * h * h
+        if abs(z) < 1e-6:
+            C = 1.0 + z / 2.0 + z * z / 24.0
+            S = h * (1.0 + z / 6.0 + z * z / 120.0)
+        elif disc > 0.0:
+            w = math.sqrt(disc)
+            C = math.cosh(w * h)
+            S = math.sinh(w * h) / w
+        else:
+            w = math.sqrt(-disc)
+            C = math.cos(w * h)
+            S = math.sin(w * h) / w
+        ex = math.exp(mu * h)
+        # exp(A h) = e^{mu h} [(C - mu S) I + S A],  A = [[0, 1], [-K, -D]]
+        p00 = ex * (C - mu * S)
+        p01 = ex * S
+        p10 = -K * ex * S
+        p11 = ex * (C - mu * S - D * S)
+        self.p00, self.p01, self.p10, self.p11 = p00, p01, p10, p11
+        # A^-1 = (1/K) [[-D, -1], [K, 0]]
+        # G0 = A^-1 (Phi - I) e2
+        g0e = (-D * p01 - (p11 - 1.0)) / K
+        g0v = p01
+        # G1 = A^-2 (Phi - I - h A) e2 / h = A^-1 (G0 - h e2) / h
+        ye, yv = g0e, g0v - h
+        self.g0e, self.g0v = g0e, g0v
+        self.g1e = (-D * ye - yv) / (K * h)
+        self.g1v = ye / h
+
+    def step(self, e: np.ndarray, v: np.ndarray, Fa: np.ndarray, Fb: np.ndarray,
+             tmp: np.ndarray) -> None:
+        """Advance ``e`` and ``v`` (shape (d,)) in place; ``tmp`` is a (d,) scratch array."""
+        # tmp = e (old)
+        tmp[:] = e
+        e *= self.p00
+        e += self.p01 * v
+        e += (self.g0e - self.g1e) * Fa
+        e += self.g1e * Fb
+        v *= self.p11
+        v += self.p10 * tmp
+        v += (self.g0v - self.g1v) * Fa
+        v += self.g1v * Fb

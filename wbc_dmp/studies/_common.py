@@ -1,0 +1,70 @@
+"""Shared plumbing of the studies: output folders, result records, progress."""
+from __future__ import annotations
+
+import csv
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+
+@dataclass
+class StudyResult:
+    """What one study hands back to ``wbc-dmp study`` and to REPORT.md.
+
+    Attributes
+    ----------
+    name : str
+        Study name, equal to its output sub-folder (``DIR/name``).
+    report_md : str
+        A Markdown section (starting with a ``## `` heading) for REPORT.md.
+    files : list of Path
+        Every file the study wrote.
+    claims : list of dict
+        Optional machine-readable claims: ``{"claim", "paper", "measured", "holds"}``.
+    """
+
+    name: str
+    report_md: str
+    files: list[Path] = field(default_factory=list)
+    claims: list[dict] = field(default_factory=list)
+
+
+def study_dir(out: Path, name: str) -> Path:
+    """Create and return ``out/name``."""
+    d = Path(out) / name
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence]) -> Path:
+    """Write rows under a header; floats keep 6 significant digits."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in r])
+    return path
+
+
+class Progress:
+    """A dependency-free text progress bar on stderr (silent when ``enabled`` is false)."""
+
+    def __init__(self, total: int, label: str = "", enabled: bool = True, width: int = 30):
+        self.total = max(int(total), 1)
+        self.label = label
+        self.enabled = enabled
+        self.width = width
+        self.n = 0
+
+    def update(self, k: int = 1) -> None:
+        self.n = min(self.n + k, self.total)
+        if not self.enabled:
+            return
+        frac = self.n / self.total
+        bar = "#" * int(frac * self.width)
+        sys.stderr.write(f"\r{self.label:<12} [{bar:<{self.width}}] {self.n}/{self.total}")
+        if self.n == self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
