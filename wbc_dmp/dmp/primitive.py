@@ -7,6 +7,7 @@ uses.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -412,7 +413,9 @@ class Execution:
         True once the DMP was still running at a time later than the deadline, or was asked
         to finish in less than one control step.
     goal_faults : int
-        Steps whose goal measurement was not finite (the last valid goal was held).
+        Goal measurements that were not finite (the last valid goal was held).
+    substeps_taken : int
+        Extra phase-time sub-steps taken because the phase ran fast (small tau).
     """
 
     def __init__(self, dmp: Dmp, deadline: float, x0=None, goal=None):
@@ -429,16 +432,15 @@ class Execution:
         self._goal_meas = self.goal.copy()
         self.t = 0.0
         self.s = 1.0
-        self.tau0 = self.phase.tau_for_duration(deadline) if self.law != "constant" else \
-            dmp.tau_demo * deadline / dmp.duration
-        if cfg.system == "polynomial" and cfg.tau_reading == "literal":
-            self.tau0 = dmp.tau_demo * deadline / dmp.duration
+        # tau scales linearly with the execution time (eq. 14)
+        self.tau0 = dmp.tau_demo * deadline / dmp.duration
         self.tau = self.tau0
         self.T0 = deadline
         self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
         self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
         self.x = self.x0.copy()
-        self.v = np.zeros(d)
+        self._z = np.zeros((2, d))  # rows: e = x - goal, v
+        self.v = self._z[1]
         self.converged = False
         self.final_time: float | None = None
         self.deadline_missed = False
@@ -452,70 +454,95 @@ class Execution:
         self._D = cfg.damping
         self._disc = Discretisation(cfg.K, cfg.damping)
         self._theta_max = cfg.substep_theta or dmp._dtheta_demo / cfg.n_kernels
+        self._s_list = dmp._s_table.tolist()
+        self._has_gd = False
         # preallocated work arrays
+        n_k = dmp.forcing.centres.shape[0]
         self._S = np.eye(d)
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
-        self._f = np.empty(d)
-        self._Sf = np.empty(d)
-        self._Fa = np.empty(d)
-        self._Fb = np.empty(d)
-        self._e = np.empty(d)
+        self._B = np.empty((n_k, d + 1))  # psi @ B -> [F * total / s, total]
+        self._B[:, d] = 1.0
+        self._psi = np.empty(n_k)
+        fc = dmp.forcing
+        # -h (s - c)^2 = [s^2, s, 1] @ expo
+        self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
+        self._s3 = np.ones(3)
+        self._y = np.empty(d + 1)
+        self._FF = np.zeros((2, d))
+        self._tmp2 = np.empty((2, d))
         self._tmp = np.empty(d)
         self._gd = np.zeros(d)
         self._ghat = np.empty(d)
         self._rd = np.empty(d)
+        self._inv_delta = np.zeros(d)
+        self._acc_row = np.empty((1, 2))
+        self._Fa_valid = False
         self._set_goal_frame()
-        dmp.forcing(self.s, self._f)
 
     # -------------------------------------------------------------- helpers
     def _set_goal_frame(self):
+        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s table."""
+        dmp, cfg, d = self.dmp, self.cfg, self.d
         np.subtract(self.goal, self.x0, out=self._delta)
-        if self.cfg.spatial == "rotodilation":
+        if cfg.spatial == "rotodilation":
             rotodilation(self._delta_demo, self._delta, out=self._S)
         nd = math.sqrt(float(self._delta @ self._delta))
         self._delta_norm = nd
-        self._axes = np.abs(self._delta) > self.cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(self.d, bool)
+        # F = (s / total) psi @ K (W S^T - 1 delta^T)
+        self._B[:, :d] = self._K * (dmp.forcing.weights @ self._S.T - self._delta)
+        # fractions of eq. (12) in the goal frame
+        axes = np.abs(self._delta) > cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(d, bool)
+        self._inv_delta[:] = 0.0
+        self._inv_delta[axes] = 1.0 / self._delta[axes]
+        self._any_axis = bool(axes.any())
+        q = (dmp._r_table @ self._S.T) * self._inv_delta
+        self._q2_list = np.einsum("ij,ij->i", q, q).tolist()
+        np.subtract(self.x, self.goal, out=self._z[0])
+        self._Fa_valid = False
 
-    def _input(self, s, f, tau, out):
-        """F = K S f(s) - K (g - x0) s + D tau gd  (eq. 21 in phase time), written into out."""
-        if self.cfg.spatial == "rotodilation":
-            np.dot(self._S, f, out=out)
+    def _input(self, s, tau, out):
+        """F of the phase-time system (eq. 21 with K f) at phase s, written into out (d,)."""
+        s3 = self._s3
+        s3[0] = s * s
+        s3[1] = s
+        psi = self._psi
+        np.dot(s3, self._expo, out=psi)  # -h (s - c)^2 expanded: one product
+        np.exp(psi, out=psi)
+        y = self._y
+        np.dot(psi, self._B, out=y)
+        total = y[self.d]
+        if total > 0.0:
+            np.multiply(y[: self.d], s / total, out=out)
         else:
-            out[:] = f
-        out -= s * self._delta
-        out *= self._K
+            np.multiply(self._delta, -self._K * s, out=out)
         if self._has_gd:
             k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
             out += k * self._gd
         return out
 
     def _ratio(self):
-        """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined)."""
-        dmp = self.dmp
-        st, rt = dmp._s_table, dmp._r_table
-        i = int(np.searchsorted(st, self.s))
+        """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined).
+
+        ``|x_bar_d|^2`` is interpolated linearly between demonstration samples.
+        """
+        if not self._any_axis:
+            return 1.0
+        st = self._s_list
+        q2 = self._q2_list
+        i = bisect_left(st, self.s)
         if i <= 0:
-            rd = rt[0]
-        elif i >= st.shape[0]:
-            rd = rt[-1]
+            xbar_d2 = q2[0]
+        elif i >= len(st):
+            xbar_d2 = q2[-1]
         else:
             w = (self.s - st[i - 1]) / (st[i] - st[i - 1])
-            rd = self._rd
-            np.subtract(rt[i], rt[i - 1], out=rd)
-            rd *= w
-            rd += rt[i - 1]
-        m = self._axes
-        if not m.any():
+            xbar_d2 = q2[i - 1] + w * (q2[i] - q2[i - 1])
+        if xbar_d2 <= self.cfg.mu ** 2:
             return 1.0
-        if self.cfg.spatial == "rotodilation":
-            rd = self._S @ rd
-        dl = self._delta[m]
-        xbar_d = math.sqrt(float(np.sum((rd[m] / dl) ** 2)))
-        if xbar_d <= self.cfg.mu:
-            return 1.0
-        xbar = math.sqrt(float(np.sum(((self.goal[m] - self.x[m]) / dl) ** 2)))
-        return xbar / xbar_d
+        tmp = self._tmp
+        np.multiply(self._z[0], self._inv_delta, out=tmp)
+        return math.sqrt(float(tmp @ tmp) / xbar_d2)
 
     # -------------------------------------------------------------- temporal laws
     def _advance_time(self, dt, deadline):
@@ -531,8 +558,8 @@ class Execution:
                                                     self.tau_min, self.tau_max)
                 if missed:
                     self.deadline_missed = True
-                taudot = 2.0 * rate / (cfg.alpha * self.s * self.s) if cfg.tau_reading == "consistent" \
-                    else 2.0 * cfg.alpha * rate / (self.s * self.s)
+                # d/dt of (16) along the phase: only the deadline's rate remains
+                taudot = self.phase.tau_for_deadline(self.s, rate)
             else:
                 taudot = 0.0
             self.tau = tau
@@ -568,31 +595,28 @@ class Execution:
         return dt / new_tau, taudot
 
     def predict_finish_time(self, tau: float, dt: float, max_time: float | None = None) -> float:
-        """Forward-simulate the rest of the run with constant ``tau`` (the baseline's (9) predictor).
+        """Forward-simulate the rest of the run with constant ``tau`` (the predictor of (9)).
 
         Returns the predicted time (s, from the start) of convergence, or ``t + max_time`` when
-        it does not converge within ``max_time`` (default ``10 T_d``).
+        it does not converge within ``max_time`` (default ``10 T_d``). The state is not changed.
         """
         max_time = 10.0 * self.dmp.duration if max_time is None else max_time
         disc = Discretisation(self._K, self._D)
-        disc.update(dt / tau)
-        e = self.x - self.goal
-        v = self.v.copy()
-        f = self._f.copy()
-        Fa = self._input(self.s, f, tau, np.empty(self.d))
-        Fb = np.empty(self.d)
-        tmp = np.empty(self.d)
-        s = self.s
-        tol2 = (self.cfg.mu * self._delta_norm) ** 2
-        forcing = self.dmp.forcing
-        n_max = int(max_time / dt)
         dtheta = dt / tau
-        for k in range(1, n_max + 1):
-            s = self.phase.integrate_step(s, dtheta)
-            forcing(s, f)
-            self._input(s, f, tau, Fb)
-            disc.step(e, v, Fa, Fb, tmp)
-            Fa, Fb = Fb, Fa
+        disc.update(dtheta)
+        z = self._z.copy()
+        FF = np.empty((2, self.d))
+        tmp = np.empty((2, self.d))
+        s = self.s
+        self._input(s, tau, FF[0])
+        tol2 = (self.cfg.mu * self._delta_norm) ** 2
+        e = z[0]
+        integrate = self.phase.integrate_step
+        for k in range(1, int(max_time / dt) + 1):
+            s = integrate(s, dtheta)
+            self._input(s, tau, FF[1])
+            disc.step(z, FF, tmp)
+            FF[0] = FF[1]
             if float(e @ e) < tol2:
                 return self.t + k * dt
         return self.t + max_time
@@ -615,31 +639,34 @@ class Execution:
             ``goal_faults`` counts it). ``None`` keeps the previous goal.
         goal_velocity : array, shape (d,), optional
             Goal velocity (m/s). When given, the goal estimate (22) and the velocity feedback
-            of (21) are used; non-finite values count as zero.
+            of (21) are used; non-finite values count as zero (and as a fault).
         out : Reference, optional
             Written in place (no allocation). Otherwise a new Reference is returned.
 
         Returns
         -------
         Reference
-            Position, velocity ``v / tau`` and acceleration ``dv/dt / tau - v taudot / tau^2``
+            Position, velocity ``v / tau`` and acceleration ``(dv/dt) / tau - v taudot / tau^2``
             at the end of the step. The values are copies, never views of the state.
         """
-        if not dt > 0.0 or not math.isfinite(dt):
+        if not (dt > 0.0 and dt < math.inf):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        if not deadline > 0.0 or not math.isfinite(deadline):
+        if not (deadline > 0.0 and deadline < math.inf):
             raise ValueError(f"deadline must be a finite number > 0, got {deadline!r}")
         cfg = self.cfg
+        z = self._z
+        FF = self._FF
         # --- goal
-        goal_changed = False
+        changed = False
         if goal is not None:
             g = np.asarray(goal, dtype=float)
             if g.shape == (self.d,) and np.isfinite(g).all():
                 if not np.array_equal(g, self._goal_meas):
                     self._goal_meas[:] = g
-                    goal_changed = True
+                    changed = True
             else:
                 self.goal_faults += 1
+        had_gd = self._has_gd
         self._has_gd = goal_velocity is not None
         if self._has_gd:
             gv = np.asarray(goal_velocity, dtype=float)
@@ -649,53 +676,55 @@ class Execution:
                 self._gd[:] = 0.0
                 self.goal_faults += 1
             goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
-            goal_changed = not np.array_equal(self._ghat, self.goal)
-            if goal_changed:
+            changed = not np.array_equal(self._ghat, self.goal)
+            if changed:
                 self.goal[:] = self._ghat
-        elif goal_changed:
+            self._Fa_valid = False
+        elif changed:
             self.goal[:] = self._goal_meas
-        if goal_changed:
+        if changed:
             self._set_goal_frame()
+        if had_gd:
+            self._Fa_valid = False
         # --- time
         tau_a = self.tau
         dtheta, taudot = self._advance_time(dt, deadline)
         tau_b = self.tau
         # --- transformation system, exact in phase time, sub-stepped when the phase runs fast
-        n_sub = 1 if dtheta <= self._theta_max else min(int(math.ceil(dtheta / self._theta_max)), 1000)
-        self.substeps_taken += n_sub - 1
+        if dtheta <= self._theta_max:
+            n_sub = 1
+        else:
+            n_sub = min(int(math.ceil(dtheta / self._theta_max)), 1000)
+            self.substeps_taken += n_sub - 1
         h = dtheta / n_sub
         disc = self._disc
         disc.update(h)
-        e = self._e
-        np.subtract(self.x, self.goal, out=e)
-        forcing = self.dmp.forcing
-        Fa = self._input(self.s, self._f, tau_a, self._Fa)
-        Fb = self._Fb
+        if not self._Fa_valid:
+            self._input(self.s, tau_a, FF[0])
         s = self.s
+        integrate = self.phase.integrate_step
         for j in range(1, n_sub + 1):
-            s = self.phase.integrate_step(s, h)
-            forcing(s, self._f)
-            tau_j = tau_a + (tau_b - tau_a) * (j / n_sub)
-            self._input(s, self._f, tau_j, Fb)
-            disc.step(e, self.v, Fa, Fb, self._tmp)
-            if j < n_sub:
-                Fa[:] = Fb
+            s = integrate(s, h)
+            self._input(s, tau_a + (tau_b - tau_a) * (j / n_sub), FF[1])
+            disc.step(z, FF, self._tmp2)
+            FF[0] = FF[1]
+        self._Fa_valid = not self._has_gd
         self.s = s
+        e = z[0]
         np.add(self.goal, e, out=self.x)
         self.t += dt
         self._last_deadline = deadline
-        # --- outputs
+        # --- outputs: xdd = (dv/dtheta - v taudot) / tau^2, dv/dtheta = -K e - D v + F
         if out is None:
             out = Reference.zeros(self.d)
         out.x[:] = self.x
         np.divide(self.v, tau_b, out=out.xd)
-        # dv/dtheta = -K e - D v + F ; xdd = (dv/dtheta - v taudot) / tau^2
-        xdd = out.xdd
-        np.multiply(e, -self._K, out=xdd)
-        xdd -= self._D * self.v
-        xdd += Fb
-        xdd -= taudot * self.v
-        xdd *= 1.0 / (tau_b * tau_b)
+        row = self._acc_row
+        itau2 = 1.0 / (tau_b * tau_b)
+        row[0, 0] = -self._K * itau2
+        row[0, 1] = -(self._D + taudot) * itau2
+        np.dot(row, z, out=out.xdd.reshape(1, -1))
+        out.xdd += itau2 * FF[1]
         # --- convergence and deadline
         if not self.converged:
             if float(e @ e) < (cfg.mu * self._delta_norm) ** 2:

@@ -58,8 +58,10 @@ class Discretisation:
         self.K = float(K)
         self.D = float(D)
         self.h = -1.0
-        self.p00 = self.p01 = self.p10 = self.p11 = 0.0
-        self.g0e = self.g0v = self.g1e = self.g1v = 0.0
+        self.P = np.eye(2)
+        """State transition ``exp(A h)``, shape (2, 2)."""
+        self.G = np.zeros((2, 2))
+        """Input matrix: columns multiply ``F_a`` and ``F_b``, shape (2, 2)."""
 
     def update(self, h: float) -> None:
         """Compute the coefficients for a phase-time step ``h`` (> 0); cached when h repeats."""
@@ -83,31 +85,31 @@ class Discretisation:
             S = math.sin(w * h) / w
         ex = math.exp(mu * h)
         # exp(A h) = e^{mu h} [(C - mu S) I + S A],  A = [[0, 1], [-K, -D]]
-        p00 = ex * (C - mu * S)
         p01 = ex * S
-        p10 = -K * ex * S
         p11 = ex * (C - mu * S - D * S)
-        self.p00, self.p01, self.p10, self.p11 = p00, p01, p10, p11
-        # A^-1 = (1/K) [[-D, -1], [K, 0]]
-        # G0 = A^-1 (Phi - I) e2
+        P = self.P
+        P[0, 0] = ex * (C - mu * S)
+        P[0, 1] = p01
+        P[1, 0] = -K * p01
+        P[1, 1] = p11
+        # A^-1 = (1/K) [[-D, -1], [K, 0]];  G0 = A^-1 (Phi - I) e2
         g0e = (-D * p01 - (p11 - 1.0)) / K
         g0v = p01
         # G1 = A^-2 (Phi - I - h A) e2 / h = A^-1 (G0 - h e2) / h
         ye, yv = g0e, g0v - h
-        self.g0e, self.g0v = g0e, g0v
-        self.g1e = (-D * ye - yv) / (K * h)
-        self.g1v = ye / h
+        g1e = (-D * ye - yv) / (K * h)
+        g1v = ye / h
+        G = self.G
+        G[0, 0] = g0e - g1e
+        G[0, 1] = g1e
+        G[1, 0] = g0v - g1v
+        G[1, 1] = g1v
 
-    def step(self, e: np.ndarray, v: np.ndarray, Fa: np.ndarray, Fb: np.ndarray,
-             tmp: np.ndarray) -> None:
-        """Advance ``e`` and ``v`` (shape (d,)) in place; ``tmp`` is a (d,) scratch array."""
-        # tmp = e (old)
-        tmp[:] = e
-        e *= self.p00
-        e += self.p01 * v
-        e += (self.g0e - self.g1e) * Fa
-        e += self.g1e * Fb
-        v *= self.p11
-        v += self.p10 * tmp
-        v += (self.g0v - self.g1v) * Fa
-        v += self.g1v * Fb
+    def step(self, z: np.ndarray, FF: np.ndarray, tmp: np.ndarray) -> None:
+        """Advance ``z = [e; v]`` (shape (2, d)) in place, F_a and F_b being the rows of ``FF``.
+
+        ``tmp`` is a (2, d) scratch array.
+        """
+        np.dot(self.P, z, out=tmp)
+        np.dot(self.G, FF, out=z)
+        z += tmp

@@ -1,0 +1,332 @@
+"""DMP core: learning, phase systems, temporal laws, moving goals, integration accuracy."""
+import math
+
+import numpy as np
+import pytest
+
+from wbc_dmp.dmp import (Dmp, DmpConfig, Discretisation, ExponentialPhase, GoalEstimator,
+                         PolynomialPhase, Reference, goal_estimate, rotodilation)
+from wbc_dmp.sim.scenarios import rotated_sinusoid, step
+
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return rotated_sinusoid()
+
+
+@pytest.fixture(scope="module", params=["exponential", "polynomial"])
+def dmp(request, demo):
+    t, Y = demo
+    return Dmp.fit(t, Y, system=request.param)
+
+
+def rmse(a, b):
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
+def test_reproduces_demonstration_under_constant_deadline(dmp, demo):
+    t, Y = demo
+    run = dmp.rollout(DT, deadline=2.0, t_end=2.0)
+    err = rmse(run.x, Y)
+    # measured: exponential 5.5 mm, polynomial 2.0 mm (path length ~1.6 m)
+    assert err < 0.01, f"{dmp.config.system}: RMSE {err:.4f} m"
+    assert run.final_time == pytest.approx(2.0, abs=DT + 1e-9)
+
+
+def test_reproduces_3d_demonstration(demo):
+    t = np.linspace(0, 3.0, 301)
+    p = t / 3.0
+    Y = np.stack([0.4 * p, 0.2 * np.sin(np.pi * p), 0.3 * p ** 2], axis=1)
+    for system in ("exponential", "polynomial"):
+        run = Dmp.fit(t, Y, system=system).rollout(DT, deadline=3.0, t_end=3.0)
+        assert rmse(run.x, Y) < 0.005
+
+
+@pytest.mark.parametrize("system", ["exponential", "polynomial"])
+def test_phase_analytic_matches_integration(system):
+    ph = ExponentialPhase(4.0, 0.01) if system == "exponential" else PolynomialPhase(4.0, 0.01)
+    tau = 1.3
+    t = np.linspace(0, 2.5, 2501)
+    # exact steps
+    s = [1.0]
+    for _ in t[1:]:
+        s.append(ph.integrate_step(s[-1], (t[1] - t[0]) / tau))
+    np.testing.assert_allclose(s, ph.analytical_solution(t, tau), rtol=1e-9, atol=1e-12)
+    # the differential equation, integrated with RK4 at a fine step
+    h = 1e-5
+    x, out = 1.0, []
+    ts = np.arange(0, 0.6, h)
+    for _ in ts:
+        out.append(x)
+        k1 = ph.differential_equation(x, tau)
+        k2 = ph.differential_equation(x + h / 2 * k1, tau)
+        k3 = ph.differential_equation(x + h / 2 * k2, tau)
+        k4 = ph.differential_equation(x + h * k3, tau)
+        x = float(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+    np.testing.assert_allclose(out, ph.analytical_solution(ts, tau), rtol=2e-4, atol=1e-6)
+
+
+def test_polynomial_phase_reaches_delta_at_deadline_and_is_smooth():
+    ph = PolynomialPhase(4.0, 0.01)
+    T = 2.0
+    tau = ph.tau_for_duration(T)
+    assert tau == pytest.approx(2 * T / 4.0)
+    t_sw = ph.theta_to(1.0, ph.delta) * tau
+    assert T - 1e-3 < t_sw <= T
+    # alpha' = 1/(delta^2 alpha) makes ds/dt continuous at the switch
+    a = ph.differential_equation(ph.delta * (1 + 1e-9), tau)
+    b = ph.differential_equation(ph.delta, tau)
+    assert float(a) == pytest.approx(float(b), rel=1e-6)
+
+
+def test_literal_polynomial_reading_stalls_at_one():
+    ph = PolynomialPhase(4.0, 0.01, tau_reading="literal")
+    # the printed (17): s stays near 1 until the last instant
+    assert ph.paper_solution(1.9, 2.0) > 0.9
+    # and (15) with the printed (16) held constant does not reach delta by the deadline
+    tau = ph.tau_for_duration(2.0)
+    assert float(ph.analytical_solution(2.0, tau)) > 0.9
+
+
+def test_discretisation_matches_matrix_exponential():
+    from scipy.integrate import quad_vec
+    from scipy.linalg import expm
+    K, D = 1000.0, 2 * math.sqrt(1000.0)
+    for h in (1e-4, 0.01, 0.3, 5.0):
+        for KD in ((K, D), (K, 10.0), (K, 100.0)):
+            dsc = Discretisation(*KD)
+            dsc.update(h)
+            A = np.array([[0, 1], [-KD[0], -KD[1]]])
+            np.testing.assert_allclose(dsc.P, expm(A * h), rtol=1e-7, atol=1e-10)
+            # first-order-hold input against a fine quadrature
+            g0 = quad_vec(lambda si: expm(A * (h - si))[:, 1], 0, h, epsrel=1e-10)[0]
+            g1 = quad_vec(lambda si: expm(A * (h - si))[:, 1] * si / h, 0, h, epsrel=1e-10)[0]
+            np.testing.assert_allclose(dsc.G[:, 0] + dsc.G[:, 1], g0, rtol=1e-5, atol=1e-9)
+            np.testing.assert_allclose(dsc.G[:, 1], g1, rtol=1e-5, atol=1e-9)
+
+
+def test_integration_converges_to_fine_step(demo):
+    """The control-rate rollout agrees with one at 1/20 of the step (deadline step included)."""
+    t, Y = demo
+    for system in ("exponential", "polynomial"):
+        dmp = Dmp.fit(t, Y, system=system)
+        prof = step(2.0, 1.0, 0.9)
+        coarse = dmp.rollout(DT, deadline=prof, t_end=2.0)
+        fine = dmp.rollout(DT / 20, deadline=prof, t_end=2.0)
+        err = np.max(np.linalg.norm(coarse.x - fine.x[::20], axis=1))
+        assert err < 0.02, f"{system}: {err:.4f} m"
+
+
+def test_late_deadline_cut_does_not_diverge(demo):
+    """K = 1000, 2 s -> 1 s at t = 0.9 s: tau falls to ~0.05 s; the exact discretisation holds."""
+    t, Y = demo
+    dmp = Dmp.fit(t, Y, system="polynomial")
+    run = dmp.rollout(DT, deadline=step(2.0, 1.0, 0.9), t_end=2.0)
+    assert np.all(np.isfinite(run.x))
+    assert run.tau.min() < 0.1
+    assert np.max(np.abs(run.x)) < 1.5
+    assert run.final_time == pytest.approx(1.0, abs=DT + 1e-9)
+    # explicit Euler on the same problem diverges: the reason for the exact discretisation
+    K, D, tau, h = 1000.0, 2 * math.sqrt(1000.0), run.tau.min(), DT
+    A = np.eye(2) + h / tau * np.array([[0, 1], [-K, -D]])
+    assert max(abs(np.linalg.eigvals(A))) > 1.0
+
+
+def test_deadline_in_the_past_finishes_fast_and_is_flagged(demo):
+    t, Y = demo
+    for system in ("exponential", "polynomial"):
+        dmp = Dmp.fit(t, Y, system=system)
+        ex = dmp.start(2.0)
+        for _ in range(100):
+            ex.step(DT, 2.0)
+        ref = Reference.zeros(2)
+        for _ in range(300):
+            ex.step(DT, 0.5, out=ref)  # the deadline is already 0.5 s behind
+            assert np.all(np.isfinite(ref.x)) and np.all(np.isfinite(ref.xdd))
+        assert ex.deadline_missed
+        assert ex.converged
+    poly = Dmp.fit(t, Y, system="polynomial").start(2.0)
+    for _ in range(100):
+        poly.step(DT, 2.0)
+    k = 0
+    while not poly.converged:
+        poly.step(DT, 0.5)
+        k += 1
+    assert k <= 5, f"polynomial took {k} steps to finish once the deadline had passed"
+
+
+def test_step_returns_copies_and_fills_out(demo):
+    t, Y = demo
+    ex = Dmp.fit(t, Y).start()
+    r = ex.step(DT, 2.0)
+    x_state = ex.x.copy()
+    r.x[:] = 99.0
+    r.xd[:] = 99.0
+    np.testing.assert_array_equal(ex.x, x_state)
+    out = Reference.zeros(2)
+    ids = (id(out.x), id(out.xd), id(out.xdd))
+    r2 = ex.step(DT, 2.0, out=out)
+    assert r2 is out and (id(out.x), id(out.xd), id(out.xdd)) == ids
+
+
+@pytest.mark.parametrize("system,law", [("exponential", "adaptive"), ("polynomial", "polynomial")])
+def test_acceleration_matches_velocity_finite_difference(demo, system, law):
+    t, Y = demo
+    dmp = Dmp.fit(t, Y, system=system, law=law)
+    # a gradual deadline change keeps tau changing smoothly during the run
+    run = dmp.rollout(DT, deadline=lambda tt: 2.0 + 0.8 * min(max(tt - 0.3, 0.0), 1.0), t_end=2.5)
+    assert np.ptp(run.tau[30:130]) > 0.05 * run.tau[0], "tau must change in this test"
+    fd = (run.xd[2:] - run.xd[:-2]) / (2 * DT)
+    k = slice(35, 125)
+    scale = np.max(np.abs(run.xdd[k]))
+    err = np.max(np.abs(run.xdd[1:-1][k] - fd[k]))
+    assert err < 0.05 * scale, f"max |xdd - FD| = {err:.3f}, scale {scale:.3f}"
+    # and forgetting the taudot term would be visibly wrong
+    taudot = np.gradient(run.tau, DT)
+    wrong = run.xdd + (run.v * taudot[:, None]) / run.tau[:, None] ** 2
+    assert np.max(np.abs(wrong[1:-1][k] - fd[k])) > err
+
+
+def test_moving_goal_is_reached(demo):
+    t, Y = demo
+    n = 400
+    gv = np.tile([0.2, 0.1], (n, 1))
+    goal = np.array([1.0, 1.0]) + np.cumsum(np.vstack([[0, 0], gv[:-1] * DT]), axis=0)
+    for system in ("exponential", "polynomial"):
+        run = Dmp.fit(t, Y, system=system).rollout(DT, deadline=2.0, goal=goal, goal_velocity=gv,
+                                                   t_end=(n - 1) * DT)
+        assert run.converged, system
+        err = np.linalg.norm(run.x - goal, axis=1)
+        # it keeps following the goal after convergence (measured: 1 mm poly, 4 mm exp at 3.99 s)
+        assert err[-1] < 0.01, system
+        if system == "polynomial":
+            # measured: converges at 1.99 s
+            assert run.final_time == pytest.approx(2.0, abs=0.05)
+            assert np.max(err[int(2.1 / DT):]) < 0.01
+
+
+def test_rotated_and_scaled_goal_keeps_shape(demo):
+    t, Y = demo
+    new_goal = np.array([-1.5, 0.5])
+    S = rotodilation(Y[-1] - Y[0], new_goal - Y[0])
+    expected = Y[0] + (Y - Y[0]) @ S.T
+    for system in ("exponential", "polynomial"):
+        dmp = Dmp.fit(t, Y, system=system)
+        run = dmp.rollout(DT, deadline=2.0, goal=new_goal, t_end=2.0)
+        same = dmp.rollout(DT, deadline=2.0, t_end=2.0)
+        scale = np.linalg.norm(new_goal - Y[0]) / np.linalg.norm(Y[-1] - Y[0])
+        assert rmse(run.x, expected) == pytest.approx(scale * rmse(same.x, Y), rel=0.05)
+        # without roto-dilation the shape is not kept
+        plain = Dmp.fit(t, Y, system=system, spatial="none").rollout(DT, deadline=2.0, goal=new_goal, t_end=2.0)
+        assert rmse(plain.x, expected) > 5 * rmse(run.x, expected)
+
+
+def test_rotodilation_properties():
+    rng = np.random.default_rng(0)
+    for d in (1, 2, 3, 5):
+        for _ in range(20):
+            a, b = rng.normal(size=d), rng.normal(size=d)
+            S = rotodilation(a, b)
+            np.testing.assert_allclose(S @ a, b, atol=1e-12)
+            R = S * np.linalg.norm(a) / np.linalg.norm(b)
+            np.testing.assert_allclose(R @ R.T, np.eye(d), atol=1e-12)
+            assert np.linalg.det(R) == pytest.approx(1.0) or d == 1
+    a = np.array([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(rotodilation(a, -2 * a) @ a, -2 * a, atol=1e-12)
+
+
+def test_goal_estimate_eq22_clamps_after_deadline():
+    xg, xd = np.array([1.0, 1.0]), np.array([0.5, 0.0])
+    np.testing.assert_allclose(goal_estimate(xg, xd, 0.0, 2.0), xg)
+    np.testing.assert_allclose(goal_estimate(xg, xd, 1.0, 2.0), xg + xd * (1.0 * 1.0 / 2.0))
+    np.testing.assert_allclose(goal_estimate(xg, xd, 3.0, 2.0), xg)  # no backward extrapolation
+
+
+def test_goal_faults_are_survived(demo):
+    t, Y = demo
+    ex = Dmp.fit(t, Y).start()
+    ref = Reference.zeros(2)
+    for k in range(250):
+        g = np.array([np.nan, 1.0]) if k % 7 == 0 else np.array([1.0, 1.0])
+        gv = np.array([np.inf, 0.0]) if k % 11 == 0 else np.zeros(2)
+        ex.step(DT, 2.0, goal=g, goal_velocity=gv, out=ref)
+        assert np.all(np.isfinite(ref.xdd))
+    assert ex.goal_faults > 0 and ex.converged
+
+
+def test_goal_estimator_rejects_bad_samples():
+    est = GoalEstimator(3, max_speed=2.0, hold_timeout=0.2)
+    dt = 1 / 60
+    accepted = []
+    for k in range(120):
+        x = np.array([0.3 * k * dt, 0.0, 0.0])
+        if k == 30:
+            x = x * np.nan
+        if k == 40:
+            x = x + 1.0  # a 1 m jump in one sample
+        if 60 <= k < 80:
+            x = None  # dropout
+        accepted.append(est.update(k * dt, x))
+        if x is None:
+            est.check_timeout(k * dt)
+        assert np.all(np.isfinite(est.position)) and np.all(np.isfinite(est.velocity))
+    assert est.faults.nonfinite >= 21 and est.faults.jumps == 1 and est.faults.dropouts == 1
+    assert est.velocity[0] == pytest.approx(0.3, abs=0.05)
+    assert not accepted[30] and not accepted[40]
+
+
+def test_forward_simulation_baseline_meets_deadline_and_literal_sign_does_not(demo):
+    t, Y = demo
+    dmp = Dmp.fit(t, Y, system="exponential", law="forward_simulation")
+    run = dmp.rollout(DT, deadline=step(2.0, 1.5, 0.5), t_end=4.0)
+    assert run.final_time == pytest.approx(1.5, abs=0.05)
+    lit = Dmp.fit(t, Y, system="exponential", law="forward_simulation", baseline_sign="literal")
+    run_l = lit.rollout(DT, deadline=step(2.0, 1.5, 0.5), t_end=4.0)
+    assert run_l.final_time is None or abs(run_l.final_time - 1.5) > 0.2
+
+
+BAD = [
+    (dict(t=[0, 1, np.nan, 3, 4], Y=np.ones((5, 1))), "t"),
+    (dict(t=np.arange(5.0), Y=[[0.0], [np.inf], [1], [2], [3]]), "Y"),
+    (dict(t=np.arange(3.0), Y=np.arange(3.0)), "at least 5"),
+    (dict(t=[0, 1, 1, 2, 3], Y=np.arange(5.0)), "strictly increasing"),
+    (dict(t=np.arange(5.0), Y=np.zeros((6, 2))), "disagree"),
+    (dict(t=np.arange(5.0), Y=np.array([[0, 0], [1, 2], [2, 1], [1, 1], [0, 0]], float)), "start equals its goal"),
+]
+
+
+@pytest.mark.parametrize("kwargs,msg", BAD)
+def test_bad_demonstration_raises(kwargs, msg):
+    with pytest.raises(ValueError, match=msg):
+        Dmp.fit(kwargs["t"], kwargs["Y"])
+
+
+@pytest.mark.parametrize("field,value", [("n_kernels", 1), ("K", 0.0), ("K", -1.0), ("D", -2.0),
+                                         ("alpha", 0.0), ("delta", -0.1), ("delta", 1.5), ("k_tau", 0.0),
+                                         ("mu", float("nan")), ("system", "cubic"), ("law", "magic")])
+def test_bad_config_raises_naming_the_argument(field, value):
+    with pytest.raises(ValueError, match=field):
+        DmpConfig(**{field: value})
+
+
+def test_incompatible_law_raises():
+    with pytest.raises(ValueError, match="law"):
+        DmpConfig(system="exponential", law="polynomial")
+
+
+@pytest.mark.parametrize("dt,deadline,name", [(0.0, 2.0, "dt"), (-0.01, 2.0, "dt"), (0.01, float("nan"), "deadline"),
+                                              (0.01, 0.0, "deadline"), (0.01, -1.0, "deadline")])
+def test_bad_step_arguments_raise(demo, dt, deadline, name):
+    ex = Dmp.fit(*demo).start()
+    with pytest.raises(ValueError, match=name):
+        ex.step(dt, deadline)
+
+
+def test_bad_start_raises(demo):
+    dmp = Dmp.fit(*demo)
+    with pytest.raises(ValueError, match="deadline"):
+        dmp.start(deadline=float("nan"))
+    with pytest.raises(ValueError, match="goal"):
+        dmp.start(goal=[1.0, 2.0, 3.0])

@@ -1,0 +1,104 @@
+"""``wbc-dmp`` command line: studies, benchmarks and closed-loop runs."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+#: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
+STUDIES = {
+    "canonical": "canonical",
+    "scenarios": "scenarios",
+    "step-sweep": "step_sweep",
+    "cost": "cost",
+    "experiments": "experiments",
+    "stability": "stability",
+    "loop": "loop",
+}
+
+
+def available_studies() -> list[str]:
+    """Studies whose module is present in this install."""
+    out = []
+    for name, mod in STUDIES.items():
+        try:
+            importlib.import_module(f"wbc_dmp.studies.{mod}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"wbc_dmp.studies.{mod}":
+                raise
+            continue
+        out.append(name)
+    return out
+
+
+def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool = True, **kwargs):
+    """Run studies in order, then write ``out/REPORT.md`` collecting their sections."""
+    from .studies.report import write_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for name in names:
+        mod = importlib.import_module(f"wbc_dmp.studies.{STUDIES[name]}")
+        t0 = time.perf_counter()
+        if progress:
+            print(f"study {name} ...", file=sys.stderr, flush=True)
+        res = mod.run(out, quick=quick, progress=progress, **kwargs.get(name, {}))
+        res.seconds = time.perf_counter() - t0
+        results.append(res)
+        if progress:
+            print(f"study {name} done in {res.seconds:.1f} s", file=sys.stderr, flush=True)
+    report = write_report(out, results)
+    return results, report
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="wbc-dmp", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    ps = sub.add_parser("study", help="reproduce the paper's figures and tables")
+    ps.add_argument("name", choices=["all", *STUDIES])
+    ps.add_argument("--out", type=Path, default=Path("results"))
+    ps.add_argument("--quick", action="store_true", help="reduced grids (as in the tests)")
+    ps.add_argument("--no-progress", action="store_true")
+    ps.add_argument("--html", type=Path, default=None, help="experiments: offline replay of E-1 (HTML)")
+    pb = sub.add_parser("bench", help="per-step cost benchmarks")
+    pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"])
+    pb.add_argument("--reps", type=int, default=10000)
+    pr = sub.add_parser("run", help="one closed-loop UR5 experiment")
+    pr.add_argument("experiment", help="E-1 .. E-4 or stress")
+    pr.add_argument("--rate", type=float, default=125.0, help="control rate (Hz)")
+    pr.add_argument("--view", action="store_true", help="stream to a live meshcat viewer (127.0.0.1)")
+    pr.add_argument("--html", type=Path, default=None, help="write a self-contained offline replay")
+    pr.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+    if a.cmd == "study":
+        names = available_studies() if a.name == "all" else [a.name]
+        missing = [n for n in names if n not in available_studies()]
+        if missing:
+            p.error(f"study {missing[0]!r} is not available in this install")
+        extra = {"experiments": {"html": a.html}} if a.html else {}
+        t0 = time.perf_counter()
+        results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+        print(f"wrote {report} ({len(results)} studies, {time.perf_counter() - t0:.1f} s)")
+        return 0
+    if a.cmd == "bench":
+        from .studies import cost
+
+        if a.what in ("dmp", "all"):
+            rows = cost.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
+            print(cost.format_table(rows))
+        if a.what in ("tick", "all"):
+            from .sim import bench_tick
+
+            print(bench_tick.format_table(bench_tick.measure(n_ticks=a.reps)))
+        return 0
+    if a.cmd == "run":
+        from .sim import experiments
+
+        return experiments.cli_run(a)
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

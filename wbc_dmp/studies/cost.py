@@ -1,0 +1,157 @@
+"""Cost of one DMP control step: the proposed laws against the forward-simulation baseline (9).
+
+Median and p99 over many steps, 3-D, 100 kernels, measured in one process so that the ratios
+compare like with like; movement_primitives' own step on the same demonstration as the peer.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..dmp import Dmp, Reference
+from ._common import StudyResult, study_dir, write_csv
+
+DT = 0.01
+
+
+def demo_3d(duration: float = 2.0, dt: float = DT):
+    """A 3-D rotated sinusoid from (0, 0, 0) to (1, 1, 0.5), linear progress, ``duration`` s."""
+    t = np.linspace(0.0, duration, int(round(duration / dt)) + 1)
+    p = t / duration
+    Y = np.stack([p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p),
+                  0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1)
+    return t, Y
+
+
+def _time_steps(ex, reps: int, deadline: float) -> np.ndarray:
+    """Times (s) of ``reps`` steps, each from a fresh copy of ``ex`` (so every step sees one state)."""
+    memo = {id(ex.dmp): ex.dmp}
+    ref = Reference.zeros(ex.d)
+    out = np.empty(reps)
+    for r in range(reps):
+        c = copy.deepcopy(ex, memo=dict(memo))
+        t0 = time.perf_counter()
+        c.step(DT, deadline, out=ref)
+        out[r] = time.perf_counter() - t0
+    return out
+
+
+def _advance(dmp, t_at: float, deadline: float):
+    ex = dmp.start(deadline)
+    while ex.t < t_at - 1e-9:
+        ex.step(DT, deadline)
+    return ex
+
+
+def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9),
+            n_kernels: int = 100) -> list[dict]:
+    """Per-step cost of each method at each fraction of the run (µs).
+
+    Returns
+    -------
+    list of dict
+        Keys: method, t, remaining, median_us, p99_us, n.
+    """
+    t, Y = demo_3d()
+    T = float(t[-1])
+    methods = {
+        "exponential+adaptive": Dmp.fit(t, Y, system="exponential", n_kernels=n_kernels),
+        "polynomial": Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels),
+        "baseline (9)": Dmp.fit(t, Y, system="exponential", law="forward_simulation", n_kernels=n_kernels),
+    }
+    rows = []
+    for name, dmp in methods.items():
+        for frac in fractions:
+            ex = _advance(dmp, frac * T, T)
+            n = baseline_reps if name.startswith("baseline") else reps
+            ts = _time_steps(ex, n, T) * 1e6
+            rows.append(dict(method=name, t=frac * T, remaining=T - frac * T,
+                             median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=n))
+    rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
+    return rows
+
+
+def _peer_movement_primitives(t, Y, reps, n_kernels):
+    try:
+        from movement_primitives.dmp import DMP
+    except ImportError:  # pragma: no cover - the peer is a test extra
+        return dict(method="movement_primitives (not installed)", t=0.0, remaining=float(t[-1]),
+                    median_us=float("nan"), p99_us=float("nan"), n=0)
+    peer = DMP(n_dims=Y.shape[1], execution_time=float(t[-1]), dt=DT, n_weights_per_dim=n_kernels)
+    peer.imitate(t, Y)
+    peer.configure(start_y=Y[0], goal_y=Y[-1])
+    ts = np.empty(reps)
+    y, yd = Y[0].copy(), np.zeros(Y.shape[1])
+    for r in range(reps):
+        if r % (len(t) - 1) == 0:
+            peer.reset()
+            y, yd = Y[0].copy(), np.zeros(Y.shape[1])
+        t0 = time.perf_counter()
+        y, yd = peer.step(y, yd)
+        ts[r] = time.perf_counter() - t0
+    ts *= 1e6
+    return dict(method="movement_primitives DMP.step (rk4-cython, no adaptation)", t=0.0, remaining=float(t[-1]),
+                median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
+
+
+def ratios(rows) -> list[tuple[float, float, float]]:
+    """(t, baseline median / exponential median, baseline median / polynomial median) per t."""
+    by = {(r["method"], round(r["t"], 6)): r for r in rows}
+    out = []
+    for r in rows:
+        if r["method"] == "baseline (9)":
+            k = round(r["t"], 6)
+            out.append((r["t"], r["median_us"] / by[("exponential+adaptive", k)]["median_us"],
+                        r["median_us"] / by[("polynomial", k)]["median_us"]))
+    return out
+
+
+def format_table(rows) -> str:
+    lines = ["| method | t (s) | median (µs) | p99 (µs) | steps |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['method']} | {r['t']:.1f} | {r['median_us']:.1f} | {r['p99_us']:.1f} | {r['n']} |")
+    lines.append("")
+    lines.append("| t (s) | baseline / exponential | baseline / polynomial |")
+    lines.append("|---|---|---|")
+    for t, a, b in ratios(rows):
+        lines.append(f"| {t:.1f} | {a:.0f}x | {b:.0f}x |")
+    return "\n".join(lines)
+
+
+def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
+    """The cost study: table, CSV and a plot of cost against remaining horizon."""
+    import matplotlib.pyplot as plt
+
+    d = study_dir(out, "cost")
+    reps, breps = (500, 20) if quick else (5000, 200)
+    rows = measure(reps, breps)
+    sweep = measure(reps // 5, max(breps // 4, 10), fractions=tuple(np.linspace(0.0, 0.95, 8)))
+    files = [write_csv(d / "results.csv", ["method", "t", "remaining", "median_us", "p99_us", "n"],
+                       [[r[k] for k in ("method", "t", "remaining", "median_us", "p99_us", "n")] for r in rows])]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for name in ("exponential+adaptive", "polynomial", "baseline (9)"):
+        rr = [r for r in sweep if r["method"] == name]
+        ax.semilogy([r["remaining"] for r in rr], [r["median_us"] for r in rr], "o-", label=name)
+    peer = [r for r in rows if r["method"].startswith("movement_primitives")][0]
+    ax.axhline(peer["median_us"], color="gray", ls="--", label="movement_primitives step")
+    ax.set_xlabel("remaining horizon T - t (s)")
+    ax.set_ylabel("median step cost (µs)")
+    ax.set_title("One DMP control step, 3-D, 100 kernels")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(d / "cost_vs_horizon.png", dpi=120)
+    plt.close(fig)
+    files.append(d / "cost_vs_horizon.png")
+    r0 = ratios(rows)[0]
+    prop = max(r["median_us"] for r in rows if r["method"] in ("exponential+adaptive", "polynomial"))
+    claims = [
+        dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0),
+        dict(claim="baseline (9) >= 100x the proposed at t = 0", paper="computationally expensive",
+             measured=f"{min(r0[1], r0[2]):.0f}x", holds=min(r0[1], r0[2]) >= 100.0),
+    ]
+    md = "## cost: one DMP control step\n\n" + format_table(rows) + "\n\n![cost](cost/cost_vs_horizon.png)\n"
+    return StudyResult("cost", md, files, claims)
