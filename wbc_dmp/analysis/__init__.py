@@ -1,0 +1,35 @@
+"""Analysis of the DMP stability argument (paper III-C, (19)-(22)) and of the tracking loop.
+
+* :mod:`wbc_dmp.analysis.stability`: the paper's Lyapunov matrix, trajectory checkers (phase, tau,
+  contraction, Lyapunov decay), the moving-goal system (21) and its goal speed limit.
+* :mod:`wbc_dmp.analysis.loop`: per-axis Cartesian PID + feedforward loop after inverse dynamics
+  (python-control), continuous and sampled with a one-period delay.
+* :mod:`wbc_dmp.analysis.figures`: Bode/Nyquist, pole map and V plots (Agg canvas).
+"""
+from .stability import (  # noqa: F401
+    READINGS,
+    check_contraction,
+    check_lyapunov,
+    check_lyapunov_decay,
+    check_phase,
+    check_tau,
+    check_trajectory,
+    goal_speed_limit,
+    moving_goal_error_model,
+    paper_P,
+    rollout_linear_dmp,
+    steady_state_tracking_error,
+    system_matrix,
+)
+from .loop import (  # noqa: F401
+    DEFAULT_GAINS,
+    DEFAULT_RATES_HZ,
+    PIDGains,
+    analyse_loop,
+    analyse_rates,
+    bandwidth,
+    compare_step,
+    reference_bandwidth,
+    step_metrics,
+)
+from .figures import plot_bode_nyquist, plot_pole_map, plot_V  # noqa: F401

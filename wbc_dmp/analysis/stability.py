@@ -39,8 +39,8 @@ and is irrelevant once ``f = 0``.)
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable, Literal, Optional, Sequence, Union
+from dataclasses import dataclass
+from typing import Callable, Literal, Optional, Union
 
 import numpy as np
 import control as ct
@@ -578,7 +578,7 @@ class DecayCheck:
     ----------
     holds : bool
     V : ndarray, shape (n,)
-        ``sum_i z_i^T P z_i`` over the d axes, ``z_i = [e_i, w_i]`` [m^2] (nan before start).
+        ``sum_i z_i^T P z_i`` over the d axes, ``z_i = [e_i, w_i]`` [m^2], at every sample.
     V_bound : ndarray, shape (n,)
         ``V(t0) exp(-int_{t0}^t rate / tau dt)`` with ``rate = lambda_min(I)/lambda_max(P)`` [m^2]
         (nan before start).
@@ -842,7 +842,7 @@ def _fn_of_t(obj, d: Optional[int] = None) -> Callable[[float], np.ndarray]:
 def rollout_linear_dmp(
     T: float, dt: float, K: float, D: float, x0, goal, tau: Union[float, Callable] = 1.0,
     alpha: float = 4.0, reading: Reading = "none", goal_dot: Optional[Callable] = None,
-    forcing: Optional[Callable] = None, v0=None, s0: float = 1.0, substeps: int = 10,
+    forcing: Optional[Callable] = None, v0=None, s0: float = 1.0, substeps: Optional[int] = None,
 ) -> Rollout:
     r"""Integrate (19)/(21) with an exponential phase ``tau sdot = -alpha s`` (RK4, fixed step).
 
@@ -873,8 +873,8 @@ def rollout_linear_dmp(
         Initial tau-scaled velocity [m]; default 0.
     s0 : float
         Initial phase.
-    substeps : int
-        RK4 steps per output sample.
+    substeps : int, optional
+        RK4 steps per output sample; default: enough for ``h (|D| + sqrt|K| + alpha)/|tau(0)| <= 0.25``.
 
     Returns
     -------
@@ -913,6 +913,9 @@ def rollout_linear_dmp(
 
     n = int(round(T / dt)) + 1
     t = np.arange(n) * dt
+    if substeps is None:
+        rate = (abs(D) + np.sqrt(abs(K)) + abs(alpha)) / max(abs(float(tau_fn(0.0))), 1e-9)
+        substeps = max(1, int(np.ceil(dt * rate / 0.25)))
     y = np.concatenate([[s0], x0, np.zeros(d) if v0 is None else np.asarray(v0, float)])
     Y = np.empty((n, 1 + 2 * d))
     Y[0] = y
@@ -1083,8 +1086,8 @@ class GoalSpeedLimit:
         Goal speed [m/s] above which the steady error exceeds mu: ``mu / steady_error_per_speed``
         (inf when there is no steady lag).
     speed_limit_simulated : float
-        The same found by bisection on an exact (matrix-exponential) simulation of the error
-        dynamics, judged on the last 10 % of a long horizon (inf if no speed up to ``c_max`` loses
+        The same from a time-stepped exact (matrix-exponential) simulation of the error dynamics,
+        judged on the last 10 % of a long horizon (inf if no speed up to ``c_max`` loses
         convergence).  nan if not simulated.
     transient_peak_per_speed : float
         Peak ``|g - x| / |c|`` [s] after the goal starts moving from a converged rest state.
@@ -1123,7 +1126,7 @@ def goal_speed_limit(
     limit is ``mu / (|g - x|_ss / |c|)``; it is also found by bisection on a simulation
     (:func:`_sim_constant_speed`: exact discretisation, start at rest on the goal), where
     "lost" means ``|g - x| > mu`` over the whole last 10 % of a horizon of 30 slowest time
-    constants.
+    constants (the simulated error is linear in c, so one unit-speed run gives the threshold).
 
     Parameters
     ----------
@@ -1139,7 +1142,7 @@ def goal_speed_limit(
     c_check : float, optional
         A goal speed [m/s] to test: ``holds`` is False (with a reason) if it exceeds the limit.
     c_max : float
-        Largest speed tried by the bisection [m/s].
+        Simulated limits above this speed [m/s] are reported as inf.
 
     Returns
     -------
@@ -1154,25 +1157,15 @@ def goal_speed_limit(
         slow = float(np.min(np.abs(eig.real)))
         horizon = 30.0 / slow
         dt = min(horizon / 3000.0, 0.05 / float(np.max(np.abs(eig))))
-
-        def lost(c):
-            _, err = _sim_constant_speed(K, D, tau, c, reading, horizon, dt)
-            tail = err[int(0.9 * err.size):]
-            return bool(np.all(np.abs(tail) > mu_distance))
-
-        if not lost(c_max):
+        # The error dynamics are linear in c (input b c, initial state [0, -tau c]), so one
+        # time-stepped run at unit speed gives |g - x|(t) = |c| err1(t) for every c.  "Lost" means
+        # |c| err1 > mu over the whole last 10 % of the horizon, i.e. |c| > mu / min(tail of err1).
+        _, err1 = _sim_constant_speed(K, D, tau, 1.0, reading, horizon, dt)
+        tail_min = float(np.min(np.abs(err1[int(0.9 * err1.size):])))
+        # below ~1e-12 m per m/s the tail is round-off: no lag, no limit up to c_max
+        lim_s = mu_distance / tail_min if tail_min > 1e-12 else np.inf
+        if lim_s > c_max:
             lim_s = np.inf
-        else:
-            lo, hi = 0.0, c_max
-            for _ in range(80):
-                mid = 0.5 * (lo + hi)
-                if lost(mid):
-                    hi = mid
-                else:
-                    lo = mid
-                if hi - lo <= 1e-9 * hi:
-                    break
-            lim_s = 0.5 * (lo + hi)
     tpk = m.transient_peak_per_speed
     lim_t = mu_distance / tpk if tpk > 0 else np.inf
     holds, reason = True, ""

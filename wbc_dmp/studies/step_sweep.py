@@ -1,0 +1,126 @@
+"""Fig. 5: final execution time after a deadline step applied at every 0.05 s.
+
+2 -> 1 s at t in {0, 0.05, ..., 0.95} and 2 -> 3 s at t in {1.0, ..., 1.95}, stationary goal
+(1, 1), for the exponential system (adaptive law), the polynomial system and the baseline (9),
+each under every reading of :data:`.setup.READINGS`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..sim.scenarios import step
+from ._common import Progress, StudyResult, study_dir, write_csv
+from .setup import DEFAULT_READING, DT, READING_NOTES, READINGS, dmp, fmt
+
+HEADER = ["t_step", "deadline_before", "deadline_after", "system", "reading", "final_time"]
+
+
+def grid(quick: bool = False):
+    """(t_step, before, after) triples of the sweep; ``quick`` keeps every third."""
+    down = [(round(0.05 * k, 2), 2.0, 1.0) for k in range(20)]
+    up = [(round(1.0 + 0.05 * k, 2), 2.0, 3.0) for k in range(20)]
+    g = down + up
+    return g[::3] + [(0.75, 2.0, 1.0), (1.45, 2.0, 3.0), (1.75, 2.0, 3.0)] if quick else g
+
+
+def sweep(readings=None, quick: bool = False, progress: bool = False) -> list[dict]:
+    """Run the sweep; one dict per (t_step, system, reading) with ``final_time`` (NaN if none)."""
+    readings = list(readings or READINGS)
+    cells = sorted(set(grid(quick)))
+    bar = Progress(len(cells) * len(readings), "step-sweep", progress)
+    rows = []
+    for system, reading in readings:
+        d = dmp(system, reading)
+        for t_step, before, after in cells:
+            run = d.rollout(DT, deadline=step(before, after, t_step), t_end=after + 2.0,
+                            stop_on_convergence=True)
+            ft = run.final_time if run.final_time is not None else float("nan")
+            rows.append(dict(t_step=t_step, deadline_before=before, deadline_after=after, system=system,
+                             reading=reading, final_time=ft))
+            bar.update()
+    return rows
+
+
+def lookup(rows, system, reading, t_step):
+    for r in rows:
+        if r["system"] == system and r["reading"] == reading and abs(r["t_step"] - t_step) < 1e-9:
+            return r["final_time"]
+    return None
+
+
+PAPER = [  # (t_step, before, after, exponential, polynomial) from section IV-A
+    (0.75, 2.0, 1.0, 1.38, 1.00),
+    (1.45, 2.0, 3.0, 2.95, 2.99),
+    (1.75, 2.0, 3.0, 2.80, 2.95),
+]
+
+
+def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
+    import matplotlib.pyplot as plt
+
+    d = study_dir(out, "step-sweep")
+    rows = sweep(quick=quick, progress=progress)
+    files = [write_csv(d / "results.csv", HEADER, [[r[k] for k in HEADER] for r in rows])]
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    styles = {"exponential": "r", "polynomial": "b", "baseline": "k"}
+    for ax, (before, after) in zip(axes, [(2.0, 1.0), (2.0, 3.0)]):
+        for (system, reading) in READINGS:
+            rr = [r for r in rows if r["system"] == system and r["reading"] == reading
+                  and r["deadline_after"] == after]
+            if not rr or all(np.isnan(r["final_time"]) for r in rr):
+                continue
+            default = DEFAULT_READING[system] == reading
+            ax.plot([r["t_step"] for r in rr], [r["final_time"] for r in rr], styles[system] + ("o-" if default else "x:"),
+                    ms=3, lw=1.2 if default else 0.8, alpha=1.0 if default else 0.6, label=f"{system} ({reading})")
+        ax.axhline(after, color="g", lw=0.8, ls="--", label=f"desired {after:.0f} s")
+        for tp, b, a, e, p in PAPER:
+            if a == after:
+                ax.plot([tp, tp], [e, p], "s", mfc="none", color="orange", ms=7)
+        ax.set_xlabel("time of the step (s)")
+        ax.set_ylabel("final execution time (s)")
+        ax.set_title(f"T_hat: {before:.0f} s -> {after:.0f} s (orange squares: paper)")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(d / "fig5_step_sweep.png", dpi=120)
+    plt.close(fig)
+    files.append(d / "fig5_step_sweep.png")
+
+    claims, lines = [], []
+    lines += ["| step | paper exp | exp (literal) | exp (direct-tau) | paper poly | poly (consistent) | poly (literal) | baseline (corrected) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for tp, b, a, e, p in PAPER:
+        ex_l = lookup(rows, "exponential", "literal", tp)
+        ex_d = lookup(rows, "exponential", "direct-tau", tp)
+        po = lookup(rows, "polynomial", "consistent", tp)
+        po_l = lookup(rows, "polynomial", "literal", tp)
+        bl = lookup(rows, "baseline", "corrected", tp)
+        lines.append(f"| {b:.0f} -> {a:.0f} s at {tp:.2f} s | {e:.2f} | {fmt(ex_l)} | {fmt(ex_d)} | {p:.2f} | {fmt(po)} | "
+                     f"{fmt(po_l)} | {fmt(bl)} |")
+        claims.append(dict(claim=f"poly final time, {b:.0f}->{a:.0f} s at {tp:.2f} s", paper=f"{p:.2f} s",
+                           measured=f"{fmt(po)} s (printed (16): {fmt(po_l)})",
+                           holds=po is not None and abs(po - p) <= 0.02 + 1e-9))
+        claims.append(dict(claim=f"exp final time, {b:.0f}->{a:.0f} s at {tp:.2f} s", paper=f"{e:.2f} s",
+                           measured=f"{fmt(ex_l)} s literal, {fmt(ex_d)} s direct-tau",
+                           holds=ex_l is not None and abs(ex_l - e) <= 0.02 + 1e-9))
+    # polynomial within one step for every step before s < delta; never worse than exponential
+    poly = [r for r in rows if r["system"] == "polynomial" and r["reading"] == "consistent"]
+    expo = {r["t_step"]: r for r in rows if r["system"] == "exponential" and r["reading"] == "literal"}
+    worst = max(abs(r["final_time"] - r["deadline_after"]) for r in poly)
+    down = [r for r in poly if r["deadline_after"] == 1.0]
+    worst_down = max(abs(r["final_time"] - 1.0) for r in down)
+    never_worse = all(abs(r["final_time"] - r["deadline_after"]) <= abs(expo[r["t_step"]]["final_time"] - r["deadline_after"]) + 1e-9
+                      for r in poly)
+    claims.append(dict(claim="polynomial meets a 2 -> 1 s cut within one step, every step time", paper="exactly 1 s",
+                       measured=f"worst |error| {worst_down:.3f} s", holds=worst_down <= DT + 1e-9))
+    claims.append(dict(claim="polynomial error never worse than exponential's", paper="outperforms",
+                       measured=f"worst polynomial |error| {worst:.3f} s", holds=never_worse))
+    md = ["## step-sweep: Fig. 5", "",
+          "A deadline step applied at every 0.05 s, stationary goal (1, 1). Final time = first time "
+          "`|g - x| < 0.01 |g - x0|`. Readings: " + "; ".join(f"**{s} ({r})**: {READING_NOTES[(s, r)]}" for s, r in READINGS) + ".",
+          "", *lines, "",
+          "![Fig. 5](step-sweep/fig5_step_sweep.png)", ""]
+    return StudyResult("step-sweep", "\n".join(md), files, claims)
