@@ -496,8 +496,6 @@ class Execution:
         self._inv_delta[:] = 0.0
         self._inv_delta[axes] = 1.0 / self._delta[axes]
         self._any_axis = bool(axes.any())
-        q = (dmp._r_table @ self._S.T) * self._inv_delta
-        self._q2_list = np.einsum("ij,ij->i", q, q).tolist()
         np.subtract(self.x, self.goal, out=self._z[0])
         self._Fa_valid = False
 
@@ -524,23 +522,30 @@ class Execution:
     def _ratio(self):
         """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined).
 
-        ``|x_bar_d|^2`` is interpolated linearly between demonstration samples.
+        ``x_bar_d`` is the transformed demonstration's remaining fraction, interpolated linearly
+        between demonstration samples: ``S (g_d - x_d(s)) / (g - x0)`` per axis.
         """
         if not self._any_axis:
             return 1.0
         st = self._s_list
-        q2 = self._q2_list
+        rt = self.dmp._r_table
         i = bisect_left(st, self.s)
+        rd = self._rd
         if i <= 0:
-            xbar_d2 = q2[0]
+            rd[:] = rt[0]
         elif i >= len(st):
-            xbar_d2 = q2[-1]
+            rd[:] = rt[-1]
         else:
             w = (self.s - st[i - 1]) / (st[i] - st[i - 1])
-            xbar_d2 = q2[i - 1] + w * (q2[i] - q2[i - 1])
+            np.subtract(rt[i], rt[i - 1], out=rd)
+            rd *= w
+            rd += rt[i - 1]
+        tmp = self._tmp
+        np.dot(self._S, rd, out=tmp)
+        tmp *= self._inv_delta
+        xbar_d2 = float(tmp @ tmp)
         if xbar_d2 <= self.cfg.mu ** 2:
             return 1.0
-        tmp = self._tmp
         np.multiply(self._z[0], self._inv_delta, out=tmp)
         return math.sqrt(float(tmp @ tmp) / xbar_d2)
 

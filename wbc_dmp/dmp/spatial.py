@@ -31,6 +31,13 @@ def rotodilation(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) ->
     """
     d = a.shape[0]
     S = np.empty((d, d)) if out is None else out
+    if d == 3:
+        return _rotodilation3(a, b, S)
+    return _rotodilation_generic(a, b, S)
+
+
+def _rotodilation_generic(a, b, S):
+    d = a.shape[0]
     na = math.sqrt(float(a @ a))
     nb = math.sqrt(float(b @ b))
     if na == 0.0:
@@ -63,4 +70,42 @@ def rotodilation(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) ->
     # R = I + sin(th)(p u^T - u p^T) + (cos(th) - 1)(u u^T + p p^T)
     S += sn * (np.outer(p, u) - np.outer(u, p)) + (c - 1.0) * (np.outer(u, u) + np.outer(p, p))
     S *= nb / na
+    return S
+
+
+def _rotodilation3(a, b, S):
+    """3-D case in scalar arithmetic (Rodrigues' formula): the per-tick path for a moving goal."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    if na == 0.0:
+        raise ValueError("rotodilation: the demonstrated displacement a is zero")
+    if nb == 0.0:
+        S[:] = 0.0
+        return S
+    ia, ib = 1.0 / na, 1.0 / nb
+    u0, u1, u2 = a0 * ia, a1 * ia, a2 * ia
+    w0, w1, w2 = b0 * ib, b1 * ib, b2 * ib
+    c = u0 * w0 + u1 * w1 + u2 * w2
+    k0, k1, k2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0  # sin(th) * axis
+    sn2 = k0 * k0 + k1 * k1 + k2 * k2
+    if sn2 < 1e-24:
+        if c > 0.0:
+            S[:] = 0.0
+            S[0, 0] = S[1, 1] = S[2, 2] = nb * ia
+            return S
+        return _rotodilation_generic(a, b, S)
+    f = (1.0 - c) / sn2  # (1 - cos) / sin^2
+    sc = nb * ia
+    # R = c I + [k]x + f k k^T
+    S[0, 0] = sc * (c + f * k0 * k0)
+    S[0, 1] = sc * (-k2 + f * k0 * k1)
+    S[0, 2] = sc * (k1 + f * k0 * k2)
+    S[1, 0] = sc * (k2 + f * k1 * k0)
+    S[1, 1] = sc * (c + f * k1 * k1)
+    S[1, 2] = sc * (-k0 + f * k1 * k2)
+    S[2, 0] = sc * (-k1 + f * k2 * k0)
+    S[2, 1] = sc * (k0 + f * k2 * k1)
+    S[2, 2] = sc * (c + f * k2 * k2)
     return S

@@ -1,0 +1,136 @@
+"""Experiments E-1..E-4 of section IV-B, simulated, and a stress run beyond the paper.
+
+Setup: the 3-D demonstration ``models/demo_reach_10s.csv`` (T_d = 10 s), polynomial system,
+K = 800, D = 2 sqrt(K), N = 100, k_tau = 1, delta = 0.01, mu = 0.01. "alpha = 1/2T_d" is read
+as *the alpha that makes tau = 1 s for the demonstration*: with the printed (16),
+``tau_0 = 2 alpha T_d = 1`` gives exactly alpha = 1/(2 T_d); with the consistent (16) used here,
+``tau_0 = 2 T_d / alpha = 1`` gives alpha = 2 T_d (= 20 for T_d = 10 s). Both readings then run
+the transformation system at the same speed as the simulations of IV-A (tau_0 = 1 s there too).
+
+The target is moved "by hand": :class:`~wbc_dmp.sim.target.HandTarget`, smooth seeded random
+motion within 0.3 x 1.0 x 0.3 m (the paper's 1.0 m axis is the lateral one in front of the
+robot), sensed at 60 Hz with 0.25 mm noise.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..control import TsidController, load_tsid_config
+from ..dmp import Dmp, DmpConfig, GoalEstimator
+from ..robot import Plant, load_ur5
+from .demos import REACH_CSV, load_demo
+from .runner import ClosedLoop, RunLog, qp_failures
+from .scenarios import ramp, step
+from .target import HandTarget, StaticTarget, TrackerSensor
+
+CONTROLLERS = Path(__file__).resolve().parents[2] / "controllers"
+RATES_HZ = (60.0, 125.0, 500.0)
+SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time", "max_tracking_error_m",
+                  "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures",
+                  "tick_median_us", "tick_p99_us"]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    deadline: object
+    desired: float
+    description: str
+    t_end: float
+
+
+def experiments() -> dict[str, Experiment]:
+    """E-1..E-4 and the stress run. The paper does not say over which interval the gradual
+    changes of E-1/E-2 happen; here T_hat moves linearly over t in [5, 20] s."""
+    return {
+        "E-1": Experiment("E-1", ramp(35.0, 50.0, 5.0, 20.0), 50.0, "T_hat 35 -> 50 s over [5, 20] s", 53.0),
+        "E-2": Experiment("E-2", ramp(50.0, 35.0, 5.0, 20.0), 35.0, "T_hat 50 -> 35 s over [5, 20] s", 38.0),
+        "E-3": Experiment("E-3", step(25.0, 40.0, 15.0), 40.0, "T_hat 25 -> 40 s at t = 15 s", 43.0),
+        "E-4": Experiment("E-4", step(50.0, 40.0, 20.0), 40.0, "T_hat 50 -> 40 s at t = 20 s", 43.0),
+        "stress": Experiment("stress", step(40.0, 3.0, 15.0), 15.0,
+                             "T_hat 40 -> 3 s at t = 15 s: already past, finish as fast as the limits allow", 20.0),
+    }
+
+
+@lru_cache(maxsize=None)
+def experiment_dmp(path: str = str(REACH_CSV)) -> Dmp:
+    """The DMP of section IV-B learned from the stored demonstration."""
+    t, Y = load_demo(Path(path))
+    T_d = float(t[-1] - t[0])
+    cfg = DmpConfig(system="polynomial", K=800.0, alpha=2.0 * T_d, n_kernels=100, k_tau=1.0, delta=0.01, mu=0.01)
+    return Dmp.fit(t, Y, config=cfg)
+
+
+def controller_config(rate_hz: float):
+    """Controller file for a control rate: controllers/tsid.toml (500 Hz) or tsid_<rate>hz.toml."""
+    name = "tsid.toml" if abs(rate_hz - 500.0) < 1e-9 else f"tsid_{int(round(rate_hz))}hz.toml"
+    path = CONTROLLERS / name
+    if not path.exists():
+        raise ValueError(f"rate_hz: no controller file {name} for {rate_hz!r} Hz (have 60, 125, 500)")
+    return load_tsid_config(path)
+
+
+def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None) -> ClosedLoop:
+    """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate."""
+    robot = robot or load_ur5()
+    dmp = experiment_dmp()
+    if target is None:
+        target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
+    sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
+    ctrl = TsidController(robot, controller_config(rate_hz))
+    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot), GoalEstimator(3, velocity_cutoff_hz=1.0))
+
+
+def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None) -> RunLog:
+    """Run one experiment; ``name`` in :func:`experiments`."""
+    exps = experiments()
+    if name not in exps:
+        raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
+    e = exps[name]
+    loop = make_loop(rate_hz, seed, target)
+    return loop.run(e.deadline, e.t_end, on_tick=on_tick)
+
+
+def summary_row(name: str, log: RunLog, robot) -> dict:
+    """One row of experiments/summary.csv."""
+    e = experiments()[name]
+    hard = robot.hard_limits
+    rec = log.plant_record
+    viol = int(sum(rec["position_violations"]) + sum(rec["velocity_violations"]) + rec["nonfinite_commands"])
+    te = log.tracking_error()
+    return dict(experiment=name, control_rate_hz=log.control_rate_hz, desired_time=e.desired,
+                final_time=log.dmp_final_time if log.dmp_final_time is not None else math.nan,
+                max_tracking_error_m=float(np.nanmax(te)),
+                max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
+                max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(hard.v_max))),
+                limit_violations=viol, qp_failures=qp_failures(log),
+                tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)))
+
+
+def cli_run(args) -> int:
+    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE]``."""
+    robot = load_ur5()
+    on_tick, view = None, None
+    if args.view:
+        from ..viz import live_run_callback
+
+        view, on_tick = live_run_callback(robot)
+        print(f"viewer: {view.url}", flush=True)
+    try:
+        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick)
+    finally:
+        if view is not None:
+            view.close()
+    row = summary_row(args.experiment, log, robot)
+    for k in SUMMARY_HEADER:
+        print(f"{k:>22}: {row[k]}")
+    if args.html:
+        from ..viz import replay_from_log
+
+        print(f"replay: {replay_from_log(args.html, robot, log)}")
+    return 0

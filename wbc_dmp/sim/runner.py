@@ -1,0 +1,197 @@
+"""The closed loop: target sensor -> goal estimate -> DMP -> PID + TSID QP -> torque -> plant.
+
+Three clocks: the plant integrates at its own rate (default 1 kHz), the controller ticks at the
+control rate (60 Hz as in the paper, 125 / 500 Hz as UR's CB3 / e-Series), and the target sensor
+samples at 60 Hz. Only this module composes the boxes of DESIGN.md; each knows nothing of the
+others.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control import TickStatus, TsidController
+from ..dmp import Dmp, GoalEstimator, Reference
+from ..robot import Plant, Robot
+
+
+@dataclass
+class RunLog:
+    """Everything one closed-loop run logged, one row per control tick.
+
+    Attributes
+    ----------
+    t : (n,) s             tick time
+    q, v : (n, 6)          joint state at the tick (rad, rad/s)
+    tau : (n, 6)           torque commanded (N·m)
+    tool : (n, 3)          tool0 position at the tick (m)
+    ref_x, ref_xd, ref_xdd : (n, 3)   DMP reference
+    target : (n, 3)        true target position
+    goal_meas : (n, 3)     goal estimate from the sensor (before eq. 22)
+    goal_used : (n, 3)     goal used by the DMP (eq. 22)
+    s, tau_dmp, deadline : (n,)
+    status : (n,) int      TickStatus of the QP
+    tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    tool: np.ndarray
+    ref_x: np.ndarray
+    ref_xd: np.ndarray
+    ref_xdd: np.ndarray
+    target: np.ndarray
+    goal_meas: np.ndarray
+    goal_used: np.ndarray
+    s: np.ndarray
+    tau_dmp: np.ndarray
+    deadline: np.ndarray
+    status: np.ndarray
+    tick_us: np.ndarray
+    dmp_final_time: float | None = None
+    deadline_missed: bool = False
+    plant_record: dict = field(default_factory=dict)
+    sensor_faults: dict = field(default_factory=dict)
+    control_rate_hz: float = 0.0
+    wall_s: float = 0.0
+
+    @classmethod
+    def empty(cls, n: int) -> "RunLog":
+        a = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
+        return cls(a(), a(6), a(6), a(6), a(3), a(3), a(3), a(3), a(3), a(3), a(3), a(), a(), a(),
+                   np.zeros(n, dtype=np.int8), a())
+
+    def truncate(self, n: int) -> None:
+        for k, v in list(self.__dict__.items()):
+            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] > n:
+                setattr(self, k, v[:n])
+
+    # ---------------------------------------------------------------- metrics
+    def tracking_error(self) -> np.ndarray:
+        """|x_ref - x_tool| at each tick (m); the reference of the previous tick is what the tool chases."""
+        e = np.full(len(self.t), np.nan)
+        e[1:] = np.linalg.norm(self.ref_x[:-1] - self.tool[1:], axis=1)
+        return e
+
+    def robot_final_time(self, mu: float = 0.01) -> float | None:
+        """First tick time with ``|target - tool| < mu |target - tool_0|`` (s), or None."""
+        err = np.linalg.norm(self.target - self.tool, axis=1)
+        ref = mu * np.linalg.norm(self.target - self.tool[0], axis=1)
+        k = np.nonzero(err < ref)[0]
+        return float(self.t[k[0]]) if k.size else None
+
+
+class ClosedLoop:
+    """Runs a DMP on the simulated UR5.
+
+    Parameters
+    ----------
+    robot : Robot
+    dmp : Dmp
+        A 3-D DMP in the robot base frame (tool0 position).
+    controller : TsidController
+        Its ``dt`` is the control period.
+    plant : Plant, optional
+        Default: a new plant at ``robot.q0``.
+    sensor : TrackerSensor
+        Target sensor (``poll(t) -> (t_sample, x) | None``).
+    estimator : GoalEstimator, optional
+        Goal position/velocity from the sensor samples.
+    use_goal_velocity : bool
+        Feed the estimated goal velocity to the DMP (eqs. 21-22).
+    """
+
+    def __init__(self, robot: Robot, dmp: Dmp, controller: TsidController, sensor, plant: Plant | None = None,
+                 estimator: GoalEstimator | None = None, use_goal_velocity: bool = True):
+        if dmp.n_dims != 3:
+            raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
+        self.robot = robot
+        self.dmp = dmp
+        self.ctrl = controller
+        self.plant = plant or Plant(robot)
+        self.sensor = sensor
+        self.estimator = estimator or GoalEstimator(3)
+        self.use_goal_velocity = use_goal_velocity
+
+    def run(self, deadline, t_end: float, on_tick=None) -> RunLog:
+        """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
+
+        ``on_tick(k, log)`` is called after each tick (for a live viewer); it is outside the
+        timed section.
+        """
+        ctrl, plant, est, sensor = self.ctrl, self.plant, self.estimator, self.sensor
+        dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
+        n = int(math.floor(t_end / dt + 1e-9)) + 1
+        log = RunLog.empty(n)
+        log.control_rate_hz = 1.0 / dt
+        q0 = plant.q
+        ctrl.reset(q0)
+        x0 = self.robot.tool_position(q0)
+        # the goal before any sample: the first sample, taken at t = 0
+        first = sensor.poll(0.0)
+        if first is not None and first[1] is not None:
+            est.update(*first)
+        goal0 = est.position.copy() if est.valid else self.dmp.goal_demo.copy()
+        ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
+        ref = Reference.zeros(3)
+        tau = np.zeros(6)
+        gvel = np.zeros(3)
+        wall0 = time.perf_counter()
+        perf = time.perf_counter
+        for k in range(n):
+            t = k * dt
+            q, v = plant.q, plant.v
+            T_hat = deadline(t)
+            c0 = perf()
+            # --- sense (samples due since the last tick)
+            while True:
+                smp = sensor.poll(t)
+                if smp is None:
+                    break
+                est.update(*smp)
+            est.check_timeout(t)
+            # --- DMP
+            if self.use_goal_velocity:
+                gvel[:] = est.velocity
+                ex.step(dt, T_hat, est.position, gvel, out=ref)
+            else:
+                ex.step(dt, T_hat, est.position, None, out=ref)
+            # --- PID + QP -> torque
+            ctrl.compute(q, v, ref.x, ref.xd, ref.xdd, dt, out=tau)
+            c1 = perf()
+            log.tick_us[k] = (c1 - c0) * 1e6
+            log.t[k] = t
+            log.q[k] = q
+            log.v[k] = v
+            log.tau[k] = tau
+            log.tool[k] = ctrl.data.oMf[ctrl.fid].translation
+            log.ref_x[k] = ref.x
+            log.ref_xd[k] = ref.xd
+            log.ref_xdd[k] = ref.xdd
+            log.target[k] = sensor.target.position(t)
+            log.goal_meas[k] = est.position
+            log.goal_used[k] = ex.goal
+            log.s[k] = ex.s
+            log.tau_dmp[k] = ex.tau
+            log.deadline[k] = T_hat
+            log.status[k] = int(ctrl.status)
+            if on_tick is not None:
+                on_tick(k, log)
+            plant.step_to(t + dt, tau)
+        log.wall_s = time.perf_counter() - wall0
+        log.dmp_final_time = ex.final_time
+        log.deadline_missed = ex.deadline_missed
+        log.plant_record = plant.record.summary()
+        f = est.faults
+        log.sensor_faults = dict(nonfinite=f.nonfinite, jumps=f.jumps, dropouts=f.dropouts)
+        return log
+
+
+def qp_failures(log: RunLog) -> int:
+    """Ticks on which the QP did not solve at the first attempt (any fallback)."""
+    return int(np.count_nonzero(log.status != int(TickStatus.SOLVED)))

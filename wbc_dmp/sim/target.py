@@ -1,0 +1,118 @@
+"""A hand-moved target and an optical-tracker-like sensor (60 Hz, sub-millimetre noise)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dmp._validate import positive
+
+
+class HandTarget:
+    """Smooth seeded random motion inside a box, like an object moved slowly by hand.
+
+    Each axis is a sum of ``n_waves`` sinusoids with random phases and frequencies in
+    ``[f_min, f_max]`` Hz, scaled so that the motion never leaves the box
+    ``centre ± extent / 2``; the motion starts at the centre and is blended
+    in from the centre by a smooth ramp over the first ``ramp`` seconds.
+
+    Parameters
+    ----------
+    centre : array, shape (3,)
+        Box centre (m, robot base frame).
+    extent : array, shape (3,)
+        Box size (m); the paper: 1.0 x 0.3 x 0.3 m.
+    seed : int
+    f_min, f_max : float
+        Frequency band (Hz) of the motion.
+    speed_max : float
+        The amplitudes are scaled down further so that the speed stays below this (m/s).
+    """
+
+    def __init__(self, centre, extent=(1.0, 0.3, 0.3), seed: int = 0, f_min: float = 0.01,
+                 f_max: float = 0.06, n_waves: int = 3, speed_max: float = 0.05, ramp: float = 2.0):
+        self.centre = np.asarray(centre, float)
+        self.extent = np.asarray(extent, float)
+        if self.centre.shape != (3,) or self.extent.shape != (3,) or np.any(self.extent <= 0):
+            raise ValueError(f"centre and extent must be 3-vectors with extent > 0, got {centre!r}, {extent!r}")
+        positive("f_max", f_max)
+        positive("speed_max", speed_max)
+        rng = np.random.default_rng(seed)
+        self.freq = 2 * np.pi * rng.uniform(f_min, f_max, size=(3, n_waves))
+        self.phase = rng.uniform(0, 2 * np.pi, size=(3, n_waves))
+        w = rng.uniform(0.5, 1.0, size=(3, n_waves))
+        w /= w.sum(axis=1, keepdims=True)
+        amp = w * (self.extent[:, None] / 2.0)
+        # speed bound: sum |a_k w_k| <= speed_max per axis
+        speed = np.sum(np.abs(amp * self.freq), axis=1)
+        scale = np.minimum(1.0, speed_max / np.maximum(speed, 1e-12))
+        self.amp = amp * scale[:, None]
+        self.ramp = float(ramp)
+
+    def _raw(self, t):
+        return np.sum(self.amp * np.sin(self.freq * t + self.phase), axis=1)
+
+    def _raw_d(self, t):
+        return np.sum(self.amp * self.freq * np.cos(self.freq * t + self.phase), axis=1)
+
+    def _blend(self, t):
+        if t >= self.ramp:
+            return 1.0, 0.0
+        x = t / self.ramp
+        return x * x * (3 - 2 * x), 6 * x * (1 - x) / self.ramp
+
+    def position(self, t: float) -> np.ndarray:
+        """Target position at time t (m), shape (3,)."""
+        b, _ = self._blend(t)
+        return self.centre + b * self._raw(t)
+
+    def velocity(self, t: float) -> np.ndarray:
+        """Target velocity at time t (m/s), shape (3,)."""
+        b, bd = self._blend(t)
+        return b * self._raw_d(t) + bd * self._raw(t)
+
+
+class StaticTarget:
+    """A target that does not move."""
+
+    def __init__(self, position):
+        self.p = np.asarray(position, float)
+
+    def position(self, t):
+        return self.p.copy()
+
+    def velocity(self, t):
+        return np.zeros_like(self.p)
+
+
+class TrackerSensor:
+    """Samples a target at ``rate_hz`` with Gaussian noise (optical tracker, ~0.25 mm RMS).
+
+    ``dropout`` is the probability that a sample is lost (returned as None); ``nan_rate``
+    that it arrives as NaN; ``jump_rate`` that it is an outlier displaced by ``jump_size`` m.
+    """
+
+    def __init__(self, target, rate_hz: float = 60.0, noise_std: float = 0.00025, seed: int = 0,
+                 dropout: float = 0.0, nan_rate: float = 0.0, jump_rate: float = 0.0, jump_size: float = 0.2):
+        self.target = target
+        self.period = 1.0 / positive("rate_hz", rate_hz)
+        self.noise_std = float(noise_std)
+        self.rng = np.random.default_rng(seed + 1000)
+        self.dropout, self.nan_rate, self.jump_rate, self.jump_size = dropout, nan_rate, jump_rate, jump_size
+        self.next_time = 0.0
+
+    def poll(self, t: float):
+        """Return ``(t_sample, sample)`` when a sample is due at or before ``t``, else None."""
+        if t + 1e-12 < self.next_time:
+            return None
+        ts = self.next_time
+        self.next_time += self.period
+        x = self.target.position(ts) + self.rng.normal(0.0, self.noise_std, 3)
+        u = self.rng.random()
+        if u < self.dropout:
+            return ts, None
+        if u < self.dropout + self.nan_rate:
+            return ts, np.full(3, math.nan)
+        if u < self.dropout + self.nan_rate + self.jump_rate:
+            return ts, x + self.jump_size * self.rng.normal(size=3)
+        return ts, x
