@@ -132,7 +132,7 @@ def plot_pole_map(analyses, path=None, title: str = "Closed-loop poles") -> Figu
     ax_s.set_ylabel("Im s [1/s]")
     ax_s.set_title(title + " (continuous)")
     ax_s.grid(True, alpha=0.3)
-    if ax_s.lines:
+    if any(not ln.get_label().startswith("_") for ln in ax_s.lines):
         ax_s.legend(fontsize=8)
     th = np.linspace(0, 2 * np.pi, 400)
     ax_z.plot(np.cos(th), np.sin(th), "k", lw=0.8)

@@ -635,7 +635,8 @@ class StepComparison:
 
 
 def compare_step(t_meas, y_meas, model_info, rel_tol: float = 0.1,
-                 overshoot_atol: float = 2.0) -> StepComparison:
+                 overshoot_atol: float = 2.0, y0: Optional[float] = None,
+                 y_final: Optional[float] = None) -> StepComparison:
     """Compare a measured step response with the loop model.
 
     Parameters
@@ -653,13 +654,16 @@ def compare_step(t_meas, y_meas, model_info, rel_tol: float = 0.1,
     overshoot_atol : float
         Allowed absolute overshoot error [percentage points] (overshoots near 0 make a pure
         relative tolerance meaningless).
+    y0, y_final : float, optional
+        Start and final value of the step (default: first and last samples). Pass the
+        commanded values when a slow integral mode has not settled by the last sample.
 
     Returns
     -------
     StepComparison
     """
     info = model_info.step_info if isinstance(model_info, LoopAnalysis) else dict(model_info)
-    m = step_metrics(t_meas, y_meas)
+    m = step_metrics(t_meas, y_meas, y0, y_final)
     tr_m, tr_r = float(info["RiseTime"]), float(m["RiseTime"])
     os_m, os_r = float(info["Overshoot"]), float(m["Overshoot"])
     tr_err = abs(tr_r - tr_m) / tr_m if tr_m > 0 else float("inf")
