@@ -430,6 +430,8 @@ class Execution:
         self.x0 = dmp.x0_demo.copy() if x0 is None else _vec("x0", x0, d)
         self.goal = dmp.goal_demo.copy() if goal is None else _vec("goal", goal, d)
         self._goal_meas = self.goal.copy()
+        self._goal_list = self.goal.tolist()
+        self._ghat_list = self.goal.tolist()
         self.t = 0.0
         self.s = 1.0
         # tau scales linearly with the execution time (eq. 14)
@@ -461,8 +463,9 @@ class Execution:
         self._S = np.eye(d)
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
-        self._B = np.empty((n_k, d + 1))  # psi @ B -> [F * total / s, total]
-        self._B[:, d] = 1.0
+        self._BT = np.empty((d + 1, n_k))  # B^T psi -> [F total / s, total]
+        self._BT[d] = 1.0
+        self._WT = np.ascontiguousarray(dmp.forcing.weights.T)
         self._psi = np.empty(n_k)
         fc = dmp.forcing
         # -h (s - c)^2 = [s^2, s, 1] @ expo
@@ -482,22 +485,31 @@ class Execution:
 
     # -------------------------------------------------------------- helpers
     def _set_goal_frame(self):
-        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s table."""
-        dmp, cfg, d = self.dmp, self.cfg, self.d
-        np.subtract(self.goal, self.x0, out=self._delta)
+        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s axes."""
+        cfg, d = self.cfg, self.d
+        delta = self._delta
+        np.subtract(self.goal, self.x0, out=delta)
         if cfg.spatial == "rotodilation":
-            rotodilation(self._delta_demo, self._delta, out=self._S)
-        nd = math.sqrt(float(self._delta @ self._delta))
+            rotodilation(self._delta_demo, delta, out=self._S)
+        nd = math.sqrt(float(delta @ delta))
         self._delta_norm = nd
-        # F = (s / total) psi @ K (W S^T - 1 delta^T)
-        self._B[:, :d] = self._K * (dmp.forcing.weights @ self._S.T - self._delta)
-        # fractions of eq. (12) in the goal frame
-        axes = np.abs(self._delta) > cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(d, bool)
+        # F = (s / total) B^T psi,  B^T[:d] = K (S W^T - delta 1^T),  B^T[d] = 1
+        Bd = self._BT[:d]
+        np.dot(self._S, self._WT, out=Bd)
+        Bd -= delta[:, None]
+        Bd *= self._K
+        np.subtract(self.x, self.goal, out=self._z[0])
+        self._Fa_valid = False
+        self._axes_valid = False
+
+    def _update_axes(self):
+        """Axes used by the fractions of (12): displacement above fraction_axis_tol of the total."""
+        nd = self._delta_norm
+        axes = np.abs(self._delta) > self.cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(self.d, bool)
         self._inv_delta[:] = 0.0
         self._inv_delta[axes] = 1.0 / self._delta[axes]
         self._any_axis = bool(axes.any())
-        np.subtract(self.x, self.goal, out=self._z[0])
-        self._Fa_valid = False
+        self._axes_valid = True
 
     def _input(self, s, tau, out):
         """F of the phase-time system (eq. 21 with K f) at phase s, written into out (d,)."""
@@ -508,7 +520,7 @@ class Execution:
         np.dot(s3, self._expo, out=psi)  # -h (s - c)^2 expanded: one product
         np.exp(psi, out=psi)
         y = self._y
-        np.dot(psi, self._B, out=y)
+        np.dot(self._BT, psi, out=y)
         total = y[self.d]
         if total > 0.0:
             np.multiply(y[: self.d], s / total, out=out)
@@ -525,6 +537,8 @@ class Execution:
         ``x_bar_d`` is the transformed demonstration's remaining fraction, interpolated linearly
         between demonstration samples: ``S (g_d - x_d(s)) / (g - x0)`` per axis.
         """
+        if not self._axes_valid:
+            self._update_axes()
         if not self._any_axis:
             return 1.0
         st = self._s_list
@@ -661,12 +675,14 @@ class Execution:
         cfg = self.cfg
         z = self._z
         FF = self._FF
-        # --- goal
+        # --- goal (bad measurements are held over, never raised)
         changed = False
         if goal is not None:
-            g = np.asarray(goal, dtype=float)
-            if g.shape == (self.d,) and np.isfinite(g).all():
-                if not np.array_equal(g, self._goal_meas):
+            g = goal if type(goal) is np.ndarray else np.asarray(goal, dtype=float)
+            if g.shape == (self.d,) and math.isfinite(float(g @ g)):
+                gl = g.tolist()
+                if gl != self._goal_list:
+                    self._goal_list = gl
                     self._goal_meas[:] = g
                     changed = True
             else:
@@ -674,15 +690,17 @@ class Execution:
         had_gd = self._has_gd
         self._has_gd = goal_velocity is not None
         if self._has_gd:
-            gv = np.asarray(goal_velocity, dtype=float)
-            if gv.shape == (self.d,) and np.isfinite(gv).all():
+            gv = goal_velocity if type(goal_velocity) is np.ndarray else np.asarray(goal_velocity, dtype=float)
+            if gv.shape == (self.d,) and math.isfinite(float(gv @ gv)):
                 self._gd[:] = gv
             else:
                 self._gd[:] = 0.0
                 self.goal_faults += 1
             goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
-            changed = not np.array_equal(self._ghat, self.goal)
+            gl = self._ghat.tolist()
+            changed = gl != self._ghat_list
             if changed:
+                self._ghat_list = gl
                 self.goal[:] = self._ghat
             self._Fa_valid = False
         elif changed:

@@ -1,0 +1,269 @@
+"""What every view draws, in one place: node names, colours, the fixed camera, the UR5 loader.
+
+The live view, the offline replay and the screenshot helpers all build their scene here, so a
+replay frame and a rendered configuration differ only by what is asked of them.
+
+Camera in meshcat 0.3.2 (read from ``meshcat/viewer/dist/main.js`` and checked on screenshots):
+the camera object sits at ``/Cameras/default/rotated/<object>``, ``rotated`` being a fixed
+``Rx(pi/2)`` that turns three.js' y-up into meshcat's z-up, and its OrbitControls call
+``camera.lookAt(controls.target)`` with the target ``(0, 0, 0)`` read as a *world* point. So a
+transform on ``/Cameras/default`` moves the eye but the camera keeps looking at the world
+origin. :func:`apply_camera` therefore keeps ``/Cameras/default`` at the identity, puts the
+eye at ``eye - target`` through the camera's ``position`` property (in three.js coordinates:
+``(dx, dz, -dy)``), sets ``fov``, and shifts ``/meshcat`` (everything this package draws),
+``/Grid`` and ``/Axes`` by ``-target`` so that the chosen target lands on the origin.
+Pinocchio's ``setCameraTarget``/``setCameraPosition``/``setCameraPreset`` call methods that
+meshcat 0.3.2 does not have, and are not used.
+"""
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as Et
+from dataclasses import dataclass
+
+import numpy as np
+import meshcat
+import meshcat.geometry as mg
+import meshcat.transformations as tf
+
+__all__ = [
+    "Camera", "DEFAULT_CAMERA", "COLORS", "ROBOT_NODE", "OVERLAY_NODE", "TARGET_NODE",
+    "GOAL_NODE", "REFERENCE_NODE", "TOOL_NODE", "load_ur5", "resolve_models", "add_robot",
+    "add_markers", "apply_camera", "apply_plain_style", "place", "polyline",
+]
+
+# Node names, relative to the visualizer's root ``/meshcat``.
+ROBOT_NODE = "robot"
+OVERLAY_NODE = "overlay"
+TARGET_NODE = "overlay/target"
+GOAL_NODE = "overlay/goal_estimate"
+REFERENCE_NODE = "overlay/reference"
+TOOL_NODE = "overlay/tool"
+
+#: 0xRRGGBB per overlay; chosen to be far from the robot's greys and blue-greys.
+COLORS = {
+    "target": 0xE01B1B,         # red sphere
+    "goal_estimate": 0x12A84B,  # small green sphere
+    "reference": 0x1F5FE0,      # blue line: DMP reference path
+    "tool": 0xF08C00,           # orange line: executed tool path
+}
+TARGET_RADIUS = 0.035
+GOAL_RADIUS = 0.018
+
+# The UR5 reaches about 0.95 m from its shoulder (z = 0.089 m); a sphere of radius 1.0 m about
+# (0, 0, 0.09) holds every configuration. The default camera sees all of that sphere.
+WORKSPACE_CENTRE = (0.0, 0.0, 0.09)
+WORKSPACE_RADIUS = 1.0
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A fixed perspective camera.
+
+    Attributes
+    ----------
+    target : tuple of 3 float
+        Point looked at, world frame (m).
+    eye : tuple of 3 float
+        Camera position, world frame (m). The image's up is world +z.
+    fov : float
+        Vertical field of view (degrees).
+    """
+
+    target: tuple = WORKSPACE_CENTRE
+    eye: tuple = (1.675, -2.68, 1.43)
+    fov: float = 40.0
+
+    def offset(self) -> np.ndarray:
+        """``eye - target``, shape (3,)."""
+        return np.asarray(self.eye, float) - np.asarray(self.target, float)
+
+
+#: Sees the whole UR5 workspace sphere (radius 1 m, distance 3.35 m, half-fov 20 deg), from the
+#: front right and above, so no configuration is clipped.
+DEFAULT_CAMERA = Camera()
+
+
+def load_ur5():
+    """Load the UR5 of ``example_robot_data``.
+
+    Returns
+    -------
+    model : pinocchio.Model
+    collision_model, visual_model : pinocchio.GeometryModel
+    """
+    import example_robot_data
+
+    robot = example_robot_data.load("ur5")
+    return robot.model, robot.collision_model, robot.visual_model
+
+
+_ur5 = None  # loaded once per process; pinocchio models are only read here
+
+
+def resolve_models(model=None, collision_model=None, visual_model=None):
+    """Return the given models, or the UR5's (loaded once per process) when none is given.
+
+    A ``model`` without a ``visual_model`` cannot be drawn and raises ``ValueError``.
+    """
+    global _ur5
+    if model is None and collision_model is None and visual_model is None:
+        if _ur5 is None:
+            _ur5 = load_ur5()
+        return _ur5
+    if model is None or visual_model is None:
+        raise ValueError("give model and visual_model (and optionally collision_model), or none")
+    return model, collision_model, visual_model
+
+
+class _IndexedMesh(mg.Geometry):
+    """Binary indexed triangle mesh with per-vertex normals (three.js ``BufferGeometry``)."""
+
+    def __init__(self, positions, normals, faces) -> None:
+        super().__init__()
+        self.positions = np.asarray(positions, dtype=np.float32)
+        self.normals = None if normals is None else np.asarray(normals, dtype=np.float32)
+        self.faces = np.asarray(faces, dtype=np.uint32)
+
+    def lower(self, object_data):
+        attrs = {"position": mg.pack_numpy_array(self.positions.T)}
+        if self.normals is not None:
+            attrs["normal"] = mg.pack_numpy_array(self.normals.T)
+        return {"uuid": self.uuid, "type": "BufferGeometry",
+                "data": {"attributes": attrs, "index": mg.pack_numpy_array(self.faces.T)}}
+
+
+def _rgb_int(rgba) -> int:
+    r, g, b = (int(round(255 * min(max(float(c), 0.0), 1.0))) for c in rgba[:3])
+    return (r << 16) | (g << 8) | b
+
+
+def _flat_mesh(geometry_object) -> _IndexedMesh | None:
+    """A flat-shaded mesh from a coal BVH loaded from an .stl/.obj file, else ``None``.
+
+    (meshcat 0.3.2 draws its own STL path black here.) coal has already applied ``meshScale`` to
+    the vertices and pinocchio applies it again in the placement, so it is divided out here.
+    """
+    try:
+        import coal
+    except ImportError:
+        return None
+    geom = geometry_object.geometry
+    if not (isinstance(geom, coal.BVHModelBase)
+            and geometry_object.meshPath.lower().endswith((".stl", ".obj"))):
+        return None
+    scale = np.asarray(geometry_object.meshScale, dtype=float).reshape(3)
+    vertices = np.asarray(geom.vertices(), dtype=float) / np.where(scale == 0, 1.0, scale)
+    tris = np.array([[t[0], t[1], t[2]] for t in
+                     (geom.tri_indices(i) for i in range(geom.num_tris))], dtype=np.int64)
+    corners = vertices[tris]  # (n, 3, 3): unshared vertices give flat faces
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return _IndexedMesh(corners.reshape(-1, 3), np.repeat(n, 3, axis=0),
+                        np.arange(3 * len(tris)).reshape(-1, 3))
+
+
+@functools.lru_cache(maxsize=None)
+def _robot_visualizer_class():
+    """pinocchio's ``MeshcatVisualizer``, with ``.dae`` meshes sent one binary mesh per material.
+
+    See :mod:`wbc_dmp.viz._collada` for why (meshcat 0.3.2 drops the parts of multi-material
+    COLLADA meshes). Any other geometry, a colour override, or a ``.dae`` outside the supported
+    subset goes through pinocchio's own loader unchanged.
+    """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    from ._collada import ColladaError, read_collada
+
+    class RobotVisualizer(MeshcatVisualizer):
+        def loadViewerGeometryObject(self, geometry_object, geometry_type, color=None):
+            path = geometry_object.meshPath
+            if color is None and path.lower().endswith(".dae"):
+                try:
+                    parts = read_collada(path)
+                except (ColladaError, OSError, ValueError, Et.ParseError):
+                    parts = None
+                if parts:
+                    node = self.viewer[self.getViewerNodeName(geometry_object, geometry_type)]
+                    for i, part in enumerate(parts):
+                        material = mg.MeshPhongMaterial(color=_rgb_int(part.rgba))
+                        if part.rgba[3] < 1.0:
+                            material.transparent, material.opacity = True, float(part.rgba[3])
+                        node[f"part{i}"].set_object(
+                            mg.Mesh(_IndexedMesh(part.positions, part.normals, part.faces),
+                                    material))
+                    return
+            mesh = _flat_mesh(geometry_object)
+            if mesh is not None:
+                rgba = geometry_object.meshColor if color is None else color
+                self.viewer[self.getViewerNodeName(geometry_object, geometry_type)].set_object(
+                    mg.Mesh(mesh, mg.MeshPhongMaterial(color=_rgb_int(rgba))))
+                return
+            return super().loadViewerGeometryObject(geometry_object, geometry_type, color)
+
+    return RobotVisualizer
+
+
+def add_robot(vis: meshcat.Visualizer, model, collision_model=None, visual_model=None,
+              show_collisions: bool = False):
+    """Load the robot's meshes under ``/meshcat/robot`` and return the pinocchio visualizer.
+
+    The visualizer is pinocchio's ``MeshcatVisualizer`` (``display(q)``, node names, placements
+    unchanged) except that COLLADA meshes are sent as binary meshes, one per material (see
+    :mod:`wbc_dmp.viz._collada`). Collision geometry is sent only when ``show_collisions`` (it
+    would otherwise be sent hidden, which costs page size and loading time for nothing).
+    """
+    cls = _robot_visualizer_class()
+    viz = cls(model, collision_model if show_collisions else None, visual_model)
+    viz.initViewer(viewer=vis, open=False, loadModel=False)
+    viz.loadViewerModel(rootNodeName=ROBOT_NODE)
+    if show_collisions:
+        viz.displayCollisions(True)
+        viz.displayVisuals(False)
+    return viz
+
+
+def add_markers(vis: meshcat.Visualizer) -> None:
+    """Create the target and goal-estimate spheres (hidden until first placed)."""
+    for node, radius, colour in ((TARGET_NODE, TARGET_RADIUS, COLORS["target"]),
+                                 (GOAL_NODE, GOAL_RADIUS, COLORS["goal_estimate"])):
+        vis[node].set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=colour))
+        vis[node].set_property("visible", False)
+
+
+def place(vis: meshcat.Visualizer, node: str, p) -> None:
+    """Put ``node`` at point ``p`` (shape (3,)); ``None`` or a NaN hides it."""
+    if p is None or not np.all(np.isfinite(p)):
+        vis[node].set_property("visible", False)
+        return
+    vis[node].set_transform(tf.translation_matrix(np.asarray(p, float)))
+    vis[node].set_property("visible", True)
+
+
+def polyline(points, colour: int) -> mg.Line:
+    """A connected line through ``points`` (shape (n, 3), n >= 2)."""
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float32).T)
+    return mg.Line(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=colour, linewidth=2))
+
+
+def apply_camera(vis: meshcat.Visualizer, camera: Camera = DEFAULT_CAMERA) -> None:
+    """Fix the camera (see the module docstring for why the scene, not the camera, is moved)."""
+    shift = tf.translation_matrix(-np.asarray(camera.target, float))
+    for node in ("/meshcat", "/Grid", "/Axes"):
+        vis[node].set_transform(shift)
+    vis["/Cameras/default"].set_transform(np.eye(4))
+    d = camera.offset()
+    cam = vis["/Cameras/default/rotated/<object>"]
+    cam.set_property("position", [float(d[0]), float(d[2]), float(-d[1])])
+    cam.set_property("fov", float(camera.fov))
+
+
+def apply_plain_style(vis: meshcat.Visualizer) -> None:
+    """White page, no grid, no axes: what the pixel-counting helpers expect.
+
+    Hiding ``/Background`` leaves the WebGL canvas transparent over the page's white body.
+    (Setting its colours does not give white: the bundled three.js draws the gradient black.)
+    """
+    vis["/Background"].set_property("visible", False)
+    vis["/Grid"].set_property("visible", False)
+    vis["/Axes"].set_property("visible", False)
