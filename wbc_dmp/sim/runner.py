@@ -128,7 +128,7 @@ class ClosedLoop:
         dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
         n = int(math.floor(t_end / dt + 1e-9)) + 1
         log = RunLog.empty(n)
-        log.control_rate_hz = 1.0 / dt
+        log.control_rate_hz = round(1.0 / dt, 6)
         q0 = plant.q
         ctrl.reset(q0)
         x0 = self.robot.tool_position(q0)

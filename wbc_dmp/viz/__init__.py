@@ -15,6 +15,8 @@ foreground_mask, colour_mask, pixel_count, bounding_box, image_difference, save_
     Pixel helpers on (H, W, 3) uint8 images.
 Camera, DEFAULT_CAMERA, COLORS, load_ur5
     The fixed camera, overlay colours, and the UR5 loader used when no model is given.
+replay_from_log, live_run_callback
+    A closed-loop RunLog to an offline replay, or streamed live (``wbc-dmp run --view``).
 
 The robot is given as pinocchio ``model``, ``collision_model``, ``visual_model``; with none of
 them, the UR5 of ``example_robot_data`` is loaded (once per process).
@@ -24,6 +26,7 @@ from .render import (BBox, ImageDiff, Renderer, bounding_box, chromium_available
                      configuration_html, count_commands, foreground_mask, image_difference,
                      load_png, pixel_count, render_configuration, render_replay_frames, save_png)
 from .replay import Replay, subsample_indices, write_replay_html
+from .runlog import live_run_callback, replay_from_log
 from .server import MeshcatServer, running_servers, stop_all_servers
 from .viewer import LiveView, RateLimiter
 
@@ -36,4 +39,5 @@ __all__ = [
     "foreground_mask", "colour_mask", "pixel_count", "bounding_box", "image_difference",
     "BBox", "ImageDiff", "save_png", "load_png",
     "Camera", "DEFAULT_CAMERA", "COLORS", "load_ur5",
+    "replay_from_log", "live_run_callback",
 ]

@@ -1,0 +1,117 @@
+"""Cartesian PID tracking law on the tool position (3-D, world frame)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import PidConfig
+
+__all__ = ["CartesianPid"]
+
+
+class CartesianPid:
+    """Task-space PID producing the desired tool acceleration ``a*``.
+
+    ``a* = ẍ_r + Kd (ẋ_r − ẋ) + Kp (x_r − x) + Ki I``, with
+    ``I_k = clamp(I_{k−1} + dt_k (x_r − x)_k, ±integral_limit)`` (rectangle rule
+    with the current error; the clamp is the anti-windup). ``Kp, Kd, Ki`` are
+    diagonal, per world axis.
+
+    Implementation: the gain blocks are stacked into one ``(3, 9)`` matrix acting on
+    ``[e; ė; S]`` with ``S = I / dt`` (so the integral update is a single add, and
+    ``Ki dt`` sits in the matrix); when ``dt`` changes, ``S`` is rescaled so that
+    ``I`` is unchanged. An update is six in-place ufuncs, one dot and one product.
+
+    Parameters
+    ----------
+    config : PidConfig
+        Gains (1/s², 1/s, 1/s³) and the clamp (m·s).
+    """
+
+    def __init__(self, config: PidConfig | None = None) -> None:
+        cfg = PidConfig() if config is None else config
+        if not isinstance(cfg, PidConfig):
+            raise ValueError(f"config must be a PidConfig, got {cfg!r}")
+        self.config = cfg
+        self._kp = np.array(cfg.kp)
+        self._kd = np.array(cfg.kd)
+        self._ki = np.array(cfg.ki)
+        self._lim = np.array(cfg.integral_limit)
+        self._z = np.zeros(9)
+        self._e = self._z[0:3]
+        self._ed = self._z[3:6]
+        self._S = self._z[6:9]
+        self._e_ed = self._z[0:6]
+        self._G = np.zeros((3, 9))
+        self._lim_s = np.zeros(3)
+        self._neg_lim_s = np.zeros(3)
+        self._dt = math.nan
+        self._set_dt(1.0)
+
+    def _set_dt(self, dt: float) -> None:
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if math.isfinite(self._dt):
+            scale = self._dt / dt
+            self._S *= scale
+        self._G[:] = np.hstack([np.diag(self._kp), np.diag(self._kd), np.diag(self._ki * dt)])
+        self._lim_s[:] = self._lim / dt
+        self._neg_lim_s[:] = -self._lim_s
+        self._dt = dt
+
+    def reset(self) -> None:
+        """Zero the integral state."""
+        self._S[:] = 0.0
+
+    @property
+    def integral(self) -> np.ndarray:
+        """``I``, the clamped integral of the position error (m·s), shape (3,), a copy."""
+        return self._S * self._dt
+
+    @property
+    def error(self) -> np.ndarray:
+        """Last position error ``x_r − x`` (m), shape (3,), a copy."""
+        return self._e.copy()
+
+    def update(self, x, xd, x_ref, xd_ref, xdd_ref, dt: float, out: np.ndarray | None = None) -> np.ndarray:
+        """One tick of the law.
+
+        Parameters
+        ----------
+        x, xd : array, shape (3,)
+            Measured tool position (m) and velocity (m/s).
+        x_ref, xd_ref, xdd_ref : array, shape (3,)
+            Reference position (m), velocity (m/s), acceleration (m/s²).
+        dt : float
+            Time since the last update (s), > 0.
+        out : array, shape (3,), optional
+            Output buffer.
+
+        Returns
+        -------
+        a_star : array, shape (3,)
+            Desired tool acceleration (m/s²). A non-finite position or velocity
+            (reference) gives an all-NaN output and leaves the integral unchanged; a
+            non-finite ``xdd_ref`` gives a non-finite output (the integral has then
+            integrated a valid position error). No floating-point warning is raised.
+        """
+        if dt != self._dt:
+            self._set_dt(dt)
+        if out is None:
+            out = np.empty(3)
+        e, S = self._e, self._S
+        np.subtract(x_ref, x, out=e)
+        np.subtract(xd_ref, xd, out=self._ed)
+        ee = self._e_ed
+        if not math.isfinite(ee.dot(ee)):
+            # checked before any product with the gain matrix: 0 * inf would warn
+            out[:] = math.nan
+            return out
+        S += e
+        np.minimum(S, self._lim_s, out=S)
+        np.maximum(S, self._neg_lim_s, out=S)
+        self._G.dot(self._z, out=out)
+        out += xdd_ref
+        return out
