@@ -23,6 +23,10 @@ from wbc_dmp.viz import (COLORS, Camera, LiveView, Renderer, bounding_box, chrom
                          image_difference, load_ur5, pixel_count, render_replay_frames,
                          running_servers, save_png, write_replay_html)
 
+if os.environ.get("WBC_DMP_REQUIRE_BROWSER") == "1" and not chromium_available():
+    raise RuntimeError("WBC_DMP_REQUIRE_BROWSER=1 (as in .ci/run) but /usr/bin/chromium is missing: "
+                       "apt-get install -y chromium")
+
 pytestmark = [
     pytest.mark.browser,
     pytest.mark.skipif(not chromium_available(),

@@ -432,6 +432,8 @@ class Execution:
         self._goal_meas = self.goal.copy()
         self._goal_list = self.goal.tolist()
         self._ghat_list = self.goal.tolist()
+        self._gd_list = [0.0] * d
+        self._zero = np.zeros(d)
         self.t = 0.0
         self.s = 1.0
         # tau scales linearly with the execution time (eq. 14)
@@ -657,8 +659,11 @@ class Execution:
             Measured goal; a non-finite measurement is ignored (the last valid goal is held and
             ``goal_faults`` counts it). ``None`` keeps the previous goal.
         goal_velocity : array, shape (d,), optional
-            Goal velocity (m/s). When given, the goal estimate (22) and the velocity feedback
-            of (21) are used; non-finite values count as zero (and as a fault).
+            Goal velocity (m/s). Once given, the goal estimate (22) and the velocity feedback
+            of (21) are used; ``None`` keeps the last velocity (pass zeros to stop the
+            feedback); non-finite values count as zero (and as a fault). The estimate (22) is
+            re-evaluated when a measurement or the deadline changes and held in between, so a
+            controller faster than its goal sensor pays for it only at the sensor's rate.
         out : Reference, optional
             Written in place (no allocation). Otherwise a new Reference is returned.
 
@@ -676,7 +681,7 @@ class Execution:
         z = self._z
         FF = self._FF
         # --- goal (bad measurements are held over, never raised)
-        changed = False
+        new_meas = False
         if goal is not None:
             g = goal if type(goal) is np.ndarray else np.asarray(goal, dtype=float)
             if g.shape == (self.d,) and math.isfinite(float(g @ g)):
@@ -684,31 +689,33 @@ class Execution:
                 if gl != self._goal_list:
                     self._goal_list = gl
                     self._goal_meas[:] = g
-                    changed = True
+                    new_meas = True
             else:
                 self.goal_faults += 1
-        had_gd = self._has_gd
-        self._has_gd = goal_velocity is not None
-        if self._has_gd:
+        if goal_velocity is not None:
             gv = goal_velocity if type(goal_velocity) is np.ndarray else np.asarray(goal_velocity, dtype=float)
-            if gv.shape == (self.d,) and math.isfinite(float(gv @ gv)):
-                self._gd[:] = gv
-            else:
-                self._gd[:] = 0.0
+            if not (gv.shape == (self.d,) and math.isfinite(float(gv @ gv))):
                 self.goal_faults += 1
-            goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
-            gl = self._ghat.tolist()
-            changed = gl != self._ghat_list
-            if changed:
-                self._ghat_list = gl
-                self.goal[:] = self._ghat
-            self._Fa_valid = False
-        elif changed:
+                gv = self._zero
+            gl = gv.tolist()
+            if gl != self._gd_list or not self._has_gd:
+                self._gd_list = gl
+                self._gd[:] = gv
+                self._has_gd = True
+                new_meas = True
+                self._Fa_valid = False
+        if self._has_gd:
+            # eq. (22), evaluated when a measurement or the deadline changes, held in between
+            if new_meas or deadline != self._last_deadline:
+                goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
+                gl = self._ghat.tolist()
+                if gl != self._ghat_list:
+                    self._ghat_list = gl
+                    self.goal[:] = self._ghat
+                    self._set_goal_frame()
+        elif new_meas:
             self.goal[:] = self._goal_meas
-        if changed:
             self._set_goal_frame()
-        if had_gd:
-            self._Fa_valid = False
         # --- time
         tau_a = self.tau
         dtheta, taudot = self._advance_time(dt, deadline)
@@ -731,7 +738,7 @@ class Execution:
             self._input(s, tau_a + (tau_b - tau_a) * (j / n_sub), FF[1])
             disc.step(z, FF, self._tmp2)
             FF[0] = FF[1]
-        self._Fa_valid = not self._has_gd
+        self._Fa_valid = True
         self.s = s
         e = z[0]
         np.add(self.goal, e, out=self.x)

@@ -75,14 +75,15 @@ def controller_config(rate_hz: float):
     return load_tsid_config(path)
 
 
-def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None) -> ClosedLoop:
+def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
+              profile: bool = False) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate."""
     robot = robot or load_ur5()
     dmp = experiment_dmp()
     if target is None:
         target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
-    ctrl = TsidController(robot, controller_config(rate_hz))
+    ctrl = TsidController(robot, controller_config(rate_hz), profile=profile)
     return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot), GoalEstimator(3, velocity_cutoff_hz=1.0))
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control import TickStatus, TsidController
+from ..control import STAGES, TickStatus, TsidController
 from ..dmp import Dmp, GoalEstimator, Reference
 from ..robot import Plant, Robot
 
@@ -59,6 +59,9 @@ class RunLog:
     sensor_faults: dict = field(default_factory=dict)
     control_rate_hz: float = 0.0
     wall_s: float = 0.0
+    stage_us: np.ndarray | None = None
+    """With ``profile=True``: (n, len(stage_names)) µs per stage of each tick."""
+    stage_names: tuple = ()
 
     @classmethod
     def empty(cls, n: int) -> "RunLog":
@@ -118,11 +121,13 @@ class ClosedLoop:
         self.estimator = estimator or GoalEstimator(3)
         self.use_goal_velocity = use_goal_velocity
 
-    def run(self, deadline, t_end: float, on_tick=None) -> RunLog:
+    def run(self, deadline, t_end: float, on_tick=None, profile: bool = False) -> RunLog:
         """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
 
         ``on_tick(k, log)`` is called after each tick (for a live viewer); it is outside the
-        timed section.
+        timed section. ``profile`` records the time of each stage of each tick in
+        ``log.stage_us`` (sense, DMP, then the controller's own stages when it was built with
+        ``profile=True``).
         """
         ctrl, plant, est, sensor = self.ctrl, self.plant, self.estimator, self.sensor
         dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
@@ -141,6 +146,10 @@ class ClosedLoop:
         ref = Reference.zeros(3)
         tau = np.zeros(6)
         gvel = np.zeros(3)
+        if profile:
+            ctrl_stages = STAGES if ctrl.profile else ("controller",)
+            log.stage_names = ("sense", "dmp", *ctrl_stages)
+            log.stage_us = np.zeros((n, len(log.stage_names)))
         wall0 = time.perf_counter()
         perf = time.perf_counter
         for k in range(n):
@@ -155,16 +164,26 @@ class ClosedLoop:
                     break
                 est.update(*smp)
             est.check_timeout(t)
+            ca = perf()
             # --- DMP
             if self.use_goal_velocity:
                 gvel[:] = est.velocity
                 ex.step(dt, T_hat, est.position, gvel, out=ref)
             else:
                 ex.step(dt, T_hat, est.position, None, out=ref)
+            cb = perf()
             # --- PID + QP -> torque
             ctrl.compute(q, v, ref.x, ref.xd, ref.xdd, dt, out=tau)
             c1 = perf()
             log.tick_us[k] = (c1 - c0) * 1e6
+            if profile:
+                row = log.stage_us[k]
+                row[0] = (ca - c0) * 1e6
+                row[1] = (cb - ca) * 1e6
+                if ctrl.profile:
+                    row[2:] = ctrl.stage_ns * 1e-3
+                else:
+                    row[2] = (c1 - cb) * 1e6
             log.t[k] = t
             log.q[k] = q
             log.v[k] = v

@@ -130,6 +130,16 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     md = "\n".join(["## scenarios: Figs. 2-4", "",
                     "Final time against the true target: first t with `|x_g(t) - x(t)| < 0.01 |x_g(t) - x0|`. "
                     f"Moving target: {len(seeds)} seeds, mean ± std.", "", *lines, "",
+                    "With a stationary goal the polynomial system meets every final deadline within one step; the "
+                    "exponential system's first-order tau law lags (S-2 and S-4 end 0.2-0.3 s late with the literal "
+                    "law, 0.02-0.04 s with tau = u). With the moving target (velocity redrawn in [0, 0.5] m/s per DOF "
+                    "every 10 ms) the polynomial system is 0.04-0.07 s late on the growing deadlines S-1 and S-3: the "
+                    "estimate (22) comes to a stop at the deadline ((T - t) t / T has slope -1 there) while the "
+                    "feedback (21) still assumes the goal's speed, so the DMP overshoots the estimate and settles a "
+                    "little later (see `stability`). The exponential system with the literal law lets tau grow past "
+                    "its target when the goal runs away (the spatial ratio of (11) rises), so its transformation "
+                    "system is too slow to catch a goal moving at ~0.35 m/s: it does not converge within 2 s after "
+                    "the deadline.", "",
                     "![Fig. 2](scenarios/fig2_deadlines.png)", "", "![Fig. 3](scenarios/fig3_phase.png)", "",
                     "![Fig. 4](scenarios/fig4_trajectories.png)", ""])
     return StudyResult("scenarios", md, files, claims)

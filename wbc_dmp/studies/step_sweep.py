@@ -122,5 +122,23 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
           "A deadline step applied at every 0.05 s, stationary goal (1, 1). Final time = first time "
           "`|g - x| < 0.01 |g - x0|`. Readings: " + "; ".join(f"**{s} ({r})**: {READING_NOTES[(s, r)]}" for s, r in READINGS) + ".",
           "", *lines, "",
+          "Where this differs from the paper, and why:",
+          "",
+          "- **Polynomial**: agrees within one or two steps. For a 2 -> 3 s step late in the run it arrives up to "
+          "0.15 s early (t_step = 1.95 s): in phase time the run is the nominal one, so the position enters the "
+          "1 % ball where the nominal run does, one step before the end of its phase, and that last step of phase "
+          "lasts `dt tau / tau_demo` once tau has been stretched (x21 at t_step = 1.95 s). The phase itself reaches "
+          "delta within one step of the new deadline for every step time.",
+          "- **Printed (16)** (`poly literal`): never converges before the run ends (s stays ~1, eq. 17 with "
+          "alpha = 4): the reason the consistent reading is the default.",
+          "- **Exponential**: the paper's figures lie between the literal first-order law (10) with k_tau = 1 s^-1, "
+          "which lags tau by about a second (1.58 s for the 2 -> 1 s step at 0.75 s, paper 1.38 s), and the "
+          "lag-free reading tau = u (1.06 s). No reading reproduces all three printed numbers; the demonstration's "
+          "amplitude and speed profile are not given in the paper either, and they set how far the DMP still has to "
+          "go when the deadline moves.",
+          "- **Baseline (9)**: with the corrected sign and forward simulation every step it meets nearly every "
+          "deadline (its predictor is exact), at 100-1000 times the cost of a step (see `cost`); with the printed "
+          "sign lambda runs away and the DMP finishes at ~0.1 s whatever the deadline.",
+          "",
           "![Fig. 5](step-sweep/fig5_step_sweep.png)", ""]
     return StudyResult("step-sweep", "\n".join(md), files, claims)
