@@ -214,6 +214,7 @@ class Dmp:
         order = np.argsort(s_demo, kind="stable")
         self._s_table = np.ascontiguousarray(s_demo[order])
         self._r_table = np.ascontiguousarray((self.goal_demo - y_demo)[order])
+        self._r_list = self._r_table.tolist()
         self._dtheta_demo = float(np.trapezoid(1.0 / tau_demo_profile, t_demo))
 
     # ------------------------------------------------------------------ learning
@@ -443,8 +444,9 @@ class Execution:
         self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
         self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
         self.x = self.x0.copy()
-        self._z = np.zeros((2, d))  # rows: e = x - goal, v
-        self.v = self._z[1]
+        self._zf = np.zeros((4, d))  # rows: e = x - goal, v, F_a, F_b (one product per step)
+        self._z = self._zf[:2]
+        self.v = self._zf[1]
         self.converged = False
         self.final_time: float | None = None
         self.deadline_missed = False
@@ -474,14 +476,14 @@ class Execution:
         self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
         self._s3 = np.ones(3)
         self._y = np.empty(d + 1)
-        self._FF = np.zeros((2, d))
+        self._FF = self._zf[2:]
         self._tmp2 = np.empty((2, d))
+        self._acc = np.zeros(4)  # xdd = acc @ zf
         self._tmp = np.empty(d)
         self._gd = np.zeros(d)
         self._ghat = np.empty(d)
         self._rd = np.empty(d)
         self._inv_delta = np.zeros(d)
-        self._acc_row = np.empty((1, 2))
         self._Fa_valid = False
         self._set_goal_frame()
 
@@ -511,6 +513,8 @@ class Execution:
         self._inv_delta[:] = 0.0
         self._inv_delta[axes] = 1.0 / self._delta[axes]
         self._any_axis = bool(axes.any())
+        self._inv_list = self._inv_delta.tolist()
+        self._S_list = self._S.tolist()
         self._axes_valid = True
 
     def _input(self, s, tau, out):
@@ -537,33 +541,35 @@ class Execution:
         """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined).
 
         ``x_bar_d`` is the transformed demonstration's remaining fraction, interpolated linearly
-        between demonstration samples: ``S (g_d - x_d(s)) / (g - x0)`` per axis.
+        between demonstration samples: ``S (g_d - x_d(s)) / (g - x0)`` per axis. Scalar
+        arithmetic: for a handful of coordinates it is cheaper than numpy's calls.
         """
         if not self._axes_valid:
             self._update_axes()
         if not self._any_axis:
             return 1.0
         st = self._s_list
-        rt = self.dmp._r_table
-        i = bisect_left(st, self.s)
-        rd = self._rd
+        rt = self.dmp._r_list
+        s = self.s
+        i = bisect_left(st, s)
         if i <= 0:
-            rd[:] = rt[0]
+            rd = rt[0]
         elif i >= len(st):
-            rd[:] = rt[-1]
+            rd = rt[-1]
         else:
-            w = (self.s - st[i - 1]) / (st[i] - st[i - 1])
-            np.subtract(rt[i], rt[i - 1], out=rd)
-            rd *= w
-            rd += rt[i - 1]
-        tmp = self._tmp
-        np.dot(self._S, rd, out=tmp)
-        tmp *= self._inv_delta
-        xbar_d2 = float(tmp @ tmp)
+            w = (s - st[i - 1]) / (st[i] - st[i - 1])
+            rd = [a + w * (b - a) for a, b in zip(rt[i - 1], rt[i])]
+        xbar_d2 = 0.0
+        for row, inv in zip(self._S_list, self._inv_list):
+            if inv != 0.0:
+                y = sum(r * c for r, c in zip(row, rd)) * inv
+                xbar_d2 += y * y
         if xbar_d2 <= self.cfg.mu ** 2:
             return 1.0
-        np.multiply(self._z[0], self._inv_delta, out=tmp)
-        return math.sqrt(float(tmp @ tmp) / xbar_d2)
+        xbar2 = 0.0
+        for e, inv in zip(self._zf[0].tolist(), self._inv_list):
+            xbar2 += (e * inv) ** 2
+        return math.sqrt(xbar2 / xbar_d2)
 
     # -------------------------------------------------------------- temporal laws
     def _advance_time(self, dt, deadline):
@@ -625,19 +631,19 @@ class Execution:
         disc = Discretisation(self._K, self._D)
         dtheta = dt / tau
         disc.update(dtheta)
-        z = self._z.copy()
-        FF = np.empty((2, self.d))
+        zf = self._zf.copy()
         tmp = np.empty((2, self.d))
         s = self.s
-        self._input(s, tau, FF[0])
+        Fa, Fb = zf[2], zf[3]
+        self._input(s, tau, Fa)
         tol2 = (self.cfg.mu * self._delta_norm) ** 2
-        e = z[0]
+        e = zf[0]
         integrate = self.phase.integrate_step
         for k in range(1, int(max_time / dt) + 1):
             s = integrate(s, dtheta)
-            self._input(s, tau, FF[1])
-            disc.step(z, FF, tmp)
-            FF[0] = FF[1]
+            self._input(s, tau, Fb)
+            disc.step(zf, tmp)
+            Fa[:] = Fb
             if float(e @ e) < tol2:
                 return self.t + k * dt
         return self.t + max_time
@@ -678,7 +684,7 @@ class Execution:
         if not (deadline > 0.0 and deadline < math.inf):
             raise ValueError(f"deadline must be a finite number > 0, got {deadline!r}")
         cfg = self.cfg
-        z = self._z
+        zf = self._zf
         FF = self._FF
         # --- goal (bad measurements are held over, never raised)
         new_meas = False
@@ -736,25 +742,25 @@ class Execution:
         for j in range(1, n_sub + 1):
             s = integrate(s, h)
             self._input(s, tau_a + (tau_b - tau_a) * (j / n_sub), FF[1])
-            disc.step(z, FF, self._tmp2)
+            disc.step(zf, self._tmp2)
             FF[0] = FF[1]
         self._Fa_valid = True
         self.s = s
-        e = z[0]
+        e = zf[0]
         np.add(self.goal, e, out=self.x)
         self.t += dt
         self._last_deadline = deadline
-        # --- outputs: xdd = (dv/dtheta - v taudot) / tau^2, dv/dtheta = -K e - D v + F
+        # --- outputs: xdd = (dv/dtheta - v taudot) / tau^2, dv/dtheta = -K e - D v + F_b
         if out is None:
             out = Reference.zeros(self.d)
         out.x[:] = self.x
         np.divide(self.v, tau_b, out=out.xd)
-        row = self._acc_row
+        acc = self._acc
         itau2 = 1.0 / (tau_b * tau_b)
-        row[0, 0] = -self._K * itau2
-        row[0, 1] = -(self._D + taudot) * itau2
-        np.dot(row, z, out=out.xdd.reshape(1, -1))
-        out.xdd += itau2 * FF[1]
+        acc[0] = -self._K * itau2
+        acc[1] = -(self._D + taudot) * itau2
+        acc[3] = itau2
+        np.dot(acc, zf, out=out.xdd)
         # --- convergence and deadline
         if not self.converged:
             if float(e @ e) < (cfg.mu * self._delta_norm) ** 2:

@@ -45,8 +45,8 @@ class Discretisation:
 
     After :meth:`update`, one step is
     ``[e', v'] = Phi [e, v] + G0 F_a + G1 (F_b - F_a)`` with ``e = x - g``, where F is linear in
-    phase time between ``F_a`` (start) and ``F_b`` (end). All coefficients are Python floats:
-    the same 2x2 system applies to every coordinate.
+    phase time between ``F_a`` (start) and ``F_b`` (end); the same 2x2 system applies to every
+    coordinate, so with the rows ``[e; v; F_a; F_b]`` stacked, a step is one (2, 4) product.
 
     Parameters
     ----------
@@ -58,10 +58,19 @@ class Discretisation:
         self.K = float(K)
         self.D = float(D)
         self.h = -1.0
-        self.P = np.eye(2)
+        self.M = np.zeros((2, 4))
+        """``[P | G]``: state transition ``exp(A h)`` and input matrix, shape (2, 4)."""
+        self.M[0, 0] = self.M[1, 1] = 1.0
+
+    @property
+    def P(self) -> np.ndarray:
         """State transition ``exp(A h)``, shape (2, 2)."""
-        self.G = np.zeros((2, 2))
-        """Input matrix: columns multiply ``F_a`` and ``F_b``, shape (2, 2)."""
+        return self.M[:, :2]
+
+    @property
+    def G(self) -> np.ndarray:
+        """Input matrix, columns multiplying ``F_a`` and ``F_b``, shape (2, 2)."""
+        return self.M[:, 2:]
 
     def update(self, h: float) -> None:
         """Compute the coefficients for a phase-time step ``h`` (> 0); cached when h repeats."""
@@ -87,11 +96,6 @@ class Discretisation:
         # exp(A h) = e^{mu h} [(C - mu S) I + S A],  A = [[0, 1], [-K, -D]]
         p01 = ex * S
         p11 = ex * (C - mu * S - D * S)
-        P = self.P
-        P[0, 0] = ex * (C - mu * S)
-        P[0, 1] = p01
-        P[1, 0] = -K * p01
-        P[1, 1] = p11
         # A^-1 = (1/K) [[-D, -1], [K, 0]];  G0 = A^-1 (Phi - I) e2
         g0e = (-D * p01 - (p11 - 1.0)) / K
         g0v = p01
@@ -99,17 +103,13 @@ class Discretisation:
         ye, yv = g0e, g0v - h
         g1e = (-D * ye - yv) / (K * h)
         g1v = ye / h
-        G = self.G
-        G[0, 0] = g0e - g1e
-        G[0, 1] = g1e
-        G[1, 0] = g0v - g1v
-        G[1, 1] = g1v
+        self.M[:] = ((ex * (C - mu * S), p01, g0e - g1e, g1e),
+                     (-K * p01, p11, g0v - g1v, g1v))
 
-    def step(self, z: np.ndarray, FF: np.ndarray, tmp: np.ndarray) -> None:
-        """Advance ``z = [e; v]`` (shape (2, d)) in place, F_a and F_b being the rows of ``FF``.
+    def step(self, zf: np.ndarray, tmp: np.ndarray) -> None:
+        """Advance the state rows of ``zf = [e; v; F_a; F_b]`` (shape (4, d)) in place.
 
         ``tmp`` is a (2, d) scratch array.
         """
-        np.dot(self.P, z, out=tmp)
-        np.dot(self.G, FF, out=z)
-        z += tmp
+        np.dot(self.M, zf, out=tmp)
+        zf[:2] = tmp

@@ -1,7 +1,9 @@
 """Cost of one DMP control step: the proposed laws against the forward-simulation baseline (9).
 
-Median and p99 over many steps, 3-D, 100 kernels, measured in one process so that the ratios
-compare like with like; movement_primitives' own step on the same demonstration as the peer.
+Median and p99 over many steps, 3-D, 100 kernels, stationary goal, measured in one process so
+that the ratios compare like with like; movement_primitives' own step on the same demonstration
+as the peer. "At t" means windows of consecutive steps starting at t (the proposed laws cost the
+same at any t; the baseline's forward simulation costs in proportion to the remaining horizon).
 """
 from __future__ import annotations
 
@@ -26,16 +28,26 @@ def demo_3d(duration: float = 2.0, dt: float = DT):
     return t, Y
 
 
-def _time_steps(ex, reps: int, deadline: float) -> np.ndarray:
-    """Times (s) of ``reps`` steps, each from a fresh copy of ``ex`` (so every step sees one state)."""
+def _time_steps(ex, reps: int, deadline: float, window: int = 20, dt: float = DT) -> np.ndarray:
+    """Times (s) of ``reps`` steps taken from ``ex``'s state on.
+
+    The steps run in windows of ``window`` consecutive steps, each window from a fresh copy of
+    ``ex`` followed by one untimed step (so a window measures a running control loop, not a
+    freshly copied object), all windows starting at the same time of the run.
+    """
     memo = {id(ex.dmp): ex.dmp}
     ref = Reference.zeros(ex.d)
     out = np.empty(reps)
-    for r in range(reps):
+    perf = time.perf_counter
+    r = 0
+    while r < reps:
         c = copy.deepcopy(ex, memo=dict(memo))
-        t0 = time.perf_counter()
-        c.step(DT, deadline, out=ref)
-        out[r] = time.perf_counter() - t0
+        c.step(dt, deadline, out=ref)
+        for _ in range(min(window, reps - r)):
+            t0 = perf()
+            c.step(dt, deadline, out=ref)
+            out[r] = perf() - t0
+            r += 1
     return out
 
 
@@ -66,10 +78,19 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     for name, dmp in methods.items():
         for frac in fractions:
             ex = _advance(dmp, frac * T, T)
-            n = baseline_reps if name.startswith("baseline") else reps
-            ts = _time_steps(ex, n, T) * 1e6
+            base = name.startswith("baseline")
+            n = baseline_reps if base else reps
+            ts = _time_steps(ex, n, T, window=5 if base else 20) * 1e6
             rows.append(dict(method=name, t=frac * T, remaining=T - frac * T,
                              median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=n))
+    # the same at a robot's control rate (500 Hz): the baseline simulates 5x more steps
+    fast = 0.002
+    for name, dmp in methods.items():
+        base = name.startswith("baseline")
+        ex = dmp.start(T)
+        ts = _time_steps(ex, max(baseline_reps // 4, 10) if base else reps, T, window=5 if base else 20, dt=fast) * 1e6
+        rows.append(dict(method=f"{name}, dt = 2 ms", t=0.0, remaining=T, median_us=float(np.median(ts)),
+                         p99_us=float(np.percentile(ts, 99)), n=len(ts)))
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
     return rows
 
@@ -101,11 +122,12 @@ def ratios(rows) -> list[tuple[float, float, float]]:
     """(t, baseline median / exponential median, baseline median / polynomial median) per t."""
     by = {(r["method"], round(r["t"], 6)): r for r in rows}
     out = []
-    for r in rows:
-        if r["method"] == "baseline (9)":
-            k = round(r["t"], 6)
-            out.append((r["t"], r["median_us"] / by[("exponential+adaptive", k)]["median_us"],
-                        r["median_us"] / by[("polynomial", k)]["median_us"]))
+    for suffix, label in (("", ""), (", dt = 2 ms", " (dt = 2 ms)")):
+        for r in rows:
+            if r["method"] == "baseline (9)" + suffix:
+                k = round(r["t"], 6)
+                out.append((f"{r['t']:.1f}{label}", r["median_us"] / by[("exponential+adaptive" + suffix, k)]["median_us"],
+                            r["median_us"] / by[("polynomial" + suffix, k)]["median_us"]))
     return out
 
 
@@ -117,7 +139,7 @@ def format_table(rows) -> str:
     lines.append("| t (s) | baseline / exponential | baseline / polynomial |")
     lines.append("|---|---|---|")
     for t, a, b in ratios(rows):
-        lines.append(f"| {t:.1f} | {a:.0f}x | {b:.0f}x |")
+        lines.append(f"| {t} | {a:.0f}x | {b:.0f}x |")
     return "\n".join(lines)
 
 
@@ -148,10 +170,14 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     files.append(d / "cost_vs_horizon.png")
     r0 = ratios(rows)[0]
     prop = max(r["median_us"] for r in rows if r["method"] in ("exponential+adaptive", "polynomial"))
+    r_fast = ratios(rows)[-1]
     claims = [
         dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0),
-        dict(claim="baseline (9) >= 100x the proposed at t = 0", paper="computationally expensive",
-             measured=f"{min(r0[1], r0[2]):.0f}x", holds=min(r0[1], r0[2]) >= 100.0),
+        dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 10 ms", paper="computationally expensive",
+             measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial", holds=min(r0[1], r0[2]) >= 100.0),
+        dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 2 ms (500 Hz)", paper="less desirable for "
+             "higher control frequencies", measured=f"{r_fast[1]:.0f}x exponential, {r_fast[2]:.0f}x polynomial",
+             holds=min(r_fast[1], r_fast[2]) >= 100.0),
     ]
     md = "## cost: one DMP control step\n\n" + format_table(rows) + "\n\n![cost](cost/cost_vs_horizon.png)\n"
     return StudyResult("cost", md, files, claims)
