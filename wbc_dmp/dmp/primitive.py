@@ -578,9 +578,14 @@ class Execution:
         tau = self.tau
         law = self.law
         if law == "polynomial":
+            changed = deadline != self._last_deadline
             jump = abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt
             rate = 0.0 if jump else (deadline - self._last_deadline) / dt
-            if self.s > self.phase.delta:
+            # (16) "needs to be updated only when there is a change in T_hat": with the exact
+            # phase step tau stays correct, and an unchanged tau keeps the discretisation cached
+            # (the printed reading is recomputed every step: that is how it integrates to (17))
+            if self.s > self.phase.delta and (changed or self.t == 0.0 or self.deadline_missed
+                                              or cfg.tau_reading == "literal"):
                 tau, missed = timing.polynomial_tau(self.phase, self.s, self.t, deadline, dt,
                                                     self.tau_min, self.tau_max)
                 if missed:
@@ -690,20 +695,21 @@ class Execution:
         new_meas = False
         if goal is not None:
             g = goal if type(goal) is np.ndarray else np.asarray(goal, dtype=float)
-            if g.shape == (self.d,) and math.isfinite(float(g @ g)):
-                gl = g.tolist()
-                if gl != self._goal_list:
+            gl = g.tolist()
+            if gl != self._goal_list:  # an unchanged value was checked when it arrived
+                if g.shape == (self.d,) and math.isfinite(float(g @ g)):
                     self._goal_list = gl
                     self._goal_meas[:] = g
                     new_meas = True
-            else:
-                self.goal_faults += 1
+                else:
+                    self.goal_faults += 1
         if goal_velocity is not None:
             gv = goal_velocity if type(goal_velocity) is np.ndarray else np.asarray(goal_velocity, dtype=float)
-            if not (gv.shape == (self.d,) and math.isfinite(float(gv @ gv))):
+            gl = gv.tolist()
+            if gl != self._gd_list and not (gv.shape == (self.d,) and math.isfinite(float(gv @ gv))):
                 self.goal_faults += 1
                 gv = self._zero
-            gl = gv.tolist()
+                gl = self._zero.tolist()
             if gl != self._gd_list or not self._has_gd:
                 self._gd_list = gl
                 self._gd[:] = gv
