@@ -34,7 +34,8 @@ class RunLog:
     goal_used : (n, 3)     goal used by the DMP (eq. 22)
     s, tau_dmp, deadline : (n,)
     status : (n,) int      TickStatus of the QP
-    tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs
+    tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs;
+                           the simulated tracker itself (target motion, noise) is not timed
     """
 
     t: np.ndarray
@@ -152,17 +153,23 @@ class ClosedLoop:
             log.stage_us = np.zeros((n, len(log.stage_names)))
         wall0 = time.perf_counter()
         perf = time.perf_counter
+        samples = [None] * (int(math.ceil(dt / sensor.period)) + 2)
         for k in range(n):
             t = k * dt
             q, v = plant.q, plant.v
             T_hat = deadline(t)
-            c0 = perf()
-            # --- sense (samples due since the last tick)
+            # the tracker's samples due since the last tick (simulated hardware: not timed)
+            n_smp = 0
             while True:
                 smp = sensor.poll(t)
                 if smp is None:
                     break
-                est.update(*smp)
+                samples[n_smp] = smp
+                n_smp += 1
+            c0 = perf()
+            # --- goal estimate from the new samples
+            for j in range(n_smp):
+                est.update(*samples[j])
             est.check_timeout(t)
             ca = perf()
             # --- DMP

@@ -57,14 +57,15 @@ class Progress:
         self.enabled = enabled
         self.width = width
         self.n = 0
+        self.tty = sys.stderr.isatty()
 
     def update(self, k: int = 1) -> None:
         self.n = min(self.n + k, self.total)
-        if not self.enabled:
+        if not self.enabled or (not self.tty and self.n < self.total):
             return
         frac = self.n / self.total
         bar = "#" * int(frac * self.width)
-        sys.stderr.write(f"\r{self.label:<12} [{bar:<{self.width}}] {self.n}/{self.total}")
+        sys.stderr.write(f"{chr(13) if self.tty else ''}{self.label:<12} [{bar:<{self.width}}] {self.n}/{self.total}")
         if self.n == self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
