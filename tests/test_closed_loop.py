@@ -81,3 +81,20 @@ def test_dmp_alone_lag_explains_part_of_the_final_time(robot):
     e = experiments()["E-3"]
     run = dmp.rollout(1 / 125, deadline=e.deadline, t_end=e.t_end, x0=robot.tool_position(robot.q0))
     assert 0.0 < run.final_time - e.desired < 0.3
+
+
+def test_run_streams_to_a_live_view_and_writes_a_replay(robot, tmp_path):
+    """What `wbc-dmp run --view --html` does, on a short run."""
+    from wbc_dmp.viz import live_run_callback, replay_from_log, running_servers
+
+    view, on_tick = live_run_callback(robot, rate_hz=30.0, realtime_factor=None)
+    try:
+        assert view.url.startswith("http://127.0.0.1:")
+        log = make_loop(125.0).run(experiments()["E-3"].deadline, 2.0, on_tick=on_tick)
+        assert view.n_drawn >= 30  # ~30 frames per simulated second
+    finally:
+        view.close()
+    assert running_servers() == []
+    html = replay_from_log(tmp_path / "run.html", robot, log)
+    text = html.read_text()
+    assert html.stat().st_size > 100_000 and "animation" in text.lower()
