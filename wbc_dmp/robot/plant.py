@@ -283,12 +283,12 @@ class Plant:
                 rec.first_nonfinite_command = self.t
             return
         self._braking = False
-        sat = np.abs(tau) > self._tau_max
-        if sat.any():
-            self.record.saturated_commands += sat
-        np.minimum(tau, self._tau_max, out=self._tau_cmd)
-        np.maximum(self._tau_cmd, self._neg_tau_max, out=self._tau_cmd)
-        self._tau_applied[:] = self._tau_cmd
+        cmd = self._tau_cmd
+        np.minimum(tau, self._tau_max, out=cmd)
+        np.maximum(cmd, self._neg_tau_max, out=cmd)
+        if float(np.dot(cmd, cmd)) != s:  # something was clipped: count which
+            self.record.saturated_commands += np.abs(tau) > self._tau_max
+        self._tau_applied[:] = cmd
 
     def step(self, n_steps: int = 1) -> None:
         """Integrate ``n_steps`` physics steps with the held command."""

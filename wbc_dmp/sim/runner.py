@@ -154,6 +154,9 @@ class ClosedLoop:
         wall0 = time.perf_counter()
         perf = time.perf_counter
         samples = [None] * (int(math.ceil(dt / sensor.period)) + 2)
+        # the true target is logged in one pass after the run when the model allows it,
+        # unless a live viewer needs it tick by tick
+        batch_target = on_tick is None and hasattr(sensor.target, "positions")
         for k in range(n):
             t = k * dt
             q, v = plant.q, plant.v
@@ -199,7 +202,8 @@ class ClosedLoop:
             log.ref_x[k] = ref.x
             log.ref_xd[k] = ref.xd
             log.ref_xdd[k] = ref.xdd
-            log.target[k] = sensor.target.position(t)
+            if not batch_target:
+                log.target[k] = sensor.target.position(t)
             log.goal_meas[k] = est.position
             log.goal_used[k] = ex.goal
             log.s[k] = ex.s
@@ -209,6 +213,8 @@ class ClosedLoop:
             if on_tick is not None:
                 on_tick(k, log)
             plant.step_to(t + dt, tau)
+        if batch_target:
+            log.target[:] = sensor.target.positions(log.t)
         log.wall_s = time.perf_counter() - wall0
         log.dmp_final_time = ex.final_time
         log.deadline_missed = ex.deadline_missed

@@ -56,7 +56,7 @@ class HandTarget:
         return np.sum(self.amp * self.freq * np.cos(self.freq * t + self.phase), axis=1)
 
     def _blend(self, t):
-        if t >= self.ramp:
+        if t >= self.ramp or self.ramp <= 0.0:
             return 1.0, 0.0
         x = t / self.ramp
         return x * x * (3 - 2 * x), 6 * x * (1 - x) / self.ramp
@@ -71,6 +71,14 @@ class HandTarget:
         b, bd = self._blend(t)
         return b * self._raw_d(t) + bd * self._raw(t)
 
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """Target positions at many times at once (m), shape (n, 3) for ``t`` of shape (n,)."""
+        t = np.asarray(t, dtype=float)
+        raw = np.einsum("ak,nak->na", self.amp, np.sin(self.freq[None] * t[:, None, None] + self.phase[None]))
+        x = np.clip(t / self.ramp, 0.0, 1.0) if self.ramp > 0 else np.ones_like(t)
+        b = x * x * (3 - 2 * x)
+        return self.centre + b[:, None] * raw
+
 
 class StaticTarget:
     """A target that does not move."""
@@ -83,6 +91,9 @@ class StaticTarget:
 
     def velocity(self, t):
         return np.zeros_like(self.p)
+
+    def positions(self, t):
+        return np.tile(self.p, (len(t), 1))
 
 
 class TrackerSensor:
