@@ -57,7 +57,7 @@ def test_sensor_faults_are_survived_and_recorded(robot):
     log = loop.run(e.deadline, 20.0)
     assert_within_limits(log, robot)
     f = log.sensor_faults
-    assert f["nonfinite"] > 0 and f["jumps"] > 0
+    assert f["nonfinite"] > 0 and f["jumps"] > 0 and f["missing"] > 0
     assert np.all(np.isfinite(log.goal_used))
 
 
@@ -98,3 +98,12 @@ def test_run_streams_to_a_live_view_and_writes_a_replay(robot, tmp_path):
     html = replay_from_log(tmp_path / "run.html", robot, log)
     text = html.read_text()
     assert html.stat().st_size > 100_000 and "animation" in text.lower()
+
+
+def test_a_loop_runs_twice_the_same(robot):
+    loop = make_loop(125.0)
+    e = experiments()["E-3"]
+    a = loop.run(e.deadline, 3.0)
+    b = loop.run(e.deadline, 3.0)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-12)
+    np.testing.assert_allclose(a.goal_meas, b.goal_meas, atol=1e-12)

@@ -272,7 +272,8 @@ def test_goal_estimator_rejects_bad_samples():
         if x is None:
             est.check_timeout(k * dt)
         assert np.all(np.isfinite(est.position)) and np.all(np.isfinite(est.velocity))
-    assert est.faults.nonfinite >= 21 and est.faults.jumps == 1 and est.faults.dropouts == 1
+    assert est.faults.nonfinite == 1 and est.faults.missing == 20
+    assert est.faults.jumps == 1 and est.faults.dropouts == 1
     assert est.velocity[0] == pytest.approx(0.3, abs=0.05)
     assert not accepted[30] and not accepted[40]
 
@@ -330,3 +331,76 @@ def test_bad_start_raises(demo):
         dmp.start(deadline=float("nan"))
     with pytest.raises(ValueError, match="goal"):
         dmp.start(goal=[1.0, 2.0, 3.0])
+
+
+def test_every_reading_gives_a_bounded_path(demo):
+    """The printed readings may miss the deadline, but none may blow up."""
+    from wbc_dmp.studies.setup import READINGS, dmp
+
+    for key in READINGS:
+        run = dmp(*key).rollout(DT, deadline=step(2.0, 1.0, 0.75), t_end=4.0)
+        assert np.all(np.isfinite(run.x)) and np.max(np.abs(run.x)) < 2.0, key
+        assert np.all(run.tau > 0.0), key
+
+
+def test_printed_16_stalls_short_of_the_goal(demo):
+    from wbc_dmp.studies.setup import dmp
+
+    run = dmp("polynomial", "literal").rollout(DT, deadline=2.0, t_end=4.0)
+    assert run.s[int(1.9 / DT)] > 0.9  # eq. (17) with alpha = 4: s ~ 1 until the deadline
+    assert not run.converged
+    assert run.tau[-1] > 10 * run.tau[0] / 16  # past the deadline tau ~ 1/s^2 freezes the DMP
+
+
+def test_literal_and_direct_readings_acceleration_matches_finite_difference(demo):
+    t, Y = demo
+    for kw in (dict(system="polynomial", tau_reading="literal"),
+               dict(system="exponential", tau_response="direct")):
+        run = Dmp.fit(t, Y, **kw).rollout(DT, deadline=lambda tt: 2.0 + 0.8 * min(max(tt - 0.3, 0.0), 1.0),
+                                          t_end=1.8)
+        fd = (run.xd[2:] - run.xd[:-2]) / (2 * DT)
+        k = slice(35, 125)  # inside the ramp: away from its kinks at 0.3 s and 1.3 s
+        scale = np.max(np.abs(run.xdd[k]))
+        err = np.max(np.abs(run.xdd[1:-1][k] - fd[k]))
+        assert err < 0.05 * scale, (kw, err, scale)
+
+
+def test_goal_switching_between_position_only_and_velocity_inputs(demo):
+    """A goal measured without velocity, then with: the DMP follows the latest measurement."""
+    t, Y = demo
+    ex = Dmp.fit(t, Y).start(2.0)
+    A, B = np.array([1.0, 1.0]), np.array([1.5, 0.5])
+    for _ in range(20):
+        ex.step(DT, 2.0, goal=A)
+    for _ in range(20):
+        ex.step(DT, 2.0, goal=B)
+    for _ in range(200):
+        ex.step(DT, 2.0, goal=A, goal_velocity=[0.0, 0.0])
+    np.testing.assert_allclose(ex.goal, A)
+    assert np.linalg.norm(ex.x - A) < 0.02
+
+
+def test_wrong_shaped_goal_is_a_programming_error(demo):
+    ex = Dmp.fit(*demo).start()
+    with pytest.raises(ValueError, match="goal"):
+        ex.step(DT, 2.0, goal=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="goal_velocity"):
+        ex.step(DT, 2.0, goal=[1.0, 1.0], goal_velocity=[0.1])
+
+
+def test_learned_model_is_read_only(demo):
+    dmp = Dmp.fit(*demo)
+    for a in (dmp.goal_demo, dmp.x0_demo, dmp.y_demo, dmp.forcing.weights):
+        with pytest.raises(ValueError):
+            a[0] = 0.0
+
+
+def test_goal_estimator_survives_bad_timestamps_and_malformed_samples():
+    est = GoalEstimator(3)
+    assert est.update(0.0, [0.0, 0.0, 0.0])
+    assert not est.update(float("nan"), [0.1, 0.0, 0.0])
+    assert not est.update(0.1, "garbage")
+    assert not est.update(0.1, [1.0, 2.0])
+    assert est.update(0.2, [0.01, 0.0, 0.0])
+    assert np.all(np.isfinite(est.velocity)) and np.all(np.isfinite(est.position))
+    assert est.faults.bad_time == 1 and est.faults.nonfinite == 2

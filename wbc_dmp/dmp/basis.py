@@ -108,7 +108,7 @@ def fit_weights(
 
 
 class Forcing:
-    """Evaluate eq. (3) at one phase value without allocating (the per-tick path).
+    """The learned forcing term of eq. (3): kernel centres, widths and weights (read-only).
 
     Parameters
     ----------
@@ -117,27 +117,16 @@ class Forcing:
     """
 
     def __init__(self, centres: np.ndarray, widths: np.ndarray, weights: np.ndarray):
-        self.centres = finite_array("centres", centres, 1)
-        self.widths = finite_array("widths", widths, 1)
-        self.weights = finite_array("weights", weights, 2)
-        self.neg_widths = -self.widths
-        self._psi = np.empty_like(self.centres)
-
-    def __call__(self, s: float, out: np.ndarray) -> np.ndarray:
-        """Write ``f(s)`` into ``out`` (shape (d,)) and return it."""
-        psi = self._psi
-        np.subtract(s, self.centres, out=psi)
-        np.multiply(psi, psi, out=psi)
-        np.multiply(psi, self.neg_widths, out=psi)
-        np.exp(psi, out=psi)
-        total = psi.sum()
-        np.dot(psi, self.weights, out=out)
-        if total > 0.0:
-            out *= s / total
-        else:
-            out[:] = 0.0
-        return out
+        self.centres = _frozen(finite_array("centres", centres, 1))
+        self.widths = _frozen(finite_array("widths", widths, 1))
+        self.weights = _frozen(finite_array("weights", weights, 2))
 
     def batch(self, s: np.ndarray) -> np.ndarray:
         """``f(s)`` for many phases at once, shape (n, d)."""
         return features(s, self.centres, self.widths) @ self.weights
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a

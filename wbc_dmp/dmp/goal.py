@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,16 +39,18 @@ def goal_estimate(x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float,
 
 @dataclass
 class GoalFaults:
-    """Counts of rejected sensor samples."""
+    """Counts of rejected sensor samples; ``events`` keeps the last 256 ``(t, kind)``."""
 
     nonfinite: int = 0
+    missing: int = 0
     jumps: int = 0
     dropouts: int = 0
-    events: list = field(default_factory=list)
+    bad_time: int = 0
+    events: deque = field(default_factory=lambda: deque(maxlen=256))
 
     @property
     def total(self) -> int:
-        return self.nonfinite + self.jumps + self.dropouts
+        return self.nonfinite + self.missing + self.jumps + self.dropouts + self.bad_time
 
 
 class GoalEstimator:
@@ -95,9 +98,38 @@ class GoalEstimator:
         """True once one valid sample has been received."""
         return bool(np.isfinite(self.position[0]))
 
+    def reset(self) -> None:
+        """Forget every sample (a new run)."""
+        self.position[:] = np.nan
+        self.velocity[:] = 0.0
+        self.faults = GoalFaults()
+        self._t_last = -math.inf
+        self._raw_last[:] = np.nan
+        self._dropout = False
+
     def update(self, t: float, sample) -> bool:
-        """Feed one sample taken at time ``t``; return whether it was accepted."""
-        x = np.asarray(sample, dtype=float) if sample is not None else None
+        """Feed one sample taken at time ``t``; return whether it was accepted.
+
+        Never raises: a sample that is missing (None), malformed, not finite or stamped with a
+        non-finite time is counted in :attr:`faults` and ignored.
+        """
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            t = math.nan
+        if not math.isfinite(t):
+            self.faults.bad_time += 1
+            self.faults.events.append((t, "bad_time"))
+            return False
+        if sample is None:
+            self.faults.missing += 1
+            self.faults.events.append((t, "missing"))
+            self.check_timeout(t)
+            return False
+        try:
+            x = np.asarray(sample, dtype=float)
+        except (TypeError, ValueError):
+            x = None
         if x is None or x.shape != (self.d,) or not np.all(np.isfinite(x)):
             self.faults.nonfinite += 1
             self.faults.events.append((t, "nonfinite"))

@@ -120,6 +120,17 @@ class PolynomialPhase:
         """tau at t = 0 (s = 1) for an execution time ``duration`` (eq. 16)."""
         return self.tau_for_deadline(1.0, positive("duration", duration))
 
+    def tau_rate(self, s: float, deadline_rate: float) -> float:
+        """d tau / dt of (16) along the phase, for a deadline moving at ``deadline_rate`` (s/s).
+
+        Consistent reading: ``2 T_hat' / (alpha s^2)`` (the -1 of ``d(T - t)/dt`` and the
+        phase's own decay cancel). Printed reading, recomputed every step:
+        ``2 alpha (T_hat' - 1) / s^2 + 2 / (alpha s^2)``.
+        """
+        if self.tau_reading == "consistent":
+            return 2.0 * deadline_rate / (self.alpha * s * s)
+        return (2.0 * self.alpha * (deadline_rate - 1.0) + 2.0 / self.alpha) / (s * s)
+
     def differential_equation(self, s, tau):
         """``ds/dt`` of (15) for phase ``s`` (scalar or array) and ``tau``."""
         s = np.asarray(s, dtype=float)
@@ -129,9 +140,9 @@ class PolynomialPhase:
     def analytical_solution(self, t, tau: float, s0: float = 1.0):
         """Exact solution of (15) for constant tau, polynomial part then exponential tail."""
         theta = np.asarray(t, dtype=float) / tau
-        th_sw = self.theta_to(s0, self.delta)
+        th_sw = self.theta_to(s0, self.delta) if s0 > self.delta else 0.0
         s2 = np.maximum(s0 * s0 - 2.0 * theta / self.alpha, self.delta**2)
-        tail = self.delta * np.exp(-self.alpha_prime * np.maximum(theta - th_sw, 0.0))
+        tail = min(s0, self.delta) * np.exp(-self.alpha_prime * np.maximum(theta - th_sw, 0.0))
         return np.where(theta <= th_sw, np.sqrt(s2), tail)
 
     def paper_solution(self, t, deadline: float):

@@ -199,6 +199,8 @@ class Dmp:
 
     def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing):
         self.config = config
+        for a in (t_demo, y_demo, s_demo, tau_demo_profile):
+            a.setflags(write=False)
         self.t_demo = t_demo
         self.y_demo = y_demo
         self.duration = float(t_demo[-1])
@@ -209,6 +211,8 @@ class Dmp:
         self.phase = make_phase(config.system, config.alpha, config.delta, config.tau_reading)
         self.x0_demo = y_demo[0].copy()
         self.goal_demo = y_demo[-1].copy()
+        self.x0_demo.setflags(write=False)
+        self.goal_demo.setflags(write=False)
         self.n_dims = y_demo.shape[1]
         # remaining-way table for eq. (12): phase ascending, rows g_d - x_d(s)
         order = np.argsort(s_demo, kind="stable")
@@ -241,6 +245,10 @@ class Dmp:
         T = float(t[-1])
         phase = make_phase(config.system, config.alpha, config.delta, config.tau_reading)
         s, tau = cls._demo_phase(phase, t, T)
+        # a law may ask for an unbounded tau at the very end of the demonstration (the printed
+        # (16) at s -> 0): keep tau within the bounds an execution would, and fit only where the
+        # phase is above delta (below it the forcing term is gated out by s anyway)
+        tau = np.clip(tau, config.tau_min_ratio * tau[0], config.tau_max_ratio * tau[0])
         K, D = config.K, config.damping
         g, x0 = Y[-1], Y[0]
         xd = np.gradient(Y, t, axis=0, edge_order=2)
@@ -255,7 +263,8 @@ class Dmp:
             raise ValueError("the phase system does not decrease along the demonstration; "
                              f"cannot place {config.n_kernels} distinct kernel centres")
         widths = kernel_widths(centres)
-        W = fit_weights(s, f_target, centres, widths, config.regression, config.ridge)
+        fit = s > config.delta
+        W = fit_weights(s[fit], f_target[fit], centres, widths, config.regression, config.ridge)
         return cls(config, t, Y, s, tau, Forcing(centres, widths, W))
 
     @staticmethod
@@ -432,7 +441,7 @@ class Execution:
         self.goal = dmp.goal_demo.copy() if goal is None else _vec("goal", goal, d)
         self._goal_meas = self.goal.copy()
         self._goal_list = self.goal.tolist()
-        self._ghat_list = self.goal.tolist()
+        self._goal_used_list = self.goal.tolist()
         self._gd_list = [0.0] * d
         self._zero = np.zeros(d)
         self.t = 0.0
@@ -440,7 +449,6 @@ class Execution:
         # tau scales linearly with the execution time (eq. 14)
         self.tau0 = dmp.tau_demo * deadline / dmp.duration
         self.tau = self.tau0
-        self.T0 = deadline
         self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
         self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
         self.x = self.x0.copy()
@@ -467,9 +475,10 @@ class Execution:
         self._S = np.eye(d)
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
-        self._BT = np.empty((d + 1, n_k))  # B^T psi -> [F total / s, total]
+        self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
+        self._BT[:d] = dmp.forcing.weights.T
         self._BT[d] = 1.0
-        self._WT = np.ascontiguousarray(dmp.forcing.weights.T)
+        self._S_aug = np.zeros((d, d + 1))
         self._psi = np.empty(n_k)
         fc = dmp.forcing
         # -h (s - c)^2 = [s^2, s, 1] @ expo
@@ -479,10 +488,8 @@ class Execution:
         self._FF = self._zf[2:]
         self._tmp2 = np.empty((2, d))
         self._acc = np.zeros(4)  # xdd = acc @ zf
-        self._tmp = np.empty(d)
         self._gd = np.zeros(d)
         self._ghat = np.empty(d)
-        self._rd = np.empty(d)
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
         self._set_goal_frame()
@@ -497,12 +504,11 @@ class Execution:
             rotodilation(self._delta_demo, delta, out=self._S)
         nd = math.sqrt(float(delta @ delta))
         self._delta_norm = nd
-        # F = (s / total) B^T psi,  B^T[:d] = K (S W^T - delta 1^T),  B^T[d] = 1
-        Bd = self._BT[:d]
-        np.dot(self._S, self._WT, out=Bd)
-        Bd -= delta[:, None]
-        Bd *= self._K
+        # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1)
+        self._S_aug[:, d] = -delta
+        self._S_aug[:, :d] = self._S
         np.subtract(self.x, self.goal, out=self._z[0])
+        self._goal_used_list = self.goal.tolist()
         self._Fa_valid = False
         self._axes_valid = False
 
@@ -529,7 +535,8 @@ class Execution:
         np.dot(self._BT, psi, out=y)
         total = y[self.d]
         if total > 0.0:
-            np.multiply(y[: self.d], s / total, out=out)
+            np.dot(self._S_aug, y, out=out)
+            out *= self._K * s / total
         else:
             np.multiply(self._delta, -self._K * s, out=out)
         if self._has_gd:
@@ -590,8 +597,11 @@ class Execution:
                                                     self.tau_min, self.tau_max)
                 if missed:
                     self.deadline_missed = True
-                # d/dt of (16) along the phase: only the deadline's rate remains
-                taudot = self.phase.tau_for_deadline(self.s, rate)
+                # d/dt of (16) along the phase (0 while tau is clamped or the deadline is past)
+                clamped = tau <= self.tau_min or tau >= self.tau_max
+                taudot = 0.0 if (missed or clamped) else self.phase.tau_rate(self.s, rate)
+            elif self.s > self.phase.delta and not self.deadline_missed:
+                taudot = self.phase.tau_rate(self.s, 0.0) if cfg.tau_reading == "literal" else 0.0
             else:
                 taudot = 0.0
             self.tau = tau
@@ -610,7 +620,10 @@ class Execution:
             if cfg.tau_response == "first_order":
                 tau_end, dtheta, taudot = timing.first_order_response(tau, u, cfg.k_tau, dt)
             else:
-                tau_end, dtheta, taudot = u, dt / u, (u - tau) / dt
+                # tau = u: a change larger than a deadline moving at max_deadline_rate would cause
+                # is a jump, whose (impulsive) derivative is left out of the acceleration
+                big = abs(u - tau) > cfg.max_deadline_rate * dt * self.dmp.tau_demo / self.dmp.duration
+                tau_end, dtheta, taudot = u, dt / u, (0.0 if big else (u - tau) / dt)
             self.tau = tau_end
             return dtheta, taudot
         # forward-simulation baseline (9)
@@ -653,6 +666,18 @@ class Execution:
                 return self.t + k * dt
         return self.t + max_time
 
+    def reference(self, out: Reference | None = None) -> Reference:
+        """The reference at the current time without advancing: ``x``, ``v / tau`` and the
+        acceleration with tau held (use it for the first tick of a loop; :meth:`step` returns
+        the next ones)."""
+        if out is None:
+            out = Reference.zeros(self.d)
+        F = self._input(self.s, self.tau, np.empty(self.d))
+        out.x[:] = self.x
+        np.divide(self.v, self.tau, out=out.xd)
+        out.xdd[:] = (-self._K * self._zf[0] - self._D * self.v + F) / (self.tau * self.tau)
+        return out
+
     # -------------------------------------------------------------- the step
     def step(self, dt: float, deadline: float, goal=None, goal_velocity=None,
              out: Reference | None = None) -> Reference:
@@ -668,7 +693,8 @@ class Execution:
             dynamics allow and ``deadline_missed`` is set.
         goal : array, shape (d,), optional
             Measured goal; a non-finite measurement is ignored (the last valid goal is held and
-            ``goal_faults`` counts it). ``None`` keeps the previous goal.
+            ``goal_faults`` counts it). ``None`` keeps the previous goal. A wrong shape is a
+            programming error and raises ``ValueError``.
         goal_velocity : array, shape (d,), optional
             Goal velocity (m/s). Once given, the goal estimate (22) and the velocity feedback
             of (21) are used; ``None`` keeps the last velocity (pass zeros to stop the
@@ -694,19 +720,24 @@ class Execution:
         # --- goal (bad measurements are held over, never raised)
         new_meas = False
         if goal is not None:
-            g = goal if type(goal) is np.ndarray else np.asarray(goal, dtype=float)
+            g = goal if type(goal) is np.ndarray else _as_vector("goal", goal, self.d)
             gl = g.tolist()
             if gl != self._goal_list:  # an unchanged value was checked when it arrived
-                if g.shape == (self.d,) and math.isfinite(float(g @ g)):
+                if g.shape != (self.d,):
+                    raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
+                if math.isfinite(float(g @ g)):
                     self._goal_list = gl
                     self._goal_meas[:] = g
                     new_meas = True
                 else:
                     self.goal_faults += 1
         if goal_velocity is not None:
-            gv = goal_velocity if type(goal_velocity) is np.ndarray else np.asarray(goal_velocity, dtype=float)
+            gv = (goal_velocity if type(goal_velocity) is np.ndarray
+                  else _as_vector("goal_velocity", goal_velocity, self.d))
+            if gv.shape != (self.d,):
+                raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
             gl = gv.tolist()
-            if gl != self._gd_list and not (gv.shape == (self.d,) and math.isfinite(float(gv @ gv))):
+            if gl != self._gd_list and not math.isfinite(float(gv @ gv)):
                 self.goal_faults += 1
                 gv = self._zero
                 gl = self._zero.tolist()
@@ -720,12 +751,10 @@ class Execution:
             # eq. (22), evaluated when a measurement or the deadline changes, held in between
             if new_meas or deadline != self._last_deadline:
                 goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
-                gl = self._ghat.tolist()
-                if gl != self._ghat_list:
-                    self._ghat_list = gl
+                if self._ghat.tolist() != self._goal_used_list:
                     self.goal[:] = self._ghat
                     self._set_goal_frame()
-        elif new_meas:
+        elif new_meas and self._goal_list != self._goal_used_list:
             self.goal[:] = self._goal_meas
             self._set_goal_frame()
         # --- time
@@ -775,6 +804,13 @@ class Execution:
             elif self.t > deadline + 1e-9:
                 self.deadline_missed = True
         return out
+
+
+def _as_vector(name, value, d):
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric array of shape ({d},), got {value!r}") from None
 
 
 def _vec(name, value, d):

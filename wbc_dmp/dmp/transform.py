@@ -96,13 +96,25 @@ class Discretisation:
         # exp(A h) = e^{mu h} [(C - mu S) I + S A],  A = [[0, 1], [-K, -D]]
         p01 = ex * S
         p11 = ex * (C - mu * S - D * S)
-        # A^-1 = (1/K) [[-D, -1], [K, 0]];  G0 = A^-1 (Phi - I) e2
-        g0e = (-D * p01 - (p11 - 1.0)) / K
-        g0v = p01
-        # G1 = A^-2 (Phi - I - h A) e2 / h = A^-1 (G0 - h e2) / h
-        ye, yv = g0e, g0v - h
-        g1e = (-D * ye - yv) / (K * h)
-        g1v = ye / h
+        if h * (D + math.sqrt(K)) < 0.02:
+            # series of G0 = sum A^k e2 h^(k+1)/(k+1)! and G1 = sum A^k e2 h^(k+1)/(k+2)!: the
+            # closed forms below cancel catastrophically for tiny phase steps (tau near tau_max)
+            a1 = (1.0, -D)
+            a2 = (-D, D * D - K)
+            a3 = (D * D - K, 2.0 * K * D - D ** 3)
+            h2, h3, h4 = h * h, h ** 3, h ** 4
+            g0e = a1[0] * h2 / 2 + a2[0] * h3 / 6 + a3[0] * h4 / 24
+            g0v = h + a1[1] * h2 / 2 + a2[1] * h3 / 6 + a3[1] * h4 / 24
+            g1e = a1[0] * h2 / 6 + a2[0] * h3 / 24 + a3[0] * h4 / 120
+            g1v = h / 2 + a1[1] * h2 / 6 + a2[1] * h3 / 24 + a3[1] * h4 / 120
+        else:
+            # A^-1 = (1/K) [[-D, -1], [K, 0]];  G0 = A^-1 (Phi - I) e2
+            g0e = (-D * p01 - (p11 - 1.0)) / K
+            g0v = p01
+            # G1 = A^-2 (Phi - I - h A) e2 / h = A^-1 (G0 - h e2) / h
+            ye, yv = g0e, g0v - h
+            g1e = (-D * ye - yv) / (K * h)
+            g1v = ye / h
         self.M[:] = ((ex * (C - mu * S), p01, g0e - g1e, g1e),
                      (-K * p01, p11, g0v - g1v, g1v))
 

@@ -14,7 +14,7 @@ robot), sensed at 60 Hz with 0.25 mm noise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -24,7 +24,7 @@ from ..control import TsidController, load_tsid_config
 from ..dmp import Dmp, DmpConfig, GoalEstimator
 from ..robot import Plant, load_ur5
 from .demos import REACH_CSV, load_demo
-from .runner import ClosedLoop, RunLog, qp_failures
+from .runner import ClosedLoop, RunLog, physics_step, qp_failures
 from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
 
@@ -71,7 +71,8 @@ def controller_config(rate_hz: float):
     name = "tsid.toml" if abs(rate_hz - 500.0) < 1e-9 else f"tsid_{int(round(rate_hz))}hz.toml"
     path = CONTROLLERS / name
     if not path.exists():
-        raise ValueError(f"rate_hz: no controller file {name} for {rate_hz!r} Hz (have 60, 125, 500)")
+        raise ValueError(f"rate_hz: no controller file {path} for {rate_hz!r} Hz (the controllers/ folder "
+                         "of the source checkout is read: install with pip install -e .)")
     return load_tsid_config(path)
 
 
@@ -83,8 +84,10 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
     if target is None:
         target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
-    ctrl = TsidController(robot, controller_config(rate_hz), profile=profile)
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot), GoalEstimator(3, velocity_cutoff_hz=1.0))
+    cfg = controller_config(rate_hz)
+    ctrl = TsidController(robot, cfg, profile=profile)
+    plant_cfg = replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt))
+    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), GoalEstimator(3, velocity_cutoff_hz=1.0))
 
 
 def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None) -> RunLog:

@@ -77,10 +77,8 @@ class RunLog:
 
     # ---------------------------------------------------------------- metrics
     def tracking_error(self) -> np.ndarray:
-        """|x_ref - x_tool| at each tick (m); the reference of the previous tick is what the tool chases."""
-        e = np.full(len(self.t), np.nan)
-        e[1:] = np.linalg.norm(self.ref_x[:-1] - self.tool[1:], axis=1)
-        return e
+        """|x_ref(t) - x_tool(t)| at each tick (m): the reference the tick tracked, at its own time."""
+        return np.linalg.norm(self.ref_x - self.tool, axis=1)
 
     def robot_final_time(self, mu: float = 0.01) -> float | None:
         """First tick time with ``|target - tool| < mu |target - tool_0|`` (s), or None."""
@@ -121,6 +119,10 @@ class ClosedLoop:
         self.sensor = sensor
         self.estimator = estimator or GoalEstimator(3)
         self.use_goal_velocity = use_goal_velocity
+        self.q_start = self.plant.q
+        if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
+            raise ValueError(f"plant: its step {self.plant.dt!r} s must divide the control period "
+                             f"{controller.dt!r} s (see physics_step)")
 
     def run(self, deadline, t_end: float, on_tick=None, profile: bool = False) -> RunLog:
         """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
@@ -135,6 +137,10 @@ class ClosedLoop:
         n = int(math.floor(t_end / dt + 1e-9)) + 1
         log = RunLog.empty(n)
         log.control_rate_hz = round(1.0 / dt, 6)
+        # every run starts from the same state: robot at rest at its start pose, a fresh sensor
+        plant.reset(self.q_start)
+        sensor.reset()
+        est.reset()
         q0 = plant.q
         ctrl.reset(q0)
         x0 = self.robot.tool_position(q0)
@@ -144,7 +150,7 @@ class ClosedLoop:
             est.update(*first)
         goal0 = est.position.copy() if est.valid else self.dmp.goal_demo.copy()
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
-        ref = Reference.zeros(3)
+        ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
         tau = np.zeros(6)
         gvel = np.zeros(3)
         if profile:
@@ -171,43 +177,47 @@ class ClosedLoop:
                 n_smp += 1
             c0 = perf()
             # --- goal estimate from the new samples
+            fresh = False
             for j in range(n_smp):
-                est.update(*samples[j])
+                fresh |= est.update(*samples[j])
             est.check_timeout(t)
             ca = perf()
-            # --- DMP
-            if self.use_goal_velocity:
-                gvel[:] = est.velocity
-                ex.step(dt, T_hat, est.position, gvel, out=ref)
-            else:
-                ex.step(dt, T_hat, est.position, None, out=ref)
-            cb = perf()
-            # --- PID + QP -> torque
+            # --- PID + QP -> torque, tracking the reference for this tick's time
             ctrl.compute(q, v, ref.x, ref.xd, ref.xdd, dt, out=tau)
+            cb = perf()
+            log.ref_x[k] = ref.x
+            log.ref_xd[k] = ref.xd
+            log.ref_xdd[k] = ref.xdd
+            log.s[k] = ex.s
+            log.tau_dmp[k] = ex.tau
+            # --- DMP: the reference for the next tick, from the goal known now
+            if fresh:
+                if self.use_goal_velocity:
+                    gvel[:] = est.velocity
+                    ex.step(dt, T_hat, est.position, gvel, out=ref)
+                else:
+                    ex.step(dt, T_hat, est.position, None, out=ref)
+            else:
+                ex.step(dt, T_hat, out=ref)
             c1 = perf()
             log.tick_us[k] = (c1 - c0) * 1e6
             if profile:
                 row = log.stage_us[k]
                 row[0] = (ca - c0) * 1e6
-                row[1] = (cb - ca) * 1e6
+                row[1] = (c1 - cb) * 1e6
                 if ctrl.profile:
                     row[2:] = ctrl.stage_ns * 1e-3
                 else:
-                    row[2] = (c1 - cb) * 1e6
+                    row[2] = (cb - ca) * 1e6
             log.t[k] = t
             log.q[k] = q
             log.v[k] = v
             log.tau[k] = tau
             log.tool[k] = ctrl.data.oMf[ctrl.fid].translation
-            log.ref_x[k] = ref.x
-            log.ref_xd[k] = ref.xd
-            log.ref_xdd[k] = ref.xdd
             if not batch_target:
                 log.target[k] = sensor.target.position(t)
             log.goal_meas[k] = est.position
             log.goal_used[k] = ex.goal
-            log.s[k] = ex.s
-            log.tau_dmp[k] = ex.tau
             log.deadline[k] = T_hat
             log.status[k] = int(ctrl.status)
             if on_tick is not None:
@@ -220,8 +230,16 @@ class ClosedLoop:
         log.deadline_missed = ex.deadline_missed
         log.plant_record = plant.record.summary()
         f = est.faults
-        log.sensor_faults = dict(nonfinite=f.nonfinite, jumps=f.jumps, dropouts=f.dropouts)
+        log.sensor_faults = dict(nonfinite=f.nonfinite, missing=f.missing, jumps=f.jumps, dropouts=f.dropouts,
+                                 bad_time=f.bad_time)
         return log
+
+
+def physics_step(control_dt: float, nominal: float = 0.001) -> float:
+    """The physics step closest to ``nominal`` that divides the control period exactly
+    (1 ms at 125 and 500 Hz, 16.67 ms / 17 = 0.98 ms at 60 Hz), so every command is held
+    for exactly one period."""
+    return control_dt / max(1, round(control_dt / nominal))
 
 
 def qp_failures(log: RunLog) -> int:

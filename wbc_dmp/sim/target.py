@@ -13,8 +13,9 @@ class HandTarget:
 
     Each axis is a sum of ``n_waves`` sinusoids with random phases and frequencies in
     ``[f_min, f_max]`` Hz, scaled so that the motion never leaves the box
-    ``centre ± extent / 2``; the motion starts at the centre and is blended
-    in from the centre by a smooth ramp over the first ``ramp`` seconds.
+    ``centre ± extent / 2`` and never moves faster than ``speed_max`` per axis. With
+    ``ramp > 0`` the motion is blended in from the centre over the first ``ramp`` seconds
+    (the blend's own speed is included in the bound); by default the hand is already moving.
 
     Parameters
     ----------
@@ -30,9 +31,9 @@ class HandTarget:
     """
 
     def __init__(self, centre, extent=(1.0, 0.3, 0.3), seed: int = 0, f_min: float = 0.01,
-                 f_max: float = 0.06, n_waves: int = 3, speed_max: float = 0.05, ramp: float = 2.0):
-        self.centre = np.asarray(centre, float)
-        self.extent = np.asarray(extent, float)
+                 f_max: float = 0.06, n_waves: int = 3, speed_max: float = 0.05, ramp: float = 0.0):
+        self.centre = np.array(centre, float)
+        self.extent = np.array(extent, float)
         if self.centre.shape != (3,) or self.extent.shape != (3,) or np.any(self.extent <= 0):
             raise ValueError(f"centre and extent must be 3-vectors with extent > 0, got {centre!r}, {extent!r}")
         positive("f_max", f_max)
@@ -43,11 +44,13 @@ class HandTarget:
         w = rng.uniform(0.5, 1.0, size=(3, n_waves))
         w /= w.sum(axis=1, keepdims=True)
         amp = w * (self.extent[:, None] / 2.0)
-        # speed bound: sum |a_k w_k| <= speed_max per axis
-        speed = np.sum(np.abs(amp * self.freq), axis=1)
+        # speed bound per axis, start-up blend b(t) included: |b raw' + b' raw| <=
+        # sum |a_k w_k| + max(b') sum |a_k|, with max(b') = 1.5 / ramp for the smoothstep
+        self.ramp = float(ramp)
+        blend_rate = 1.5 / self.ramp if self.ramp > 0 else 0.0
+        speed = np.sum(np.abs(amp * self.freq), axis=1) + blend_rate * np.sum(np.abs(amp), axis=1)
         scale = np.minimum(1.0, speed_max / np.maximum(speed, 1e-12))
         self.amp = amp * scale[:, None]
-        self.ramp = float(ramp)
 
     def _raw(self, t):
         return np.sum(self.amp * np.sin(self.freq * t + self.phase), axis=1)
@@ -84,7 +87,7 @@ class StaticTarget:
     """A target that does not move."""
 
     def __init__(self, position):
-        self.p = np.asarray(position, float)
+        self.p = np.array(position, float)
 
     def position(self, t):
         return self.p.copy()
@@ -108,8 +111,14 @@ class TrackerSensor:
         self.target = target
         self.period = 1.0 / positive("rate_hz", rate_hz)
         self.noise_std = float(noise_std)
+        self._seed = seed
         self.rng = np.random.default_rng(seed + 1000)
         self.dropout, self.nan_rate, self.jump_rate, self.jump_size = dropout, nan_rate, jump_rate, jump_size
+        self.next_time = 0.0
+
+    def reset(self) -> None:
+        """Start sampling again from t = 0 with the same noise sequence."""
+        self.rng = np.random.default_rng(self._seed + 1000)
         self.next_time = 0.0
 
     def poll(self, t: float):

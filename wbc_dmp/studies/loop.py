@@ -8,6 +8,7 @@ model *without* that delay, and the report gives both.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,11 +34,12 @@ def measure_step(rate_hz: float, step: float = STEP, settle: float = 0.5, durati
     from ..control import TsidController
     from ..robot import Plant, load_ur5
     from ..sim.experiments import controller_config
+    from ..sim.runner import physics_step
 
     robot = load_ur5()
     cfg = controller_config(rate_hz)
     ctrl = TsidController(robot, cfg)
-    plant = Plant(robot)
+    plant = Plant(robot, replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt)))
     ctrl.reset(plant.q)
     x_ref = robot.tool_position(plant.q).copy()
     zero = np.zeros(3)
