@@ -73,8 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     pr.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
     if a.cmd == "study":
-        names = available_studies() if a.name == "all" else [a.name]
-        missing = [n for n in names if n not in available_studies()]
+        have = available_studies()
+        names = have if a.name == "all" else [a.name]
+        missing = [n for n in names if n not in have]
         if missing:
             p.error(f"study {missing[0]!r} is not available in this install")
         extra = {"experiments": {"html": a.html}} if a.html else {}

@@ -699,8 +699,8 @@ class Execution:
             Goal velocity (m/s). Once given, the goal estimate (22) and the velocity feedback
             of (21) are used; ``None`` keeps the last velocity (pass zeros to stop the
             feedback); non-finite values count as zero (and as a fault). The estimate (22) is
-            re-evaluated when a measurement or the deadline changes and held in between, so a
-            controller faster than its goal sensor pays for it only at the sensor's rate.
+            re-evaluated when a measurement arrives or the deadline jumps, and held in between,
+            so a controller faster than its goal sensor pays for it only at the sensor's rate.
         out : Reference, optional
             Written in place (no allocation). Otherwise a new Reference is returned.
 
@@ -748,8 +748,10 @@ class Execution:
                 new_meas = True
                 self._Fa_valid = False
         if self._has_gd:
-            # eq. (22), evaluated when a measurement or the deadline changes, held in between
-            if new_meas or deadline != self._last_deadline:
+            # eq. (22), evaluated when a measurement arrives or the deadline jumps, and held in
+            # between (a smoothly moving deadline moves the estimate by far less than the goal's
+            # own motion between two measurements)
+            if new_meas or abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt:
                 goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
                 if self._ghat.tolist() != self._goal_used_list:
                     self.goal[:] = self._ghat

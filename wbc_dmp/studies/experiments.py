@@ -18,7 +18,7 @@ FIG_RATE = 60.0
 
 
 def _job(args):
-    name, rate, seed, keep = args
+    name, rate, seed, keep, keep_log = args
     from ..robot import load_ur5
 
     log = run_experiment(name, rate, seed)
@@ -31,6 +31,8 @@ def _job(args):
         return row, None
     k = slice(None, None, max(1, int(round(rate / 30))))
     trace = {f: getattr(log, f)[k].copy() for f in ("t", "ref_x", "tool", "target", "s", "deadline", "tau", "v")}
+    if keep_log:
+        trace["log"] = log
     return row, trace
 
 
@@ -43,7 +45,8 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     names = list(names or (["E-3", "stress"] if quick else exps))
     rates = tuple(rates or ((125.0,) if quick else RATES_HZ))
     fig_rate = FIG_RATE if FIG_RATE in rates else rates[0]
-    jobs = [(n, r, 0, r == fig_rate) for n in names for r in rates]
+    jobs = [(n, r, 0, r == fig_rate, html is not None and n == names[0] and r == fig_rate)
+            for n in names for r in rates]
     bar = Progress(len(jobs), "experiments", progress)
     results = {}
     workers = 1 if quick else min(2, os.cpu_count() or 1)
@@ -106,8 +109,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
         from ..robot import load_ur5
         from ..viz import replay_from_log
 
-        log = run_experiment(names[0], fig_rate, 0)
-        files.append(replay_from_log(Path(html), load_ur5(), log))
+        files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"]))
 
     paper_rows = [r for r in rows if r["experiment"] != "stress"]
     worst = max(abs(r["final_time"] - r["desired_time"]) for r in paper_rows) if paper_rows else float("nan")
@@ -133,7 +135,9 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     md = "\n".join(["## experiments: Figs. 8-10 (simulated UR5)", "",
                     "Final time: first tick with `|g - x| < 0.01 |g - x0|` for the DMP (the paper's criterion); "
                     "robot final: the same for tool0 against the true target; phase end: first tick with s <= delta. "
-                    "QP fallbacks: ticks not solved by the warm-started QP at the first attempt.", "",
+                    "QP fallbacks: ticks not solved by the warm-started QP at the first attempt. The runs share "
+                    "the 2 cores two at a time, so their tick columns are contended figures; `wbc-dmp bench tick` "
+                    "measures the tick alone.", "",
                     *lines, "", "![Fig. 8](experiments/fig8_deadlines.png)", "",
                     "![Fig. 9](experiments/fig9_paths.png)", "", "![Fig. 10](experiments/fig10_phase.png)", ""])
     return StudyResult("experiments", md, files, claims)
