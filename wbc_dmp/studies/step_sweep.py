@@ -129,8 +129,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
           "1 % ball where the nominal run does, one step before the end of its phase, and that last step of phase "
           "lasts `dt tau / tau_demo` once tau has been stretched (x21 at t_step = 1.95 s). The phase itself reaches "
           "delta within one step of the new deadline for every step time.",
-          "- **Printed (16)** (`poly literal`): never converges before the run ends (s stays ~1, eq. 17 with "
-          "alpha = 4): the reason the consistent reading is the default.",
+          "- **Printed (16)** (`poly literal`): never converges: s stays near 1 until the deadline (eq. 17 with "
+          "alpha = 4), and past it (16) as printed makes tau grow as 1/s^2, which freezes the transformation "
+          "system short of the goal: the reason the consistent reading is the default.",
           "- **Exponential**: the paper's figures lie between the literal first-order law (10) with k_tau = 1 s^-1, "
           "which lags tau by about a second (1.58 s for the 2 -> 1 s step at 0.75 s, paper 1.38 s), and the "
           "lag-free reading tau = u (1.06 s). No reading reproduces all three printed numbers; the demonstration's "
