@@ -326,3 +326,12 @@ def test_bad_arguments_raise(robot):
         ctrl.set_orientation_reference(2 * np.eye(3))
     with pytest.raises(ValueError, match="finite"):
         ctrl.build_problem(np.full(6, np.nan), np.zeros(6), np.zeros(3), np.zeros(3), np.zeros(3))
+
+
+def test_wrong_shapes_raise_naming_the_argument(robot):
+    ctrl = TsidController(robot)
+    z3 = np.zeros(3)
+    with pytest.raises(ValueError, match="q must have shape"):
+        ctrl.compute(np.zeros(5), np.zeros(6), z3, z3, z3)
+    with pytest.raises(ValueError, match="x_ref must have shape"):
+        ctrl.compute(robot.q0, np.zeros(6), np.zeros(2), z3, z3)

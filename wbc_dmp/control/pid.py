@@ -102,8 +102,12 @@ class CartesianPid:
         if out is None:
             out = np.empty(3)
         e, S = self._e, self._S
-        np.subtract(x_ref, x, out=e)
-        np.subtract(xd_ref, xd, out=self._ed)
+        try:
+            np.subtract(x_ref, x, out=e)
+            np.subtract(xd_ref, xd, out=self._ed)
+        except ValueError:
+            _shape_error(x=x, xd=xd, x_ref=x_ref, xd_ref=xd_ref)
+            raise
         ee = self._e_ed
         if not math.isfinite(ee.dot(ee)):
             # checked before any product with the gain matrix: 0 * inf would warn
@@ -113,5 +117,17 @@ class CartesianPid:
         np.minimum(S, self._lim_s, out=S)
         np.maximum(S, self._neg_lim_s, out=S)
         self._G.dot(self._z, out=out)
-        out += xdd_ref
+        try:
+            out += xdd_ref
+        except ValueError:
+            _shape_error(xdd_ref=xdd_ref)
+            raise
         return out
+
+
+def _shape_error(**arrays) -> None:
+    """Raise a ValueError naming the first argument that is not a 3-vector."""
+    for name, a in arrays.items():
+        shape = np.shape(a)
+        if shape != (3,):
+            raise ValueError(f"{name} must have shape (3,), got {shape}")

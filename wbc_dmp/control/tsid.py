@@ -484,8 +484,14 @@ class TsidController:
             t0 = time.perf_counter_ns()
         n = self.n
         z = self._z
-        z[:n] = q
-        z[n:2 * n] = v
+        try:
+            z[:n] = q
+            z[n:2 * n] = v
+        except ValueError:
+            for name, a in (("q", q), ("v", v)):
+                if np.shape(a) != (n,):
+                    raise ValueError(f"{name} must have shape ({n},), got {np.shape(a)}") from None
+            raise
         if not math.isfinite(z.dot(z)):
             return TickStatus.HOLD
         # bounds first: the braking fallback needs them whatever fails later
