@@ -83,7 +83,20 @@ class TaskWeights:
 
 
 @dataclass(frozen=True)
-class PostureConfig:
+class _PdGains:
+    """A PD pair; subclasses set the defaults and say what it acts on."""
+
+    kp: float
+    kd: float
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        object.__setattr__(self, "kp", check_float(f"{name}.kp", self.kp, lo=0.0))
+        object.__setattr__(self, "kd", check_float(f"{name}.kd", self.kd, lo=0.0))
+
+
+@dataclass(frozen=True)
+class PostureConfig(_PdGains):
     """Joint-space PD of the posture term: ``q̈_post = kp (q_post - q) - kd v``.
 
     Attributes
@@ -97,13 +110,9 @@ class PostureConfig:
     kp: float = 25.0
     kd: float = 10.0
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "kp", check_float("PostureConfig.kp", self.kp, lo=0.0))
-        object.__setattr__(self, "kd", check_float("PostureConfig.kd", self.kd, lo=0.0))
-
 
 @dataclass(frozen=True)
-class OrientationConfig:
+class OrientationConfig(_PdGains):
     """PD keeping the tool orientation near its reference (the start orientation).
 
     ``ω̇* = kp log(R_ref Rᵀ) - kd ω`` (world frame).
@@ -118,10 +127,6 @@ class OrientationConfig:
 
     kp: float = 100.0
     kd: float = 20.0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "kp", check_float("OrientationConfig.kp", self.kp, lo=0.0))
-        object.__setattr__(self, "kd", check_float("OrientationConfig.kd", self.kd, lo=0.0))
 
 
 @dataclass(frozen=True)
