@@ -404,3 +404,10 @@ def test_goal_estimator_survives_bad_timestamps_and_malformed_samples():
     assert est.update(0.2, [0.01, 0.0, 0.0])
     assert np.all(np.isfinite(est.velocity)) and np.all(np.isfinite(est.position))
     assert est.faults.bad_time == 1 and est.faults.nonfinite == 2
+
+
+def test_fit_leaves_the_callers_arrays_alone(demo):
+    t, Y = (a.copy() for a in demo)
+    dmp = Dmp.fit(t, Y)
+    Y[0, 0] = 5.0  # still writable, and not shared with the model
+    assert dmp.y_demo[0, 0] == 0.0

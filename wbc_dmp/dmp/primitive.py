@@ -143,8 +143,8 @@ class DmpConfig:
 
 
 def _check_demo(t, Y):
-    t = finite_array("t", t, 1)
-    Y = finite_array("Y", Y)
+    t = np.array(finite_array("t", t, 1))  # copies: the learned model owns (and freezes) its arrays
+    Y = np.array(finite_array("Y", Y))
     if Y.ndim == 1:
         Y = Y[:, None]
     if Y.ndim != 2:
