@@ -520,7 +520,8 @@ class Execution:
         self._inv_delta[axes] = 1.0 / self._delta[axes]
         self._any_axis = bool(axes.any())
         self._inv_list = self._inv_delta.tolist()
-        self._S_list = self._S.tolist()
+        self._ratio_rows = [(self._S[i] * self._inv_delta[i]).tolist() for i in range(self.d) if axes[i]]
+        self._mu2 = self.cfg.mu ** 2
         self._axes_valid = True
 
     def _input(self, s, tau, out):
@@ -567,15 +568,17 @@ class Execution:
             w = (s - st[i - 1]) / (st[i] - st[i - 1])
             rd = [a + w * (b - a) for a, b in zip(rt[i - 1], rt[i])]
         xbar_d2 = 0.0
-        for row, inv in zip(self._S_list, self._inv_list):
-            if inv != 0.0:
-                y = sum(r * c for r, c in zip(row, rd)) * inv
-                xbar_d2 += y * y
-        if xbar_d2 <= self.cfg.mu ** 2:
+        for row in self._ratio_rows:  # rows of S scaled by 1 / (g - x0), used axes only
+            y = 0.0
+            for r, c in zip(row, rd):
+                y += r * c
+            xbar_d2 += y * y
+        if xbar_d2 <= self._mu2:
             return 1.0
         xbar2 = 0.0
         for e, inv in zip(self._zf[0].tolist(), self._inv_list):
-            xbar2 += (e * inv) ** 2
+            y = e * inv
+            xbar2 += y * y
         return math.sqrt(xbar2 / xbar_d2)
 
     # -------------------------------------------------------------- temporal laws

@@ -61,6 +61,7 @@ class Discretisation:
         self.M = np.zeros((2, 4))
         """``[P | G]``: state transition ``exp(A h)`` and input matrix, shape (2, 4)."""
         self.M[0, 0] = self.M[1, 1] = 1.0
+        self._m = self.M.reshape(-1)
 
     @property
     def P(self) -> np.ndarray:
@@ -115,8 +116,15 @@ class Discretisation:
             ye, yv = g0e, g0v - h
             g1e = (-D * ye - yv) / (K * h)
             g1v = ye / h
-        self.M[:] = ((ex * (C - mu * S), p01, g0e - g1e, g1e),
-                     (-K * p01, p11, g0v - g1v, g1v))
+        m = self._m  # flat view: item assignment is the cheapest way in
+        m[0] = ex * (C - mu * S)
+        m[1] = p01
+        m[2] = g0e - g1e
+        m[3] = g1e
+        m[4] = -K * p01
+        m[5] = p11
+        m[6] = g0v - g1v
+        m[7] = g1v
 
     def step(self, zf: np.ndarray, tmp: np.ndarray) -> None:
         """Advance the state rows of ``zf = [e; v; F_a; F_b]`` (shape (4, d)) in place.
