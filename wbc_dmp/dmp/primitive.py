@@ -472,13 +472,16 @@ class Execution:
         self._has_gd = False
         # preallocated work arrays
         n_k = dmp.forcing.centres.shape[0]
-        self._S = np.eye(d)
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
         self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
         self._BT[:d] = dmp.forcing.weights.T
         self._BT[d] = 1.0
-        self._S_aug = np.zeros((d, d + 1))
+        self._S_aug = np.zeros((d, d + 1))  # [S | -delta]
+        self._S = self._S_aug[:, :d]  # the roto-dilation (8), written in place
+        self._S[:] = np.eye(d)
+        self._c_last = 0.0  # K s / total of the last forcing evaluation (reused on a goal change)
+        self._y_phase = math.nan  # phase of that evaluation
         self._psi = np.empty(n_k)
         fc = dmp.forcing
         # -h (s - c)^2 = [s^2, s, 1] @ expo
@@ -505,8 +508,7 @@ class Execution:
         nd = math.sqrt(float(delta @ delta))
         self._delta_norm = nd
         # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1)
-        self._S_aug[:, d] = -delta
-        self._S_aug[:, :d] = self._S
+        np.negative(delta, out=self._S_aug[:, d])
         np.subtract(self.x, self.goal, out=self._z[0])
         self._goal_used_list = self.goal.tolist()
         self._Fa_valid = False
@@ -534,12 +536,31 @@ class Execution:
         np.exp(psi, out=psi)
         y = self._y
         np.dot(self._BT, psi, out=y)
+        self._y_phase = s
         total = y[self.d]
         if total > 0.0:
+            c = self._c_last = self._K * s / total
             np.dot(self._S_aug, y, out=out)
-            out *= self._K * s / total
+            out *= c
         else:
+            self._c_last = 0.0
             np.multiply(self._delta, -self._K * s, out=out)
+        if self._has_gd:
+            k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
+            out += k * self._gd
+        return out
+
+    def _input_again(self, tau, out):
+        """F at the phase of the last forcing evaluation, in the current goal frame.
+
+        ``[W^T psi; total]`` depends on the phase only, so a new goal needs one (d, d+1)
+        product, not a new evaluation of the kernels.
+        """
+        if self._c_last > 0.0:
+            np.dot(self._S_aug, self._y, out=out)
+            out *= self._c_last
+        else:
+            np.multiply(self._delta, -self._K * self.s, out=out)
         if self._has_gd:
             k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
             out += k * self._gd
@@ -776,7 +797,10 @@ class Execution:
         disc = self._disc
         disc.update(h)
         if not self._Fa_valid:
-            self._input(self.s, tau_a, FF[0])
+            if self._y_phase == self.s:
+                self._input_again(tau_a, FF[0])
+            else:
+                self._input(self.s, tau_a, FF[0])
         s = self.s
         integrate = self.phase.integrate_step
         for j in range(1, n_sub + 1):
