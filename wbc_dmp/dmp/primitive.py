@@ -624,8 +624,6 @@ class Execution:
                 # d/dt of (16) along the phase (0 while tau is clamped or the deadline is past)
                 clamped = tau <= self.tau_min or tau >= self.tau_max
                 taudot = 0.0 if (missed or clamped) else self.phase.tau_rate(self.s, rate)
-            elif self.s > self.phase.delta and not self.deadline_missed:
-                taudot = self.phase.tau_rate(self.s, 0.0) if cfg.tau_reading == "literal" else 0.0
             else:
                 taudot = 0.0
             self.tau = tau

@@ -36,6 +36,24 @@ def _job(args):
     return row, trace
 
 
+def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
+    """One panel per experiment of ``traces[n][key]`` against time, written to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
+    for a, n in zip(ax[0], names):
+        a.plot(traces[n]["t"], traces[n][key], "k" if mark is None else "b")
+        if mark is not None:
+            a.axvline(mark(n), color="g", ls="--", lw=0.8)
+        a.set_title(title(n) if title else n, fontsize=7 if title else 10)
+        a.set_xlabel("t (s)")
+        a.grid(alpha=0.3)
+    ax[0][0].set_ylabel(ylabel)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None = None,
         rates=None, names=None) -> StudyResult:
     import matplotlib.pyplot as plt
@@ -66,16 +84,8 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
 
     traces = {n: results[(n, fig_rate)][1] for n in names}
     # Fig. 8: deadline profiles
-    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
-        a.plot(traces[n]["t"], traces[n]["deadline"], "k")
-        a.set_title(f"{n}: {exps[n].description}", fontsize=7)
-        a.set_xlabel("t (s)")
-        a.grid(alpha=0.3)
-    ax[0][0].set_ylabel("T_hat (s)")
-    fig.tight_layout()
-    fig.savefig(d / "fig8_deadlines.png", dpi=110)
-    plt.close(fig)
+    _time_series(traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png",
+                 title=lambda n: f"{n}: {exps[n].description}")
     # Fig. 9: 3-D paths
     fig = plt.figure(figsize=(3.6 * len(names), 3.6))
     for j, n in enumerate(names):
@@ -93,17 +103,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     fig.savefig(d / "fig9_paths.png", dpi=110)
     plt.close(fig)
     # Fig. 10: phase
-    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
-        a.plot(traces[n]["t"], traces[n]["s"], "b")
-        a.axvline(exps[n].desired, color="g", ls="--", lw=0.8)
-        a.set_title(n)
-        a.set_xlabel("t (s)")
-        a.grid(alpha=0.3)
-    ax[0][0].set_ylabel("s (polynomial)")
-    fig.tight_layout()
-    fig.savefig(d / "fig10_phase.png", dpi=110)
-    plt.close(fig)
+    _time_series(traces, names, "s", "s (polynomial)", d / "fig10_phase.png", mark=lambda n: exps[n].desired)
     files += [d / "fig8_deadlines.png", d / "fig9_paths.png", d / "fig10_phase.png"]
     if html is not None:
         from ..robot import load_ur5
