@@ -87,25 +87,44 @@ class GoalEstimator:
         self.max_speed = positive("max_speed", max_speed)
         self.hold_timeout = positive("hold_timeout", hold_timeout)
         self.position = np.full(self.d, np.nan)
+        """Goal position estimate (m), shape (d,); NaN until the first valid sample."""
         self.velocity = np.zeros(self.d)
+        """Goal velocity estimate (m/s), shape (d,)."""
         self.faults = GoalFaults()
+        # the filter state as lists of floats: for a handful of coordinates scalar arithmetic
+        # costs less than numpy's calls (this runs once per sensor sample, inside the tick)
+        self._valid = False
+        self._pos = [math.nan] * self.d
+        self._vel = [0.0] * self.d
+        self._raw = [math.nan] * self.d
         self._t_last = -math.inf
-        self._raw_last = np.full(self.d, np.nan)
         self._dropout = False
+        tc = 2.0 * math.pi
+        self._kv = -tc * self.velocity_cutoff_hz
+        self._kp = -tc * self.position_cutoff_hz
 
     @property
     def valid(self) -> bool:
         """True once one valid sample has been received."""
-        return bool(np.isfinite(self.position[0]))
+        return self._valid
 
     def reset(self) -> None:
         """Forget every sample (a new run)."""
         self.position[:] = np.nan
         self.velocity[:] = 0.0
         self.faults = GoalFaults()
+        self._valid = False
+        self._pos = [math.nan] * self.d
+        self._vel = [0.0] * self.d
+        self._raw = [math.nan] * self.d
         self._t_last = -math.inf
-        self._raw_last[:] = np.nan
         self._dropout = False
+
+    def _fault(self, t: float, kind: str) -> bool:
+        setattr(self.faults, kind, getattr(self.faults, kind) + 1)
+        self.faults.events.append((t, "jump" if kind == "jumps" else kind))
+        self.check_timeout(t)
+        return False
 
     def update(self, t: float, sample) -> bool:
         """Feed one sample taken at time ``t``; return whether it was accepted.
@@ -113,52 +132,53 @@ class GoalEstimator:
         Never raises: a sample that is missing (None), malformed, not finite or stamped with a
         non-finite time is counted in :attr:`faults` and ignored.
         """
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            t = math.nan
+        if type(t) is not float:
+            try:
+                t = float(t)
+            except (TypeError, ValueError):
+                t = math.nan
         if not math.isfinite(t):
             self.faults.bad_time += 1
             self.faults.events.append((t, "bad_time"))
             return False
         if sample is None:
-            self.faults.missing += 1
-            self.faults.events.append((t, "missing"))
-            self.check_timeout(t)
-            return False
-        try:
-            x = np.asarray(sample, dtype=float)
-        except (TypeError, ValueError):
-            x = None
-        if x is None or x.shape != (self.d,) or not np.all(np.isfinite(x)):
-            self.faults.nonfinite += 1
-            self.faults.events.append((t, "nonfinite"))
-            self.check_timeout(t)
-            return False
-        if not self.valid:
+            return self._fault(t, "missing")
+        d = self.d
+        if type(sample) is np.ndarray and sample.shape == (d,):
+            x = sample.tolist()
+        else:
+            try:
+                a = np.asarray(sample, dtype=float)
+                x = a.tolist() if a.shape == (d,) else None
+            except (TypeError, ValueError):
+                x = None
+        if x is None or not all(map(math.isfinite, x)):
+            return self._fault(t, "nonfinite")
+        if not self._valid:
+            self._valid = True
+            self._pos = list(x)
+            self._raw = x
             self.position[:] = x
-            self._raw_last[:] = x
             self._t_last = t
             return True
         dt = t - self._t_last
         if dt <= 0.0:
             return False
-        step = float(np.linalg.norm(x - self._raw_last))
-        if step > self.max_speed * dt + 1e-3:
-            self.faults.jumps += 1
-            self.faults.events.append((t, "jump"))
-            self.check_timeout(t)
-            return False
-        raw_v = (x - self._raw_last) / dt
-        a_v = 1.0 if math.isinf(self.velocity_cutoff_hz) else 1.0 - math.exp(-2 * math.pi * self.velocity_cutoff_hz * dt)
+        raw = self._raw
+        if math.dist(x, raw) > self.max_speed * dt + 1e-3:
+            return self._fault(t, "jumps")
+        a_v = 1.0 - math.exp(self._kv * dt)   # 1 for an infinite cut-off
+        vel = self._vel
         if self._dropout:
-            self.velocity[:] = 0.0
+            vel = [0.0] * d
             a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
             self._dropout = False
-        self.velocity += a_v * (raw_v - self.velocity)
-        a_p = 1.0 if math.isinf(self.position_cutoff_hz) else 1.0 - math.exp(-2 * math.pi * self.position_cutoff_hz * dt)
-        self.position += a_p * (x - self.position)
-        self._raw_last[:] = x
+        self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel)]
+        a_p = 1.0 - math.exp(self._kp * dt)
+        self._pos = pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos)]
+        self.velocity[:] = vel
+        self.position[:] = pos
+        self._raw = x
         self._t_last = t
         return True
 
@@ -167,5 +187,6 @@ class GoalEstimator:
         if self.valid and not self._dropout and t - self._t_last > self.hold_timeout:
             self._dropout = True
             self.velocity[:] = 0.0
+            self._vel = [0.0] * self.d
             self.faults.dropouts += 1
             self.faults.events.append((t, "dropout"))

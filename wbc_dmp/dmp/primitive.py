@@ -15,9 +15,8 @@ import numpy as np
 from . import timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
-from .goal import goal_estimate
 from .phase import ExponentialPhase, PolynomialPhase, make_phase
-from .spatial import rotodilation
+from .spatial import rotodilation, rotodilation3_values
 from .transform import Discretisation
 
 
@@ -165,15 +164,23 @@ def _check_demo(t, Y):
 
 @dataclass
 class Reference:
-    """Cartesian reference handed to a tracking controller, shape (d,) each (SI units)."""
+    """Cartesian reference handed to a tracking controller, shape (d,) each (SI units).
+
+    ``block`` is an optional (3, d) array whose rows *are* ``x``, ``xd`` and ``xdd`` (as made
+    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. Leave
+    it None when the three arrays are separate.
+    """
 
     x: np.ndarray
     xd: np.ndarray
     xdd: np.ndarray
+    block: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def zeros(cls, d: int) -> "Reference":
-        return cls(np.zeros(d), np.zeros(d), np.zeros(d))
+        """Zeros, with the three rows in one (3, d) ``block``."""
+        b = np.zeros((3, d))
+        return cls(b[0], b[1], b[2], b)
 
 
 class Dmp:
@@ -474,12 +481,18 @@ class Execution:
         n_k = dmp.forcing.centres.shape[0]
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
+        self._delta_demo_list = self._delta_demo.tolist()
+        self._x0_list = self.x0.tolist()
         self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
         self._BT[:d] = dmp.forcing.weights.T
         self._BT[d] = 1.0
         self._S_aug = np.zeros((d, d + 1))  # [S | -delta]
         self._S = self._S_aug[:, :d]  # the roto-dilation (8), written in place
         self._S[:] = np.eye(d)
+        # [S_aug B^T; 1^T]: psi -> [u; total] with F = K (s / total) u, refreshed on a goal change
+        self._SBT = np.empty((d + 1, n_k))
+        self._SBT[d] = 1.0
+        self._SBT_top = self._SBT[:d]
         self._c_last = 0.0  # K s / total of the last forcing evaluation (reused on a goal change)
         self._y_phase = math.nan  # phase of that evaluation
         self._psi = np.empty(n_k)
@@ -487,30 +500,55 @@ class Execution:
         # -h (s - c)^2 = [s^2, s, 1] @ expo
         self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
         self._s3 = np.ones(3)
-        self._y = np.empty(d + 1)
+        self._y = np.empty(d + 1)   # [u; total] of the last forcing evaluation
+        self._u = self._y[:d]
         self._FF = self._zf[2:]
+        self._Fa = self._zf[2]
+        self._Fb = self._zf[3]
         self._tmp2 = np.empty((2, d))
-        self._acc = np.zeros(4)  # xdd = acc @ zf
+        # [x - g; xd; xdd] = O @ [e; v; F_a; F_b]; O depends on tau and taudot only (cached)
+        self._O = np.zeros((3, 4))
+        self._O[0, 0] = 1.0
+        self._O_key = (math.nan, math.nan)
         self._gd = np.zeros(d)
-        self._ghat = np.empty(d)
+        self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
+        self._k_gd = math.nan     # the factor it was computed with (nan: stale)
+        self._fast_poly = self.law == "polynomial" and cfg.tau_reading != "literal"
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
         self._set_goal_frame()
 
     # -------------------------------------------------------------- helpers
-    def _set_goal_frame(self):
-        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s axes."""
+    def _set_goal_frame(self, goal: list | None = None):
+        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s axes.
+
+        ``goal`` is ``self.goal.tolist()`` when the caller has it. Scalar arithmetic: for a
+        handful of coordinates it is cheaper than numpy's calls (this runs at the goal
+        sensor's rate).
+        """
         cfg, d = self.cfg, self.d
-        delta = self._delta
-        np.subtract(self.goal, self.x0, out=delta)
-        if cfg.spatial == "rotodilation":
-            rotodilation(self._delta_demo, delta, out=self._S)
-        nd = math.sqrt(float(delta @ delta))
+        if goal is None:
+            goal = self.goal.tolist()
+        dl = [g - x for g, x in zip(goal, self._x0_list)]
+        self._delta[:] = dl
+        nd = math.sqrt(sum([c * c for c in dl]))
         self._delta_norm = nd
-        # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1)
-        np.negative(delta, out=self._S_aug[:, d])
+        self._tol2 = (cfg.mu * nd) ** 2
+        # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
+        # folded into the forcing weights once here rather than at every evaluation
+        vals = None
+        if cfg.spatial == "rotodilation" and d == 3:
+            vals = rotodilation3_values(self._delta_demo_list, dl)
+        if vals is not None:
+            self._S_aug.reshape(-1)[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
+                                          vals[6], vals[7], vals[8], -dl[2])
+        else:
+            if cfg.spatial == "rotodilation":
+                rotodilation(self._delta_demo, self._delta, out=self._S)
+            np.negative(self._delta, out=self._S_aug[:, d])
+        np.dot(self._S_aug, self._BT, out=self._SBT_top)
         np.subtract(self.x, self.goal, out=self._z[0])
-        self._goal_used_list = self.goal.tolist()
+        self._goal_used_list = goal
         self._Fa_valid = False
         self._axes_valid = False
 
@@ -535,35 +573,40 @@ class Execution:
         np.dot(s3, self._expo, out=psi)  # -h (s - c)^2 expanded: one product
         np.exp(psi, out=psi)
         y = self._y
-        np.dot(self._BT, psi, out=y)
+        np.dot(self._SBT, psi, out=y)
         self._y_phase = s
         total = y[self.d]
         if total > 0.0:
             c = self._c_last = self._K * s / total
-            np.dot(self._S_aug, y, out=out)
-            out *= c
+            np.multiply(self._u, c, out=out)
         else:
             self._c_last = 0.0
             np.multiply(self._delta, -self._K * s, out=out)
         if self._has_gd:
-            k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
-            out += k * self._gd
+            self._add_feedback(tau, out)
         return out
+
+    def _add_feedback(self, tau, out):
+        """``out += D tau gd`` (the consistent (21)) or ``D gd`` (the printed one)."""
+        k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
+        if k != self._k_gd:
+            np.multiply(self._gd, k, out=self._kgd)
+            self._k_gd = k
+        out += self._kgd
 
     def _input_again(self, tau, out):
         """F at the phase of the last forcing evaluation, in the current goal frame.
 
-        ``[W^T psi; total]`` depends on the phase only, so a new goal needs one (d, d+1)
-        product, not a new evaluation of the kernels.
+        The kernel values ``psi`` depend on the phase only, so a new goal needs one product
+        with the refreshed weights, not a new evaluation of the kernels.
         """
         if self._c_last > 0.0:
-            np.dot(self._S_aug, self._y, out=out)
-            out *= self._c_last
+            np.dot(self._SBT, self._psi, out=self._y)
+            np.multiply(self._u, self._c_last, out=out)
         else:
             np.multiply(self._delta, -self._K * self.s, out=out)
         if self._has_gd:
-            k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
-            out += k * self._gd
+            self._add_feedback(tau, out)
         return out
 
     def _ratio(self):
@@ -605,8 +648,10 @@ class Execution:
     # -------------------------------------------------------------- temporal laws
     def _advance_time(self, dt, deadline):
         """Advance tau over one step; return (dtheta, taudot at the end of the step)."""
-        cfg = self.cfg
         tau = self.tau
+        if self._fast_poly and deadline == self._last_deadline and self.t != 0.0 and not self.deadline_missed:
+            return dt / tau, 0.0   # the branch below with nothing to update (the common case)
+        cfg = self.cfg
         law = self.law
         if law == "polynomial":
             changed = deadline != self._last_deadline
@@ -766,6 +811,7 @@ class Execution:
             if gl != self._gd_list or not self._has_gd:
                 self._gd_list = gl
                 self._gd[:] = gv
+                self._k_gd = math.nan
                 self._has_gd = True
                 new_meas = True
                 self._Fa_valid = False
@@ -774,10 +820,12 @@ class Execution:
             # between (a smoothly moving deadline moves the estimate by far less than the goal's
             # own motion between two measurements)
             if new_meas or abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt:
-                goal_estimate(self._goal_meas, self._gd, self.t, deadline, out=self._ghat)
-                if self._ghat.tolist() != self._goal_used_list:
-                    self.goal[:] = self._ghat
-                    self._set_goal_frame()
+                # goal_estimate(goal_meas, gd, t, deadline), in scalars
+                k = max(deadline - self.t, 0.0) * self.t / deadline
+                ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list)]
+                if ghat != self._goal_used_list:
+                    self.goal[:] = ghat
+                    self._set_goal_frame(ghat)
         elif new_meas and self._goal_list != self._goal_used_list:
             self.goal[:] = self._goal_meas
             self._set_goal_frame()
@@ -801,31 +849,44 @@ class Execution:
                 self._input(self.s, tau_a, FF[0])
         s = self.s
         integrate = self.phase.integrate_step
+        Fa, Fb, tmp = self._Fa, self._Fb, self._tmp2
         for j in range(1, n_sub + 1):
             s = integrate(s, h)
-            self._input(s, tau_a + (tau_b - tau_a) * (j / n_sub), FF[1])
-            disc.step(zf, self._tmp2)
-            FF[0] = FF[1]
+            self._input(s, tau_b if j == n_sub else tau_a + (tau_b - tau_a) * (j / n_sub), Fb)
+            np.dot(disc.M, zf, out=tmp)   # Discretisation.step, inlined
+            zf[:2] = tmp
+            Fa[:] = Fb
         self._Fa_valid = True
         self.s = s
-        e = zf[0]
-        np.add(self.goal, e, out=self.x)
         self.t += dt
         self._last_deadline = deadline
-        # --- outputs: xdd = (dv/dtheta - v taudot) / tau^2, dv/dtheta = -K e - D v + F_b
+        # --- outputs: [x - g; xd; xdd] = O zf, xdd = (dv/dtheta - v taudot) / tau^2,
+        # dv/dtheta = -K e - D v + F_b
+        O = self._O
+        if tau_b != self._O_key[0] or taudot != self._O_key[1]:
+            itau2 = 1.0 / (tau_b * tau_b)
+            O[1, 1] = 1.0 / tau_b
+            O[2, 0] = -self._K * itau2
+            O[2, 1] = -(self._D + taudot) * itau2
+            O[2, 3] = itau2
+            self._O_key = (tau_b, taudot)
         if out is None:
             out = Reference.zeros(self.d)
-        out.x[:] = self.x
-        np.divide(self.v, tau_b, out=out.xd)
-        acc = self._acc
-        itau2 = 1.0 / (tau_b * tau_b)
-        acc[0] = -self._K * itau2
-        acc[1] = -(self._D + taudot) * itau2
-        acc[3] = itau2
-        np.dot(acc, zf, out=out.xdd)
+        B = out.block
+        if B is not None:
+            np.dot(O, zf, out=B)
+            x = out.x
+            x += self.goal
+            self.x[:] = x
+        else:
+            np.add(self.goal, zf[0], out=self.x)
+            out.x[:] = self.x
+            np.dot(O[1], zf, out=out.xd)
+            np.dot(O[2], zf, out=out.xdd)
         # --- convergence and deadline
         if not self.converged:
-            if float(e @ e) < (cfg.mu * self._delta_norm) ** 2:
+            e = zf[0]
+            if float(e @ e) < self._tol2:
                 self.converged = True
                 self.final_time = self.t
             elif self.t > deadline + 1e-9:

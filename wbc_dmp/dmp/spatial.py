@@ -74,38 +74,42 @@ def _rotodilation_generic(a, b, S):
 
 
 def _rotodilation3(a, b, S):
-    """3-D case in scalar arithmetic (Rodrigues' formula): the per-tick path for a moving goal."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    """3-D case in scalar arithmetic (Rodrigues' formula)."""
+    vals = rotodilation3_values(a.tolist(), b.tolist())
+    if vals is None:
+        return _rotodilation_generic(a, b, S)
+    S[:] = (vals[0:3], vals[3:6], vals[6:9])
+    return S
+
+
+def rotodilation3_values(a, b):
+    """The 3-D roto-dilation in scalars: the nine entries of S, row by row, as a tuple.
+
+    ``a`` and ``b`` are sequences of three floats (as :func:`rotodilation`). Returns None for
+    an antiparallel pair, which the generic path handles. This is the per-tick path of a moving
+    goal: plain floats cost less than numpy's calls for nine numbers.
+    """
+    a0, a1, a2 = a
+    b0, b1, b2 = b
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if na == 0.0:
         raise ValueError("rotodilation: the demonstrated displacement a is zero")
     if nb == 0.0:
-        S[:] = 0.0
-        return S
+        return (0.0,) * 9
     ia, ib = 1.0 / na, 1.0 / nb
     u0, u1, u2 = a0 * ia, a1 * ia, a2 * ia
     w0, w1, w2 = b0 * ib, b1 * ib, b2 * ib
     c = u0 * w0 + u1 * w1 + u2 * w2
     k0, k1, k2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0  # sin(th) * axis
     sn2 = k0 * k0 + k1 * k1 + k2 * k2
+    sc = nb * ia
     if sn2 < 1e-24:
         if c > 0.0:
-            S[:] = 0.0
-            S[0, 0] = S[1, 1] = S[2, 2] = nb * ia
-            return S
-        return _rotodilation_generic(a, b, S)
+            return (sc, 0.0, 0.0, 0.0, sc, 0.0, 0.0, 0.0, sc)
+        return None
     f = (1.0 - c) / sn2  # (1 - cos) / sin^2
-    sc = nb * ia
     # R = c I + [k]x + f k k^T
-    S[0, 0] = sc * (c + f * k0 * k0)
-    S[0, 1] = sc * (-k2 + f * k0 * k1)
-    S[0, 2] = sc * (k1 + f * k0 * k2)
-    S[1, 0] = sc * (k2 + f * k1 * k0)
-    S[1, 1] = sc * (c + f * k1 * k1)
-    S[1, 2] = sc * (-k0 + f * k1 * k2)
-    S[2, 0] = sc * (-k1 + f * k2 * k0)
-    S[2, 1] = sc * (k0 + f * k2 * k1)
-    S[2, 2] = sc * (c + f * k2 * k2)
-    return S
+    return (sc * (c + f * k0 * k0), sc * (-k2 + f * k0 * k1), sc * (k1 + f * k0 * k2),
+            sc * (k2 + f * k1 * k0), sc * (c + f * k1 * k1), sc * (-k0 + f * k1 * k2),
+            sc * (-k1 + f * k2 * k0), sc * (k0 + f * k2 * k1), sc * (c + f * k2 * k2))

@@ -175,6 +175,12 @@ class ClosedLoop:
                     break
                 samples[n_smp] = smp
                 n_smp += 1
+            # the reference this tick tracks was made by the last one: log it before the clock starts
+            log.ref_x[k] = ref.x
+            log.ref_xd[k] = ref.xd
+            log.ref_xdd[k] = ref.xdd
+            log.s[k] = ex.s
+            log.tau_dmp[k] = ex.tau
             c0 = perf()
             # --- goal estimate from the new samples
             fresh = False
@@ -185,11 +191,6 @@ class ClosedLoop:
             # --- PID + QP -> torque, tracking the reference for this tick's time
             ctrl.compute(q, v, ref.x, ref.xd, ref.xdd, dt, out=tau)
             cb = perf()
-            log.ref_x[k] = ref.x
-            log.ref_xd[k] = ref.xd
-            log.ref_xdd[k] = ref.xdd
-            log.s[k] = ex.s
-            log.tau_dmp[k] = ex.tau
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
                 if self.use_goal_velocity:
