@@ -72,3 +72,26 @@ def test_bad_gains_raise():
         CartesianPid({"kp": 1.0})
     with pytest.raises(ValueError, match="dt"):
         CartesianPid().update(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 0.0)
+
+
+@pytest.mark.filterwarnings("error")
+def test_nonfinite_acceleration_reference_leaves_the_integral_untouched():
+    pid = CartesianPid(PidConfig())
+    z = np.zeros(3)
+    pid.update(z, z, np.full(3, 0.001), z, z, 0.002)
+    I = pid.integral
+    a = pid.update(z, z, np.full(3, 0.001), z, np.array([0.0, np.inf, 0.0]), 0.002)
+    assert np.all(np.isnan(a))
+    np.testing.assert_array_equal(pid.integral, I)
+
+
+def test_stacked_update_equals_update():
+    rng = np.random.default_rng(3)
+    p1, p2 = CartesianPid(PidConfig()), CartesianPid(PidConfig())
+    for _ in range(20):
+        x, xd, xr, xdr, xddr = rng.normal(size=(5, 3))
+        a1 = p1.update(x, xd, xr, xdr, xddr, 0.002)
+        p2.measured[:3] = x
+        p2.measured[3:6] = xd
+        a2 = p2.update_stacked(np.concatenate([xr, xdr, xddr]), 0.002, np.empty(3))
+        np.testing.assert_array_equal(a1, a2)

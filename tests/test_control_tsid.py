@@ -335,3 +335,19 @@ def test_wrong_shapes_raise_naming_the_argument(robot):
         ctrl.compute(np.zeros(5), np.zeros(6), z3, z3, z3)
     with pytest.raises(ValueError, match="x_ref must have shape"):
         ctrl.compute(robot.q0, np.zeros(6), np.zeros(2), z3, z3)
+
+
+@pytest.mark.parametrize("orientation", [0.0, 0.1])
+def test_stacked_reference_gives_the_same_torque(robot, orientation):
+    """compute_stacked (the loop's path, reference rows in one block) == compute, tick by tick,
+    including the PID integral they carry from tick to tick."""
+    a = TsidController(robot, _config(orientation))
+    b = TsidController(robot, _config(orientation))
+    for q, v, x, xd, xdd in _sample_states(robot, 20, seed=5):
+        ta = a.compute(q, v, x, xd, xdd)
+        tb = b.compute_stacked(q, v, np.stack([x, xd, xdd]))
+        np.testing.assert_array_equal(ta, tb)
+        assert a.status == b.status
+    np.testing.assert_array_equal(a.pid.integral, b.pid.integral)
+    with pytest.raises(ValueError, match="ref must have shape"):
+        b.compute_stacked(robot.q0, np.zeros(6), np.zeros((2, 3)))

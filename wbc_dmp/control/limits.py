@@ -69,9 +69,6 @@ import numpy as np
 
 __all__ = ["acceleration_bounds", "JointAccelerationBounds", "is_viable"]
 
-_min = np.minimum.reduce
-
-
 def _resolve(lo: np.ndarray, hi: np.ndarray, v: np.ndarray) -> None:
     """In place: where ``lo > hi`` set both to the bound that decelerates ``v``."""
     cross = lo > hi
@@ -210,7 +207,6 @@ class JointAccelerationBounds:
         self._Y = np.empty(8 * n)
         self._Yv = self._Y.reshape(4, 2 * n)
         self._h = np.empty(2 * n)
-        self._gap = np.empty(n)
         # views made once (creating a view costs about as much as a small ufunc)
         self._Y0, self._Y1, self._Y2, self._Y3 = self._Yv
         self._h_up, self._h_dn = self._h[:n], self._h[n:]
@@ -307,10 +303,11 @@ class JointAccelerationBounds:
         np.maximum(h, self._neg_b2, out=h)           # never ask for more than b
         lo = self.lo
         np.negative(self._h_dn, out=lo)
-        gap = self._gap
-        np.add(self._h_up, self._h_dn, out=gap)      # hi − lo
-        if _min(gap) < 0.0:
-            _resolve(lo, self.hi, z[self.n:2 * self.n])
-            self.crossings += 1
-            return True
+        hl = h.tolist()                              # hi − lo = h_up + h_dn, in scalars
+        n = self.n
+        for i in range(n):
+            if hl[i] + hl[i + n] < 0.0:
+                _resolve(lo, self.hi, z[n:2 * n])
+                self.crossings += 1
+                return True
         return False

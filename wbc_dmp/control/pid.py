@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy._core.umath import clip as _clip   # the ufunc: np.clip's wrapper costs ~1 µs more
 
 from .config import PidConfig
 
@@ -18,15 +19,22 @@ class CartesianPid:
     with the current error; the clamp is the anti-windup). ``Kp, Kd, Ki`` are
     diagonal, per world axis.
 
-    Implementation: the gain blocks are stacked into one ``(3, 9)`` matrix acting on
-    ``[e; ė; S]`` with ``S = I / dt`` (so the integral update is a single add, and
-    ``Ki dt`` sits in the matrix); when ``dt`` changes, ``S`` is rescaled so that
-    ``I`` is unchanged. An update is six in-place ufuncs, one dot and one product.
+    Implementation: the state is one vector ``z = [e; ė; ẍ_r; S]`` with ``S = I / dt``
+    (so the integral update is a single add, and ``Ki dt`` sits in the matrix) and the law
+    is one product with the ``(3, 12)`` matrix ``[Kp Kd 1 Ki·dt]``; when ``dt`` changes,
+    ``S`` is rescaled so that ``I`` is unchanged. With the reference and the measurement
+    stacked (:meth:`update_stacked`), ``[e; ė; ẍ_r]`` is a single subtraction.
 
     Parameters
     ----------
     config : PidConfig
         Gains (1/s², 1/s, 1/s³) and the clamp (m·s).
+
+    Attributes
+    ----------
+    measured : array, shape (9,)
+        ``[x; ẋ; 0]``, the measured tool state read by :meth:`update_stacked` (write the
+        first six entries in place; the last three stay zero).
     """
 
     def __init__(self, config: PidConfig | None = None) -> None:
@@ -38,12 +46,14 @@ class CartesianPid:
         self._kd = np.array(cfg.kd)
         self._ki = np.array(cfg.ki)
         self._lim = np.array(cfg.integral_limit)
-        self._z = np.zeros(9)
+        self._z = np.zeros(12)
         self._e = self._z[0:3]
         self._ed = self._z[3:6]
-        self._S = self._z[6:9]
-        self._e_ed = self._z[0:6]
-        self._G = np.zeros((3, 9))
+        self._xdd = self._z[6:9]
+        self._eex = self._z[0:9]
+        self._S = self._z[9:12]
+        self.measured = np.zeros(9)
+        self._G = np.zeros((3, 12))
         self._lim_s = np.zeros(3)
         self._neg_lim_s = np.zeros(3)
         self._dt = math.nan
@@ -56,7 +66,7 @@ class CartesianPid:
         if math.isfinite(self._dt):
             scale = self._dt / dt
             self._S *= scale
-        self._G[:] = np.hstack([np.diag(self._kp), np.diag(self._kd), np.diag(self._ki * dt)])
+        self._G[:] = np.hstack([np.diag(self._kp), np.diag(self._kd), np.eye(3), np.diag(self._ki * dt)])
         self._lim_s[:] = self._lim / dt
         self._neg_lim_s[:] = -self._lim_s
         self._dt = dt
@@ -92,36 +102,46 @@ class CartesianPid:
         Returns
         -------
         a_star : array, shape (3,)
-            Desired tool acceleration (m/s²). A non-finite position or velocity
-            (reference) gives an all-NaN output and leaves the integral unchanged; a
-            non-finite ``xdd_ref`` gives a non-finite output (the integral has then
-            integrated a valid position error). No floating-point warning is raised.
+            Desired tool acceleration (m/s²). A non-finite measurement or reference gives an
+            all-NaN output and leaves the integral unchanged. No floating-point warning is
+            raised.
         """
+        try:
+            np.subtract(x_ref, x, out=self._e)
+            np.subtract(xd_ref, xd, out=self._ed)
+            self._xdd[:] = xdd_ref
+        except ValueError:
+            _shape_error(x=x, xd=xd, x_ref=x_ref, xd_ref=xd_ref, xdd_ref=xdd_ref)
+            raise
+        return self._law(dt, np.empty(3) if out is None else out)
+
+    def update_stacked(self, ref: np.ndarray, dt: float, out: np.ndarray) -> np.ndarray:
+        """:meth:`update` with the reference stacked and the measurement in :attr:`measured`.
+
+        Parameters
+        ----------
+        ref : array, shape (9,)
+            ``[x_r; ẋ_r; ẍ_r]`` (m, m/s, m/s²), e.g. a (3, 3) reference block raveled.
+        dt : float
+            Time since the last update (s), > 0.
+        out : array, shape (3,)
+            Output buffer (desired tool acceleration, m/s²).
+        """
+        np.subtract(ref, self.measured, out=self._eex)
+        return self._law(dt, out)
+
+    def _law(self, dt: float, out: np.ndarray) -> np.ndarray:
         if dt != self._dt:
             self._set_dt(dt)
-        if out is None:
-            out = np.empty(3)
-        e, S = self._e, self._S
-        try:
-            np.subtract(x_ref, x, out=e)
-            np.subtract(xd_ref, xd, out=self._ed)
-        except ValueError:
-            _shape_error(x=x, xd=xd, x_ref=x_ref, xd_ref=xd_ref)
-            raise
-        ee = self._e_ed
-        if not math.isfinite(ee.dot(ee)):
+        eex = self._eex
+        if not math.isfinite(sum(eex.tolist())):   # NaN or inf anywhere (no overflow of squares)
             # checked before any product with the gain matrix: 0 * inf would warn
             out[:] = math.nan
             return out
-        S += e
-        np.minimum(S, self._lim_s, out=S)
-        np.maximum(S, self._neg_lim_s, out=S)
+        S = self._S
+        S += self._e
+        _clip(S, self._neg_lim_s, self._lim_s, out=S)
         self._G.dot(self._z, out=out)
-        try:
-            out += xdd_ref
-        except ValueError:
-            _shape_error(xdd_ref=xdd_ref)
-            raise
         return out
 
 

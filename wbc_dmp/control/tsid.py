@@ -69,6 +69,7 @@ from enum import IntEnum
 
 import numpy as np
 import pinocchio as pin
+from numpy._core.umath import clip as _clip
 import proxsuite
 
 from ..robot.model import Robot
@@ -249,6 +250,10 @@ class TsidController:
         self._g = np.zeros(n)
         self._l = np.zeros(n)
         self._u = np.zeros(n)
+        self._ref9 = np.zeros(9)             # [x_ref; xd_ref; xdd_ref] for compute()
+        self._ref_x, self._ref_xd, self._ref_xdd = self._ref9[:3], self._ref9[3:6], self._ref9[6:]
+        self._meas = self.pid.measured       # [x; xd; 0] of the tool, read by the PID
+        self._meas_xd = self._meas[3:6]
         self._lo = self.bounds.lo            # the bounds object's buffers (stable)
         self._hi = self.bounds.hi
         self._qdd = np.zeros(n)
@@ -380,12 +385,43 @@ class TsidController:
             Joint torque (N·m), finite, within ``robot.limits.tau_max``. The path
             taken is in :attr:`status`.
         """
+        ref = self._ref9
+        try:
+            self._ref_x[:] = x_ref
+            self._ref_xd[:] = xd_ref
+            self._ref_xdd[:] = xdd_ref
+        except ValueError:
+            for name, a in (("x_ref", x_ref), ("xd_ref", xd_ref), ("xdd_ref", xdd_ref)):
+                if np.shape(a) != (3,):
+                    raise ValueError(f"{name} must have shape (3,), got {np.shape(a)}") from None
+            raise
+        return self._tick(q, v, ref, dt, out)
+
+    def compute_stacked(self, q, v, ref: np.ndarray, dt: float | None = None,
+                        out: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`compute` with the reference as one array (saves a few copies per tick).
+
+        Parameters
+        ----------
+        ref : array, shape (3, 3) or (9,), C-contiguous
+            Rows ``x_ref`` (m), ``xd_ref`` (m/s), ``xdd_ref`` (m/s²), e.g. the ``block`` of a
+            :class:`wbc_dmp.dmp.Reference`.
+
+        The other arguments and the result are those of :meth:`compute`.
+        """
+        if ref.shape != (9,):
+            if np.shape(ref) != (3, 3):
+                raise ValueError(f"ref must have shape (3, 3) or (9,), got {np.shape(ref)}")
+            ref = ref.reshape(9)
+        return self._tick(q, v, ref, dt, out)
+
+    def _tick(self, q, v, ref, dt, out):
         if dt is None:
             dt = self.dt
         elif dt != self.dt:
             dt = self._set_dt(dt)
         prof = self.profile
-        code = self._build(q, v, x_ref, xd_ref, xdd_ref, dt, prof)
+        code = self._build(q, v, ref, dt, prof)
         if prof:
             t0 = time.perf_counter_ns()
         if code == 0:
@@ -412,9 +448,8 @@ class TsidController:
         if code == 0:   # fast path of _decode
             self._M.dot(self._x_main, out=tau)
             tau += self._h
-            if math.isfinite(tau.dot(tau)):
-                np.minimum(tau, self._tau_max, out=tau)
-                np.maximum(tau, self._neg_tau_max, out=tau)
+            if math.isfinite(sum(tau.tolist())):
+                _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
             else:
                 code = self._decode(TickStatus.BRAKE, dt, tau)
                 self._needs_init = True
@@ -444,7 +479,13 @@ class TsidController:
             If the state or the reference is not finite (``compute`` degrades instead).
         """
         dt = self._set_dt(dt)
-        code = self._build(q, v, x_ref, xd_ref, xdd_ref, dt, False)
+        for name, a in (("x_ref", x_ref), ("xd_ref", xd_ref), ("xdd_ref", xdd_ref)):
+            if np.shape(a) != (3,):
+                raise ValueError(f"{name} must have shape (3,), got {np.shape(a)}")
+        self._ref_x[:] = x_ref
+        self._ref_xd[:] = xd_ref
+        self._ref_xdd[:] = xdd_ref
+        code = self._build(q, v, self._ref9, dt, False)
         if code == TickStatus.HOLD:
             raise ValueError(f"q and v must be finite, got q={q!r}, v={v!r}")
         if code == TickStatus.BRAKE:
@@ -478,8 +519,10 @@ class TsidController:
         return tau.copy() if out is None else out
 
     # -------------------------------------------------------------- stages
-    def _build(self, q, v, x_ref, xd_ref, xdd_ref, dt, prof) -> TickStatus:
-        """Fill the workspace. Returns SOLVED (data ready), BRAKE (bad reference) or HOLD."""
+    def _build(self, q, v, ref, dt, prof) -> TickStatus:
+        """Fill the workspace from the state and ``ref = [x_ref; xd_ref; xdd_ref]`` (9,).
+
+        Returns SOLVED (data ready), BRAKE (bad reference) or HOLD (bad state)."""
         if prof:
             t0 = time.perf_counter_ns()
         n = self.n
@@ -492,7 +535,7 @@ class TsidController:
                 if np.shape(a) != (n,):
                     raise ValueError(f"{name} must have shape ({n},), got {np.shape(a)}") from None
             raise
-        if not math.isfinite(z.dot(z)):
+        if not math.isfinite(sum(z.tolist())):
             return TickStatus.HOLD
         # bounds first: the braking fallback needs them whatever fails later
         self.bounds.compute_stacked(z)
@@ -512,14 +555,20 @@ class TsidController:
             return TickStatus.BRAKE
         self._J = J
         self._jdv = jdv
-        J.dot(vv, out=self._twist)
+        meas = self._meas
+        meas[:3] = oMf.translation
+        if self._use_ori:
+            J.dot(vv, out=self._twist)
+            meas[3:6] = self._xd
+        else:
+            J[:3].dot(vv, out=self._meas_xd)
         if prof:
             t1 = time.perf_counter_ns()
             self.stage_ns[1] = t1 - t0
             t0 = t1
 
         # task accelerations and the stacked residual
-        self.pid.update(oMf.translation, self._xd, x_ref, xd_ref, xdd_ref, dt, out=self._a_pos)
+        self.pid.update_stacked(ref, dt, self._a_pos)
         if self._use_ori:
             self._R_ref.dot(oMf.rotation.T, out=self._R_err)
             np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
@@ -529,7 +578,7 @@ class TsidController:
         np.subtract(jdv, self._a_task, out=r)
         if self._use_ori:
             r *= self._sw
-        if not math.isfinite(r.dot(r)):
+        if not math.isfinite(sum(r.tolist())):
             return TickStatus.BRAKE
         if prof:
             t1 = time.perf_counter_ns()
@@ -540,9 +589,8 @@ class TsidController:
         np.multiply(J, self._SW, out=self._A_top)
         self._AT.dot(self._A, out=self._H)
         self._r.dot(self._A, out=self._g)
-        h = self._h
-        np.subtract(self._neg_tau_max, h, out=self._l)
-        np.subtract(self._tau_max, h, out=self._u)
+        np.subtract(self._neg_tau_max, self._h, out=self._l)
+        np.subtract(self._tau_max, self._h, out=self._u)
         if prof:
             self.stage_ns[3] = time.perf_counter_ns() - t0
         return TickStatus.SOLVED
@@ -611,14 +659,14 @@ class TsidController:
                 self._brake_qdd(dt)
             self._M.dot(self._qdd_src, out=tau)
             tau += self._h
-            if not math.isfinite(tau.dot(tau)):
+            if not math.isfinite(sum(tau.tolist())):
                 if code == TickStatus.BRAKE:
                     raise FloatingPointError("non-finite braking torque")
                 code = TickStatus.BRAKE
                 self._brake_qdd(dt)
                 self._M.dot(self._qdd_src, out=tau)
                 tau += self._h
-                if not math.isfinite(tau.dot(tau)):
+                if not math.isfinite(sum(tau.tolist())):
                     raise FloatingPointError("non-finite braking torque")
             if code >= TickStatus.RELAXED:
                 self._needs_init = True   # the main QP's warm start is stale
@@ -631,7 +679,7 @@ class TsidController:
             self._qdd[:] = 0.0
             self._qdd_src = self._qdd
             tau[:] = self._h
-            if not math.isfinite(tau.dot(tau)):
+            if not math.isfinite(sum(tau.tolist())):
                 tau[:] = 0.0
         np.minimum(tau, self._tau_max, out=tau)
         np.maximum(tau, self._neg_tau_max, out=tau)

@@ -792,7 +792,7 @@ class Execution:
             if gl != self._goal_list:  # an unchanged value was checked when it arrived
                 if g.shape != (self.d,):
                     raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
-                if math.isfinite(float(g @ g)):
+                if math.isfinite(sum(gl)):
                     self._goal_list = gl
                     self._goal_meas[:] = g
                     new_meas = True
@@ -804,7 +804,7 @@ class Execution:
             if gv.shape != (self.d,):
                 raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
             gl = gv.tolist()
-            if gl != self._gd_list and not math.isfinite(float(gv @ gv)):
+            if gl != self._gd_list and not math.isfinite(sum(gl)):
                 self.goal_faults += 1
                 gv = self._zero
                 gl = self._zero.tolist()

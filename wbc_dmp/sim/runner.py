@@ -151,6 +151,7 @@ class ClosedLoop:
         goal0 = est.position.copy() if est.valid else self.dmp.goal_demo.copy()
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
+        ref_block = ref.block.reshape(9)   # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
         gvel = np.zeros(3)
         if profile:
@@ -189,7 +190,7 @@ class ClosedLoop:
             est.check_timeout(t)
             ca = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
-            ctrl.compute(q, v, ref.x, ref.xd, ref.xdd, dt, out=tau)
+            ctrl.compute_stacked(q, v, ref_block, dt, out=tau)
             cb = perf()
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
