@@ -346,8 +346,8 @@ def test_stacked_reference_gives_the_same_torque(robot, orientation):
     for q, v, x, xd, xdd in _sample_states(robot, 20, seed=5):
         ta = a.compute(q, v, x, xd, xdd)
         tb = b.compute_stacked(q, v, np.stack([x, xd, xdd]))
-        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_allclose(tb, ta, rtol=1e-9, atol=1e-9)   # rounding apart (SIMD alignment)
         assert a.status == b.status
-    np.testing.assert_array_equal(a.pid.integral, b.pid.integral)
+    np.testing.assert_allclose(b.pid.integral, a.pid.integral, rtol=1e-12, atol=1e-15)
     with pytest.raises(ValueError, match="ref must have shape"):
         b.compute_stacked(robot.q0, np.zeros(6), np.zeros((2, 3)))

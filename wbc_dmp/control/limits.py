@@ -216,6 +216,7 @@ class JointAccelerationBounds:
         self._neg_b2 = -np.concatenate([self.brake_accel, self.brake_accel])
         self.crossings = 0
         self.dt = -1.0
+        self._A = None
         self.set_dt(dt)
 
     def set_dt(self, dt: float) -> None:
@@ -244,7 +245,11 @@ class JointAccelerationBounds:
             (2.0 * b * P) / dt**2 + 0.25 * b**2,
             -0.5 * b,
         ])
-        self._A = np.ascontiguousarray(np.hstack([A, c[:, None]]))   # acts on [q; v; 1]
+        Ac = np.hstack([A, c[:, None]])    # acts on [q; v; 1]
+        if getattr(self, "_A", None) is None:
+            self._A = np.ascontiguousarray(Ac)
+        else:
+            self._A[:] = Ac   # in place: the compiled controller path holds this buffer
         self.dt = dt
 
     def compute(self, q, v, lo: np.ndarray | None = None, hi: np.ndarray | None = None):

@@ -63,6 +63,7 @@ The output torque is always clipped to the controller's (margined) effort limit.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from enum import IntEnum
@@ -74,10 +75,19 @@ import proxsuite
 
 from ..robot.model import Robot
 from .config import TsidConfig
-from .limits import JointAccelerationBounds
+from .limits import JointAccelerationBounds, _resolve
 from .pid import CartesianPid
 
-__all__ = ["TickStatus", "QpProblem", "TsidController", "STAGES"]
+try:
+    from . import _glue
+except ImportError:  # not built (no C compiler at install): the numpy implementation is used
+    _glue = None
+
+__all__ = ["TickStatus", "QpProblem", "TsidController", "STAGES", "ACCELERATED"]
+
+#: Whether controllers use the compiled per-tick arithmetic by default (built, and not
+#: disabled with the environment variable ``WBC_DMP_PURE_PYTHON=1``).
+ACCELERATED = _glue is not None and os.environ.get("WBC_DMP_PURE_PYTHON", "0") in ("", "0")
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -175,6 +185,12 @@ class TsidController:
     profile : bool
         Record the duration of each stage of the last tick in :attr:`stage_ns`
         (costs about 0.5 µs per tick).
+    accelerated : bool, optional
+        Do the per-tick arithmetic around Pinocchio and ProxQP (bounds, PID, QP data,
+        decoding) in the compiled module ``wbc_dmp.control._glue`` instead of numpy: the
+        same formulas on the same buffers, in a few calls instead of about thirty (numpy's
+        per-call overhead dominated the tick). Default: :data:`ACCELERATED`. ``True``
+        without the compiled module is an error.
 
     Attributes
     ----------
@@ -195,7 +211,8 @@ class TsidController:
     Not thread-safe (one workspace per controller).
     """
 
-    def __init__(self, robot: Robot, config: TsidConfig | None = None, *, profile: bool = False) -> None:
+    def __init__(self, robot: Robot, config: TsidConfig | None = None, *, profile: bool = False,
+                 accelerated: bool | None = None) -> None:
         cfg = TsidConfig() if config is None else config
         if not isinstance(cfg, TsidConfig):
             raise ValueError(f"config must be a TsidConfig, got {cfg!r}")
@@ -293,6 +310,20 @@ class TsidController:
         self._info_main = self._qp.results.info
         self._x_relaxed = self._qp_relaxed.results.x
         self._info_relaxed = self._qp_relaxed.results.info
+
+        if accelerated is None:
+            accelerated = ACCELERATED
+        if accelerated and _glue is None:
+            raise ValueError("accelerated=True, but wbc_dmp.control._glue is not built (reinstall with a C compiler: "
+                             "pip install -e .)")
+        self.accelerated = bool(accelerated)
+        self._glue = None
+        if self.accelerated:
+            b, pid = self.bounds, self.pid
+            self._glue = _glue.Glue(
+                n, self._z, b._A, b._Y, b._neg_b2, b._h, b.lo, pid._z, pid._G, pid._lim_s, pid._neg_lim_s,
+                pid.measured, self._P_post, self._SW, self._sw, self._A, self._r, self._a_task, self._H, self._g,
+                self._l, self._u, self._tau_max, self._neg_tau_max, (self._M, self._h, self._x_main))
 
         self.status = TickStatus.SOLVED
         self._counts = [0] * len(TickStatus)
@@ -413,6 +444,8 @@ class TsidController:
             if np.shape(ref) != (3, 3):
                 raise ValueError(f"ref must have shape (3, 3) or (9,), got {np.shape(ref)}")
             ref = ref.reshape(9)
+        if ref.dtype != np.float64:
+            ref = ref.astype(np.float64)
         return self._tick(q, v, ref, dt, out)
 
     def _tick(self, q, v, ref, dt, out):
@@ -446,11 +479,15 @@ class TsidController:
             t0 = t1
         tau = self._tau if out is None else out
         if code == 0:   # fast path of _decode
-            self._M.dot(self._x_main, out=tau)
-            tau += self._h
-            if math.isfinite(sum(tau.tolist())):
-                _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
+            if self._glue is not None:
+                finite = self._glue.decode(tau)
             else:
+                self._M.dot(self._x_main, out=tau)
+                tau += self._h
+                finite = math.isfinite(sum(tau.tolist()))
+                if finite:
+                    _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
+            if not finite:
                 code = self._decode(TickStatus.BRAKE, dt, tau)
                 self._needs_init = True
         else:
@@ -523,6 +560,8 @@ class TsidController:
         """Fill the workspace from the state and ``ref = [x_ref; xd_ref; xdd_ref]`` (9,).
 
         Returns SOLVED (data ready), BRAKE (bad reference) or HOLD (bad state)."""
+        if self._glue is not None:
+            return self._build_compiled(q, v, ref, dt, prof)
         if prof:
             t0 = time.perf_counter_ns()
         n = self.n
@@ -594,6 +633,74 @@ class TsidController:
         if prof:
             self.stage_ns[3] = time.perf_counter_ns() - t0
         return TickStatus.SOLVED
+
+    def _build_compiled(self, q, v, ref, dt, prof) -> TickStatus:
+        """:meth:`_build` with the arithmetic in ``_glue`` (same stages, same buffers)."""
+        if prof:
+            t0 = time.perf_counter_ns()
+        glue = self._glue
+        try:
+            crossed = glue.state(q, v)
+        except (TypeError, ValueError, BufferError):
+            q, v = self._as_state(q, v)
+            crossed = glue.state(q, v)
+        if crossed == 4:
+            return TickStatus.HOLD
+        if crossed:
+            _resolve(self._lo, self._hi, self._v)
+            self.bounds.crossings += 1
+        if prof:
+            t1 = time.perf_counter_ns()
+            self.stage_ns[0] = t1 - t0
+            t0 = t1
+
+        model, data, fid, vv = self.model, self.data, self.fid, self._v
+        try:
+            pin.computeAllTerms(model, data, self._q, vv)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)
+            jdv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
+            oMf = pin.updateFramePlacement(model, data, fid)
+        except Exception:
+            return TickStatus.BRAKE
+        self._J = J
+        self._jdv = jdv
+        if prof:
+            t1 = time.perf_counter_ns()
+            self.stage_ns[1] = t1 - t0
+            t0 = t1
+
+        pid = self.pid
+        if dt != pid._dt:
+            pid._set_dt(dt)
+        if self._use_ori:
+            J.dot(vv, out=self._twist)
+            self._R_ref.dot(oMf.rotation.T, out=self._R_err)
+            np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
+            np.multiply(self._omega, self._kd_o, out=self._tmp3)
+            self._a_ori -= self._tmp3
+        if glue.task(J, jdv, oMf.translation, ref):
+            return TickStatus.BRAKE
+        if prof:
+            t1 = time.perf_counter_ns()
+            self.stage_ns[2] = t1 - t0
+            t0 = t1
+        glue.qp_data(J)
+        if prof:
+            self.stage_ns[3] = time.perf_counter_ns() - t0
+        return TickStatus.SOLVED
+
+    def _as_state(self, q, v):
+        """``q, v`` as float64 arrays of shape (n,), or a ValueError naming the bad one."""
+        out = []
+        for name, a in (("q", q), ("v", v)):
+            try:
+                a = np.ascontiguousarray(a, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a numeric array of shape ({self.n},), got {a!r}") from None
+            if a.shape != (self.n,):
+                raise ValueError(f"{name} must have shape ({self.n},), got {a.shape}")
+            out.append(a)
+        return out
 
     def _solve_chain(self, warm_failed: bool = False) -> TickStatus:
         """Warm solve; else re-init and cold solve; else closest feasible; else BRAKE."""

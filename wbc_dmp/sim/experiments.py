@@ -77,15 +77,17 @@ def controller_config(rate_hz: float):
 
 
 def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
-              profile: bool = False) -> ClosedLoop:
-    """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate."""
+              profile: bool = False, accelerated: bool | None = None) -> ClosedLoop:
+    """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
+
+    ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default)."""
     robot = robot or load_ur5()
     dmp = experiment_dmp()
     if target is None:
         target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
     cfg = controller_config(rate_hz)
-    ctrl = TsidController(robot, cfg, profile=profile)
+    ctrl = TsidController(robot, cfg, profile=profile, accelerated=accelerated)
     plant_cfg = replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt))
     return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), GoalEstimator(3, velocity_cutoff_hz=1.0))
 

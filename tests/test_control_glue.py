@@ -1,0 +1,129 @@
+"""The compiled per-tick arithmetic (wbc_dmp.control._glue) against the numpy reference path:
+same QP data, same torques, same fault handling, tick after tick."""
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from test_control_tsid import _config, _sample_states
+from wbc_dmp.control import TickStatus, TsidController, tsid
+from wbc_dmp.robot import load_ur5
+from wbc_dmp.sim.experiments import experiments, make_loop
+
+pytestmark = pytest.mark.skipif(tsid._glue is None, reason="wbc_dmp.control._glue is not built")
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_ur5()
+
+
+def _pair(robot, orientation=0.0, **kw):
+    cfg = _config(orientation)
+    return TsidController(robot, cfg, accelerated=False, **kw), TsidController(robot, cfg, accelerated=True, **kw)
+
+
+def test_ci_builds_the_compiled_module():
+    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
+    if os.environ.get("CI"):
+        assert tsid._glue is not None and tsid.ACCELERATED
+
+
+@pytest.mark.parametrize("orientation", [0.0, 0.1])
+def test_problem_data_match(robot, orientation):
+    ref_ctrl, fast = _pair(robot, orientation)
+    crossings = 0
+    for q, v, x, xd, xdd in _sample_states(robot, 60, seed=11):
+        a = ref_ctrl.build_problem(q, v, x, xd, xdd).copy()
+        b = fast.build_problem(q, v, x, xd, xdd).copy()
+        for name in ("H", "g", "C", "l", "u", "l_box", "u_box", "M", "h", "J", "Jdot_v", "a_task"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-12, atol=1e-9, err_msg=name)
+        crossings = fast.bounds.crossings
+    assert crossings == ref_ctrl.bounds.crossings
+    np.testing.assert_allclose(fast.pid.integral, ref_ctrl.pid.integral, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("orientation", [0.0, 0.1])
+def test_torques_and_statuses_match(robot, orientation):
+    ref_ctrl, fast = _pair(robot, orientation)
+    for q, v, x, xd, xdd in _sample_states(robot, 60, seed=12):
+        ta = ref_ctrl.compute(q, v, x, xd, xdd)
+        tb = fast.compute(q, v, x, xd, xdd)
+        assert fast.status == ref_ctrl.status
+        np.testing.assert_allclose(tb, ta, rtol=1e-6, atol=1e-6)
+        assert np.all(np.abs(tb) <= np.asarray(robot.limits.tau_max))
+
+
+def test_faults_match(robot):
+    ref_ctrl, fast = _pair(robot)
+    q, v = robot.q0, np.zeros(6)
+    x = robot.tool_position(q)
+    z = np.zeros(3)
+    for c in (ref_ctrl, fast):
+        c.compute(q, v, x, z, z)
+    I0 = fast.pid.integral
+    cases = [
+        ((np.full(6, np.nan), v, x, z, z), TickStatus.HOLD),
+        ((q, np.array([0, 0, np.inf, 0, 0, 0.0]), x, z, z), TickStatus.HOLD),
+        ((q, v, np.array([np.nan, 0, 0]), z, z), TickStatus.BRAKE),
+        ((q, v, x, z, np.array([0, np.inf, 0.0])), TickStatus.BRAKE),
+    ]
+    for args, expected in cases:
+        ta = ref_ctrl.compute(*args)
+        tb = fast.compute(*args)
+        assert ref_ctrl.status == fast.status == expected
+        np.testing.assert_allclose(tb, ta, rtol=1e-9, atol=1e-9)
+        assert np.all(np.isfinite(tb))
+    np.testing.assert_array_equal(fast.pid.integral, I0)   # bad references never reach the integral
+    # lists and integer arrays are accepted like by the numpy path; wrong shapes name the argument
+    tb = fast.compute(list(q), [0] * 6, x, z, z)
+    assert np.all(np.isfinite(tb))
+    with pytest.raises(ValueError, match="q must have shape"):
+        fast.compute(np.zeros(5), v, x, z, z)
+    with pytest.raises(ValueError, match="v must have shape"):
+        fast.compute(q, np.zeros(7), x, z, z)
+
+
+def test_control_period_change_rebinds_nothing(robot):
+    """A new dt rebuilds the bound maps in place, so the compiled path sees them."""
+    ref_ctrl, fast = _pair(robot)
+    for k, (q, v, x, xd, xdd) in enumerate(_sample_states(robot, 20, seed=13)):
+        dt = (0.002, 0.008, 1 / 60)[k % 3]
+        ta = ref_ctrl.compute(q, v, x, xd, xdd, dt)
+        tb = fast.compute(q, v, x, xd, xdd, dt)
+        assert fast.status == ref_ctrl.status
+        np.testing.assert_allclose(tb, ta, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(fast.bounds.hi, ref_ctrl.bounds.hi, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_closed_loop_runs_match(robot):
+    """Two seconds of E-3 at 500 Hz: the same motion with either path (the QP's tolerance apart)."""
+    e = experiments()["E-3"]
+    logs = [make_loop(500.0, 0, robot=robot, accelerated=acc).run(e.deadline, 2.0) for acc in (False, True)]
+    a, b = logs
+    assert np.max(np.abs(a.tool - b.tool)) < 1e-6
+    np.testing.assert_array_equal(a.status, b.status)
+    assert np.max(np.abs(a.tau - b.tau)) < 1e-3
+
+
+def test_crossed_bounds_are_resolved_alike(robot):
+    """States outside the limits, moving fast: where lo > hi both paths resolve the same way."""
+    ref_ctrl, fast = _pair(robot)
+    L = robot.limits
+    rng = np.random.default_rng(14)
+    x = robot.tool_position(robot.q0)
+    z = np.zeros(3)
+    for _ in range(200):
+        q = rng.uniform(L.q_min - 0.3, L.q_max + 0.3)
+        v = rng.uniform(-3.0, 3.0, 6) * L.v_max
+        ref_ctrl.compute(q, v, x, z, z)
+        fast.compute(q, v, x, z, z)
+        np.testing.assert_allclose(fast.bounds.lo, ref_ctrl.bounds.lo, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(fast.bounds.hi, ref_ctrl.bounds.hi, rtol=1e-12, atol=1e-9)
+        assert np.all(fast.bounds.lo <= fast.bounds.hi)
+        assert fast.status == ref_ctrl.status
+    assert fast.bounds.crossings == ref_ctrl.bounds.crossings > 10

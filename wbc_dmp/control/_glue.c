@@ -1,0 +1,380 @@
+/*
+ * The per-tick arithmetic of the TSID controller around Pinocchio and ProxQP, compiled.
+ *
+ * The numpy implementation in tsid.py / limits.py / pid.py is the reference: this file
+ * computes exactly the same quantities (same formulas, same order of the min/max/clip
+ * operations, sums in a different order) on the same preallocated buffers, so that one
+ * control tick is a handful of calls instead of about thirty small numpy calls, whose
+ * per-call overhead (0.3-0.8 us each) dominated the tick. tests/test_control_glue.py holds
+ * the two paths against each other.
+ *
+ *   Glue(n, buffers...)      binds the controller's buffers once (pointers kept, arrays kept alive)
+ *   .state(q, v) -> int      z = [q; v; 1]; 4 (HOLD) if not finite; joint acceleration bounds
+ *                            (limits.JointAccelerationBounds.compute_stacked); 1 if lo > hi somewhere
+ *   .task(J, jdv, p, ref)    tool velocity, Cartesian PID (pid.CartesianPid.update_stacked) and the
+ *                 -> int     stacked residual; 3 (BRAKE) if the reference or the residual is not finite
+ *   .qp_data(J)              A = [W^1/2 J; w_q^1/2 I], H = A^T A, g = A^T r, l/u = -+tau_max - h
+ *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
+ *                            if not finite
+ *
+ * Per-tick arguments may be strided (Pinocchio returns column-major matrices); the bound
+ * buffers are the controller's own C-contiguous float64 arrays, except M, h (Pinocchio's
+ * data.M, data.nle) and x (ProxQP's results.x), which are read through their strides.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#define MAXN 32
+
+typedef struct {
+    double *p;
+    Py_ssize_t s0, s1; /* strides in elements */
+} View;
+
+typedef struct {
+    PyObject_HEAD
+    int n;
+    PyObject *keep;
+    /* limits */
+    double *z, *A_lim, *Y, *neg_b2, *hb, *lo;
+    /* pid */
+    double *zz, *G, *lim_s, *neg_lim_s, *meas;
+    /* qp data */
+    double *P_post, *SW, *sw, *A, *r, *a_task, *H, *g, *l, *u, *tau_max, *neg_tau_max;
+    /* external workspaces, read through strides */
+    View M, nle, x;
+} Glue;
+
+/* A float64 buffer of `len` elements (ndim 1 or 2 with `cols` columns), pointer and strides. */
+static int
+bind(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, int contiguous, View *out, const char *name)
+{
+    Py_buffer b;
+    int flags = PyBUF_FORMAT | (contiguous ? (PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) : PyBUF_STRIDES);
+    if (PyObject_GetBuffer(obj, &b, flags) < 0)
+        return -1;
+    int ok = b.itemsize == 8 && b.format != NULL && b.format[strlen(b.format) - 1] == 'd';
+    if (ok) {
+        if (cols == 0)
+            ok = b.ndim == 1 && b.shape[0] == rows;
+        else
+            ok = b.ndim == 2 && b.shape[0] == rows && b.shape[1] == cols;
+    }
+    if (!ok) {
+        if (cols == 0)
+            PyErr_Format(PyExc_ValueError, "%s: expected a float64 array of shape (%zd,)", name, rows);
+        else
+            PyErr_Format(PyExc_ValueError, "%s: expected a float64 array of shape (%zd, %zd)", name, rows, cols);
+        PyBuffer_Release(&b);
+        return -1;
+    }
+    out->p = (double *)b.buf;
+    out->s0 = b.strides[0] / 8;
+    out->s1 = b.ndim == 2 ? b.strides[1] / 8 : 0;
+    PyBuffer_Release(&b); /* the object is kept alive by Glue.keep; numpy buffers do not move */
+    return 0;
+}
+
+static void
+Glue_dealloc(Glue *self)
+{
+    Py_XDECREF(self->keep);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int
+Glue_init(Glue *self, PyObject *args, PyObject *kwds)
+{
+    int n;
+    PyObject *o[24];
+    (void)kwds;
+    if (!PyArg_ParseTuple(args, "iOOOOOOOOOOOOOOOOOOOOOOOO", &n, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
+                          &o[17], &o[18], &o[19], &o[20], &o[21], &o[22], &o[23]))
+        return -1;
+    if (n < 1 || n > MAXN) {
+        PyErr_Format(PyExc_ValueError, "n must be in [1, %d], got %d", MAXN, n);
+        return -1;
+    }
+    self->n = n;
+    Py_ssize_t N2 = 2 * n, nz = 2 * n + 1, m = 6 + n;
+    View v;
+#define BIND(i, field, rows, cols, name)                 \
+    if (bind(o[i], rows, cols, 1, &v, name) < 0)         \
+        return -1;                                       \
+    self->field = v.p;
+    BIND(0, z, nz, 0, "z")
+    BIND(1, A_lim, 4 * N2, nz, "A_lim")
+    BIND(2, Y, 4 * N2, 0, "Y")
+    BIND(3, neg_b2, N2, 0, "neg_b2")
+    BIND(4, hb, N2, 0, "h")
+    BIND(5, lo, n, 0, "lo")
+    BIND(6, zz, 12, 0, "pid_z")
+    BIND(7, G, 3, 12, "pid_G")
+    BIND(8, lim_s, 3, 0, "lim_s")
+    BIND(9, neg_lim_s, 3, 0, "neg_lim_s")
+    BIND(10, meas, 9, 0, "measured")
+    BIND(11, P_post, n, nz, "P_post")
+    BIND(12, SW, 6, n, "SW")
+    BIND(13, sw, 6, 0, "sw")
+    BIND(14, A, m, n, "A")
+    BIND(15, r, m, 0, "r")
+    BIND(16, a_task, 6, 0, "a_task")
+    BIND(17, H, n, n, "H")
+    BIND(18, g, n, 0, "g")
+    BIND(19, l, n, 0, "l")
+    BIND(20, u, n, 0, "u")
+    BIND(21, tau_max, n, 0, "tau_max")
+#undef BIND
+    if (bind(o[22], n, 0, 1, &v, "neg_tau_max") < 0)
+        return -1;
+    self->neg_tau_max = v.p;
+    /* o[23] = (M, nle, x): external, strided, read-only */
+    if (!PyTuple_Check(o[23]) || PyTuple_GET_SIZE(o[23]) != 3) {
+        PyErr_SetString(PyExc_ValueError, "external: expected a tuple (M, nle, x)");
+        return -1;
+    }
+    if (bind(PyTuple_GET_ITEM(o[23], 0), n, n, 0, &self->M, "M") < 0 ||
+        bind(PyTuple_GET_ITEM(o[23], 1), n, 0, 0, &self->nle, "nle") < 0 ||
+        bind(PyTuple_GET_ITEM(o[23], 2), n, 0, 0, &self->x, "x") < 0)
+        return -1;
+    PyObject *keep = PyTuple_GetSlice(args, 1, 25);
+    if (keep == NULL)
+        return -1;
+    Py_XSETREF(self->keep, keep);
+    return 0;
+}
+
+/* A per-tick argument: float64, `rows` (x `cols`) elements, any strides. */
+static int
+arg(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, View *out, const char *name)
+{
+    return bind(obj, rows, cols, 0, out, name);
+}
+
+static inline double
+dmin(double a, double b)
+{
+    return b < a ? b : a; /* np.minimum for finite values */
+}
+
+static inline double
+dmax(double a, double b)
+{
+    return b > a ? b : a;
+}
+
+static PyObject *
+Glue_state(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "state(q, v)");
+        return NULL;
+    }
+    const int n = self->n, N2 = 2 * n, nz = 2 * n + 1;
+    View q, v;
+    if (arg(args[0], n, 0, &q, "q") < 0 || arg(args[1], n, 0, &v, "v") < 0)
+        return NULL;
+    double *z = self->z, s = 0.0;
+    for (int i = 0; i < n; i++) {
+        z[i] = q.p[i * q.s0];
+        z[n + i] = v.p[i * v.s0];
+        s += z[i] + z[n + i];
+    }
+    if (!isfinite(s))
+        return PyLong_FromLong(4);
+    /* Y = A_lim [q; v; 1]; rows: velocity, position, discriminant, -v/dt - b/2 (each 2n) */
+    double *Y = self->Y;
+    const double *A = self->A_lim;
+    for (int i = 0; i < 4 * N2; i++) {
+        const double *row = A + (Py_ssize_t)i * nz;
+        double acc = 0.0;
+        for (int j = 0; j < nz; j++)
+            acc += row[j] * z[j];
+        Y[i] = acc;
+    }
+    double *Y0 = Y, *Y1 = Y + N2, *Y2 = Y + 2 * N2, *Y3 = Y + 3 * N2, *h = self->hb;
+    for (int i = 0; i < N2; i++) {
+        double d = sqrt(dmax(Y2[i], 0.0)) + Y3[i];
+        Y2[i] = d;
+        h[i] = dmax(dmin(dmin(Y0[i], Y1[i]), d), self->neg_b2[i]);
+    }
+    int crossed = 0;
+    for (int i = 0; i < n; i++) {
+        self->lo[i] = -h[n + i];
+        crossed |= h[i] + h[n + i] < 0.0;
+    }
+    return PyLong_FromLong(crossed);
+}
+
+static PyObject *
+Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "task(J, jdv, p, ref)");
+        return NULL;
+    }
+    const int n = self->n;
+    View J, jdv, p, ref;
+    if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 6, 0, &jdv, "jdv") < 0 ||
+        arg(args[2], 3, 0, &p, "p") < 0 || arg(args[3], 9, 0, &ref, "ref") < 0)
+        return NULL;
+    const double *vel = self->z + n;
+    double *meas = self->meas, *zz = self->zz, *a = self->a_task, s = 0.0;
+    for (int i = 0; i < 3; i++) {
+        double acc = 0.0;
+        for (int j = 0; j < n; j++)
+            acc += J.p[i * J.s0 + j * J.s1] * vel[j];
+        meas[i] = p.p[i * p.s0];
+        meas[3 + i] = acc;
+    }
+    for (int k = 0; k < 9; k++) {
+        zz[k] = ref.p[k * ref.s0] - meas[k]; /* [e; e_dot; xdd_ref] */
+        s += zz[k];
+    }
+    if (!isfinite(s)) {
+        a[0] = a[1] = a[2] = NAN; /* as the PID: NaN out, integral untouched */
+        return PyLong_FromLong(3);
+    }
+    for (int i = 0; i < 3; i++) { /* S += e, clamped (anti-windup) */
+        double S = zz[9 + i] + zz[i];
+        zz[9 + i] = dmin(dmax(S, self->neg_lim_s[i]), self->lim_s[i]);
+    }
+    for (int i = 0; i < 3; i++) {
+        const double *row = self->G + 12 * i;
+        double acc = 0.0;
+        for (int k = 0; k < 12; k++)
+            acc += row[k] * zz[k];
+        a[i] = acc;
+    }
+    double *r = self->r;
+    s = 0.0;
+    for (int i = 0; i < 6; i++) {
+        r[i] = (jdv.p[i * jdv.s0] - a[i]) * self->sw[i];
+        s += r[i];
+    }
+    if (!isfinite(s))
+        return PyLong_FromLong(3);
+    return PyLong_FromLong(0);
+}
+
+static PyObject *
+Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 1) {
+        PyErr_SetString(PyExc_TypeError, "qp_data(J)");
+        return NULL;
+    }
+    const int n = self->n, nz = 2 * n + 1, m = 6 + n;
+    View J;
+    if (arg(args[0], 6, n, &J, "J") < 0)
+        return NULL;
+    double *r = self->r, *A = self->A, *H = self->H, *g = self->g;
+    for (int i = 0; i < n; i++) { /* r_post = P_post [q; v; 1] */
+        const double *row = self->P_post + (Py_ssize_t)i * nz;
+        double acc = 0.0;
+        for (int j = 0; j < nz; j++)
+            acc += row[j] * self->z[j];
+        r[6 + i] = acc;
+    }
+    for (int i = 0; i < 6; i++)
+        for (int j = 0; j < n; j++)
+            A[i * n + j] = J.p[i * J.s0 + j * J.s1] * self->SW[i * n + j];
+    for (int a = 0; a < n; a++) {
+        double acc = 0.0;
+        for (int i = 0; i < m; i++)
+            acc += r[i] * A[i * n + a];
+        g[a] = acc;
+        for (int b = a; b < n; b++) {
+            double hab = 0.0;
+            for (int i = 0; i < m; i++)
+                hab += A[i * n + a] * A[i * n + b];
+            H[a * n + b] = H[b * n + a] = hab;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        double h = self->nle.p[i * self->nle.s0];
+        self->l[i] = self->neg_tau_max[i] - h;
+        self->u[i] = self->tau_max[i] - h;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Glue_decode(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 1) {
+        PyErr_SetString(PyExc_TypeError, "decode(tau)");
+        return NULL;
+    }
+    const int n = self->n;
+    Py_buffer b;
+    if (PyObject_GetBuffer(args[0], &b, PyBUF_FORMAT | PyBUF_STRIDES | PyBUF_WRITABLE) < 0)
+        return NULL;
+    if (b.itemsize != 8 || b.ndim != 1 || b.shape[0] != n || b.format[strlen(b.format) - 1] != 'd') {
+        PyBuffer_Release(&b);
+        PyErr_Format(PyExc_ValueError, "tau: expected a writable float64 array of shape (%d,)", n);
+        return NULL;
+    }
+    double tau[MAXN], s = 0.0;
+    const View M = self->M, x = self->x, h = self->nle;
+    for (int i = 0; i < n; i++) {
+        double acc = 0.0;
+        for (int j = 0; j < n; j++)
+            acc += M.p[i * M.s0 + j * M.s1] * x.p[j * x.s0];
+        tau[i] = acc + h.p[i * h.s0];
+        s += tau[i];
+    }
+    int finite = isfinite(s);
+    char *out = (char *)b.buf;
+    for (int i = 0; i < n; i++) {
+        double t = finite ? dmin(dmax(tau[i], self->neg_tau_max[i]), self->tau_max[i]) : tau[i];
+        *(double *)(out + i * b.strides[0]) = t;
+    }
+    PyBuffer_Release(&b);
+    return PyBool_FromLong(finite);
+}
+
+static PyMethodDef Glue_methods[] = {
+    {"state", (PyCFunction)(void (*)(void))Glue_state, METH_FASTCALL,
+     "state(q, v) -> 0, 1 (bounds crossed) or 4 (non-finite state)"},
+    {"task", (PyCFunction)(void (*)(void))Glue_task, METH_FASTCALL,
+     "task(J, jdv, p, ref) -> 0 or 3 (non-finite reference or residual)"},
+    {"qp_data", (PyCFunction)(void (*)(void))Glue_qp_data, METH_FASTCALL, "qp_data(J): H, g, l, u"},
+    {"decode", (PyCFunction)(void (*)(void))Glue_decode, METH_FASTCALL,
+     "decode(tau) -> finite: tau = clip(M x + h)"},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject GlueType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "wbc_dmp.control._glue.Glue",
+    .tp_basicsize = sizeof(Glue),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "The TSID controller's per-tick arithmetic on its bound buffers (see tsid.py).",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Glue_init,
+    .tp_dealloc = (destructor)Glue_dealloc,
+    .tp_methods = Glue_methods,
+};
+
+static struct PyModuleDef glue_module = {PyModuleDef_HEAD_INIT, "_glue",
+                                         "Compiled per-tick arithmetic of the TSID controller.", -1, NULL,
+                                         NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC
+PyInit__glue(void)
+{
+    if (PyType_Ready(&GlueType) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(&glue_module);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(&GlueType);
+    if (PyModule_AddObject(m, "Glue", (PyObject *)&GlueType) < 0) {
+        Py_DECREF(&GlueType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
