@@ -411,3 +411,29 @@ def test_fit_leaves_the_callers_arrays_alone(demo):
     dmp = Dmp.fit(t, Y)
     Y[0, 0] = 5.0  # still writable, and not shared with the model
     assert dmp.y_demo[0, 0] == 0.0
+
+
+@pytest.mark.parametrize("system", ["exponential", "polynomial"])
+def test_copies_of_a_running_execution_are_independent_and_exact(system):
+    """copy.deepcopy / pickle of a running Execution (and its Reference) step exactly like the
+    original: the internal views are rebound to the copy's own buffers, not detached."""
+    import copy
+    import pickle
+
+    t = np.linspace(0.0, 2.0, 201)
+    Y = np.stack([t, np.sin(t), 0.5 * t ** 2], axis=1)
+    ex = Dmp.fit(t, Y, system=system).start(2.0)
+    ref = Reference.zeros(3)
+    for _ in range(30):
+        ex.step(0.01, 1.5, goal=Y[-1] + 0.01, goal_velocity=np.array([0.05, 0.0, 0.0]), out=ref)
+    copies = [copy.deepcopy(ex), pickle.loads(pickle.dumps(ex))]
+    refs = [copy.deepcopy(ref) for _ in copies]
+    for k in range(60):
+        g = Y[-1] + 0.01 * (k % 7 == 0)
+        ex.step(0.01, 1.5, goal=g, out=ref)
+        for c, r in zip(copies, refs):
+            c.step(0.01, 1.5, goal=g, out=r)
+            np.testing.assert_array_equal(r.block, ref.block)
+            np.testing.assert_array_equal(c.x, ex.x)
+            np.testing.assert_array_equal(c.v, ex.v)
+    assert copies[0]._zf is not ex._zf and np.shares_memory(copies[0].v, copies[0]._zf)

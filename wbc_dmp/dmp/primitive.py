@@ -182,6 +182,13 @@ class Reference:
         b = np.zeros((3, d))
         return cls(b[0], b[1], b[2], b)
 
+    def __deepcopy__(self, memo):
+        # numpy copies a view as an independent array: rebuild the rows as views of the new block
+        if self.block is None:
+            return Reference(self.x.copy(), self.xd.copy(), self.xdd.copy())
+        b = self.block.copy()
+        return Reference(b[0], b[1], b[2], b)
+
 
 class Dmp:
     """A discrete DMP learned from one demonstration, formulation (7)/(21).
@@ -434,6 +441,32 @@ class Execution:
     substeps_taken : int
         Extra phase-time sub-steps taken because the phase ran fast (small tau).
     """
+
+    # attributes that are views of other attributes: numpy's deepcopy/pickle would detach them
+    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_SBT_top", "_u")
+
+    def _bind_views(self):
+        d = self.d
+        zf = self._zf
+        self._z = zf[:2]
+        self.v = zf[1]
+        self._FF = zf[2:]
+        self._Fa = zf[2]
+        self._Fb = zf[3]
+        self._S = self._S_aug[:, :d]
+        self._SBT_top = self._SBT[:d]
+        self._u = self._y[:d]
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for k in self._VIEWS:
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state):
+        """Copies (``copy.deepcopy``, pickle) get their own views of their own buffers."""
+        self.__dict__.update(state)
+        self._bind_views()
 
     def __init__(self, dmp: Dmp, deadline: float, x0=None, goal=None):
         cfg = dmp.config
@@ -866,9 +899,7 @@ class Execution:
         if tau_b != self._O_key[0] or taudot != self._O_key[1]:
             itau2 = 1.0 / (tau_b * tau_b)
             O[1, 1] = 1.0 / tau_b
-            O[2, 0] = -self._K * itau2
-            O[2, 1] = -(self._D + taudot) * itau2
-            O[2, 3] = itau2
+            O[2] = (-self._K * itau2, -(self._D + taudot) * itau2, 0.0, itau2)
             self._O_key = (tau_b, taudot)
         if out is None:
             out = Reference.zeros(self.d)

@@ -63,6 +63,15 @@ class Discretisation:
         self.M[0, 0] = self.M[1, 1] = 1.0
         self._m = self.M.reshape(-1)
 
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        del state["_m"]   # a view of M: rebuilt, not copied
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._m = self.M.reshape(-1)
+
     @property
     def P(self) -> np.ndarray:
         """State transition ``exp(A h)``, shape (2, 2)."""
@@ -116,15 +125,8 @@ class Discretisation:
             ye, yv = g0e, g0v - h
             g1e = (-D * ye - yv) / (K * h)
             g1v = ye / h
-        m = self._m  # flat view: item assignment is the cheapest way in
-        m[0] = ex * (C - mu * S)
-        m[1] = p01
-        m[2] = g0e - g1e
-        m[3] = g1e
-        m[4] = -K * p01
-        m[5] = p11
-        m[6] = g0v - g1v
-        m[7] = g1v
+        # one assignment through the flat view (cheaper than eight item assignments)
+        self._m[:] = (ex * (C - mu * S), p01, g0e - g1e, g1e, -K * p01, p11, g0v - g1v, g1v)
 
     def step(self, zf: np.ndarray, tmp: np.ndarray) -> None:
         """Advance the state rows of ``zf = [e; v; F_a; F_b]`` (shape (4, d)) in place.
