@@ -12,11 +12,13 @@ Usage::
    ``perf_counter_ns`` (garbage collector off; best of ``--passes`` passes, i.e. the pass
    with the lowest median, to reject passes slowed down by neighbours on a shared machine):
 
-   ``limits``      joint acceleration bounds (JointAccelerationBounds.compute_stacked)
+   ``limits``      joint acceleration bounds (JointAccelerationBounds.compute_stacked, the numpy path)
    ``kinematics``  computeAllTerms (FK, J, M, h) + frame Jacobian + J̇q̇ + frame placement
    ``qp``          proxsuite dense QP update + warm-started solve (built once)
-   ``decode``      τ = M q̈ + h, finiteness check, clip
-   ``controller``  the whole TsidController.compute (limits + kinematics + PID + QP data + QP + decode)
+   ``decode``      τ = M q̈ + h, finiteness check, clip (numpy)
+   ``controller``  the whole TsidController.compute (limits + kinematics + PID + QP data + QP + decode),
+                   with the compiled per-tick arithmetic when it is built
+   ``controller, numpy glue``  the same with ``accelerated=False``
    ``aba``         one Plant physics step (pinocchio.aba + semi-implicit Euler + limit check),
                    timed in the closed-loop run
    ``closed-loop tick``  controller + the plant steps of one control period, in the closed loop
@@ -40,6 +42,7 @@ import proxsuite
 import qpsolvers
 
 from wbc_dmp.control import STAGES, TickStatus, TsidController
+from wbc_dmp.control.tsid import ACCELERATED
 from wbc_dmp.robot import Plant, load_ur5
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -213,9 +216,9 @@ def main(argv=None) -> int:
             ns.append(time.perf_counter_ns() - t0)
         return ns
 
-    def p_controller():
+    def p_controller(accelerated=None):
         # the whole TsidController.compute, replayed on the recorded states (same sequence)
-        c3 = TsidController(robot)
+        c3 = TsidController(robot, accelerated=accelerated)
         c3.reset(Q[0])
         ns = []
         for k in range(N):
@@ -252,7 +255,8 @@ def main(argv=None) -> int:
         return min(runs, key=lambda mp: mp[0])
 
     for name, fn in (("limits", p_limits), ("kinematics", p_kinematics), ("qp", p_qp),
-                     ("decode", p_decode), ("controller", p_controller), ("baseline", p_baseline)):
+                     ("decode", p_decode), ("controller", p_controller),
+                     ("controller, numpy glue", lambda: p_controller(False)), ("baseline", p_baseline)):
         res[name] = best(fn)
     res["aba"] = stats(aba_ns)
     res["closed-loop tick"] = stats(tick_ns)
@@ -281,16 +285,19 @@ def main(argv=None) -> int:
           f"plant limit violations: {'yes' if rec.any_violation else 'none'}; replay QP failures {bad[0]}")
     print(f"per-stage replays: best of {R} passes over {N} ticks (gc off); aba and the closed-loop "
           f"tick from the closed-loop run itself")
-    print(f"{'stage':<17} {'median µs':>10} {'p99 µs':>10}")
-    for name in ("limits", "kinematics", "qp", "decode", "controller", "aba", "closed-loop tick", "baseline"):
+    print(f"{'stage':<24} {'median µs':>10} {'p99 µs':>10}")
+    for name in ("limits", "kinematics", "qp", "decode", "controller", "controller, numpy glue", "aba",
+                 "closed-loop tick", "baseline"):
         m, p99 = res[name]
-        print(f"{name:<17} {m:10.2f} {p99:10.2f}")
+        print(f"{name:<24} {m:10.2f} {p99:10.2f}")
     med = np.median(prof, axis=0) / 1e3
     print("in-situ breakdown of compute() (median µs, profile=True): "
           + ", ".join(f"{s} {m:.1f}" for s, m in zip(STAGES, med)) + f"; sum {med.sum():.1f}")
     ratio = res["baseline"][0] / res["qp"][0]
     print(f"baseline / qp (median): {ratio:.1f}x; baseline / whole controller: "
-          f"{res['baseline'][0] / res['controller'][0]:.2f}x")
+          f"{res['baseline'][0] / res['controller'][0]:.2f}x; numpy glue / compiled glue (controller): "
+          f"{res['controller, numpy glue'][0] / res['controller'][0]:.2f}x (compiled glue "
+          f"{'built' if ACCELERATED else 'NOT built: both rows are the numpy path'})")
     print(f"max |q̈ ours − q̈ qpsolvers| = {dq_max:.2e} rad/s²")
     ok = res["controller"][0] <= TARGET_US
     print(f"controller median {res['controller'][0]:.1f} µs vs target {TARGET_US:.0f} µs: {'met' if ok else 'NOT met'}")
