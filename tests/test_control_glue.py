@@ -13,7 +13,7 @@ from wbc_dmp.control import TickStatus, TsidController, tsid
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.sim.experiments import experiments, make_loop
 
-pytestmark = pytest.mark.skipif(tsid._glue is None, reason="wbc_dmp.control._glue is not built")
+needs_glue = pytest.mark.skipif(tsid._glue is None, reason="wbc_dmp.control._glue is not built")
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +28,13 @@ def _pair(robot, orientation=0.0, **kw):
 
 def test_ci_builds_the_compiled_module():
     """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
-    if os.environ.get("CI"):
-        assert tsid._glue is not None and tsid.ACCELERATED
+    if not os.environ.get("CI"):
+        pytest.skip("outside CI the compiled module is optional")
+    assert tsid._glue is not None, "wbc_dmp.control._glue was not built (no C compiler or Python headers?)"
+    assert tsid.ACCELERATED
 
 
+@needs_glue
 @pytest.mark.parametrize("orientation", [0.0, 0.1])
 def test_problem_data_match(robot, orientation):
     ref_ctrl, fast = _pair(robot, orientation)
@@ -46,6 +49,7 @@ def test_problem_data_match(robot, orientation):
     np.testing.assert_allclose(fast.pid.integral, ref_ctrl.pid.integral, rtol=1e-12, atol=1e-15)
 
 
+@needs_glue
 @pytest.mark.parametrize("orientation", [0.0, 0.1])
 def test_torques_and_statuses_match(robot, orientation):
     ref_ctrl, fast = _pair(robot, orientation)
@@ -57,6 +61,7 @@ def test_torques_and_statuses_match(robot, orientation):
         assert np.all(np.abs(tb) <= np.asarray(robot.limits.tau_max))
 
 
+@needs_glue
 def test_faults_match(robot):
     ref_ctrl, fast = _pair(robot)
     q, v = robot.q0, np.zeros(6)
@@ -87,6 +92,7 @@ def test_faults_match(robot):
         fast.compute(q, np.zeros(7), x, z, z)
 
 
+@needs_glue
 def test_control_period_change_rebinds_nothing(robot):
     """A new dt rebuilds the bound maps in place, so the compiled path sees them."""
     ref_ctrl, fast = _pair(robot)
@@ -99,6 +105,7 @@ def test_control_period_change_rebinds_nothing(robot):
         np.testing.assert_allclose(fast.bounds.hi, ref_ctrl.bounds.hi, rtol=1e-12, atol=1e-9)
 
 
+@needs_glue
 @pytest.mark.slow
 def test_closed_loop_runs_match(robot):
     """Two seconds of E-3 at 500 Hz: the same motion with either path (the QP's tolerance apart)."""
@@ -110,6 +117,7 @@ def test_closed_loop_runs_match(robot):
     assert np.max(np.abs(a.tau - b.tau)) < 1e-3
 
 
+@needs_glue
 def test_crossed_bounds_are_resolved_alike(robot):
     """States outside the limits, moving fast: where lo > hi both paths resolve the same way."""
     ref_ctrl, fast = _pair(robot)
@@ -127,3 +135,57 @@ def test_crossed_bounds_are_resolved_alike(robot):
         assert np.all(fast.bounds.lo <= fast.bounds.hi)
         assert fast.status == ref_ctrl.status
     assert fast.bounds.crossings == ref_ctrl.bounds.crossings > 10
+
+
+@needs_glue
+def test_unbound_or_rebound_glue_refuses_instead_of_crashing(robot):
+    """An uninitialised Glue raises; a second __init__ (which could leave pointers to arrays it no
+    longer keeps alive) is refused."""
+    from wbc_dmp.control import _glue
+
+    g = _glue.Glue.__new__(_glue.Glue)
+    with pytest.raises(RuntimeError, match="not bound"):
+        g.task(np.zeros((6, 6)), np.zeros(6), np.zeros(3), np.zeros(9))
+    ctrl = TsidController(robot, accelerated=True)
+    with pytest.raises(TypeError, match="already bound"):
+        ctrl._glue.__init__(2)
+
+
+@needs_glue
+def test_unusual_layouts_are_copied_not_misread(robot):
+    """Byte-swapped, strided and packed inputs give the numpy path's torques (the compiled path
+    reads only native float64 at whole-element strides; anything else is copied first)."""
+    ref_ctrl, fast = _pair(robot)
+    rec = np.zeros(6, dtype=[("q", "<f8"), ("pad", "i4")])   # packed: stride 12 bytes
+    for q, v, x, xd, xdd in _sample_states(robot, 6, seed=15):
+        rec["q"] = q
+        ref = np.stack([x, xd, xdd])
+        ta = ref_ctrl.compute(q, v, x, xd, xdd)
+        for qq, vv, rr in ((q.astype(">f8"), v, ref), (rec["q"], v[::-1][::-1], ref.T.copy().T),
+                           (list(q), v.astype(np.float32).astype(float), ref.astype(">f8"))):
+            tb = fast.compute_stacked(qq, vv, rr)
+            np.testing.assert_allclose(tb, ta, rtol=1e-6, atol=1e-6)
+            fast.pid.reset()
+            fast.reset(robot.q0)
+        ref_ctrl.pid.reset()
+        ref_ctrl.reset(robot.q0)
+    # the numpy path's broadcasting rules hold on both paths
+    x = robot.tool_position(robot.q0)
+    z = np.zeros(3)
+    for c in (ref_ctrl, fast):
+        assert np.all(np.isfinite(c.compute(robot.q0[None, :], 0.0, x, z, z)))
+
+
+@needs_glue
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")   # numpy's overflow warnings on absurd values
+def test_overflowing_but_finite_state_is_not_a_fault_on_either_path(robot):
+    """Finiteness is per element: huge finite values whose sum overflows are not called NaN."""
+    ref_ctrl, fast = _pair(robot)
+    q = np.array([1e308, 1e308, 0.0, 0.0, 0.0, 0.0])
+    v = -q
+    x = robot.tool_position(robot.q0)
+    z = np.zeros(3)
+    ta = ref_ctrl.compute(q, v, x, z, z)
+    tb = fast.compute(q, v, x, z, z)
+    assert ref_ctrl.status == fast.status
+    np.testing.assert_array_equal(np.isfinite(ta), np.isfinite(tb))

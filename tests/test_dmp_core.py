@@ -437,3 +437,49 @@ def test_copies_of_a_running_execution_are_independent_and_exact(system):
             np.testing.assert_array_equal(c.x, ex.x)
             np.testing.assert_array_equal(c.v, ex.v)
     assert copies[0]._zf is not ex._zf and np.shares_memory(copies[0].v, copies[0]._zf)
+
+
+def test_reference_rows_stay_views_of_their_block_or_the_block_is_dropped():
+    import copy
+    import dataclasses
+    import pickle
+
+    ref = Reference.zeros(3)
+    for c in (copy.deepcopy(ref), pickle.loads(pickle.dumps(ref))):
+        assert c.block is not None and c.block is not ref.block
+        assert all(r.base is c.block for r in (c.x, c.xd, c.xdd))
+    assert dataclasses.replace(ref, x=np.ones(3)).block is None
+    # a row reassigned after construction never corrupts the execution's own state
+    t = np.linspace(0.0, 1.0, 101)
+    Y = np.stack([t, t ** 2, np.sin(t)], axis=1)
+    ex_a, ex_b = (Dmp.fit(t, Y).start(1.0) for _ in range(2))
+    ra, rb = Reference.zeros(3), Reference.zeros(3)
+    rb.x = np.full(3, 7.0)
+    for _ in range(20):
+        ex_a.step(0.01, 1.0, out=ra)
+        ex_b.step(0.01, 1.0, out=rb)
+    np.testing.assert_array_equal(ex_b.x, ex_a.x)
+
+
+def test_goal_estimator_never_raises_on_odd_dtypes():
+    est = GoalEstimator(3)
+    assert not est.update(0.0, np.array([1.0, None, 2.0], dtype=object))
+    assert est.faults.nonfinite == 1
+    assert est.update(0.1, np.array(["1", "2", "3"]))          # numeric strings convert, as before
+    np.testing.assert_array_equal(est.position, [1.0, 2.0, 3.0])
+    assert est.update(0.2, np.array([1, 2, 3], dtype=np.int64))
+    est.velocity_cutoff_hz = math.inf                          # attributes are read at each update
+    assert est.update(0.3, np.array([1.0, 2.0, 3.03]))
+    assert est.velocity[2] == pytest.approx(0.3)
+
+
+def test_goal_whose_squared_norm_overflows_is_a_fault():
+    """A goal is usable when |g|^2 is finite: 1e200 m is refused (held) like NaN, 1e100 m is not."""
+    t = np.linspace(0.0, 1.0, 101)
+    Y = np.stack([t, t ** 2, np.sin(t)], axis=1)
+    ex = Dmp.fit(t, Y).start(1.0)
+    for g in (np.array([1e200, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0])):
+        ex.step(0.01, 1.0, goal=g)
+    assert ex.goal_faults == 2 and np.all(np.isfinite(ex.x))
+    ex.step(0.01, 1.0, goal=np.array([1e100, 0.0, 0.0]))
+    assert ex.goal_faults == 2 and np.all(np.isfinite(ex.x))

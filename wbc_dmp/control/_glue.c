@@ -47,7 +47,27 @@ typedef struct {
     View M, nle, x;
 } Glue;
 
-/* A float64 buffer of `len` elements (ndim 1 or 2 with `cols` columns), pointer and strides. */
+/* Whether a buffer holds native float64 ("d", "@d", "=d", or the native one of "<d" / ">d")
+   at strides that are whole elements. */
+static int
+native_float64(const Py_buffer *b)
+{
+    const int one = 1;
+    const char native = *(const char *)&one ? '<' : '>';
+    const char *f = b->format;
+    if (b->itemsize != 8 || f == NULL)
+        return 0;
+    if (*f == '@' || *f == '=' || *f == native)
+        f++;
+    if (strcmp(f, "d") != 0)
+        return 0;
+    for (int i = 0; i < b->ndim; i++)
+        if (b->strides[i] % 8 != 0)
+            return 0;
+    return 1;
+}
+
+/* A float64 buffer of `rows` elements (ndim 1) or `rows` x `cols` (ndim 2): pointer and strides. */
 static int
 bind(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, int contiguous, View *out, const char *name)
 {
@@ -55,7 +75,7 @@ bind(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, int contiguous, View *out,
     int flags = PyBUF_FORMAT | (contiguous ? (PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) : PyBUF_STRIDES);
     if (PyObject_GetBuffer(obj, &b, flags) < 0)
         return -1;
-    int ok = b.itemsize == 8 && b.format != NULL && b.format[strlen(b.format) - 1] == 'd';
+    int ok = native_float64(&b);
     if (ok) {
         if (cols == 0)
             ok = b.ndim == 1 && b.shape[0] == rows;
@@ -64,9 +84,10 @@ bind(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, int contiguous, View *out,
     }
     if (!ok) {
         if (cols == 0)
-            PyErr_Format(PyExc_ValueError, "%s: expected a float64 array of shape (%zd,)", name, rows);
+            PyErr_Format(PyExc_ValueError, "%s: expected a native float64 array of shape (%zd,)", name, rows);
         else
-            PyErr_Format(PyExc_ValueError, "%s: expected a float64 array of shape (%zd, %zd)", name, rows, cols);
+            PyErr_Format(PyExc_ValueError, "%s: expected a native float64 array of shape (%zd, %zd)", name, rows,
+                         cols);
         PyBuffer_Release(&b);
         return -1;
     }
@@ -90,6 +111,10 @@ Glue_init(Glue *self, PyObject *args, PyObject *kwds)
     int n;
     PyObject *o[24];
     (void)kwds;
+    if (self->keep != NULL) {
+        PyErr_SetString(PyExc_TypeError, "Glue is already bound to its buffers");
+        return -1;
+    }
     if (!PyArg_ParseTuple(args, "iOOOOOOOOOOOOOOOOOOOOOOOO", &n, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
                           &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
                           &o[17], &o[18], &o[19], &o[20], &o[21], &o[22], &o[23]))
@@ -154,16 +179,28 @@ arg(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, View *out, const char *name
     return bind(obj, rows, cols, 0, out, name);
 }
 
+/* np.minimum / np.maximum: NaN propagates from either operand */
 static inline double
 dmin(double a, double b)
 {
-    return b < a ? b : a; /* np.minimum for finite values */
+    return (b < a || isnan(b)) ? b : a;
 }
 
 static inline double
 dmax(double a, double b)
 {
-    return b > a ? b : a;
+    return (b > a || isnan(b)) ? b : a;
+}
+
+/* Methods refuse an object whose __init__ did not complete (its pointers are not all bound). */
+static int
+ready(const Glue *self)
+{
+    if (self->keep == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Glue is not bound to its buffers (__init__ did not complete)");
+        return 0;
+    }
+    return 1;
 }
 
 static PyObject *
@@ -173,17 +210,20 @@ Glue_state(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "state(q, v)");
         return NULL;
     }
+    if (!ready(self))
+        return NULL;
     const int n = self->n, N2 = 2 * n, nz = 2 * n + 1;
     View q, v;
     if (arg(args[0], n, 0, &q, "q") < 0 || arg(args[1], n, 0, &v, "v") < 0)
         return NULL;
-    double *z = self->z, s = 0.0;
+    double *z = self->z;
+    int finite = 1;
     for (int i = 0; i < n; i++) {
         z[i] = q.p[i * q.s0];
         z[n + i] = v.p[i * v.s0];
-        s += z[i] + z[n + i];
+        finite &= isfinite(z[i]) && isfinite(z[n + i]);
     }
-    if (!isfinite(s))
+    if (!finite)
         return PyLong_FromLong(4);
     /* Y = A_lim [q; v; 1]; rows: velocity, position, discriminant, -v/dt - b/2 (each 2n) */
     double *Y = self->Y;
@@ -216,13 +256,16 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "task(J, jdv, p, ref)");
         return NULL;
     }
+    if (!ready(self))
+        return NULL;
     const int n = self->n;
     View J, jdv, p, ref;
     if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 6, 0, &jdv, "jdv") < 0 ||
         arg(args[2], 3, 0, &p, "p") < 0 || arg(args[3], 9, 0, &ref, "ref") < 0)
         return NULL;
     const double *vel = self->z + n;
-    double *meas = self->meas, *zz = self->zz, *a = self->a_task, s = 0.0;
+    double *meas = self->meas, *zz = self->zz, *a = self->a_task;
+    int finite = 1;
     for (int i = 0; i < 3; i++) {
         double acc = 0.0;
         for (int j = 0; j < n; j++)
@@ -232,9 +275,9 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     }
     for (int k = 0; k < 9; k++) {
         zz[k] = ref.p[k * ref.s0] - meas[k]; /* [e; e_dot; xdd_ref] */
-        s += zz[k];
+        finite &= isfinite(zz[k]);
     }
-    if (!isfinite(s)) {
+    if (!finite) {
         a[0] = a[1] = a[2] = NAN; /* as the PID: NaN out, integral untouched */
         return PyLong_FromLong(3);
     }
@@ -250,12 +293,11 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         a[i] = acc;
     }
     double *r = self->r;
-    s = 0.0;
     for (int i = 0; i < 6; i++) {
         r[i] = (jdv.p[i * jdv.s0] - a[i]) * self->sw[i];
-        s += r[i];
+        finite &= isfinite(r[i]);
     }
-    if (!isfinite(s))
+    if (!finite)
         return PyLong_FromLong(3);
     return PyLong_FromLong(0);
 }
@@ -267,6 +309,8 @@ Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "qp_data(J)");
         return NULL;
     }
+    if (!ready(self))
+        return NULL;
     const int n = self->n, nz = 2 * n + 1, m = 6 + n;
     View J;
     if (arg(args[0], 6, n, &J, "J") < 0)
@@ -309,25 +353,27 @@ Glue_decode(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "decode(tau)");
         return NULL;
     }
+    if (!ready(self))
+        return NULL;
     const int n = self->n;
     Py_buffer b;
     if (PyObject_GetBuffer(args[0], &b, PyBUF_FORMAT | PyBUF_STRIDES | PyBUF_WRITABLE) < 0)
         return NULL;
-    if (b.itemsize != 8 || b.ndim != 1 || b.shape[0] != n || b.format[strlen(b.format) - 1] != 'd') {
+    if (!native_float64(&b) || b.ndim != 1 || b.shape[0] != n) {
         PyBuffer_Release(&b);
         PyErr_Format(PyExc_ValueError, "tau: expected a writable float64 array of shape (%d,)", n);
         return NULL;
     }
-    double tau[MAXN], s = 0.0;
+    double tau[MAXN];
+    int finite = 1;
     const View M = self->M, x = self->x, h = self->nle;
     for (int i = 0; i < n; i++) {
         double acc = 0.0;
         for (int j = 0; j < n; j++)
             acc += M.p[i * M.s0 + j * M.s1] * x.p[j * x.s0];
         tau[i] = acc + h.p[i * h.s0];
-        s += tau[i];
+        finite &= isfinite(tau[i]);
     }
-    int finite = isfinite(s);
     char *out = (char *)b.buf;
     for (int i = 0; i < n; i++) {
         double t = finite ? dmin(dmax(tau[i], self->neg_tau_max[i]), self->tau_max[i]) : tau[i];
@@ -370,6 +416,10 @@ PyInit__glue(void)
     PyObject *m = PyModule_Create(&glue_module);
     if (m == NULL)
         return NULL;
+    if (PyModule_AddIntConstant(m, "MAXN", MAXN) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
     Py_INCREF(&GlueType);
     if (PyModule_AddObject(m, "Glue", (PyObject *)&GlueType) < 0) {
         Py_DECREF(&GlueType);

@@ -134,7 +134,7 @@ class CartesianPid:
         if dt != self._dt:
             self._set_dt(dt)
         eex = self._eex
-        if not math.isfinite(sum(eex.tolist())):   # NaN or inf anywhere (no overflow of squares)
+        if not _all_finite(eex.tolist()):
             # checked before any product with the gain matrix: 0 * inf would warn
             out[:] = math.nan
             return out
@@ -143,6 +143,12 @@ class CartesianPid:
         _clip(S, self._neg_lim_s, self._lim_s, out=S)
         self._G.dot(self._z, out=out)
         return out
+
+
+def _all_finite(values: list) -> bool:
+    """All of ``values`` (floats) finite. The sum is finite exactly when every term is, unless it
+    overflows: only then are the terms looked at one by one."""
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
 def _shape_error(**arrays) -> None:

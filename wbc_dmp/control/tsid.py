@@ -76,7 +76,7 @@ import proxsuite
 from ..robot.model import Robot
 from .config import TsidConfig
 from .limits import JointAccelerationBounds, _resolve
-from .pid import CartesianPid
+from .pid import CartesianPid, _all_finite
 
 try:
     from . import _glue
@@ -312,7 +312,7 @@ class TsidController:
         self._info_relaxed = self._qp_relaxed.results.info
 
         if accelerated is None:
-            accelerated = ACCELERATED
+            accelerated = ACCELERATED and n <= _glue.MAXN
         if accelerated and _glue is None:
             raise ValueError("accelerated=True, but wbc_dmp.control._glue is not built (reinstall with a C compiler: "
                              "pip install -e .)")
@@ -484,7 +484,7 @@ class TsidController:
             else:
                 self._M.dot(self._x_main, out=tau)
                 tau += self._h
-                finite = math.isfinite(sum(tau.tolist()))
+                finite = _all_finite(tau.tolist())
                 if finite:
                     _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
             if not finite:
@@ -574,7 +574,7 @@ class TsidController:
                 if np.shape(a) != (n,):
                     raise ValueError(f"{name} must have shape ({n},), got {np.shape(a)}") from None
             raise
-        if not math.isfinite(sum(z.tolist())):
+        if not _all_finite(z.tolist()):
             return TickStatus.HOLD
         # bounds first: the braking fallback needs them whatever fails later
         self.bounds.compute_stacked(z)
@@ -617,7 +617,7 @@ class TsidController:
         np.subtract(jdv, self._a_task, out=r)
         if self._use_ori:
             r *= self._sw
-        if not math.isfinite(sum(r.tolist())):
+        if not _all_finite(r.tolist()):
             return TickStatus.BRAKE
         if prof:
             t1 = time.perf_counter_ns()
@@ -678,7 +678,11 @@ class TsidController:
             np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
             np.multiply(self._omega, self._kd_o, out=self._tmp3)
             self._a_ori -= self._tmp3
-        if glue.task(J, jdv, oMf.translation, ref):
+        try:
+            code = glue.task(J, jdv, oMf.translation, ref)
+        except ValueError:   # a strided or byte-swapped reference from compute_stacked: copy it
+            code = glue.task(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64))
+        if code:
             return TickStatus.BRAKE
         if prof:
             t1 = time.perf_counter_ns()
@@ -690,16 +694,16 @@ class TsidController:
         return TickStatus.SOLVED
 
     def _as_state(self, q, v):
-        """``q, v`` as float64 arrays of shape (n,), or a ValueError naming the bad one."""
+        """``q, v`` as native float64 arrays of shape (n,), accepting what the numpy path's
+        ``z[:n] = q`` accepts, or a ValueError naming the bad one."""
         out = []
         for name, a in (("q", q), ("v", v)):
+            buf = np.empty(self.n)
             try:
-                a = np.ascontiguousarray(a, dtype=float)
+                buf[:] = a
             except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a numeric array of shape ({self.n},), got {a!r}") from None
-            if a.shape != (self.n,):
-                raise ValueError(f"{name} must have shape ({self.n},), got {a.shape}")
-            out.append(a)
+                raise ValueError(f"{name} must have shape ({self.n},), got {np.shape(a)}") from None
+            out.append(buf)
         return out
 
     def _solve_chain(self, warm_failed: bool = False) -> TickStatus:
@@ -766,14 +770,14 @@ class TsidController:
                 self._brake_qdd(dt)
             self._M.dot(self._qdd_src, out=tau)
             tau += self._h
-            if not math.isfinite(sum(tau.tolist())):
+            if not _all_finite(tau.tolist()):
                 if code == TickStatus.BRAKE:
                     raise FloatingPointError("non-finite braking torque")
                 code = TickStatus.BRAKE
                 self._brake_qdd(dt)
                 self._M.dot(self._qdd_src, out=tau)
                 tau += self._h
-                if not math.isfinite(sum(tau.tolist())):
+                if not _all_finite(tau.tolist()):
                     raise FloatingPointError("non-finite braking torque")
             if code >= TickStatus.RELAXED:
                 self._needs_init = True   # the main QP's warm start is stale
@@ -786,7 +790,7 @@ class TsidController:
             self._qdd[:] = 0.0
             self._qdd_src = self._qdd
             tau[:] = self._h
-            if not math.isfinite(sum(tau.tolist())):
+            if not _all_finite(tau.tolist()):
                 tau[:] = 0.0
         np.minimum(tau, self._tau_max, out=tau)
         np.maximum(tau, self._neg_tau_max, out=tau)

@@ -9,6 +9,8 @@ import numpy as np
 
 from ._validate import positive
 
+_TWO_PI = 2.0 * math.pi
+
 
 def goal_estimate(x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float,
                   out: np.ndarray | None = None) -> np.ndarray:
@@ -87,9 +89,10 @@ class GoalEstimator:
         self.max_speed = positive("max_speed", max_speed)
         self.hold_timeout = positive("hold_timeout", hold_timeout)
         self.position = np.full(self.d, np.nan)
-        """Goal position estimate (m), shape (d,); NaN until the first valid sample."""
+        """Goal position estimate (m), shape (d,); NaN until the first valid sample. An output:
+        writing it does not change the filter (its state is kept separately)."""
         self.velocity = np.zeros(self.d)
-        """Goal velocity estimate (m/s), shape (d,)."""
+        """Goal velocity estimate (m/s), shape (d,). An output, like :attr:`position`."""
         self.faults = GoalFaults()
         # the filter state as lists of floats: for a handful of coordinates scalar arithmetic
         # costs less than numpy's calls (this runs once per sensor sample, inside the tick)
@@ -99,9 +102,6 @@ class GoalEstimator:
         self._raw = [math.nan] * self.d
         self._t_last = -math.inf
         self._dropout = False
-        tc = 2.0 * math.pi
-        self._kv = -tc * self.velocity_cutoff_hz
-        self._kp = -tc * self.position_cutoff_hz
 
     @property
     def valid(self) -> bool:
@@ -144,7 +144,7 @@ class GoalEstimator:
         if sample is None:
             return self._fault(t, "missing")
         d = self.d
-        if type(sample) is np.ndarray and sample.shape == (d,):
+        if type(sample) is np.ndarray and sample.shape == (d,) and sample.dtype.kind == "f":
             x = sample.tolist()
         else:
             try:
@@ -167,14 +167,14 @@ class GoalEstimator:
         raw = self._raw
         if math.dist(x, raw) > self.max_speed * dt + 1e-3:
             return self._fault(t, "jumps")
-        a_v = 1.0 - math.exp(self._kv * dt)   # 1 for an infinite cut-off
+        a_v = 1.0 - math.exp(-_TWO_PI * self.velocity_cutoff_hz * dt)   # 1 for an infinite cut-off
         vel = self._vel
         if self._dropout:
             vel = [0.0] * d
             a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
             self._dropout = False
         self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel)]
-        a_p = 1.0 - math.exp(self._kp * dt)
+        a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
         self._pos = pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos)]
         self.velocity[:] = vel
         self.position[:] = pos

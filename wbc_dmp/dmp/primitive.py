@@ -167,8 +167,10 @@ class Reference:
     """Cartesian reference handed to a tracking controller, shape (d,) each (SI units).
 
     ``block`` is an optional (3, d) array whose rows *are* ``x``, ``xd`` and ``xdd`` (as made
-    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. Leave
-    it None when the three arrays are separate.
+    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. It is
+    dropped (set to None) when the three arrays are not its rows, e.g. after
+    ``dataclasses.replace(ref, x=...)``; copies and pickles keep the rows as views of their own
+    block.
     """
 
     x: np.ndarray
@@ -176,18 +178,35 @@ class Reference:
     xdd: np.ndarray
     block: np.ndarray | None = field(default=None, repr=False, compare=False)
 
+    def __post_init__(self):
+        b = self.block
+        if b is not None:
+            rows = (self.x, self.xd, self.xdd)
+            ok = (isinstance(b, np.ndarray) and b.ndim == 2 and b.shape[0] == 3 and b.flags.c_contiguous
+                  and b.dtype == np.float64
+                  and all(isinstance(r, np.ndarray) and r.base is b and r.shape == b.shape[1:]
+                          and r.ctypes.data == b[i].ctypes.data for i, r in enumerate(rows)))
+            if not ok:
+                self.block = None
+
     @classmethod
     def zeros(cls, d: int) -> "Reference":
         """Zeros, with the three rows in one (3, d) ``block``."""
         b = np.zeros((3, d))
         return cls(b[0], b[1], b[2], b)
 
-    def __deepcopy__(self, memo):
-        # numpy copies a view as an independent array: rebuild the rows as views of the new block
+    def __getstate__(self):
+        # numpy pickles and deep-copies a view as an independent array: keep only the block
         if self.block is None:
-            return Reference(self.x.copy(), self.xd.copy(), self.xdd.copy())
-        b = self.block.copy()
-        return Reference(b[0], b[1], b[2], b)
+            return dict(self.__dict__)
+        return {"block": self.block}
+
+    def __setstate__(self, state):
+        if "x" in state:
+            self.__dict__.update(state)
+            return
+        b = state["block"]
+        self.x, self.xd, self.xdd, self.block = b[0], b[1], b[2], b
 
 
 class Dmp:
@@ -825,7 +844,7 @@ class Execution:
             if gl != self._goal_list:  # an unchanged value was checked when it arrived
                 if g.shape != (self.d,):
                     raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
-                if math.isfinite(sum(gl)):
+                if math.isfinite(sum([c * c for c in gl])):   # |g|^2 usable (not NaN, inf or overflowing)
                     self._goal_list = gl
                     self._goal_meas[:] = g
                     new_meas = True
@@ -837,7 +856,7 @@ class Execution:
             if gv.shape != (self.d,):
                 raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
             gl = gv.tolist()
-            if gl != self._gd_list and not math.isfinite(sum(gl)):
+            if gl != self._gd_list and not math.isfinite(sum([c * c for c in gl])):
                 self.goal_faults += 1
                 gv = self._zero
                 gl = self._zero.tolist()
@@ -906,7 +925,9 @@ class Execution:
         B = out.block
         if B is not None:
             np.dot(O, zf, out=B)
-            x = out.x
+            x = out.x   # B[0], checked when out was made
+            if x.base is not B:
+                x = B[0]   # a row reassigned since: the state never reads a stale array
             x += self.goal
             self.x[:] = x
         else:
