@@ -174,9 +174,13 @@ class GoalEstimator:
             a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
             self._dropout = False
         self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel)]
-        a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
-        self._pos = pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos)]
         self.velocity[:] = vel
+        if self.position_cutoff_hz == math.inf:
+            pos = x   # passed through exactly
+        else:
+            a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
+            pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos)]
+        self._pos = pos
         self.position[:] = pos
         self._raw = x
         self._t_last = t

@@ -583,7 +583,7 @@ class Execution:
             goal = self.goal.tolist()
         dl = [g - x for g, x in zip(goal, self._x0_list)]
         self._delta[:] = dl
-        nd = math.sqrt(sum([c * c for c in dl]))
+        nd = math.hypot(*dl)
         self._delta_norm = nd
         self._tol2 = (cfg.mu * nd) ** 2
         # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
@@ -844,7 +844,7 @@ class Execution:
             if gl != self._goal_list:  # an unchanged value was checked when it arrived
                 if g.shape != (self.d,):
                     raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
-                if math.isfinite(sum([c * c for c in gl])):   # |g|^2 usable (not NaN, inf or overflowing)
+                if _usable(gl):
                     self._goal_list = gl
                     self._goal_meas[:] = g
                     new_meas = True
@@ -856,7 +856,7 @@ class Execution:
             if gv.shape != (self.d,):
                 raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
             gl = gv.tolist()
-            if gl != self._gd_list and not math.isfinite(sum([c * c for c in gl])):
+            if gl != self._gd_list and not _usable(gl):
                 self.goal_faults += 1
                 gv = self._zero
                 gl = self._zero.tolist()
@@ -944,6 +944,13 @@ class Execution:
             elif self.t > deadline + 1e-9:
                 self.deadline_missed = True
         return out
+
+
+def _usable(values: list) -> bool:
+    """A measurement whose squared norm is finite: no NaN or inf, and no overflow in the
+    products that use it (no floating-point warning either)."""
+    h = math.hypot(*values)
+    return math.isfinite(h * h)
 
 
 def _as_vector(name, value, d):
