@@ -4,6 +4,9 @@ Median and p99 over many steps, 3-D, 100 kernels, stationary goal, measured in o
 that the ratios compare like with like; movement_primitives' own step on the same demonstration
 as the peer. "At t" means windows of consecutive steps starting at t (the proposed laws cost the
 same at any t; the baseline's forward simulation costs in proportion to the remaining horizon).
+
+The methods are measured interleaved, one window of each in turn, so that a burst of noise from
+the host (this is a shared machine) slows them alike instead of moving one ratio.
 """
 from __future__ import annotations
 
@@ -28,27 +31,38 @@ def demo_3d(duration: float = 2.0, dt: float = DT):
     return t, Y
 
 
-def _time_steps(ex, reps: int, deadline: float, window: int = 20, dt: float = DT) -> np.ndarray:
-    """Times (s) of ``reps`` steps taken from ``ex``'s state on.
+def _window(ex, out: np.ndarray, r: int, reps: int, deadline: float, window: int, dt: float, ref) -> int:
+    """Time one window of up to ``window`` consecutive steps into ``out[r:]``; return the new r.
 
-    The steps run in windows of ``window`` consecutive steps, each window from a fresh copy of
-    ``ex`` followed by one untimed step (so a window measures a running control loop, not a
-    freshly copied object), all windows starting at the same time of the run.
+    Each window runs from a fresh copy of ``ex`` after one untimed step (so it measures a running
+    control loop, not a freshly copied object); every window starts at the same time of the run.
     """
-    memo = {id(ex.dmp): ex.dmp}
-    ref = Reference.zeros(ex.d)
-    out = np.empty(reps)
+    c = copy.deepcopy(ex, memo={id(ex.dmp): ex.dmp})
+    c.step(dt, deadline, out=ref)
     perf = time.perf_counter
-    r = 0
-    while r < reps:
-        c = copy.deepcopy(ex, memo=dict(memo))
+    for _ in range(min(window, reps - r)):
+        t0 = perf()
         c.step(dt, deadline, out=ref)
-        for _ in range(min(window, reps - r)):
-            t0 = perf()
-            c.step(dt, deadline, out=ref)
-            out[r] = perf() - t0
-            r += 1
-    return out
+        out[r] = perf() - t0
+        r += 1
+    return r
+
+
+def _time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
+    """Step times (s) of each job (keys ex, reps, window, dt), one window of each in turn."""
+    outs = [np.empty(j["reps"]) for j in jobs]
+    pos = [0] * len(jobs)
+    refs = [Reference.zeros(j["ex"].d) for j in jobs]
+    while any(p < j["reps"] for p, j in zip(pos, jobs)):
+        for i, j in enumerate(jobs):
+            if pos[i] < j["reps"]:
+                pos[i] = _window(j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i])
+    return outs
+
+
+def _time_steps(ex, reps: int, deadline: float, window: int = 20, dt: float = DT) -> np.ndarray:
+    """Times (s) of ``reps`` steps taken from ``ex``'s state on, in windows (see :func:`_window`)."""
+    return _time_interleaved([dict(ex=ex, reps=reps, window=window, dt=dt)], deadline)[0]
 
 
 def _advance(dmp, t_at: float, deadline: float):
@@ -74,22 +88,21 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
         "polynomial": Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels),
         "baseline (9)": Dmp.fit(t, Y, system="exponential", law="forward_simulation", n_kernels=n_kernels),
     }
-    rows = []
-    for name, dmp in methods.items():
-        for frac in fractions:
-            ex = _advance(dmp, frac * T, T)
-            base = name.startswith("baseline")
-            n = baseline_reps if base else reps
-            ts = _time_steps(ex, n, T, window=5 if base else 20) * 1e6
-            rows.append(dict(method=name, t=frac * T, remaining=T - frac * T,
-                             median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=n))
-    # the same at a robot's control rate (500 Hz): the baseline simulates 5x more steps
-    fast = 0.002
+    jobs = []
     for name, dmp in methods.items():
         base = name.startswith("baseline")
-        ex = dmp.start(T)
-        ts = _time_steps(ex, max(baseline_reps // 4, 10) if base else reps, T, window=5 if base else 20, dt=fast) * 1e6
-        rows.append(dict(method=f"{name}, dt = 2 ms", t=0.0, remaining=T, median_us=float(np.median(ts)),
+        for frac in fractions:
+            jobs.append(dict(method=name, t=frac * T, ex=_advance(dmp, frac * T, T),
+                             reps=baseline_reps if base else reps, window=5 if base else 20, dt=DT))
+    # the same at a robot's control rate (500 Hz): the baseline simulates 5x more steps
+    for name, dmp in methods.items():
+        base = name.startswith("baseline")
+        jobs.append(dict(method=f"{name}, dt = 2 ms", t=0.0, ex=dmp.start(T),
+                         reps=max(baseline_reps // 4, 10) if base else reps, window=5 if base else 20, dt=0.002))
+    rows = []
+    for j, ts in zip(jobs, _time_interleaved(jobs, T)):
+        ts = ts * 1e6
+        rows.append(dict(method=j["method"], t=j["t"], remaining=T - j["t"], median_us=float(np.median(ts)),
                          p99_us=float(np.percentile(ts, 99)), n=len(ts)))
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
     return rows
