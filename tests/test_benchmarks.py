@@ -10,7 +10,7 @@ from wbc_dmp.sim import bench_tick
 
 
 @pytest.mark.slow
-def test_tick_benchmark_reports_stages_baseline_and_realtime():
+def test_tick_benchmark_reports_stages_baseline_and_realtime(tmp_path):
     res = bench_tick.measure(n_ticks=500)
     assert res["n"] >= 500
     assert set(res["stages"]) == {"sense", "dmp", "limits", "kinematics", "task", "qp_data", "solve", "decode",
@@ -26,6 +26,9 @@ def test_tick_benchmark_reports_stages_baseline_and_realtime():
         assert "ratio baseline / compiled" in table
     else:
         assert res["baseline"] is None and "numpy glue" in table
+    assert 0.05 < res["fresh"].mean() < 0.2            # 60 Hz samples at 500 Hz ticks: ~12 %
+    bench_tick.plot(res, tmp_path / "hist.png")
+    assert (tmp_path / "hist.png").stat().st_size > 10_000
 
 
 def test_cli_bench_dmp_runs(capsys):

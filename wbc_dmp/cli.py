@@ -65,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     pb = sub.add_parser("bench", help="per-step cost benchmarks")
     pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"])
     pb.add_argument("--reps", type=int, default=10000)
+    pb.add_argument("--plot", type=Path, default=None, help="tick: histogram of the tick durations (PNG)")
     pr = sub.add_parser("run", help="one closed-loop UR5 experiment")
     pr.add_argument("experiment", help="E-1 .. E-4 or stress")
     pr.add_argument("--rate", type=float, default=125.0, help="control rate (Hz)")
@@ -92,7 +93,11 @@ def main(argv: list[str] | None = None) -> int:
         if a.what in ("tick", "all"):
             from .sim import bench_tick
 
-            print(bench_tick.format_table(bench_tick.measure(n_ticks=a.reps)))
+            res = bench_tick.measure(n_ticks=a.reps)
+            print(bench_tick.format_table(res))
+            if a.plot:
+                bench_tick.plot(res, a.plot)
+                print(f"wrote {a.plot}")
         return 0
     if a.cmd == "run":
         from .sim import experiments

@@ -37,11 +37,52 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     stages["tick"] = _stats(log.tick_us)
     plain = make_loop(rate_hz, seed).run(e.deadline, t_end)
     res = dict(stages=stages, n=len(log.t), rate_hz=rate_hz, realtime=t_end / plain.wall_s, wall_s=plain.wall_s,
-               t_sim=t_end, tick=_stats(plain.tick_us), accelerated=tsid.ACCELERATED, baseline=None)
+               t_sim=t_end, tick=_stats(plain.tick_us), accelerated=tsid.ACCELERATED, baseline=None,
+               tick_us=plain.tick_us, fresh=_fresh(plain))
     if tsid.ACCELERATED:
         base = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
-        res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s)
+        res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
     return res
+
+
+def _fresh(log) -> np.ndarray:
+    """Ticks that received a new tracker sample (the goal estimate changed), shape (n,) bool."""
+    g = log.goal_meas
+    return np.r_[True, np.any(g[1:] != g[:-1], axis=1)]
+
+
+def plot(res: dict, path) -> None:
+    """Histogram of the tick durations: compiled and numpy glue, ticks with and without a new
+    tracker sample, the targets marked. Writes a PNG to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    bins = np.geomspace(15, 600, 70)
+    t, fresh = res["tick_us"], res["fresh"]
+    if res["baseline"] is not None:
+        ax.hist(res["baseline"]["tick_us"], bins, histtype="step", color="gray", lw=1.2,
+                label=f"numpy glue (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)")
+    ax.hist([t[~fresh], t[fresh]], bins, stacked=True, color=["tab:blue", "tab:orange"],
+            label=[f"{'compiled' if res['accelerated'] else 'numpy'} glue, no new sample",
+                   f"... with a new tracker sample ({100 * fresh.mean():.0f} %)"])
+    top = ax.get_ylim()[1]
+    for x, lab in ((res["tick"][0], "median"), (res["tick"][1], "p99")):
+        ax.axvline(x, color="tab:blue", ls=":", lw=1)
+        ax.text(x, top * 0.55, f" {lab}\n {x:.0f} µs", color="tab:blue", fontsize=8)
+    for x in (50, 150):
+        ax.axvline(x, color="tab:red", ls="--", lw=1)
+    ax.set_xscale("log")
+    ticks = [20, 30, 50, 100, 150, 300, 600]
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([str(x) for x in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel("control tick (µs), red: targets 50 (median) and 150 (p99)")
+    ax.set_ylabel("ticks")
+    ax.set_title(f"Whole tick at {res['rate_hz']:.0f} Hz, E-3 (moving target), {res['n']} ticks")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def format_table(res: dict) -> str:
