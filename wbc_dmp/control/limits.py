@@ -159,8 +159,10 @@ class JointAccelerationBounds:
 
     All bounds of both sides are affine in ``z = [q; v]`` except for one square
     root, so a tick is one ``(4·2n) x (2n+1)`` matrix-vector product (on ``[q; v; 1]``) and a handful of
-    in-place ufuncs on ``2n`` numbers (about 5 µs for the UR5, no allocation unless
-    bounds cross).
+    in-place ufuncs on ``2n`` numbers (about 3-5 µs for the UR5, no allocation unless
+    bounds cross). :class:`~wbc_dmp.control.TsidController` with the compiled glue
+    evaluates the same map on this object's buffers (``_A`` is rebuilt in place by
+    :meth:`set_dt` for that reason).
 
     Parameters
     ----------

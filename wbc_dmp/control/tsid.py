@@ -33,6 +33,16 @@ inspectable data, :class:`QpProblem`), :meth:`TsidController.solve`,
 :meth:`TsidController.decode` (``τ = M q̈ + h``). :meth:`TsidController.compute`
 does all three.
 
+Two implementations of the arithmetic around Pinocchio and ProxQP
+-------------------------------------------------------------------
+The bounds, the PID, the stacked residual, ``H``, ``g``, the torque bounds and the
+decoding run either in numpy (the reference, in this file, :mod:`.limits` and
+:mod:`.pid`) or in the compiled ``wbc_dmp.control._glue`` (``_glue.c``), which binds the
+same preallocated buffers once and does the same formulas in four calls per tick. The
+numpy path's ~30 small calls cost more than the QP solve; ``tests/test_control_glue.py``
+holds the two paths to the same QP data, torques, statuses and faults. Pinocchio and
+ProxQP are called from Python on either path.
+
 Fault handling (never raises on values, never outputs a non-finite torque)
 ---------------------------------------------------------------------------
 Every tick the solver status is checked; the path taken is recorded as a
