@@ -16,7 +16,7 @@ from . import timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
 from .phase import ExponentialPhase, PolynomialPhase, make_phase
-from .spatial import rotodilation, rotodilation3_values
+from .spatial import rotodilation, rotodilation3_values, unit3
 from .transform import Discretisation
 
 
@@ -462,7 +462,7 @@ class Execution:
     """
 
     # attributes that are views of other attributes: numpy's deepcopy/pickle would detach them
-    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_SBT_top", "_u")
+    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u")
 
     def _bind_views(self):
         d = self.d
@@ -473,6 +473,7 @@ class Execution:
         self._Fa = zf[2]
         self._Fb = zf[3]
         self._S = self._S_aug[:, :d]
+        self._S_aug_flat = self._S_aug.reshape(-1)
         self._SBT_top = self._SBT[:d]
         self._u = self._y[:d]
 
@@ -498,7 +499,6 @@ class Execution:
         deadline = positive("deadline", deadline)
         self.x0 = dmp.x0_demo.copy() if x0 is None else _vec("x0", x0, d)
         self.goal = dmp.goal_demo.copy() if goal is None else _vec("goal", goal, d)
-        self._goal_meas = self.goal.copy()
         self._goal_list = self.goal.tolist()
         self._goal_used_list = self.goal.tolist()
         self._gd_list = [0.0] * d
@@ -534,12 +534,14 @@ class Execution:
         self._delta = np.empty(d)
         self._delta_demo = dmp.goal_demo - dmp.x0_demo
         self._delta_demo_list = self._delta_demo.tolist()
+        self._demo_unit = unit3(self._delta_demo_list) if d == 3 and cfg.spatial == "rotodilation" else None
         self._x0_list = self.x0.tolist()
         self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
         self._BT[:d] = dmp.forcing.weights.T
         self._BT[d] = 1.0
         self._S_aug = np.zeros((d, d + 1))  # [S | -delta]
         self._S = self._S_aug[:, :d]  # the roto-dilation (8), written in place
+        self._S_aug_flat = self._S_aug.reshape(-1)
         self._S[:] = np.eye(d)
         # [S_aug B^T; 1^T]: psi -> [u; total] with F = K (s / total) u, refreshed on a goal change
         self._SBT = np.empty((d + 1, n_k))
@@ -590,9 +592,9 @@ class Execution:
         # folded into the forcing weights once here rather than at every evaluation
         vals = None
         if cfg.spatial == "rotodilation" and d == 3:
-            vals = rotodilation3_values(self._delta_demo_list, dl)
+            vals = rotodilation3_values(self._delta_demo_list, dl, self._demo_unit)
         if vals is not None:
-            self._S_aug.reshape(-1)[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
+            self._S_aug_flat[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
                                           vals[6], vals[7], vals[8], -dl[2])
         else:
             if cfg.spatial == "rotodilation":
@@ -846,7 +848,6 @@ class Execution:
                     raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
                 if _usable(gl):
                     self._goal_list = gl
-                    self._goal_meas[:] = g
                     new_meas = True
                 else:
                     self.goal_faults += 1
@@ -879,8 +880,8 @@ class Execution:
                     self.goal[:] = ghat
                     self._set_goal_frame(ghat)
         elif new_meas and self._goal_list != self._goal_used_list:
-            self.goal[:] = self._goal_meas
-            self._set_goal_frame()
+            self.goal[:] = self._goal_list
+            self._set_goal_frame(self._goal_list)
         # --- time
         tau_a = self.tau
         dtheta, taudot = self._advance_time(dt, deadline)

@@ -82,23 +82,30 @@ def _rotodilation3(a, b, S):
     return S
 
 
-def rotodilation3_values(a, b):
-    """The 3-D roto-dilation in scalars: the nine entries of S, row by row, as a tuple.
-
-    ``a`` and ``b`` are sequences of three floats (as :func:`rotodilation`). Returns None for
-    an antiparallel pair, which the generic path handles. This is the per-tick path of a moving
-    goal: plain floats cost less than numpy's calls for nine numbers.
-    """
+def unit3(a):
+    """``(u0, u1, u2, 1 / |a|)`` for a 3-vector ``a`` (a sequence of floats), non-zero."""
     a0, a1, a2 = a
-    b0, b1, b2 = b
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if na == 0.0:
         raise ValueError("rotodilation: the demonstrated displacement a is zero")
+    ia = 1.0 / na
+    return (a0 * ia, a1 * ia, a2 * ia, ia)
+
+
+def rotodilation3_values(a, b, a_unit=None):
+    """The 3-D roto-dilation in scalars: the nine entries of S, row by row, as a tuple.
+
+    ``a`` and ``b`` are sequences of three floats (as :func:`rotodilation`); ``a_unit`` is
+    :func:`unit3` of ``a`` when the caller keeps it (a moving goal changes only ``b``). Returns
+    None for an antiparallel pair, which the generic path handles. This is the per-tick path of
+    a moving goal: plain floats cost less than numpy's calls for nine numbers.
+    """
+    u0, u1, u2, ia = unit3(a) if a_unit is None else a_unit
+    b0, b1, b2 = b
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if nb == 0.0:
         return (0.0,) * 9
-    ia, ib = 1.0 / na, 1.0 / nb
-    u0, u1, u2 = a0 * ia, a1 * ia, a2 * ia
+    ib = 1.0 / nb
     w0, w1, w2 = b0 * ib, b1 * ib, b2 * ib
     c = u0 * w0 + u1 * w1 + u2 * w2
     k0, k1, k2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0  # sin(th) * axis
