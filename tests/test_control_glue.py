@@ -189,3 +189,35 @@ def test_overflowing_but_finite_state_is_not_a_fault_on_either_path(robot):
     tb = fast.compute(q, v, x, z, z)
     assert ref_ctrl.status == fast.status
     np.testing.assert_array_equal(np.isfinite(ta), np.isfinite(tb))
+
+
+def test_without_the_compiled_module_the_numpy_path_is_used():
+    """A machine without a C compiler: importing works, the default is the numpy path, and asking
+    for the compiled one is a clear error (run in a fresh interpreter with _glue hidden)."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+sys.modules["wbc_dmp.control._glue"] = None   # as if the extension had not been built
+import numpy as np
+from wbc_dmp.control import TsidController, tsid
+from wbc_dmp.robot import load_ur5
+assert tsid._glue is None and not tsid.ACCELERATED
+robot = load_ur5()
+c = TsidController(robot)
+assert not c.accelerated
+x = robot.tool_position(robot.q0)
+tau = c.compute(robot.q0, np.zeros(6), x, np.zeros(3), np.zeros(3))
+assert np.all(np.isfinite(tau))
+try:
+    TsidController(robot, accelerated=True)
+except ValueError as e:
+    assert "not built" in str(e)
+else:
+    raise AssertionError("accelerated=True without the module must raise")
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("ok")
