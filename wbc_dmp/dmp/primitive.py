@@ -469,7 +469,7 @@ class Execution:
         zf = self._zf
         self._z = zf[:2]
         self.v = zf[1]
-        self._FF = zf[2:]
+        self._FF = zf[2:4]
         self._Fa = zf[2]
         self._Fb = zf[3]
         self._S = self._S_aug[:, :d]
@@ -511,7 +511,7 @@ class Execution:
         self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
         self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
         self.x = self.x0.copy()
-        self._zf = np.zeros((4, d))  # rows: e = x - goal, v, F_a, F_b (one product per step)
+        self._zf = np.zeros((5, d))  # rows: e = x - goal, v, F_a, F_b, goal (one product per step)
         self._z = self._zf[:2]
         self.v = self._zf[1]
         self.converged = False
@@ -556,13 +556,18 @@ class Execution:
         self._s3 = np.ones(3)
         self._y = np.empty(d + 1)   # [u; total] of the last forcing evaluation
         self._u = self._y[:d]
-        self._FF = self._zf[2:]
+        self._FF = self._zf[2:4]
         self._Fa = self._zf[2]
         self._Fb = self._zf[3]
-        self._tmp2 = np.empty((2, d))
-        # [x - g; xd; xdd] = O @ [e; v; F_a; F_b]; O depends on tau and taudot only (cached)
-        self._O = np.zeros((3, 4))
-        self._O[0, 0] = 1.0
+        # one step: [e'; v'; F_a'] = M3 @ [e; v; F_a; F_b; g], M3 = [[P | G | 0]; [0 0 0 1 0]]
+        # (the discretisation, plus F_b carried into the next step's F_a), refreshed when h changes
+        self._M3 = np.zeros((3, 5))
+        self._M3[2, 3] = 1.0
+        self._M3_h = math.nan
+        self._tmp3 = np.empty((3, d))
+        # [x; xd; xdd] = O @ [e; v; F_a; F_b; g]; O depends on tau and taudot only (cached)
+        self._O = np.zeros((3, 5))
+        self._O[0, 0] = self._O[0, 4] = 1.0
         self._O_key = (math.nan, math.nan)
         self._gd = np.zeros(d)
         self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
@@ -601,7 +606,9 @@ class Execution:
                 rotodilation(self._delta_demo, self._delta, out=self._S)
             np.negative(self._delta, out=self._S_aug[:, d])
         np.dot(self._S_aug, self._BT, out=self._SBT_top)
-        np.subtract(self.x, self.goal, out=self._z[0])
+        zf = self._zf
+        zf[4] = goal
+        np.subtract(self.x, self.goal, out=zf[0])
         self._goal_used_list = goal
         self._Fa_valid = False
         self._axes_valid = False
@@ -770,7 +777,7 @@ class Execution:
         disc = Discretisation(self._K, self._D)
         dtheta = dt / tau
         disc.update(dtheta)
-        zf = self._zf.copy()
+        zf = self._zf[:4].copy()
         tmp = np.empty((2, self.d))
         s = self.s
         Fa, Fb = zf[2], zf[3]
@@ -895,6 +902,9 @@ class Execution:
         h = dtheta / n_sub
         disc = self._disc
         disc.update(h)
+        if h != self._M3_h:
+            self._M3[:2, :4] = disc.M
+            self._M3_h = h
         if not self._Fa_valid:
             if self._y_phase == self.s:
                 self._input_again(tau_a, FF[0])
@@ -902,13 +912,12 @@ class Execution:
                 self._input(self.s, tau_a, FF[0])
         s = self.s
         integrate = self.phase.integrate_step
-        Fa, Fb, tmp = self._Fa, self._Fb, self._tmp2
+        Fb, M3, tmp = self._Fb, self._M3, self._tmp3
         for j in range(1, n_sub + 1):
             s = integrate(s, h)
             self._input(s, tau_b if j == n_sub else tau_a + (tau_b - tau_a) * (j / n_sub), Fb)
-            np.dot(disc.M, zf, out=tmp)   # Discretisation.step, inlined
-            zf[:2] = tmp
-            Fa[:] = Fb
+            np.dot(M3, zf, out=tmp)   # Discretisation.step, with F_a <- F_b in the same product
+            zf[:3] = tmp
         self._Fa_valid = True
         self.s = s
         self.t += dt
@@ -919,7 +928,7 @@ class Execution:
         if tau_b != self._O_key[0] or taudot != self._O_key[1]:
             itau2 = 1.0 / (tau_b * tau_b)
             O[1, 1] = 1.0 / tau_b
-            O[2] = (-self._K * itau2, -(self._D + taudot) * itau2, 0.0, itau2)
+            O[2] = (-self._K * itau2, -(self._D + taudot) * itau2, 0.0, itau2, 0.0)
             self._O_key = (tau_b, taudot)
         if out is None:
             out = Reference.zeros(self.d)
@@ -929,7 +938,6 @@ class Execution:
             x = out.x   # B[0], checked when out was made
             if x.base is not B:
                 x = B[0]   # a row reassigned since: the state never reads a stale array
-            x += self.goal
             self.x[:] = x
         else:
             np.add(self.goal, zf[0], out=self.x)
