@@ -592,7 +592,8 @@ class Execution:
         self._delta[:] = dl
         nd = math.hypot(*dl)
         self._delta_norm = nd
-        self._tol2 = (cfg.mu * nd) ** 2
+        m = cfg.mu * nd
+        self._tol2 = m * m   # (a float ** raises on overflow; * gives inf)
         # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
         # folded into the forcing weights once here rather than at every evaluation
         vals = None

@@ -57,10 +57,11 @@ def plot(res: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    bins = np.geomspace(15, 600, 70)
-    t, fresh = res["tick_us"], res["fresh"]
+    lo, hi = 15.0, 600.0
+    bins = np.geomspace(lo, hi, 70)
+    t, fresh = np.clip(res["tick_us"], lo, hi * 0.999), res["fresh"]   # outliers land in the end bins
     if res["baseline"] is not None:
-        ax.hist(res["baseline"]["tick_us"], bins, histtype="step", color="gray", lw=1.2,
+        ax.hist(np.clip(res["baseline"]["tick_us"], lo, hi * 0.999), bins, histtype="step", color="gray", lw=1.2,
                 label=f"numpy glue (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)")
     ax.hist([t[~fresh], t[fresh]], bins, stacked=True, color=["tab:blue", "tab:orange"],
             label=[f"{'compiled' if res['accelerated'] else 'numpy'} glue, no new sample",
@@ -76,7 +77,7 @@ def plot(res: dict, path) -> None:
     ax.set_xticks(ticks)
     ax.set_xticklabels([str(x) for x in ticks])
     ax.minorticks_off()
-    ax.set_xlabel("control tick (µs), red: targets 50 (median) and 150 (p99)")
+    ax.set_xlabel(f"control tick (µs; outside {lo:.0f}-{hi:.0f} counted in the end bins), red: targets 50 / 150")
     ax.set_ylabel("ticks")
     ax.set_title(f"Whole tick at {res['rate_hz']:.0f} Hz, E-3 (moving target), {res['n']} ticks")
     ax.legend(fontsize=7, loc="upper right")

@@ -49,15 +49,18 @@ def _window(ex, out: np.ndarray, r: int, reps: int, deadline: float, window: int
 
 
 def _time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
-    """Step times (s) of each job (keys ex, reps, window, dt), one window of each in turn."""
+    """Step times (s) of each job (keys ex, reps, window, dt), interleaved by progress: the next
+    window is always the one of the job least far along, so all jobs advance together and finish
+    together whatever their sizes."""
     outs = [np.empty(j["reps"]) for j in jobs]
     pos = [0] * len(jobs)
     refs = [Reference.zeros(j["ex"].d) for j in jobs]
-    while any(p < j["reps"] for p, j in zip(pos, jobs)):
-        for i, j in enumerate(jobs):
-            if pos[i] < j["reps"]:
-                pos[i] = _window(j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i])
-    return outs
+    while True:
+        i = min(range(len(jobs)), key=lambda k: pos[k] / jobs[k]["reps"])
+        j = jobs[i]
+        if pos[i] >= j["reps"]:
+            return outs
+        pos[i] = _window(j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i])
 
 
 def _time_steps(ex, reps: int, deadline: float, window: int = 20, dt: float = DT) -> np.ndarray:
