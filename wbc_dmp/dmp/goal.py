@@ -31,12 +31,17 @@ def goal_estimate(x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float,
     The remaining time ``T_hat - t`` is clamped at zero: past the deadline the printed formula
     would extrapolate backwards along the goal's path (NOTES.md).
     """
-    k = max(deadline - t, 0.0) * t / deadline
+    k = goal_estimate_gain(t, deadline)
     if out is None:
         return x_g + k * xd_g
     np.multiply(xd_g, k, out=out)
     out += x_g
     return out
+
+
+def goal_estimate_gain(t: float, deadline: float) -> float:
+    """The factor ``max(T_hat - t, 0) t / T_hat`` (s) of eq. (22): ``x_g + gain xd_g``."""
+    return max(deadline - t, 0.0) * t / deadline
 
 
 @dataclass
@@ -93,15 +98,7 @@ class GoalEstimator:
         writing it does not change the filter (its state is kept separately)."""
         self.velocity = np.zeros(self.d)
         """Goal velocity estimate (m/s), shape (d,). An output, like :attr:`position`."""
-        self.faults = GoalFaults()
-        # the filter state as lists of floats: for a handful of coordinates scalar arithmetic
-        # costs less than numpy's calls (this runs once per sensor sample, inside the tick)
-        self._valid = False
-        self._pos = [math.nan] * self.d
-        self._vel = [0.0] * self.d
-        self._raw = [math.nan] * self.d
-        self._t_last = -math.inf
-        self._dropout = False
+        self.reset()
 
     @property
     def valid(self) -> bool:
@@ -113,6 +110,8 @@ class GoalEstimator:
         self.position[:] = np.nan
         self.velocity[:] = 0.0
         self.faults = GoalFaults()
+        # the filter state as lists of floats: for a handful of coordinates scalar arithmetic
+        # costs less than numpy's calls (this runs once per sensor sample, inside the tick)
         self._valid = False
         self._pos = [math.nan] * self.d
         self._vel = [0.0] * self.d

@@ -15,6 +15,7 @@ import numpy as np
 from . import timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
+from .goal import goal_estimate_gain
 from .phase import ExponentialPhase, PolynomialPhase, make_phase
 from .spatial import rotodilation, rotodilation3_values, unit3
 from .transform import Discretisation
@@ -512,8 +513,6 @@ class Execution:
         self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
         self.x = self.x0.copy()
         self._zf = np.zeros((5, d))  # rows: e = x - goal, v, F_a, F_b, goal (one product per step)
-        self._z = self._zf[:2]
-        self.v = self._zf[1]
         self.converged = False
         self.final_time: float | None = None
         self.deadline_missed = False
@@ -539,14 +538,11 @@ class Execution:
         self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
         self._BT[:d] = dmp.forcing.weights.T
         self._BT[d] = 1.0
-        self._S_aug = np.zeros((d, d + 1))  # [S | -delta]
-        self._S = self._S_aug[:, :d]  # the roto-dilation (8), written in place
-        self._S_aug_flat = self._S_aug.reshape(-1)
-        self._S[:] = np.eye(d)
+        self._S_aug = np.zeros((d, d + 1))  # [S | -delta], S the roto-dilation (8), written in place
+        self._S_aug[:, :d] = np.eye(d)
         # [S_aug B^T; 1^T]: psi -> [u; total] with F = K (s / total) u, refreshed on a goal change
         self._SBT = np.empty((d + 1, n_k))
         self._SBT[d] = 1.0
-        self._SBT_top = self._SBT[:d]
         self._c_last = 0.0  # K s / total of the last forcing evaluation (reused on a goal change)
         self._y_phase = math.nan  # phase of that evaluation
         self._psi = np.empty(n_k)
@@ -555,10 +551,7 @@ class Execution:
         self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
         self._s3 = np.ones(3)
         self._y = np.empty(d + 1)   # [u; total] of the last forcing evaluation
-        self._u = self._y[:d]
-        self._FF = self._zf[2:4]
-        self._Fa = self._zf[2]
-        self._Fb = self._zf[3]
+        self._bind_views()
         # one step: [e'; v'; F_a'] = M3 @ [e; v; F_a; F_b; g], M3 = [[P | G | 0]; [0 0 0 1 0]]
         # (the discretisation, plus F_b carried into the next step's F_a), refreshed when h changes
         self._M3 = np.zeros((3, 5))
@@ -601,7 +594,7 @@ class Execution:
             vals = rotodilation3_values(self._delta_demo_list, dl, self._demo_unit)
         if vals is not None:
             self._S_aug_flat[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
-                                          vals[6], vals[7], vals[8], -dl[2])
+                                   vals[6], vals[7], vals[8], -dl[2])
         else:
             if cfg.spatial == "rotodilation":
                 rotodilation(self._delta_demo, self._delta, out=self._S)
@@ -882,7 +875,7 @@ class Execution:
             # own motion between two measurements)
             if new_meas or abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt:
                 # goal_estimate(goal_meas, gd, t, deadline), in scalars
-                k = max(deadline - self.t, 0.0) * self.t / deadline
+                k = goal_estimate_gain(self.t, deadline)
                 ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list)]
                 if ghat != self._goal_used_list:
                     self.goal[:] = ghat
@@ -923,7 +916,7 @@ class Execution:
         self.s = s
         self.t += dt
         self._last_deadline = deadline
-        # --- outputs: [x - g; xd; xdd] = O zf, xdd = (dv/dtheta - v taudot) / tau^2,
+        # --- outputs: [x; xd; xdd] = O zf, x = e + g, xdd = (dv/dtheta - v taudot) / tau^2,
         # dv/dtheta = -K e - D v + F_b
         O = self._O
         if tau_b != self._O_key[0] or taudot != self._O_key[1]:

@@ -63,11 +63,6 @@ def _time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
         pos[i] = _window(j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i])
 
 
-def _time_steps(ex, reps: int, deadline: float, window: int = 20, dt: float = DT) -> np.ndarray:
-    """Times (s) of ``reps`` steps taken from ``ex``'s state on, in windows (see :func:`_window`)."""
-    return _time_interleaved([dict(ex=ex, reps=reps, window=window, dt=dt)], deadline)[0]
-
-
 def _advance(dmp, t_at: float, deadline: float):
     ex = dmp.start(deadline)
     while ex.t < t_at - 1e-9:
