@@ -426,7 +426,11 @@ class TsidController:
             Joint torque (N·m), finite, within ``robot.limits.tau_max``. The path
             taken is in :attr:`status`.
         """
-        ref = self._ref9
+        return self._tick(q, v, self._load_reference(x_ref, xd_ref, xdd_ref), dt, out)
+
+    def _load_reference(self, x_ref, xd_ref, xdd_ref) -> np.ndarray:
+        """Copy the three reference vectors into the stacked buffer (9,), or raise a ValueError
+        naming the one that is not a 3-vector."""
         try:
             self._ref_x[:] = x_ref
             self._ref_xd[:] = xd_ref
@@ -436,7 +440,7 @@ class TsidController:
                 if np.shape(a) != (3,):
                     raise ValueError(f"{name} must have shape (3,), got {np.shape(a)}") from None
             raise
-        return self._tick(q, v, ref, dt, out)
+        return self._ref9
 
     def compute_stacked(self, q, v, ref: np.ndarray, dt: float | None = None,
                         out: np.ndarray | None = None) -> np.ndarray:
@@ -526,13 +530,7 @@ class TsidController:
             If the state or the reference is not finite (``compute`` degrades instead).
         """
         dt = self._set_dt(dt)
-        for name, a in (("x_ref", x_ref), ("xd_ref", xd_ref), ("xdd_ref", xdd_ref)):
-            if np.shape(a) != (3,):
-                raise ValueError(f"{name} must have shape (3,), got {np.shape(a)}")
-        self._ref_x[:] = x_ref
-        self._ref_xd[:] = xd_ref
-        self._ref_xdd[:] = xdd_ref
-        code = self._build(q, v, self._ref9, dt, False)
+        code = self._build(q, v, self._load_reference(x_ref, xd_ref, xdd_ref), dt, False)
         if code == TickStatus.HOLD:
             raise ValueError(f"q and v must be finite, got q={q!r}, v={v!r}")
         if code == TickStatus.BRAKE:
@@ -593,36 +591,24 @@ class TsidController:
             self.stage_ns[0] = t1 - t0
             t0 = t1
 
-        qv, vv = self._q, self._v
-        model, data, fid = self.model, self.data, self.fid
-        try:
-            pin.computeAllTerms(model, data, qv, vv)     # FK, J, M, h; data.a = drift at q̈ = 0
-            J = pin.getFrameJacobian(model, data, fid, _LWA)
-            jdv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-            oMf = pin.updateFramePlacement(model, data, fid)
-        except Exception:  # pinocchio should not raise on finite input; degrade if it does
+        kin = self._kinematics()
+        if kin is None:
             return TickStatus.BRAKE
-        self._J = J
-        self._jdv = jdv
-        meas = self._meas
-        meas[:3] = oMf.translation
-        if self._use_ori:
-            J.dot(vv, out=self._twist)
-            meas[3:6] = self._xd
-        else:
-            J[:3].dot(vv, out=self._meas_xd)
+        J, jdv, oMf = kin
         if prof:
             t1 = time.perf_counter_ns()
             self.stage_ns[1] = t1 - t0
             t0 = t1
 
         # task accelerations and the stacked residual
-        self.pid.update_stacked(ref, dt, self._a_pos)
+        meas = self._meas
+        meas[:3] = oMf.translation
         if self._use_ori:
-            self._R_ref.dot(oMf.rotation.T, out=self._R_err)
-            np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
-            np.multiply(self._omega, self._kd_o, out=self._tmp3)
-            self._a_ori -= self._tmp3
+            self._orientation_task(J, oMf)
+            meas[3:6] = self._xd
+        else:
+            J[:3].dot(self._v, out=self._meas_xd)
+        self.pid.update_stacked(ref, dt, self._a_pos)
         r = self._r_task
         np.subtract(jdv, self._a_task, out=r)
         if self._use_ori:
@@ -664,16 +650,10 @@ class TsidController:
             self.stage_ns[0] = t1 - t0
             t0 = t1
 
-        model, data, fid, vv = self.model, self.data, self.fid, self._v
-        try:
-            pin.computeAllTerms(model, data, self._q, vv)
-            J = pin.getFrameJacobian(model, data, fid, _LWA)
-            jdv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-            oMf = pin.updateFramePlacement(model, data, fid)
-        except Exception:
+        kin = self._kinematics()
+        if kin is None:
             return TickStatus.BRAKE
-        self._J = J
-        self._jdv = jdv
+        J, jdv, oMf = kin
         if prof:
             t1 = time.perf_counter_ns()
             self.stage_ns[1] = t1 - t0
@@ -683,11 +663,7 @@ class TsidController:
         if dt != pid._dt:
             pid._set_dt(dt)
         if self._use_ori:
-            J.dot(vv, out=self._twist)
-            self._R_ref.dot(oMf.rotation.T, out=self._R_err)
-            np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
-            np.multiply(self._omega, self._kd_o, out=self._tmp3)
-            self._a_ori -= self._tmp3
+            self._orientation_task(J, oMf)
         try:
             code = glue.task(J, jdv, oMf.translation, ref)
         except ValueError:   # a strided or byte-swapped reference from compute_stacked: copy it
@@ -702,6 +678,30 @@ class TsidController:
         if prof:
             self.stage_ns[3] = time.perf_counter_ns() - t0
         return TickStatus.SOLVED
+
+    def _kinematics(self):
+        """Pinocchio on the state in ``z``: FK, J, M, h (``data.a`` = drift at q̈ = 0), the tool
+        Jacobian, J̇q̇ and placement. Returns ``(J, jdv, oMf)``, or None if Pinocchio raised
+        (it should not on finite input; the tick then degrades)."""
+        model, data, fid = self.model, self.data, self.fid
+        try:
+            pin.computeAllTerms(model, data, self._q, self._v)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)
+            jdv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
+            oMf = pin.updateFramePlacement(model, data, fid)
+        except Exception:
+            return None
+        self._J = J
+        self._jdv = jdv
+        return J, jdv, oMf
+
+    def _orientation_task(self, J, oMf) -> None:
+        """Tool twist into ``_twist`` and ``ω̇* = k_p log(R_ref Rᵀ) − k_d ω`` into ``_a_ori``."""
+        J.dot(self._v, out=self._twist)
+        self._R_ref.dot(oMf.rotation.T, out=self._R_err)
+        np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
+        np.multiply(self._omega, self._kd_o, out=self._tmp3)
+        self._a_ori -= self._tmp3
 
     def _as_state(self, q, v):
         """``q, v`` as native float64 arrays of shape (n,), accepting what the numpy path's
