@@ -59,6 +59,10 @@ def test_nonfinite_reference_leaves_the_integral_untouched():
         a = pid.update(z, z, z, bad, z, 0.002)
         assert not np.all(np.isfinite(a))
         np.testing.assert_array_equal(pid.integral, I)
+    # a bad acceleration reference alone, with a valid position error: NaN out, integral untouched
+    a = pid.update(z, z, np.full(3, 0.001), z, np.array([0.0, np.inf, 0.0]), 0.002)
+    assert np.all(np.isnan(a))
+    np.testing.assert_array_equal(pid.integral, I)
 
 
 def test_bad_gains_raise():
@@ -72,17 +76,6 @@ def test_bad_gains_raise():
         CartesianPid({"kp": 1.0})
     with pytest.raises(ValueError, match="dt"):
         CartesianPid().update(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 0.0)
-
-
-@pytest.mark.filterwarnings("error")
-def test_nonfinite_acceleration_reference_leaves_the_integral_untouched():
-    pid = CartesianPid(PidConfig())
-    z = np.zeros(3)
-    pid.update(z, z, np.full(3, 0.001), z, z, 0.002)
-    I = pid.integral
-    a = pid.update(z, z, np.full(3, 0.001), z, np.array([0.0, np.inf, 0.0]), 0.002)
-    assert np.all(np.isnan(a))
-    np.testing.assert_array_equal(pid.integral, I)
 
 
 def test_stacked_update_equals_update():
