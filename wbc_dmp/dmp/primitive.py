@@ -51,6 +51,11 @@ class DmpConfig:
         Readings of (16), (10), (13) and (9), see :mod:`.timing`.
     goal_feedback : {"scaled", "printed"}
         (21): ``D (v - tau gd)`` (consistent with ``tau x' = v``) or ``D (v - gd)`` as printed.
+    goal_estimate : {"eq22", "external"}
+        What a goal passed together with a goal velocity is. ``"eq22"``: a measurement, turned
+        into the final-goal estimate (22) inside the step. ``"external"``: the goal to use as it
+        is (a front-end such as :class:`~wbc_dmp.dmp.frontend.TrackerFrontEnd` has already
+        estimated, projected and rate-limited it); the velocity then only feeds (21).
     spatial : {"rotodilation", "none"}
         Generalisation of the forcing term to new goals: eq. (8), or the demonstrated forcing as is.
     baseline_kp, baseline_kd : float or None
@@ -82,6 +87,7 @@ class DmpConfig:
     desired_phase: str = "analytic"
     baseline_sign: str = "corrected"
     goal_feedback: str = "scaled"
+    goal_estimate: str = "eq22"
     spatial: str = "rotodilation"
     baseline_kp: float | None = None
     baseline_kd: float = 0.0
@@ -112,6 +118,7 @@ class DmpConfig:
         choice("desired_phase", self.desired_phase, {"analytic", "integrated"})
         choice("baseline_sign", self.baseline_sign, {"corrected", "literal"})
         choice("goal_feedback", self.goal_feedback, {"scaled", "printed"})
+        choice("goal_estimate", self.goal_estimate, {"eq22", "external"})
         choice("spatial", self.spatial, {"rotodilation", "none"})
         if self.baseline_kp is not None:
             positive("baseline_kp", self.baseline_kp)
@@ -300,6 +307,21 @@ class Dmp:
         fit = s > config.delta
         W = fit_weights(s[fit], f_target[fit], centres, widths, config.regression, config.ridge)
         return cls(config, t, Y, s, tau, Forcing(centres, widths, W))
+
+    #: config fields that only change how an execution runs, not what was learned
+    RUNTIME_FIELDS = frozenset({"goal_feedback", "goal_estimate", "mu", "max_deadline_rate", "substep_theta",
+                                "fraction_axis_tol", "k_tau", "tau_response", "desired_phase", "baseline_sign",
+                                "baseline_kp", "baseline_kd"})
+
+    def with_config(self, **overrides) -> "Dmp":
+        """The same learned DMP with run-time options changed (:attr:`RUNTIME_FIELDS` only;
+        the others would need a new fit)."""
+        bad = sorted(set(overrides) - self.RUNTIME_FIELDS)
+        if bad:
+            raise ValueError(f"with_config: {bad[0]!r} changes what is learned; fit a new Dmp "
+                             f"(run-time fields: {sorted(self.RUNTIME_FIELDS)})")
+        return Dmp(replace(self.config, **overrides), self.t_demo, self.y_demo, self.s_demo,
+                   self.tau_demo_profile, self.forcing)
 
     @staticmethod
     def _demo_phase(phase, t, T):
@@ -566,6 +588,7 @@ class Execution:
         self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
         self._k_gd = math.nan     # the factor it was computed with (nan: stale)
         self._fast_poly = self.law == "polynomial" and cfg.tau_reading != "literal"
+        self._eq22 = cfg.goal_estimate == "eq22"
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
         self._set_goal_frame()
@@ -869,7 +892,7 @@ class Execution:
                 self._has_gd = True
                 new_meas = True
                 self._Fa_valid = False
-        if self._has_gd:
+        if self._has_gd and self._eq22:
             # eq. (22), evaluated when a measurement arrives or the deadline jumps, and held in
             # between (a smoothly moving deadline moves the estimate by far less than the goal's
             # own motion between two measurements)

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from ..control import TsidController, load_tsid_config
-from ..dmp import Dmp, DmpConfig, GoalEstimator
+from ..dmp import Dmp, DmpConfig
+from ..dmp.frontend import FrontEndConfig
 from ..robot import Plant, load_ur5
 from .demos import REACH_CSV, load_demo
 from .runner import ClosedLoop, RunLog, physics_step, qp_failures
@@ -32,7 +33,10 @@ CONTROLLERS = Path(__file__).resolve().parents[2] / "controllers"
 RATES_HZ = (60.0, 125.0, 500.0)
 SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time", "max_tracking_error_m",
                   "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures",
-                  "tick_median_us", "tick_p99_us"]
+                  "tick_median_us", "tick_p99_us",
+                  # added with the tracker front-end (issue 10): the three final times, the seed, the faults
+                  "seed", "phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
+                  "tracker_lost", "target_unreachable"]
 
 
 @dataclass(frozen=True)
@@ -77,10 +81,13 @@ def controller_config(rate_hz: float):
 
 
 def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
-              profile: bool = False, accelerated: bool | None = None) -> ClosedLoop:
+              profile: bool = False, accelerated: bool | None = None,
+              frontend: FrontEndConfig | None = None) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
-    ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default)."""
+    ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
+    ``frontend`` configures the tracker front-end (default :class:`FrontEndConfig`;
+    ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22))."""
     robot = robot or load_ur5()
     dmp = experiment_dmp()
     if target is None:
@@ -89,33 +96,64 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
     cfg = controller_config(rate_hz)
     ctrl = TsidController(robot, cfg, profile=profile, accelerated=accelerated)
     plant_cfg = replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt))
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), GoalEstimator(3, velocity_cutoff_hz=1.0))
+    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig())
 
 
-def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None) -> RunLog:
+def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None,
+                   frontend: FrontEndConfig | None = None) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    loop = make_loop(rate_hz, seed, target)
+    loop = make_loop(rate_hz, seed, target, frontend=frontend)
     return loop.run(e.deadline, e.t_end, on_tick=on_tick)
 
 
-def summary_row(name: str, log: RunLog, robot) -> dict:
-    """One row of experiments/summary.csv."""
+def phase_end_time(log: RunLog, delta: float = 0.01) -> float:
+    """First tick time with s <= delta (s), NaN if the phase never got there (what Fig. 10 plots)."""
+    k = np.nonzero(log.s <= delta)[0]
+    return float(log.t[k[0]]) if k.size else math.nan
+
+
+def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
+    """When the *ideal DMP profile* enters the mu ball (s): the paper's dashed lines of Figs. 3-4,
+    the same DMP run from the same start with the final deadline and the target's true position
+    at that deadline known at t = 0, no velocity feedback, at the run's control period."""
+    e = experiments()[name]
+    dmp = dmp or experiment_dmp()
+    dt = 1.0 / log.control_rate_hz
+    T = float(log.deadline[-1])
+    k = min(int(round(e.desired / dt)), len(log.t) - 1)
+    goal = log.target[k]
+    run = dmp.rollout(dt, deadline=T, goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True)
+    return math.nan if run.final_time is None else float(run.final_time)
+
+
+def summary_row(name: str, log: RunLog, robot, seed: int | None = None) -> dict:
+    """One row of experiments/summary.csv (columns :data:`SUMMARY_HEADER`)."""
     e = experiments()[name]
     hard = robot.hard_limits
     rec = log.plant_record
     viol = int(sum(rec["position_violations"]) + sum(rec["velocity_violations"]) + rec["nonfinite_commands"])
     te = log.tracking_error()
+    final = log.dmp_final_time if log.dmp_final_time is not None else math.nan
+    ideal = ideal_final_time(name, log)
+    ev = log.frontend
+    lost = ev.tracker_lost if ev is not None else None
+    unreach = ev.target_unreachable if ev is not None else None
     return dict(experiment=name, control_rate_hz=log.control_rate_hz, desired_time=e.desired,
-                final_time=log.dmp_final_time if log.dmp_final_time is not None else math.nan,
+                final_time=final,
                 max_tracking_error_m=float(np.nanmax(te)),
                 max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
                 max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(hard.v_max))),
                 limit_violations=viol, qp_failures=qp_failures(log),
-                tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)))
+                tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)),
+                seed=seed if seed is not None else "", phase_end_time=phase_end_time(log),
+                ideal_final_time=ideal, arrival_error=final - ideal,
+                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),
+                tracker_lost=math.nan if lost is None else float(lost),
+                target_unreachable=math.nan if unreach is None else float(unreach))
 
 
 def cli_run(args) -> int:

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..control import STAGES, TickStatus, TsidController
-from ..dmp import Dmp, GoalEstimator, Reference
+from ..dmp import Dmp, Reference
+from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..robot import Plant, Robot
 
 
@@ -30,8 +31,10 @@ class RunLog:
     tool : (n, 3)          tool0 position at the tick (m)
     ref_x, ref_xd, ref_xdd : (n, 3)   DMP reference
     target : (n, 3)        true target position
-    goal_meas : (n, 3)     goal estimate from the sensor (before eq. 22)
-    goal_used : (n, 3)     goal used by the DMP (eq. 22)
+    goal_meas : (n, 3)     target position estimated from the sensor (before eq. 22)
+    goal_used : (n, 3)     goal used by the DMP (eq. 22, projected, governed)
+    goal_vel : (n, 3)      velocity fed to (21) (m/s)
+    orientation_error_deg : (n,)   angle between the tool orientation and its start orientation (deg)
     s, tau_dmp, deadline : (n,)
     status : (n,) int      TickStatus of the QP
     tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs;
@@ -54,10 +57,16 @@ class RunLog:
     deadline: np.ndarray
     status: np.ndarray
     tick_us: np.ndarray
+    goal_vel: np.ndarray | None = None
+    orientation_error_deg: np.ndarray | None = None
     dmp_final_time: float | None = None
     deadline_missed: bool = False
     plant_record: dict = field(default_factory=dict)
     sensor_faults: dict = field(default_factory=dict)
+    frontend: FrontEndEvents | None = None
+    """What the tracker front-end did (lost, re-acquired, projected; fault counts)."""
+    x0: np.ndarray | None = None
+    """Tool position at t = 0 (m), shape (3,)."""
     control_rate_hz: float = 0.0
     wall_s: float = 0.0
     stage_us: np.ndarray | None = None
@@ -68,7 +77,7 @@ class RunLog:
     def empty(cls, n: int) -> "RunLog":
         a = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
         return cls(a(), a(6), a(6), a(6), a(3), a(3), a(3), a(3), a(3), a(3), a(3), a(), a(), a(),
-                   np.zeros(n, dtype=np.int8), a())
+                   np.zeros(n, dtype=np.int8), a(), a(3), a())
 
     def truncate(self, n: int) -> None:
         for k, v in list(self.__dict__.items()):
@@ -102,22 +111,36 @@ class ClosedLoop:
         Default: a new plant at ``robot.q0``.
     sensor : TrackerSensor
         Target sensor (``poll(t) -> (t_sample, x) | None``).
-    estimator : GoalEstimator, optional
-        Goal position/velocity from the sensor samples.
+    frontend : FrontEndConfig or TrackerFrontEnd, optional
+        The tracker front-end (estimate, (22), workspace, governor); default
+        ``FrontEndConfig()`` with the robot's reachable ball (:func:`~wbc_dmp.robot.workspace.reach_shell`).
+        The DMP is run with ``goal_estimate="external"``: (22) is the front-end's.
     use_goal_velocity : bool
-        Feed the estimated goal velocity to the DMP (eqs. 21-22).
+        Feed the estimated goal velocity to the DMP (eqs. 21-22); False sets the front-end's
+        ``feedback="none"``.
     """
 
     def __init__(self, robot: Robot, dmp: Dmp, controller: TsidController, sensor, plant: Plant | None = None,
-                 estimator: GoalEstimator | None = None, use_goal_velocity: bool = True):
+                 frontend: FrontEndConfig | TrackerFrontEnd | None = None, use_goal_velocity: bool = True):
         if dmp.n_dims != 3:
             raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
+        from ..robot.workspace import reach_shell
+
         self.robot = robot
+        if dmp.config.goal_estimate != "external":
+            dmp = dmp.with_config(goal_estimate="external")
         self.dmp = dmp
         self.ctrl = controller
         self.plant = plant or Plant(robot)
         self.sensor = sensor
-        self.estimator = estimator or GoalEstimator(3)
+        if not isinstance(frontend, TrackerFrontEnd):
+            cfg = frontend or FrontEndConfig()
+            if not isinstance(cfg, FrontEndConfig):
+                raise ValueError(f"frontend must be a FrontEndConfig or a TrackerFrontEnd, got {frontend!r}")
+            if not use_goal_velocity:
+                cfg = replace(cfg, feedback="none")
+            frontend = TrackerFrontEnd(3, cfg, dmp.config.K, dmp.config.damping, reach_shell(robot))
+        self.frontend = frontend
         self.use_goal_velocity = use_goal_velocity
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
@@ -132,28 +155,32 @@ class ClosedLoop:
         ``log.stage_us`` (sense, DMP, then the controller's own stages when it was built with
         ``profile=True``).
         """
-        ctrl, plant, est, sensor = self.ctrl, self.plant, self.estimator, self.sensor
+        ctrl, plant, fe, sensor = self.ctrl, self.plant, self.frontend, self.sensor
         dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
         n = int(math.floor(t_end / dt + 1e-9)) + 1
         log = RunLog.empty(n)
         log.control_rate_hz = round(1.0 / dt, 6)
+        tool_R = np.empty((n, 3, 3))
         # every run starts from the same state: robot at rest at its start pose, a fresh sensor
         plant.reset(self.q_start)
         sensor.reset()
-        est.reset()
+        fe.reset()
         q0 = plant.q
         ctrl.reset(q0)
         x0 = self.robot.tool_position(q0)
+        log.x0 = x0.copy()
+        R0 = self.robot.tool_placement(q0).rotation.copy()
         # the goal before any sample: the first sample, taken at t = 0
         first = sensor.poll(0.0)
-        if first is not None and first[1] is not None:
-            est.update(*first)
-        goal0 = est.position.copy() if est.valid else self.dmp.goal_demo.copy()
+        if first is not None:
+            fe.sample(*first)
+        fe.tick(0.0, dt, deadline(0.0), 1.0)
+        goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
         ref_block = ref.block.reshape(9)   # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
-        gvel = np.zeros(3)
+        gvel = fe.goal_velocity if fe.config.feedback != "none" else None
         if profile:
             ctrl_stages = STAGES if ctrl.profile else ("controller",)
             log.stage_names = ("sense", "dmp", *ctrl_stages)
@@ -183,22 +210,17 @@ class ClosedLoop:
             log.s[k] = ex.s
             log.tau_dmp[k] = ex.tau
             c0 = perf()
-            # --- goal estimate from the new samples
-            fresh = False
+            # --- goal from the new samples: estimate, (22), workspace, governor
             for j in range(n_smp):
-                fresh |= est.update(*samples[j])
-            est.check_timeout(t)
+                fe.sample(*samples[j])
+            fresh = fe.tick(t, dt, T_hat, ex.tau)
             ca = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
             ctrl.compute_stacked(q, v, ref_block, dt, out=tau)
             cb = perf()
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
-                if self.use_goal_velocity:
-                    gvel[:] = est.velocity
-                    ex.step(dt, T_hat, est.position, gvel, out=ref)
-                else:
-                    ex.step(dt, T_hat, est.position, None, out=ref)
+                ex.step(dt, T_hat, fe.goal, gvel, out=ref)
             else:
                 ex.step(dt, T_hat, out=ref)
             c1 = perf()
@@ -215,11 +237,14 @@ class ClosedLoop:
             log.q[k] = q
             log.v[k] = v
             log.tau[k] = tau
-            log.tool[k] = ctrl.data.oMf[ctrl.fid].translation
+            oMf = ctrl.data.oMf[ctrl.fid]
+            log.tool[k] = oMf.translation
+            tool_R[k] = oMf.rotation
             if not batch_target:
                 log.target[k] = sensor.target.position(t)
-            log.goal_meas[k] = est.position
+            log.goal_meas[k] = fe.position
             log.goal_used[k] = ex.goal
+            log.goal_vel[k] = fe.goal_velocity
             log.deadline[k] = T_hat
             log.status[k] = int(ctrl.status)
             if on_tick is not None:
@@ -231,9 +256,14 @@ class ClosedLoop:
         log.dmp_final_time = ex.final_time
         log.deadline_missed = ex.deadline_missed
         log.plant_record = plant.record.summary()
-        f = est.faults
-        log.sensor_faults = dict(nonfinite=f.nonfinite, missing=f.missing, jumps=f.jumps, dropouts=f.dropouts,
-                                 bad_time=f.bad_time)
+        ev = fe.events
+        f = ev.faults
+        log.sensor_faults = dict(nonfinite=f.nonfinite, missing=f.missing, jumps=f.jumps, dropouts=ev.lost_count,
+                                 bad_time=f.bad_time, reacquisitions=ev.reacquisitions)
+        log.frontend = ev
+        # angle of R0^T R: acos((trace - 1) / 2), clipped against round-off
+        tr = np.einsum("ij,nij->n", R0, tool_R)
+        log.orientation_error_deg = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
         return log
 
 

@@ -99,21 +99,50 @@ class StaticTarget:
         return np.tile(self.p, (len(t), 1))
 
 
+class JumpTarget:
+    """Another target displaced by ``offset`` (m) from time ``t_jump`` on: a teleport, or the
+    object put down elsewhere (combine with a sensor ``blackout`` for "reappears elsewhere")."""
+
+    def __init__(self, base, t_jump: float, offset):
+        self.base = base
+        self.t_jump = float(t_jump)
+        self.offset = np.array(offset, float)
+        if self.offset.shape != (3,) or not np.all(np.isfinite(self.offset)):
+            raise ValueError(f"offset must be a finite 3-vector, got {offset!r}")
+
+    def position(self, t: float) -> np.ndarray:
+        return self.base.position(t) + (self.offset if t >= self.t_jump else 0.0)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self.base.velocity(t)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return self.base.positions(t) + (t >= self.t_jump)[:, None] * self.offset
+
+
 class TrackerSensor:
     """Samples a target at ``rate_hz`` with Gaussian noise (optical tracker, ~0.25 mm RMS).
 
     ``dropout`` is the probability that a sample is lost (returned as None); ``nan_rate``
     that it arrives as NaN; ``jump_rate`` that it is an outlier displaced by ``jump_size`` m.
+    ``blackouts`` is a sequence of ``(t0, t1)`` intervals (s) in which every sample is lost
+    (the object occluded, or the tracker off; ``t1 = inf`` for good).
     """
 
     def __init__(self, target, rate_hz: float = 60.0, noise_std: float = 0.00025, seed: int = 0,
-                 dropout: float = 0.0, nan_rate: float = 0.0, jump_rate: float = 0.0, jump_size: float = 0.2):
+                 dropout: float = 0.0, nan_rate: float = 0.0, jump_rate: float = 0.0, jump_size: float = 0.2,
+                 blackouts=()):
         self.target = target
         self.period = 1.0 / positive("rate_hz", rate_hz)
         self.noise_std = float(noise_std)
         self._seed = seed
         self.rng = np.random.default_rng(seed + 1000)
         self.dropout, self.nan_rate, self.jump_rate, self.jump_size = dropout, nan_rate, jump_rate, jump_size
+        self.blackouts = tuple((float(a), float(b)) for a, b in blackouts)
+        for a, b in self.blackouts:
+            if not (a <= b):
+                raise ValueError(f"blackouts: each interval must be (t0, t1) with t0 <= t1, got {(a, b)!r}")
         self.next_time = 0.0
 
     def reset(self) -> None:
@@ -129,6 +158,8 @@ class TrackerSensor:
         self.next_time += self.period
         x = self.target.position(ts) + self.rng.normal(0.0, self.noise_std, 3)
         u = self.rng.random()
+        if any(a <= ts < b for a, b in self.blackouts):
+            return ts, None
         if u < self.dropout:
             return ts, None
         if u < self.dropout + self.nan_rate:

@@ -1,0 +1,563 @@
+"""Tracker front-end: from raw tracker samples to the goal and goal velocity a DMP step uses.
+
+One object owns every real-time decision between the target sensor and the DMP:
+
+.. code-block:: text
+
+    sample (t_k, y_k) ──► gate ──► estimator ──► (22) ──► workspace ──► goal governor ──► DMP
+                            │      (CV Kalman        x̂ = p + k(t,T̂) v   projection    |ġ| ≤ a τ/(D + K Δt/τ)
+                            │       or 1 Hz LP)      ġ = (1 + k̇) v
+                            └─ jump? → candidate track → re-acquire after n consistent samples
+
+Estimator (``estimator="kalman_ca"``, the default): a constant-acceleration Kalman filter per
+axis, state (p, v, a), white jerk of spectral density ``jerk_psd`` (m²/s⁵), measurement noise
+``noise_std`` (m); ``"kalman_cv"`` is the constant-velocity filter (state (p, v), white
+acceleration ``accel_psd``, m²/s³). All axes share one covariance (a sample updates every axis at
+once), so the gain is computed once per sample. The noise gain is stated by
+:meth:`TrackerFrontEnd.velocity_noise_std`: the steady-state standard deviation of the velocity
+estimate that sensor noise alone leaves. It matters twice: (22) multiplies the velocity by
+``k(t, T̂) <= T̂ / 4``, and (21)'s feedback turns a velocity error δv into a position offset
+``D τ δv / K`` (0.44 s × δv at τ = 6.25 s, K = 800). ``estimator="lowpass"`` is the filter
+the project used before (first-order filtered finite difference, cut-off
+``velocity_cutoff_hz``), kept to reproduce the printed pairing.
+
+Velocity fed to (21) (``feedback``): ``"goal_used"`` (default) feeds back the time derivative
+of the goal actually handed to the DMP, ``ġ = v (1 + dk/dt)`` from (22) (``dk/dt = 1 - 2 t/T̂``
+before the deadline, 0 after), so that ``D (v - τ ġ)`` vanishes when the DMP moves with its goal.
+``"measured"`` feeds back the estimated target velocity as printed in (21); near the deadline
+(22)'s goal slows to zero while that term keeps the target's speed, and the DMP parks
+``D τ |v| / K`` ahead of its goal.
+
+The fault ladder (each a recorded outcome, never an exception):
+
+- a sample that is missing, not finite or stamped with a bad time: ignored, counted;
+- a sample further from the prediction than ``max_speed dt + jump_floor``: a *jump*, ignored,
+  but kept as a candidate of a new track; ``reacquire_samples`` consecutive candidates consistent
+  with each other *re-acquire*: the estimate restarts at the newest one, velocity 0 with the prior
+  ``speed_prior`` (the velocity comes from fresh samples only, never from the jump);
+- no valid sample for ``lost_timeout`` s: *lost*; the velocity decays to zero with time constant
+  ``velocity_decay`` and the goal rests at the last position seen. The next valid sample
+  re-acquires;
+- a goal outside the reachable workspace (``workspace.project``): projected onto it, the
+  velocity's outward component dropped, ``target_unreachable`` recorded;
+- the goal governor: the goal handed to the DMP follows the projected estimate through a
+  critically damped second-order filter with the estimate's velocity fed forward, its
+  acceleration bounded by ``goal_accel_max`` and its speed by ``goal_speed_max``; (21) is fed the
+  filter's own velocity. Since the reference's response to the goal's acceleration has an
+  L-infinity gain of ``1 + 2 e⁻²`` (:func:`goal_acceleration_gain`), the goal's motion adds at
+  most 1.27 ``goal_accel_max`` to ``|ẍ_ref|``: after a 1 m jump, a re-acquisition, a deadline
+  jump that moves (22), or a projection onto the workspace alike.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validate import choice, positive
+from .goal import GoalFaults
+
+__all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]
+
+_TWO_PI = 2.0 * math.pi
+#: deadline changes faster than this (s/s) re-evaluate (22) at once (as DmpConfig.max_deadline_rate)
+DEADLINE_JUMP_RATE = 2.0
+
+
+def goal_acceleration_gain(K: float, D: float | None = None) -> float:
+    """L1 norm of the impulse response of ``(D s + K) / (s² + D s + K)``: the largest factor by
+    which a goal acceleration bounded by a can show in the DMP's reference acceleration (the
+    L-infinity gain of the map). ``1 + 2 e⁻²`` for ``D = 2 sqrt(K)``; numerically otherwise."""
+    K = positive("K", K)
+    D = 2.0 * math.sqrt(K) if D is None else positive("D", D)
+    if abs(D - 2.0 * math.sqrt(K)) <= 1e-12 * D:
+        return 1.0 + 2.0 * math.exp(-2.0)
+    from scipy import signal
+
+    t = np.linspace(0.0, 40.0 / min(D / 2.0, K / D), 400001)
+    _, h = signal.impulse(([D, K], [1.0, D, K]), T=t)
+    return float(np.trapezoid(np.abs(h), t))
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Parameters of :class:`TrackerFrontEnd` (SI units; defaults: a 60 Hz optical tracker on a
+    hand-moved object).
+
+    Attributes
+    ----------
+    estimator : {"kalman_ca", "kalman_cv", "lowpass"}
+    feedback : {"goal_used", "measured", "none"}
+        Velocity fed to (21); ``"none"`` also turns (22) off (the goal is the position estimate).
+    noise_std : float
+        Tracker position noise (m, 1 sigma); the Kalman filter's R = noise_std².
+    jerk_psd : float
+        Process noise of ``"kalman_ca"``: white jerk of this spectral density (m²/s⁵). The
+        default, 1e-6, is a hand moving an object slowly (0.01-0.06 Hz, <= 0.05 m/s: jerks of a
+        few mm/s³) with an order of magnitude to spare.
+    accel_psd : float
+        Process noise of ``"kalman_cv"``: white acceleration (m²/s³).
+    speed_prior, accel_prior : float
+        Standard deviations of the target's speed (m/s) and acceleration (m/s²) assumed at
+        (re-)acquisition: the velocity comes from fresh samples, shrunk towards zero.
+    velocity_cutoff_hz : float
+        Cut-off of the ``"lowpass"`` velocity filter (Hz).
+    max_speed, jump_floor : float
+        A sample further than ``max_speed dt + jump_floor`` (m) from the prediction is a jump.
+    reacquire_samples : int
+        Consecutive, mutually consistent jump candidates that start a new track.
+    lost_timeout : float
+        Silence (s) after which the tracker is lost: 9 periods at 60 Hz. A sensor losing 20 % of
+        its samples at random stays silent that long with probability 0.2^9 ~ 5e-7 per sample.
+    velocity_decay : float
+        Time constant (s) of the velocity's decay to zero once lost.
+    goal_accel_max : float or None
+        The governor's bound on the goal's acceleration (m/s²); None switches it off (the goal
+        estimate is handed to the DMP as it is, at the sensor's rate). For (21) with
+        ``D = 2 sqrt(K)`` the map from the goal's acceleration to the reference's is
+        ``(D s + K) / (s² + D s + K)`` (phase time; time scaling leaves an acceleration-to-
+        acceleration map unchanged), whose impulse response has L1 norm ``1 + 2 e⁻² = 1.27``: the
+        goal's motion adds at most 1.27 ``goal_accel_max`` to ``|ẍ_ref|``, whatever the target
+        does (:func:`goal_acceleration_gain`). 1 m/s² -> 1.27 m/s², 4 % of the 34 m/s² that the
+        UR5's margined torques guarantee at the tool in every direction at its home pose
+        (:func:`wbc_dmp.robot.workspace.tool_acceleration_capability`).
+    goal_speed_max : float
+        The governor's bound on the goal's speed (m/s).
+    goal_filter_hz : float
+        Bandwidth of the governor's critically damped goal filter (Hz); with the estimate's
+        velocity fed forward it lags a target accelerating at a by ``a / ω²`` only.
+    push_tol, push_tol_time : float
+        Between estimates the governor's goal is handed to the DMP only when it has moved by more
+        than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s)
+        (a goal frame update costs the DMP about 10 µs).
+    prediction : {"eq22_smooth", "eq22", "none"}
+        Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
+        target's current position, its velocity still fed to (21)).
+    smooth_time : float
+        ``t_b`` of ``"eq22_smooth"`` (s). A DMP following a goal whose speed rises to v over t_b
+        lags it by ``τ² v / (K t_b)``: 2 s keeps that below 1 mm for the fastest hand target of
+        the experiments (0.035 m/s) at their largest tau (6.25 s).
+    """
+
+    estimator: str = "kalman_ca"
+    feedback: str = "goal_used"
+    noise_std: float = 0.00025
+    jerk_psd: float = 1e-6
+    accel_psd: float = 1e-5
+    speed_prior: float = 0.1
+    accel_prior: float = 0.05
+    velocity_cutoff_hz: float = 1.0
+    max_speed: float = 3.0
+    jump_floor: float = 1e-3
+    reacquire_samples: int = 3
+    lost_timeout: float = 0.15
+    velocity_decay: float = 0.2
+    goal_accel_max: float | None = 1.0
+    goal_speed_max: float = 0.25
+    goal_filter_hz: float = 1.0
+    push_tol: float = 1e-4
+    push_tol_time: float = 0.1
+    prediction: str = "eq22_smooth"
+    smooth_time: float = 2.0
+
+    def __post_init__(self):
+        choice("estimator", self.estimator, {"kalman_ca", "kalman_cv", "lowpass"})
+        choice("feedback", self.feedback, {"goal_used", "measured", "none"})
+        choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
+        for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_cutoff_hz", "max_speed", "jump_floor",
+                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_tol",
+                     "push_tol_time"):
+            positive(name, getattr(self, name))
+        r = self.reacquire_samples
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
+            raise ValueError(f"reacquire_samples must be an integer >= 1, got {r!r}")
+        if self.goal_accel_max is not None:
+            positive("goal_accel_max", self.goal_accel_max)
+
+    @classmethod
+    def paper(cls, **overrides) -> "FrontEndConfig":
+        """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
+        velocity estimate (the project's first implementation), no governor."""
+        base = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
+        base.update(overrides)
+        return cls(**base)
+
+
+@dataclass
+class FrontEndEvents:
+    """What happened to the goal during a run (times in s, None when it never happened).
+
+    ``faults`` counts the rejected samples (same fields as :class:`~wbc_dmp.dmp.goal.GoalFaults`).
+    """
+
+    tracker_lost: float | None = None
+    """First time the tracker was declared lost."""
+    lost_count: int = 0
+    reacquisitions: int = 0
+    target_unreachable: float | None = None
+    """First time the goal had to be projected onto the reachable workspace."""
+    projected_samples: int = 0
+    governor_ticks: int = 0
+    """Ticks on which the governor limited the goal's motion."""
+    faults: GoalFaults = field(default_factory=GoalFaults)
+    log: list = field(default_factory=list)
+    """``(t, kind)`` of every lost / re-acquisition / first-projection event."""
+
+
+class TrackerFrontEnd:
+    """Goal and goal velocity for a DMP step, from a tracker's samples (see the module docstring).
+
+    Call :meth:`sample` for each tracker sample, then :meth:`tick` once per control tick; read
+    :attr:`goal` and :attr:`goal_velocity` (shape (d,), m and m/s) when :meth:`tick` returns
+    True. Never raises on sensor data.
+
+    Parameters
+    ----------
+    d : int
+        Number of coordinates.
+    config : FrontEndConfig
+    K, D : float
+        The DMP's stiffness and damping (phase time), used by the governor.
+    workspace : object with ``project(x: list) -> (list, bool)``, optional
+        Reachable-workspace projection (e.g. :class:`wbc_dmp.robot.workspace.ReachShell`).
+    """
+
+    def __init__(self, d: int, config: FrontEndConfig | None = None, K: float = 800.0, D: float | None = None,
+                 workspace=None):
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
+            raise ValueError(f"d must be an integer >= 1, got {d!r}")
+        self.d = int(d)
+        self.config = config or FrontEndConfig()
+        self.K = positive("K", K)
+        self.D = 2.0 * math.sqrt(self.K) if D is None else positive("D", D)
+        self.workspace = workspace
+        self._omega = _TWO_PI * self.config.goal_filter_hz
+        self.goal = np.full(self.d, np.nan)
+        """Goal handed to the DMP (m), shape (d,); NaN until the first valid sample."""
+        self.goal_velocity = np.zeros(self.d)
+        """Velocity fed to (21) (m/s), shape (d,)."""
+        self.position = np.full(self.d, np.nan)
+        """Estimated target position (m), shape (d,) (before (22))."""
+        self.velocity = np.zeros(self.d)
+        """Estimated target velocity (m/s), shape (d,)."""
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything (a new run)."""
+        d = self.d
+        self.events = FrontEndEvents()
+        self._valid = False
+        self._lost = False
+        self._p = [math.nan] * d
+        self._v = [0.0] * d
+        self._a = [0.0] * d
+        self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
+        self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
+        self._t_last = -math.inf    # time of the last accepted sample
+        self._cand: list = []       # jump candidates: [(t, x)]
+        self._fresh = False         # a new estimate since the last tick
+        self._g = [math.nan] * d    # goal handed to the DMP
+        self._gd = [0.0] * d
+        self._last_T = math.nan
+        self._gh = [math.nan] * d   # goal estimate (22), projected, and its velocity
+        self._gdh = [0.0] * d
+        self._t_gh = 0.0
+        self._gc = [math.nan] * d   # the governor's goal and velocity
+        self._gcd = [0.0] * d
+        self._settled = False
+        self.goal[:] = np.nan
+        self.goal_velocity[:] = 0.0
+        self.position[:] = np.nan
+        self.velocity[:] = 0.0
+
+    @property
+    def valid(self) -> bool:
+        """True once a valid sample has been received."""
+        return self._valid
+
+    @property
+    def lost(self) -> bool:
+        return self._lost
+
+    def velocity_noise_std(self, dt: float = 1 / 60.0) -> float:
+        """Steady-state std of the Kalman velocity estimate (m/s) that sensor noise alone leaves
+        at sample period ``dt``: the filter's noise gain (NaN for ``"lowpass"``)."""
+        if self._kf is None:
+            return math.nan
+        return self._kf.steady_velocity_std(dt)
+
+    def _gain(self, t: float, deadline: float) -> tuple[float, float]:
+        """(22)'s gain ``k`` and its time derivative: ``x̂ = p + k v``, ``dx̂/dt = (1 + k̇) v``.
+
+        ``"eq22"``: ``k = r t / T̂`` with ``r = max(T̂ - t, 0)``, as printed; the goal's velocity
+        ``(1 + k̇) v = 2 r v / T̂`` falls to zero at T̂ and jumps back to ``v`` after it.
+        ``"eq22_smooth"``: ``r`` replaced by ``h(r) = r (1 - exp(-r / t_b))``, equal to r far from
+        the deadline, with ``h(0) = h'(0) = 0``: the goal reaches the target at T̂ already moving
+        with it, so the DMP has no velocity step to catch up with after the deadline.
+        """
+        r = deadline - t
+        if r <= 0.0 or self.config.prediction == "none":
+            return 0.0, 0.0
+        w = t / deadline
+        if self.config.prediction == "eq22":
+            return r * w, 1.0 - 2.0 * t / deadline
+        tb = self.config.smooth_time
+        e = math.exp(-r / tb)
+        h = r * (1.0 - e)
+        dh = 1.0 - e + (r / tb) * e     # dh/dr
+        return h * w, h / deadline - dh * w
+
+    # ------------------------------------------------------------------ samples
+    def sample(self, t, x) -> bool:
+        """Feed one tracker sample taken at time ``t`` (s); return whether it was accepted."""
+        ev = self.events
+        f = ev.faults
+        if type(t) is not float:
+            try:
+                t = float(t)
+            except (TypeError, ValueError):
+                t = math.nan
+        if not math.isfinite(t):
+            f.bad_time += 1
+            f.events.append((t, "bad_time"))
+            return False
+        if x is None:
+            f.missing += 1
+            f.events.append((t, "missing"))
+            return False
+        d = self.d
+        if type(x) is np.ndarray and x.shape == (d,) and x.dtype.kind == "f":
+            xs = x.tolist()
+        else:
+            try:
+                a = np.asarray(x, dtype=float)
+                xs = a.tolist() if a.shape == (d,) else None
+            except (TypeError, ValueError):
+                xs = None
+        if xs is None or not all(map(math.isfinite, xs)) or not math.isfinite(math.hypot(*xs)):
+            f.nonfinite += 1
+            f.events.append((t, "nonfinite"))
+            return False
+        if not self._valid or self._lost:
+            self._acquire(t, xs, "reacquired" if self._valid else None)
+            return True
+        dt = t - self._t_last
+        if dt <= 0.0:
+            f.bad_time += 1
+            f.events.append((t, "bad_time"))
+            return False
+        c = self.config
+        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a)]
+        if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
+            f.jumps += 1
+            f.events.append((t, "jump"))
+            cand = self._cand
+            if cand and math.dist(xs, cand[-1][1]) > c.max_speed * (t - cand[-1][0]) + c.jump_floor:
+                cand.clear()   # not the same new track
+            cand.append((t, xs))
+            if len(cand) >= c.reacquire_samples:
+                self._acquire(t, xs, "reacquired")
+            return False
+        self._cand.clear()
+        if self._kf is not None:
+            self._p, self._v, self._a = self._kf.update(dt, xs)
+        else:
+            a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
+            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v)]
+            self._p = xs
+        self._raw = xs
+        self._t_last = t
+        self._fresh = True
+        return True
+
+    def _acquire(self, t, xs, kind):
+        """Start a track at sample ``xs``: velocity 0 (prior ``speed_prior``), never from a jump."""
+        c = self.config
+        self._valid = True
+        self._lost = False
+        self._p = list(xs)
+        self._raw = list(xs)
+        self._v = [0.0] * self.d
+        self._a = [0.0] * self.d
+        if self._kf is not None:
+            self._kf.start(xs)
+        self._t_last = t
+        self._cand.clear()
+        self._fresh = True
+        if kind is not None:
+            self.events.reacquisitions += 1
+            self.events.log.append((t, kind))
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, t: float, dt: float, deadline: float, tau: float | None = None) -> bool:
+        """Advance to control time ``t`` (s) with tick length ``dt`` (s) and desired time
+        ``deadline`` (s); return True when :attr:`goal` / :attr:`goal_velocity` moved enough to
+        be handed to the DMP (on a fresh estimate, and on every tick while the governor moves the
+        goal by more than ``push_tol``). ``tau`` is accepted for callers that pass the DMP's
+        state; the governor's bound does not depend on it."""
+        if not self._valid:
+            return False
+        c = self.config
+        changed = self._fresh
+        self._fresh = False
+        if not self._lost and t - self._t_last > c.lost_timeout:
+            self._lost = True
+            ev = self.events
+            ev.lost_count += 1
+            if ev.tracker_lost is None:
+                ev.tracker_lost = t
+            ev.log.append((t, "lost"))
+            # rest at the last position seen: the estimate stops extrapolating
+            self._p = list(self._raw)
+            self._a = [0.0] * self.d
+            changed = True
+        if self._lost and any(self._v):
+            a = math.exp(-dt / c.velocity_decay)
+            v = [vi * a for vi in self._v]
+            if math.hypot(*v) < 1e-6:
+                v = [0.0] * self.d
+            self._v = v
+            changed = True
+        if abs(deadline - self._last_T) > DEADLINE_JUMP_RATE * dt or self._last_T != self._last_T:
+            changed = True   # a jump of the deadline; a smoothly moving one waits for the next sample
+        governed = c.goal_accel_max is not None
+        if changed:
+            self._estimate_goal(t, deadline)
+        elif not governed or self._settled:
+            return False
+        if not governed:
+            gh, gd = self._gh, self._gdh
+        else:
+            gh, gd = self._govern(t, dt)
+            if not changed and max(math.dist(gh, self._g), c.push_tol_time * math.dist(gd, self._gd)) < c.push_tol:
+                return False
+        self._g = gh
+        self._gd = gd
+        self.goal[:] = gh
+        self.goal_velocity[:] = gd
+        return True
+
+    def _estimate_goal(self, t: float, deadline: float) -> None:
+        """(22), its velocity and the workspace projection, from the current estimate."""
+        c = self.config
+        self._last_T = deadline
+        p, v = self._p, self._v
+        if c.feedback == "none":
+            gh = list(p)
+            gd = [0.0] * self.d
+        else:
+            k, kdot = self._gain(t, deadline)
+            gh = [pi + k * vi for pi, vi in zip(p, v)]
+            if c.feedback == "goal_used":   # d/dt (p + k v) = (1 + k') v + k a
+                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a)]
+            else:
+                gd = list(v)
+        if self.workspace is not None:
+            gp, projected = self.workspace.project(gh)
+            if projected:
+                ev = self.events
+                ev.projected_samples += 1
+                if ev.target_unreachable is None:
+                    ev.target_unreachable = t
+                    ev.log.append((t, "unreachable"))
+                gd = self.workspace.tangential(gp, gd)
+                gh = gp
+        self._gh, self._gdh, self._t_gh = gh, gd, t
+        self._settled = False
+        self.position[:] = p
+        self.velocity[:] = v
+
+    def _govern(self, t: float, dt: float):
+        """One tick of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``, ``|g̈| <= a_max``,
+        ``|ġ| <= v_max``, semi-implicit Euler; ĝ is extrapolated from its last evaluation at the
+        estimate's velocity. Returns (g, ġ) as lists."""
+        c = self.config
+        g, gd = self._gc, self._gcd
+        tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
+        if not all(map(math.isfinite, g)):   # first goal: start on it, at its velocity
+            self._gc, self._gcd = list(self._gh), list(tgt_v)
+            return self._gc, self._gcd
+        w = self._omega
+        h = t - self._t_gh
+        tgt = [a + h * b for a, b in zip(self._gh, tgt_v)] if c.feedback != "none" else self._gh
+        acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd)]
+        an = math.hypot(*acc)
+        limited = an > c.goal_accel_max
+        if limited:
+            acc = [x * (c.goal_accel_max / an) for x in acc]
+        gd = [x + dt * a for x, a in zip(gd, acc)]
+        vn = math.hypot(*gd)
+        if vn > c.goal_speed_max:
+            gd = [x * (c.goal_speed_max / vn) for x in gd]
+            limited = True
+        g = [x + dt * v for x, v in zip(g, gd)]
+        if self.workspace is not None:   # the filter may overshoot the boundary by a little
+            g2, out = self.workspace.project(g)
+            if out:
+                g, gd = g2, self.workspace.tangential(g2, gd)
+        if limited:
+            self.events.governor_ticks += 1
+        self._gc, self._gcd = g, gd
+        # at rest on a still target: nothing left to integrate until the next estimate
+        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, tgt) < 1e-9)
+        return g, gd
+
+class _SharedKalman:
+    """Kalman filter of d independent axes with one covariance: constant velocity (order 2,
+    white acceleration) or constant acceleration (order 3, white jerk). States (order, d)."""
+
+    def __init__(self, cfg: FrontEndConfig):
+        self.n = 3 if cfg.estimator == "kalman_ca" else 2
+        self.q = cfg.jerk_psd if self.n == 3 else cfg.accel_psd
+        self.R = cfg.noise_std ** 2
+        self.P0 = np.diag([self.R, cfg.speed_prior ** 2, cfg.accel_prior ** 2][:self.n])
+        self._dt = math.nan
+        self.X = None
+        self.P = self.P0.copy()
+
+    def _model(self, dt):
+        if dt != self._dt:
+            n, q = self.n, self.q
+            F = np.eye(n)
+            F[0, 1] = dt
+            if n == 3:
+                F[0, 2], F[1, 2] = dt * dt / 2.0, dt
+                Q = q * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6], [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
+                                  [dt ** 3 / 6, dt ** 2 / 2, dt]])
+            else:
+                Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+            self._F, self._Q, self._dt = F, Q, dt
+        return self._F, self._Q
+
+    def start(self, x: list) -> None:
+        self.X = np.zeros((self.n, len(x)))
+        self.X[0] = x
+        self.P = self.P0.copy()
+
+    def _step_cov(self, P, dt):
+        F, Q = self._model(dt)
+        P = F @ P @ F.T + Q
+        k = P[:, 0] / (P[0, 0] + self.R)
+        return P - np.outer(k, P[0]), k
+
+    def update(self, dt: float, x: list):
+        """Predict over dt, correct with sample x; return (p, v, a) as lists."""
+        F, _ = self._model(dt)
+        X = F @ self.X
+        self.P, k = self._step_cov(self.P, dt)
+        X += np.outer(k, np.asarray(x) - X[0])
+        self.X = X
+        a = X[2].tolist() if self.n == 3 else [0.0] * X.shape[1]
+        return X[0].tolist(), X[1].tolist(), a
+
+    def steady_velocity_std(self, dt: float) -> float:
+        P = self.P0.copy()
+        for _ in range(100000):
+            P_new, _ = self._step_cov(P, dt)
+            if abs(P_new[1, 1] - P[1, 1]) <= 1e-14 * P[1, 1]:
+                P = P_new
+                break
+            P = P_new
+        return math.sqrt(P[1, 1])
