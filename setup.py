@@ -1,9 +1,39 @@
-"""Build of the one compiled module, ``wbc_dmp.control._glue`` (everything else is in pyproject.toml).
+"""Build steps pyproject.toml cannot declare (everything else is there).
 
-It is optional: without a C compiler the install still succeeds and the controller uses its
-numpy implementation (``wbc_dmp.control.tsid.ACCELERATED`` says which one is in use).
+- ``wbc_dmp.control._glue``, the one compiled module. It is optional: without a C compiler the
+  install still succeeds and the controller uses its numpy implementation
+  (``wbc_dmp.control.tsid.ACCELERATED`` says which one is in use).
+- The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
+  robot, controller and demonstration files; ``build_py`` copies them into ``wbc_dmp/_data/`` of
+  the *build* directory, so a wheel carries them and the source tree never holds a second copy.
+  An editable install skips the copy: ``wbc_dmp._resources`` then reads the checkout's folders.
 """
-from setuptools import Extension, setup
+import shutil
+from pathlib import Path
 
-setup(ext_modules=[Extension("wbc_dmp.control._glue", ["wbc_dmp/control/_glue.c"],
+from setuptools import Extension, setup
+from setuptools.command.build_py import build_py
+
+ROOT = Path(__file__).resolve().parent
+DATA_FOLDERS = ("models", "controllers")  # = wbc_dmp._resources.FOLDERS (tests/test_packaging.py)
+
+
+class build_py_with_data(build_py):
+    """``build_py`` that also puts ``models/`` and ``controllers/`` under ``wbc_dmp/_data/``."""
+
+    def run(self):
+        super().run()
+        if getattr(self, "editable_mode", False):
+            return
+        target = Path(self.build_lib) / "wbc_dmp" / "_data"
+        shutil.rmtree(target, ignore_errors=True)  # no stale file from an earlier build
+        for folder in DATA_FOLDERS:
+            src = ROOT / folder
+            if not src.is_dir():
+                raise FileNotFoundError(f"{src}: the shipped {folder}/ folder is missing; a wheel would lack it")
+            shutil.copytree(src, target / folder, ignore=shutil.ignore_patterns("__pycache__", ".*"))
+
+
+setup(cmdclass={"build_py": build_py_with_data},
+      ext_modules=[Extension("wbc_dmp.control._glue", ["wbc_dmp/control/_glue.c"],
                              extra_compile_args=["-O2", "-std=c99"], optional=True)])

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from . import __version__
+
 #: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
 STUDIES = {
     "canonical": "canonical",
@@ -55,6 +57,7 @@ def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="wbc-dmp", description=__doc__)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True)
     ps = sub.add_parser("study", help="reproduce the paper's figures and tables")
     ps.add_argument("name", choices=["all", *STUDIES])
@@ -72,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     pr.add_argument("--view", action="store_true", help="stream to a live meshcat viewer (127.0.0.1)")
     pr.add_argument("--html", type=Path, default=None, help="write a self-contained offline replay")
     pr.add_argument("--seed", type=int, default=0)
+    pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
+                    help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one")
     a = p.parse_args(argv)
     if a.cmd == "study":
         have = available_studies()
@@ -102,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.cmd == "run":
         from .sim import experiments
 
+        if a.demo is not None:
+            try:
+                experiments.experiment_dmp(str(a.demo))
+            except (ValueError, OSError) as exc:
+                p.error(f"--demo: {exc}")
         return experiments.cli_run(a)
     return 2
 

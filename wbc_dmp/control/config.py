@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._resources import data_path
 from ..robot._toml import check_float, check_int, check_vector, load_toml
 
 __all__ = [
@@ -20,7 +21,7 @@ __all__ = [
     "DEFAULT_TSID_TOML",
 ]
 
-DEFAULT_TSID_TOML = Path(__file__).resolve().parents[2] / "controllers" / "tsid.toml"
+DEFAULT_TSID_TOML = data_path("controllers", "tsid.toml")
 
 
 @dataclass(frozen=True)

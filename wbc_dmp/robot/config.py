@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._resources import data_path
 from ._toml import check_choice, check_float, check_int, check_vector, load_toml
 
 __all__ = [
@@ -27,8 +28,8 @@ __all__ = [
 #: UR5: six revolute joints.
 N_JOINTS = 6
 
-#: Path of the shipped file, for studies and the CLI (exists in a source checkout).
-DEFAULT_ROBOT_TOML = Path(__file__).resolve().parents[2] / "models" / "ur5.toml"
+#: Path of the shipped file, for studies and the CLI (in the checkout, or the copy in an installed wheel).
+DEFAULT_ROBOT_TOML = data_path("models", "ur5.toml")
 
 INTEGRATORS = ("semi_implicit_euler", "rk4")
 

@@ -1,14 +1,15 @@
 """Synthesised demonstrations (stored as CSV under models/) and their loader."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from .._resources import data_path
 from ..dmp._validate import finite_array, positive
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
-REACH_CSV = MODELS / "demo_reach_10s.csv"
+REACH_CSV = data_path("models", "demo_reach_10s.csv")
 
 
 def reach_demo(start=(0.583, 0.109, 0.300), goal=(0.35, -0.10, 0.15), duration: float = 10.0,
@@ -52,8 +53,15 @@ def load_demo(path: Path = REACH_CSV):
     path = Path(path)
     if not path.exists():
         raise ValueError(f"path: no demonstration file at {path}")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported below
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: not a CSV of numbers below a header line ({exc})") from None
     data = finite_array(f"demonstration {path.name}", data, 2)
     if data.shape[1] < 2:
         raise ValueError(f"{path.name}: needs a time column and at least one position column")
+    if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0):
+        raise ValueError(f"{path.name}: needs two or more rows with strictly increasing times (column t)")
     return data[:, 0], data[:, 1:]

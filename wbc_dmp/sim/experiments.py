@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._resources import data_path
 from ..control import TsidController, load_tsid_config
 from ..dmp import Dmp, DmpConfig, GoalEstimator
 from ..robot import Plant, load_ur5
@@ -28,7 +29,6 @@ from .runner import ClosedLoop, RunLog, physics_step, qp_failures
 from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
 
-CONTROLLERS = Path(__file__).resolve().parents[2] / "controllers"
 RATES_HZ = (60.0, 125.0, 500.0)
 SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time", "max_tracking_error_m",
                   "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures",
@@ -59,30 +59,34 @@ def experiments() -> dict[str, Experiment]:
 
 @lru_cache(maxsize=None)
 def experiment_dmp(path: str = str(REACH_CSV)) -> Dmp:
-    """The DMP of section IV-B learned from the stored demonstration."""
+    """The DMP of section IV-B learned from the stored demonstration (or another ``t,x,y,z`` CSV at ``path``)."""
     t, Y = load_demo(Path(path))
+    if Y.shape[1] != 3:
+        raise ValueError(f"path: the experiments need a 3-D demonstration (columns t,x,y,z); {Path(path).name} "
+                         f"has {Y.shape[1]} position column(s)")
     T_d = float(t[-1] - t[0])
     cfg = DmpConfig(system="polynomial", K=800.0, alpha=2.0 * T_d, n_kernels=100, k_tau=1.0, delta=0.01, mu=0.01)
     return Dmp.fit(t, Y, config=cfg)
 
 
 def controller_config(rate_hz: float):
-    """Controller file for a control rate: controllers/tsid.toml (500 Hz) or tsid_<rate>hz.toml."""
+    """Shipped controller file for a control rate: controllers/tsid.toml (500 Hz) or tsid_<rate>hz.toml."""
     name = "tsid.toml" if abs(rate_hz - 500.0) < 1e-9 else f"tsid_{int(round(rate_hz))}hz.toml"
-    path = CONTROLLERS / name
-    if not path.exists():
-        raise ValueError(f"rate_hz: no controller file {path} for {rate_hz!r} Hz (the controllers/ folder "
-                         "of the source checkout is read: install with pip install -e .)")
+    try:
+        path = data_path("controllers", name)
+    except ValueError as exc:
+        raise ValueError(f"rate_hz: no controller file for {rate_hz!r} Hz ({exc})") from None
     return load_tsid_config(path)
 
 
 def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
-              profile: bool = False, accelerated: bool | None = None) -> ClosedLoop:
+              profile: bool = False, accelerated: bool | None = None, demo=None) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
-    ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default)."""
+    ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
+    ``demo``: a demonstration CSV to learn the DMP from instead of the shipped one (None)."""
     robot = robot or load_ur5()
-    dmp = experiment_dmp()
+    dmp = experiment_dmp() if demo is None else experiment_dmp(str(demo))
     if target is None:
         target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
@@ -92,13 +96,14 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
     return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), GoalEstimator(3, velocity_cutoff_hz=1.0))
 
 
-def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None) -> RunLog:
-    """Run one experiment; ``name`` in :func:`experiments`."""
+def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None,
+                   demo=None) -> RunLog:
+    """Run one experiment; ``name`` in :func:`experiments`; ``demo`` as in :func:`make_loop`."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    loop = make_loop(rate_hz, seed, target)
+    loop = make_loop(rate_hz, seed, target, demo=demo)
     return loop.run(e.deadline, e.t_end, on_tick=on_tick)
 
 
@@ -119,7 +124,7 @@ def summary_row(name: str, log: RunLog, robot) -> dict:
 
 
 def cli_run(args) -> int:
-    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE]``."""
+    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE]``."""
     robot = load_ur5()
     on_tick, view = None, None
     if args.view:
@@ -128,7 +133,7 @@ def cli_run(args) -> int:
         view, on_tick = live_run_callback(robot)
         print(f"viewer: {view.url}", flush=True)
     try:
-        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick)
+        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo)
     finally:
         if view is not None:
             view.close()
