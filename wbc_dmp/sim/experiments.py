@@ -80,7 +80,7 @@ def controller_config(rate_hz: float):
 
 
 def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
-              profile: bool = False, accelerated: bool | None = None, demo=None) -> ClosedLoop:
+              profile: bool = False, accelerated: bool | None = None, demo: str | Path | None = None) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
     ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
@@ -97,7 +97,7 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
 
 
 def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None,
-                   demo=None) -> RunLog:
+                   demo: str | Path | None = None) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo`` as in :func:`make_loop`."""
     exps = experiments()
     if name not in exps:
