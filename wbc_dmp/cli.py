@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     ps.add_argument("--quick", action="store_true", help="reduced grids (as in the tests)")
     ps.add_argument("--no-progress", action="store_true")
     ps.add_argument("--html", type=Path, default=None, help="experiments: offline replay of E-1 (HTML)")
+    ps.add_argument("--seeds", default=None, metavar="A:B",
+                    help="experiments: run target seeds A..B-1 (default: seed 0 only); 0:20 takes ~5 min on 2 cores")
     pb = sub.add_parser("bench", help="per-step cost benchmarks")
     pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"])
     pb.add_argument("--reps", type=int, default=10000)
@@ -84,7 +86,17 @@ def main(argv: list[str] | None = None) -> int:
         missing = [n for n in names if n not in have]
         if missing:
             p.error(f"study {missing[0]!r} is not available in this install")
-        extra = {"experiments": {"html": a.html}} if a.html else {}
+        exp_kw = {}
+        if a.html:
+            exp_kw["html"] = a.html
+        if a.seeds is not None:
+            from .studies.experiments import parse_seeds
+
+            try:
+                exp_kw["seeds"] = parse_seeds(a.seeds)
+            except ValueError as exc:
+                p.error(f"--seeds: {exc}")
+        extra = {"experiments": exp_kw} if exp_kw else {}
         t0 = time.perf_counter()
         results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
         print(f"wrote {report} ({len(results)} studies, {time.perf_counter() - t0:.1f} s)")

@@ -101,6 +101,10 @@ class FrontEndConfig:
     speed_prior, accel_prior : float
         Standard deviations of the target's speed (m/s) and acceleration (m/s²) assumed at
         (re-)acquisition: the velocity comes from fresh samples, shrunk towards zero.
+    velocity_trust : float
+        The Kalman velocity (and acceleration) of a fresh track is used -- by (22), (21) and
+        the jump gate -- once its standard deviation has fallen below this (m/s); until then
+        they count as zero (the first few samples' differences are noise, tens of mm/s).
     velocity_cutoff_hz : float
         Cut-off of the ``"lowpass"`` velocity filter (Hz).
     max_speed, jump_floor : float
@@ -147,6 +151,7 @@ class FrontEndConfig:
     accel_psd: float = 1e-5
     speed_prior: float = 0.1
     accel_prior: float = 0.05
+    velocity_trust: float = 0.005
     velocity_cutoff_hz: float = 1.0
     max_speed: float = 3.0
     jump_floor: float = 1e-3
@@ -165,7 +170,7 @@ class FrontEndConfig:
         choice("estimator", self.estimator, {"kalman_ca", "kalman_cv", "lowpass"})
         choice("feedback", self.feedback, {"goal_used", "measured", "none"})
         choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
-        for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_cutoff_hz", "max_speed", "jump_floor",
+        for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_trust", "velocity_cutoff_hz", "max_speed", "jump_floor",
                      "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_tol",
                      "push_tol_time"):
             positive(name, getattr(self, name))
@@ -362,7 +367,10 @@ class TrackerFrontEnd:
             return False
         self._cand.clear()
         if self._kf is not None:
-            self._p, self._v, self._a = self._kf.update(dt, xs)
+            self._p, v, a = self._kf.update(dt, xs)
+            # a fresh track's velocity is used once the filter trusts it to velocity_trust
+            if self._kf.P[1, 1] <= c.velocity_trust ** 2:
+                self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
             self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v)]
@@ -553,11 +561,24 @@ class _SharedKalman:
         return X[0].tolist(), X[1].tolist(), a
 
     def steady_velocity_std(self, dt: float) -> float:
+        """Std of the velocity error (m/s) that sensor noise alone leaves once the gain has
+        converged: ``Σ = A Σ Aᵀ + k R kᵀ`` with ``A = (I - k H) F`` (a target moving exactly as
+        the model says; process noise only shapes the gain)."""
+        F, _ = self._model(dt)
         P = self.P0.copy()
         for _ in range(100000):
-            P_new, _ = self._step_cov(P, dt)
-            if abs(P_new[1, 1] - P[1, 1]) <= 1e-14 * P[1, 1]:
-                P = P_new
-                break
+            P_new, k = self._step_cov(P, dt)
+            done = np.allclose(P_new, P, rtol=1e-13, atol=0.0)
             P = P_new
-        return math.sqrt(P[1, 1])
+            if done:
+                break
+        A = (np.eye(self.n) - np.outer(k, np.eye(self.n)[0])) @ F
+        S = np.zeros((self.n, self.n))
+        kk = self.R * np.outer(k, k)
+        for _ in range(100000):
+            S_new = A @ S @ A.T + kk
+            if np.allclose(S_new, S, rtol=1e-13, atol=0.0):
+                S = S_new
+                break
+            S = S_new
+        return math.sqrt(S[1, 1])

@@ -128,10 +128,11 @@ def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
     e = experiments()[name]
     dmp = dmp or experiment_dmp()
     dt = 1.0 / log.control_rate_hz
-    T = float(log.deadline[-1])
     k = min(int(round(e.desired / dt)), len(log.t) - 1)
     goal = log.target[k]
-    run = dmp.rollout(dt, deadline=T, goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True)
+    # the desired time is the final deadline of E-1..E-4; for the stress run (a deadline already
+    # past) it is when the DMP is asked to be done
+    run = dmp.rollout(dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True)
     return math.nan if run.final_time is None else float(run.final_time)
 
 
@@ -185,3 +186,109 @@ def cli_run(args) -> int:
 
         print(f"replay: {replay_from_log(args.html, robot, log)}")
     return 0
+
+
+# ---------------------------------------------------------------- metrics of the goal front-end
+def goal_jitter_mm(log: RunLog, t0: float, t1: float, window: float = 0.25) -> float:
+    """Goal jitter over ``[t0, t1]`` (mm rms): the goal used by the DMP minus its centred moving
+    average over ``window`` s (a high-pass: what noise adds, not where the goal goes). NaN when
+    the interval holds fewer than two windows."""
+    m = (log.t >= t0) & (log.t <= t1)
+    g = log.goal_used[m]
+    w = max(int(round(window * log.control_rate_hz)), 1)
+    if len(g) < 2 * w:
+        return math.nan
+    ker = np.ones(w) / w
+    smooth = np.stack([np.convolve(g[:, i], ker, "valid") for i in range(g.shape[1])], 1)
+    off = (w - 1) // 2
+    return float(1000.0 * np.sqrt(np.mean(np.sum((g[off:off + len(smooth)] - smooth) ** 2, axis=1))))
+
+
+def velocity_reversals_per_s(log: RunLog, t0: float, t1: float, robot, deadband: float = 0.01) -> float:
+    """Joint-velocity sign reversals per second over ``[t0, t1]``, summed over joints: a reversal
+    is counted when a joint's velocity goes from below ``-deadband v_max`` to above
+    ``+deadband v_max`` or back (so a joint at rest, whose velocity dithers at round-off level,
+    counts none; the chatter of an arm stretched at its reach, at ~3 rad/s, counts every one)."""
+    m = (log.t >= t0) & (log.t <= t1)
+    v = log.v[m] / (deadband * np.asarray(robot.hard_limits.v_max))
+    n = 0
+    for j in range(v.shape[1]):
+        side = np.where(v[:, j] > 1.0, 1, np.where(v[:, j] < -1.0, -1, 0))
+        side = side[side != 0]
+        n += int(np.count_nonzero(np.diff(side)))
+    return n / max(t1 - t0, 1e-9)
+
+
+def rest_demo():
+    """The shipped demonstration's path traversed with minimum-jerk progress, so that it ends at
+    rest the way a human demonstration does: ``(t (n,), Y (n, 3))``."""
+    t, Y = load_demo(REACH_CSV)
+    u = (t - t[0]) / (t[-1] - t[0])
+    p_new = u ** 3 * (10 - 15 * u + 6 * u * u)
+    # the shipped progress p(u): uniform acceleration over the first 15 %, then constant speed
+    ramp = 0.15
+    v = 1.0 / (1.0 - ramp / 2.0)
+    p_old = np.where(u < ramp, v * u * u / (2 * ramp), v * (u - ramp / 2.0))
+    return t, np.stack([np.interp(p_new, p_old, Y[:, i]) for i in range(Y.shape[1])], 1)
+
+
+def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: FrontEndConfig | None = None,
+               still: bool = False, dmp: Dmp | None = None, robot=None) -> tuple[float, float]:
+    """The experiment's DMP and goal path without the robot (the robot plays no part in the final
+    time): the same sensor, front-end and DMP step at ``rate_hz``. ``still``: the target held at
+    its position at the desired time. Returns ``(final_time, ideal_final_time)`` (s, NaN if never)."""
+    from ..dmp import Reference
+    from ..dmp.frontend import TrackerFrontEnd
+    from ..robot.workspace import reach_shell
+
+    e = experiments()[name]
+    robot = robot or load_ur5()
+    base = dmp or experiment_dmp()
+    run_dmp = base.with_config(goal_estimate="external")
+    target = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
+    if still:
+        target = StaticTarget(target.position(e.desired))
+    sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed)
+    fe = TrackerFrontEnd(3, frontend or FrontEndConfig(), run_dmp.config.K, run_dmp.config.damping,
+                         reach_shell(robot))
+    dt = 1.0 / rate_hz
+    x0 = robot.tool_position(robot.q0)
+    fe.sample(*sensor.poll(0.0))
+    fe.tick(0.0, dt, e.deadline(0.0))
+    ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=fe.goal.copy())
+    ref = Reference.zeros(3)
+    gv = fe.goal_velocity if fe.config.feedback != "none" else None
+    for k in range(int(math.floor(e.t_end / dt + 1e-9)) + 1):
+        t = k * dt
+        T = e.deadline(t)
+        while (smp := sensor.poll(t)) is not None:
+            fe.sample(*smp)
+        if fe.tick(t, dt, T):
+            ex.step(dt, T, fe.goal, gv, out=ref)
+        else:
+            ex.step(dt, T, out=ref)
+    goal = target.position(round(e.desired / dt) * dt)
+    ideal = base.rollout(dt, deadline=float(e.desired), goal=goal, x0=x0, t_end=e.t_end, stop_on_convergence=True)
+    nan = math.nan
+    return (nan if ex.final_time is None else float(ex.final_time),
+            nan if ideal.final_time is None else float(ideal.final_time))
+
+
+def fault_cases() -> dict:
+    """Closed-loop runs of the tracker's faults on E-3 (125 Hz, seed 0): name -> (make_loop
+    keyword arguments, deadline, t_end, description)."""
+    from .scenarios import step as _step
+    from .target import JumpTarget
+
+    e = experiments()["E-3"]
+    base = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=0, speed_max=0.02)
+    return {
+        "jump-1m": (dict(target=JumpTarget(base, 20.0, [0.0, 1.0, 0.0])), e.deadline, e.t_end,
+                    "the object teleports 1 m sideways at t = 20 s (out of reach: projected)"),
+        "reappear": (dict(target=JumpTarget(base, 20.0, [0.0, -0.5, 0.1]), sensor_kwargs=dict(blackouts=[(19.0, 21.0)])),
+                     e.deadline, e.t_end, "occluded over [19, 21] s, reappears 0.51 m away"),
+        "lost": (dict(sensor_kwargs=dict(blackouts=[(20.0, math.inf)])), e.deadline, e.t_end,
+                 "the tracker goes silent for good at t = 20 s"),
+        "unreachable": (dict(target=StaticTarget([1.5, 0.0, 0.3])), _step(6.0, 6.0, 0.0), 10.0,
+                        "a still target 1.5 m from the base, T = 6 s"),
+    }

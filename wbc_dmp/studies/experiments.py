@@ -1,39 +1,116 @@
 """Figs. 8-10 and the summary table: experiments E-1..E-4 and the stress run in closed loop.
 
 Every experiment runs at 60 Hz (the paper's rate), 125 Hz (UR CB3) and 500 Hz (UR e-Series)
-control, 1 kHz physics, target sensed at 60 Hz. Runs go to two worker processes.
+control, 1 kHz physics, target sensed at 60 Hz, over the target seeds asked for (``--seeds A:B``;
+default seed 0). Beside the default tracker front-end the printed pairing of (21) with (22)
+(``FrontEndConfig.paper()``) runs on the same seeds at 125 Hz, and the tracker's faults run once
+each. Runs go to two worker processes.
 """
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from ..sim.experiments import RATES_HZ, SUMMARY_HEADER, experiments, run_experiment, summary_row
+from ..sim.experiments import RATES_HZ, SUMMARY_HEADER, experiments, summary_row
 from ._common import Progress, StudyResult, study_dir, write_csv
 
 FIG_RATE = 60.0
+PAPER_RATE = 125.0
+RUNS_HEADER = ["experiment", "control_rate_hz", "final_time", "robot_final_time", "phase_end_time", "wall_s", "sim_s",
+               "seed", "frontend", "goal_jitter_mid_mm", "goal_jitter_last_mm"]
+FAULT_HEADER = ["case", "description", "reacquisitions", "tracker_lost", "target_unreachable", "max_ref_acc",
+                "acc_bound", "goal_outside_workspace_mm", "final_goal_to_last_seen_mm", "settled_reversals_per_s",
+                "max_tracking_error_m", "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures"]
+
+
+def parse_seeds(text: str) -> range:
+    """``"A:B"`` -> seeds A..B-1, ``"A"`` -> just A; a clear ValueError otherwise."""
+    try:
+        parts = [int(p) for p in str(text).split(":")]
+    except ValueError:
+        raise ValueError(f"seeds must be A:B or A with integers, got {text!r}") from None
+    if len(parts) == 1:
+        parts.append(parts[0] + 1)
+    if len(parts) != 2 or parts[0] < 0 or parts[1] <= parts[0]:
+        raise ValueError(f"seeds must be A:B with 0 <= A < B, got {text!r}")
+    return range(parts[0], parts[1])
+
+
+def _frontend(label):
+    from ..dmp.frontend import FrontEndConfig
+
+    return FrontEndConfig.paper() if label == "paper" else FrontEndConfig()
 
 
 def _job(args):
-    name, rate, seed, keep, keep_log = args
+    name, rate, seed, label, keep, keep_log = args
     from ..robot import load_ur5
+    from ..sim.experiments import goal_jitter_mm, run_experiment
 
-    log = run_experiment(name, rate, seed)
-    row = summary_row(name, log, load_ur5())
-    row["robot_final_time"] = log.robot_final_time()
-    row["phase_end_time"] = float(log.t[np.argmax(log.s <= 0.01)]) if np.any(log.s <= 0.01) else float("nan")
-    row["wall_s"] = log.wall_s
-    row["sim_s"] = float(log.t[-1])
+    log = run_experiment(name, rate, seed, frontend=_frontend(label))
+    row = summary_row(name, log, load_ur5(), seed)
+    desired = experiments()[name].desired
+    row.update(robot_final_time=log.robot_final_time(), wall_s=log.wall_s, sim_s=float(log.t[-1]), frontend=label,
+               goal_jitter_mid_mm=goal_jitter_mm(log, 5.0, desired - 1.0),
+               goal_jitter_last_mm=goal_jitter_mm(log, desired - 1.0, desired))
     if not keep:
         return row, None
     k = slice(None, None, max(1, int(round(rate / 30))))
-    trace = {f: getattr(log, f)[k].copy() for f in ("t", "ref_x", "tool", "target", "s", "deadline", "tau", "v")}
+    trace = {f: getattr(log, f)[k].copy() for f in ("t", "ref_x", "tool", "target", "s", "deadline", "tau", "v",
+                                                      "goal_used", "orientation_error_deg")}
     if keep_log:
         trace["log"] = log
     return row, trace
+
+
+def _fault_job(case):
+    from ..dmp.frontend import FrontEndConfig, goal_acceleration_gain
+    from ..robot import load_ur5
+    from ..robot.workspace import reach_shell
+    from ..sim.experiments import experiment_dmp, fault_cases, make_loop, velocity_reversals_per_s
+
+    robot = load_ur5()
+    kw, deadline, t_end, desc = fault_cases()[case]
+    log = make_loop(PAPER_RATE, 0, robot=robot, **kw).run(deadline, t_end)
+    row = summary_row("E-3", log, robot, 0)
+    ev = log.frontend
+    shell = reach_shell(robot)
+    outside = max(math.dist(shell.project(list(g))[0], g) for g in log.goal_used)
+    cfg = FrontEndConfig()
+    dmp = experiment_dmp()
+    last_seen = float("nan")
+    if ev.tracker_lost is not None:
+        k = int(np.searchsorted(log.t, ev.tracker_lost))
+        last_seen = 1000 * float(np.linalg.norm(log.ref_x[-1] - log.goal_meas[k]))
+    rev = velocity_reversals_per_s(log, t_end - 3.0, t_end, robot) if case == "unreachable" else float("nan")
+    return dict(case=case, description=desc, reacquisitions=ev.reacquisitions,
+                tracker_lost=math.nan if ev.tracker_lost is None else ev.tracker_lost,
+                target_unreachable=math.nan if ev.target_unreachable is None else ev.target_unreachable,
+                max_ref_acc=float(np.max(np.linalg.norm(log.ref_xdd, axis=1))),
+                acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max,
+                goal_outside_workspace_mm=1000 * outside, final_goal_to_last_seen_mm=last_seen,
+                settled_reversals_per_s=rev, **{k: row[k] for k in ("max_tracking_error_m", "max_torque_ratio",
+                                                                    "max_velocity_ratio", "limit_violations",
+                                                                    "qp_failures")})
+
+
+def _rest_demo_job(name):
+    """The finding on a demonstration that ends at rest (still goal, DMP alone, seed 0)."""
+    from ..dmp import Dmp
+    from ..sim.experiments import dmp_replay, experiment_dmp, rest_demo
+
+    base = experiment_dmp()
+    t, Y = rest_demo()
+    rest = Dmp.fit(t, Y, config=base.config)
+    out = {}
+    for label, dmp in (("full speed (shipped)", base), ("at rest (minimum jerk)", rest)):
+        f, i = dmp_replay(name, 0, PAPER_RATE, still=True, dmp=dmp)
+        out[label] = (f, i)
+    return name, out
 
 
 def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
@@ -54,35 +131,75 @@ def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
     plt.close(fig)
 
 
+def _spread(values):
+    """(median, worst by magnitude) of finite values, NaN when none."""
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
+    if a.size == 0:
+        return math.nan, math.nan
+    return float(np.median(a)), float(a[np.argmax(np.abs(a))])
+
+
+def _fmt(x, nd=2, signed=True):
+    if x is None or not math.isfinite(x):
+        return "—"
+    return f"{x:+.{nd}f}" if signed else f"{x:.{nd}f}"
+
+
 def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None = None,
-        rates=None, names=None) -> StudyResult:
+        rates=None, names=None, seeds=None) -> StudyResult:
     import matplotlib.pyplot as plt
 
     d = study_dir(out, "experiments")
     exps = experiments()
     names = list(names or (["E-3", "stress"] if quick else exps))
     rates = tuple(rates or ((125.0,) if quick else RATES_HZ))
+    seeds = list(seeds if seeds is not None else range(1))
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed")
     fig_rate = FIG_RATE if FIG_RATE in rates else rates[0]
-    jobs = [(n, r, 0, r == fig_rate, html is not None and n == names[0] and r == fig_rate)
-            for n in names for r in rates]
-    bar = Progress(len(jobs), "experiments", progress)
-    results = {}
+    s0 = seeds[0]
+    jobs = [(n, r, sd, "default", r == fig_rate and sd == s0, html is not None and n == names[0] and r == fig_rate
+             and sd == s0) for n in names for r in rates for sd in seeds]
+    paper_names = [n for n in names if n != "stress"]
+    if not quick:
+        jobs += [(n, PAPER_RATE, sd, "paper", False, False) for n in paper_names for sd in seeds]
+    faults = [] if quick else ["jump-1m", "reappear", "lost", "unreachable"]
+    rest_names = [] if quick else paper_names
+    bar = Progress(len(jobs) + len(faults) + len(rest_names), "experiments", progress)
+    results, fault_rows, rest = {}, [], {}
     workers = 1 if quick else min(2, os.cpu_count() or 1)
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             for job, res in zip(jobs, pool.map(_job, jobs)):
-                results[job[:2]] = res
+                results[job[:4]] = res
+                bar.update()
+            for res in pool.map(_fault_job, faults):
+                fault_rows.append(res)
+                bar.update()
+            for name, res in pool.map(_rest_demo_job, rest_names):
+                rest[name] = res
                 bar.update()
     else:
         for job in jobs:
-            results[job[:2]] = _job(job)
+            results[job[:4]] = _job(job)
             bar.update()
-    rows = [results[(n, r)][0] for n in names for r in rates]
+        for case in faults:
+            fault_rows.append(_fault_job(case))
+            bar.update()
+        for name in rest_names:
+            rest[name] = _rest_demo_job(name)[1]
+            bar.update()
+    rows = [results[(n, r, sd, "default")][0] for n in names for r in rates for sd in seeds]
+    paper_rows = [results[(n, PAPER_RATE, sd, "paper")][0] for n in paper_names for sd in seeds] if not quick else []
     files = [write_csv(d / "summary.csv", SUMMARY_HEADER, [[row[k] for k in SUMMARY_HEADER] for row in rows])]
-    extra = ["experiment", "control_rate_hz", "final_time", "robot_final_time", "phase_end_time", "wall_s", "sim_s"]
-    files.append(write_csv(d / "runs.csv", extra, [[row[k] for k in extra] for row in rows]))
+    if paper_rows:
+        files.append(write_csv(d / "summary_paper_pairing.csv", SUMMARY_HEADER,
+                               [[row[k] for k in SUMMARY_HEADER] for row in paper_rows]))
+    files.append(write_csv(d / "runs.csv", RUNS_HEADER, [[row[k] for k in RUNS_HEADER] for row in rows + paper_rows]))
+    if fault_rows:
+        files.append(write_csv(d / "faults.csv", FAULT_HEADER, [[r[k] for k in FAULT_HEADER] for r in fault_rows]))
 
-    traces = {n: results[(n, fig_rate)][1] for n in names}
+    traces = {n: results[(n, fig_rate, s0, "default")][1] for n in names}
     # Fig. 8: deadline profiles
     _time_series(traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png",
                  title=lambda n: f"{n}: {exps[n].description}")
@@ -105,39 +222,175 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     # Fig. 10: phase
     _time_series(traces, names, "s", "s (polynomial)", d / "fig10_phase.png", mark=lambda n: exps[n].desired)
     files += [d / "fig8_deadlines.png", d / "fig9_paths.png", d / "fig10_phase.png"]
+    # the goal near the deadline: target, goal used, DMP (distance to the final target position)
+    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
+    for a, n in zip(ax[0], names):
+        tr, T = traces[n], exps[n].desired
+        m = (tr["t"] > T - 4.0) & (tr["t"] < T + 1.0)
+        gT = tr["target"][np.argmin(np.abs(tr["t"] - T))]
+        for key, style, lab in (("target", "g:", "target"), ("goal_used", "k", "goal used"), ("ref_x", "r", "DMP")):
+            a.plot(tr["t"][m], 1000 * np.linalg.norm(tr[key][m] - gT, axis=1), style, lw=1, label=lab)
+        a.axvline(T, color="g", ls="--", lw=0.8)
+        a.set_title(n, fontsize=9)
+        a.set_xlabel("t (s)")
+        a.grid(alpha=0.3)
+    ax[0][0].set_ylabel("distance to target at T (mm)")
+    ax[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(d / "goal_near_deadline.png", dpi=110)
+    plt.close(fig)
+    files.append(d / "goal_near_deadline.png")
     if html is not None:
         from ..robot import load_ur5
         from ..viz import replay_from_log
 
         files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"]))
+    return StudyResult("experiments", _report(rows, paper_rows, fault_rows, rest, names, rates, seeds), files,
+                       _claims(rows, paper_rows, fault_rows))
 
-    paper_rows = [r for r in rows if r["experiment"] != "stress"]
-    worst = max(abs(r["final_time"] - r["desired_time"]) for r in paper_rows) if paper_rows else float("nan")
-    viol = sum(r["limit_violations"] for r in rows)
-    claims = [
-        dict(claim="E-1..E-4 final time within ±0.1 s of the desired", paper="±0.1 s",
-             measured=f"worst {worst:.2f} s over {len(paper_rows)} runs", holds=bool(worst <= 0.1)),
-        dict(claim="no joint limit exceeded by the plant (stress included)", paper="-",
-             measured=f"{viol} violations", holds=viol == 0),
-        dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
-             measured=f"max tracking error {1000 * max(r['max_tracking_error_m'] for r in paper_rows):.1f} mm"
-             if paper_rows else "-", holds=bool(paper_rows) and max(r["max_tracking_error_m"] for r in paper_rows) < 0.01),
-    ]
-    lines = ["| experiment | rate (Hz) | desired (s) | final (s) | robot final (s) | phase end (s) | max track err (mm) | "
-             "max |tau|/limit | max |v|/limit | violations | QP fallbacks | tick median / p99 (µs) | sim / wall |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        rf = r["robot_final_time"]
-        lines.append(f"| {r['experiment']} | {r['control_rate_hz']:.0f} | {r['desired_time']:.1f} | {r['final_time']:.2f} | "
-                     f"{'—' if rf is None else f'{rf:.2f}'} | {r['phase_end_time']:.2f} | {1000 * r['max_tracking_error_m']:.2f} | "
-                     f"{r['max_torque_ratio']:.2f} | {r['max_velocity_ratio']:.2f} | {r['limit_violations']} | {r['qp_failures']} | "
-                     f"{r['tick_median_us']:.0f} / {r['tick_p99_us']:.0f} | {r['sim_s'] / r['wall_s']:.0f}x |")
-    md = "\n".join(["## experiments: Figs. 8-10 (simulated UR5)", "",
-                    "Final time: first tick with `|g - x| < 0.01 |g - x0|` for the DMP (the paper's criterion); "
-                    "robot final: the same for tool0 against the true target; phase end: first tick with s <= delta. "
-                    "QP fallbacks: ticks not solved by the warm-started QP at the first attempt. The runs share "
-                    "the 2 cores two at a time, so their tick columns are contended figures; `wbc-dmp bench tick` "
-                    "measures the tick alone.", "",
-                    *lines, "", "![Fig. 8](experiments/fig8_deadlines.png)", "",
-                    "![Fig. 9](experiments/fig9_paths.png)", "", "![Fig. 10](experiments/fig10_phase.png)", ""])
-    return StudyResult("experiments", md, files, claims)
+
+def _paper(rows):
+    return [r for r in rows if r["experiment"] != "stress"]
+
+
+def _claims(rows, paper_rows, fault_rows):
+    pr = _paper(rows)
+    claims = []
+    if pr:
+        arr = max(abs(r["arrival_error"]) for r in pr)
+        ph = max(abs(r["phase_end_time"] - r["desired_time"]) for r in pr)
+        fin = max(abs(r["final_time"] - r["desired_time"]) for r in pr)
+        ori = max(r["max_orientation_error_deg"] for r in pr)
+        n = len(pr)
+        claims += [
+            dict(claim="E-1..E-4: |final - ideal final| <= 0.1 s (arrival_error, tolerance 0.1 s)", paper="±0.1 s",
+                 measured=f"worst {arr:.3f} s over {n} runs", holds=bool(arr <= 0.1)),
+            dict(claim="E-1..E-4: |phase end - desired| <= 0.02 s", paper="±0.1 s (Fig. 10)",
+                 measured=f"worst {ph:.3f} s over {n} runs", holds=bool(ph <= 0.02)),
+            dict(claim="E-1..E-4: |final - desired| <= 0.1 s (mu ball on the DMP, vs the desired time)",
+                 paper="±0.1 s", measured=f"worst {fin:.3f} s over {n} runs", holds=bool(fin <= 0.1)),
+            dict(claim="E-1..E-4: tool orientation drift <= 1 deg", paper="-", measured=f"max {ori:.3f} deg",
+                 holds=bool(ori <= 1.0)),
+        ]
+    if paper_rows:
+        arr = max(abs(r["arrival_error"]) for r in paper_rows)
+        claims.append(dict(claim="printed pairing of (21)/(22): |arrival_error| <= 0.1 s", paper="±0.1 s",
+                           measured=f"worst {arr:.3f} s over {len(paper_rows)} runs", holds=bool(arr <= 0.1)))
+    st = [r for r in rows if r["experiment"] == "stress"]
+    if st:
+        ori = max(r["max_orientation_error_deg"] for r in st)
+        claims.append(dict(claim="stress run: tool orientation drift <= 2 deg", paper="-", measured=f"max {ori:.3f} deg",
+                           holds=bool(ori <= 2.0)))
+    viol = sum(r["limit_violations"] for r in rows + paper_rows) + sum(r["limit_violations"] for r in fault_rows)
+    claims.append(dict(claim="no joint limit exceeded by the plant (stress and fault runs included)", paper="-",
+                       measured=f"{viol} violations", holds=viol == 0))
+    if pr:
+        te = max(r["max_tracking_error_m"] for r in pr)
+        claims.append(dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
+                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01)))
+    for f in fault_rows:
+        ok = f["max_ref_acc"] <= f["acc_bound"] + 0.5 and f["goal_outside_workspace_mm"] < 1e-6
+        claims.append(dict(claim=f"fault '{f['case']}': goal inside the workspace, |xdd_ref| within the bound",
+                           paper="-", measured=f"|xdd_ref| max {f['max_ref_acc']:.2f} m/s² (goal part <= "
+                           f"{f['acc_bound']:.2f}), goal outside {f['goal_outside_workspace_mm']:.1e} mm", holds=bool(ok)))
+    return claims
+
+
+def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds) -> str:
+    seed_txt = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})"
+    lines = ["## experiments: Figs. 8-10 (simulated UR5)", "",
+             f"E-1..E-4 and the stress run at {', '.join(f'{r:.0f}' for r in rates)} Hz, {seed_txt}; each cell is the "
+             "median over seeds / the worst (largest magnitude). Three final times, all from the DMP's reference:",
+             "",
+             "- **phase end**: first tick with s <= delta (what Fig. 10 plots);",
+             "- **final**: first tick with `|g - x| < mu |g - x0|`, g the goal the DMP uses (the paper's criterion);",
+             "- **ideal final**: the same criterion for the *ideal DMP profile* (the dashed lines of Figs. 3-4: the same "
+             "DMP from the same start with the final deadline and the target's true position at the deadline known at "
+             "t = 0); **arrival error** = final - ideal final.", "",
+             "Which of the three the paper's ±0.1 s refers to: most plausibly the phase end. Section IV-B reports it "
+             "beside Fig. 10, which plots the canonical system; and a human demonstration ends at rest, with which the "
+             "mu-ball time of a polynomial DMP moves by seconds with the deadline history (table below), so a ±0.1 s "
+             "figure could not have been that criterion. The arrival error is the fair test of the moving-goal "
+             "pipeline: it removes the lag the shipped demonstration has by itself (it arrives at full speed, and a "
+             "forcing term ∝ s cannot hold a final velocity: +0.10..+0.14 s for the ideal profile too).", "",
+             "| experiment | rate (Hz) | desired (s) | final - desired (s) | ideal - desired (s) | arrival error (s) | "
+             "phase end - desired (s) | max track err (mm) | max orient. err (deg) | max |tau|/limit | max |v|/limit | "
+             "violations | QP fallbacks | tick median / p99 (µs) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n in names:
+        for r in rates:
+            rr = [x for x in rows if x["experiment"] == n and x["control_rate_hz"] == r]
+            if not rr:
+                continue
+            des = rr[0]["desired_time"]
+
+            def sp(key, sub=0.0, rr=rr):
+                med, worst = _spread([x[key] - sub for x in rr])
+                return f"{_fmt(med, 3)} / {_fmt(worst, 3)}"
+            lines.append(
+                f"| {n} | {r:.0f} | {des:.1f} | {sp('final_time', des)} | {sp('ideal_final_time', des)} | "
+                f"{sp('arrival_error')} | {sp('phase_end_time', des)} | "
+                f"{1000 * max(x['max_tracking_error_m'] for x in rr):.2f} | "
+                f"{max(x['max_orientation_error_deg'] for x in rr):.3f} | {max(x['max_torque_ratio'] for x in rr):.2f} | "
+                f"{max(x['max_velocity_ratio'] for x in rr):.2f} | {sum(x['limit_violations'] for x in rr)} | "
+                f"{sum(x['qp_failures'] for x in rr)} | {np.median([x['tick_median_us'] for x in rr]):.0f} / "
+                f"{np.median([x['tick_p99_us'] for x in rr]):.0f} |")
+    lines += ["", "Tick columns: the runs share the 2 cores two at a time, so they are contended figures; "
+              "`wbc-dmp bench tick` measures the tick alone.", ""]
+    if paper_rows:
+        from ..dmp.frontend import FrontEndConfig, TrackerFrontEnd
+
+        fe_new = TrackerFrontEnd(3, FrontEndConfig())
+        lines += ["### The goal pipeline: the printed pairing beside the new default (125 Hz, same seeds)", "",
+                  "Printed pairing: 1 Hz low-pass velocity (the first implementation), (22) as printed, (21) fed the "
+                  "target's velocity. Default: constant-acceleration Kalman filter (velocity noise gain "
+                  f"{1000 * fe_new.velocity_noise_std():.2f} mm/s rms at 60 Hz for 0.25 mm of sensor noise), (22) with "
+                  "the gain smoothed over the last 2 s, (21) fed the derivative of the goal actually used, the goal "
+                  "governor, the reachable workspace. Jitter: rms of the goal used minus its 0.25 s centred moving "
+                  "average, mid-run ([5 s, T - 1 s]) and in the last second.", "",
+                  "| experiment | pipeline | final - desired (s) | arrival error (s) | goal jitter mid-run (mm rms) | "
+                  "goal jitter last second (mm rms) |", "|---|---|---|---|---|---|"]
+        for n in [x for x in names if x != "stress"]:
+            for label, src in (("printed pairing", [x for x in paper_rows if x["experiment"] == n]),
+                               ("default", [x for x in rows if x["experiment"] == n
+                                            and x["control_rate_hz"] == PAPER_RATE])):
+                if not src:
+                    continue
+                des = src[0]["desired_time"]
+                f_med, f_w = _spread([x["final_time"] - des for x in src])
+                a_med, a_w = _spread([x["arrival_error"] for x in src])
+                jm = np.median([x["goal_jitter_mid_mm"] for x in src])
+                jl = np.median([x["goal_jitter_last_mm"] for x in src])
+                lines.append(f"| {n} | {label} | {_fmt(f_med, 3)} / {_fmt(f_w, 3)} | {_fmt(a_med, 3)} / {_fmt(a_w, 3)} | "
+                             f"{jm:.2f} | {jl:.2f} |")
+        lines.append("")
+    if rest:
+        lines += ["### A demonstration that ends at rest (DMP alone, target held still at its position at T, seed 0)",
+                  "", "The shipped path traversed with minimum-jerk progress. With the polynomial law the phase still "
+                  "ends at T, but the position enters the mu ball at the phase where the demonstration did, and after a "
+                  "deadline change that phase comes at a different time:", "",
+                  "| experiment | demonstration | final (s) | ideal final (s) | arrival error (s) |", "|---|---|---|---|---|"]
+        for n, res in rest.items():
+            for label, (f, i) in res.items():
+                lines.append(f"| {n} | {label} | {_fmt(f, 2, False)} | {_fmt(i, 2, False)} | {_fmt(f - i, 2)} |")
+        lines.append("")
+    if fault_rows:
+        lines += ["### The tracker's faults in closed loop (E-3 profile, 125 Hz, seed 0)", "",
+                  "| case | what happens | re-acquired | lost at (s) | unreachable at (s) | max |xdd_ref| (m/s²) | "
+                  "goal part bound (m/s²) | goal outside workspace (mm) | DMP end to last seen (mm) | "
+                  "reversals/s settled | max track err (mm) | max |tau|/limit | max |v|/limit | violations |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for f in fault_rows:
+            lines.append(f"| {f['case']} | {f['description']} | {f['reacquisitions']} | {_fmt(f['tracker_lost'], 2, False)} | "
+                         f"{_fmt(f['target_unreachable'], 2, False)} | {f['max_ref_acc']:.2f} | {f['acc_bound']:.2f} | "
+                         f"{f['goal_outside_workspace_mm']:.1e} | {_fmt(f['final_goal_to_last_seen_mm'], 2, False)} | "
+                         f"{_fmt(f['settled_reversals_per_s'], 1, False)} | {1000 * f['max_tracking_error_m']:.2f} | "
+                         f"{f['max_torque_ratio']:.2f} | {f['max_velocity_ratio']:.2f} | {f['limit_violations']} |")
+        lines += ["", "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` "
+                  "(see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
+                  "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
+                  "changes beyond 1 % of the speed limit per second over the last 3 s.", ""]
+    lines += ["![Fig. 8](experiments/fig8_deadlines.png)", "", "![Fig. 9](experiments/fig9_paths.png)", "",
+              "![Fig. 10](experiments/fig10_phase.png)", "",
+              "![The goal near the deadline](experiments/goal_near_deadline.png)", ""]
+    return "\n".join(lines)
