@@ -69,6 +69,17 @@ __all__ = [
     "goal_speed_limit",
     "phase_jacobian",
     "READINGS",
+    "perturb_execution",
+    "pair_state",
+    "EnsembleRun",
+    "run_ensemble",
+    "MeasuredContraction",
+    "measure_contraction",
+    "TAU_MODELS",
+    "phase_model",
+    "MeasuredPhaseContraction",
+    "measure_phase_contraction",
+    "LinearStep",
 ]
 
 Reading = Literal["consistent", "printed", "none"]
@@ -1183,3 +1194,588 @@ def goal_speed_limit(
         speed_limit_simulated=float(lim_s), transient_peak_per_speed=float(tpk),
         transient_speed_limit=float(lim_t), holds=holds, c_check=c_check, reason=reason,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# 4. Contraction measured on the real step (pairs of executions from perturbed states)
+# --------------------------------------------------------------------------------------------
+def perturb_execution(ex, dx=None, dv=None, ds: float = 0.0):
+    r"""A copy of a running :class:`~wbc_dmp.dmp.Execution` with its state displaced.
+
+    The one place that writes an execution's state from outside: the copy (``copy.deepcopy``,
+    which rebinds the internal views; the learned :class:`~wbc_dmp.dmp.Dmp` is shared, not
+    copied) gets ``x += dx`` (the row ``e = x - goal`` of its state moves with it), ``v += dv``
+    and ``s += ds``.  A phase displacement also invalidates the cached forcing input of the next
+    step (it was evaluated at the old phase).  tau is *not* touched: what the temporal law does
+    with the displaced phase is what is being measured.
+
+    Parameters
+    ----------
+    ex : Execution
+        Left unchanged.
+    dx : array_like, shape (d,), optional
+        Position displacement [m].
+    dv : array_like, shape (d,), optional
+        Displacement of the tau-scaled velocity ``v = tau xdot`` [m].
+    ds : float
+        Phase displacement [-]; the displaced phase must stay in (0, 1].
+
+    Returns
+    -------
+    Execution
+        The displaced copy.
+    """
+    import copy
+
+    d = ex.d
+
+    def vec(name, a):
+        a = np.asarray(a, dtype=float)
+        if a.shape != (d,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be a finite array of shape ({d},), got {a!r}")
+        return a
+
+    ds = float(ds)
+    if not np.isfinite(ds) or not 0.0 < ex.s + ds <= 1.0:
+        raise ValueError(f"ds must keep the phase in (0, 1]: s = {ex.s!r}, ds = {ds!r}")
+    c = copy.deepcopy(ex, memo={id(ex.dmp): ex.dmp, id(ex.phase): ex.phase})
+    if dx is not None:
+        dx = vec("dx", dx)
+        c.x += dx
+        c._zf[0] += dx          # row 0 of the state: e = x - goal
+    if dv is not None:
+        c._zf[1] += vec("dv", dv)   # row 1: v (``c.v`` is a view of it)
+    if ds:
+        c.s += ds
+        c._Fa_valid = False     # the forcing input cached for the next step belongs to the old phase
+    return c
+
+
+def pair_state(x, v, goal, tau, goal_velocity=None) -> np.ndarray:
+    r"""The state compared between executions, ``z = [x - goal, v - tau xdot_g]``.
+
+    This is the state in which the consistent (21) reduces to (20) (``w = v - tau xdot_g``; for a
+    goal at rest ``z = [e, v]`` of (19)).  Two executions running with different tau but the same
+    goal then converge to the same z, whereas their ``v = tau xdot`` differ by ``(tau_a - tau_b)
+    xdot_g`` forever.
+
+    Parameters
+    ----------
+    x, v, goal : array_like, shape (d,)
+        Position [m], tau-scaled velocity [m], goal in use [m].
+    tau : float
+        Temporal scaling [s].
+    goal_velocity : array_like, shape (d,), optional
+        Goal velocity fed to the step [m/s]; None = goal at rest.
+
+    Returns
+    -------
+    ndarray, shape (2, d)
+    """
+    x = np.asarray(x, dtype=float)
+    w = np.array(v, dtype=float)
+    if goal_velocity is not None:
+        w = w - tau * np.asarray(goal_velocity, dtype=float)
+    return np.stack([x - np.asarray(goal, dtype=float), w])
+
+
+@dataclass
+class EnsembleRun:
+    r"""Recorded steps of an ensemble of executions driven by the same inputs (:func:`run_ensemble`).
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time after each recorded step [s] (row 0 = the state before the first step).
+    s, tau : ndarray, shape (m, n)
+        Phase [-] and temporal scaling [s] of each of the m members.
+    z : ndarray, shape (m, n, 2, d)
+        :func:`pair_state` of each member [m].
+    deadline : ndarray, shape (n,)
+        T_hat fed at each step [s].
+    final_time : list of (float or None), length m
+        Each member's convergence time [s] (``Execution.final_time``).
+    deadline_missed : list of bool, length m
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    tau: np.ndarray
+    z: np.ndarray
+    deadline: np.ndarray
+    final_time: list
+    deadline_missed: list
+
+
+def _value_at(spec, t):
+    if spec is None:
+        return None
+    return spec(t) if callable(spec) else spec
+
+
+def run_ensemble(members, dt: float, t_end: float, deadline, goal=None, goal_velocity=None) -> EnsembleRun:
+    r"""Step every member with the same deadline and goal inputs until ``t_end``; record their states.
+
+    ``members`` are objects with the interface of :class:`~wbc_dmp.dmp.Execution`: a method
+    ``step(dt, deadline, goal, goal_velocity)`` and readable ``t, s, tau, x, v, goal`` (the real
+    step, or a test double such as :class:`LinearStep`).  They must all be at the same time ``t``.
+
+    Parameters
+    ----------
+    members : sequence of Execution-like, length m >= 2
+    dt : float
+        Control period [s], > 0.
+    t_end : float
+        Time to run to [s] (absolute, as ``Execution.t``).
+    deadline : float or callable ``t -> T_hat``
+        Desired execution time [s], evaluated at the start of each step.
+    goal, goal_velocity : array_like (d,) or callable ``t -> (d,)``, optional
+        Measured goal [m] and goal velocity [m/s] fed at each step (None: not fed).
+
+    Returns
+    -------
+    EnsembleRun
+    """
+    members = list(members)
+    if len(members) < 2:
+        raise ValueError(f"members must hold at least 2 executions, got {len(members)}")
+    if not (dt > 0.0 and np.isfinite(dt)):
+        raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+    t0 = float(members[0].t)
+    if any(abs(float(m.t) - t0) > 1e-9 for m in members):
+        raise ValueError(f"members must be at the same time, got t = {[float(m.t) for m in members]}")
+    n = int(round((t_end - t0) / dt)) + 1
+    if n < 2:
+        raise ValueError(f"t_end must be at least one step after t = {t0:g} s, got {t_end!r}")
+    m_, d = len(members), np.asarray(members[0].x).shape[0]
+    t = np.empty(n)
+    s = np.empty((m_, n))
+    tau = np.empty((m_, n))
+    z = np.empty((m_, n, 2, d))
+    dl = np.empty(n)
+    gv = _value_at(goal_velocity, t0)
+
+    def record(k, gvel):
+        t[k] = members[0].t
+        for i, mb in enumerate(members):
+            s[i, k], tau[i, k] = mb.s, mb.tau
+            z[i, k] = pair_state(mb.x, mb.v, mb.goal, mb.tau, gvel)
+
+    record(0, gv)
+    dl[0] = float(_value_at(deadline, t0))
+    for k in range(1, n):
+        tk = t0 + (k - 1) * dt
+        T_hat = float(_value_at(deadline, tk))
+        g, gv = _value_at(goal, tk), _value_at(goal_velocity, tk)
+        for mb in members:
+            mb.step(dt, T_hat, g, gv)
+        dl[k] = T_hat
+        record(k, gv)
+    return EnsembleRun(t, s, tau, z, dl, [getattr(mb, "final_time", None) for mb in members],
+                       [bool(getattr(mb, "deadline_missed", False)) for mb in members])
+
+
+def _p_norm(dz: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """``sqrt(sum_axes dz^T P dz)`` for dz of shape (..., 2, d) [m]."""
+    e, w = dz[..., 0, :], dz[..., 1, :]
+    return np.sqrt(np.maximum((P[0, 0] * e * e + 2 * P[0, 1] * e * w + P[1, 1] * w * w).sum(axis=-1), 0.0))
+
+
+def _log_slope(t: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of ``ln y`` against t [1/s] (y > 0)."""
+    A = np.stack([t - t[0], np.ones_like(t)], axis=1)
+    return float(np.linalg.lstsq(A, np.log(y), rcond=None)[0][0])
+
+
+def _expm_A0(K: float, D: float, theta: np.ndarray) -> np.ndarray:
+    """``exp(theta [[0, 1], [-K, -D]])`` for each phase time in theta, shape (n, 2, 2)."""
+    import scipy.linalg as sla
+
+    A0 = np.array([[0.0, 1.0], [-float(K), -float(D)]])
+    w, V = np.linalg.eig(A0)
+    if abs(w[0] - w[1]) > 1e-6 * max(1.0, abs(w[0])) and np.linalg.cond(V) < 1e8:
+        Vi = np.linalg.inv(V)
+        E = np.exp(np.multiply.outer(theta, w))          # (n, 2)
+        return np.real(np.einsum("ij,nj,jk->nik", V, E, Vi))
+    return np.stack([sla.expm(A0 * th) for th in theta])   # (near) repeated eigenvalue
+
+
+@dataclass
+class RateComparison:
+    r"""A measured decay rate beside the rate an analysis predicts for it.
+
+    Attributes
+    ----------
+    contracting : bool
+        The measured distance contracts (see the subclass for the exact criterion).
+    agrees : bool
+        Measured and predicted rates within the relative tolerance asked for.
+    holds : bool
+    measured_rate, predicted_rate : float
+        ``-d ln(distance)/dt`` [1/s], least squares over the window (negative: expanding).
+    t_start, t_stop : float
+        Window [s].
+    """
+
+    contracting: bool
+    agrees: bool
+    holds: bool
+    measured_rate: float
+    predicted_rate: float
+    t_start: float
+    t_stop: float
+
+
+def _no_rate(cls, n: int, reason: str, t_start: float = np.nan, t_stop: float = np.nan):
+    """A ``cls`` (a RateComparison) for a run on which no rate could be measured."""
+    nan_n = np.full(n, np.nan)
+    return cls(False, False, False, np.nan, np.nan, t_start, t_stop, dist=nan_n, dist_pred=nan_n.copy(),
+               reason=reason)
+
+
+@dataclass
+class MeasuredContraction(RateComparison):
+    r"""Result of :func:`measure_contraction`: the decay of the distance between executions.
+
+    Attributes
+    ----------
+    contracting : bool
+        The measured distance decays at least at the rate the section III-C certificate
+        guarantees (``measured_rate >= certificate_rate > 0``).
+    agrees : bool
+        The measured rate is within ``rtol`` of the rate the linear model (20) predicts from the
+        same starting states (the step does what the analysis says it does).
+    holds : bool
+        ``contracting and agrees``.
+    measured_rate : float
+        ``-d ln(dist)/dt`` of the measured distance, least-squares over the window [1/s]; for an
+        ensemble, the smallest over the members compared with member 0.
+    predicted_rate : float
+        The same estimator applied to the distance the linear model (20) predicts: each member's
+        z at the window start propagated with ``exp(A0 theta_i(t))``, ``theta_i = int dt/tau_i``
+        with its own recorded tau [1/s].
+    certificate_rate : float
+        ``1 / (2 lambda_max(P) tau)`` at the largest tau in the window [1/s]: the rate of
+        ``sqrt(V)`` implied by ``P A + A^T P = -I/tau`` (``dV/dt <= -V/(tau lambda_max(P))``).
+    t_start, t_stop : float
+        Window [s]: from the first sample at or after ``t_from`` where the forcing inputs of the
+        members cancel (they share the same phase, or every member has ``s <= s_eps``, the fixed
+        point of (20)) until the predicted distance has fallen by the factor ``decay`` (or the
+        run ends).
+    n_samples : int
+    dist : ndarray, shape (n,)
+        Measured distance of the slowest member to member 0 over the whole run [m].
+    dist_pred : ndarray, shape (n,)
+        Predicted distance over the window (nan outside) [m].
+    reason : str
+    """
+
+    certificate_rate: float = np.nan
+    n_samples: int = 0
+    dist: np.ndarray = None
+    dist_pred: np.ndarray = None
+    reason: str = ""
+
+
+def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: float = 1e-3,
+                        t_from: float = -np.inf, decay: float = 1e-6, rtol: float = 0.05,
+                        floor: float = 1e-13) -> MeasuredContraction:
+    r"""Contraction of (19)/(21) measured on real executions, against (20) and its certificate.
+
+    For each member i > 0 the distance ``|z_0 - z_i|_P`` (:func:`pair_state`, metric P) is
+    compared with the distance (20) predicts: ``z_j(t) = exp(A0 theta_j(t)) z_j(t0)``,
+    ``A0 = [[0, 1], [-K, -D]]``, ``theta_j`` the phase time of member j from its recorded tau
+    (trapezoid).  Both curves get the same estimator (least-squares slope of the log over the
+    window), so the polynomial factor of the critically damped mode biases neither.  With the gains
+    the step really uses and a goal at rest or at constant speed (consistent reading), the real
+    step is an exact discretisation of (20) once ``s ~ 0``, and the two rates agree; a step that
+    integrates something else, or inputs that do not cancel between the members (the printed (21)
+    when their tau differ), show up as a disagreement, or as a rate below the certificate's.
+
+    Parameters
+    ----------
+    run : EnsembleRun
+    K, D : float
+        Gains of (20) [-] (those the analysis assumes; the step's own are not read).
+    P : array_like, shape (2, 2), optional
+        Metric; default :func:`paper_P` (must be positive definite).
+    s_eps : float
+        Phase below which (20) applies to members with different phases [-].
+    t_from : float
+        Earliest window start [s].
+    decay : float
+        Window end: the predicted distance has fallen by this factor (default 1e-6, far above
+        round-off for millimetre displacements).
+    rtol : float
+        Allowed relative difference of measured and predicted rates.
+    floor : float
+        Distances below this [m] are treated as zero (round-off).
+
+    Returns
+    -------
+    MeasuredContraction
+        Never raises on a diverging or non-decaying run: ``contracting`` / ``agrees`` are False
+        with a ``reason``.
+    """
+    if not (0.0 < decay < 1.0):
+        raise ValueError(f"decay must be in (0, 1), got {decay!r}")
+    if not rtol > 0.0:
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    Pm = paper_P(K, D) if P is None else np.asarray(P, dtype=float)
+    P_pd, P_eigs = _is_pos_def(Pm)
+    n = run.t.size
+    nan_n = np.full(n, np.nan)
+    if not P_pd:
+        return _no_rate(MeasuredContraction, n, f"metric P is not positive definite (eigenvalues {P_eigs}; K = {K:g}, D = {D:g})")
+    # (20) governs the difference once the forcing inputs cancel: same phase, or phase converged
+    same_phase = np.ptp(run.s, axis=0) <= 1e-12
+    ok = (np.all(run.s <= s_eps, axis=0) | same_phase) & (run.t >= t_from - 1e-12)
+    if not ok.any():
+        return _no_rate(MeasuredContraction, n, f"the members never share their phase nor all reach s <= {s_eps:g} "
+                                   f"after t = {t_from:g} s")
+    k0 = int(np.argmax(ok))
+    tt = run.t[k0:]
+    inv_tau = 1.0 / run.tau[:, k0:]
+    theta = np.concatenate([np.zeros((inv_tau.shape[0], 1)),
+                            np.cumsum(0.5 * (inv_tau[:, 1:] + inv_tau[:, :-1]) * np.diff(tt), axis=1)], axis=1)
+    zpred = np.stack([np.einsum("nij,jd->nid", _expm_A0(K, D, theta[j]), run.z[j, k0])
+                      for j in range(run.z.shape[0])])       # (m, n - k0, 2, d)
+    best = None
+    for i in range(1, run.z.shape[0]):
+        dist = _p_norm(run.z[0] - run.z[i], Pm)
+        dp = _p_norm(zpred[0] - zpred[i], Pm)
+        d0 = dp[0]
+        if not d0 > floor:
+            continue
+        below = np.nonzero(dp < decay * d0)[0]
+        k1 = int(below[0]) if below.size else dp.size - 1
+        dm = dist[k0:k0 + k1 + 1]
+        use = np.arange(k1 + 1)
+        if np.all(np.isfinite(dm)):
+            use = use[dm > floor]        # a measured distance at round-off carries no rate
+        if use.size < 5:
+            cand = (np.nan, np.nan, i, dist, dp, k1, use.size)
+        else:
+            meas = (-_log_slope(tt[use], dm[use]) if np.all(np.isfinite(dm[use])) else -np.inf)
+            pred = -_log_slope(tt[use], dp[use])
+            cand = (meas, pred, i, dist, dp, k1, use.size)
+        if best is None or not (cand[0] >= best[0]):
+            best = cand
+    if best is None:
+        return _no_rate(MeasuredContraction, n, "no displacement between the members at the window start",
+                        float(run.t[k0]))
+    meas, pred, i, dist, dp, k1, n_use = best
+    tau_max = float(np.max(run.tau[:, k0:k0 + k1 + 1]))
+    cert = 1.0 / (2.0 * float(P_eigs.max()) * tau_max) if tau_max > 0 else -np.inf
+    dpred = nan_n.copy()
+    dpred[k0:k0 + k1 + 1] = dp[:k1 + 1]
+    reasons = []
+    if not np.isfinite(meas) or not np.isfinite(pred):
+        reasons.append(f"fewer than 5 usable samples in the window ({n_use})" if n_use < 5
+                       else "the measured distance is not finite (diverged)")
+        contracting = agrees = False
+    else:
+        contracting = bool(meas >= cert and cert > 0)
+        agrees = bool(abs(meas - pred) <= rtol * abs(pred))
+        if not contracting:
+            reasons.append(f"measured rate {meas:.4g} 1/s below the certificate's {cert:.4g} 1/s "
+                           f"(member {i}: the distance does not contract as III-C claims)")
+        if not agrees:
+            reasons.append(f"measured rate {meas:.4g} 1/s vs predicted {pred:.4g} 1/s by (20) "
+                           f"(relative difference {abs(meas - pred) / abs(pred):.3g} > {rtol:g})")
+    return MeasuredContraction(
+        contracting=contracting, agrees=agrees, holds=contracting and agrees, measured_rate=float(meas),
+        predicted_rate=float(pred), certificate_rate=float(cert), t_start=float(run.t[k0]),
+        t_stop=float(run.t[k0 + k1]), n_samples=int(n_use), dist=dist, dist_pred=dpred,
+        reason="; ".join(reasons),
+    )
+
+
+@dataclass
+class MeasuredPhaseContraction(RateComparison):
+    r"""Result of :func:`measure_phase_contraction`: the phase distance ``|s_0 - s_i|`` above delta.
+
+    Attributes
+    ----------
+    contracting : bool
+        ``measured_rate > 0``: the phase distance shrinks.
+    agrees : bool
+        Measured and predicted rates within ``rtol`` (relative to ``|predicted_rate|``).
+    holds : bool
+        ``agrees`` (the phase does what its tau model says; contracting or not).
+    measured_rate, predicted_rate : float
+        ``-d ln|s_0 - s_i| / dt``, least squares over the window [1/s] (negative: expanding);
+        the slowest member for an ensemble.
+    t_start, t_stop : float
+        Window [s]: from ``t_from`` while every member has ``s > delta``.
+    dist, dist_pred : ndarray, shape (n,)
+        Measured and predicted ``|s_0 - s_i|`` (nan outside the window) [-].
+    reason : str
+    """
+
+    dist: np.ndarray = None
+    dist_pred: np.ndarray = None
+    reason: str = ""
+
+
+TAU_MODELS: tuple[str, ...] = ("held", "feedback")
+
+
+def phase_model(s0: float, t0: float, t, alpha: float, tau_model: str, tau0: float = np.nan,
+                deadline: float = np.nan):
+    r"""The polynomial phase (15) above delta from ``s(t0) = s0`` under one tau model (closed form).
+
+    * ``"held"`` (tau held between deadline changes, as (16) is stated): ``tau ds/dt = -1/(alpha s)``
+      with ``tau = tau0`` gives ``s^2 = s0^2 - 2 (t - t0) / (alpha tau0)``; two phases keep
+      ``s_a^2 - s_b^2`` constant, so ``|s_a - s_b|`` *grows* as they fall (d sdot/ds > 0).
+    * ``"feedback"`` ((16) recomputed from the current phase at every step,
+      ``tau = 2 (T_hat - t) / (alpha s^2)``): ``ds/dt = -s / (2 (T_hat - t))``, so
+      ``s = s0 sqrt((T_hat - t) / (T_hat - t0))`` and two phases keep their *ratio*:
+      ``|s_a - s_b|`` shrinks at the rate ``1 / (2 (T_hat - t))``.
+
+    Parameters
+    ----------
+    s0 : float
+        Phase at t0 (> delta) [-].
+    t0 : float
+        [s].
+    t : array_like, shape (n,)
+        Times [s], ``t0 <= t`` (and ``t < T_hat`` for "feedback").
+    alpha : float
+        Decay constant of (15) [-].
+    tau_model : {"held", "feedback"}
+    tau0 : float
+        tau held [s] ("held" only).
+    deadline : float
+        T_hat [s] ("feedback" only).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        s(t); nan where the closed form has left the polynomial branch.
+    """
+    t = np.asarray(t, dtype=float)
+    if tau_model == "held":
+        s2 = s0 * s0 - 2.0 * (t - t0) / (alpha * tau0)
+        return np.sqrt(np.where(s2 > 0.0, s2, np.nan))
+    if tau_model == "feedback":
+        r = (deadline - t) / (deadline - t0)
+        return s0 * np.sqrt(np.where(r > 0.0, r, np.nan))
+    raise ValueError(f"tau_model must be one of {TAU_MODELS}, got {tau_model!r}")
+
+
+def measure_phase_contraction(run: EnsembleRun, alpha: float, delta: float, tau_model: str,
+                              t_from: float, rtol: float = 0.05, floor: float = 1e-14) -> MeasuredPhaseContraction:
+    r"""Contraction of the polynomial phase (15) above delta, measured between executions.
+
+    The predicted phase distance comes from :func:`phase_model` for the named tau model, started
+    from each member's recorded phase (and, for ``"held"``, its recorded tau) at the window start;
+    the deadline must be constant over the window.
+
+    Parameters
+    ----------
+    run : EnsembleRun
+    alpha, delta : float
+        Of (15) [-].
+    tau_model : {"held", "feedback"}
+        The model the prediction assumes (not read from the executions).
+    t_from : float
+        Window start [s] (e.g. the time the phase was displaced).
+    rtol : float
+    floor : float
+        Phase distances below this are round-off.
+
+    Returns
+    -------
+    MeasuredPhaseContraction
+    """
+    if tau_model not in TAU_MODELS:
+        raise ValueError(f"tau_model must be one of {TAU_MODELS}, got {tau_model!r}")
+    n = run.t.size
+    nan_n = np.full(n, np.nan)
+    k0 = int(np.searchsorted(run.t, t_from - 1e-12))
+    above = np.all(run.s > delta, axis=0)
+    if k0 >= n or not above[k0]:
+        return _no_rate(MeasuredPhaseContraction, n, f"no member above delta = {delta:g} at t = {t_from:g} s")
+    stop = np.nonzero(~above[k0:])[0]
+    k1 = k0 + (int(stop[0]) - 1 if stop.size else n - 1 - k0)
+    dl = run.deadline[k0 + 1:k1 + 1]
+    if dl.size and np.ptp(dl) > 0:
+        return _no_rate(MeasuredPhaseContraction, n, "the deadline changes inside the window: no closed-form prediction")
+    T_hat = float(dl[0]) if dl.size else float(run.deadline[k0])
+    tt = run.t[k0:k1 + 1]
+    pred = [phase_model(run.s[j, k0], tt[0], tt, alpha, tau_model, run.tau[j, k0], T_hat)
+            for j in range(run.s.shape[0])]
+    best = None
+    for i in range(1, run.s.shape[0]):
+        dm = np.abs(run.s[0, k0:k1 + 1] - run.s[i, k0:k1 + 1])
+        dp = np.abs(pred[0] - pred[i])
+        use = np.nonzero((dm > floor) & np.isfinite(dp) & (dp > floor))[0]
+        if use.size < 5:
+            continue
+        cand = (-_log_slope(tt[use], dm[use]), -_log_slope(tt[use], dp[use]), dm, dp)
+        if best is None or cand[0] < best[0]:
+            best = cand
+    if best is None:
+        return _no_rate(MeasuredPhaseContraction, n, "fewer than 5 samples with a phase distance in the window",
+                        float(tt[0]), float(tt[-1]))
+    meas, prd, dm, dp = best
+    dist, dist_p = nan_n.copy(), nan_n.copy()
+    dist[k0:k1 + 1], dist_p[k0:k1 + 1] = dm, dp
+    agrees = bool(abs(meas - prd) <= rtol * abs(prd))
+    reason = "" if agrees else (f"measured phase rate {meas:.4g} 1/s vs {prd:.4g} 1/s predicted by the "
+                                f"'{tau_model}' model")
+    return MeasuredPhaseContraction(bool(meas > 0), agrees, agrees, float(meas), float(prd), float(tt[0]),
+                                    float(tt[-1]), dist=dist, dist_pred=dist_p, reason=reason)
+
+
+class LinearStep:
+    r"""Test double of :meth:`Execution.step <wbc_dmp.dmp.Execution.step>`: the linear model (20) alone.
+
+    ``tau xdot = v``, ``tau vdot = -K (x - g) - D v`` with the goal at rest and the phase already
+    at its fixed point (``s = 0``, no forcing), tau constant.  It exposes the attributes
+    :func:`run_ensemble` reads (``t, s, tau, x, v, goal, final_time, deadline_missed``), so the
+    contraction measurement can be pointed at a step whose behaviour is known: the exact one, one
+    with the damping sign flipped (``D < 0``), or a deliberately broken integrator.
+
+    Parameters
+    ----------
+    K, D : float
+        Gains the step integrates [-] (D may be negative: an unstable step).
+    tau : float
+        Temporal scaling [s], > 0.
+    x0, goal : array_like, shape (d,)
+        Start and goal [m].
+    v0 : array_like, shape (d,), optional
+        Start tau-scaled velocity [m].
+    scheme : {"exact", "euler"}
+        ``"exact"``: ``[e, v] <- exp(A0 dt/tau) [e, v]``, the discretisation the real step uses;
+        ``"euler"``: explicit Euler of (20), ``[e, v] <- (I + A0 dt/tau) [e, v]``: a broken step
+        (wrong rate for moderate ``dt/tau``, divergent once ``dt/tau`` exceeds ~``2 / sqrt(K)``).
+    """
+
+    def __init__(self, K: float, D: float, tau: float, x0, goal, v0=None, scheme: str = "exact"):
+        if not tau > 0:
+            raise ValueError(f"tau must be > 0, got {tau!r}")
+        if scheme not in ("exact", "euler"):
+            raise ValueError(f"scheme must be 'exact' or 'euler', got {scheme!r}")
+        self.K, self.D, self.tau, self.scheme = float(K), float(D), float(tau), scheme
+        self.x = np.array(x0, dtype=float)
+        self.goal = np.array(goal, dtype=float)
+        self.v = np.zeros_like(self.x) if v0 is None else np.array(v0, dtype=float)
+        if self.goal.shape != self.x.shape or self.v.shape != self.x.shape:
+            raise ValueError(f"x0, goal, v0 must have the same shape (d,), got {self.x.shape}, "
+                             f"{self.goal.shape}, {self.v.shape}")
+        self.t, self.s = 0.0, 0.0
+        self.final_time, self.deadline_missed = None, False
+
+    def step(self, dt: float, deadline: float, goal=None, goal_velocity=None):
+        """Advance by ``dt`` [s]; ``deadline`` and ``goal_velocity`` are ignored, ``goal`` must be at rest."""
+        if goal is not None:
+            self.goal[:] = goal
+        A0 = np.array([[0.0, 1.0], [-self.K, -self.D]])
+        h = dt / self.tau
+        M = _expm_A0(self.K, self.D, np.array([h]))[0] if self.scheme == "exact" else np.eye(2) + h * A0
+        z = M @ np.stack([self.x - self.goal, self.v])
+        self.x, self.v = z[0] + self.goal, z[1]
+        self.t += dt

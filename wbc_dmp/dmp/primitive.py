@@ -49,6 +49,14 @@ class DmpConfig:
         Tikhonov term of the ridge fit.
     tau_reading, tau_response, desired_phase, baseline_sign : str
         Readings of (16), (10), (13) and (9), see :mod:`.timing`.
+    tau_update : {"on_change", "every_step"}
+        When the polynomial law recomputes tau from (16) while ``s > delta``: ``"on_change"``
+        (default) only when the deadline changes, tau held in between, as section III-B says
+        ("needs to be updated only when there is a change in T_hat"); ``"every_step"`` at every
+        step from the current phase, i.e. (16) fed back continuously: then ``ds/dt =
+        -s / (2 (T_hat - t))``, so a phase disturbance is corrected and the deadline still met.
+        Unperturbed, both give the same tau (to round-off); see
+        :mod:`wbc_dmp.analysis.stability` for the contraction of each.
     goal_feedback : {"scaled", "printed"}
         (21): ``D (v - tau gd)`` (consistent with ``tau x' = v``) or ``D (v - gd)`` as printed.
     spatial : {"rotodilation", "none"}
@@ -78,6 +86,7 @@ class DmpConfig:
     regression: str = "lwr"
     ridge: float = 1e-8
     tau_reading: str = "consistent"
+    tau_update: str = "on_change"
     tau_response: str = "first_order"
     desired_phase: str = "analytic"
     baseline_sign: str = "corrected"
@@ -108,6 +117,7 @@ class DmpConfig:
         choice("regression", self.regression, {"lwr", "ridge"})
         positive("ridge", self.ridge)
         choice("tau_reading", self.tau_reading, {"consistent", "literal"})
+        choice("tau_update", self.tau_update, {"on_change", "every_step"})
         choice("tau_response", self.tau_response, {"first_order", "direct"})
         choice("desired_phase", self.desired_phase, {"analytic", "integrated"})
         choice("baseline_sign", self.baseline_sign, {"corrected", "literal"})
@@ -128,6 +138,9 @@ class DmpConfig:
         law = self.resolved_law
         if law == "polynomial" and self.system != "polynomial":
             raise ValueError("law 'polynomial' (eq. 16) needs system='polynomial', got system='exponential'")
+        if self.tau_update == "every_step" and law != "polynomial":
+            raise ValueError(f"tau_update 'every_step' recomputes tau from (16): it needs law='polynomial', "
+                             f"got law={law!r}")
         if law in ("adaptive", "forward_simulation") and self.system != "exponential":
             raise ValueError(f"law {law!r} (eqs. 9-14) needs system='exponential', got system={self.system!r}")
 
@@ -565,7 +578,8 @@ class Execution:
         self._gd = np.zeros(d)
         self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
         self._k_gd = math.nan     # the factor it was computed with (nan: stale)
-        self._fast_poly = self.law == "polynomial" and cfg.tau_reading != "literal"
+        self._fast_poly = (self.law == "polynomial" and cfg.tau_reading != "literal"
+                           and cfg.tau_update == "on_change")
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
         self._set_goal_frame()
@@ -714,9 +728,11 @@ class Execution:
             rate = 0.0 if jump else (deadline - self._last_deadline) / dt
             # (16) "needs to be updated only when there is a change in T_hat": with the exact
             # phase step tau stays correct, and an unchanged tau keeps the discretisation cached
-            # (the printed reading is recomputed every step: that is how it integrates to (17))
+            # (the printed reading is recomputed every step: that is how it integrates to (17);
+            # tau_update="every_step" recomputes the consistent one too: (16) as feedback on s)
             if self.s > self.phase.delta and (changed or self.t == 0.0 or self.deadline_missed
-                                              or cfg.tau_reading == "literal"):
+                                              or cfg.tau_reading == "literal"
+                                              or cfg.tau_update == "every_step"):
                 tau, missed = timing.polynomial_tau(self.phase, self.s, self.t, deadline, dt,
                                                     self.tau_min, self.tau_max)
                 if missed:
