@@ -1293,6 +1293,11 @@ class EnsembleRun:
         :func:`pair_state` of each member [m].
     deadline : ndarray, shape (n,)
         T_hat fed at each step [s].
+    goal : ndarray, shape (n, d)
+        Goal member 0 used in the step ending at each sample (the estimate (22) when a goal
+        velocity is fed) [m].
+    goal_velocity : ndarray, shape (n, d)
+        Goal velocity fed in that step (zeros when none) [m/s].
     final_time : list of (float or None), length m
         Each member's convergence time [s] (``Execution.final_time``).
     deadline_missed : list of bool, length m
@@ -1303,6 +1308,8 @@ class EnsembleRun:
     tau: np.ndarray
     z: np.ndarray
     deadline: np.ndarray
+    goal: np.ndarray
+    goal_velocity: np.ndarray
     final_time: list
     deadline_missed: list
 
@@ -1353,6 +1360,8 @@ def run_ensemble(members, dt: float, t_end: float, deadline, goal=None, goal_vel
     tau = np.empty((m_, n))
     z = np.empty((m_, n, 2, d))
     dl = np.empty(n)
+    goal_used = np.empty((n, d))
+    gvel_fed = np.zeros((n, d))
     gv = _value_at(goal_velocity, t0)
 
     def record(k, gvel):
@@ -1360,6 +1369,9 @@ def run_ensemble(members, dt: float, t_end: float, deadline, goal=None, goal_vel
         for i, mb in enumerate(members):
             s[i, k], tau[i, k] = mb.s, mb.tau
             z[i, k] = pair_state(mb.x, mb.v, mb.goal, mb.tau, gvel)
+        goal_used[k] = members[0].goal
+        if gvel is not None:
+            gvel_fed[k] = gvel
 
     record(0, gv)
     dl[0] = float(_value_at(deadline, t0))
@@ -1371,7 +1383,7 @@ def run_ensemble(members, dt: float, t_end: float, deadline, goal=None, goal_vel
             mb.step(dt, T_hat, g, gv)
         dl[k] = T_hat
         record(k, gv)
-    return EnsembleRun(t, s, tau, z, dl, [getattr(mb, "final_time", None) for mb in members],
+    return EnsembleRun(t, s, tau, z, dl, goal_used, gvel_fed, [getattr(mb, "final_time", None) for mb in members],
                        [bool(getattr(mb, "deadline_missed", False)) for mb in members])
 
 
@@ -1398,6 +1410,50 @@ def _expm_A0(K: float, D: float, theta: np.ndarray) -> np.ndarray:
         E = np.exp(np.multiply.outer(theta, w))          # (n, 2)
         return np.real(np.einsum("ij,nj,jk->nik", V, E, Vi))
     return np.stack([sla.expm(A0 * th) for th in theta])   # (near) repeated eigenvalue
+
+
+def _predict_linear(K: float, D: float, z0: np.ndarray, dtheta: np.ndarray, tau: np.ndarray,
+                    goal: np.ndarray, goal_velocity: np.ndarray) -> np.ndarray:
+    r"""One member's ``z = [e, w]`` predicted by the linear model (20)/(21) from ``z0``, driven by the
+    recorded inputs exactly as the step sees them.
+
+    Per step (phase time ``dtheta_k``, tau and goal velocity ``c`` held): the goal moves to its new
+    value at the start of the step (``e -= dg``, ``w -= d(tau c)``), then ``d e/dtheta = w + tau c``,
+    ``d w/dtheta = -K e - D w`` (the consistent (21) with s = 0, f = 0) is integrated exactly:
+    ``z <- exp(A0 h) z + A0^-1 (exp(A0 h) - I) [tau c, 0]``.  For a goal at rest this is
+    ``exp(A0 theta) z0``.
+
+    Parameters
+    ----------
+    K, D : float
+    z0 : ndarray, shape (2, d)
+    dtheta : ndarray, shape (n - 1,)
+        Phase-time increments [-].
+    tau : ndarray, shape (n,)
+        tau after each step [s].
+    goal, goal_velocity : ndarray, shape (n, d)
+        Goal used and goal velocity fed in the step ending at each sample [m], [m/s].
+
+    Returns
+    -------
+    ndarray, shape (n, 2, d)
+    """
+    A0 = np.array([[0.0, 1.0], [-float(K), -float(D)]])
+    Phis = _expm_A0(K, D, dtheta)
+    A0inv = np.linalg.inv(A0) if K != 0 else None
+    out = np.empty((dtheta.size + 1,) + z0.shape)
+    z = np.array(z0, dtype=float)
+    out[0] = z
+    for k in range(dtheta.size):
+        u = tau[k + 1] * goal_velocity[k + 1]
+        z[0] -= goal[k + 1] - goal[k]
+        z[1] -= u - tau[k] * goal_velocity[k]
+        Phi = Phis[k]
+        z = Phi @ z
+        if A0inv is not None and np.any(u):
+            z += np.outer((A0inv @ (Phi - np.eye(2)))[:, 0], u)
+        out[k + 1] = z
+    return out
 
 
 @dataclass
@@ -1482,10 +1538,14 @@ def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: flo
                         floor: float = 1e-13) -> MeasuredContraction:
     r"""Contraction of (19)/(21) measured on real executions, against (20) and its certificate.
 
-    For each member i > 0 the distance ``|z_0 - z_i|_P`` (:func:`pair_state`, metric P) is
-    compared with the distance (20) predicts: ``z_j(t) = exp(A0 theta_j(t)) z_j(t0)``,
-    ``A0 = [[0, 1], [-K, -D]]``, ``theta_j`` the phase time of member j from its recorded tau
-    (trapezoid).  Both curves get the same estimator (least-squares slope of the log over the
+    For each member i > 0 the distance ``|z_0 - z_i|_P`` (metric P) is compared with the distance
+    (20) predicts: ``z_j(t) = exp(A0 theta_j(t)) z_j(t0)`` in each member's own coordinates
+    (:func:`pair_state`), ``A0 = [[0, 1], [-K, -D]]``, ``theta_j`` the phase time of member j from
+    its recorded tau (trapezoid).  Members are compared in the common coordinates
+    ``[e, tau_ref (xdot - xdot_g)]`` (tau_ref: member 0's tau at the window start), which are
+    ``[e, v - tau xdot_g]`` when their tau are equal: with different tau, the w of two members
+    tracking a moving goal differ by a tau-proportional offset (the goal is held over each step),
+    which is not a failure to contract.  Both curves get the same estimator (least-squares slope of the log over the
     window), so the polynomial factor of the critically damped mode biases neither.  With the gains
     the step really uses and a goal at rest or at constant speed (consistent reading), the real
     step is an exact discretisation of (20) once ``s ~ 0``, and the two rates agree; a step that
@@ -1538,16 +1598,26 @@ def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: flo
     inv_tau = 1.0 / run.tau[:, k0:]
     theta = np.concatenate([np.zeros((inv_tau.shape[0], 1)),
                             np.cumsum(0.5 * (inv_tau[:, 1:] + inv_tau[:, :-1]) * np.diff(tt), axis=1)], axis=1)
-    zpred = np.stack([np.einsum("nij,jd->nid", _expm_A0(K, D, theta[j]), run.z[j, k0])
-                      for j in range(run.z.shape[0])])       # (m, n - k0, 2, d)
+    zpred = np.stack([_predict_linear(K, D, run.z[j, k0], np.diff(theta[j]), run.tau[j, k0:],
+                                      run.goal[k0:], run.goal_velocity[k0:])
+                      for j in range(run.z.shape[0])])       # (m, n - k0, 2, d), own coordinates
+    # common coordinates [e, tau_ref (xdot - xdot_g)]: w_j = tau_j (xdot - xdot_g) rescaled to one
+    # tau, so members running with different tau are compared in the same units (equal tau: [e, w])
+    tau_ref = float(run.tau[0, k0])
+    zc = run.z.copy()
+    zc[:, :, 1, :] *= (tau_ref / run.tau)[:, :, None]
+    zpred[:, :, 1, :] *= (tau_ref / run.tau[:, k0:])[:, :, None]
     best = None
     for i in range(1, run.z.shape[0]):
-        dist = _p_norm(run.z[0] - run.z[i], Pm)
+        dist = _p_norm(zc[0] - zc[i], Pm)
         dp = _p_norm(zpred[0] - zpred[i], Pm)
         d0 = dp[0]
         if not d0 > floor:
             continue
-        below = np.nonzero(dp < decay * d0)[0]
+        # the window ends when the predicted distance has fallen by `decay`, or reaches ten times
+        # the floor it settles at (a goal held over each step leaves members of different tau a
+        # small constant offset)
+        below = np.nonzero(dp < max(decay * d0, 10.0 * float(dp[-1])))[0]
         k1 = int(below[0]) if below.size else dp.size - 1
         dm = dist[k0:k0 + k1 + 1]
         use = np.arange(k1 + 1)

@@ -40,14 +40,20 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.stability import (
+    TAU_MODELS,
+    LinearStep,
     check_contraction,
     check_lyapunov,
     check_lyapunov_decay,
     check_phase,
     check_tau,
     goal_speed_limit,
+    measure_contraction,
+    measure_phase_contraction,
     paper_P,
+    perturb_execution,
     phase_jacobian,
+    run_ensemble,
     steady_state_tracking_error,
 )
 from ..dmp import Dmp
@@ -724,4 +730,465 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
               + " tol)." if any(r["system"] == "exponential" for r in speed_runs) else "."),
            "",
            "![Speed limits](stability/fig_speed_limit.png)", ""]
-    return StudyResult(NAME, "\n".join(md), files, claims)
+    # parts 4-6
+    md4, files4, claims4 = measured_parts(d, quick)
+    return StudyResult(NAME, "\n".join(md + md4), files + files4, claims + claims4)
+
+
+# ------------------------------------------------------------------------------------ part 4/5
+# Contraction measured on the real step, under both tau models of the polynomial law
+#: tau model (the analysis' name) -> DmpConfig.tau_update
+TAU_UPDATE = {"held": "on_change", "feedback": "every_step"}
+PERTURB_SCENARIO = "S-3"   #: deadline profile of every pair: T_hat 2 -> 3 s at t = 1 s
+PERTURB_AT = 1.5           #: time of the displacement [s] (after the deadline change: T_hat constant)
+DX = (0.01, 0.01)          #: position displacement [m]
+DV = (0.01, -0.01)         #: displacement of v = tau xdot [m]
+DS = -0.02                 #: phase displacement of the contraction pairs [-] (the phase runs ahead)
+DS_REJECT = (-0.05, 0.05)  #: phase errors injected for the disturbance-rejection runs [-]
+GOAL_SPEED = (0.2, 0.1)    #: constant goal velocity of the moving-goal pairs [m/s]
+CONTRACTION_HEADER = ["case", "tau_model", "predicted_rate", "measured_rate", "contracting",
+                      "certificate_rate", "agrees", "quantity", "t_start", "t_stop", "detail"]
+#: case -> (displacement, target, goal_feedback of (21))
+REAL_CASES = {
+    "position": (dict(dx=DX), "stationary", "scaled"),
+    "velocity": (dict(dv=DV), "stationary", "scaled"),
+    "phase": (dict(ds=DS), "stationary", "scaled"),
+    "moving goal: position": (dict(dx=DX), "moving-const", "scaled"),
+    "moving goal: phase": (dict(ds=DS), "moving-const", "scaled"),
+    "printed (21): position": (dict(dx=DX), "moving-const", "printed"),
+    "printed (21): phase": (dict(ds=DS), "moving-const", "printed"),
+}
+
+
+def tau_model_dmp(tau_model: str, goal_feedback: str = "scaled") -> Dmp:
+    """The section IV-A polynomial DMP with the tau model ``"held"`` or ``"feedback"``."""
+    key = ("polynomial", goal_feedback, tau_model)
+    if key not in _FITTED:
+        _FITTED[key] = Dmp.fit(*demo(), config=BASE, system="polynomial", goal_feedback=goal_feedback,
+                               tau_update=TAU_UPDATE[tau_model])
+    return _FITTED[key]
+
+
+def _goal_inputs(target: str):
+    """(goal, goal_velocity) inputs of :func:`run_ensemble` for ``"stationary"`` or ``"moving-const"``."""
+    if target == "stationary":
+        return None, None
+    g0, c = demo()[1][-1], np.asarray(GOAL_SPEED, float)
+    return (lambda t: g0 + c * t), c
+
+
+def run_pair(tau_model: str, perturbation: dict, target: str = "stationary", goal_feedback: str = "scaled",
+             t_at: float = PERTURB_AT, scenario: str = PERTURB_SCENARIO):
+    """Run the nominal execution to ``t_at``, then it and a displaced copy side by side.
+
+    Returns ``(EnsembleRun, Dmp)``; member 0 is the undisplaced copy.
+    """
+    m = tau_model_dmp(tau_model, goal_feedback)
+    sc = paper_scenarios()[scenario]
+    goal, gv = _goal_inputs(target)
+    ex = m.start(sc(0.0))
+    while ex.t < t_at - 1e-9:
+        t = ex.t
+        ex.step(DT, sc(t), None if goal is None else goal(t), gv)
+    pair = [perturb_execution(ex), perturb_execution(ex, **perturbation)]
+    return run_ensemble(pair, DT, sc.final + 1.5, sc, goal, gv), m
+
+
+def _detail(mc) -> str:
+    return mc.reason or (f"window [{mc.t_start:.2f}, {mc.t_stop:.2f}] s, {mc.n_samples} samples")
+
+
+def contraction_rows(quick: bool = False) -> list[dict]:
+    """Measured against predicted contraction: every real case under both tau models, the phase
+    above delta under both, and the test doubles (exact, negative damping, explicit Euler)."""
+    rows = []
+    K, D = BASE.K, BASE.damping
+    for case, (pert, target, fb) in REAL_CASES.items():
+        if quick and case.startswith("velocity"):
+            continue
+        for tm in TAU_MODELS:
+            run, m = run_pair(tm, pert, target, fb)
+            mc = measure_contraction(run, K, D, t_from=PERTURB_AT)
+            rows.append(dict(case=case, tau_model=tm, predicted_rate=mc.predicted_rate,
+                             measured_rate=mc.measured_rate, contracting=mc.contracting,
+                             certificate_rate=mc.certificate_rate, agrees=mc.agrees, quantity="e, w in P",
+                             t_start=mc.t_start, t_stop=mc.t_stop, detail=_detail(mc), result=mc, run=run,
+                             tau_pair=(float(run.tau[0, -1]), float(run.tau[1, -1]))))
+            if case == "phase":
+                pc = measure_phase_contraction(run, m.config.alpha, m.config.delta, tm, PERTURB_AT)
+                rows.append(dict(case="phase above delta", tau_model=tm, predicted_rate=pc.predicted_rate,
+                                 measured_rate=pc.measured_rate, contracting=pc.contracting,
+                                 certificate_rate=float("nan"), agrees=pc.agrees, quantity="|s_a - s_b|",
+                                 t_start=pc.t_start, t_stop=pc.t_stop,
+                                 detail=pc.reason or f"window [{pc.t_start:.2f}, {pc.t_stop:.2f}] s (s > delta)",
+                                 result=pc, run=run))
+    for case, (D_step, tau, scheme) in DOUBLE_CASES.items():
+        x0, g = np.zeros(2), np.ones(2)
+        pair = [LinearStep(K, D_step * D, tau, x0, g, scheme=scheme),
+                LinearStep(K, D_step * D, tau, x0 + np.asarray(DX), g, scheme=scheme)]
+        run = run_ensemble(pair, DT, 4.0 * tau, 1.0)
+        mc = measure_contraction(run, K, D)   # the analysis assumes the shipped gains
+        rows.append(dict(case=case, tau_model="held", predicted_rate=mc.predicted_rate,
+                         measured_rate=mc.measured_rate, contracting=mc.contracting,
+                         certificate_rate=mc.certificate_rate, agrees=mc.agrees, quantity="e, w in P",
+                         t_start=mc.t_start, t_stop=mc.t_stop, detail=_detail(mc), result=mc, run=run))
+    return rows
+
+
+#: test doubles of the step: case -> (sign of D in the step, tau [s], scheme)
+DOUBLE_CASES = {
+    "test double: exact step": (1.0, 1.0, "exact"),
+    "test double: negative damping": (-1.0, 1.0, "exact"),
+    "test double: explicit Euler, dt/tau = 0.01": (1.0, 1.0, "euler"),
+    "test double: explicit Euler, dt/tau = 0.1": (1.0, 0.1, "euler"),
+}
+
+
+def rejection_rows() -> list[dict]:
+    """Phase-disturbance rejection: a phase error injected at PERTURB_AT under each tau model."""
+    rows = []
+    sc = paper_scenarios()[PERTURB_SCENARIO]
+    for tm in TAU_MODELS:
+        for ds in (0.0, *DS_REJECT):
+            run, m = run_pair(tm, dict(ds=ds))
+            s = run.s[1]
+            k = np.nonzero(s <= m.config.delta)[0]
+            rows.append(dict(tau_model=tm, ds=ds, deadline=sc.final, final_time=run.final_time[1],
+                             phase_end=float(run.t[k[0]]) if k.size else float("nan"),
+                             deadline_missed=run.deadline_missed[1], tau_after=float(run.tau[1, -1]),
+                             run=run))
+    return rows
+
+
+def step_cost(quick: bool = False) -> dict:
+    """Per-step cost [µs] of the polynomial law under each tau model, 3-D demo, 100 kernels.
+
+    Timed interleaved (windows of each in turn, :func:`.cost._time_interleaved`) at t = 0.5 s of a
+    2 s run with a constant deadline, so both see the same host noise.
+    """
+    from .cost import _time_interleaved, demo_3d
+
+    t, Y = demo_3d()
+    reps = 2000 if quick else 20000
+    jobs, names = [], []
+    for tm in TAU_MODELS:
+        m = Dmp.fit(t, Y, config=BASE, system="polynomial", tau_update=TAU_UPDATE[tm])
+        ex = m.start(2.0)
+        while ex.t < 0.5 - 1e-9:
+            ex.step(DT, 2.0)
+        jobs.append(dict(ex=ex, reps=reps, window=500, dt=DT))
+        names.append(tm)
+    times = _time_interleaved(jobs, 2.0)
+    return {n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
+            for n, ts in zip(names, times)}
+
+
+# ------------------------------------------------------------------------------------ part 6
+STRESS_RATE_HZ = 125.0   #: control rate of the stress run compared with the linear loop
+SERVO_RATE_HZ = 60.0     #: the paper's outer-loop rate
+SERVO_T = 0.02           #: stated time constant of the UR5 joint position servo [s] (assumption)
+SERVO_T_RANGE = (0.005, 0.01, 0.02, 0.05, 0.1)
+
+
+def loop_under_limits():
+    """The stress run at STRESS_RATE_HZ against the linear loop model (:func:`compare_under_limits`)."""
+    from ..analysis.loop_limits import compare_under_limits
+    from ..robot import load_ur5
+    from ..sim.experiments import controller_config, run_experiment
+
+    robot = load_ur5()
+    log = run_experiment("stress", rate_hz=STRESS_RATE_HZ)
+    return compare_under_limits(log, robot, controller_config(STRESS_RATE_HZ).pid), log
+
+
+def servo_rows() -> tuple[dict, list[dict]]:
+    """The torque-level loop at 60 Hz and the paper's position-servo loop on paper.
+
+    Returns ``(torque_loop, rows)``: the 60 Hz torque-level LoopAnalysis (gains of
+    ``controllers/tsid_60hz.toml``, one period of delay) and one dict per servo-loop variant.
+    """
+    from ..analysis.loop import PIDGains, analyse_loop
+    from ..analysis.loop_limits import design_servo_gain, servo_loop
+    from ..sim.experiments import controller_config
+
+    pid = controller_config(SERVO_RATE_HZ).pid
+    tq = analyse_loop(PIDGains(pid.kp[0], pid.kd[0], pid.ki[0]), dt=1.0 / SERVO_RATE_HZ, delay_steps=1)
+    same_wc = design_servo_gain(SERVO_RATE_HZ, SERVO_T, w_crossover=tq.w_gain_cross)
+    pm45 = design_servo_gain(SERVO_RATE_HZ, SERVO_T, pm_target=45.0)
+    rows = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
+                 loop=same_wc),
+            dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45)]
+    for T in SERVO_T_RANGE:
+        if T != SERVO_T:
+            rows.append(dict(variant=f"first design, servo actually T = {1000 * T:g} ms", T_servo=T,
+                             loop=servo_loop(SERVO_RATE_HZ, T, same_wc.Kp, same_wc.Ki)))
+    return tq, rows
+
+
+def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[dict]]:
+    """Parts 4-6 (contraction on the real step, both tau models, the loop under limits and the servo loop):
+    CSVs, figures, Markdown lines and claims."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = contraction_rows(quick)
+    rej = rejection_rows()
+    cost = step_cost(quick)
+    lim, log = loop_under_limits()
+    tq, srv = servo_rows()
+    files = [write_csv(d / "contraction.csv", CONTRACTION_HEADER,
+                       [[r[k] for k in CONTRACTION_HEADER] for r in rows])]
+    files.append(write_csv(d / "phase_rejection.csv",
+                           ["tau_model", "ds", "deadline", "phase_end", "final_time", "deadline_missed", "tau_after"],
+                           [[r["tau_model"], r["ds"], r["deadline"], r["phase_end"],
+                             r["final_time"] if r["final_time"] is not None else float("nan"),
+                             r["deadline_missed"], r["tau_after"]] for r in rej]))
+    files.append(write_csv(d / "step_cost.csv", ["tau_model", "median_us", "p99_us", "steps"],
+                           [[k, v["median_us"], v["p99_us"], v["reps"]] for k, v in cost.items()]))
+    lim_fields = ["n_active", "k_eff_active_median", "k_eff_active_min", "err_sim_active", "err_model_active",
+                  "gain_margin_lower", "bandwidth_nominal", "bandwidth_effective", "t_release",
+                  "plateau_predicted", "err_plateau", "err_restart_diff_max", "tail_rate_measured",
+                  "tail_rate_model", "tail_rate_pole"]
+    files.append(write_csv(d / "loop_limits.csv", ["quantity", "value"],
+                           [["t_active_start", lim.t_active[0]], ["t_active_end", lim.t_active[1]],
+                            ["k_eff_free_p5", lim.k_eff_free[0]], ["k_eff_free_p95", lim.k_eff_free[1]]]
+                           + [[k, float(getattr(lim, k))] for k in lim_fields]))
+    srv_all = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
+                    Kp=tq.gains.Kp, Ki=tq.gains.Ki, Kd=tq.gains.Kd, gm=tq.gain_margin, pm=tq.phase_margin_deg,
+                    wc=tq.w_gain_cross, bw=tq.bandwidth_fb, stable=tq.stable)]
+    srv_all += [dict(variant=r["variant"], T_servo=r["T_servo"], Kp=r["loop"].Kp, Ki=r["loop"].Ki, Kd=r["loop"].Kd,
+                     gm=r["loop"].gain_margin, pm=r["loop"].phase_margin_deg, wc=r["loop"].w_gain_cross,
+                     bw=r["loop"].bandwidth_fb, stable=r["loop"].stable) for r in srv]
+    files.append(write_csv(d / "servo_loop.csv", ["variant", "T_servo_s", "kp", "ki", "kd", "gain_margin",
+                                                  "phase_margin_deg", "w_crossover_rad_s", "bandwidth_rad_s", "stable"],
+                           [[r["variant"], r["T_servo"], r["Kp"], r["Ki"], r["Kd"], r["gm"], r["pm"], r["wc"],
+                             r["bw"], r["stable"]] for r in srv_all]))
+
+    # ---------------------------------------------------------------- figure: contraction
+    fig = Figure(figsize=(15, 8))
+    FigureCanvasAgg(fig)
+    axs = fig.subplots(2, 3)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.07, top=0.95, wspace=0.22, hspace=0.3)
+    by = {(r["case"], r["tau_model"]): r for r in rows}
+    for ax, case in zip(axs[0], ("position", "moving goal: phase", "printed (21): phase")):
+        for tm, col in (("held", "tab:red"), ("feedback", "tab:blue")):
+            r = by.get((case, tm))
+            if r is None:
+                continue
+            res, run = r["result"], r["run"]
+            ax.semilogy(run.t, np.where(res.dist > 1e-16, res.dist, np.nan), color=col, lw=1.0,
+                        label=f"{tm}: measured ({res.measured_rate:.3g} 1/s)")
+            ax.semilogy(run.t, res.dist_pred, "--", color=col, lw=0.8,
+                        label=f"{tm}: (20) predicts ({res.predicted_rate:.3g} 1/s)")
+        ax.set_title(f"{case}: |z_a - z_b|_P, displaced at t = {PERTURB_AT} s ({PERTURB_SCENARIO})", fontsize=8)
+        ax.set_xlabel("t (s)")
+        ax.legend(fontsize=6)
+        ax.grid(True, which="both", alpha=0.3)
+    axs[0, 0].set_ylabel("distance in P (m)")
+    a = axs[1, 0]
+    for tm, col in (("held", "tab:red"), ("feedback", "tab:blue")):
+        r = by[("phase above delta", tm)]
+        res, run = r["result"], r["run"]
+        a.semilogy(run.t, res.dist, color=col, label=f"{tm}: measured ({res.measured_rate:+.3g} 1/s)")
+        a.semilogy(run.t, res.dist_pred, "--", color=col, lw=0.8, label=f"{tm}: model ({res.predicted_rate:+.3g} 1/s)")
+    a.set_title(f"phase distance |s_a - s_b| above delta (ds = {DS} at t = {PERTURB_AT} s)", fontsize=8)
+    a.set_xlabel("t (s)")
+    a.legend(fontsize=6)
+    a.grid(True, which="both", alpha=0.3)
+    b = axs[1, 1]
+    for r in rej:
+        if r["ds"] == 0.0 and r["tau_model"] == "feedback":
+            continue
+        col = "tab:red" if r["tau_model"] == "held" else "tab:blue"
+        ls = {0.0: "-", DS_REJECT[0]: ":", DS_REJECT[1]: "--"}[r["ds"]]
+        b.plot(r["run"].t, r["run"].s[1], ls, color=col, lw=1.0,
+               label=f"{r['tau_model']}, ds = {r['ds']:+g}: phase ends {r['phase_end']:.2f} s")
+    b.axvline(paper_scenarios()[PERTURB_SCENARIO].final, color="k", lw=0.7)
+    b.set_title(f"phase error injected at t = {PERTURB_AT} s, deadline {paper_scenarios()[PERTURB_SCENARIO].final:g} s",
+                fontsize=8)
+    b.set_xlabel("t (s)")
+    b.set_ylabel("s")
+    b.set_xlim(PERTURB_AT - 0.2, paper_scenarios()[PERTURB_SCENARIO].final + 0.2)
+    b.legend(fontsize=6)
+    b.grid(alpha=0.3)
+    c = axs[1, 2]
+    w = (log.t >= lim.t_active[0] - 0.05) & (log.t <= lim.t_active[0] + 1.5)
+    c.semilogy(log.t[w], 1000 * lim.err_sim[w], "k", lw=1.0, label="UR5 (limits, clamp)")
+    c.semilogy(log.t[w], 1000 * lim.err_model[w], "tab:orange", lw=1.0, label="linear loop model, same reference")
+    c.axvspan(*lim.t_active, color="tab:red", alpha=0.15, label="torque / velocity limit active")
+    c.axhline(1000 * lim.plateau_predicted, color="tab:green", ls="--", lw=0.8, label="Ki I_lim / Kp")
+    c.set_title(f"stress run at {STRESS_RATE_HZ:g} Hz: tracking error", fontsize=8)
+    c.set_xlabel("t (s)")
+    c.set_ylabel("|x_r - x| (mm)")
+    c.legend(fontsize=6)
+    c.grid(True, which="both", alpha=0.3)
+    fig.savefig(d / "fig_contraction.png", dpi=110)
+    files.append(d / "fig_contraction.png")
+
+    # ---------------------------------------------------------------- claims and Markdown
+    claims = []
+    real = [r for r in rows if r["quantity"] != "|s_a - s_b|" and not r["case"].startswith(("test double", "printed"))]
+    ok_real = [r for r in real if r["contracting"] and r["agrees"]]
+    claims.append(dict(claim="contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate",
+                       paper="globally contracting", holds=len(ok_real) == len(real),
+                       measured=f"{len(ok_real)}/{len(real)} pairs contracting and within 5 % of (20); rates "
+                                f"{min(r['measured_rate'] for r in real):.3g}..{max(r['measured_rate'] for r in real):.3g} 1/s "
+                                f"vs certificate {max(r['certificate_rate'] for r in real):.3g} 1/s"))
+    pr = by[("printed (21): phase", "feedback")]
+    claims.append(dict(claim="printed (21), tau != 1, members with different tau (phase displaced, tau fed back): contracting",
+                       paper="converges for slow goals", holds=bool(pr["contracting"]),
+                       measured=f"measured {pr['measured_rate']:.3g} 1/s vs predicted {pr['predicted_rate']:.3g} 1/s "
+                                f"(tau {pr['tau_pair'][0]:.3f} / {pr['tau_pair'][1]:.3f} s: each keeps its own lag D (tau - 1) c / K)"))
+    dbl = {r["case"]: r for r in rows if r["case"].startswith("test double")}
+    eu = dbl["test double: explicit Euler, dt/tau = 0.01"]
+    caught = (dbl["test double: exact step"]["contracting"] and dbl["test double: exact step"]["agrees"]
+              and not dbl["test double: negative damping"]["contracting"]
+              and not dbl["test double: explicit Euler, dt/tau = 0.01"]["agrees"]
+              and not dbl["test double: explicit Euler, dt/tau = 0.1"]["contracting"])
+    claims.append(dict(claim="the measurement rejects broken steps (test doubles: D < 0, explicit Euler)", paper="-",
+                       holds=bool(caught),
+                       measured="; ".join(f"{k[13:]}: {v['measured_rate']:.3g} vs {v['predicted_rate']:.3g} 1/s"
+                                          for k, v in dbl.items())))
+    ph = {tm: by[("phase above delta", tm)] for tm in TAU_MODELS}
+    for tm in TAU_MODELS:
+        claims.append(dict(claim=f"polynomial phase contracting above delta, tau {tm}", paper="globally contracting",
+                           holds=bool(ph[tm]["contracting"]),
+                           measured=f"|s_a - s_b| rate {ph[tm]['measured_rate']:+.3g} 1/s (model "
+                                    f"{ph[tm]['predicted_rate']:+.3g} 1/s)"))
+    rj = {(r["tau_model"], r["ds"]): r for r in rej}
+    T_fin = paper_scenarios()[PERTURB_SCENARIO].final
+    for tm in TAU_MODELS:
+        on_time = all(abs(rj[(tm, ds)]["phase_end"] - T_fin) <= DT + 1e-9 and not rj[(tm, ds)]["deadline_missed"]
+                      for ds in DS_REJECT)
+        claims.append(dict(claim=f"phase error of {DS_REJECT[1]:g} injected mid-run: deadline still met, tau {tm}",
+                           paper="(not claimed)", holds=bool(on_time),
+                           measured=", ".join(f"ds {ds:+g}: phase ends {rj[(tm, ds)]['phase_end']:.2f} s"
+                                              f"{' (missed)' if rj[(tm, ds)]['deadline_missed'] else ''}"
+                                              for ds in DS_REJECT) + f" (deadline {T_fin:g} s)"))
+    k_act = lim.k_eff[lim.active]
+    claims.append(dict(claim="loop model describes the UR5 while torque / velocity limits are active "
+                             "(effective gain within the free ticks' 5-95 % band)", paper="-",
+                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))),
+                       measured=f"effective gain {lim.k_eff_active_median:.2f} (median), {lim.k_eff_active_min:.3f} (min) "
+                                f"over {lim.n_active} ticks; free ticks {lim.k_eff_free[0]:.2f}..{lim.k_eff_free[1]:.2f}"))
+    k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
+    err_rel = float(lim.err_sim[k_rel])
+    claims.append(dict(claim="loop model describes the recovery once every limit has released (within 10 % of the "
+                             "error at release)", paper="-",
+                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel),
+                       measured=f"restarted model within {1000 * lim.err_restart_diff_max:.2f} mm of the robot's error "
+                                f"({1000 * err_rel:.0f} mm at release, peak {1000 * lim.err_sim_active:.0f} mm)"))
+    s0 = srv[0]["loop"]
+    claims.append(dict(claim="paper's 60 Hz outer PI on a position servo (T_s = 20 ms) at the torque loop's crossover: "
+                             ">= 45 deg phase margin (the gain files' criterion)",
+                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0),
+                       measured=f"GM {s0.gain_margin:.2f}, PM {s0.phase_margin_deg:.1f} deg vs torque-level "
+                                f"GM {tq.gain_margin:.2f}, PM {tq.phase_margin_deg:.1f} deg"))
+
+    md = ["### 4. Contraction measured on the real step", "",
+          f"Pairs of `Execution.step` runs: the section IV-A polynomial DMP under {PERTURB_SCENARIO} (T_hat 2 -> 3 s at 1 s) "
+          f"run to t = {PERTURB_AT} s, then copied, one copy displaced through `analysis.stability.perturb_execution` "
+          f"(position {DX} m, velocity v = tau xdot {DV} m, or phase {DS:+g}), both stepped with the same deadline and goal "
+          f"(at rest, or moving at {GOAL_SPEED} m/s). Distance |z_a - z_b| in the paper's P, z = [x - x_g, "
+          "tau (xdot - xdot_g)]; the **predicted** rate is the same least-squares estimator applied to the distance (20) "
+          "predicts from the same states (each member with its own recorded tau, the same held goal), over the window "
+          "where the forcing inputs cancel (same phase, or s <= 1e-3) until the prediction has fallen 1e6-fold; the "
+          "**certificate** is 1/(2 tau lambda_max(P)), what P A + A^T P = -I/tau guarantees. `contracting`: measured >= "
+          "certificate; `agrees`: within 5 % of predicted. tau model `held` = `tau_update=\"on_change\"` (default), "
+          "`feedback` = `\"every_step\"`.", "",
+          "| case | tau model | predicted (1/s) | measured (1/s) | certificate (1/s) | contracting | agrees | window (s) |",
+          "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        md.append(f"| {r['case']} | {r['tau_model']} | {_f(r['predicted_rate'], 4)} | {_f(r['measured_rate'], 4)} | "
+                  f"{_f(r['certificate_rate'], 3)} | {_yes(r['contracting'])} | {_yes(r['agrees'])} | "
+                  f"{r['t_start']:.2f}-{r['t_stop']:.2f} |")
+    md += ["", "Findings:", "",
+           "* Displaced in position or velocity, the pair shares its phase and the real step contracts at exactly (20)'s "
+           "rate under both tau models, from the moment of the displacement on (the forcing term cancels: (20) holds "
+           "for the *difference* at any s, not only at s = 0), for a goal at rest or moving at constant speed.",
+           "* Displaced in phase, the pair contracts once both phases are ~0; with tau fed back the two members keep "
+           "different tau (tau_b = tau_a s_a^2/s_b^2) and the prediction with each member's tau still matches.",
+           f"* Printed (21) (tau = 2 s after the change): when the members share tau the goal input cancels and the pair "
+           f"contracts like the consistent one; when their tau differ (phase displaced, tau fed back) each settles at its "
+           f"own lag D (tau - 1) c / K and the distance stops shrinking ({pr['measured_rate']:+.3g} 1/s): the check fails. "
+           "A pair test sees the printed reading's defect only through different tau; the V test of part 2 sees it directly.",
+           "* Test doubles of the step (`analysis.stability.LinearStep`): the exact step passes; a step with the damping "
+           "sign flipped grows (measured < 0); explicit Euler at dt/tau = 0.01 contracts, but "
+           f"{100 * (eu['measured_rate'] / eu['predicted_rate'] - 1):+.0f} % off (20)'s rate (fails `agrees`), at "
+           "dt/tau = 0.1 it diverges. The rows come from the same function the real cases use.", "",
+           "### 5. Both tau models of the polynomial law", "",
+           "Held (default, as section III-B states: tau from (16) only when T_hat changes): between changes "
+           "tau ds/dt = -1/(alpha s) with tau constant, d(sdot)/ds = +1/(alpha tau s^2) > 0: two phases keep s_a^2 - s_b^2 "
+           "and drift apart. Fed back (`tau_update=\"every_step\"`): tau = 2 (T_hat - t)/(alpha s^2) at every step gives "
+           "ds/dt = -s/(2 (T_hat - t)): contracting at 1/(2 (T_hat - t)), two phases keep their ratio and both end at T_hat. "
+           "Unperturbed, the two give the same tau to round-off (every existing figure is unchanged).", "",
+           "| tau model | phase distance rate, measured (1/s) | model (1/s) | window (s) |", "|---|---|---|---|"]
+    for tm in TAU_MODELS:
+        r = ph[tm]
+        md.append(f"| {tm} | {r['measured_rate']:+.4f} | {r['predicted_rate']:+.4f} | {r['t_start']:.2f}-{r['t_stop']:.2f} |")
+    md += ["", f"Phase-disturbance rejection: phase error ds injected at t = {PERTURB_AT} s ({PERTURB_SCENARIO}, deadline "
+           f"{T_fin:g} s, goal at rest); 'phase ends' = first sample with s <= delta:", "",
+           "| tau model | ds | phase ends (s) | position converged (s) | deadline missed | tau after (s) |",
+           "|---|---|---|---|---|---|"]
+    for r in rej:
+        md.append(f"| {r['tau_model']} | {r['ds']:+g} | {r['phase_end']:.2f} | "
+                  f"{_f(r['final_time'] if r['final_time'] is not None else float('nan'), 4)} | "
+                  f"{'yes' if r['deadline_missed'] else 'no'} | {r['tau_after']:.3f} |")
+    md += ["", f"Cost per `Execution.step` (3-D demonstration, 100 kernels, constant deadline, {cost['held']['reps']} "
+           "steps each, timed interleaved): " + ", ".join(f"{k} median {v['median_us']:.2f} µs (p99 {v['p99_us']:.1f} µs)"
+                                                      for k, v in cost.items())
+           + ". Feeding (16) back recomputes tau at every step; tau then changes by round-off, which also re-evaluates "
+           "the exact discretisation of the transformation system, the main part of the extra cost.", "",
+           "Findings: with tau held, a phase error is never corrected: a phase ahead ends early, a phase behind reaches "
+           "T_hat above delta, where the law's missed-deadline branch collapses tau (to finish within one step, flagged "
+           "`deadline_missed`, a jump in the reference). With tau fed back the phase ends at T_hat for either sign, and the "
+           "whole system (phase, then e, w) is contracting.", "",
+           "### 6. The tracking loop under active limits, and the paper's position-servo loop", "",
+           f"Stress run (T_hat 40 -> 3 s at 15 s) at {STRESS_RATE_HZ:g} Hz against the linear loop model (per axis, ZOH "
+           "double integrator, no delay as the simulator applies each torque within its tick), "
+           "`analysis.loop_limits.compare_under_limits`. a* rebuilt with the shipped PID from the log; achieved task "
+           "acceleration from J(q) v; effective gain k = a . a* / |a*|^2 per tick.", "",
+           "| quantity | value |", "|---|---|",
+           f"| ticks at a torque / velocity limit | {lim.n_active} ({lim.t_active[0]:.3f}-{lim.t_active[1]:.3f} s) |",
+           f"| effective gain k while limited: median / min | {lim.k_eff_active_median:.3f} / {lim.k_eff_active_min:.4f} |",
+           f"| k on free ticks with |a*| >= 1 m/s^2 (5-95 %) | {lim.k_eff_free[0]:.3f}-{lim.k_eff_free[1]:.3f} |",
+           f"| lower gain margin of the linear loop | {lim.gain_margin_lower:.4f} |",
+           f"| bandwidth of T_fb: nominal / with k = median | {lim.bandwidth_nominal:.1f} / {lim.bandwidth_effective:.1f} rad/s |",
+           f"| peak tracking error while limited: UR5 / linear model | {1000 * lim.err_sim_active:.1f} / "
+           f"{1000 * lim.err_model_active:.1f} mm |",
+           f"| peak error of the linear model afterwards (its integral winds up without clamp) | "
+           f"{1000 * np.nanmax(lim.err_model[log.t > lim.t_active[1]]):.1f} mm |",
+           f"| limits and integral clamp released at | {lim.t_release:.3f} s |",
+           f"| error 0.4-0.6 s later: UR5 / Ki I_lim / Kp | {1000 * lim.err_plateau:.2f} / {1000 * lim.plateau_predicted:.2f} mm |",
+           f"| model restarted at release from the measured state: max deviation | {1000 * lim.err_restart_diff_max:.2f} mm |",
+           f"| tail decay rate: UR5 / restarted model / slowest pole | {lim.tail_rate_measured:.3f} / "
+           f"{lim.tail_rate_model:.3f} / {lim.tail_rate_pole:.3f} 1/s |", "",
+           "Where the linear margins stop describing the robot: while any torque or velocity limit is active (here "
+           f"{lim.n_active} ticks), the loop gain drops to k = {lim.k_eff_active_min:.3f}..1, down to the linear loop's lower gain "
+           f"margin ({lim.gain_margin_lower:.4f}, the integrator makes it conditionally stable); the model, which cannot "
+           f"saturate, follows the reference's {np.max(np.linalg.norm(log.ref_xd, axis=1)):.1f} m/s burst and overshoots far "
+           "more than the UR5 does, and its integral winds "
+           "up without bound where the controller's stops at its clamp. Once every limit and the clamp have released, the "
+           "linear model restarted from the measured state (integral included) describes the recovery to within "
+           f"{1000 * lim.err_restart_diff_max:.1f} mm: the wound-up integral leaves ~Ki I_lim / Kp of error that decays with "
+           "the integrator's slow pole. Margins, bandwidths and step metrics of part `loop` hold for the robot only between "
+           "limit episodes.", "",
+           f"The paper's UR5 loop on paper: {SERVO_RATE_HZ:g} Hz outer PI on the joint position servo, servo = first-order "
+           f"lag (T_s = {1000 * SERVO_T:g} ms stated, not measured), one tick of delay, ZOH "
+           "(`analysis.loop_limits.servo_loop`); PI zero on the servo pole (Kp = Ki T_s), Ki by bisection. The torque-level "
+           "loop of this project at the same rate (gains of `controllers/tsid_60hz.toml`, one period of delay) beside it:", "",
+           "| loop | T_s (ms) | Kp | Ki | gain margin | phase margin (deg) | crossover (rad/s) | bandwidth (rad/s) |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in srv_all:
+        md.append(f"| {r['variant']} | {_f(1000 * r['T_servo'], 3)} | {r['Kp']:.4g} | {r['Ki']:.4g} | {r['gm']:.2f} | "
+                  f"{r['pm']:.1f} | {r['wc']:.1f} | {r['bw']:.1f} |")
+    md += ["", "Findings: the position servo turns the plant into a lag with unit DC gain, so the outer loop needs "
+           "integral action (a proportional outer gain alone has no crossover below 1); with the PI zero on the servo "
+           f"pole the loop is an integrator plus delay. At the torque loop's crossover it keeps {s0.phase_margin_deg:.0f} deg "
+           f"(torque level: {tq.phase_margin_deg:.0f} deg, the double integrator costs 90 deg more) and a similar gain margin "
+           f"({s0.gain_margin:.2f} vs {tq.gain_margin:.2f}): both are limited by the one tick of delay. Designed for 45 deg it "
+           f"crosses at {srv[1]['loop'].w_gain_cross:.0f} rad/s with a gain margin of only {srv[1]['loop'].gain_margin:.2f}. "
+           "A servo slower than assumed costs phase margin, a faster one gain margin (the PI zero no longer cancels "
+           "the servo pole).", "",
+           "![contraction, tau models, stress run](stability/fig_contraction.png)", ""]
+    return md, files, claims
