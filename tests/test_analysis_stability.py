@@ -272,3 +272,191 @@ def test_error_model_matrices():
     lim = goal_speed_limit(K, D, 40.0, 0.01, "printed", simulate=False)
     assert lim.speed_limit_analytic == pytest.approx(0.01 * 800 / (D * 39.0))
     assert lim.speed_limit_analytic < 0.004
+
+
+# ------------------------------------------------------------------ 4. contraction measured on the step
+from wbc_dmp.analysis.stability import (  # noqa: E402
+    LinearStep,
+    measure_contraction,
+    measure_phase_contraction,
+    perturb_execution,
+    phase_model,
+    run_ensemble,
+)
+from wbc_dmp.dmp import Dmp  # noqa: E402
+from wbc_dmp.sim.scenarios import rotated_sinusoid  # noqa: E402
+
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def demo2():
+    return rotated_sinusoid(2.0, DT)
+
+
+def _dmp(demo2, **kw):
+    return Dmp.fit(*demo2, system="polynomial", **kw)
+
+
+def _running(m, t_at=1.0, T_hat=2.0, goal=None, gv=None):
+    ex = m.start(T_hat)
+    while ex.t < t_at - 1e-9:
+        ex.step(DT, T_hat, None if goal is None else goal(ex.t), gv)
+    return ex
+
+
+def test_perturb_execution_displaces_a_copy_only(demo2):
+    ex = _running(_dmp(demo2))
+    x, v, s, tau = ex.x.copy(), ex.v.copy(), ex.s, ex.tau
+    c = perturb_execution(ex, dx=[0.01, -0.02], dv=[0.1, 0.0], ds=-0.05)
+    np.testing.assert_array_equal(ex.x, x)
+    np.testing.assert_array_equal(ex.v, v)
+    assert ex.s == s and ex.tau == tau
+    np.testing.assert_allclose(c.x - x, [0.01, -0.02])
+    np.testing.assert_allclose(c.v - v, [0.1, 0.0])
+    assert c.s == pytest.approx(s - 0.05) and c.tau == tau and c.dmp is ex.dmp
+    # the copy steps from its own, displaced state: e = x - goal moved with x
+    c.step(DT, 2.0)
+    ex.step(DT, 2.0)
+    assert not np.allclose(c.x, ex.x)
+    for kw, word in ((dict(dx=[0.1]), "dx"), (dict(dv=[np.nan, 0.0]), "dv"), (dict(ds=0.5), "ds"),
+                     (dict(ds=-1.0), "ds")):
+        with pytest.raises(ValueError, match=word):
+            perturb_execution(ex, **kw)
+
+
+def test_phase_displacement_invalidates_the_cached_forcing(demo2):
+    """A displaced phase must step exactly like an execution started at that phase's forcing."""
+    ex = _running(_dmp(demo2))
+    a = perturb_execution(ex, ds=-0.1)
+    b = perturb_execution(ex, ds=-0.1)
+    b._Fa_valid = True          # what a helper that forgot to reset the cache would leave
+    b._y_phase = b.s            # ... with the cache claiming to be current
+    a.step(DT, 2.0)
+    b.step(DT, 2.0)
+    assert not np.allclose(a.x, b.x, atol=1e-9)
+
+
+def test_exact_step_double_contracts_at_the_model_rate():
+    K, D = K_SIM, D_of(K_SIM)
+    pair = [LinearStep(K, D, 1.0, [0.0, 0.0], [1.0, 1.0]), LinearStep(K, D, 1.0, [0.01, 0.01], [1.0, 1.0])]
+    run = run_ensemble(pair, DT, 2.0, 1.0)
+    mc = measure_contraction(run, K, D)
+    assert mc.contracting and mc.agrees and mc.holds, mc.reason
+    assert mc.measured_rate == pytest.approx(mc.predicted_rate, rel=1e-9)
+    # critically damped: the distance ~ (a + b t) exp(-sqrt(K) t / tau), the fitted rate sits below sqrt(K)
+    assert 0.7 * np.sqrt(K) < mc.measured_rate < np.sqrt(K)
+    assert mc.certificate_rate == pytest.approx(1.0 / (2 * np.linalg.eigvalsh(paper_P(K, D)).max()))
+
+
+def test_negative_damping_step_is_not_contracting():
+    K, D = K_SIM, D_of(K_SIM)
+    pair = [LinearStep(K, -D, 1.0, [0.0], [1.0]), LinearStep(K, -D, 1.0, [0.01], [1.0])]
+    mc = measure_contraction(run_ensemble(pair, DT, 1.0, 1.0), K, D)   # the analysis assumes D > 0
+    assert not mc.contracting and not mc.agrees and mc.measured_rate < 0
+    assert "below the certificate" in mc.reason
+    # told the step's own gains, the paper's P is indefinite: no certificate at all
+    nd = measure_contraction(run_ensemble([LinearStep(K, -D, 1.0, [0.0], [1.0]),
+                                           LinearStep(K, -D, 1.0, [0.01], [1.0])], DT, 1.0, 1.0), K, -D)
+    assert not nd.holds and "not positive definite" in nd.reason
+
+
+@pytest.mark.parametrize("tau, fails", [(1.0, "agrees"), (0.1, "contracting")])
+def test_broken_euler_step_is_caught(tau, fails):
+    """Explicit Euler of (20): off the model's rate at dt/tau = 0.01, divergent at dt/tau = 0.1."""
+    K, D = K_SIM, D_of(K_SIM)
+    pair = [LinearStep(K, D, tau, [0.0], [1.0], scheme="euler"), LinearStep(K, D, tau, [0.01], [1.0], scheme="euler")]
+    mc = measure_contraction(run_ensemble(pair, DT, 4.0 * tau, 1.0), K, D)
+    assert not mc.holds and not getattr(mc, fails), mc
+    if fails == "agrees":
+        assert mc.contracting and mc.measured_rate > 1.1 * mc.predicted_rate
+    else:
+        assert mc.measured_rate < 0
+
+
+@pytest.mark.parametrize("tau_update", ["on_change", "every_step"])
+@pytest.mark.parametrize("displacement", [dict(dx=[0.01, 0.01]), dict(dv=[0.01, -0.01]), dict(ds=-0.02)])
+def test_real_step_contracts_like_the_model(demo2, tau_update, displacement):
+    m = _dmp(demo2, tau_update=tau_update)
+    ex = _running(m)
+    run = run_ensemble([perturb_execution(ex), perturb_execution(ex, **displacement)], DT, 3.5, 2.0)
+    mc = measure_contraction(run, m.config.K, m.config.damping, t_from=1.0)
+    assert mc.holds, mc.reason
+    assert abs(mc.measured_rate - mc.predicted_rate) < 0.05 * mc.predicted_rate
+    if "ds" not in displacement:
+        assert mc.t_start == pytest.approx(1.0)   # same phase: (20) governs the difference at once
+        assert mc.measured_rate == pytest.approx(mc.predicted_rate, rel=1e-6)
+
+
+def test_printed_21_fails_when_the_pair_tau_differ(demo2):
+    """Moving goal, phase displaced, tau fed back: member b runs at another tau, so the printed (21)
+    leaves it its own lag D (tau_b - 1) c / K: the pair stops contracting. The consistent (21) does not."""
+    c = np.array([0.2, 0.1])
+    g0 = demo2[1][-1]
+    goal = lambda t: g0 + c * t  # noqa: E731
+    out = {}
+    for fb in ("printed", "scaled"):
+        m = _dmp(demo2, tau_update="every_step", goal_feedback=fb)
+        ex = _running(m, goal=goal, gv=c)
+        run = run_ensemble([perturb_execution(ex), perturb_execution(ex, ds=-0.02)], DT, 3.5, 2.0, goal, c)
+        assert run.tau[1, -1] != pytest.approx(run.tau[0, -1], rel=1e-3)
+        out[fb] = measure_contraction(run, m.config.K, m.config.damping, t_from=1.0)
+    assert not out["printed"].contracting and out["printed"].measured_rate < out["printed"].certificate_rate
+    assert out["scaled"].holds, out["scaled"].reason
+
+
+def test_phase_contraction_held_versus_feedback(demo2):
+    T_hat, t0 = 2.0, 1.0
+    rates = {}
+    for tm, upd in (("held", "on_change"), ("feedback", "every_step")):
+        m = _dmp(demo2, tau_update=upd)
+        ex = _running(m, t0, T_hat)
+        run = run_ensemble([perturb_execution(ex), perturb_execution(ex, ds=-0.02)], DT, 2.5, T_hat)
+        pc = measure_phase_contraction(run, m.config.alpha, m.config.delta, tm, t0)
+        assert pc.agrees, pc.reason
+        other = "feedback" if tm == "held" else "held"
+        assert not measure_phase_contraction(run, m.config.alpha, m.config.delta, other, t0).agrees
+        rates[tm] = pc
+    assert not rates["held"].contracting and rates["held"].measured_rate < 0
+    assert rates["feedback"].contracting
+    # feedback: |s_a - s_b| ~ sqrt(T_hat - t), whatever the phases
+    fb = rates["feedback"]
+    w = np.isfinite(fb.dist)
+    tt = np.arange(w.sum()) * DT + fb.t_start
+    slope = np.polyfit(tt - tt[0], np.log(np.sqrt(T_hat - tt)), 1)[0]
+    assert fb.measured_rate == pytest.approx(-slope, rel=1e-6)
+    np.testing.assert_allclose(phase_model(0.5, 0.0, [0.0, 1.0], 4.0, "feedback", deadline=2.0),
+                               [0.5, 0.5 / np.sqrt(2.0)])
+    np.testing.assert_allclose(phase_model(0.5, 0.0, [0.0, 0.375], 4.0, "held", tau0=1.0), [0.5, 0.25])
+    with pytest.raises(ValueError, match="tau_model"):
+        phase_model(0.5, 0.0, [0.0], 4.0, "sometimes")
+
+
+def test_tau_update_option(demo2):
+    with pytest.raises(ValueError, match="tau_update"):
+        _dmp(demo2, tau_update="always")
+    with pytest.raises(ValueError, match="tau_update"):
+        Dmp.fit(*demo2, system="exponential", tau_update="every_step")
+    prof = lambda t: 2.0 if t < 0.9 else 1.0  # noqa: E731
+    a = _dmp(demo2).rollout(DT, deadline=prof)
+    b = _dmp(demo2, tau_update="every_step").rollout(DT, deadline=prof)
+    np.testing.assert_allclose(b.x, a.x, atol=1e-9)   # unperturbed: the same tau up to round-off
+    np.testing.assert_allclose(b.tau, a.tau, rtol=1e-9)
+    assert a.final_time == b.final_time
+
+
+def test_ensemble_and_measurement_inputs(demo2):
+    ex = _running(_dmp(demo2))
+    with pytest.raises(ValueError, match="members"):
+        run_ensemble([ex], DT, 2.0, 2.0)
+    with pytest.raises(ValueError, match="dt"):
+        run_ensemble([ex, perturb_execution(ex)], 0.0, 2.0, 2.0)
+    late = perturb_execution(ex)
+    late.step(DT, 2.0)
+    with pytest.raises(ValueError, match="same time"):
+        run_ensemble([ex, late], DT, 2.0, 2.0)
+    run = run_ensemble([perturb_execution(ex), perturb_execution(ex)], DT, 1.5, 2.0)
+    mc = measure_contraction(run, K_SIM, D_of(K_SIM))
+    assert not mc.holds and "no displacement" in mc.reason
+    with pytest.raises(ValueError, match="decay"):
+        measure_contraction(run, K_SIM, D_of(K_SIM), decay=2.0)

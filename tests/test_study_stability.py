@@ -251,3 +251,62 @@ def test_printed_goal_above_limit_fails_decay_on_real_rollout():
                               s_eps=st.S_EPS, goal_dot=gd)
     assert not dc.holds and "exponential bound" in dc.reason
     assert not r["within"]
+
+
+# ------------------------------------------------------------------ parts 4-6: measured contraction, tau models, limits
+def test_contraction_csv_and_verdicts(study):
+    d = study[0] / "stability"
+    for name in ("fig_contraction.png",):
+        assert (d / name).stat().st_size > 10_000
+    rows = read_csv(d / "contraction.csv")
+    assert list(rows[0])[:5] == ["case", "tau_model", "predicted_rate", "measured_rate", "contracting"]
+    assert {r["tau_model"] for r in rows} == {"held", "feedback"}
+    by = {(r["case"], r["tau_model"]): r for r in rows}
+    # the shipped readings: every displaced pair contracts at (20)'s rate under both tau models
+    for case in ("position", "phase", "moving goal: position", "moving goal: phase"):
+        for tm in ("held", "feedback"):
+            r = by[(case, tm)]
+            assert r["contracting"] == "True" and r["agrees"] == "True", r
+            assert float(r["measured_rate"]) == pytest.approx(float(r["predicted_rate"]), rel=0.05)
+            assert float(r["measured_rate"]) > 100 * float(r["certificate_rate"])
+    # fails where it should
+    assert by[("printed (21): phase", "feedback")]["contracting"] == "False"
+    assert by[("test double: negative damping", "held")]["contracting"] == "False"
+    assert by[("test double: explicit Euler, dt/tau = 0.01", "held")]["agrees"] == "False"
+    assert by[("test double: explicit Euler, dt/tau = 0.1", "held")]["contracting"] == "False"
+    assert by[("test double: exact step", "held")]["contracting"] == "True"
+    # the phase above delta: expanding with tau held, contracting with tau fed back, both as modelled
+    assert by[("phase above delta", "held")]["contracting"] == "False"
+    assert by[("phase above delta", "feedback")]["contracting"] == "True"
+    assert all(by[("phase above delta", tm)]["agrees"] == "True" for tm in ("held", "feedback"))
+
+
+def test_phase_rejection_and_cost(study):
+    d = study[0] / "stability"
+    rej = read_csv(d / "phase_rejection.csv")
+    for r in rej:
+        late = float(r["phase_end"]) - float(r["deadline"])
+        if r["tau_model"] == "feedback" or float(r["ds"]) == 0.0:
+            assert abs(late) <= DT + 1e-9 and r["deadline_missed"] == "False", r
+    held = {float(r["ds"]): r for r in rej if r["tau_model"] == "held"}
+    assert float(held[-0.05]["phase_end"]) < 3.0 - 0.1           # runs ahead: ends early
+    assert held[0.05]["deadline_missed"] == "True"                 # behind: rescued only by the missed branch
+    cost = {r["tau_model"]: r for r in read_csv(d / "step_cost.csv")}
+    assert set(cost) == {"held", "feedback"} and all(float(r["median_us"]) > 0 for r in cost.values())
+
+
+def test_loop_limits_and_servo_files(study):
+    d = study[0] / "stability"
+    lim = {r["quantity"]: float(r["value"]) for r in read_csv(d / "loop_limits.csv")}
+    assert lim["n_active"] > 0 and lim["k_eff_active_min"] < lim["k_eff_free_p5"]
+    assert lim["bandwidth_effective"] < lim["bandwidth_nominal"]
+    srv = read_csv(d / "servo_loop.csv")
+    assert srv[0]["variant"].startswith("torque-level")
+    assert float(srv[0]["phase_margin_deg"]) == pytest.approx(46.9, abs=0.1)   # the loop study's 60 Hz figure
+    assert float(srv[1]["w_crossover_rad_s"]) == pytest.approx(float(srv[0]["w_crossover_rad_s"]), rel=1e-3)
+    assert all(r["stable"] == "True" for r in srv)
+    claims = {c["claim"]: c for c in study[1].claims}
+    assert claims["contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate"]["holds"]
+    assert not claims["polynomial phase contracting above delta, tau held"]["holds"]
+    assert claims["polynomial phase contracting above delta, tau feedback"]["holds"]
+    assert "### 4. Contraction measured on the real step" in study[1].report_md

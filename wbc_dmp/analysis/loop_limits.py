@@ -180,7 +180,9 @@ class LimitedLoop:
     t_release : float
         First tick after the active window with no limit and no clamp active [s].
     plateau_predicted : float
-        ``Ki |I_lim| / Kp`` (the error the wound-up integral holds once the limits release).
+        ``Ki |I(t_release)| / Kp``: the error the wound-up integral holds against the proportional term
+        once the limits have released (quasi-static, ``Kp e = -Ki I``); the clamp bounds each axis'
+        share at ``Ki I_lim / Kp``.
     err_plateau : float
         Robot error, max over [t_release + 0.4 s, t_release + 0.6 s] (compare ``plateau_predicted``).
     err_restart_diff_max : float
@@ -270,10 +272,11 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     scaled = analyse_loop(PIDGains(k_med * gains.Kp, k_med * gains.Kd, k_med * gains.Ki), dt=dt, delay_steps=0)
     busy = active | clamped
     free_after = np.nonzero(~busy & (np.arange(t.size) > ia[-1]))[0]
-    t_rel = err_rel = diff = tail_m = tail_mod = nan
+    t_rel = err_rel = diff = tail_m = tail_mod = plateau = nan
     if free_after.size:
         r = int(free_after[0])
         t_rel = float(t[r])
+        plateau = float(gains.Ki * np.linalg.norm(integral[r]) / gains.Kp)
         x_r, _ = simulate_linear_loop(gains, dt, log.ref_x[r:], log.ref_xd[r:], log.ref_xdd[r:], log.tool[r], xd[r],
                                       integral[r - 1])
         e_r = np.linalg.norm(log.ref_x[r:] - x_r, axis=1)
@@ -290,7 +293,7 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
         err_sim_active=float(err_sim[ia].max()), err_model_active=float(err_model[ia].max()),
         gain_margin_lower=lin.gain_margin_lower, bandwidth_nominal=lin.bandwidth_fb,
         bandwidth_effective=scaled.bandwidth_fb if scaled.stable else nan, t_release=t_rel,
-        plateau_predicted=float(gains.Ki * np.max(I_lim) / gains.Kp), err_plateau=err_rel,
+        plateau_predicted=plateau, err_plateau=err_rel,
         err_restart_diff_max=diff, tail_rate_measured=tail_m, tail_rate_model=tail_mod,
         tail_rate_pole=_pole_rate(lin, dt),
     )
@@ -371,7 +374,7 @@ def _servo_polys(rate_hz, T_servo, Kp, Ki, Kd, delay_steps):
 
 
 def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki: float = 0.0,
-               Kd: float = 0.0, delay_steps: int = 1) -> ServoLoop:
+               Kd: float = 0.0, delay_steps: int = 1, with_bandwidth: bool = True) -> ServoLoop:
     r"""Margins of an outer PID on a position-servoed joint (see the module docstring, part 2).
 
     Parameters
@@ -384,6 +387,8 @@ def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki
         ``q_cmd = q_r + Kp e + Ki sum(e) Ts + Kd (e_k - e_{k-1})/Ts``, ``e = q_r - q``.
     delay_steps : int
         Ticks between the measurement and the command reaching the servo (default 1).
+    with_bandwidth : bool
+        Also compute the bandwidths (nan otherwise; the design loops skip them).
 
     Returns
     -------
@@ -411,8 +416,8 @@ def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki
     with warnings.catch_warnings():   # L has its integrator's pole on z = 1
         warnings.simplefilter("ignore", RuntimeWarning)
         gm, _, pm, _, _, wgc = _margins(L)
-        bw_fb = bandwidth(T_fb) if stable else float("nan")
-        bw_ff = bandwidth(T_ff) if stable else float("nan")
+        bw_fb = bandwidth(T_fb) if stable and with_bandwidth else float("nan")
+        bw_ff = bandwidth(T_ff) if stable and with_bandwidth else float("nan")
     return ServoLoop(float(rate_hz), float(T_servo), float(Kp), float(Ki), float(Kd), int(delay_steps), L, poles,
                      stable, gm, pm, wgc, bw_fb, bw_ff)
 
@@ -424,8 +429,8 @@ def design_servo_gain(rate_hz: float = 60.0, T_servo: float = 0.02, pm_target: O
     The servo has unit DC gain, so a proportional outer gain alone has no crossover below 1 and is
     marginal at 1; the outer loop needs integral action.  Design (the IMC / lambda-tuning choice
     for a first-order lag): the PI zero on the servo pole, ``Kp = Ki T_servo``, which leaves
-    ``L ~ Ki z^-d / s`` plus the hold (continuous estimate: ``PM = pi/2 - w_c (d + 1/2) Ts``);
-    ``Ki`` is found by bisection: the largest keeping ``pm_target`` degrees of phase margin, or,
+    ``L ~ Ki Ts z/(z - 1) z^-d z^-1`` (a discrete integrator, the delay, and the one sample a held
+    command takes to show in the sampled position): ``PM ~ 90 deg - (d + 1/2) w_c Ts``; ``Ki`` is found by bisection: the largest keeping ``pm_target`` degrees of phase margin, or,
     with ``w_crossover``, the one whose gain crossover is there.
 
     Parameters
@@ -453,9 +458,9 @@ def design_servo_gain(rate_hz: float = 60.0, T_servo: float = 0.02, pm_target: O
         return r.stable and r.phase_margin_deg >= pm_target
 
     lo, hi = 1e-3, 1e4
-    for _ in range(80):
+    for _ in range(45):
         mid = np.sqrt(lo * hi)
-        if ok(servo_loop(rate_hz, T_servo, mid * T_servo, mid, 0.0, delay_steps)):
+        if ok(servo_loop(rate_hz, T_servo, mid * T_servo, mid, 0.0, delay_steps, with_bandwidth=False)):
             lo = mid
         else:
             hi = mid

@@ -1400,16 +1400,14 @@ def _log_slope(t: np.ndarray, y: np.ndarray) -> float:
 
 
 def _expm_A0(K: float, D: float, theta: np.ndarray) -> np.ndarray:
-    """``exp(theta [[0, 1], [-K, -D]])`` for each phase time in theta, shape (n, 2, 2)."""
+    """``exp(theta [[0, 1], [-K, -D]])`` for each phase time in theta, shape (n, 2, 2).
+
+    scipy's Pade ``expm`` (batched), independent of the step's own closed form.
+    """
     import scipy.linalg as sla
 
     A0 = np.array([[0.0, 1.0], [-float(K), -float(D)]])
-    w, V = np.linalg.eig(A0)
-    if abs(w[0] - w[1]) > 1e-6 * max(1.0, abs(w[0])) and np.linalg.cond(V) < 1e8:
-        Vi = np.linalg.inv(V)
-        E = np.exp(np.multiply.outer(theta, w))          # (n, 2)
-        return np.real(np.einsum("ij,nj,jk->nik", V, E, Vi))
-    return np.stack([sla.expm(A0 * th) for th in theta])   # (near) repeated eigenvalue
+    return sla.expm(np.multiply.outer(np.asarray(theta, dtype=float), A0))
 
 
 def _predict_linear(K: float, D: float, z0: np.ndarray, dtheta: np.ndarray, tau: np.ndarray,
@@ -1838,14 +1836,17 @@ class LinearStep:
                              f"{self.goal.shape}, {self.v.shape}")
         self.t, self.s = 0.0, 0.0
         self.final_time, self.deadline_missed = None, False
+        self._dt, self._M = None, None
 
     def step(self, dt: float, deadline: float, goal=None, goal_velocity=None):
         """Advance by ``dt`` [s]; ``deadline`` and ``goal_velocity`` are ignored, ``goal`` must be at rest."""
         if goal is not None:
             self.goal[:] = goal
-        A0 = np.array([[0.0, 1.0], [-self.K, -self.D]])
-        h = dt / self.tau
-        M = _expm_A0(self.K, self.D, np.array([h]))[0] if self.scheme == "exact" else np.eye(2) + h * A0
-        z = M @ np.stack([self.x - self.goal, self.v])
+        if dt != self._dt:
+            h = dt / self.tau
+            A0 = np.array([[0.0, 1.0], [-self.K, -self.D]])
+            self._M = _expm_A0(self.K, self.D, np.array([h]))[0] if self.scheme == "exact" else np.eye(2) + h * A0
+            self._dt = dt
+        z = self._M @ np.stack([self.x - self.goal, self.v])
         self.x, self.v = z[0] + self.goal, z[1]
         self.t += dt

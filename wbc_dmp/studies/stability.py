@@ -1016,7 +1016,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     c.semilogy(log.t[w], 1000 * lim.err_sim[w], "k", lw=1.0, label="UR5 (limits, clamp)")
     c.semilogy(log.t[w], 1000 * lim.err_model[w], "tab:orange", lw=1.0, label="linear loop model, same reference")
     c.axvspan(*lim.t_active, color="tab:red", alpha=0.15, label="torque / velocity limit active")
-    c.axhline(1000 * lim.plateau_predicted, color="tab:green", ls="--", lw=0.8, label="Ki I_lim / Kp")
+    c.axhline(1000 * lim.plateau_predicted, color="tab:green", ls="--", lw=0.8, label="Ki |I(release)| / Kp")
     c.set_title(f"stress run at {STRESS_RATE_HZ:g} Hz: tracking error", fontsize=8)
     c.set_xlabel("t (s)")
     c.set_ylabel("|x_r - x| (mm)")
@@ -1159,7 +1159,8 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
            f"| peak error of the linear model afterwards (its integral winds up without clamp) | "
            f"{1000 * np.nanmax(lim.err_model[log.t > lim.t_active[1]]):.1f} mm |",
            f"| limits and integral clamp released at | {lim.t_release:.3f} s |",
-           f"| error 0.4-0.6 s later: UR5 / Ki I_lim / Kp | {1000 * lim.err_plateau:.2f} / {1000 * lim.plateau_predicted:.2f} mm |",
+           f"| error 0.4-0.6 s later: UR5 / Ki I(release) / Kp | {1000 * lim.err_plateau:.2f} / "
+           f"{1000 * lim.plateau_predicted:.2f} mm |",
            f"| model restarted at release from the measured state: max deviation | {1000 * lim.err_restart_diff_max:.2f} mm |",
            f"| tail decay rate: UR5 / restarted model / slowest pole | {lim.tail_rate_measured:.3f} / "
            f"{lim.tail_rate_model:.3f} / {lim.tail_rate_pole:.3f} 1/s |", "",
@@ -1170,7 +1171,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
            "more than the UR5 does, and its integral winds "
            "up without bound where the controller's stops at its clamp. Once every limit and the clamp have released, the "
            "linear model restarted from the measured state (integral included) describes the recovery to within "
-           f"{1000 * lim.err_restart_diff_max:.1f} mm: the wound-up integral leaves ~Ki I_lim / Kp of error that decays with "
+           f"{1000 * lim.err_restart_diff_max:.1f} mm: the wound-up integral (clamped at I_lim per axis) leaves ~Ki |I| / Kp of error that decays with "
            "the integrator's slow pole. Margins, bandwidths and step metrics of part `loop` hold for the robot only between "
            "limit episodes.", "",
            f"The paper's UR5 loop on paper: {SERVO_RATE_HZ:g} Hz outer PI on the joint position servo, servo = first-order "
