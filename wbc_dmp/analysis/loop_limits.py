@@ -174,9 +174,9 @@ class LimitedLoop:
         Their maxima over the active ticks.
     gain_margin_lower : float
         The linear loop's lower gain margin (gain reduction below which it is unstable).
-    bandwidth_nominal, bandwidth_effective : float
+    bandwidth_nominal, bandwidth_effective, bandwidth_effective_min : float
         -3 dB bandwidth of ``T_fb`` of the linear loop and of the loop with gains scaled by
-        ``k_eff_active_median`` (nan if that loop is unstable).
+        ``k_eff_active_median`` / ``k_eff_active_min`` (nan if that loop is unstable).
     t_release : float
         First tick after the active window with no limit and no clamp active [s].
     plateau_predicted : float
@@ -211,6 +211,7 @@ class LimitedLoop:
     gain_margin_lower: float
     bandwidth_nominal: float
     bandwidth_effective: float
+    bandwidth_effective_min: float
     t_release: float
     plateau_predicted: float
     err_plateau: float
@@ -264,12 +265,14 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     nan = float("nan")
     if not active.any():
         return LimitedLoop(active, clamped, (nan, nan), 0, k_eff, nan, nan, _free(k_eff, active, n2),
-                           err_sim, err_model, nan, nan, lin.gain_margin_lower, lin.bandwidth_fb, nan,
+                           err_sim, err_model, nan, nan, lin.gain_margin_lower, lin.bandwidth_fb, nan, nan,
                            nan, nan, nan, nan, nan, nan, _pole_rate(lin, dt))
     ia = np.nonzero(active)[0]
     k_act = k_eff[ia]
     k_med = float(np.nanmedian(k_act))
-    scaled = analyse_loop(PIDGains(k_med * gains.Kp, k_med * gains.Kd, k_med * gains.Ki), dt=dt, delay_steps=0)
+    k_min = float(np.nanmin(k_act))
+    scaled, scaled_min = (analyse_loop(PIDGains(k * gains.Kp, k * gains.Kd, k * gains.Ki), dt=dt, delay_steps=0)
+                          for k in (k_med, k_min))
     busy = active | clamped
     free_after = np.nonzero(~busy & (np.arange(t.size) > ia[-1]))[0]
     t_rel = err_rel = diff = tail_m = tail_mod = plateau = nan
@@ -288,11 +291,12 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
             tail_mod = -_slope(t[r:][tail], e_r[tail])
     return LimitedLoop(
         active=active, clamped=clamped, t_active=(float(t[ia[0]]), float(t[ia[-1]])), n_active=int(ia.size),
-        k_eff=k_eff, k_eff_active_median=k_med, k_eff_active_min=float(np.nanmin(k_act)),
+        k_eff=k_eff, k_eff_active_median=k_med, k_eff_active_min=k_min,
         k_eff_free=_free(k_eff, active, n2), err_sim=err_sim, err_model=err_model,
         err_sim_active=float(err_sim[ia].max()), err_model_active=float(err_model[ia].max()),
         gain_margin_lower=lin.gain_margin_lower, bandwidth_nominal=lin.bandwidth_fb,
-        bandwidth_effective=scaled.bandwidth_fb if scaled.stable else nan, t_release=t_rel,
+        bandwidth_effective=scaled.bandwidth_fb if scaled.stable else nan,
+        bandwidth_effective_min=scaled_min.bandwidth_fb if scaled_min.stable else nan, t_release=t_rel,
         plateau_predicted=plateau, err_plateau=err_rel,
         err_restart_diff_max=diff, tail_rate_measured=tail_m, tail_rate_model=tail_mod,
         tail_rate_pole=_pole_rate(lin, dt),

@@ -1,6 +1,6 @@
 r"""Section III-C: the stability guarantee, checked on the paper's matrices and on real DMP rollouts.
 
-Three parts (``wbc-dmp study stability``):
+Six parts (``wbc-dmp study stability``):
 
 1. **The printed Lyapunov matrix.** ``P = 1/2 [[K/D + 1/D + D/K, 1/K], [1/K, 1/D + 1/(K D)]]``
    against ``control.lyap`` for (20), ``A = (1/tau_s) [[0, 1], [-K, -D]]``, K = 1000 and 800,
@@ -28,6 +28,18 @@ Three parts (``wbc-dmp study stability``):
    above the limit). The DMP holds the measured goal over each control period, which delays the goal
    by dt/2 on average: the real steady error against the current goal is
    ``|D (tau - 1)/K + dt/2| c`` (consistent reading: ``c dt / 2``); the table gives both limits.
+
+4. **Contraction measured on the real step.** Pairs of ``Execution.step`` runs under S-3, one copy displaced
+   at t = 1.5 s (position, velocity, phase; goal at rest or at constant speed; consistent and printed (21)),
+   through :func:`~wbc_dmp.analysis.stability.perturb_execution`; the decay of their distance in P against
+   the rate (20) predicts from the same states and against the certificate's; test doubles of the step
+   (:class:`~wbc_dmp.analysis.stability.LinearStep`: exact, D < 0, explicit Euler) show the check failing.
+   Written to ``contraction.csv`` (``case, tau_model, predicted_rate, measured_rate, contracting``, ...).
+5. **Both tau models of the polynomial law**: tau held between deadline changes (``tau_update="on_change"``,
+   the default) and (16) fed back at every step (``"every_step"``): the phase's own contraction above delta,
+   a phase error injected mid-run (``phase_rejection.csv``), and the cost per step (``step_cost.csv``).
+6. **The loop under active limits** (the stress run against the linear loop model, ``loop_limits.csv``) and
+   **the paper's 60 Hz position-servo loop on paper** (``servo_loop.csv``).
 
 Tolerances: ``mu = 0.01`` of the distance from the start to the goal *at t = 0* (the goal moves; a
 tolerance relative to the moving goal's distance would grow with time).
@@ -946,7 +958,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     files.append(write_csv(d / "step_cost.csv", ["tau_model", "median_us", "p99_us", "steps"],
                            [[k, v["median_us"], v["p99_us"], v["reps"]] for k, v in cost.items()]))
     lim_fields = ["n_active", "k_eff_active_median", "k_eff_active_min", "err_sim_active", "err_model_active",
-                  "gain_margin_lower", "bandwidth_nominal", "bandwidth_effective", "t_release",
+                  "gain_margin_lower", "bandwidth_nominal", "bandwidth_effective", "bandwidth_effective_min", "t_release",
                   "plateau_predicted", "err_plateau", "err_restart_diff_max", "tail_rate_measured",
                   "tail_rate_model", "tail_rate_pole"]
     files.append(write_csv(d / "loop_limits.csv", ["quantity", "value"],
@@ -1153,7 +1165,8 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
            f"| effective gain k while limited: median / min | {lim.k_eff_active_median:.3f} / {lim.k_eff_active_min:.4f} |",
            f"| k on free ticks with |a*| >= 1 m/s^2 (5-95 %) | {lim.k_eff_free[0]:.3f}-{lim.k_eff_free[1]:.3f} |",
            f"| lower gain margin of the linear loop | {lim.gain_margin_lower:.4f} |",
-           f"| bandwidth of T_fb: nominal / with k = median | {lim.bandwidth_nominal:.1f} / {lim.bandwidth_effective:.1f} rad/s |",
+           f"| bandwidth of T_fb: nominal / with k = median / with k = min | {lim.bandwidth_nominal:.1f} / "
+           f"{lim.bandwidth_effective:.1f} / {_f(lim.bandwidth_effective_min)} rad/s |",
            f"| peak tracking error while limited: UR5 / linear model | {1000 * lim.err_sim_active:.1f} / "
            f"{1000 * lim.err_model_active:.1f} mm |",
            f"| peak error of the linear model afterwards (its integral winds up without clamp) | "
