@@ -434,8 +434,9 @@ def design_servo_gain(rate_hz: float = 60.0, T_servo: float = 0.02, pm_target: O
     marginal at 1; the outer loop needs integral action.  Design (the IMC / lambda-tuning choice
     for a first-order lag): the PI zero on the servo pole, ``Kp = Ki T_servo``, which leaves
     ``L ~ Ki Ts z/(z - 1) z^-d z^-1`` (a discrete integrator, the delay, and the one sample a held
-    command takes to show in the sampled position): ``PM ~ 90 deg - (d + 1/2) w_c Ts``; ``Ki`` is found by bisection: the largest keeping ``pm_target`` degrees of phase margin, or,
-    with ``w_crossover``, the one whose gain crossover is there.
+    command takes to show in the sampled position): ``PM ~ 90 deg - (d + 1/2) w_c Ts``; ``Ki`` is found
+    by bisection: the largest keeping ``pm_target`` degrees of phase margin, or, with ``w_crossover``,
+    the one whose gain crossover is there.
 
     Parameters
     ----------

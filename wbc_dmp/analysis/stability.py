@@ -1584,13 +1584,14 @@ def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: flo
     n = run.t.size
     nan_n = np.full(n, np.nan)
     if not P_pd:
-        return _no_rate(MeasuredContraction, n, f"metric P is not positive definite (eigenvalues {P_eigs}; K = {K:g}, D = {D:g})")
+        return _no_rate(MeasuredContraction, n,
+                        f"metric P is not positive definite (eigenvalues {P_eigs}; K = {K:g}, D = {D:g})")
     # (20) governs the difference once the forcing inputs cancel: same phase, or phase converged
     same_phase = np.ptp(run.s, axis=0) <= 1e-12
     ok = (np.all(run.s <= s_eps, axis=0) | same_phase) & (run.t >= t_from - 1e-12)
     if not ok.any():
-        return _no_rate(MeasuredContraction, n, f"the members never share their phase nor all reach s <= {s_eps:g} "
-                                   f"after t = {t_from:g} s")
+        return _no_rate(MeasuredContraction, n,
+                        f"the members never share their phase nor all reach s <= {s_eps:g} after t = {t_from:g} s")
     k0 = int(np.argmax(ok))
     tt = run.t[k0:]
     inv_tau = 1.0 / run.tau[:, k0:]
