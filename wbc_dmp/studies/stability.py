@@ -929,7 +929,9 @@ def servo_rows() -> tuple[dict, list[dict]]:
     pm45 = design_servo_gain(SERVO_RATE_HZ, SERVO_T, pm_target=45.0)
     rows = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
                  loop=same_wc),
-            dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45)]
+            dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45),
+            dict(variant="first design, the hold's sample as the only tick (no computational delay)", T_servo=SERVO_T,
+                 loop=servo_loop(SERVO_RATE_HZ, SERVO_T, same_wc.Kp, same_wc.Ki, delay_steps=0))]
     for T in SERVO_T_RANGE:
         if T != SERVO_T:
             rows.append(dict(variant=f"first design, servo actually T = {1000 * T:g} ms", T_servo=T,
@@ -1194,7 +1196,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
            "| loop | T_s (ms) | Kp | Ki | gain margin | phase margin (deg) | crossover (rad/s) | bandwidth (rad/s) |",
            "|---|---|---|---|---|---|---|---|"]
     for r in srv_all:
-        md.append(f"| {r['variant']} | {_f(1000 * r['T_servo'], 3)} | {r['Kp']:.4g} | {r['Ki']:.4g} | {r['gm']:.2f} | "
+        md.append(f"| {r['variant']} | {_f(1000 * r['T_servo'], 3)} | {r['Kp']:.4g} | {r['Ki']:.4g} | {_f(r['gm'])} | "
                   f"{r['pm']:.1f} | {r['wc']:.1f} | {r['bw']:.1f} |")
     md += ["", "Findings: the position servo turns the plant into a lag with unit DC gain, so the outer loop needs "
            "integral action (a proportional outer gain alone has no crossover below 1); with the PI zero on the servo "
@@ -1203,6 +1205,8 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
            f"({s0.gain_margin:.2f} vs {tq.gain_margin:.2f}): both are limited by the one tick of delay. Designed for 45 deg it "
            f"crosses at {srv[1]['loop'].w_gain_cross:.0f} rad/s with a gain margin of only {srv[1]['loop'].gain_margin:.2f}. "
            "A servo slower than assumed costs phase margin, a faster one gain margin (the PI zero no longer cancels "
-           "the servo pole).", "",
+           "the servo pole). Read with the hold's own sample as the paper's only tick of delay (no computation "
+           f"delay on top), the first design keeps a gain margin of {_f(srv[2]['loop'].gain_margin)} (the phase "
+           f"reaches -180 deg only at the Nyquist frequency) and {srv[2]['loop'].phase_margin_deg:.0f} deg.", "",
            "![contraction, tau models, stress run](stability/fig_contraction.png)", ""]
     return md, files, claims
