@@ -103,3 +103,14 @@ def test_quiet_run_has_no_active_limit():
     assert lim.n_active == 0 and not lim.active.any() and np.isnan(lim.k_eff_active_median)
     with pytest.raises(ValueError, match="log"):
         compare_under_limits(type(log).empty(3), load_ur5(), controller_config(125.0).pid)
+
+
+@pytest.mark.parametrize("delay_steps", [0, 1])
+def test_servo_gain_margin_is_the_stability_boundary(delay_steps):
+    """Scaling the outer gains by 0.99 / 1.01 x the reported gain margin leaves the loop stable / unstable
+    (with no computational delay the phase crossover sits exactly at the Nyquist frequency)."""
+    r = servo_loop(60.0, 0.02, 0.385, 19.26, delay_steps=delay_steps)
+    assert np.isfinite(r.gain_margin) and r.gain_margin > 1
+    for k, stable in ((0.99, True), (1.01, False)):
+        q = servo_loop(60.0, 0.02, k * r.gain_margin * 0.385, k * r.gain_margin * 19.26, delay_steps=delay_steps)
+        assert q.stable is stable

@@ -339,7 +339,8 @@ class ServoLoop:
         Closed-loop poles (z).
     stable : bool
     gain_margin, phase_margin_deg : float
-        [-], [deg] (``control.stability_margins`` via :func:`.loop._margins`).
+        [-], [deg] (``control.stability_margins`` via :func:`.loop._margins`; the gain margin also
+        counts a phase crossover exactly at the Nyquist frequency, ``1/|L(-1)|`` when ``L(-1) < 0``).
     w_gain_cross : float
         Phase-margin crossover [rad/s].
     bandwidth_fb : float
@@ -420,6 +421,11 @@ def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki
     with warnings.catch_warnings():   # L has its integrator's pole on z = 1
         warnings.simplefilter("ignore", RuntimeWarning)
         gm, _, pm, _, _, wgc = _margins(L)
+        # L(-1) is real: when negative, the Nyquist frequency is a phase crossover that
+        # control.stability_margins does not report (it only looks strictly inside the band)
+        L_nyq = complex(L(-1.0)).real
+        if L_nyq < 0.0 and 1.0 / abs(L_nyq) > 1.0:
+            gm = min(gm, 1.0 / abs(L_nyq))
         bw_fb = bandwidth(T_fb) if stable and with_bandwidth else float("nan")
         bw_ff = bandwidth(T_ff) if stable and with_bandwidth else float("nan")
     return ServoLoop(float(rate_hz), float(T_servo), float(Kp), float(Ki), float(Kd), int(delay_steps), L, poles,
