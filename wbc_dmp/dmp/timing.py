@@ -21,7 +21,10 @@ Readings chosen where the printed equations do not hold together (NOTES.md):
   has more than ``mu`` of its way to go (``|x_bar_d| > mu``); at the end of the demonstration
   ``|x_bar_d| -> 0`` and the printed ratio is unbounded. u is clamped to ``[tau_min, tau_max]``.
 * (16): alpha in the denominator (``"consistent"``, default) or as printed (``"literal"``), see
-  :class:`.phase.PolynomialPhase`. Once ``s <= delta`` tau is held. A deadline already past
+  :class:`.phase.PolynomialPhase`. It is recomputed when the deadline changes and held in between
+  (``tau_update="on_change"``, default), or at every step from the current phase
+  (``"every_step"``: (16) as feedback on s, which corrects a phase error). Once ``s <= delta`` tau is
+  held. A deadline already past
   (or closer than one control step) is treated as one control step away: the DMP finishes as fast
   as the discrete dynamics allow, and the execution is flagged ``deadline_missed``.
 * (9): with ``tau' = lambda tau``, the printed ``+ k_p (T_pred - T)`` makes a late prediction slow
