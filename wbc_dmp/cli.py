@@ -16,6 +16,7 @@ STUDIES = {
     "experiments": "experiments",
     "stability": "stability",
     "loop": "loop",
+    "peers": "peers",
 }
 
 

@@ -1,0 +1,388 @@
+"""One adapter per method of the ``peers`` study, all with the same two verbs.
+
+Every method is driven the same way by the study::
+
+    m.reset(start, goal, deadline)                       # start, goal: (d,) m; deadline: s
+    x, xd, xdd = m.step(dt, deadline, goal_meas, goal_vel)   # each (d,): m, m/s, m/s^2
+
+``goal_meas`` is the measured goal position (d,) m; ``goal_vel`` its measured velocity (d,) m/s,
+or ``None`` when the task gives no velocity (stationary target). The returned arrays may be the
+adapter's own buffers: the caller copies what it keeps.
+
+The peers are imported lazily (they are test extras): building an adapter whose package is
+missing raises :class:`Unsupported` with the reason, and the study writes an ``unsupported`` row
+instead of a silent gap.
+
+Choices that could be disputed (each is also stated in the REPORT section):
+
+- **Ruckig** re-plans every cycle from its own last output state (``pass_to_input``) to the
+  target state ``(p, v, a) = (g + v_g max(T_hat - t, 0), v_g, 0)``: the goal position predicted
+  at the deadline with the measured velocity (constant-velocity prediction), the measured velocity,
+  zero acceleration (no method is given a goal acceleration; a difference of the S-k target's
+  velocity, redrawn every 10 ms, would be +-50 m/s^2 of noise). ``minimum_duration = T_hat - t``
+  synchronises the arrival. Limits per axis, the same on every axis: the demonstration's peak
+  speed, acceleration and jerk (norms, from ``np.gradient`` of the samples) scaled to the deadline
+  (``(T_d / T_hat)^k`` for the k-th derivative) and to the goal's distance
+  (``|g_pred - x0| / |g_d - x_d0|``, the dilation of (8)) (``limits="deadline"``), or the same
+  with the time factor never below 1 (``limits="deadline-floor"``: never slower than the
+  demonstration itself); the target velocity is clipped to 0.99 of the velocity limit (Ruckig
+  rejects a target state outside its limits).
+- **movement_primitives** ``DMP`` (rk4-cython step, 100 weights per axis, its defaults otherwise).
+  Its phase is ``exp(-alpha_z t / T)`` of the DMP's own clock, and the API offers two ways to change
+  T mid-run: assigning ``execution_time_`` (the forcing term is rebuilt with the same weights, the
+  clock keeps running, so the phase jumps) or restarting (``configure(start_y=y, start_yd=yd)`` +
+  ``reset()`` with ``execution_time_ = T_hat - t``: the whole demonstrated shape is replayed from
+  where the DMP is). ``mode`` chooses; the study reports both and keeps the better one. The goal is
+  ``configure(goal_y=...)`` each step; the DMP takes no goal velocity. It returns no acceleration:
+  ``xdd`` is the backward difference of its velocity.
+- **pydmps** ``DMPs_discrete`` (100 basis functions, ``ay = 25``, ``by = ay / 4``): its time unit is
+  one demonstration (``run_time = 1``), so it is built with ``dt = dt_control / T_d`` and its
+  velocity and acceleration are converted (``xd = dy / T_d``, ``xdd = ddy tau / T_d^2``). Its
+  per-step factor ``tau`` ("increase tau to make the system execute faster") is set each step to
+  the remaining phase time over the remaining time, ``tau = T_d (1 - t_c) / (T_hat - t)`` with
+  ``t_c = -ln(x) / ax`` (``mode="remaining"``; the nominal ``T_d / T_hat`` once the phase or the
+  deadline is over), or always to the nominal ``T_d / T_hat`` (``mode="nominal"``); tau is kept
+  within [0.05, 20] (pydmps integrates with one explicit Euler step per call). ``dmp.goal`` is set each step.
+- **Goal for the DMP peers**: neither takes a goal velocity, so with a moving target they are given
+  either the measured goal (``goal_mode="measured"``) or the same constant-velocity prediction at the
+  deadline as Ruckig (``"predicted"``); the study reports both and keeps the better one.
+- **wbc-dmp** gets the measurement as its ``Execution.step`` documents it: position and velocity
+  (eqs. 21-22), position only for a stationary target.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dmp import Dmp, Reference
+
+
+class Unsupported(RuntimeError):
+    """The method cannot run here (its package is missing, or its API cannot express the task)."""
+
+
+def _predicted_goal(goal_meas, goal_vel, t, deadline, out):
+    """``g + v_g max(T_hat - t, 0)`` into ``out`` (d,); the measurement itself without velocity."""
+    out[:] = goal_meas
+    if goal_vel is not None:
+        out += goal_vel * max(deadline - t, 0.0)
+    return out
+
+
+def demo_peaks(t, Y):
+    """Peak speed, acceleration and jerk norms of a demonstration (m/s, m/s^2, m/s^3).
+
+    Derivatives by ``np.gradient`` (second-order central differences) of the samples.
+    """
+    d1 = np.gradient(Y, t, axis=0, edge_order=2)
+    d2 = np.gradient(d1, t, axis=0, edge_order=2)
+    d3 = np.gradient(d2, t, axis=0, edge_order=2)
+    return tuple(float(np.max(np.linalg.norm(a, axis=1))) for a in (d1, d2, d3))
+
+
+class WbcDmp:
+    """wbc-dmp's own :class:`~wbc_dmp.dmp.Execution` (polynomial or exponential system).
+
+    Parameters
+    ----------
+    name : str
+        Method name in the tables.
+    dmp : Dmp
+        Learned from the task's demonstration.
+    """
+
+    gives_acceleration = True
+
+    def __init__(self, name: str, dmp: Dmp):
+        self.name = name
+        self.dmp = dmp
+        self.ref = Reference.zeros(dmp.n_dims)
+
+    def reset(self, start, goal, deadline):
+        self.ex = self.dmp.start(deadline, x0=np.asarray(start, float), goal=np.asarray(goal, float))
+
+    def step(self, dt, deadline, goal_meas, goal_vel):
+        ref = self.ex.step(dt, deadline, goal_meas, goal_vel, out=self.ref)
+        return ref.x, ref.xd, ref.xdd
+
+
+class RuckigMethod:
+    """Ruckig (community version) re-planning every cycle to the target state; see the module notes.
+
+    Parameters
+    ----------
+    t_demo : array, shape (n,)
+    Y_demo : array, shape (n, d)
+        The demonstration: only its duration, length and peak derivatives are used.
+    """
+
+    name = "ruckig"
+    gives_acceleration = True
+
+    def __init__(self, t_demo, Y_demo, limits: str = "deadline"):
+        if limits not in ("deadline", "deadline-floor"):
+            raise ValueError(f"limits must be 'deadline' or 'deadline-floor', got {limits!r}")
+        self.limit_mode = limits
+        try:
+            import ruckig
+        except ModuleNotFoundError as exc:
+            raise Unsupported(f"ruckig is not installed ({exc.name}); pip install ruckig") from None
+        self._rk = ruckig
+        self.d = Y_demo.shape[1]
+        self.T_d = float(t_demo[-1] - t_demo[0])
+        self.L_d = float(np.linalg.norm(Y_demo[-1] - Y_demo[0]))
+        self.peaks = demo_peaks(t_demo, Y_demo)
+        self.inp = ruckig.InputParameter(self.d)
+        self.out = ruckig.OutputParameter(self.d)
+        self.otg = None
+        self._dt = None
+        self._g = np.zeros(self.d)
+        self.errors = 0
+
+    def reset(self, start, goal, deadline):
+        self.x0 = np.array(start, float)
+        inp = self.inp
+        inp.current_position = self.x0.tolist()
+        inp.current_velocity = [0.0] * self.d
+        inp.current_acceleration = [0.0] * self.d
+        self.t = 0.0
+        self.errors = 0
+        self.x = self.x0.copy()
+        self.xd = np.zeros(self.d)
+        self.xdd = np.zeros(self.d)
+
+    def limits(self, goal, deadline):
+        """Per-axis (v_max, a_max, j_max) for a goal (d,) and a deadline (s): see the module notes."""
+        scale = max(float(np.linalg.norm(goal - self.x0)) / self.L_d, 1e-3)
+        r = self.T_d / deadline
+        if self.limit_mode == "deadline-floor":
+            r = max(r, 1.0)
+        v, a, j = self.peaks
+        return v * scale * r, a * scale * r * r, j * scale * r ** 3
+
+    def step(self, dt, deadline, goal_meas, goal_vel):
+        if self.otg is None or dt != self._dt:
+            self.otg = self._rk.Ruckig(self.d, dt)
+            self._dt = dt
+        inp, out = self.inp, self.out
+        g = _predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g)
+        vmax, amax, jmax = self.limits(g, deadline)
+        inp.max_velocity = [vmax] * self.d
+        inp.max_acceleration = [amax] * self.d
+        inp.max_jerk = [jmax] * self.d
+        inp.target_position = g.tolist()
+        if goal_vel is None:
+            inp.target_velocity = [0.0] * self.d
+        else:
+            lim = 0.99 * vmax
+            inp.target_velocity = [min(max(float(v), -lim), lim) for v in goal_vel]
+        inp.target_acceleration = [0.0] * self.d
+        inp.minimum_duration = max(deadline - self.t, 0.0)
+        res = self.otg.update(inp, out)
+        self.t += dt
+        if res not in (self._rk.Result.Working, self._rk.Result.Finished):
+            # an error: hold the last state (it is not an exception in a control loop)
+            self.errors += 1
+            self.xd[:] = 0.0
+            self.xdd[:] = 0.0
+            return self.x, self.xd, self.xdd
+        self.x[:] = out.new_position
+        self.xd[:] = out.new_velocity
+        self.xdd[:] = out.new_acceleration
+        out.pass_to_input(inp)
+        return self.x, self.xd, self.xdd
+
+
+class MovementPrimitivesMethod:
+    """movement_primitives' ``DMP``; ``mode`` in {"execution_time", "restart"}, see the module notes."""
+
+    name = "movement_primitives"
+    gives_acceleration = False
+
+    def __init__(self, t_demo, Y_demo, mode: str = "execution_time", goal_mode: str = "predicted",
+                 n_weights: int = 100):
+        try:
+            from movement_primitives.dmp import DMP
+        except ModuleNotFoundError as exc:
+            raise Unsupported(f"movement_primitives is not installed ({exc.name}); "
+                              "pip install movement-primitives pytransform3d") from None
+        if mode not in ("execution_time", "restart"):
+            raise ValueError(f"mode must be 'execution_time' or 'restart', got {mode!r}")
+        if goal_mode not in ("predicted", "measured"):
+            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
+        self.mode, self.goal_mode = mode, goal_mode
+        self.d = Y_demo.shape[1]
+        self.T_d = float(t_demo[-1] - t_demo[0])
+        self._DMP = DMP
+        self._t_demo = np.asarray(t_demo, float) - t_demo[0]
+        self._Y_demo = np.asarray(Y_demo, float)
+        self.n_weights = n_weights
+        self.dmp = None
+        self._dt = None
+        self._g = np.zeros(self.d)
+
+    def _build(self, dt):
+        dmp = self._DMP(n_dims=self.d, execution_time=self.T_d, dt=dt, n_weights_per_dim=self.n_weights)
+        dmp.imitate(self._t_demo, self._Y_demo)
+        self.dmp = dmp
+        self._dt = dt
+
+    def reset(self, start, goal, deadline):
+        self._start = np.array(start, float)
+        self._goal0 = np.array(goal, float)
+        self._T0 = float(deadline)
+        self.dmp = None if self._dt is None else self.dmp
+        self._pending = True
+
+    def _begin(self, dt):
+        if self.dmp is None or dt != self._dt:
+            self._build(dt)
+        dmp = self.dmp
+        dmp.execution_time_ = self._T0
+        dmp.configure(start_y=self._start.copy(), start_yd=np.zeros(self.d), goal_y=self._goal0.copy())
+        dmp.reset()
+        self.y, self.yd = self._start.copy(), np.zeros(self.d)
+        self.xdd = np.zeros(self.d)
+        self.t = 0.0
+        self.t_origin = 0.0        # wall time of the current phase's start (restart mode)
+        self.T_cur = self._T0      # the deadline the running phase was set for
+        self._pending = False
+
+    def step(self, dt, deadline, goal_meas, goal_vel):
+        if self._pending:
+            self._begin(dt)
+        dmp = self.dmp
+        if deadline != self.T_cur:
+            if self.mode == "execution_time":
+                dmp.execution_time_ = deadline
+            else:
+                # restart: a new phase from the current state, lasting the remaining time
+                dmp.configure(start_y=self.y.copy(), start_yd=self.yd.copy())
+                dmp.reset()
+                dmp.execution_time_ = max(deadline - self.t, dt)
+                self.t_origin = self.t
+            self.T_cur = deadline
+        g = (_predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g) if self.goal_mode == "predicted"
+             else goal_meas)
+        dmp.configure(goal_y=np.array(g, float))
+        yd_prev = self.yd
+        self.y, self.yd = dmp.step(self.y, self.yd)
+        self.xdd = (self.yd - yd_prev) / dt
+        self.t += dt
+        return self.y, self.yd, self.xdd
+
+
+class PydmpsMethod:
+    """pydmps' ``DMPs_discrete`` with its per-step ``tau``; ``mode`` in {"remaining", "nominal"}."""
+
+    name = "pydmps"
+    gives_acceleration = True
+    TAU_RANGE = (0.05, 20.0)
+
+    def __init__(self, t_demo, Y_demo, mode: str = "remaining", goal_mode: str = "predicted",
+                 n_bfs: int = 100, ax: float = 1.0):
+        try:
+            from pydmps.dmp_discrete import DMPs_discrete
+        except ModuleNotFoundError as exc:
+            raise Unsupported(f"pydmps is not installed ({exc.name}); pip install pydmps") from None
+        if mode not in ("remaining", "nominal"):
+            raise ValueError(f"mode must be 'remaining' or 'nominal', got {mode!r}")
+        if goal_mode not in ("predicted", "measured"):
+            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
+        self.mode, self.goal_mode = mode, goal_mode
+        self._cls = DMPs_discrete
+        self.d = Y_demo.shape[1]
+        self.T_d = float(t_demo[-1] - t_demo[0])
+        self._Y_demo = np.asarray(Y_demo, float)
+        self.n_bfs, self.ax = n_bfs, ax
+        self.dmp = None
+        self._dt = None
+        self._g = np.zeros(self.d)
+        self.xd = np.zeros(self.d)
+        self.xdd = np.zeros(self.d)
+
+    def _build(self, dt):
+        # pydmps' time unit is one demonstration: run_time = 1 <-> T_d seconds
+        dmp = self._cls(n_dmps=self.d, n_bfs=self.n_bfs, dt=dt / self.T_d, ax=self.ax)
+        dmp.imitate_path(y_des=self._Y_demo.T.copy())
+        self.dmp = dmp
+        self._dt = dt
+        self._w = dmp.w.copy()
+
+    def reset(self, start, goal, deadline):
+        self._start = np.array(start, float)
+        self._goal0 = np.array(goal, float)
+        self._pending = True
+
+    def _begin(self, dt):
+        if self.dmp is None or dt != self._dt:
+            self._build(dt)
+        dmp = self.dmp
+        dmp.y0 = self._start.copy()
+        dmp.goal = self._goal0.copy()
+        dmp.reset_state()
+        self.t = 0.0
+        self.tau = 1.0
+        self._pending = False
+
+    def step(self, dt, deadline, goal_meas, goal_vel):
+        if self._pending:
+            self._begin(dt)
+        dmp = self.dmp
+        if self.mode == "nominal":
+            tau = self.T_d / deadline
+        else:
+            t_c = -math.log(dmp.cs.x) / dmp.cs.ax     # phase time elapsed, in demonstrations
+            rem = deadline - self.t
+            # after the phase's end or the deadline: the nominal factor (the attractor converges)
+            tau = self.T_d * (1.0 - t_c) / rem if (t_c < 1.0 and rem > 0.5 * dt) else self.T_d / deadline
+        lo, hi = self.TAU_RANGE
+        self.tau = tau = min(max(tau, lo), hi)
+        g = (_predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g) if self.goal_mode == "predicted"
+             else goal_meas)
+        dmp.goal = np.array(g, float)
+        y, dy, ddy = dmp.step(tau=tau)   # pydmps returns its own state arrays: copied below
+        self.t += dt
+        self.y = np.array(y)
+        np.divide(dy, self.T_d, out=self.xd)
+        np.multiply(ddy, tau / (self.T_d * self.T_d), out=self.xdd)
+        return self.y, self.xd, self.xdd
+
+
+METHODS = ("wbc-dmp-polynomial", "wbc-dmp-exponential", "ruckig", "movement_primitives", "pydmps")
+
+
+def make_methods(t_demo, Y_demo, dmps: dict, variants: dict | None = None, only=METHODS):
+    """Build every method for one demonstration.
+
+    Parameters
+    ----------
+    t_demo : array, shape (n,) ; Y_demo : array, shape (n, d)
+    dmps : dict
+        ``{"wbc-dmp-polynomial": Dmp, "wbc-dmp-exponential": Dmp}`` learned from the same demo.
+    variants : dict, optional
+        Keyword arguments per peer name (``mode``, ``goal_mode``, ...).
+    only : sequence of str
+        Build only these methods.
+
+    Returns
+    -------
+    dict
+        name -> adapter, or name -> ``Unsupported`` (the reason) when it cannot be built.
+    """
+    variants = variants or {}
+    out = {}
+    for name in only:
+        try:
+            if name.startswith("wbc-dmp"):
+                out[name] = WbcDmp(name, dmps[name])
+            elif name == "ruckig":
+                out[name] = RuckigMethod(t_demo, Y_demo, **variants.get(name, {}))
+            elif name == "movement_primitives":
+                out[name] = MovementPrimitivesMethod(t_demo, Y_demo, **variants.get(name, {}))
+            else:
+                out[name] = PydmpsMethod(t_demo, Y_demo, **variants.get(name, {}))
+        except Unsupported as exc:
+            out[name] = exc
+    return out
