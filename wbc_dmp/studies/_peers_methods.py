@@ -15,7 +15,7 @@ instead of a silent gap.
 
 Choices that could be disputed (each is also stated in the REPORT section):
 
-- **Ruckig** re-plans every cycle from its own last output state (``pass_to_input``) to the
+- **Ruckig** re-plans every cycle from its own last output state to the
   target state ``(p, v, a) = (g + v_g max(T_hat - t, 0), v_g, 0)``: the goal position predicted
   at the deadline with the measured velocity (constant-velocity prediction), the measured velocity,
   zero acceleration (no method is given a goal acceleration; a difference of the S-k target's
@@ -26,15 +26,19 @@ Choices that could be disputed (each is also stated in the REPORT section):
   (``|g_pred - x0| / |g_d - x_d0|``, the dilation of (8)) (``limits="deadline"``), or the same
   with the time factor never below 1 (``limits="deadline-floor"``: never slower than the
   demonstration itself); the target velocity is clipped to 0.99 of the velocity limit (Ruckig
-  rejects a target state outside its limits).
+  rejects a target state outside its limits). Variants: the measured instead of the predicted goal
+  (``goal_mode``), a zero target velocity (``target_velocity="zero"``).
 - **movement_primitives** ``DMP`` (rk4-cython step, 100 weights per axis, its defaults otherwise).
   Its phase is ``exp(-alpha_z t / T)`` of the DMP's own clock, and the API offers two ways to change
   T mid-run: assigning ``execution_time_`` (the forcing term is rebuilt with the same weights, the
   clock keeps running, so the phase jumps) or restarting (``configure(start_y=y, start_yd=yd)`` +
   ``reset()`` with ``execution_time_ = T_hat - t``: the whole demonstrated shape is replayed from
   where the DMP is). ``mode`` chooses; the study reports both and keeps the better one. The goal is
-  ``configure(goal_y=...)`` each step; the DMP takes no goal velocity. It returns no acceleration:
-  ``xdd`` is the backward difference of its velocity.
+  ``configure(goal_y=...)`` each step; the ``DMP`` takes no goal velocity, ``DMPWithFinalVelocity``
+  (its moving-attractor variant, a quintic from start to goal, Euler-integrated at 1 ms) is given the
+  measured one (``configure(goal_yd=...)``). ``final_velocity`` is ``imitate``'s
+  ``allow_final_velocity`` (both demonstrations end in motion). It returns no acceleration: ``xdd``
+  is the backward difference of its velocity.
 - **pydmps** ``DMPs_discrete`` (100 basis functions, ``ay = 25``, ``by = ay / 4``): its time unit is
   one demonstration (``run_time = 1``), so it is built with ``dt = dt_control / T_d`` and its
   velocity and acceleration are converted (``xd = dy / T_d``, ``xdd = ddy tau / T_d^2``). Its
@@ -56,6 +60,18 @@ import math
 import numpy as np
 
 from ..dmp import Dmp, Reference
+
+
+#: learned weights of the DMP peers, by (class, demonstration bytes, settings): a fit is
+#: deterministic, and movement_primitives' (a pseudo-inverse) costs ~0.5 s for the E-3 demonstration
+_FITS: dict = {}
+
+
+def _cached_weights(key, fit):
+    """``fit()`` once per key; a copy of the weights each time."""
+    if key not in _FITS:
+        _FITS[key] = np.array(fit(), copy=True)
+    return _FITS[key].copy()
 
 
 class Unsupported(RuntimeError):
@@ -120,10 +136,15 @@ class RuckigMethod:
     name = "ruckig"
     gives_acceleration = True
 
-    def __init__(self, t_demo, Y_demo, limits: str = "deadline"):
+    def __init__(self, t_demo, Y_demo, limits: str = "deadline", goal_mode: str = "predicted",
+                 target_velocity: str = "measured"):
         if limits not in ("deadline", "deadline-floor"):
             raise ValueError(f"limits must be 'deadline' or 'deadline-floor', got {limits!r}")
-        self.limit_mode = limits
+        if goal_mode not in ("predicted", "measured"):
+            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
+        if target_velocity not in ("measured", "zero"):
+            raise ValueError(f"target_velocity must be 'measured' or 'zero', got {target_velocity!r}")
+        self.limit_mode, self.goal_mode, self.target_velocity = limits, goal_mode, target_velocity
         try:
             import ruckig
         except ModuleNotFoundError as exc:
@@ -134,11 +155,10 @@ class RuckigMethod:
         self.L_d = float(np.linalg.norm(Y_demo[-1] - Y_demo[0]))
         self.peaks = demo_peaks(t_demo, Y_demo)
         self.inp = ruckig.InputParameter(self.d)
-        self.out = ruckig.OutputParameter(self.d)
         self.otg = None
-        self._dt = None
         self._g = np.zeros(self.d)
         self.errors = 0
+        self.first_error = None
 
     def reset(self, start, goal, deadline):
         self.x0 = np.array(start, float)
@@ -148,6 +168,8 @@ class RuckigMethod:
         inp.current_acceleration = [0.0] * self.d
         self.t = 0.0
         self.errors = 0
+        self.first_error = None
+        self.otg = None
         self.x = self.x0.copy()
         self.xd = np.zeros(self.d)
         self.xdd = np.zeros(self.d)
@@ -162,48 +184,72 @@ class RuckigMethod:
         return v * scale * r, a * scale * r * r, j * scale * r ** 3
 
     def step(self, dt, deadline, goal_meas, goal_vel):
-        if self.otg is None or dt != self._dt:
-            self.otg = self._rk.Ruckig(self.d, dt)
-            self._dt = dt
-        inp, out = self.inp, self.out
-        g = _predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g)
+        rk = self._rk
+        if self.otg is None:
+            self.otg = rk.Ruckig(self.d)
+            self._traj, self._spare = None, rk.Trajectory(self.d)
+        inp = self.inp
+        g = _predicted_goal(goal_meas, goal_vel if self.goal_mode == "predicted" else None, self.t, deadline,
+                            self._g)
         vmax, amax, jmax = self.limits(g, deadline)
         inp.max_velocity = [vmax] * self.d
         inp.max_acceleration = [amax] * self.d
         inp.max_jerk = [jmax] * self.d
         inp.target_position = g.tolist()
-        if goal_vel is None:
+        if goal_vel is None or self.target_velocity == "zero":
             inp.target_velocity = [0.0] * self.d
         else:
             lim = 0.99 * vmax
             inp.target_velocity = [min(max(float(v), -lim), lim) for v in goal_vel]
         inp.target_acceleration = [0.0] * self.d
         inp.minimum_duration = max(deadline - self.t, 0.0)
-        res = self.otg.update(inp, out)
+        # the online loop of Ruckig's update(), written out with calculate() + at_time() so that a
+        # failed calculation can keep following the last valid trajectory (update() raises and
+        # leaves nothing to follow)
+        try:
+            ok = self.otg.calculate(inp, self._spare) in (rk.Result.Working, rk.Result.Finished)
+        except rk.RuckigError as exc:
+            ok = False
+            if self.first_error is None:
+                self.first_error = (self.t, str(exc).strip().splitlines()[0])
         self.t += dt
-        if res not in (self._rk.Result.Working, self._rk.Result.Finished):
-            # an error: hold the last state (it is not an exception in a control loop)
+        if ok:
+            self._traj, self._spare = self._spare, self._traj or rk.Trajectory(self.d)
+            self._age = 0.0
+        else:
             self.errors += 1
+        if self._traj is None:   # nothing to follow yet: hold
             self.xd[:] = 0.0
             self.xdd[:] = 0.0
             return self.x, self.xd, self.xdd
-        self.x[:] = out.new_position
-        self.xd[:] = out.new_velocity
-        self.xdd[:] = out.new_acceleration
-        out.pass_to_input(inp)
+        self._age += dt
+        p, v, a = self._traj.at_time(self._age)[:3]
+        self.x[:], self.xd[:], self.xdd[:] = p, v, a
+        inp.current_position, inp.current_velocity, inp.current_acceleration = p, v, a
         return self.x, self.xd, self.xdd
 
 
 class MovementPrimitivesMethod:
-    """movement_primitives' ``DMP``; ``mode`` in {"execution_time", "restart"}, see the module notes."""
+    """movement_primitives' ``DMP`` or ``DMPWithFinalVelocity``; see the module notes.
+
+    Parameters
+    ----------
+    mode : {"execution_time", "restart"}
+        How a new deadline reaches the DMP.
+    goal_mode : {"predicted", "measured"}
+    dmp : {"DMP", "DMPWithFinalVelocity"}
+        The second is given the measured goal velocity (``configure(goal_yd=...)``).
+    final_velocity : bool
+        ``DMP.imitate(..., allow_final_velocity=...)`` (the demonstrations end in motion).
+    """
 
     name = "movement_primitives"
     gives_acceleration = False
 
     def __init__(self, t_demo, Y_demo, mode: str = "execution_time", goal_mode: str = "predicted",
-                 n_weights: int = 100):
+                 dmp: str = "DMP", final_velocity: bool = False, n_weights: int = 100):
         try:
-            from movement_primitives.dmp import DMP
+            from movement_primitives import dmp as mp_dmp
         except ModuleNotFoundError as exc:
             raise Unsupported(f"movement_primitives is not installed ({exc.name}); "
                               "pip install movement-primitives pytransform3d") from None
@@ -211,10 +257,12 @@ class MovementPrimitivesMethod:
             raise ValueError(f"mode must be 'execution_time' or 'restart', got {mode!r}")
         if goal_mode not in ("predicted", "measured"):
             raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
-        self.mode, self.goal_mode = mode, goal_mode
+        if dmp not in ("DMP", "DMPWithFinalVelocity"):
+            raise ValueError(f"dmp must be 'DMP' or 'DMPWithFinalVelocity', got {dmp!r}")
+        self.mode, self.goal_mode, self.kind, self.final_velocity = mode, goal_mode, dmp, bool(final_velocity)
         self.d = Y_demo.shape[1]
         self.T_d = float(t_demo[-1] - t_demo[0])
-        self._DMP = DMP
+        self._DMP = getattr(mp_dmp, dmp)
         self._t_demo = np.asarray(t_demo, float) - t_demo[0]
         self._Y_demo = np.asarray(Y_demo, float)
         self.n_weights = n_weights
@@ -224,7 +272,16 @@ class MovementPrimitivesMethod:
 
     def _build(self, dt):
         dmp = self._DMP(n_dims=self.d, execution_time=self.T_d, dt=dt, n_weights_per_dim=self.n_weights)
-        dmp.imitate(self._t_demo, self._Y_demo)
+
+        def fit():
+            if self.kind == "DMP":
+                dmp.imitate(self._t_demo, self._Y_demo, allow_final_velocity=self.final_velocity)
+            else:
+                dmp.imitate(self._t_demo, self._Y_demo)
+            return dmp.forcing_term.weights_
+
+        key = ("mp", self.kind, self.final_velocity, self._t_demo.tobytes(), self._Y_demo.tobytes(), self.n_weights)
+        dmp.forcing_term.weights_[:, :] = _cached_weights(key, fit)
         self.dmp = dmp
         self._dt = dt
 
@@ -265,7 +322,11 @@ class MovementPrimitivesMethod:
             self.T_cur = deadline
         g = (_predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g) if self.goal_mode == "predicted"
              else goal_meas)
-        dmp.configure(goal_y=np.array(g, float))
+        if self.kind == "DMP":
+            dmp.configure(goal_y=np.array(g, float))
+        else:
+            dmp.configure(goal_y=np.array(g, float),
+                          goal_yd=np.zeros(self.d) if goal_vel is None else np.array(goal_vel, float))
         yd_prev = self.yd
         self.y, self.yd = dmp.step(self.y, self.yd)
         self.xdd = (self.yd - yd_prev) / dt
@@ -305,10 +366,14 @@ class PydmpsMethod:
     def _build(self, dt):
         # pydmps' time unit is one demonstration: run_time = 1 <-> T_d seconds
         dmp = self._cls(n_dmps=self.d, n_bfs=self.n_bfs, dt=dt / self.T_d, ax=self.ax)
-        dmp.imitate_path(y_des=self._Y_demo.T.copy())
+
+        def fit():
+            dmp.imitate_path(y_des=self._Y_demo.T.copy())
+            return dmp.w
+
+        dmp.w = _cached_weights(("pydmps", self._Y_demo.tobytes(), dt, self.T_d, self.n_bfs, self.ax), fit)
         self.dmp = dmp
         self._dt = dt
-        self._w = dmp.w.copy()
 
     def reset(self, start, goal, deadline):
         self._start = np.array(start, float)

@@ -64,13 +64,25 @@ CL_HEADER = ["method", "task", "control_rate_hz", "robot_arrival_error_s", "robo
              "max_velocity_ratio", "limit_violations", "qp_failures", "note"]
 VARIANT_HEADER = ["method", "variant", "task", "arrival_error_s", "settle_error_s", "error_at_deadline_mm",
                   "shape_error_mm", "max_jerk", "converged"]
-#: variants of the DMP peers tried; the study keeps the one with the best arrival score
+#: variants of each peer tried; the study keeps the one with the best arrival score
 VARIANTS = {
-    "ruckig": [dict(limits="deadline"), dict(limits="deadline-floor")],
-    "movement_primitives": [dict(mode=m, goal_mode=g) for m in ("execution_time", "restart")
-                            for g in ("predicted", "measured")],
+    "ruckig": [dict(limits=lim, goal_mode=g, target_velocity=v) for lim in ("deadline", "deadline-floor")
+               for g in ("predicted", "measured") for v in ("measured", "zero")],
+    "movement_primitives": [dict(dmp="DMP", mode=m, goal_mode=g, final_velocity=f)
+                            for m in ("execution_time", "restart") for g in ("predicted", "measured")
+                            for f in (False, True)]
+                           + [dict(dmp="DMPWithFinalVelocity", mode=m, goal_mode=g)
+                              for m in ("execution_time", "restart") for g in ("predicted", "measured")],
     "pydmps": [dict(mode=m, goal_mode=g, ax=a) for m in ("remaining", "nominal") for g in ("predicted", "measured")
                for a in (1.0, 4.0)],
+}
+#: the quick run's subset (two of each)
+VARIANTS_QUICK = {
+    "ruckig": [dict(limits="deadline", goal_mode="predicted", target_velocity="measured"),
+               dict(limits="deadline-floor", goal_mode="predicted", target_velocity="measured")],
+    "movement_primitives": [dict(dmp="DMP", mode="restart", goal_mode="predicted", final_velocity=False),
+                            dict(dmp="DMPWithFinalVelocity", mode="restart", goal_mode="predicted")],
+    "pydmps": [dict(mode="remaining", goal_mode="predicted", ax=1.0), dict(mode="nominal", goal_mode="predicted", ax=1.0)],
 }
 CL_RATE = 125.0
 WINDOW = 20
@@ -301,19 +313,46 @@ def metrics(task: Task, rec: dict, Y_demo: np.ndarray) -> dict:
                 converged=first is not None, _step_us=step_us)
 
 
+def task_rows(task: Task, methods: dict, recs: dict, Y_demo: np.ndarray, best: dict | None = None) -> list[dict]:
+    """One peers.csv row per method of :data:`METHODS` for one task: its metrics, or
+    ``converged = "unsupported"`` with the reason when the method could not be built."""
+    rows = []
+    for name in METHODS:
+        m = methods.get(name, None)
+        if m is None or isinstance(m, Exception):
+            rows.append(dict(method=name, task=task.name, converged="unsupported",
+                             note=str(m) if m is not None else "not built"))
+            continue
+        rec = recs[name]
+        mt = metrics(task, rec, Y_demo)
+        note = []
+        if rec["error"]:
+            note.append(rec["error"])
+        if not m.gives_acceleration:
+            note.append("xdd by backward difference")
+        if best and name in best:
+            note.append(_variant_name(best[name]))
+        if getattr(m, "errors", 0):
+            t_e, msg = m.first_error or (math.nan, "")
+            note.append(f"{m.errors} failed Ruckig calculations (the last trajectory followed), first at "
+                        f"t = {t_e:.2f} s: {msg}")
+        rows.append(dict(method=name, task=task.name, **mt, note="; ".join(note)))
+    return rows
+
+
 def arrival_score(rows) -> float:
     """Mean |arrival error| (s) over rows, a row without arrival counting as 2 s (the horizon)."""
     v = [abs(r["arrival_error_s"]) if r["converged"] else 2.0 for r in rows]
     return float(np.mean(v)) if v else math.inf
 
 
-def choose_variants(tasks, demos):
+def choose_variants(tasks, demos, variants=None):
     """Run each peer's variants on every task; return (best kwargs per peer, variant rows).
 
     The best variant has the lowest :func:`arrival_score`; ties go to the lower mean shape error.
     """
     rows, best = [], {}
-    for peer, options in VARIANTS.items():
+    for peer, options in (variants or VARIANTS).items():
         scores = []
         for opt in options:
             rr = []
@@ -430,35 +469,19 @@ def _cell(v, nd=3):
 def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     """The peers study: ``DIR/peers/peers.csv``, ``variants.csv``, ``closed_loop.csv``, a figure."""
     d = study_dir(out, "peers")
-    wall0 = time.perf_counter()
     demos = demos_and_dmps()
     tasks = sim_tasks(quick)
     e3 = e3_task(t_end=QUICK_E3_S if quick else None)
     tasks.append(e3)
-    best, variant_rows = choose_variants(tasks, demos)
+    variants = VARIANTS_QUICK if quick else VARIANTS
+    best, variant_rows = choose_variants(tasks, demos, variants)
     bar = Progress(len(tasks), "peers", progress)
     rows, traces = [], {}
     for task in tasks:
         t_demo, Y_demo, dmps = demos[task.demo]
         methods = make_methods(t_demo, Y_demo, dmps, best)
         recs = run_task(task, methods, Y_demo[0])
-        for name in METHODS:
-            m = methods[name]
-            if isinstance(m, Exception):
-                rows.append(dict(method=name, task=task.name, converged="unsupported", note=str(m)))
-                continue
-            rec = recs[name]
-            mt = metrics(task, rec, Y_demo)
-            note = []
-            if rec["error"]:
-                note.append(rec["error"])
-            if not m.gives_acceleration:
-                note.append("xdd by backward difference")
-            if name in best:
-                note.append(_variant_name(best[name]))
-            if name == "ruckig" and m.errors:
-                note.append(f"{m.errors} Ruckig errors (state held)")
-            rows.append(dict(method=name, task=task.name, **mt, note="; ".join(note)))
+        rows += task_rows(task, methods, recs, Y_demo, best)
         if task.name in ("S-3-moving", "E-3"):
             traces[task.name] = (task, recs, Y_demo)
         bar.update()
@@ -472,7 +495,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     files.append(write_csv(d / "closed_loop.csv", CL_HEADER,
                            [[_cell(r.get(k, "")) for k in CL_HEADER] for r in cl.values()]))
     files.append(_figure(d / "paths.png", traces, cl))
-    md = _report(rows, variant_rows, best, cl, quick, time.perf_counter() - wall0)
+    md = _report(rows, variant_rows, best, variants, cl, quick)
     claims = _claims(rows)
     return StudyResult("peers", md, files, claims)
 
@@ -508,6 +531,11 @@ def _figure(path: Path, traces, cl) -> Path:
     for name, r in cl.items():
         if "tool" in r:
             a.plot(r["tool"][:, 1], r["tool"][:, 0], COLORS[name], lw=1.2, label=name)
+    if "E-3" in traces:
+        task = traces["E-3"][0]
+        kT = min(int(round(task.final / task.dt)), task.n - 1)
+        a.plot(task.target[:, 1], task.target[:, 0], "g:", lw=1.0, label="target")
+        a.plot(task.target[kT, 1], task.target[kT, 0], "g*", ms=10)
     a.set_title(f"E-3 closed loop: UR5 tool paths ({CL_RATE:g} Hz)")
     a.set_xlabel("y (m)")
     a.set_ylabel("x (m)")
@@ -577,7 +605,32 @@ def summary_table(rows) -> list[str]:
     return lines
 
 
-def _report(rows, variant_rows, best, cl, quick, seconds) -> str:
+def winners_table(rows) -> list[str]:
+    """Per task family: the method with the best value of each figure, and the value."""
+    crit = [("closest arrival (mean abs. error, s; none = 2 s)", "arr", min),
+            ("closest at T (mm)", "err_T", min), ("best shape (mm)", "shape", min),
+            ("lowest peak jerk (m/s³)", "j", min), ("cheapest step (median µs)", "med", min)]
+    summ = [x for x in summarise(rows) if "unsupported" not in x]
+    for x in summ:
+        rr = [r for r in rows if r["method"] == x["method"] and family_of(r["task"]) == x["family"]]
+        x["arr"] = arrival_score(rr)
+    lines = ["| task family | " + " | ".join(c[0] for c in crit) + " |", "|---" * (len(crit) + 1) + "|"]
+    fams = list(dict.fromkeys(x["family"] for x in summ))
+    for f in fams:
+        cells = []
+        for _, key, _pick in crit:
+            cand = [x for x in summ if x["family"] == f and math.isfinite(x[key])]
+            if not cand:
+                cells.append("—")
+                continue
+            b = min(cand, key=lambda x: x[key])
+            nd = 0 if key == "j" else (2 if key == "arr" else 1)
+            cells.append(f"{b['method']} ({b[key]:.{nd}f})")
+        lines.append(f"| {f} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _report(rows, variant_rows, best, variants, cl, quick) -> str:
     lines = ["## peers: Ruckig, movement_primitives and pydmps on the same tasks", "",
              "Each method on the same tasks, demonstration, goal measurements and deadline profiles, stepped in "
              "lockstep (per-step cost measured interleaved). Arrival error: first time within the paper's "
@@ -586,7 +639,8 @@ def _report(rows, variant_rows, best, cl, quick, seconds) -> str:
              "true target at the deadline (mean). Shape: mean distance of the executed path to the demonstration's "
              "path roto-dilated (8) onto start -> target(T) (mean over tasks). Peaks are the largest over the "
              "family (m/s, m/s², m/s³; units of the task: the S-k and Fig. 5 tasks move 1.4 m in 2 s, E-3 0.3 m in "
-             "25-40 s). Full rows: `peers/peers.csv`.", "", *summary_table(rows), ""]
+             "25-40 s). Full rows: `peers/peers.csv`.", "", *summary_table(rows), "",
+             "Who wins what, per family:", "", *winners_table(rows), ""]
     lines += ["Closed loop, E-3 at 125 Hz (TSID + UR5 plant; the same loop for every method):", "",
               "| method | robot arrival error (s) | settle (s) | at T (mm) | max / mean tracking error (mm) | "
               "max torque / speed ratio | limit violations | QP fallbacks | note |", "|---|---|---|---|---|---|---|---|---|"]
@@ -604,8 +658,8 @@ def _report(rows, variant_rows, best, cl, quick, seconds) -> str:
     lines += ["", "Variants of the peers tried (arrival score: mean |arrival error| over every task, 2 s where "
               "none; ties: lower shape error); the kept one is the one in the tables above:", "",
               "| method | variant | arrival score (s) | mean shape (mm) | arrived |", "|---|---|---|---|---|"]
-    for peer in VARIANTS:
-        for opt in VARIANTS[peer]:
+    for peer in variants:
+        for opt in variants[peer]:
             vn = _variant_name(opt)
             rr = [r for r in variant_rows if r["method"] == peer and r["variant"] == vn]
             if not rr:
@@ -628,15 +682,19 @@ CHOICES = """How each method is used (every choice that could be disputed):
   zero acceleration, since no method gets a goal acceleration and a difference of the S-k target's velocity,
   redrawn every 10 ms, is noise of +-50 m/s²). `minimum_duration = T_hat - t`. Limits, the same on every axis:
   the demonstration's peak speed, acceleration and jerk norms scaled to the deadline ((T_d / T_hat)^k) and to
-  the distance (|g - x0| / |g_d - x_d0|); the target velocity is clipped to 0.99 of the velocity limit. Without
+  the distance (|g - x0| / |g_d - x_d0|), or the same never below the demonstration's own peaks (time factor
+  >= 1); the target velocity is clipped to 0.99 of the velocity limit; variants with the measured goal instead
+  of the prediction, and with a zero target velocity. Without
   waypoints (intermediate positions need Ruckig Pro or its cloud API) Ruckig knows nothing of the demonstrated
   shape: its path is the time-synchronised per-axis profile.
-- **movement_primitives** 0.9 `DMP` (rk4-cython, 100 weights per axis, alpha_y = 25, beta_y = 6.25): the only
+- **movement_primitives** 0.9.1 `DMP` (rk4-cython, 100 weights per axis, alpha_y = 25, beta_y = 6.25): the only
   ways its API changes the execution time are assigning `execution_time_` (the forcing term is rebuilt with the
   same weights; the phase `exp(-alpha_z t / T)` of the running clock jumps) or restarting the phase
-  (`configure(start_y, start_yd)` + `reset()` with the remaining time); the goal is set with
-  `configure(goal_y=...)` every step; it takes no goal velocity (`DMPWithFinalVelocity` would, and was not
-  tried); it returns no acceleration: `xdd` is the backward difference of its velocity.
+  (`configure(start_y, start_yd)` + `reset()` with the remaining time, at every change of T_hat, so every step
+  of a ramp); the goal is set with `configure(goal_y=...)` every step; `DMP` takes no goal velocity, its
+  `DMPWithFinalVelocity` (a quintic moving attractor, Euler at 1 ms) is given the measured one
+  (`configure(goal_yd=...)`); `imitate(..., allow_final_velocity=...)` both ways (both demonstrations end in
+  motion). It returns no acceleration: `xdd` is the backward difference of its velocity.
 - **pydmps** 0.2 `DMPs_discrete` (100 basis functions, ay = 25, by = ay / 4; ax = 1 as shipped, or 4): runs on
   numpy 2 unchanged. Its time unit is one demonstration, so it is built with `dt = dt_control / T_d` and its
   outputs converted (`xd = dy / T_d`, `xdd = ddy tau / T_d²`; its `ddy` is per unit of its own time and

@@ -1,0 +1,84 @@
+"""The peers study on a reduced grid: every method/task row present, finite where supported."""
+import math
+import sys
+
+import numpy as np
+import pytest
+from test_studies import read_csv   # the CSV reader the study tests share
+
+from wbc_dmp.cli import available_studies
+from wbc_dmp.studies import peers
+from wbc_dmp.studies._peers_methods import METHODS, Unsupported, make_methods
+
+NUMERIC = ["shape_error_mm", "max_speed", "max_acceleration", "max_jerk", "step_median_us", "step_p99_us",
+           "error_at_deadline_mm"]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("peers")
+    return out, peers.run(out, quick=True, progress=False)
+
+
+def test_table_has_every_method_and_task(quick_run):
+    out, res = quick_run
+    rows = read_csv(out / "peers" / "peers.csv")
+    assert list(rows[0]) == peers.HEADER
+    tasks = [t.name for t in peers.sim_tasks(quick=True)] + ["E-3"]
+    assert {(r["method"], r["task"]) for r in rows} == {(m, t) for m in METHODS for t in tasks}
+    assert len(rows) == len(METHODS) * len(tasks)
+    for r in rows:
+        if r["converged"] == "unsupported":
+            assert r["note"], r    # the reason is given
+            continue
+        assert r["converged"] in ("True", "False"), r
+        for k in NUMERIC:
+            assert math.isfinite(float(r[k])), (k, r)
+        # an arrival error exactly when the method arrived
+        assert (r["arrival_error_s"] != "") == (r["converged"] == "True"), r
+
+
+def test_files_report_and_closed_loop(quick_run):
+    out, res = quick_run
+    d = out / "peers"
+    assert res.name == "peers" and res.report_md.startswith("## peers")
+    assert (d / "paths.png").stat().st_size > 10_000
+    cl = read_csv(d / "closed_loop.csv")
+    assert [r["method"] for r in cl] == list(METHODS)
+    for r in cl:
+        if r["note"].startswith("unsupported"):
+            continue
+        assert float(r["max_tracking_error_mm"]) < 5.0 and int(r["limit_violations"]) == 0, r
+    assert all(p.is_relative_to(d) for p in res.files)
+
+
+def test_wbc_dmp_polynomial_meets_stationary_deadline_steps(quick_run):
+    out, _ = quick_run
+    for r in read_csv(out / "peers" / "peers.csv"):
+        if r["method"] == "wbc-dmp-polynomial" and (r["task"].endswith("-stationary") or r["task"].startswith("fig5")):
+            assert abs(float(r["arrival_error_s"])) <= 0.03 + 1e-9, r
+
+
+def test_missing_peer_gives_unsupported_rows(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ruckig", None)   # import ruckig -> ModuleNotFoundError
+    demos = peers.demos_and_dmps()
+    t, Y, dmps = demos["sim"]
+    methods = make_methods(t, Y, dmps)
+    assert isinstance(methods["ruckig"], Unsupported)
+    task = peers.sim_tasks(quick=True)[-1]
+    rows = peers.task_rows(task, methods, peers.run_task(task, methods, Y[0]), Y)
+    by = {r["method"]: r for r in rows}
+    assert set(by) == set(METHODS)
+    assert by["ruckig"]["converged"] == "unsupported" and "ruckig" in by["ruckig"]["note"]
+    assert by["wbc-dmp-polynomial"]["converged"] is True
+    assert "peers" in available_studies()
+
+
+def test_path_distance_and_rotodilated_demo():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    pts = np.array([[0.5, 0.2], [2.0, 0.5], [-1.0, 0.0]])
+    assert np.allclose(peers.path_distance(pts, path), [0.2, 1.0, 1.0])
+    Y = np.array([[0.0, 0.0], [0.5, 0.1], [1.0, 0.0]])
+    p = peers.demo_path_to(Y, np.array([1.0, 1.0]), np.array([1.0, 3.0]))
+    assert np.allclose(p[0], [1, 1]) and np.allclose(p[-1], [1, 3])
+    assert np.allclose(np.linalg.norm(p[1] - p[0]), 2 * np.linalg.norm(Y[1] - Y[0]))
