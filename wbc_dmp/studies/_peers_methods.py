@@ -5,6 +5,9 @@ Every method is driven the same way by the study::
     m.reset(start, goal, deadline)                       # start, goal: (d,) m; deadline: s
     x, xd, xdd = m.step(dt, deadline, goal_meas, goal_vel)   # each (d,): m, m/s, m/s^2
 
+and, optionally, ``m.initial() -> (x, xd, xdd)``, the reference at t = 0 when it is not the start
+at rest (wbc-dmp's has the forcing term's acceleration).
+
 ``goal_meas`` is the measured goal position (d,) m; ``goal_vel`` its measured velocity (d,) m/s,
 or ``None`` when the task gives no velocity (stationary target). The returned arrays may be the
 adapter's own buffers: the caller copies what it keeps.
@@ -117,6 +120,12 @@ class WbcDmp:
 
     def reset(self, start, goal, deadline):
         self.ex = self.dmp.start(deadline, x0=np.asarray(start, float), goal=np.asarray(goal, float))
+
+    def initial(self):
+        """The reference at t = 0 (``Execution.reference``: its acceleration is not zero), as the
+        closed loop of :mod:`wbc_dmp.sim.runner` hands it to the controller on the first tick."""
+        ref = self.ex.reference()
+        return ref.x, ref.xd, ref.xdd
 
     def step(self, dt, deadline, goal_meas, goal_vel):
         ref = self.ex.step(dt, deadline, goal_meas, goal_vel, out=self.ref)

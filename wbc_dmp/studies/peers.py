@@ -34,7 +34,9 @@ shape_error_mm
     for going to a moved goal. Points from t = 0 to the later of the deadline and the arrival (to
     the horizon's end without arrival).
 max_speed, max_acceleration, max_jerk
-    Peaks of ``|xd|``, ``|xdd|`` and ``|d xdd / dt|`` (backward difference) over the same window.
+    Peaks of ``|xd|``, ``|xdd|`` and ``|d xdd / dt|`` (backward difference) over the same window;
+    row 0 of every trace is the start at rest, so a reference whose first acceleration is not zero
+    (every DMP's) shows the step from rest as its first jerk.
 step_median_us, step_p99_us
     Per-step cost of the method's step, interleaved.
 
@@ -383,7 +385,8 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
     """Each method's reference on the UR5 through the TSID controller (the loop of runner.py).
 
     The reference the controller tracks at tick k is the one the method produced at tick k - 1
-    (at k = 0: the tool position at rest), as in :class:`~wbc_dmp.sim.runner.ClosedLoop`.
+    (at k = 0: the method's ``initial()`` when it has one, else the tool position at rest), as in
+    :class:`~wbc_dmp.sim.runner.ClosedLoop`.
 
     Returns
     -------
@@ -417,6 +420,8 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
         m.reset(x0, task.goal[0], task.deadline(0.0))
         ref = np.zeros(9)
         ref[:3] = x0
+        if hasattr(m, "initial"):   # the first tick tracks the method's own reference at t = 0
+            ref[:3], ref[3:6], ref[6:] = m.initial()
         tau = np.zeros(6)
         tool, refx = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         taus, vs = np.zeros((n, 6)), np.zeros((n, 6))
