@@ -690,8 +690,10 @@ CHOICES = """How each method is used (every choice that could be disputed):
   the distance (|g - x0| / |g_d - x_d0|), or the same never below the demonstration's own peaks (time factor
   >= 1); the target velocity is clipped to 0.99 of the velocity limit; variants with the measured goal instead
   of the prediction, and with a zero target velocity. Without
-  waypoints (intermediate positions need Ruckig Pro or its cloud API) Ruckig knows nothing of the demonstrated
-  shape: its path is the time-synchronised per-axis profile.
+  waypoints Ruckig knows nothing of the demonstrated shape (its path is the time-synchronised per-axis profile):
+  the community version sends intermediate positions to Ruckig's cloud API, a network service. On a failed
+  calculation (0.19.4 raised `RuckigError` "error in step 2 ... for t sync" on feasible states at its velocity
+  limit) the adapter keeps following the last valid trajectory; the rows say how often.
 - **movement_primitives** 0.9.1 `DMP` (rk4-cython, 100 weights per axis, alpha_y = 25, beta_y = 6.25): the only
   ways its API changes the execution time are assigning `execution_time_` (the forcing term is rebuilt with the
   same weights; the phase `exp(-alpha_z t / T)` of the running clock jumps) or restarting the phase
