@@ -463,7 +463,8 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
 
 
 # ------------------------------------------------------------------------------ the study
-def _cell(v, nd=3):
+def _cell(v):
+    """A CSV cell: booleans as words, non-finite floats empty."""
     if isinstance(v, bool):
         return str(v)
     if isinstance(v, float):
@@ -644,7 +645,10 @@ def _report(rows, variant_rows, best, variants, cl, quick) -> str:
              "true target at the deadline (mean). Shape: mean distance of the executed path to the demonstration's "
              "path roto-dilated (8) onto start -> target(T) (mean over tasks). Peaks are the largest over the "
              "family (m/s, m/s², m/s³; units of the task: the S-k and Fig. 5 tasks move 1.4 m in 2 s, E-3 0.3 m in "
-             "25-40 s). Full rows: `peers/peers.csv`.", "", *summary_table(rows), "",
+             "25-40 s). On E-3 the target moves by up to 0.3 m during the run, so its shape reference (the "
+             "demonstration carried onto start -> target(T)) is one the goal estimate reaches only near the end: "
+             "E-3's shape figures mix shape and goal-following. Full rows: `peers/peers.csv`.", "",
+             *summary_table(rows), "",
              "Who wins what, per family:", "", *winners_table(rows), ""]
     lines += ["Closed loop, E-3 at 125 Hz (TSID + UR5 plant; the same loop for every method):", "",
               "| method | robot arrival error (s) | settle (s) | at T (mm) | max / mean tracking error (mm) | "
