@@ -647,7 +647,10 @@ def _report(rows, variant_rows, best, variants, cl, quick) -> str:
              "family (m/s, m/s², m/s³; units of the task: the S-k and Fig. 5 tasks move 1.4 m in 2 s, E-3 0.3 m in "
              "25-40 s). On E-3 the target moves by up to 0.3 m during the run, so its shape reference (the "
              "demonstration carried onto start -> target(T)) is one the goal estimate reaches only near the end: "
-             "E-3's shape figures mix shape and goal-following. Full rows: `peers/peers.csv`.", "",
+             "E-3's shape figures mix shape and goal-following. Step cost: median and p99 over every step of the "
+             "family's tasks, all methods interleaved; on this shared 2-core host the p99 is mostly the host "
+             "(a time slice lost inside a step), so compare p99s within one run only. Full rows: "
+             "`peers/peers.csv`.", "",
              *summary_table(rows), "",
              "Who wins what, per family:", "", *winners_table(rows), ""]
     lines += ["Closed loop, E-3 at 125 Hz (TSID + UR5 plant; the same loop for every method):", "",
@@ -726,6 +729,25 @@ def _claims(rows) -> list[dict]:
         worst = max(r["error_at_deadline_mm"] for r in feasible)
         claims.append(dict(claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
                            paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1))
+    cuts = [r for r in rows if r["task"].startswith("fig5-2to1")]
+    poly = [r for r in cuts if r["method"] == "wbc-dmp-polynomial"]
+    rk = [r for r in cuts if r["method"] == "ruckig"]
+    if poly and rk and all(r.get("converged") in (True, False) for r in poly + rk):
+        worst_p = max(abs(r["arrival_error_s"]) if r["converged"] else math.inf for r in poly)
+        worst_r = max(r["arrival_error_s"] if r["converged"] else math.inf for r in rk)
+        claims.append(dict(claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
+                           "limits is late on the later ones", paper="-", measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
+                           holds=worst_p <= DT + 1e-9 and worst_r > DT))
+    jerk = {}
+    for r in rows:
+        if isinstance(r.get("max_jerk"), float) and math.isfinite(r["max_jerk"]):
+            f = family_of(r["task"])
+            jerk.setdefault(f, {}).setdefault(r["method"], []).append(r["max_jerk"])
+    lower = [f for f, by_m in jerk.items() if "ruckig" in by_m
+             and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")]
+    if jerk:
+        claims.append(dict(claim="Ruckig's peak jerk is below every DMP's, in every task family", paper="-",
+                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk)))
     shape = {}
     for name in ("wbc-dmp-polynomial", "ruckig"):
         v = [r["shape_error_mm"] for r in rows if r["method"] == name and isinstance(r.get("shape_error_mm"), float)]
