@@ -712,12 +712,16 @@ CHOICES = """How each method is used (every choice that could be disputed):
 - **pydmps** 0.2 `DMPs_discrete` (100 basis functions, ay = 25, by = ay / 4; ax = 1 as shipped, or 4): runs on
   numpy 2 unchanged. Its time unit is one demonstration, so it is built with `dt = dt_control / T_d` and its
   outputs converted (`xd = dy / T_d`, `xdd = ddy tau / T_d²`; its `ddy` is per unit of its own time and
-  tau). Its per-step `tau` is the remaining phase time over the remaining time (or the nominal `T_d / T_hat`),
-  held after the phase's end, within [0.05, 20]; `dmp.goal` is set every step.
+  tau). Its per-step `tau` is the remaining phase time over the remaining time, and the nominal `T_d / T_hat`
+  once the phase or the deadline is over (variant: always the nominal), within [0.05, 20] (one explicit Euler
+  step per call); `dmp.goal` is set every step.
 - **Goal of the DMP peers**: with a moving target they get the measured goal or the same constant-velocity
   prediction as Ruckig; both were run and the better (by arrival) kept.
-- **Metrics**: all from the references at the control rate; jerk is the backward difference of the
-  acceleration (a deadline step makes every DMP's acceleration jump: a spike of Delta a / dt)."""
+- **Metrics**: all from the references at the control rate, each trace starting from the start at rest; jerk
+  is the backward difference of the acceleration, so every DMP's first step (its acceleration jumps from rest to
+  the forcing term's) and every deadline step (the acceleration jumps again) show as Delta a / dt; Ruckig starts
+  at zero acceleration with bounded jerk. The shape window runs from t = 0 to the later of the deadline and the
+  arrival (to the horizon without arrival)."""
 
 
 def _claims(rows) -> list[dict]:
