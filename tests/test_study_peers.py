@@ -96,3 +96,21 @@ def test_closed_loop_matches_the_runner_for_wbc_dmp():
     assert ours["tool"].shape == log.tool.shape
     assert np.allclose(ours["tool"], log.tool, atol=1e-9)
     assert np.allclose(ours["ref"], log.ref_x, atol=1e-9)
+
+
+def test_study_without_any_peer_package(tmp_path, monkeypatch):
+    """No peer installed: the study still runs and says so in every peer row."""
+    for mod in ("ruckig", "movement_primitives", "movement_primitives.dmp", "pydmps", "pydmps.dmp_discrete"):
+        monkeypatch.setitem(sys.modules, mod, None)
+    monkeypatch.setattr(peers, "sim_tasks", lambda quick=False, _f=peers.sim_tasks: _f(quick)[:2])
+    monkeypatch.setattr(peers, "QUICK_E3_S", 1.0)
+    res = peers.run(tmp_path, quick=True, progress=False)
+    rows = read_csv(tmp_path / "peers" / "peers.csv")
+    for r in rows:
+        if r["method"].startswith("wbc-dmp"):
+            assert r["converged"] in ("True", "False"), r
+        else:
+            assert r["converged"] == "unsupported" and "not installed" in r["note"], r
+    cl = {r["method"]: r for r in read_csv(tmp_path / "peers" / "closed_loop.csv")}
+    assert all(cl[m]["note"].startswith("unsupported") for m in ("ruckig", "movement_primitives", "pydmps"))
+    assert "unsupported" in res.report_md and all(c["holds"] is not None for c in res.claims)

@@ -532,7 +532,8 @@ def _figure(path: Path, traces, cl) -> Path:
         a.set_ylabel("xyz"[j] + " (m)")
         a.set_aspect("equal", adjustable="datalim")
         a.grid(alpha=0.3)
-    ax[0].legend(fontsize=6, loc="upper left")
+    if ax[0].get_legend_handles_labels()[0]:
+        ax[0].legend(fontsize=6, loc="upper left")
     a = ax[2]
     for name, r in cl.items():
         if "tool" in r:
@@ -547,7 +548,8 @@ def _figure(path: Path, traces, cl) -> Path:
     a.set_ylabel("x (m)")
     a.set_aspect("equal", adjustable="datalim")
     a.grid(alpha=0.3)
-    a.legend(fontsize=6)
+    if a.get_legend_handles_labels()[0]:
+        a.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -749,7 +751,7 @@ def _claims(rows) -> list[dict]:
             jerk.setdefault(f, {}).setdefault(r["method"], []).append(r["max_jerk"])
     lower = [f for f, by_m in jerk.items() if "ruckig" in by_m
              and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")]
-    if jerk:
+    if jerk and all("ruckig" in by_m for by_m in jerk.values()):
         claims.append(dict(claim="Ruckig's peak jerk is below every DMP's, in every task family", paper="-",
                            measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk)))
     shape = {}
