@@ -114,3 +114,14 @@ def test_study_without_any_peer_package(tmp_path, monkeypatch):
     cl = {r["method"]: r for r in read_csv(tmp_path / "peers" / "closed_loop.csv")}
     assert all(cl[m]["note"].startswith("unsupported") for m in ("ruckig", "movement_primitives", "pydmps"))
     assert "unsupported" in res.report_md and all(c["holds"] is not None for c in res.claims)
+
+
+@pytest.mark.parametrize("cls, kw", [("RuckigMethod", dict(limits="robot")),
+                                     ("MovementPrimitivesMethod", dict(mode="pause")),
+                                     ("PydmpsMethod", dict(goal_mode="guess"))])
+def test_adapters_reject_unknown_options(cls, kw):
+    from wbc_dmp.studies import _peers_methods as pm
+
+    t, Y, _ = peers.demos_and_dmps()["sim"]
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        getattr(pm, cls)(t, Y, **kw)

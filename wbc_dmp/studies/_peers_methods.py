@@ -63,6 +63,7 @@ import math
 import numpy as np
 
 from ..dmp import Dmp, Reference
+from ..dmp._validate import choice
 
 
 #: learned weights of the DMP peers, by (class, demonstration bytes, settings): a fit is
@@ -147,12 +148,9 @@ class RuckigMethod:
 
     def __init__(self, t_demo, Y_demo, limits: str = "deadline", goal_mode: str = "predicted",
                  target_velocity: str = "measured"):
-        if limits not in ("deadline", "deadline-floor"):
-            raise ValueError(f"limits must be 'deadline' or 'deadline-floor', got {limits!r}")
-        if goal_mode not in ("predicted", "measured"):
-            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
-        if target_velocity not in ("measured", "zero"):
-            raise ValueError(f"target_velocity must be 'measured' or 'zero', got {target_velocity!r}")
+        choice("limits", limits, {"deadline", "deadline-floor"})
+        choice("goal_mode", goal_mode, {"predicted", "measured"})
+        choice("target_velocity", target_velocity, {"measured", "zero"})
         self.limit_mode, self.goal_mode, self.target_velocity = limits, goal_mode, target_velocity
         try:
             import ruckig
@@ -262,12 +260,9 @@ class MovementPrimitivesMethod:
         except ModuleNotFoundError as exc:
             raise Unsupported(f"movement_primitives is not installed ({exc.name}); "
                               "pip install movement-primitives pytransform3d") from None
-        if mode not in ("execution_time", "restart"):
-            raise ValueError(f"mode must be 'execution_time' or 'restart', got {mode!r}")
-        if goal_mode not in ("predicted", "measured"):
-            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
-        if dmp not in ("DMP", "DMPWithFinalVelocity"):
-            raise ValueError(f"dmp must be 'DMP' or 'DMPWithFinalVelocity', got {dmp!r}")
+        choice("mode", mode, {"execution_time", "restart"})
+        choice("goal_mode", goal_mode, {"predicted", "measured"})
+        choice("dmp", dmp, {"DMP", "DMPWithFinalVelocity"})
         self.mode, self.goal_mode, self.kind, self.final_velocity = mode, goal_mode, dmp, bool(final_velocity)
         self.d = Y_demo.shape[1]
         self.T_d = float(t_demo[-1] - t_demo[0])
@@ -356,10 +351,8 @@ class PydmpsMethod:
             from pydmps.dmp_discrete import DMPs_discrete
         except ModuleNotFoundError as exc:
             raise Unsupported(f"pydmps is not installed ({exc.name}); pip install pydmps") from None
-        if mode not in ("remaining", "nominal"):
-            raise ValueError(f"mode must be 'remaining' or 'nominal', got {mode!r}")
-        if goal_mode not in ("predicted", "measured"):
-            raise ValueError(f"goal_mode must be 'predicted' or 'measured', got {goal_mode!r}")
+        choice("mode", mode, {"remaining", "nominal"})
+        choice("goal_mode", goal_mode, {"predicted", "measured"})
         self.mode, self.goal_mode = mode, goal_mode
         self._cls = DMPs_discrete
         self.d = Y_demo.shape[1]
