@@ -18,6 +18,7 @@ STUDIES = {
     "experiments": "experiments",
     "stability": "stability",
     "loop": "loop",
+    "peers": "peers",
 }
 
 
