@@ -1,4 +1,6 @@
 """The DMP on the simulated UR5 in closed loop: limits, faults, and the experiments' timing."""
+import math
+
 import numpy as np
 import pytest
 
@@ -36,8 +38,9 @@ def test_stress_run_binds_limits_but_never_exceeds_them(robot, rate):
     # the cut is violent enough that the limits bind: torque and velocity near their margins
     assert row["max_velocity_ratio"] > 0.8 and row["max_torque_ratio"] > 0.5
     assert log.deadline_missed
-    # and the arm still gets to the target afterwards
+    # and the arm still gets to the target afterwards, its orientation held within 2 deg
     assert log.robot_final_time() is not None
+    assert row["max_orientation_error_deg"] <= 2.0
 
 
 def test_unreachable_target_keeps_limits_and_qp_solved(robot):
@@ -65,15 +68,103 @@ def test_sensor_faults_are_survived_and_recorded(robot):
 def test_experiments_meet_the_deadline(robot, name):
     log = run_experiment(name, 125.0)
     assert_within_limits(log, robot)
+    row = summary_row(name, log, robot, 0)
     desired = experiments()[name].desired
-    # the phase ends at the deadline (measured within 0.02 s at every rate) ...
-    t_phase = log.t[np.argmax(log.s <= 0.01)]
-    assert abs(t_phase - desired) <= 0.03
-    # ... and the DMP position enters the mu ball within the tolerance measured here (worst
-    # 0.50 s late, E-1, moving target; 0.1-0.2 s of it is the spring's lag behind the phase at
-    # tau ~ 5 s, the rest the moving goal). The paper reports +-0.1 s.
-    assert abs(log.dmp_final_time - desired) <= 0.6
+    # the phase ends at the deadline ...
+    assert abs(row["phase_end_time"] - desired) <= 0.02
+    # ... and the DMP enters the mu ball within 0.1 s of the ideal profile (the worst of 20 seeds
+    # x 3 rates is 0.117 s, E-3; seed 0 is within 0.07 s), while the desired time itself is missed
+    # by the demonstration's own lag (+0.10..+0.15 s for the ideal profile too)
+    assert abs(row["arrival_error"]) <= 0.1
+    assert 0.05 < row["ideal_final_time"] - desired < 0.2
     assert np.nanmax(log.tracking_error()) < 0.005
+    assert row["max_orientation_error_deg"] <= 1.0
+    assert math.isnan(row["tracker_lost"]) and math.isnan(row["target_unreachable"])
+
+
+def test_printed_pairing_parks_ahead_of_its_goal(robot):
+    """The printed (21)/(22) pairing, kept as an option: measurably worse on E-1 (seed 0)."""
+    from wbc_dmp.dmp.frontend import FrontEndConfig
+
+    old = summary_row("E-1", run_experiment("E-1", 125.0, frontend=FrontEndConfig.paper()), robot, 0)
+    new = summary_row("E-1", run_experiment("E-1", 125.0), robot, 0)
+    assert old["arrival_error"] > 0.3 and abs(new["arrival_error"]) < 0.1
+
+
+def _fault_run(robot, case):
+    from wbc_dmp.sim.experiments import fault_cases
+
+    kw, deadline, t_end, _ = fault_cases()[case]
+    log = make_loop(125.0, 0, robot=robot, **kw).run(deadline, t_end)
+    assert_within_limits(log, robot)
+    assert not np.any(log.status == int(TickStatus.BRAKE))
+    return log
+
+
+def test_jump_of_1m_is_reacquired_and_the_reference_stays_followable(robot):
+    from wbc_dmp.dmp.frontend import FrontEndConfig, goal_acceleration_gain
+    from wbc_dmp.robot.workspace import reach_shell
+
+    log = _fault_run(robot, "jump-1m")
+    ev = log.frontend
+    assert ev.reacquisitions == 1 and ev.target_unreachable is not None and ev.target_unreachable >= 20.0
+    # never a velocity from the jump: the estimate stays at the hand's speed (<= 0.035 m/s)
+    assert np.max(np.linalg.norm(np.diff(log.goal_meas, axis=0), axis=1)) > 0.5   # the jump itself ...
+    k = log.t > 19.0
+    shell = reach_shell(robot)
+    assert all(math.dist(shell.project(list(g))[0], g) < 1e-9 for g in log.goal_used)
+    # the bound: the goal's part of |xdd_ref| <= 1.27 goal_accel_max, the DMP's own part is
+    # 0.30 m/s^2 in E-3 (measured before the jump, at the start)
+    bound = goal_acceleration_gain(800.0) * FrontEndConfig().goal_accel_max
+    own = np.max(np.linalg.norm(log.ref_xdd[~k], axis=1))
+    assert own < 0.5
+    assert np.max(np.linalg.norm(log.ref_xdd[k], axis=1)) <= bound + own
+    assert np.nanmax(log.tracking_error()) < 0.002    # and the arm follows it
+
+
+def test_reappearing_target_is_reacquired_after_the_tracker_was_lost(robot):
+    log = _fault_run(robot, "reappear")
+    ev = log.frontend
+    assert ev.tracker_lost == pytest.approx(19.0 + 0.15, abs=0.02)
+    assert [kind for _, kind in ev.log][:2] == ["lost", "reacquired"]
+    row = summary_row("E-3", log, robot, 0)
+    assert row["tracker_lost"] == pytest.approx(ev.tracker_lost)
+    # it reaches the object where it reappeared
+    assert np.linalg.norm(log.tool[-1] - log.target[-1]) < 0.01
+
+
+def test_lost_tracker_converges_to_the_last_position_seen(robot):
+    log = _fault_run(robot, "lost")
+    ev = log.frontend
+    assert ev.tracker_lost == pytest.approx(20.15, abs=0.02) and ev.reacquisitions == 0
+    k_lost = int(np.searchsorted(log.t, ev.tracker_lost))
+    last_seen = log.goal_meas[k_lost]
+    # the velocity of (22) decays in 0.2 s, the governed goal it moves (by k v, ~0.14 m) settles
+    # within 3 s and the velocity fed to (21) with it; the DMP ends at the last position seen
+    k1 = int(np.searchsorted(log.t, ev.tracker_lost + 3.0))
+    assert np.max(np.abs(log.goal_vel[k1:])) < 1e-3
+    assert np.linalg.norm(log.ref_x[-1] - last_seen) < 0.002
+    assert log.dmp_final_time is not None
+    assert summary_row("E-3", log, robot, 0)["tracker_lost"] == pytest.approx(ev.tracker_lost)
+
+
+def test_unreachable_target_is_projected_and_the_arm_settles_without_chatter(robot):
+    from wbc_dmp.sim.experiments import velocity_reversals_per_s
+
+    log = _fault_run(robot, "unreachable")
+    ev = log.frontend
+    assert ev.target_unreachable == 0.0
+    goal = log.goal_used[-1]
+    assert np.linalg.norm(goal - [1.5, 0.0, 0.3]) > 0.5          # projected, well inside
+    # arrives near the closest reachable point, then rests there: within ~1 s no chatter
+    d = np.linalg.norm(log.tool - goal, axis=1)
+    k_arr = int(np.argmax(d < 0.005))
+    assert d[k_arr] < 0.005
+    t_rest = log.t[k_arr] + 1.0
+    assert velocity_reversals_per_s(log, t_rest, log.t[-1], robot) <= 1.0
+    assert np.max(np.abs(log.v[log.t >= t_rest])) < 0.05
+    assert d[-1] < 0.001
+    assert summary_row("E-3", log, robot, 0)["target_unreachable"] == 0.0
 
 
 def test_dmp_alone_lag_explains_part_of_the_final_time(robot):

@@ -86,7 +86,7 @@ def test_run_with_own_demo(tmp_path, capsys):
     own = save_demo(tmp_path / "my_reach.csv", t, Y + np.array([0.0, 0.05, -0.02]))
     loop = make_loop(demo=own)
     np.testing.assert_allclose(loop.dmp.goal_demo, Y[-1] + [0.0, 0.05, -0.02])
-    assert experiment_dmp(str(own)) is loop.dmp
+    assert experiment_dmp(str(own)).forcing is loop.dmp.forcing   # the same learned DMP (run-time options aside)
     assert main(["run", "E-3", "--rate", "60", "--demo", str(own)]) == 0
     assert "limit_violations: 0" in capsys.readouterr().out
 

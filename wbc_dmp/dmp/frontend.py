@@ -133,7 +133,8 @@ class FrontEndConfig:
         velocity fed forward it lags a target accelerating at a by ``a / ω²`` only.
     push_tol, push_tol_time : float
         Between estimates the governor's goal is handed to the DMP only when it has moved by more
-        than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s)
+        than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s: 0.1 mm/s,
+        which (21) turns into an offset of D τ / K x 0.1 mm/s = 0.04 mm at τ = 6.25 s)
         (a goal frame update costs the DMP about 10 µs).
     prediction : {"eq22_smooth", "eq22", "none"}
         Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
@@ -162,7 +163,7 @@ class FrontEndConfig:
     goal_speed_max: float = 0.25
     goal_filter_hz: float = 1.0
     push_tol: float = 1e-4
-    push_tol_time: float = 0.1
+    push_tol_time: float = 1.0
     prediction: str = "eq22_smooth"
     smooth_time: float = 2.0
 

@@ -322,7 +322,7 @@ class Dmp:
         return cls(config, t, Y, s, tau, Forcing(centres, widths, W))
 
     #: config fields that only change how an execution runs, not what was learned
-    RUNTIME_FIELDS = frozenset({"goal_feedback", "goal_estimate", "mu", "max_deadline_rate", "substep_theta",
+    RUNTIME_FIELDS = frozenset({"goal_feedback", "goal_estimate", "tau_update", "mu", "max_deadline_rate", "substep_theta",
                                 "fraction_axis_tol", "k_tau", "tau_response", "desired_phase", "baseline_sign",
                                 "baseline_kp", "baseline_kd"})
 
