@@ -135,7 +135,8 @@ class FrontEndConfig:
         Between estimates the governor's goal is handed to the DMP only when it has moved by more
         than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s: 0.1 mm/s,
         which (21) turns into an offset of D τ / K x 0.1 mm/s = 0.04 mm at τ = 6.25 s)
-        (a goal frame update costs the DMP about 10 µs).
+        (a goal frame update costs the DMP about 10 µs; 0.5 mm: a hand-moved target moves 0.3 mm per
+        60 Hz sample, so between estimates the goal is handed over only while the governor slews).
     prediction : {"eq22_smooth", "eq22", "none"}
         Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
         target's current position, its velocity still fed to (21)).
@@ -162,8 +163,8 @@ class FrontEndConfig:
     goal_accel_max: float | None = 1.0
     goal_speed_max: float = 0.25
     goal_filter_hz: float = 1.0
-    push_tol: float = 1e-4
-    push_tol_time: float = 1.0
+    push_tol: float = 5e-4
+    push_tol_time: float = 5.0
     prediction: str = "eq22_smooth"
     smooth_time: float = 2.0
 
@@ -370,7 +371,7 @@ class TrackerFrontEnd:
         if self._kf is not None:
             self._p, v, a = self._kf.update(dt, xs)
             # a fresh track's velocity is used once the filter trusts it to velocity_trust
-            if self._kf.P[1, 1] <= c.velocity_trust ** 2:
+            if self._kf.P6[3] <= c.velocity_trust ** 2:
                 self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
@@ -514,68 +515,93 @@ class TrackerFrontEnd:
         return g, gd
 
 class _SharedKalman:
-    """Kalman filter of d independent axes with one covariance: constant velocity (order 2,
-    white acceleration) or constant acceleration (order 3, white jerk). States (order, d)."""
+    """Kalman filter of d independent axes with one covariance: constant velocity (white
+    acceleration) or constant acceleration (white jerk), both written as the 3-state (p, v, a)
+    model (the velocity model keeps a = 0 and no noise on it). Scalar arithmetic on the six
+    entries of the symmetric covariance: for three axes it costs a few µs where numpy's calls on
+    3 x 3 arrays cost ~15 µs (this runs once per sensor sample, inside the tick).
+    ``tests/test_frontend.py`` holds it equal to filterpy's ``KalmanFilter``."""
 
     def __init__(self, cfg: FrontEndConfig):
-        self.n = 3 if cfg.estimator == "kalman_ca" else 2
-        self.q = cfg.jerk_psd if self.n == 3 else cfg.accel_psd
+        self.ca = cfg.estimator == "kalman_ca"
+        self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
         self.R = cfg.noise_std ** 2
-        self.P0 = np.diag([self.R, cfg.speed_prior ** 2, cfg.accel_prior ** 2][:self.n])
+        self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior ** 2, 0.0, cfg.accel_prior ** 2 if self.ca else 0.0]
         self._dt = math.nan
-        self.X = None
-        self.P = self.P0.copy()
+        self._p = self._v = self._a = None
+        self.P6 = list(self.P0)   # p00 p01 p02 p11 p12 p22
 
-    def _model(self, dt):
-        if dt != self._dt:
-            n, q = self.n, self.q
-            F = np.eye(n)
-            F[0, 1] = dt
-            if n == 3:
-                F[0, 2], F[1, 2] = dt * dt / 2.0, dt
-                Q = q * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6], [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
-                                  [dt ** 3 / 6, dt ** 2 / 2, dt]])
+    @property
+    def P(self) -> np.ndarray:
+        """The shared covariance, shape (3, 3) (the acceleration row is 0 for the velocity model)."""
+        a, b, c, d, e, f = self.P6
+        return np.array([[a, b, c], [b, d, e], [c, e, f]])
+
+    def _q(self, h):
+        if h != self._dt:
+            q = self.q
+            if self.ca:
+                self._Q = (q * h ** 5 / 20, q * h ** 4 / 8, q * h ** 3 / 6, q * h ** 3 / 3, q * h * h / 2, q * h)
             else:
-                Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
-            self._F, self._Q, self._dt = F, Q, dt
-        return self._F, self._Q
+                self._Q = (q * h ** 3 / 3, q * h * h / 2, 0.0, q * h, 0.0, 0.0)
+            self._dt = h
+        return self._Q
 
     def start(self, x: list) -> None:
-        self.X = np.zeros((self.n, len(x)))
-        self.X[0] = x
-        self.P = self.P0.copy()
+        d = len(x)
+        self._p, self._v, self._a = list(x), [0.0] * d, [0.0] * d
+        self.P6 = list(self.P0)
 
-    def _step_cov(self, P, dt):
-        F, Q = self._model(dt)
-        P = F @ P @ F.T + Q
-        k = P[:, 0] / (P[0, 0] + self.R)
-        return P - np.outer(k, P[0]), k
+    def _step_cov(self, P6, h):
+        """Predict over h and correct with one position sample: (P6 after, gain (k0, k1, k2))."""
+        p00, p01, p02, p11, p12, p22 = P6
+        h2 = 0.5 * h * h
+        # A = F P (rows), then F P F^T
+        a00, a01, a02 = p00 + h * p01 + h2 * p02, p01 + h * p11 + h2 * p12, p02 + h * p12 + h2 * p22
+        a10, a11, a12 = p01 + h * p02, p11 + h * p12, p12 + h * p22
+        q00, q01, q02, q11, q12, q22 = self._q(h)
+        n00 = a00 + h * a01 + h2 * a02 + q00
+        n01 = a01 + h * a02 + q01
+        n02 = a02 + q02
+        n11 = a11 + h * a12 + q11
+        n12 = a12 + q12
+        n22 = p22 + q22
+        s = n00 + self.R
+        k0, k1, k2 = n00 / s, n01 / s, n02 / s
+        return [n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02,
+                n22 - k2 * n02], (k0, k1, k2)
 
     def update(self, dt: float, x: list):
         """Predict over dt, correct with sample x; return (p, v, a) as lists."""
-        F, _ = self._model(dt)
-        X = F @ self.X
-        self.P, k = self._step_cov(self.P, dt)
-        X += np.outer(k, np.asarray(x) - X[0])
-        self.X = X
-        a = X[2].tolist() if self.n == 3 else [0.0] * X.shape[1]
-        return X[0].tolist(), X[1].tolist(), a
+        self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
+        h2 = 0.5 * dt * dt
+        p, v, a = [], [], []
+        for pi, vi, ai, xi in zip(self._p, self._v, self._a, x):
+            pp = pi + dt * vi + h2 * ai
+            vp = vi + dt * ai
+            y = xi - pp
+            p.append(pp + k0 * y)
+            v.append(vp + k1 * y)
+            a.append(ai + k2 * y)
+        self._p, self._v, self._a = p, v, a
+        return p, v, a
 
     def steady_velocity_std(self, dt: float) -> float:
         """Std of the velocity error (m/s) that sensor noise alone leaves once the gain has
         converged: ``Σ = A Σ Aᵀ + k R kᵀ`` with ``A = (I - k H) F`` (a target moving exactly as
         the model says; process noise only shapes the gain)."""
-        F, _ = self._model(dt)
-        P = self.P0.copy()
+        P6 = list(self.P0)
         for _ in range(100000):
-            P_new, k = self._step_cov(P, dt)
-            done = np.allclose(P_new, P, rtol=1e-13, atol=0.0)
-            P = P_new
+            new, k = self._step_cov(P6, dt)
+            done = all(abs(a - b) <= 1e-13 * max(abs(a), 1e-300) for a, b in zip(new, P6))
+            P6 = new
             if done:
                 break
-        A = (np.eye(self.n) - np.outer(k, np.eye(self.n)[0])) @ F
-        S = np.zeros((self.n, self.n))
-        kk = self.R * np.outer(k, k)
+        F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        kv = np.array(k)
+        A = (np.eye(3) - np.outer(kv, [1.0, 0.0, 0.0])) @ F
+        S = np.zeros((3, 3))
+        kk = self.R * np.outer(kv, kv)
         for _ in range(100000):
             S_new = A @ S @ A.T + kk
             if np.allclose(S_new, S, rtol=1e-13, atol=0.0):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -47,6 +47,10 @@ class ReachShell:
     radii: tuple
     elbow_margin: float
     hold_orientation: bool
+    _inner2: float = field(init=False, repr=False, compare=False, default=0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_inner2", min(self.radii) ** 2)
 
     @property
     def radius(self) -> float:
@@ -77,6 +81,9 @@ class ReachShell:
     def project(self, x: list) -> tuple[list, bool]:
         """``(x, False)`` when reachable, else (the point at the boundary on the ray from the
         centre through x, True)."""
+        c = self.centre
+        if (x[0] - c[0]) ** 2 + (x[1] - c[1]) ** 2 + (x[2] - c[2]) ** 2 <= self._inner2:
+            return x, False   # inside the ball every elevation reaches (the common case, per tick)
         d, n, el = self._polar(x)
         r = self.radius_at(el)
         if n <= r:
