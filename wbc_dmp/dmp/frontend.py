@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validate import choice, positive
-from .goal import GoalFaults
+from .goal import GoalFaults, read_sample
 
 __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]
 
@@ -321,31 +321,10 @@ class TrackerFrontEnd:
         """Feed one tracker sample taken at time ``t`` (s); return whether it was accepted."""
         ev = self.events
         f = ev.faults
-        if type(t) is not float:
-            try:
-                t = float(t)
-            except (TypeError, ValueError):
-                t = math.nan
-        if not math.isfinite(t):
-            f.bad_time += 1
-            f.events.append((t, "bad_time"))
-            return False
-        if x is None:
-            f.missing += 1
-            f.events.append((t, "missing"))
-            return False
-        d = self.d
-        if type(x) is np.ndarray and x.shape == (d,) and x.dtype.kind == "f":
-            xs = x.tolist()
-        else:
-            try:
-                a = np.asarray(x, dtype=float)
-                xs = a.tolist() if a.shape == (d,) else None
-            except (TypeError, ValueError):
-                xs = None
-        if xs is None or not all(map(math.isfinite, xs)) or not math.isfinite(math.hypot(*xs)):
-            f.nonfinite += 1
-            f.events.append((t, "nonfinite"))
+        t, xs, kind = read_sample(t, x, self.d)
+        if kind is not None:
+            setattr(f, kind, getattr(f, kind) + 1)
+            f.events.append((t, kind))
             return False
         if not self._valid or self._lost:
             self._acquire(t, xs, "reacquired" if self._valid else None)

@@ -44,6 +44,32 @@ def goal_estimate_gain(t: float, deadline: float) -> float:
     return max(deadline - t, 0.0) * t / deadline
 
 
+def read_sample(t, sample, d: int):
+    """``(t, x, fault)`` of one tracker sample: t as a float, x as a list of d finite floats
+    (None when unusable) and the fault kind (None, "bad_time", "missing" or "nonfinite").
+    Never raises; a sample whose norm overflows counts as non-finite."""
+    if type(t) is not float:
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            t = math.nan
+    if not math.isfinite(t):
+        return t, None, "bad_time"
+    if sample is None:
+        return t, None, "missing"
+    if type(sample) is np.ndarray and sample.shape == (d,) and sample.dtype.kind == "f":
+        x = sample.tolist()
+    else:
+        try:
+            a = np.asarray(sample, dtype=float)
+            x = a.tolist() if a.shape == (d,) else None
+        except (TypeError, ValueError):
+            x = None
+    if x is None or not all(map(math.isfinite, x)) or not math.isfinite(math.hypot(*x)):
+        return t, None, "nonfinite"
+    return t, x, None
+
+
 @dataclass
 class GoalFaults:
     """Counts of rejected sensor samples; ``events`` keeps the last 256 ``(t, kind)``."""
@@ -131,28 +157,13 @@ class GoalEstimator:
         Never raises: a sample that is missing (None), malformed, not finite or stamped with a
         non-finite time is counted in :attr:`faults` and ignored.
         """
-        if type(t) is not float:
-            try:
-                t = float(t)
-            except (TypeError, ValueError):
-                t = math.nan
-        if not math.isfinite(t):
+        t, x, kind = read_sample(t, sample, self.d)
+        if kind == "bad_time":
             self.faults.bad_time += 1
             self.faults.events.append((t, "bad_time"))
             return False
-        if sample is None:
-            return self._fault(t, "missing")
-        d = self.d
-        if type(sample) is np.ndarray and sample.shape == (d,) and sample.dtype.kind == "f":
-            x = sample.tolist()
-        else:
-            try:
-                a = np.asarray(sample, dtype=float)
-                x = a.tolist() if a.shape == (d,) else None
-            except (TypeError, ValueError):
-                x = None
-        if x is None or not all(map(math.isfinite, x)):
-            return self._fault(t, "nonfinite")
+        if kind is not None:
+            return self._fault(t, kind)
         if not self._valid:
             self._valid = True
             self._pos = list(x)
@@ -169,7 +180,7 @@ class GoalEstimator:
         a_v = 1.0 - math.exp(-_TWO_PI * self.velocity_cutoff_hz * dt)   # 1 for an infinite cut-off
         vel = self._vel
         if self._dropout:
-            vel = [0.0] * d
+            vel = [0.0] * self.d
             a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
             self._dropout = False
         self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel)]
