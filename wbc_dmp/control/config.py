@@ -71,7 +71,7 @@ class TaskWeights:
     """
 
     position: float = 1.0
-    orientation: float = 10.0
+    orientation: float = 30.0
     posture: float = 1e-3
 
     def __post_init__(self) -> None:

@@ -23,7 +23,7 @@ PAPER_RATE = 125.0
 RUNS_HEADER = ["experiment", "control_rate_hz", "final_time", "robot_final_time", "phase_end_time", "wall_s", "sim_s",
                "seed", "frontend", "goal_jitter_mid_mm", "goal_jitter_last_mm"]
 FAULT_HEADER = ["case", "description", "reacquisitions", "tracker_lost", "target_unreachable", "max_ref_acc",
-                "acc_bound", "goal_outside_workspace_mm", "final_goal_to_last_seen_mm", "settled_reversals_per_s",
+                "acc_before", "acc_after", "acc_bound", "goal_outside_workspace_mm", "final_goal_to_last_seen_mm", "settled_reversals_per_s",
                 "max_tracking_error_m", "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures"]
 
 
@@ -83,14 +83,19 @@ def _fault_job(case):
     cfg = FrontEndConfig()
     dmp = experiment_dmp()
     last_seen = float("nan")
-    if ev.tracker_lost is not None:
-        k = int(np.searchsorted(log.t, ev.tracker_lost))
+    if ev.log and ev.log[-1][1] == "lost":   # still lost at the end: where did the DMP stop?
+        k = int(np.searchsorted(log.t, ev.log[-1][0]))
         last_seen = 1000 * float(np.linalg.norm(log.ref_x[-1] - log.goal_meas[k]))
+    # the reference's acceleration before the first fault event (the DMP's own motion) and after it
+    t_ev = min([t for t, _ in ev.log] or [t_end])
+    acc = np.linalg.norm(log.ref_xdd, axis=1)
+    before = float(np.max(acc[log.t < t_ev])) if np.any(log.t < t_ev) else 0.0
+    after = float(np.max(acc[log.t >= t_ev])) if np.any(log.t >= t_ev) else 0.0
     rev = velocity_reversals_per_s(log, t_end - 3.0, t_end, robot) if case == "unreachable" else float("nan")
     return dict(case=case, description=desc, reacquisitions=ev.reacquisitions,
                 tracker_lost=math.nan if ev.tracker_lost is None else ev.tracker_lost,
                 target_unreachable=math.nan if ev.target_unreachable is None else ev.target_unreachable,
-                max_ref_acc=float(np.max(np.linalg.norm(log.ref_xdd, axis=1))),
+                max_ref_acc=float(np.max(acc)), acc_before=before, acc_after=after,
                 acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max,
                 goal_outside_workspace_mm=1000 * outside, final_goal_to_last_seen_mm=last_seen,
                 settled_reversals_per_s=rev, **{k: row[k] for k in ("max_tracking_error_m", "max_torque_ratio",
@@ -289,10 +294,18 @@ def _claims(rows, paper_rows, fault_rows):
         claims.append(dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
                            measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01)))
     for f in fault_rows:
-        ok = f["max_ref_acc"] <= f["acc_bound"] + 0.5 and f["goal_outside_workspace_mm"] < 1e-6
-        claims.append(dict(claim=f"fault '{f['case']}': goal inside the workspace, |xdd_ref| within the bound",
-                           paper="-", measured=f"|xdd_ref| max {f['max_ref_acc']:.2f} m/s² (goal part <= "
-                           f"{f['acc_bound']:.2f}), goal outside {f['goal_outside_workspace_mm']:.1e} mm", holds=bool(ok)))
+        inside = f["goal_outside_workspace_mm"] < 1e-6
+        if f["case"] == "unreachable":   # projected from t = 0: the goal never moves, the arm must settle
+            ok = inside and f["settled_reversals_per_s"] <= 1.0
+            measured = (f"goal outside {f['goal_outside_workspace_mm']:.1e} mm, "
+                        f"{f['settled_reversals_per_s']:.1f} reversals/s settled")
+            what = "goal projected into the workspace, arm at rest without chatter (<= 1 reversal/s)"
+        else:
+            ok = inside and f["acc_after"] <= f["acc_before"] + f["acc_bound"]
+            measured = (f"|xdd_ref| {f['acc_before']:.2f} m/s² before, {f['acc_after']:.2f} after "
+                        f"(bound: before + {f['acc_bound']:.2f}); goal outside {f['goal_outside_workspace_mm']:.1e} mm")
+            what = "goal inside the workspace, |xdd_ref| after the fault within the DMP's own + 1.27 a_max"
+        claims.append(dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok)))
     return claims
 
 
@@ -376,13 +389,14 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds) -> str:
         lines.append("")
     if fault_rows:
         lines += ["### The tracker's faults in closed loop (E-3 profile, 125 Hz, seed 0)", "",
-                  "| case | what happens | re-acquired | lost at (s) | unreachable at (s) | max |xdd_ref| (m/s²) | "
-                  "goal part bound (m/s²) | goal outside workspace (mm) | DMP end to last seen (mm) | "
+                  "| case | what happens | re-acquired | lost at (s) | unreachable at (s) | |xdd_ref| before / after "
+                  "the fault (m/s²) | goal part bound (m/s²) | goal outside workspace (mm) | DMP end to last seen (mm) | "
                   "reversals/s settled | max track err (mm) | max |tau|/limit | max |v|/limit | violations |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for f in fault_rows:
             lines.append(f"| {f['case']} | {f['description']} | {f['reacquisitions']} | {_fmt(f['tracker_lost'], 2, False)} | "
-                         f"{_fmt(f['target_unreachable'], 2, False)} | {f['max_ref_acc']:.2f} | {f['acc_bound']:.2f} | "
+                         f"{_fmt(f['target_unreachable'], 2, False)} | {f['acc_before']:.2f} / {f['acc_after']:.2f} | "
+                         f"{f['acc_bound']:.2f} | "
                          f"{f['goal_outside_workspace_mm']:.1e} | {_fmt(f['final_goal_to_last_seen_mm'], 2, False)} | "
                          f"{_fmt(f['settled_reversals_per_s'], 1, False)} | {1000 * f['max_tracking_error_m']:.2f} | "
                          f"{f['max_torque_ratio']:.2f} | {f['max_velocity_ratio']:.2f} | {f['limit_violations']} |")
