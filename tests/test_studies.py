@@ -80,3 +80,29 @@ def test_scenarios_and_canonical_studies_write_their_files(tmp_path):
     assert res.claims
     res = canonical.run(tmp_path, quick=True, progress=False)
     assert all(c["holds"] for c in res.claims)
+
+
+def test_seeds_option_parses_ranges_and_rejects_bad_ones(capsys):
+    from wbc_dmp.studies.experiments import parse_seeds
+
+    assert list(parse_seeds("0:3")) == [0, 1, 2] and list(parse_seeds("4")) == [4]
+    for bad in ("3:1", "a:b", "-1:2", "1:2:3"):
+        with pytest.raises(ValueError, match="seeds"):
+            parse_seeds(bad)
+    with pytest.raises(SystemExit) as exc:
+        main(["study", "experiments", "--seeds", "5:2", "--out", "unused"])
+    assert exc.value.code == 2 and "--seeds" in capsys.readouterr().err
+
+
+def test_experiments_study_over_two_seeds_writes_the_new_columns(tmp_path):
+    from wbc_dmp.studies import experiments
+
+    res = experiments.run(tmp_path, quick=True, progress=False, names=["E-4"], seeds=range(2))
+    rows = read_csv(tmp_path / "experiments" / "summary.csv")
+    assert [r["seed"] for r in rows] == ["0", "1"]
+    for r in rows:
+        for col in ("phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
+                    "tracker_lost", "target_unreachable", "final_time", "max_tracking_error_m"):
+            assert col in r
+        assert abs(float(r["arrival_error"]) - (float(r["final_time"]) - float(r["ideal_final_time"]))) < 1e-4
+    assert "arrival error" in res.report_md
