@@ -165,17 +165,19 @@ def test_governor_bounds_the_goals_acceleration_and_speed_after_a_jump():
     xs = np.tile([0.4, 0.0, 0.2], (1200, 1))
     xs[300:] += [0.0, 0.8, 0.0]
     dt = 0.002
-    gs = []
+    ts, gs, vs = [], [], []
     for k in range(int(1200 * DT / dt)):
         t = k * dt
         j = int(t / DT)
         if abs(t - j * DT) < dt / 2:
             fe.sample(j * DT, xs[j])
         fe.tick(t, dt, 40.0)
-        gs.append(fe._gc)
-    g = np.array(gs)
-    v = np.diff(g, axis=0) / dt
-    a = np.diff(v, axis=0) / dt
+        if not gs or fe._gcd != vs[-1] or fe._gc != gs[-1]:   # an integration step of the filter
+            ts.append(t)
+            gs.append(list(fe._gc))
+            vs.append(list(fe._gcd))
+    t, g, v = np.array(ts), np.array(gs), np.array(vs)
+    a = np.diff(v, axis=0) / np.diff(t)[:, None]
     assert np.max(np.linalg.norm(v, axis=1)) <= cfg.goal_speed_max + 1e-9
     assert np.max(np.linalg.norm(a, axis=1)) <= cfg.goal_accel_max * (1 + 1e-6)
     np.testing.assert_allclose(g[-1], xs[-1], atol=1e-4)      # and it gets there
@@ -210,13 +212,14 @@ def test_dmp_follows_a_governed_goal_within_the_stated_acceleration_bound():
         j = int(round(tk / DT))
         if abs(tk - j * DT) < dt / 2:
             fe.sample(j * DT, Y[-1] + ([0.0, 1.0, 0.0] if tk >= 12.0 else 0.0))
-        if fe.tick(tk, dt, 10.0):
+        if fe.tick(tk, dt, 10.0, ex.tau):
             ex.step(dt, 10.0, fe.goal, fe.goal_velocity, out=ref)
         else:
             ex.step(dt, 10.0, out=ref)
         ex2.step(dt, 10.0, out=ref2)
         acc[k] = np.linalg.norm(ref.xdd - ref2.xdd)
-    bound = goal_acceleration_gain(dmp.config.K) * FrontEndConfig().goal_accel_max
+    cfg = FrontEndConfig()
+    bound = goal_acceleration_gain(dmp.config.K) * cfg.goal_accel_max + cfg.push_accel
     assert 0.3 * bound < acc.max() <= bound
 
 

@@ -45,8 +45,9 @@ The fault ladder (each a recorded outcome, never an exception):
   acceleration bounded by ``goal_accel_max`` and its speed by ``goal_speed_max``; (21) is fed the
   filter's own velocity. Since the reference's response to the goal's acceleration has an
   L-infinity gain of ``1 + 2 e⁻²`` (:func:`goal_acceleration_gain`), the goal's motion adds at
-  most 1.27 ``goal_accel_max`` to ``|ẍ_ref|``: after a 1 m jump, a re-acquisition, a deadline
-  jump that moves (22), or a projection onto the workspace alike.
+  most 1.27 ``goal_accel_max`` to ``|ẍ_ref|`` (plus ``push_accel`` for handing the goal over
+  only when holding it would show): after a 1 m jump, a re-acquisition, a deadline jump that
+  moves (22), or a projection onto the workspace alike.
 """
 from __future__ import annotations
 
@@ -131,12 +132,14 @@ class FrontEndConfig:
     goal_filter_hz : float
         Bandwidth of the governor's critically damped goal filter (Hz); with the estimate's
         velocity fed forward it lags a target accelerating at a by ``a / ω²`` only.
-    push_tol, push_tol_time : float
-        Between estimates the governor's goal is handed to the DMP only when it has moved by more
-        than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s: 0.1 mm/s,
-        which (21) turns into an offset of D τ / K x 0.1 mm/s = 0.04 mm at τ = 6.25 s)
-        (a goal frame update costs the DMP about 10 µs; 0.5 mm: a hand-moved target moves 0.3 mm per
-        60 Hz sample, so between estimates the goal is handed over only while the governor slews).
+    push_accel, push_period : float
+        Between estimates the governor's goal is handed to the DMP when holding the last one
+        would change the reference's acceleration by more than ``push_accel`` (m/s²:
+        ``K |Δg| / τ² + D |Δġ| / τ``), else at most every ``push_period`` (s, the sensor's
+        period). A goal update costs the DMP a new forcing evaluation (~10 µs with its goal
+        frame); with a hand-moved target and tau ~ 4 s it happens at the sensor's rate, as without
+        the governor, and at every tick while the goal slews or tau is small. The bound on the
+        goal's part of ``|ẍ_ref|`` becomes ``1.27 goal_accel_max + push_accel``.
     prediction : {"eq22_smooth", "eq22", "none"}
         Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
         target's current position, its velocity still fed to (21)).
@@ -163,8 +166,8 @@ class FrontEndConfig:
     goal_accel_max: float | None = 1.0
     goal_speed_max: float = 0.25
     goal_filter_hz: float = 1.0
-    push_tol: float = 5e-4
-    push_tol_time: float = 5.0
+    push_accel: float = 0.05
+    push_period: float = 1.0 / 60.0
     prediction: str = "eq22_smooth"
     smooth_time: float = 2.0
 
@@ -173,8 +176,8 @@ class FrontEndConfig:
         choice("feedback", self.feedback, {"goal_used", "measured", "none"})
         choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
         for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_trust", "velocity_cutoff_hz", "max_speed", "jump_floor",
-                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_tol",
-                     "push_tol_time"):
+                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_accel",
+                     "push_period"):
             positive(name, getattr(self, name))
         r = self.reacquire_samples
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
@@ -274,6 +277,7 @@ class TrackerFrontEnd:
         self._gc = [math.nan] * d   # the governor's goal and velocity
         self._gcd = [0.0] * d
         self._settled = False
+        self._t_push = -math.inf
         self.goal[:] = np.nan
         self.goal_velocity[:] = 0.0
         self.position[:] = np.nan
@@ -383,9 +387,9 @@ class TrackerFrontEnd:
     def tick(self, t: float, dt: float, deadline: float, tau: float | None = None) -> bool:
         """Advance to control time ``t`` (s) with tick length ``dt`` (s) and desired time
         ``deadline`` (s); return True when :attr:`goal` / :attr:`goal_velocity` moved enough to
-        be handed to the DMP (on a fresh estimate, and on every tick while the governor moves the
-        goal by more than ``push_tol``). ``tau`` is accepted for callers that pass the DMP's
-        state; the governor's bound does not depend on it."""
+        be handed to the DMP (on a fresh estimate; between estimates see ``push_accel``). ``tau``
+        is the DMP's current tau (s), used by that hand-over criterion (None: every tick while
+        the goal moves)."""
         if not self._valid:
             return False
         c = self.config
@@ -412,16 +416,27 @@ class TrackerFrontEnd:
         if abs(deadline - self._last_T) > DEADLINE_JUMP_RATE * dt or self._last_T != self._last_T:
             changed = True   # a jump of the deadline; a smoothly moving one waits for the next sample
         governed = c.goal_accel_max is not None
-        if changed:
-            self._estimate_goal(t, deadline)
-        elif not governed or self._settled:
-            return False
         if not governed:
+            if not changed:
+                return False
+            self._estimate_goal(t, deadline)
             gh, gd = self._gh, self._gdh
         else:
-            gh, gd = self._govern(t, dt)
-            if not changed and max(math.dist(gh, self._g), c.push_tol_time * math.dist(gd, self._gd)) < c.push_tol:
+            if not changed and self._settled:
                 return False
+            if changed:
+                self._estimate_goal(t, deadline)
+            gh, gd = self._govern(t, dt)
+            if not changed:
+                # hand the governed goal over when holding the last one would show in the
+                # reference's acceleration: K |Δg| / τ² + D |Δġ| / τ (the DMP's response to a held
+                # goal), or at the sensor's period at the latest
+                tau_h = tau if tau is not None and tau > 0.0 else 1e-3
+                hold = (self.K * math.dist(gh, self._g) / (tau_h * tau_h) + self.D * math.dist(gd, self._gd) / tau_h)
+                if hold < c.push_accel and (t - self._t_push < c.push_period - 1e-9
+                                            or (gh == self._g and gd == self._gd)):
+                    return False
+        self._t_push = t
         self._g = gh
         self._gd = gd
         self.goal[:] = gh
@@ -459,9 +474,10 @@ class TrackerFrontEnd:
         self.velocity[:] = v
 
     def _govern(self, t: float, dt: float):
-        """One tick of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``, ``|g̈| <= a_max``,
-        ``|ġ| <= v_max``, semi-implicit Euler; ĝ is extrapolated from its last evaluation at the
-        estimate's velocity. Returns (g, ġ) as lists."""
+        """One step (of length dt) of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``,
+        ``|g̈| <= a_max``, ``|ġ| <= v_max``, semi-implicit Euler (ω dt <= 0.11 at the sensor's
+        period); ĝ is extrapolated from its last evaluation at the estimate's velocity. Returns
+        (g, ġ) as lists."""
         c = self.config
         g, gd = self._gc, self._gcd
         tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
@@ -469,17 +485,20 @@ class TrackerFrontEnd:
             self._gc, self._gcd = list(self._gh), list(tgt_v)
             return self._gc, self._gcd
         w = self._omega
+        w2, w1 = w * w, 2.0 * w
         h = t - self._t_gh
-        tgt = [a + h * b for a, b in zip(self._gh, tgt_v)] if c.feedback != "none" else self._gh
-        acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd)]
+        a_max, v_max = c.goal_accel_max, c.goal_speed_max
+        if c.feedback != "none":
+            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd)]
+        else:
+            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd)]
         an = math.hypot(*acc)
-        limited = an > c.goal_accel_max
-        if limited:
-            acc = [x * (c.goal_accel_max / an) for x in acc]
-        gd = [x + dt * a for x, a in zip(gd, acc)]
+        limited = an > a_max
+        r = dt * (a_max / an) if limited else dt
+        gd = [v + r * a for v, a in zip(gd, acc)]
         vn = math.hypot(*gd)
-        if vn > c.goal_speed_max:
-            gd = [x * (c.goal_speed_max / vn) for x in gd]
+        if vn > v_max:
+            gd = [v * (v_max / vn) for v in gd]
             limited = True
         g = [x + dt * v for x, v in zip(g, gd)]
         if self.workspace is not None:   # the filter may overshoot the boundary by a little
@@ -490,7 +509,7 @@ class TrackerFrontEnd:
             self.events.governor_ticks += 1
         self._gc, self._gcd = g, gd
         # at rest on a still target: nothing left to integrate until the next estimate
-        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, tgt) < 1e-9)
+        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9)
         return g, gd
 
 class _SharedKalman:

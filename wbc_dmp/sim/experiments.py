@@ -263,7 +263,7 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
         T = e.deadline(t)
         while (smp := sensor.poll(t)) is not None:
             fe.sample(*smp)
-        if fe.tick(t, dt, T):
+        if fe.tick(t, dt, T, ex.tau):
             ex.step(dt, T, fe.goal, gv, out=ref)
         else:
             ex.step(dt, T, out=ref)
