@@ -96,7 +96,7 @@ def _fault_job(case):
                 tracker_lost=math.nan if ev.tracker_lost is None else ev.tracker_lost,
                 target_unreachable=math.nan if ev.target_unreachable is None else ev.target_unreachable,
                 max_ref_acc=float(np.max(acc)), acc_before=before, acc_after=after,
-                acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max,
+                acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max + cfg.push_accel,
                 goal_outside_workspace_mm=1000 * outside, final_goal_to_last_seen_mm=last_seen,
                 settled_reversals_per_s=rev, **{k: row[k] for k in ("max_tracking_error_m", "max_torque_ratio",
                                                                     "max_velocity_ratio", "limit_violations",
@@ -304,7 +304,7 @@ def _claims(rows, paper_rows, fault_rows):
             ok = inside and f["acc_after"] <= f["acc_before"] + f["acc_bound"]
             measured = (f"|xdd_ref| {f['acc_before']:.2f} m/s² before, {f['acc_after']:.2f} after "
                         f"(bound: before + {f['acc_bound']:.2f}); goal outside {f['goal_outside_workspace_mm']:.1e} mm")
-            what = "goal inside the workspace, |xdd_ref| after the fault within the DMP's own + 1.27 a_max"
+            what = "goal inside the workspace, |xdd_ref| after the fault within the DMP's own + 1.27 a_max + push_accel"
         claims.append(dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok)))
     return claims
 
@@ -400,8 +400,8 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds) -> str:
                          f"{f['goal_outside_workspace_mm']:.1e} | {_fmt(f['final_goal_to_last_seen_mm'], 2, False)} | "
                          f"{_fmt(f['settled_reversals_per_s'], 1, False)} | {1000 * f['max_tracking_error_m']:.2f} | "
                          f"{f['max_torque_ratio']:.2f} | {f['max_velocity_ratio']:.2f} | {f['limit_violations']} |")
-        lines += ["", "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` "
-                  "(see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
+        lines += ["", "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` + "
+                  "`push_accel` (see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
                   "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
                   "changes beyond 1 % of the speed limit per second over the last 3 s.", ""]
     lines += ["![Fig. 8](experiments/fig8_deadlines.png)", "", "![Fig. 9](experiments/fig9_paths.png)", "",
