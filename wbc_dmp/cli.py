@@ -1,8 +1,16 @@
-"""``wbc-dmp`` command line: studies, benchmarks and closed-loop runs."""
+"""``wbc-dmp`` command line: studies, benchmarks and closed-loop runs.
+
+A user mistake (a bad name, number, path or file) ends with status 2 and one line naming the
+argument, the value and the valid choices, after a one-line usage; ``--debug`` (or
+``WBC_DMP_DEBUG=1``) shows the traceback instead. Every path is checked before any work starts.
+Ctrl-C ends a run with one line (status 130), the viewer's server ended.
+"""
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,6 +29,17 @@ STUDIES = {
     "peers": "peers",
 }
 
+#: ``wbc-dmp run`` experiments (the keys of :func:`wbc_dmp.sim.experiments.experiments`; a test keeps them equal)
+EXPERIMENTS = ("E-1", "E-2", "E-3", "E-4", "stress")
+#: control rates with a shipped controller file (:data:`wbc_dmp.sim.experiments.RATES_HZ`; a test keeps them equal)
+RATES = (60.0, 125.0, 500.0)
+#: what ``--debug`` sets; also on when this environment variable is set to anything but "" or "0"
+DEBUG_ENV = "WBC_DMP_DEBUG"
+
+
+class UsageError(Exception):
+    """A user mistake: the message names the argument, the value and the valid choices."""
+
 
 def available_studies() -> list[str]:
     """Studies whose module is present in this install."""
@@ -37,8 +56,10 @@ def available_studies() -> list[str]:
 
 
 def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool = True, **kwargs):
-    """Run studies in order, then write ``out/REPORT.md`` collecting their sections."""
-    from .studies.report import write_report
+    """Run studies in order, each writing its section to ``out/<study>/``, then rebuild
+    ``out/REPORT.md`` from every study section present in ``out`` (so running one study keeps
+    the others' results). Returns ``(results, report path)``."""
+    from .studies.report import write_report, write_section
 
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -49,83 +70,278 @@ def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool
             print(f"study {name} ...", file=sys.stderr, flush=True)
         res = mod.run(out, quick=quick, progress=progress, **kwargs.get(name, {}))
         res.seconds = time.perf_counter() - t0
+        write_section(out, res, quick=quick)
         results.append(res)
         if progress:
             print(f"study {name} done in {res.seconds:.1f} s", file=sys.stderr, flush=True)
-    report = write_report(out, results)
+    report = write_report(out, order=list(STUDIES))
     return results, report
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="wbc-dmp", description=__doc__)
+# ------------------------------------------------------------------ argument types and path checks
+def _fmt_rate(r: float) -> str:
+    return f"{r:g}"
+
+
+def rate_hz(text: str) -> float:
+    """``--rate``: a control rate with a shipped controller file."""
+    valid = ", ".join(_fmt_rate(r) for r in RATES)
+    try:
+        r = float(text)
+    except ValueError:
+        r = math.nan
+    for v in RATES:
+        if r == v:
+            return v
+    raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {valid} Hz, the rates with a shipped "
+                                     "controller file)")
+
+
+def _int_at_least(lo: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or v < lo:
+            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
+        return v
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+seed_int = _int_at_least(0, "an integer >= 0")
+reps_int = _int_at_least(1, "an integer >= 1")
+
+
+def _first_existing(p: Path) -> Path:
+    p = p.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_out_dir(arg: str, path: Path, value: Path | None = None) -> Path:
+    """A folder to write into: an existing folder, or one that can be created with its parents
+    (``value``: what the user gave, when ``path`` is its parent folder)."""
+    shown = path if value is None else value
+    if path.exists() and not path.is_dir():
+        what = "exists and is not a folder" if value is None else f"{path} is a file, not a folder"
+        raise UsageError(f"{arg} {shown}: {what} (give a path under a folder; missing folders are created)")
+    anc = _first_existing(path)
+    if not anc.is_dir():
+        raise UsageError(f"{arg} {shown}: {anc} is a file, not a folder (give a path under a folder)")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise UsageError(f"{arg} {shown}: the folder {anc} is not writable")
+    return path
+
+
+def check_out_file(arg: str, path: Path, suffixes: tuple[str, ...]) -> Path:
+    """A file to write: not a folder, one of ``suffixes``, under a folder that exists or can be
+    created (it is created now, so that the long work never ends on a missing folder)."""
+    if path.is_dir():
+        raise UsageError(f"{arg} {path}: is a folder (give a file name ending in {' or '.join(suffixes)})")
+    if path.suffix.lower() not in suffixes:
+        raise UsageError(f"{arg} {path}: unsupported file type {path.suffix or '(none)'!r} "
+                         f"(valid: {', '.join(suffixes)})")
+    check_out_dir(arg, path.parent, path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _figure_suffixes() -> tuple[str, ...]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(sorted("." + k for k in FigureCanvasBase.get_supported_filetypes()))
+
+
+# ------------------------------------------------------------------ the parser
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line usage on errors: ``usage: ...`` then ``prog: error: ...``."""
+
+    def error(self, message: str):  # type: ignore[override]
+        usage = self.format_usage().split(":", 1)[1].strip().splitlines()[0].strip()
+        self.exit(2, f"usage: {usage} (see {self.prog} --help)\n{self.prog}: error: {message}\n")
+
+
+_FMT = argparse.RawDescriptionHelpFormatter
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``wbc-dmp`` parser (every option with its default and valid values in ``--help``)."""
+    p = _Parser(prog="wbc-dmp", usage="%(prog)s [--version] [--debug] {study,bench,run} ...",
+                description=__doc__, formatter_class=_FMT)
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    ps = sub.add_parser("study", help="reproduce the paper's figures and tables")
-    ps.add_argument("name", choices=["all", *STUDIES])
-    ps.add_argument("--out", type=Path, default=Path("results"))
-    ps.add_argument("--quick", action="store_true", help="reduced grids (as in the tests)")
-    ps.add_argument("--no-progress", action="store_true")
-    ps.add_argument("--html", type=Path, default=None, help="experiments: offline replay of E-1 (HTML)")
+    p.add_argument("--debug", action="store_true",
+                   help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{study,bench,run}", parser_class=_Parser)
+
+    names = ", ".join(["all", *STUDIES])
+    ps = sub.add_parser(
+        "study", prog="wbc-dmp study", parents=[common], formatter_class=_FMT, usage="%(prog)s NAME [--out DIR] [options]",
+        help="reproduce the paper's figures and tables (results under --out, report in --out/REPORT.md)",
+        description="Run one study (or all) and rebuild DIR/REPORT.md from every study section present in DIR "
+                    "(running one study keeps the others' results).",
+        epilog="examples:\n  wbc-dmp study all --out results\n  wbc-dmp study experiments --seeds 0:5 "
+               "--html e1.html\n\n'study all' takes about 1-1.5 min on 2 cores (more on a busy machine).")
+    ps.add_argument("name", choices=["all", *STUDIES], metavar="NAME", help=f"which study: {names}")
+    ps.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                    help="results folder; each study writes DIR/<study>/, REPORT.md is rebuilt from all of them; "
+                         "missing folders (parents too) are created (default: results)")
+    ps.add_argument("--quick", action="store_true", help="reduced grids, as in the tests (default: off)")
+    ps.add_argument("--no-progress", action="store_true",
+                    help="no progress bars or per-study lines on stderr (default: shown)")
+    ps.add_argument("--html", type=Path, default=None, metavar="FILE",
+                    help="experiments (or all) only: also write an offline replay of E-1 to FILE (.html); "
+                         "missing folders are created (default: none)")
     ps.add_argument("--seeds", default=None, metavar="A:B",
-                    help="experiments: run target seeds A..B-1 (default: seed 0 only); 0:20 takes ~5 min on 2 cores")
-    pb = sub.add_parser("bench", help="per-step cost benchmarks")
-    pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"])
-    pb.add_argument("--reps", type=int, default=10000)
-    pb.add_argument("--plot", type=Path, default=None, help="tick: histogram of the tick durations (PNG)")
-    pr = sub.add_parser("run", help="one closed-loop UR5 experiment")
-    pr.add_argument("experiment", help="E-1 .. E-4 or stress")
-    pr.add_argument("--rate", type=float, default=125.0, help="control rate (Hz)")
-    pr.add_argument("--view", action="store_true", help="stream to a live meshcat viewer (127.0.0.1)")
-    pr.add_argument("--html", type=Path, default=None, help="write a self-contained offline replay")
-    pr.add_argument("--seed", type=int, default=0)
+                    help="experiments (or all) only: run target seeds A..B-1, or A alone (default: seed 0 only); "
+                         "0:20 takes ~5 min on 2 cores")
+
+    pb = sub.add_parser("bench", prog="wbc-dmp bench", parents=[common], formatter_class=_FMT,
+                        usage="%(prog)s [dmp|tick|all] [--reps N] [--plot FILE]",
+                        help="per-step cost benchmarks (medians and p99 in µs)",
+                        description="Time the DMP step (dmp) or the whole closed-loop control tick (tick).")
+    pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"], metavar="WHAT",
+                    help="dmp: one DMP step against the baseline (9) and movement_primitives; tick: the whole "
+                         "500 Hz control tick of E-3 by stage; all: both (default: dmp)")
+    pb.add_argument("--reps", type=reps_int, default=10000, metavar="N",
+                    help="steps (dmp) or ticks (tick) to time, an integer >= 1 (default: 10000)")
+    pb.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                    help="tick (or all) only: histogram of the tick durations, a figure file such as .png "
+                         "(default: none)")
+
+    rates = ", ".join(_fmt_rate(r) for r in RATES)
+    pr = sub.add_parser(
+        "run", prog="wbc-dmp run", parents=[common], formatter_class=_FMT,
+        usage="%(prog)s EXPERIMENT [--rate HZ] [options]",
+        help="one closed-loop UR5 experiment; prints its summary row",
+        description="Run one closed-loop experiment on the simulated UR5 and print its summary row (the columns "
+                    "of experiments/summary.csv).",
+        epilog="experiments:\n  E-1  T_hat 35 -> 50 s over [5, 20] s      E-2  T_hat 50 -> 35 s over [5, 20] s\n"
+               "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
+               "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)")
+    pr.add_argument("experiment", choices=EXPERIMENTS, metavar="EXPERIMENT",
+                    help=f"which experiment: {', '.join(EXPERIMENTS)}")
+    pr.add_argument("--rate", type=rate_hz, default=125.0, metavar="HZ",
+                    help=f"control rate in Hz, one of {rates} (a shipped controller file each; default: 125)")
+    pr.add_argument("--view", action="store_true",
+                    help="stream to a live meshcat viewer on 127.0.0.1, slowed to real time (~45-55 s); "
+                         "prints its URL and a progress line (default: off)")
+    pr.add_argument("--html", type=Path, default=None, metavar="FILE",
+                    help="write a self-contained offline replay to FILE (.html); missing folders are created "
+                         "(default: none)")
+    pr.add_argument("--seed", type=seed_int, default=0, metavar="N",
+                    help="seed of the hand-moved target and the sensor noise, an integer >= 0 (default: 0)")
     pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
-                    help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one")
+                    help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one "
+                         "(default: models/demo_reach_10s.csv)")
+    return p
+
+
+def _check_study(a) -> dict:
+    """Validate ``study`` arguments before any work; return the experiments study's extra keywords."""
+    check_out_dir("--out", a.out)
+    takes_exp = a.name in ("all", "experiments")
+    for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
+        if val is not None and not takes_exp:
+            raise UsageError(f"{opt} {val}: only the experiments study takes it (valid with: study experiments, "
+                             f"study all), not study {a.name}")
+    exp_kw: dict = {}
+    if a.html is not None:
+        exp_kw["html"] = check_out_file("--html", a.html, (".html", ".htm"))
+    if a.seeds is not None:
+        from .studies.experiments import parse_seeds
+
+        try:
+            exp_kw["seeds"] = parse_seeds(a.seeds)
+        except ValueError as exc:
+            raise UsageError(f"--seeds: {exc}") from exc
+    return exp_kw
+
+
+def _study(a) -> int:
+    exp_kw = _check_study(a)
+    have = available_studies()
+    names = have if a.name == "all" else [a.name]
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise UsageError(f"NAME {missing[0]!r}: the study is not available in this install (have: {', '.join(have)})")
+    extra = {"experiments": exp_kw} if exp_kw else {}
+    t0 = time.perf_counter()
+    results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+    print(f"wrote {report} ({len(results)} studies run, {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _bench(a) -> int:
+    if a.plot is not None:
+        if a.what == "dmp":
+            raise UsageError(f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, "
+                             "bench all)")
+        check_out_file("--plot", a.plot, _figure_suffixes())
+    from .studies import cost
+
+    if a.what in ("dmp", "all"):
+        rows = cost.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
+        print(cost.format_table(rows))
+    if a.what in ("tick", "all"):
+        from .sim import bench_tick
+
+        res = bench_tick.measure(n_ticks=a.reps)
+        print(bench_tick.format_table(res))
+        if a.plot:
+            bench_tick.plot(res, a.plot)
+            print(f"wrote {a.plot}")
+    return 0
+
+
+def _run(a) -> int:
+    if a.html is not None:
+        check_out_file("--html", a.html, (".html", ".htm"))
+    from .sim import experiments
+
+    if a.demo is not None:
+        try:
+            experiments.experiment_dmp(str(a.demo))
+        except (ValueError, OSError) as exc:
+            raise UsageError(f"--demo: {exc}") from exc
+    return experiments.cli_run(a)
+
+
+def _debug(a) -> bool:
+    return bool(getattr(a, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
+def _interrupted() -> int:
+    """Ctrl-C: end every meshcat server this process started, say so in one line."""
+    servers = sys.modules.get("wbc_dmp.viz.server")
+    if servers is not None:
+        servers.stop_all_servers()
+    lead = "\n" if sys.stderr.isatty() else ""
+    print(f"{lead}wbc-dmp: interrupted" + (" (viewer server ended)" if servers is not None else ""),
+          file=sys.stderr, flush=True)
+    return 130
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
     a = p.parse_args(argv)
-    if a.cmd == "study":
-        have = available_studies()
-        names = have if a.name == "all" else [a.name]
-        missing = [n for n in names if n not in have]
-        if missing:
-            p.error(f"study {missing[0]!r} is not available in this install")
-        exp_kw = {}
-        if a.html:
-            exp_kw["html"] = a.html
-        if a.seeds is not None:
-            from .studies.experiments import parse_seeds
-
-            try:
-                exp_kw["seeds"] = parse_seeds(a.seeds)
-            except ValueError as exc:
-                p.error(f"--seeds: {exc}")
-        extra = {"experiments": exp_kw} if exp_kw else {}
-        t0 = time.perf_counter()
-        results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
-        print(f"wrote {report} ({len(results)} studies, {time.perf_counter() - t0:.1f} s)")
-        return 0
-    if a.cmd == "bench":
-        from .studies import cost
-
-        if a.what in ("dmp", "all"):
-            rows = cost.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
-            print(cost.format_table(rows))
-        if a.what in ("tick", "all"):
-            from .sim import bench_tick
-
-            res = bench_tick.measure(n_ticks=a.reps)
-            print(bench_tick.format_table(res))
-            if a.plot:
-                bench_tick.plot(res, a.plot)
-                print(f"wrote {a.plot}")
-        return 0
-    if a.cmd == "run":
-        from .sim import experiments
-
-        if a.demo is not None:
-            try:
-                experiments.experiment_dmp(str(a.demo))
-            except (ValueError, OSError) as exc:
-                p.error(f"--demo: {exc}")
-        return experiments.cli_run(a)
+    cmd = {"study": _study, "bench": _bench, "run": _run}[a.cmd]
+    sub = p._subparsers._group_actions[0].choices[a.cmd]  # type: ignore[union-attr]
+    try:
+        return cmd(a)
+    except UsageError as exc:
+        if _debug(a):
+            raise
+        sub.error(str(exc))
+    except KeyboardInterrupt:
+        if _debug(a):
+            raise
+        return _interrupted()
     return 2
 
 

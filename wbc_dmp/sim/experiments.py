@@ -163,6 +163,26 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
                 target_unreachable=math.nan if unreach is None else float(unreach))
 
 
+def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
+    """Rows of :func:`summary_row` as a rounded, aligned table (two lines per row set: the header
+    line, then one line per row), the columns of ``summary.csv``: 4 significant digits, NaN as
+    ``nan``, integers as they are."""
+    rows = [row] if isinstance(row, dict) else list(row)
+
+    def cell(v) -> str:
+        if isinstance(v, bool) or not isinstance(v, float):
+            return str(v)
+        if not math.isfinite(v):
+            return "nan" if math.isnan(v) else str(v)
+        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
+
+    cells = [[cell(r[k]) for k in header] for r in rows]
+    width = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(header)]
+    lines = ["  ".join(k.rjust(w) for k, w in zip(header, width, strict=True))]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(c, width, strict=True)) for c in cells]
+    return "\n".join(lines)
+
+
 def cli_run(args) -> int:
     """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE]``."""
     robot = load_ur5()
@@ -170,7 +190,7 @@ def cli_run(args) -> int:
     if args.view:
         from ..viz import live_run_callback
 
-        view, on_tick = live_run_callback(robot)
+        view, on_tick = live_run_callback(robot, t_end=experiments()[args.experiment].t_end)
         print(f"viewer: {view.url}", flush=True)
     try:
         log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo)
@@ -179,8 +199,7 @@ def cli_run(args) -> int:
             view.close()
     dmp = experiment_dmp(str(args.demo)) if getattr(args, "demo", None) is not None else None
     row = summary_row(args.experiment, log, robot, args.seed, dmp)
-    for k in SUMMARY_HEADER:
-        print(f"{k:>22}: {row[k]}")
+    print(format_summary(row))
     if args.html:
         from ..viz import replay_from_log
 
