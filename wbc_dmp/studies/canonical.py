@@ -55,7 +55,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     plt.close(fig)
     files.append(d / "fig1_canonical.png")
     claims = [dict(claim=f"{k} DMP reproduces the demonstration", paper="both overlap (Fig. 1b)",
-                   measured=f"RMSE {1000 * v:.1f} mm", holds=v < 0.01) for k, v in rmse.items()]
+                   measured=f"RMSE {1000 * v:.1f} mm", holds=v < 0.01, tolerance="RMSE to the demonstration < 10 mm") for k, v in rmse.items()]
     md = "\n".join([
         "## canonical: Fig. 1", "",
         "| system | tau for the demo (s) | RMSE to the demo (mm) | final time (s) | max |s_integrated - s_analytic| |",

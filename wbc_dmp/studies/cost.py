@@ -145,6 +145,10 @@ def ratios(rows) -> list[tuple[float, float, float]]:
 def format_table(rows) -> str:
     lines = ["| method | t (s) | median (µs) | p99 (µs) | steps |", "|---|---|---|---|---|"]
     for r in rows:
+        if not r["n"]:  # a peer that is not installed
+            name = r["method"].replace(" (not installed)", "")
+            lines.append(f"| {name} | — | not installed | not installed | — |")
+            continue
         lines.append(f"| {r['method']} | {r['t']:.1f} | {r['median_us']:.1f} | {r['p99_us']:.1f} | {r['n']} |")
     lines.append("")
     lines.append("| t (s) | baseline / exponential | baseline / polynomial |")
@@ -169,7 +173,8 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         rr = [r for r in sweep if r["method"] == name]
         ax.semilogy([r["remaining"] for r in rr], [r["median_us"] for r in rr], "o-", label=name)
     peer = [r for r in rows if r["method"].startswith("movement_primitives")][0]
-    ax.axhline(peer["median_us"], color="gray", ls="--", label="movement_primitives step")
+    if peer["n"]:
+        ax.axhline(peer["median_us"], color="gray", ls="--", label="movement_primitives step")
     ax.set_xlabel("remaining horizon T - t (s)")
     ax.set_ylabel("median step cost (µs)")
     ax.set_title("One DMP control step, 3-D, 100 kernels")
@@ -183,12 +188,23 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     prop = max(r["median_us"] for r in rows if r["method"] in ("exponential+adaptive", "polynomial"))
     r_fast = ratios(rows)[-1]
     claims = [
-        dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0),
+        dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0,
+             tolerance="the slower of the two proposed laws' medians <= 15 µs", machine_dependent=True),
         dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 10 ms", paper="computationally expensive",
-             measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial", holds=min(r0[1], r0[2]) >= 100.0),
+             measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial", holds=min(r0[1], r0[2]) >= 100.0,
+             tolerance="both ratios of medians >= 100", machine_dependent=True),
         dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 2 ms (500 Hz)", paper="less desirable for "
              "higher control frequencies", measured=f"{r_fast[1]:.0f}x exponential, {r_fast[2]:.0f}x polynomial",
-             holds=min(r_fast[1], r_fast[2]) >= 100.0),
+             holds=min(r_fast[1], r_fast[2]) >= 100.0, tolerance="both ratios of medians >= 100",
+             machine_dependent=True),
     ]
-    md = "## cost: one DMP control step\n\n" + format_table(rows) + "\n\n![cost](cost/cost_vs_horizon.png)\n"
+    md = "\n".join([
+        "## cost: one DMP control step", "",
+        f"Median and p99 of one control step (µs), 3-D, 100 kernels, stationary goal, {rows[0]['n']} steps per proposed "
+        "method, measured interleaved in one process (a window of each method in turn) so that a burst of host noise "
+        "slows them alike. The proposed laws cost the same at every t; the baseline (9) forward-simulates the rest of "
+        "the run at every step, so its cost falls with the remaining horizon (figure) and grows with the control rate. "
+        "These are timings: they move with the machine and its load (10-30 % between runs on a shared 2-core VM; the "
+        "ratios move less than the absolute figures). The claims table names the machine.", "",
+        format_table(rows), "", "![cost](cost/cost_vs_horizon.png)", ""])
     return StudyResult("cost", md, files, claims)

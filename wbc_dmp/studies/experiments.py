@@ -283,16 +283,16 @@ def _claims(rows, paper_rows, fault_rows):
                            holds=bool(ori <= 2.0)))
     viol = sum(r["limit_violations"] for r in rows + paper_rows) + sum(r["limit_violations"] for r in fault_rows)
     claims.append(dict(claim="no joint limit exceeded by the plant (stress and fault runs included)", paper="-",
-                       measured=f"{viol} violations", holds=viol == 0))
+                       measured=f"{viol} violations", holds=viol == 0, tolerance="0 position / velocity violations and 0 non-finite commands over every run"))
     if pr:
         te = max(r["max_tracking_error_m"] for r in pr)
         claims.append(dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
-                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01)))
+                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01), tolerance="max tracking error < 10 mm on every run"))
     for f in fault_rows:
         ok = f["max_ref_acc"] <= f["acc_bound"] + 0.5 and f["goal_outside_workspace_mm"] < 1e-6
         claims.append(dict(claim=f"fault '{f['case']}': goal inside the workspace, |xdd_ref| within the bound",
                            paper="-", measured=f"|xdd_ref| max {f['max_ref_acc']:.2f} m/s² (goal part <= "
-                           f"{f['acc_bound']:.2f}), goal outside {f['goal_outside_workspace_mm']:.1e} mm", holds=bool(ok)))
+                           f"{f['acc_bound']:.2f}), goal outside {f['goal_outside_workspace_mm']:.1e} mm", holds=bool(ok), tolerance="|xdd_ref| <= the goal bound + 0.5 m/s² and the goal < 1e-6 mm outside the workspace"))
     return claims
 
 

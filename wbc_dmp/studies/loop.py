@@ -79,7 +79,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
                          a.bandwidth_fb, a.rise_time, a.overshoot, "", "", ""])
         claims.append(dict(claim=f"discrete PID loop stable at {rate:.0f} Hz with 1-period delay", paper="-",
                            measured=f"max |z| = {model[(rate, 1)].max_abs_z:.3f}, PM {model[(rate, 1)].phase_margin_deg:.0f}°",
-                           holds=bool(model[(rate, 1)].stable)))
+                           holds=bool(model[(rate, 1)].stable), tolerance="every closed-loop pole inside the unit circle (max |z| < 1)"))
         rates_to_measure = (125.0,) if quick else RATES
         if rate in rates_to_measure:
             t, y = measure_step(rate)
@@ -90,7 +90,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
                              f"{c.overshoot_meas:.1f} / {c.overshoot_model:.1f} | {'yes' if c.holds else 'no: ' + c.reason} |")
             claims.append(dict(claim=f"UR5 step response matches the loop model at {rate:.0f} Hz", paper="-",
                                measured=f"rise {c.rise_time_meas:.3f} s vs {c.rise_time_model:.3f} s",
-                               holds=bool(c.holds)))
+                               holds=bool(c.holds), tolerance="rise time within 15 % of the model, overshoot within 3 percentage points"))
     # reference content against loop bandwidth: the experiments' DMP reference
     from ..robot import load_ur5
     from ..sim.experiments import experiment_dmp, experiments
@@ -103,7 +103,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     w_loop = min(model[(r, 1)].bandwidth_fb for r in RATES)
     claims.append(dict(claim="loop bandwidth far above the DMP reference's content", paper="-",
                        measured=f"99 % of reference energy below {w_ref:.2f} rad/s; loop >= {w_loop:.1f} rad/s",
-                       holds=bool(w_loop > 10 * w_ref)))
+                       holds=bool(w_loop > 10 * w_ref), tolerance="slowest loop's bandwidth > 10x the frequency below which 99 % of the reference's energy lies"))
     files = [write_csv(d / "results.csv", ["rate_hz", "delay_steps", "kp", "kd", "ki", "max_abs_z", "gain_margin",
                                            "phase_margin_deg", "bandwidth_rad_s", "rise_time_s", "overshoot_pct",
                                            "model_rise_time_s", "model_overshoot_pct", "agrees"], rows)]

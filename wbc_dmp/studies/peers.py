@@ -734,7 +734,7 @@ def _claims(rows) -> list[dict]:
     if feasible:
         worst = max(r["error_at_deadline_mm"] for r in feasible)
         claims.append(dict(claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
-                           paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1))
+                           paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1, tolerance="worst distance at T < 0.1 mm"))
     cuts = [r for r in rows if r["task"].startswith("fig5-2to1")]
     poly = [r for r in cuts if r["method"] == "wbc-dmp-polynomial"]
     rk = [r for r in cuts if r["method"] == "ruckig"]
@@ -743,7 +743,7 @@ def _claims(rows) -> list[dict]:
         worst_r = max(r["arrival_error_s"] if r["converged"] else math.inf for r in rk)
         claims.append(dict(claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
                            "limits is late on the later ones", paper="-", measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
-                           holds=worst_p <= DT + 1e-9 and worst_r > DT))
+                           holds=worst_p <= DT + 1e-9 and worst_r > DT, tolerance="polynomial's worst |error| <= one step (0.01 s) and Ruckig's worst > 0.01 s"))
     jerk = {}
     for r in rows:
         if isinstance(r.get("max_jerk"), float) and math.isfinite(r["max_jerk"]):
@@ -753,7 +753,7 @@ def _claims(rows) -> list[dict]:
              and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")]
     if jerk and all("ruckig" in by_m for by_m in jerk.values()):
         claims.append(dict(claim="Ruckig's peak jerk is below every DMP's, in every task family", paper="-",
-                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk)))
+                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk), tolerance="Ruckig's highest peak below every other method's lowest, in every family"))
     shape = {}
     for name in ("wbc-dmp-polynomial", "ruckig"):
         v = [r["shape_error_mm"] for r in rows if r["method"] == name and isinstance(r.get("shape_error_mm"), float)]
@@ -761,5 +761,5 @@ def _claims(rows) -> list[dict]:
     if all(math.isfinite(v) for v in shape.values()):
         claims.append(dict(claim="the DMP keeps the demonstrated shape better than Ruckig (mean over tasks)", paper="-",
                            measured=f"{shape['wbc-dmp-polynomial']:.1f} mm vs {shape['ruckig']:.1f} mm",
-                           holds=shape["wbc-dmp-polynomial"] < shape["ruckig"]))
+                           holds=shape["wbc-dmp-polynomial"] < shape["ruckig"], tolerance="the DMP's mean shape error below Ruckig's"))
     return claims

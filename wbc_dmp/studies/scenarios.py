@@ -124,9 +124,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         ve = stats(name, "stationary", "exponential", "literal")
         claims.append(dict(claim=f"{name}: polynomial final time", paper=f"{paper[name][1]} s",
                            measured=f"{np.nanmin(vp):.2f}..{np.nanmax(vp):.2f} s over targets/seeds",
-                           holds=bool(np.all(np.abs(vp - sc.final) <= 0.02))))
+                           holds=bool(np.all(np.abs(vp - sc.final) <= 0.02)), tolerance="|final - desired| <= 0.02 s (two 10 ms steps) on every run: stationary and moving target, every seed"))
         claims.append(dict(claim=f"{name}: exponential final time (stationary)", paper=f"{paper[name][0]} s",
-                           measured=f"{fmt(float(ve[0]))} s literal", holds=bool(abs(ve[0] - paper[name][0]) <= 0.02)))
+                           measured=f"{fmt(float(ve[0]))} s literal", holds=bool(abs(ve[0] - paper[name][0]) <= 0.02), tolerance="|final - paper| <= 0.02 s (two 10 ms steps)"))
     md = "\n".join(["## scenarios: Figs. 2-4", "",
                     "Final time against the true target: first t with `|x_g(t) - x(t)| < 0.01 |x_g(t) - x0|`. "
                     f"Moving target: {len(seeds)} seeds, mean ± std.", "", *lines, "",

@@ -537,7 +537,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     worst_diff = max(r["rel_diff_lyap"] for r in lyap)
     claims.append(dict(claim="printed P solves P A + A^T P = -I/tau_s for (20), K = 1000 and 800",
                        paper="Q = I/tau_s", measured=f"max rel. residual {worst_res:.1e}, |P - lyap|/|lyap| <= {worst_diff:.1e}",
-                       holds=all(r["holds"] for r in lyap) and worst_res < 1e-12))
+                       holds=all(r["holds"] for r in lyap) and worst_res < 1e-12, tolerance="relative residual < 1e-12 and P equal to control.lyap for every K, tau_s"))
     md += ["### 1. The printed P against `control.lyap` (D = 2 sqrt(K))", "",
            "`control.lyap(A.T, I/tau_s)` solves `P A + A^T P + I/tau_s = 0`. P does not depend on tau_s "
            "(so dP/dt = 0 when tau varies). The certificate guarantees V(t) <= V(t0) exp(-rate t), "
@@ -595,12 +595,12 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
 
     ok, n, _ = all_hold("s_monotone", lambda c: True)
     claims.append(dict(claim="s monotone decreasing in [0, 1] (real rollouts)", paper="monotone, -> 0",
-                       measured=f"{ok}/{n} rollouts", holds=ok == n))
+                       measured=f"{ok}/{n} rollouts", holds=ok == n, tolerance="every rollout"))
     ok, n, _ = all_hold("tau_positive_bounded", lambda c: True)
     tmin = min(c["tau_range"][0] for c in checks)
     tmax = max(c["tau_range"][1] for c in checks)
     claims.append(dict(claim="tau > 0 and bounded (real rollouts)", paper="tau > 0, bounded for all t",
-                       measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s", holds=ok == n))
+                       measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s", holds=ok == n, tolerance="every rollout: 0 < tau < infinity"))
     pj_poly = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "polynomial")
     pj_exp = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "exponential")
     tau_sw = min(c["tau_range"][0] for c in checks if c["system"] == "polynomial")
@@ -608,21 +608,21 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     claims.append(dict(claim="polynomial phase (15) contracting in s above delta", paper="entire DMP globally contracting",
                        measured=f"d(sdot)/ds up to {pj_poly:+.4g} 1/s on the samples, sup 1/(alpha tau delta^2) = "
                                 f"{sup_poly:.4g} 1/s (exponential: {pj_exp:+.3g} 1/s)",
-                       holds=pj_poly < 0))
+                       holds=pj_poly < 0, tolerance="d(sdot)/ds < 0 on every sample above delta"))
     ok, n, sel = all_hold("contraction_once_s0", lambda c: True)
     worst = max(v for _, v, _ in sel)
     claims.append(dict(claim="sym(Theta J Theta^-1) negative definite once s ~ 0 (real rollouts)",
-                       paper="contracting in metric P", measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s", holds=ok == n))
+                       paper="contracting in metric P", measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s", holds=ok == n, tolerance="largest eigenvalue < 0 on every rollout"))
     for tg, paper in (("stationary", "V decays (e, v -> 0)"), ("moving-const", "converges to the moving goal"),
                       ("moving", "converges to the moving goal")):
         ok, n, sel = all_hold("V_decay_once_s0", lambda c, tg=tg: c["target"] == tg)
         worst = max(v for _, v, _ in sel)
         claims.append(dict(claim=f"V = z^T P z decays once s ~ 0, {tg} target (real rollouts)", paper=paper,
-                           measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}", holds=ok == n))
+                           measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}", holds=ok == n, tolerance="V(end) < V(t0) and no increase after t0, every rollout"))
     ok, n, sel = all_hold("incremental_V_decay", lambda c: True)
     claims.append(dict(claim="incremental contraction: two starts converge once s ~ 0 (real rollouts)",
                        paper="globally contracting", measured=f"{ok}/{n}; worst dV(end)/dV(t0) "
-                       f"{max(v for _, v, _ in sel):.3g}", holds=ok == n))
+                       f"{max(v for _, v, _ in sel):.3g}", holds=ok == n, tolerance="dV(end) < dV(t0), every rollout"))
 
     mov = [c for c in checks if c["target"] == "moving"]
     n_inc = sum(1 for c in mov if "V increases" in c["claims"]["V_decay_once_s0"][2])
@@ -694,22 +694,22 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         measured=(f"{len(an) - len(bad)}/{len(an)} on the predicted side" +
                   ("; wrong side: " + ", ".join(f"tau={r['tau']:.2f} at {r['factor']:.1f}x (error {r['steady_error'] / mu_d:.3f} tol)"
                                                 for r in bad) if bad else "")),
-        holds=not bad))
+        holds=not bad, tolerance="every rollout on the side the analytic limit predicts (outside +-10 % of it)"))
     err_rel = max(abs(r["steady_error"] - r["predicted_sampled"]) / r["predicted_sampled"]
                   for r in speed_runs if r["system"] == "polynomial" and r["predicted_sampled"] > 0)
     side = [r for r in speed_runs if r["kind"] != "paper-speed"]
     bad_s = [r for r in side if r["within"] != (r["speed"] < r["limit_sampled"])]
     claims.append(dict(
         claim="printed (21): real rollouts on the side of the sampled limit mu |g0 - x0| / |D (tau - 1)/K + dt/2|",
-        paper="(not given)", measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts", holds=not bad_s))
+        paper="(not given)", measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts", holds=not bad_s, tolerance="every rollout on the side the sampled limit predicts"))
     claims.append(dict(claim="steady lag of real rollouts = |D (tau - 1)/K + dt/2| c (polynomial)",
-                       paper="(not given)", measured=f"max rel. deviation {err_rel:.2%}", holds=err_rel < 0.01))
+                       paper="(not given)", measured=f"max rel. deviation {err_rel:.2%}", holds=err_rel < 0.01, tolerance="relative deviation < 1 % on every rollout"))
     claims.append(dict(claim="printed (21), tau = 2 s: convergence within mu at the paper's goal speeds",
                        paper="up to 0.5 m/s per DOF", measured=f"lost above {r2['printed_analytic']:.4f} m/s "
-                       f"({r2['printed_sampled']:.4f} m/s sampled)", holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0)))
+                       f"({r2['printed_sampled']:.4f} m/s sampled)", holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0), tolerance="limit speed >= 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
     claims.append(dict(claim="consistent (21): no steady lag at any goal speed", paper="converges",
                        measured=f"only the dt/2 sample-and-hold: lost above {limits[0]['consistent_sampled']:.3g} m/s",
-                       holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0)))
+                       holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0), tolerance="limit speed > 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
     ps = [r for r in speed_runs if r["kind"] == "paper-speed"]
     samp = [r for r in speed_runs if r["kind"] == "sampled"]
     md += ["",
@@ -1044,13 +1044,13 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     real = [r for r in rows if r["quantity"] != "|s_a - s_b|" and not r["case"].startswith(("test double", "printed"))]
     ok_real = [r for r in real if r["contracting"] and r["agrees"]]
     claims.append(dict(claim="contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate",
-                       paper="globally contracting", holds=len(ok_real) == len(real),
+                       paper="globally contracting", holds=len(ok_real) == len(real), tolerance="every pair contracting, its rate within 5 % of (20)",
                        measured=f"{len(ok_real)}/{len(real)} pairs contracting and within 5 % of (20); rates "
                                 f"{min(r['measured_rate'] for r in real):.3g}..{max(r['measured_rate'] for r in real):.3g} 1/s "
                                 f"vs certificate {max(r['certificate_rate'] for r in real):.3g} 1/s"))
     pr = by[("printed (21): phase", "feedback")]
     claims.append(dict(claim="printed (21), tau != 1, members with different tau (phase displaced, tau fed back): contracting",
-                       paper="converges for slow goals", holds=bool(pr["contracting"]),
+                       paper="converges for slow goals", holds=bool(pr["contracting"]), tolerance="distance decays (measured rate > 0)",
                        measured=f"measured {pr['measured_rate']:.3g} 1/s vs predicted {pr['predicted_rate']:.3g} 1/s "
                                 f"(tau {pr['tau_pair'][0]:.3f} / {pr['tau_pair'][1]:.3f} s: each keeps its own lag D (tau - 1) c / K)"))
     dbl = {r["case"]: r for r in rows if r["case"].startswith("test double")}
@@ -1060,13 +1060,13 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
               and not dbl["test double: explicit Euler, dt/tau = 0.01"]["agrees"]
               and not dbl["test double: explicit Euler, dt/tau = 0.1"]["contracting"])
     claims.append(dict(claim="the measurement rejects broken steps (test doubles: D < 0, explicit Euler)", paper="-",
-                       holds=bool(caught),
+                       holds=bool(caught), tolerance="exact step accepted; negative damping and explicit Euler rejected",
                        measured="; ".join(f"{k[13:]}: {v['measured_rate']:.3g} vs {v['predicted_rate']:.3g} 1/s"
                                           for k, v in dbl.items())))
     ph = {tm: by[("phase above delta", tm)] for tm in TAU_MODELS}
     for tm in TAU_MODELS:
         claims.append(dict(claim=f"polynomial phase contracting above delta, tau {tm}", paper="globally contracting",
-                           holds=bool(ph[tm]["contracting"]),
+                           holds=bool(ph[tm]["contracting"]), tolerance="|s_a - s_b| decays (measured rate > 0)",
                            measured=f"|s_a - s_b| rate {ph[tm]['measured_rate']:+.3g} 1/s (model "
                                     f"{ph[tm]['predicted_rate']:+.3g} 1/s)"))
     rj = {(r["tau_model"], r["ds"]): r for r in rej}
@@ -1075,27 +1075,27 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
         on_time = all(abs(rj[(tm, ds)]["phase_end"] - T_fin) <= DT + 1e-9 and not rj[(tm, ds)]["deadline_missed"]
                       for ds in DS_REJECT)
         claims.append(dict(claim=f"phase error of {DS_REJECT[1]:g} injected mid-run: deadline still met, tau {tm}",
-                           paper="(not claimed)", holds=bool(on_time),
+                           paper="(not claimed)", holds=bool(on_time), tolerance="phase ends within one step (0.01 s) of the deadline for both signs, no missed deadline",
                            measured=", ".join(f"ds {ds:+g}: phase ends {rj[(tm, ds)]['phase_end']:.2f} s"
                                               f"{' (missed)' if rj[(tm, ds)]['deadline_missed'] else ''}"
                                               for ds in DS_REJECT) + f" (deadline {T_fin:g} s)"))
     k_act = lim.k_eff[lim.active]
     claims.append(dict(claim="loop model describes the UR5 while torque / velocity limits are active "
                              "(effective gain within the free ticks' 5-95 % band)", paper="-",
-                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))),
+                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))), tolerance="every active tick's gain in the free ticks' 5-95 % band",
                        measured=f"effective gain {lim.k_eff_active_median:.2f} (median), {lim.k_eff_active_min:.3f} (min) "
                                 f"over {lim.n_active} ticks; free ticks {lim.k_eff_free[0]:.2f}..{lim.k_eff_free[1]:.2f}"))
     k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
     err_rel = float(lim.err_sim[k_rel])
     claims.append(dict(claim="loop model describes the recovery once every limit has released (within 10 % of the "
                              "error at release)", paper="-",
-                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel),
+                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel), tolerance="max difference < 10 % of the error at release",
                        measured=f"restarted model within {1000 * lim.err_restart_diff_max:.2f} mm of the robot's error "
                                 f"({1000 * err_rel:.0f} mm at release, peak {1000 * lim.err_sim_active:.0f} mm)"))
     s0 = srv[0]["loop"]
     claims.append(dict(claim="paper's 60 Hz outer PI on a position servo (T_s = 20 ms) at the torque loop's crossover: "
                              ">= 45 deg phase margin (the gain files' criterion)",
-                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0),
+                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0), tolerance="stable and phase margin >= 45 deg",
                        measured=f"GM {s0.gain_margin:.2f}, PM {s0.phase_margin_deg:.1f} deg vs torque-level "
                                 f"GM {tq.gain_margin:.2f}, PM {tq.phase_margin_deg:.1f} deg"))
 

@@ -102,10 +102,10 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
                      f"{fmt(po_l)} | {fmt(bl)} |")
         claims.append(dict(claim=f"poly final time, {b:.0f}->{a:.0f} s at {tp:.2f} s", paper=f"{p:.2f} s",
                            measured=f"{fmt(po)} s (printed (16): {fmt(po_l)})",
-                           holds=po is not None and abs(po - p) <= 0.02 + 1e-9))
+                           holds=po is not None and abs(po - p) <= 0.02 + 1e-9, tolerance="|final - paper| <= 0.02 s (two 10 ms steps)"))
         claims.append(dict(claim=f"exp final time, {b:.0f}->{a:.0f} s at {tp:.2f} s", paper=f"{e:.2f} s",
                            measured=f"{fmt(ex_l)} s literal, {fmt(ex_d)} s direct-tau",
-                           holds=ex_l is not None and abs(ex_l - e) <= 0.02 + 1e-9))
+                           holds=ex_l is not None and abs(ex_l - e) <= 0.02 + 1e-9, tolerance="|final - paper| <= 0.02 s (literal law (10))"))
     # polynomial within one step for every step before s < delta; never worse than exponential
     poly = [r for r in rows if r["system"] == "polynomial" and r["reading"] == "consistent"]
     expo = {r["t_step"]: r for r in rows if r["system"] == "exponential" and r["reading"] == "literal"}
@@ -115,9 +115,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     never_worse = all(abs(r["final_time"] - r["deadline_after"]) <= abs(expo[r["t_step"]]["final_time"] - r["deadline_after"]) + 1e-9
                       for r in poly)
     claims.append(dict(claim="polynomial meets a 2 -> 1 s cut within one step, every step time", paper="exactly 1 s",
-                       measured=f"worst |error| {worst_down:.3f} s", holds=worst_down <= DT + 1e-9))
+                       measured=f"worst |error| {worst_down:.3f} s", holds=worst_down <= DT + 1e-9, tolerance="|final - 1 s| <= one step (0.01 s) at every step time"))
     claims.append(dict(claim="polynomial error never worse than exponential's", paper="outperforms",
-                       measured=f"worst polynomial |error| {worst:.3f} s", holds=never_worse))
+                       measured=f"worst polynomial |error| {worst:.3f} s", holds=never_worse, tolerance="|error| <= the exponential (literal) |error| at every step time"))
     md = ["## step-sweep: Fig. 5", "",
           "A deadline step applied at every 0.05 s, stationary goal (1, 1). Final time = first time "
           "`|g - x| < 0.01 |g - x0|`. Readings: " + "; ".join(f"**{s} ({r})**: {READING_NOTES[(s, r)]}" for s, r in READINGS) + ".",
