@@ -28,8 +28,9 @@ def _pair(robot, orientation=0.0, **kw):
 
 def test_ci_builds_the_compiled_module():
     """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
-    if not os.environ.get("CI"):
-        pytest.skip("outside CI the compiled module is optional")
+    if not os.environ.get("CI") and tsid._glue is None:
+        pytest.skip("wbc_dmp.control._glue is not built here (no C compiler or Python headers?); "
+                    "outside CI it is optional")
     assert tsid._glue is not None, "wbc_dmp.control._glue was not built (no C compiler or Python headers?)"
     assert tsid.ACCELERATED
 

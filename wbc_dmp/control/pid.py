@@ -4,7 +4,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy._core.umath import clip as _clip   # the ufunc: np.clip's wrapper costs ~1 µs more
 
 from .config import PidConfig
 
@@ -140,7 +139,8 @@ class CartesianPid:
             return out
         S = self._S
         S += self._e
-        _clip(S, self._neg_lim_s, self._lim_s, out=S)
+        # two public ufuncs (0.5 µs): np.clip's wrapper costs ~1 µs more; numpy._core.umath.clip is private
+        np.minimum(np.maximum(S, self._neg_lim_s, out=S), self._lim_s, out=S)
         self._G.dot(self._z, out=out)
         return out
 

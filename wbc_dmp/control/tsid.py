@@ -80,7 +80,6 @@ from enum import IntEnum
 
 import numpy as np
 import pinocchio as pin
-from numpy._core.umath import clip as _clip
 import proxsuite
 
 from ..robot.model import Robot
@@ -500,7 +499,8 @@ class TsidController:
                 tau += self._h
                 finite = _all_finite(tau.tolist())
                 if finite:
-                    _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
+                    # the public ufuncs: np.clip's wrapper costs ~1 µs more, the private umath.clip is not API
+                    np.minimum(np.maximum(tau, self._neg_tau_max, out=tau), self._tau_max, out=tau)
             if not finite:
                 code = self._decode(TickStatus.BRAKE, dt, tau)
                 self._needs_init = True
