@@ -236,8 +236,8 @@ def test_goal_faster_than_limit_fails_the_checkers():
     out = {}
     for reading, factor in (("printed", 1.2), ("printed", 0.8), ("consistent", 1.2)):
         c = np.array([factor * lim, 0.0])
-        r = rollout_linear_dmp(25.0, 0.01, K, D, [0.0, 0.0], lambda t: np.array([1.0, 1.0]) + c * t,
-                               tau=tau, reading=reading, goal_dot=lambda t: c)
+        r = rollout_linear_dmp(25.0, 0.01, K, D, [0.0, 0.0], lambda t, c=c: np.array([1.0, 1.0]) + c * t,
+                               tau=tau, reading=reading, goal_dot=lambda t, c=c: c)
         err = np.linalg.norm(r.goal[-1] - r.x[-1])
         dc = check_lyapunov_decay(r.t, r.s, r.tau, r.x, r.v, r.goal, K, D, goal_dot=r.goal_dot)
         out[(reading, factor)] = (err, dc)

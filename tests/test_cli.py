@@ -77,8 +77,8 @@ def test_user_mistakes_are_one_line_usage_errors(files):
     procs = []
     for args, sub, need in BAD:   # all at once: each is a fresh interpreter
         args = [a.format(d=files) for a in args]
-        procs.append((args, sub, need, _popen(args, cwd=files), time.monotonic()))
-    for args, sub, need, proc, t0 in procs:
+        procs.append((args, sub, need, _popen(args, cwd=files)))
+    for args, sub, need, proc in procs:
         out, err = proc.communicate(timeout=120)
         lines = err.strip().splitlines()
         shown = f"wbc-dmp {' '.join(args)}:\n{err}"

@@ -3,7 +3,6 @@ same QP data, same torques, same fault handling, tick after tick."""
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 
 import numpy as np
 import pytest

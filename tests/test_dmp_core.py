@@ -101,8 +101,8 @@ def test_discretisation_matches_matrix_exponential():
             A = np.array([[0, 1], [-KD[0], -KD[1]]])
             np.testing.assert_allclose(dsc.P, expm(A * h), rtol=1e-7, atol=1e-10)
             # first-order-hold input against a fine quadrature
-            g0 = quad_vec(lambda si: expm(A * (h - si))[:, 1], 0, h, epsrel=1e-10)[0]
-            g1 = quad_vec(lambda si: expm(A * (h - si))[:, 1] * si / h, 0, h, epsrel=1e-10)[0]
+            g0 = quad_vec(lambda si, A=A, h=h: expm(A * (h - si))[:, 1], 0, h, epsrel=1e-10)[0]
+            g1 = quad_vec(lambda si, A=A, h=h: expm(A * (h - si))[:, 1] * si / h, 0, h, epsrel=1e-10)[0]
             np.testing.assert_allclose(dsc.G[:, 0] + dsc.G[:, 1], g0, rtol=1e-5, atol=1e-9)
             np.testing.assert_allclose(dsc.G[:, 1], g1, rtol=1e-5, atol=1e-9)
 
@@ -431,7 +431,7 @@ def test_copies_of_a_running_execution_are_independent_and_exact(system):
     for k in range(60):
         g = Y[-1] + 0.01 * (k % 7 == 0)
         ex.step(0.01, 1.5, goal=g, out=ref)
-        for c, r in zip(copies, refs):
+        for c, r in zip(copies, refs, strict=True):
             c.step(0.01, 1.5, goal=g, out=r)
             np.testing.assert_array_equal(r.block, ref.block)
             np.testing.assert_array_equal(c.x, ex.x)

@@ -202,7 +202,6 @@ def test_dmp_follows_a_governed_goal_within_the_stated_acceleration_bound():
     ref = Reference.zeros(3)
     n = int(20 / dt)
     acc = np.empty(n)
-    base = np.empty(n)
     ex2 = dmp.start(10.0, goal=fe.goal.copy())
     ref2 = Reference.zeros(3)
     for k in range(n):

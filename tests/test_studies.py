@@ -2,7 +2,6 @@
 import csv
 import math
 
-import numpy as np
 import pytest
 
 from wbc_dmp.cli import main
@@ -42,7 +41,7 @@ def test_step_sweep_exponential_error_grows_with_step_time(sweep_rows):
         err = [abs(r["final_time"] - after) for r in rr]
         assert err[-1] > err[0] + 0.05
         # non-decreasing up to one control step of jitter
-        assert all(b >= a - DT - 1e-9 for a, b in zip(err, err[1:])), err
+        assert all(b >= a - DT - 1e-9 for a, b in zip(err, err[1:], strict=False)), err
 
 
 def test_literal_readings_fail_as_documented(sweep_rows):

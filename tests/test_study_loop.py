@@ -1,5 +1,4 @@
 """The PID loop model against the simulated UR5, and the loop study's files."""
-import numpy as np
 import pytest
 
 from wbc_dmp.analysis.loop import PIDGains, analyse_loop, compare_step

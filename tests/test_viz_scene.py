@@ -181,7 +181,7 @@ def test_live_view_paths_grow_by_pieces_and_server_ends(ur5):
         s = np.linspace(0, 1, 1001)
         tool = np.c_[0.3 + 0.2 * s, -0.1 + 0.2 * s, 0.3 + 0 * s]  # 0.28 m: ~280 kept points
         drawn = [view.display(q, [0.5, 0, 0.3], [0.48, 0, 0.3], p + 0.01, p, t=ti)
-                 for ti, p in zip(s, tool)]
+                 for ti, p in zip(s, tool, strict=True)]
         view.display(q, None, None, tool[-1], tool[-1], t=1.0, force=True)
         assert 29 <= sum(drawn) <= 32
         n_points = view._paths["tool"].n_points
@@ -193,7 +193,7 @@ def test_live_view_paths_grow_by_pieces_and_server_ends(ur5):
         assert len(pieces) >= 5
         assert all(len(p) <= 50 + 40 for p in pieces.values())  # a piece + one frame's points
         ordered = [pieces[k] for k in sorted(pieces)]
-        for a, b in zip(ordered, ordered[1:]):
+        for a, b in zip(ordered, ordered[1:], strict=False):
             assert np.array_equal(a[-1], b[0])  # contiguous: each piece starts where one ended
         path = np.concatenate([ordered[0]] + [p[1:] for p in ordered[1:]])
         assert len(path) == n_points

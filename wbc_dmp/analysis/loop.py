@@ -443,7 +443,7 @@ def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
     bw_ff = (float("inf") if dt is None else bandwidth(T_ff)) if stable else float("nan")
     reasons = []
     if not stable:
-        where = "max Re(p) = %.4g 1/s" % max_real if dt is None else "max |z| = %.6g" % max_abs
+        where = f"max Re(p) = {max_real:.4g} 1/s" if dt is None else f"max |z| = {max_abs:.6g}"
         reasons.append(f"closed loop unstable ({where}; poles {np.round(poles, 5)})")
     else:
         if not gm > 1.0:

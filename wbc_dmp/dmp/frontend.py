@@ -355,7 +355,7 @@ class TrackerFrontEnd:
             f.events.append((t, "bad_time"))
             return False
         c = self.config
-        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a)]
+        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
         if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
             f.jumps += 1
             f.events.append((t, "jump"))
@@ -374,7 +374,7 @@ class TrackerFrontEnd:
                 self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
-            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v)]
+            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v, strict=True)]
             self._p = xs
         self._raw = xs
         self._t_last = t
@@ -383,7 +383,6 @@ class TrackerFrontEnd:
 
     def _acquire(self, t, xs, kind):
         """Start a track at sample ``xs``: velocity 0 (prior ``speed_prior``), never from a jump."""
-        c = self.config
         self._valid = True
         self._lost = False
         self._p = list(xs)
@@ -458,9 +457,9 @@ class TrackerFrontEnd:
             gd = [0.0] * self.d
         else:
             k, kdot = self._gain(t, deadline)
-            gh = [pi + k * vi for pi, vi in zip(p, v)]
+            gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
             if c.feedback == "goal_used":   # d/dt (p + k v) = (1 + k') v + k a
-                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a)]
+                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
             else:
                 gd = list(v)
         if self.workspace is not None:
@@ -490,18 +489,18 @@ class TrackerFrontEnd:
             return self._gc, self._gcd
         w = self._omega
         h = t - self._t_gh
-        tgt = [a + h * b for a, b in zip(self._gh, tgt_v)] if c.feedback != "none" else self._gh
-        acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd)]
+        tgt = [a + h * b for a, b in zip(self._gh, tgt_v, strict=True)] if c.feedback != "none" else self._gh
+        acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd, strict=True)]
         an = math.hypot(*acc)
         limited = an > c.goal_accel_max
         if limited:
             acc = [x * (c.goal_accel_max / an) for x in acc]
-        gd = [x + dt * a for x, a in zip(gd, acc)]
+        gd = [x + dt * a for x, a in zip(gd, acc, strict=True)]
         vn = math.hypot(*gd)
         if vn > c.goal_speed_max:
             gd = [x * (c.goal_speed_max / vn) for x in gd]
             limited = True
-        g = [x + dt * v for x, v in zip(g, gd)]
+        g = [x + dt * v for x, v in zip(g, gd, strict=True)]
         if self.workspace is not None:   # the filter may overshoot the boundary by a little
             g2, out = self.workspace.project(g)
             if out:

@@ -172,13 +172,13 @@ class GoalEstimator:
             vel = [0.0] * d
             a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
             self._dropout = False
-        self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel)]
+        self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel, strict=True)]
         self.velocity[:] = vel
         if self.position_cutoff_hz == math.inf:
             pos = x   # passed through exactly
         else:
             a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
-            pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos)]
+            pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos, strict=True)]
         self._pos = pos
         self.position[:] = pos
         self._raw = x

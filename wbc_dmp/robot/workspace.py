@@ -65,7 +65,7 @@ class ReachShell:
         return r[i - 1] + w * (r[i] - r[i - 1])
 
     def _polar(self, x):
-        d = [xi - ci for xi, ci in zip(x, self.centre)]
+        d = [xi - ci for xi, ci in zip(x, self.centre, strict=True)]
         n = math.hypot(*d)
         el = math.asin(max(-1.0, min(1.0, d[2] / n))) if n > 0.0 else 0.0
         return d, n, el
@@ -82,7 +82,7 @@ class ReachShell:
         if n <= r:
             return x, False
         k = r / n
-        return [ci + k * di for di, ci in zip(d, self.centre)], True
+        return [ci + k * di for di, ci in zip(d, self.centre, strict=True)], True
 
     def tangential(self, x: list, v: list) -> list:
         """``v`` without its outward radial component at the boundary point ``x``."""
@@ -90,10 +90,10 @@ class ReachShell:
         if n == 0.0:
             return list(v)
         u = [a / n for a in d]
-        vr = sum(a * b for a, b in zip(u, v))
+        vr = sum(a * b for a, b in zip(u, v, strict=True))
         if vr <= 0.0:
             return list(v)
-        return [b - vr * a for a, b in zip(u, v)]
+        return [b - vr * a for a, b in zip(u, v, strict=True)]
 
 
 def _orientation_family(robot, q_ref):

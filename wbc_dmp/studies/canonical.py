@@ -24,10 +24,10 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     rmse = {k: float(np.sqrt(np.mean(np.sum((r.x - Y) ** 2, axis=1)))) for k, r in runs.items()}
     # integrated phase against the analytic one (dmpbbo's check)
     phase_err = {k: float(np.max(np.abs(r.s - m.phase.analytical_solution(r.t, m.tau_demo))))
-                 for (k, r), m in zip(runs.items(), (exp_dmp, poly_dmp))}
+                 for (k, r), m in zip(runs.items(), (exp_dmp, poly_dmp), strict=True)}
 
     files = [write_csv(d / "results.csv", ["t", "s_exponential", "s_polynomial", "s_eq17_printed"],
-                       zip(tt, s_exp, s_poly, s_17))]
+                       zip(tt, s_exp, s_poly, s_17, strict=True))]
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     ax[0].plot(tt, s_exp, "r", label="exponential (2), tau = T")
     ax[0].plot(tt, s_poly, "b", label="polynomial (15)-(16), consistent")
@@ -37,14 +37,14 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     ax[0].set_title("(a) canonical systems")
     ax[0].legend(fontsize=7)
     ax[1].plot(Y[:, 0], Y[:, 1], "k", lw=3, alpha=0.3, label="demonstration")
-    for (k, r), c in zip(runs.items(), "rb"):
+    for (k, r), c in zip(runs.items(), "rb", strict=True):
         ax[1].plot(r.x[:, 0], r.x[:, 1], c + "--", lw=1, label=f"{k} DMP (RMSE {1000 * rmse[k]:.1f} mm)")
     ax[1].set_aspect("equal")
     ax[1].set_title("(b) learned DMPs")
     ax[1].legend(fontsize=7)
     for j in range(2):
         ax[2].plot(t, Y[:, j], "k", lw=3, alpha=0.3)
-        for (k, r), c in zip(runs.items(), "rb"):
+        for (_k, r), c in zip(runs.items(), "rb", strict=True):
             ax[2].plot(r.t, r.x[:, j], c + "--", lw=1)
     ax[2].set_xlabel("t (s)")
     ax[2].set_title("(b) against time (grey: demo)")

@@ -98,7 +98,7 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
         jobs.append(dict(method=f"{name}, dt = 2 ms", t=0.0, ex=dmp.start(T),
                          reps=max(baseline_reps // 4, 10) if base else reps, window=5 if base else 20, dt=0.002))
     rows = []
-    for j, ts in zip(jobs, _time_interleaved(jobs, T)):
+    for j, ts in zip(jobs, _time_interleaved(jobs, T), strict=True):
         ts = ts * 1e6
         rows.append(dict(method=j["method"], t=j["t"], remaining=T - j["t"], median_us=float(np.median(ts)),
                          p99_us=float(np.percentile(ts, 99)), n=len(ts)))

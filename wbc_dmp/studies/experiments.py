@@ -118,7 +118,7 @@ def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
+    for a, n in zip(ax[0], names, strict=True):
         a.plot(traces[n]["t"], traces[n][key], "k" if mark is None else "b")
         if mark is not None:
             a.axvline(mark(n), color="g", ls="--", lw=0.8)
@@ -170,7 +170,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     workers = 1 if quick else min(2, os.cpu_count() or 1)
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
-            for job, res in zip(jobs, pool.map(_job, jobs)):
+            for job, res in zip(jobs, pool.map(_job, jobs), strict=True):
                 results[job[:4]] = res
                 bar.update()
             for res in pool.map(_fault_job, faults):
@@ -224,7 +224,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     files += [d / "fig8_deadlines.png", d / "fig9_paths.png", d / "fig10_phase.png"]
     # the goal near the deadline: target, goal used, DMP (distance to the final target position)
     fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
+    for a, n in zip(ax[0], names, strict=True):
         tr, T = traces[n], exps[n].desired
         m = (tr["t"] > T - 4.0) & (tr["t"] < T + 1.0)
         gT = tr["target"][np.argmin(np.abs(tr["t"] - T))]

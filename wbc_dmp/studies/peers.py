@@ -581,10 +581,10 @@ def summarise(rows) -> list[dict]:
                 out.append(dict(method=name, family=f, unsupported=rr[0]["note"]))
                 continue
             arr = [r["arrival_error_s"] for r in rr if r["converged"]]
-            def mx(k):
+            def mx(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return max(v) if v else math.nan
-            def mean(k):
+            def mean(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return float(np.mean(v)) if v else math.nan
             pool = np.concatenate([r["_step_us"] for r in rr])

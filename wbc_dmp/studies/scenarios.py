@@ -13,7 +13,7 @@ import numpy as np
 
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import DT, READINGS, dmp, demo, final_time_to_target, fmt
+from .setup import DT, dmp, demo, final_time_to_target, fmt
 
 HEADER = ["scenario", "target", "seed", "system", "reading", "desired_time", "final_time"]
 SYSTEMS = [("exponential", "literal"), ("exponential", "direct-tau"), ("polynomial", "consistent")]
@@ -60,7 +60,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     # Fig. 2: deadline profiles
     tt = np.arange(0.0, 4.0, DT)
     fig, ax = plt.subplots(1, 4, figsize=(13, 2.8), sharey=True)
-    for a, sc in zip(ax, scen.values()):
+    for a, sc in zip(ax, scen.values(), strict=True):
         a.plot(tt, [sc(x) for x in tt], "k")
         a.set_title(f"{sc.name}: {sc.description}", fontsize=8)
         a.set_xlabel("t (s)")
@@ -73,7 +73,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     fig3, ax3 = plt.subplots(1, 4, figsize=(13, 3.0), sharey=True)
     fig4, ax4 = plt.subplots(1, 4, figsize=(13, 3.6))
     for j, sc in enumerate(scen.values()):
-        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb"):
+        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb", strict=True):
             row, run_, goal, ideal = simulate(s, r, sc, "moving", 0, keep=True)
             ax3[j].plot(run_.t, run_.s, c, label=f"{s}")
             ax3[j].plot(ideal.t, ideal.s, c + "--", lw=0.8)

@@ -524,7 +524,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     b.set_ylabel("steady |g - x| / (mu |g0 - x0|)")
     b.set_title("Real DMP rollouts, goal_feedback='printed'", fontsize=9)
     handles, labels = b.get_legend_handles_labels()
-    uniq = dict(zip(labels, handles))
+    uniq = dict(zip(labels, handles, strict=True))
     b.legend(uniq.values(), uniq.keys(), fontsize=6)
     b.grid(alpha=0.3)
     fig.savefig(d / "fig_speed_limit.png", dpi=110)
@@ -635,8 +635,8 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     mu_d = MU * float(np.linalg.norm(demo()[1][-1] - demo()[1][0]))
     md += ["",
            "Findings:", "",
-           f"* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
-           f"[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
+           "* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
+           "[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
            f"* (b') The polynomial phase is **not** contracting in s above delta: d(sdot)/ds = +1/(alpha tau s^2) "
            f"> 0: up to {pj_poly:+.4g} 1/s on the 10 ms samples, {sup_poly:.4g} 1/s as s -> delta+ "
            "(two phases drift apart: s1^2 - s2^2 is constant in phase time). "
@@ -727,7 +727,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
               "(x ahead of the goal) that the dt/2 delay partly cancels, which moves the limit up by "
               f"{(an[0]['limit_sampled'] / an[0]['limit_analytic'] - 1) * 100:.0f} % at tau = 0.5 s. "
               if bad else "")
-           + (f"On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
+           + ("On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
               + ", ".join(f"{r['steady_error'] / mu_d:.3f}" for r in samp) + " tol). " if samp else "")
            + (f"At the paper's top speed (0.5 m/s per DOF, tau = 2 s) the printed reading settles at "
               f"{ps[0]['steady_error'] / mu_d:.2f} tol, the consistent one at {ps[1]['steady_error'] / mu_d:.2f} tol." if ps else ""),
@@ -892,7 +892,7 @@ def step_cost(quick: bool = False) -> dict:
         names.append(tm)
     times = _time_interleaved(jobs, 2.0)
     return {n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
-            for n, ts in zip(names, times)}
+            for n, ts in zip(names, times, strict=True)}
 
 
 # ------------------------------------------------------------------------------------ part 6
@@ -984,7 +984,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     axs = fig.subplots(2, 3)
     fig.subplots_adjust(left=0.05, right=0.99, bottom=0.07, top=0.95, wspace=0.22, hspace=0.3)
     by = {(r["case"], r["tau_model"]): r for r in rows}
-    for ax, case in zip(axs[0], ("position", "moving goal: phase", "printed (21): phase")):
+    for ax, case in zip(axs[0], ("position", "moving goal: phase", "printed (21): phase"), strict=True):
         for tm, col in (("held", "tab:red"), ("feedback", "tab:blue")):
             r = by.get((case, tm))
             if r is None:

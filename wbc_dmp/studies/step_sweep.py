@@ -66,7 +66,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     styles = {"exponential": "r", "polynomial": "b", "baseline": "k"}
-    for ax, (before, after) in zip(axes, [(2.0, 1.0), (2.0, 3.0)]):
+    for ax, (before, after) in zip(axes, [(2.0, 1.0), (2.0, 3.0)], strict=True):
         for (system, reading) in READINGS:
             rr = [r for r in rows if r["system"] == system and r["reading"] == reading
                   and r["deadline_after"] == after]
@@ -76,7 +76,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
             ax.plot([r["t_step"] for r in rr], [r["final_time"] for r in rr], styles[system] + ("o-" if default else "x:"),
                     ms=3, lw=1.2 if default else 0.8, alpha=1.0 if default else 0.6, label=f"{system} ({reading})")
         ax.axhline(after, color="g", lw=0.8, ls="--", label=f"desired {after:.0f} s")
-        for tp, b, a, e, p in PAPER:
+        for tp, _b, a, e, p in PAPER:
             if a == after:
                 ax.plot([tp, tp], [e, p], "s", mfc="none", color="orange", ms=7)
         ax.set_xlabel("time of the step (s)")

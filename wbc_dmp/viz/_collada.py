@@ -201,7 +201,7 @@ def _fan_corners(vcount: np.ndarray) -> np.ndarray:
     """Corner indices that fan-triangulate polygons of ``vcount`` corners each."""
     starts = np.r_[0, np.cumsum(vcount)[:-1]]
     out = []
-    for s, c in zip(starts, vcount):
+    for s, c in zip(starts, vcount, strict=True):
         for k in range(1, c - 1):
             out.extend((s, s + k, s + k + 1))
     return np.array(out, dtype=np.int64)
