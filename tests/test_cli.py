@@ -218,3 +218,19 @@ def test_report_marks_timings_and_missing_peers(tmp_path):
                  p99_us=float("nan"), n=0)]
     table = cost.format_table(rows)
     assert "| movement_primitives | — | not installed | not installed | — |" in table and "nan" not in table
+
+
+# ------------------------------------------------------------------ studies/: one short script per figure or table
+def test_every_study_has_a_top_level_script(tmp_path):
+    scripts = {p.name: re.search(r'main\(\["study", "([a-z-]+)"', p.read_text())
+               for p in sorted((ROOT / "studies").glob("*.py")) if p.name != "make_demo.py"}
+    named = {name: m.group(1) for name, m in scripts.items() if m}
+    assert set(named) == set(scripts), "a script in studies/ that runs no study"
+    assert sorted(set(named.values())) == sorted(cli.STUDIES)
+    assert all(len(p.read_text().splitlines()) <= 15 for p in (ROOT / "studies").glob("*.py"))   # the package keeps the logic
+    readme = (ROOT / "README.md").read_text()
+    assert all(f"studies/{name}" in readme for name in scripts)
+    out = subprocess.run([sys.executable, str(ROOT / "studies" / "fig1_canonical.py"), "--out", str(tmp_path),
+                          "--quick", "--no-progress"], env=ENV, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "canonical" / "fig1_canonical.png").is_file() and (tmp_path / "REPORT.md").is_file()

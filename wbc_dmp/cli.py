@@ -159,7 +159,7 @@ def _figure_suffixes() -> tuple[str, ...]:
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line usage on errors: ``usage: ...`` then ``prog: error: ...``."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str):
         usage = self.format_usage().split(":", 1)[1].strip().splitlines()[0].strip()
         self.exit(2, f"usage: {usage} (see {self.prog} --help)\n{self.prog}: error: {message}\n")
 
@@ -174,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     p.add_argument("--debug", action="store_true",
                    help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{study,bench,run}", parser_class=_Parser)
@@ -331,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     p = build_parser()
     a = p.parse_args(argv)
     cmd = {"study": _study, "bench": _bench, "run": _run}[a.cmd]
-    sub = p._subparsers._group_actions[0].choices[a.cmd]  # type: ignore[union-attr]
+    sub = next(x for x in p._actions if isinstance(x, argparse._SubParsersAction)).choices[a.cmd]
     try:
         return cmd(a)
     except UsageError as exc:

@@ -425,7 +425,7 @@ def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
     if stable:
         if dt is None:
             T_end = 20.0 / max(-max_real, 1e-6)
-            tt = np.linspace(0.0, T_end, 20001)
+            tt: np.ndarray = np.linspace(0.0, T_end, 20001)
         else:
             n = int(np.ceil(20.0 / max(-np.log(max(max_abs, 1e-12)), 1e-6))) + 50
             tt = np.arange(min(max(n, 200), 200000)) * dt

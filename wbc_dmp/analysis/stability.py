@@ -1526,8 +1526,8 @@ class MeasuredContraction(RateComparison):
 
     certificate_rate: float = np.nan
     n_samples: int = 0
-    dist: np.ndarray = None
-    dist_pred: np.ndarray = None
+    dist: np.ndarray | None = None
+    dist_pred: np.ndarray | None = None
     reason: str = ""
 
 
@@ -1682,8 +1682,8 @@ class MeasuredPhaseContraction(RateComparison):
     reason : str
     """
 
-    dist: np.ndarray = None
-    dist_pred: np.ndarray = None
+    dist: np.ndarray | None = None
+    dist_pred: np.ndarray | None = None
     reason: str = ""
 
 
@@ -1837,7 +1837,8 @@ class LinearStep:
                              f"{self.goal.shape}, {self.v.shape}")
         self.t, self.s = 0.0, 0.0
         self.final_time, self.deadline_missed = None, False
-        self._dt, self._M = None, None
+        self._dt: float | None = None
+        self._M: np.ndarray | None = None
 
     def step(self, dt: float, deadline: float, goal=None, goal_velocity=None):
         """Advance by ``dt`` [s]; ``deadline`` and ``goal_velocity`` are ignored, ``goal`` must be at rest."""

@@ -218,7 +218,7 @@ class JointAccelerationBounds:
         self._neg_b2 = -np.concatenate([self.brake_accel, self.brake_accel])
         self.crossings = 0
         self.dt = -1.0
-        self._A = None
+        self._A: np.ndarray = None  # type: ignore[assignment]  # built by set_dt below
         self.set_dt(dt)
 
     def set_dt(self, dt: float) -> None:
@@ -248,7 +248,7 @@ class JointAccelerationBounds:
             -0.5 * b,
         ])
         Ac = np.hstack([A, c[:, None]])    # acts on [q; v; 1]
-        if getattr(self, "_A", None) is None:
+        if self._A is None:
             self._A = np.ascontiguousarray(Ac)
         else:
             self._A[:] = Ac   # in place: the compiled controller path holds this buffer

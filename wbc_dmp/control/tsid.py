@@ -77,6 +77,7 @@ import os
 import time
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -88,7 +89,7 @@ from .limits import JointAccelerationBounds, _resolve
 from .pid import CartesianPid, _all_finite
 
 try:
-    from . import _glue
+    from . import _glue  # type: ignore[attr-defined]  # the compiled extension, when built
 except ImportError:  # not built (no C compiler at install): the numpy implementation is used
     _glue = None
 
@@ -634,7 +635,7 @@ class TsidController:
         """:meth:`_build` with the arithmetic in ``_glue`` (same stages, same buffers)."""
         if prof:
             t0 = time.perf_counter_ns()
-        glue = self._glue
+        glue: Any = self._glue   # not None on this path
         try:
             crossed = glue.state(q, v)
         except (TypeError, ValueError, BufferError):

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -185,7 +186,7 @@ class FrontEndConfig:
     def paper(cls, **overrides) -> "FrontEndConfig":
         """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
         velocity estimate (the project's first implementation), no governor."""
-        base = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
+        base: dict[str, Any] = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
         base.update(overrides)
         return cls(**base)
 
@@ -482,6 +483,7 @@ class TrackerFrontEnd:
         ``|ġ| <= v_max``, semi-implicit Euler; ĝ is extrapolated from its last evaluation at the
         estimate's velocity. Returns (g, ġ) as lists."""
         c = self.config
+        amax: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
         g, gd = self._gc, self._gcd
         tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
         if not all(map(math.isfinite, g)):   # first goal: start on it, at its velocity
@@ -492,9 +494,9 @@ class TrackerFrontEnd:
         tgt = [a + h * b for a, b in zip(self._gh, tgt_v, strict=True)] if c.feedback != "none" else self._gh
         acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd, strict=True)]
         an = math.hypot(*acc)
-        limited = an > c.goal_accel_max
+        limited = an > amax
         if limited:
-            acc = [x * (c.goal_accel_max / an) for x in acc]
+            acc = [x * (amax / an) for x in acc]
         gd = [x + dt * a for x, a in zip(gd, acc, strict=True)]
         vn = math.hypot(*gd)
         if vn > c.goal_speed_max:
@@ -522,7 +524,7 @@ class _SharedKalman:
         self.R = cfg.noise_std ** 2
         self.P0 = np.diag([self.R, cfg.speed_prior ** 2, cfg.accel_prior ** 2][:self.n])
         self._dt = math.nan
-        self.X = None
+        self.X: np.ndarray | None = None
         self.P = self.P0.copy()
 
     def _model(self, dt):
@@ -540,8 +542,8 @@ class _SharedKalman:
         return self._F, self._Q
 
     def start(self, x: list) -> None:
-        self.X = np.zeros((self.n, len(x)))
-        self.X[0] = x
+        self.X = X = np.zeros((self.n, len(x)))
+        X[0] = x
         self.P = self.P0.copy()
 
     def _step_cov(self, P, dt):

@@ -55,7 +55,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str) -> T:
     """
     if not isinstance(data, Mapping):
         raise ValueError(f"{where}: expected a table, got {data!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # cls: a dataclass type
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(
@@ -149,7 +149,7 @@ def check_vector(
     """
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
         try:  # accept numpy arrays
-            value = tuple(value)  # type: ignore[arg-type]
+            value = tuple(value)
         except TypeError:
             raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from None
     if len(value) != n:

@@ -33,7 +33,7 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     e = experiments()["E-3"]
     t_end = min(max(n_ticks / rate_hz, 1.0), e.t_end)
     log = make_loop(rate_hz, seed, profile=True).run(e.deadline, t_end, profile=True)
-    stages = {n: _stats(log.stage_us[:, i]) for i, n in enumerate(log.stage_names)}
+    stages = {n: _stats(log.stage_us[:, i]) for i, n in enumerate(log.stage_names)}  # type: ignore[index]
     stages["tick"] = _stats(log.tick_us)
     plain = make_loop(rate_hz, seed).run(e.deadline, t_end)
     res = dict(stages=stages, n=len(log.t), rate_hz=rate_hz, realtime=t_end / plain.wall_s, wall_s=plain.wall_s,
@@ -58,7 +58,7 @@ def plot(res: dict, path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     lo, hi = 15.0, 600.0
-    bins = np.geomspace(lo, hi, 70)
+    bins = np.geomspace(lo, hi, 70).tolist()   # bin edges (a list, as Axes.hist types them)
     t, fresh = np.clip(res["tick_us"], lo, hi * 0.999), res["fresh"]   # outliers land in the end bins
     if res["baseline"] is not None:
         ax.hist(np.clip(res["baseline"]["tick_us"], lo, hi * 0.999), bins, histtype="step", color="gray", lw=1.2,

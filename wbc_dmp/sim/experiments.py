@@ -14,6 +14,7 @@ robot), sensed at 60 Hz with 0.25 mm noise.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -42,7 +43,7 @@ SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time",
 @dataclass(frozen=True)
 class Experiment:
     name: str
-    deadline: object
+    deadline: Callable[[float], float]
     desired: float
     description: str
     t_end: float
@@ -158,7 +159,7 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
                 tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)),
                 seed=seed if seed is not None else "", phase_end_time=phase_end_time(log),
                 ideal_final_time=ideal, arrival_error=final - ideal,
-                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),
+                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
                 tracker_lost=math.nan if lost is None else float(lost),
                 target_unreachable=math.nan if unreach is None else float(unreach))
 
@@ -264,7 +265,8 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
     robot = robot or load_ur5()
     base = dmp or experiment_dmp()
     run_dmp = base.with_config(goal_estimate="external")
-    target = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
+    target: HandTarget | StaticTarget = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed,
+                                                   speed_max=0.02)
     if still:
         target = StaticTarget(target.position(e.desired))
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed)

@@ -178,7 +178,7 @@ class ClosedLoop:
         goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
-        ref_block = ref.block.reshape(9)   # rows x, xd, xdd: the controller reads them in one piece
+        ref_block = ref.block.reshape(9)  # type: ignore[union-attr]  # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
         gvel = fe.goal_velocity if fe.config.feedback != "none" else None
         if profile:
@@ -187,7 +187,7 @@ class ClosedLoop:
             log.stage_us = np.zeros((n, len(log.stage_names)))
         wall0 = time.perf_counter()
         perf = time.perf_counter
-        samples = [None] * (int(math.ceil(dt / sensor.period)) + 2)
+        samples: list = [None] * (int(math.ceil(dt / sensor.period)) + 2)
         # the true target is logged in one pass after the run when the model allows it,
         # unless a live viewer needs it tick by tick
         batch_target = on_tick is None and hasattr(sensor.target, "positions")
@@ -226,7 +226,7 @@ class ClosedLoop:
             c1 = perf()
             log.tick_us[k] = (c1 - c0) * 1e6
             if profile:
-                row = log.stage_us[k]
+                row = log.stage_us[k]  # type: ignore[index]  # allocated when profile
                 row[0] = (ca - c0) * 1e6
                 row[1] = (c1 - cb) * 1e6
                 if ctrl.profile:
@@ -244,7 +244,7 @@ class ClosedLoop:
                 log.target[k] = sensor.target.position(t)
             log.goal_meas[k] = fe.position
             log.goal_used[k] = ex.goal
-            log.goal_vel[k] = fe.goal_velocity
+            log.goal_vel[k] = fe.goal_velocity  # type: ignore[index]  # allocated by RunLog.empty
             log.deadline[k] = T_hat
             log.status[k] = int(ctrl.status)
             if on_tick is not None:

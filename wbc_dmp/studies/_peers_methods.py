@@ -59,6 +59,7 @@ Choices that could be disputed (each is also stated in the REPORT section):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -439,7 +440,7 @@ def make_methods(t_demo, Y_demo, dmps: dict, variants: dict | None = None, only=
         name -> adapter, or name -> ``Unsupported`` (the reason) when it cannot be built.
     """
     variants = variants or {}
-    out = {}
+    out: dict[str, Any] = {}
     for name in only:
         try:
             if name.startswith("wbc-dmp"):

@@ -129,7 +129,7 @@ def _peer_movement_primitives(t, Y, reps, n_kernels):
                 median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
 
 
-def ratios(rows) -> list[tuple[float, float, float]]:
+def ratios(rows) -> list[tuple[str, float, float]]:
     """(t, baseline median / exponential median, baseline median / polynomial median) per t."""
     by = {(r["method"], round(r["t"], 6)): r for r in rows}
     out = []

@@ -47,7 +47,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -115,7 +117,7 @@ class Task:
     name: str
     family: str
     dt: float
-    deadline: object
+    deadline: Callable[[float], float]
     final: float
     demo: str
     goal: np.ndarray
@@ -206,7 +208,7 @@ def run_task(task: Task, methods: dict, start: np.ndarray) -> dict:
     """
     n, d, dt = task.n, task.goal.shape[1], task.dt
     live = {k: m for k, m in methods.items() if not isinstance(m, Exception)}
-    tr = {}
+    tr: dict[str, dict[str, Any]] = {}
     for name, m in live.items():
         m.reset(start, task.goal[0], task.deadline(0.0))
         X = np.full((n, 3, d), np.nan)
@@ -729,8 +731,8 @@ CHOICES = """How each method is used (every choice that could be disputed):
 def _claims(rows) -> list[dict]:
     by = {(r["method"], r["task"]): r for r in rows}
     claims = []
-    feasible = [by.get(("ruckig", f"{k}-stationary")) for k in ("S-1", "S-3")]
-    feasible = [r for r in feasible if r is not None and r.get("converged") is True]
+    found = [by.get(("ruckig", f"{k}-stationary")) for k in ("S-1", "S-3")]
+    feasible = [r for r in found if r is not None and r.get("converged") is True]
     if feasible:
         worst = max(r["error_at_deadline_mm"] for r in feasible)
         claims.append(dict(claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
@@ -744,7 +746,7 @@ def _claims(rows) -> list[dict]:
         claims.append(dict(claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
                            "limits is late on the later ones", paper="-", measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
                            holds=worst_p <= DT + 1e-9 and worst_r > DT, tolerance="polynomial's worst |error| <= one step (0.01 s) and Ruckig's worst > 0.01 s"))
-    jerk = {}
+    jerk: dict[str, dict[str, list[float]]] = {}
     for r in rows:
         if isinstance(r.get("max_jerk"), float) and math.isfinite(r["max_jerk"]):
             f = family_of(r["task"])

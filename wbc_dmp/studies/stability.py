@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -72,6 +73,9 @@ from ..dmp import Dmp
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
 from .setup import BASE, DEFAULT_READING, DT, MU, READINGS, demo, dmp
+
+if TYPE_CHECKING:
+    from ..analysis.loop import LoopAnalysis
 
 NAME = "stability"
 HEADER = ["part", "scenario", "target", "seed", "system", "claim", "holds", "value", "detail"]
@@ -318,7 +322,7 @@ def speed_rollout(system: str, T_hat: float, speed: float, goal_feedback: str = 
     after = r.t >= T_hat - 1e-9
     tau_s = float(r.tau[-1])
     K, D = m.config.K, m.config.damping
-    reading = "consistent" if goal_feedback == "scaled" else "printed"
+    reading: Literal["consistent", "printed"] = "consistent" if goal_feedback == "scaled" else "printed"
     per_a = abs(float(steady_state_tracking_error(K, D, tau_s, 1.0, reading)))
     lim = mu_d / per_a if per_a > 0 else math.inf
     per_s = abs(float(sampled_steady_error(K, D, tau_s, 1.0, reading)))
@@ -573,7 +577,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         w = worst(v for _, v, _ in vals)
         return f"{ok}/{len(vals)} ({_f(float(w))})", ok == len(vals)
 
-    groups = {}
+    groups: dict = {}
     for c in checks:
         groups.setdefault((c["scenario"], c["target"], c["system"]), []).append(c)
     for (sc, tg, sy), g in groups.items():
@@ -761,7 +765,7 @@ GOAL_SPEED = (0.2, 0.1)    #: constant goal velocity of the moving-goal pairs [m
 CONTRACTION_HEADER = ["case", "tau_model", "predicted_rate", "measured_rate", "contracting",
                       "certificate_rate", "agrees", "quantity", "t_start", "t_stop", "detail"]
 #: case -> (displacement, target, goal_feedback of (21))
-REAL_CASES = {
+REAL_CASES: dict[str, tuple[dict, str, str]] = {
     "position": (dict(dx=DX), "stationary", "scaled"),
     "velocity": (dict(dv=DV), "stationary", "scaled"),
     "phase": (dict(ds=DS), "stationary", "scaled"),
@@ -776,7 +780,8 @@ def tau_model_dmp(tau_model: str, goal_feedback: str = "scaled") -> Dmp:
     """The section IV-A polynomial DMP with the tau model ``"held"`` or ``"feedback"``."""
     key = ("polynomial", goal_feedback, tau_model)
     if key not in _FITTED:
-        _FITTED[key] = Dmp.fit(*demo(), config=BASE, system="polynomial", goal_feedback=goal_feedback,
+        t, Y = demo()
+        _FITTED[key] = Dmp.fit(t, Y, config=BASE, system="polynomial", goal_feedback=goal_feedback,
                                tau_update=TAU_UPDATE[tau_model])
     return _FITTED[key]
 
@@ -913,7 +918,7 @@ def loop_under_limits():
     return compare_under_limits(log, robot, controller_config(STRESS_RATE_HZ).pid), log
 
 
-def servo_rows() -> tuple[dict, list[dict]]:
+def servo_rows() -> tuple[LoopAnalysis, list[dict]]:
     """The torque-level loop at 60 Hz and the paper's position-servo loop on paper.
 
     Returns ``(torque_loop, rows)``: the 60 Hz torque-level LoopAnalysis (gains of
@@ -927,7 +932,7 @@ def servo_rows() -> tuple[dict, list[dict]]:
     tq = analyse_loop(PIDGains(pid.kp[0], pid.kd[0], pid.ki[0]), dt=1.0 / SERVO_RATE_HZ, delay_steps=1)
     same_wc = design_servo_gain(SERVO_RATE_HZ, SERVO_T, w_crossover=tq.w_gain_cross)
     pm45 = design_servo_gain(SERVO_RATE_HZ, SERVO_T, pm_target=45.0)
-    rows = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
+    rows: list[dict] = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
                  loop=same_wc),
             dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45),
             dict(variant="first design, the hold's sample as the only tick (no computational delay)", T_servo=SERVO_T,
@@ -967,7 +972,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
                            [["t_active_start", lim.t_active[0]], ["t_active_end", lim.t_active[1]],
                             ["k_eff_free_p5", lim.k_eff_free[0]], ["k_eff_free_p95", lim.k_eff_free[1]]]
                            + [[k, float(getattr(lim, k))] for k in lim_fields]))
-    srv_all = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
+    srv_all: list[dict] = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
                     Kp=tq.gains.Kp, Ki=tq.gains.Ki, Kd=tq.gains.Kd, gm=tq.gain_margin, pm=tq.phase_margin_deg,
                     wc=tq.w_gain_cross, bw=tq.bandwidth_fb, stable=tq.stable)]
     srv_all += [dict(variant=r["variant"], T_servo=r["T_servo"], Kp=r["loop"].Kp, Ki=r["loop"].Ki, Kd=r["loop"].Kd,

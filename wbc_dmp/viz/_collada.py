@@ -68,7 +68,7 @@ def _read_cached(path: str, mtime_ns: int) -> list[MeshPart]:
     if asset is not None:
         unit = asset.find(f"{_NS}unit")
         if unit is not None and unit.get("meter"):
-            scale = float(unit.get("meter"))
+            scale = float(unit.get("meter") or 1.0)
         axis = asset.find(f"{_NS}up_axis")
         if axis is not None and axis.text:
             up = axis.text.strip()
@@ -186,6 +186,7 @@ def _add_geometry(geometry, T, bindings, ids, chunks) -> None:
         p = positions[uniq[:, 0]] @ R.T + T[:3, 3]
         n = None
         if norm_off is not None:
+            assert normals is not None   # read with the offset
             n = normals[uniq[:, 1]] @ normal_matrix.T
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         faces = inverse.reshape(-1, 3)
@@ -200,7 +201,7 @@ def _add_geometry(geometry, T, bindings, ids, chunks) -> None:
 def _fan_corners(vcount: np.ndarray) -> np.ndarray:
     """Corner indices that fan-triangulate polygons of ``vcount`` corners each."""
     starts = np.r_[0, np.cumsum(vcount)[:-1]]
-    out = []
+    out: list[int] = []
     for s, c in zip(starts, vcount, strict=True):
         for k in range(1, c - 1):
             out.extend((s, s + k, s + k + 1))

@@ -34,8 +34,8 @@ def _bind_tornado_to(host: str) -> None:
     def listen(self, port, address=None, *args, **kwargs):
         return original(self, port, host, *args, **kwargs)
 
-    listen.__wrapped__ = original
-    tornado.web.Application.listen = listen
+    listen.__wrapped__ = original  # type: ignore[attr-defined]
+    tornado.web.Application.listen = listen  # type: ignore[method-assign]
 
 
 def main(argv: list[str]) -> int:
@@ -56,7 +56,7 @@ def main(argv: list[str]) -> int:
     loop = tornado.ioloop.IOLoop.current()
 
     for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
-        loop.asyncio_loop.add_signal_handler(signum, loop.stop)
+        loop.asyncio_loop.add_signal_handler(signum, loop.stop)  # type: ignore[attr-defined]  # AsyncIOMainLoop
 
     orphaned = []
 

@@ -46,7 +46,7 @@ class OfflineWindow:
     def forward_to_websockets(self, frames) -> None:  # noqa: D401 - bridge protocol
         return None
 
-    def _handle(self, frames: list[bytes]) -> bytes:
+    def _handle(self, frames: list[bytes]) -> bytes | None:
         self.zmq_socket.last = None
         ZMQWebSocketBridge.handle_zmq(self, frames)
         return self.zmq_socket.last
@@ -61,7 +61,10 @@ class OfflineWindow:
 
     def get_scene(self) -> str:
         """The self-contained HTML page of the recorded scene (what ``static_html()`` returns)."""
-        return self._handle([b"get_scene"]).decode("utf-8")
+        scene = self._handle([b"get_scene"])
+        if scene is None:
+            raise RuntimeError("meshcat bridge returned no scene")
+        return scene.decode("utf-8")
 
     def get_image(self):
         raise RuntimeError("an offline meshcat scene has no browser; use wbc_dmp.viz.render")

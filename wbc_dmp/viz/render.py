@@ -259,7 +259,7 @@ class Renderer:
 
     def close(self) -> None:
         """Close the browser (Playwright removes its profile directory)."""
-        context, self._context = getattr(self, "_context", None), None
+        context, self._context = getattr(self, "_context", None), None  # type: ignore[assignment]
         if context is not None:
             try:
                 context.close()

@@ -33,6 +33,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 __all__ = ["MeshcatServer", "running_servers", "stop_all_servers"]
 
@@ -41,7 +42,7 @@ _LAUNCHER_MODULE = "wbc_dmp.viz._launcher"
 
 _live: dict[int, "MeshcatServer"] = {}
 _live_lock = threading.RLock()  # re-entrant: the signal handler may run inside a holder
-_previous_handlers: dict[int, object] = {}
+_previous_handlers: dict[int, Any] = {}
 _atexit_registered = False
 
 
@@ -112,7 +113,8 @@ class MeshcatServer:
                 raise
             raise RuntimeError(f"meshcat server did not start: {exc}\n{tail}") from exc
         finally:
-            proc.stdout.close()
+            if proc.stdout is not None:
+                proc.stdout.close()
         return self
 
     def stop(self) -> int | None:
@@ -166,7 +168,7 @@ class MeshcatServer:
 
     def _log_tail(self, n: int = 2000) -> str:
         try:
-            return self.log_path.read_text(errors="replace")[-n:]
+            return self.log_path.read_text(errors="replace")[-n:]  # type: ignore[union-attr]  # None: caught
         except (OSError, AttributeError):
             return ""
 
@@ -200,8 +202,10 @@ def _read_lines(proc: subprocess.Popen, n: int, timeout: float) -> list[str]:
     """Read ``n`` lines from the child's stdout, failing on timeout or early exit."""
     deadline = time.monotonic() + timeout
     buf = b""
+    out = proc.stdout
+    assert out is not None   # started with stdout=PIPE
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        sel.register(out, selectors.EVENT_READ)
         while buf.count(b"\n") < n:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -210,7 +214,7 @@ def _read_lines(proc: subprocess.Popen, n: int, timeout: float) -> list[str]:
                 if proc.poll() is not None:
                     raise RuntimeError(f"server exited with status {proc.returncode}")
                 continue
-            chunk = os.read(proc.stdout.fileno(), 4096)
+            chunk = os.read(out.fileno(), 4096)
             if not chunk:
                 proc.wait(1.0)
                 raise RuntimeError(f"server exited with status {proc.returncode} (got {buf!r})")

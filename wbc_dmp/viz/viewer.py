@@ -97,6 +97,8 @@ class RateLimiter:
 class _TimeoutWindow(ViewerWindow):
     """meshcat's client window with send/receive timeouts on its zmq REQ socket."""
 
+    zmq_socket: zmq.Socket | None
+
     def __init__(self, zmq_url: str, timeout_s: float) -> None:
         self._timeout_ms = int(timeout_s * 1000)
         with contextlib.redirect_stdout(io.StringIO()):  # it prints the URL; LiveView does
@@ -107,12 +109,15 @@ class _TimeoutWindow(ViewerWindow):
                 raise TimeoutError(f"no meshcat server answering at {zmq_url}") from exc
 
     def connect_zmq(self) -> None:
-        if getattr(self, "zmq_socket", None) is not None:
-            self.zmq_socket.close(linger=0)
+        old = getattr(self, "zmq_socket", None)
+        if old is not None:
+            old.close(linger=0)
         super().connect_zmq()
+        sock = self.zmq_socket
+        assert sock is not None   # connect_zmq made it
         for opt in (zmq.RCVTIMEO, zmq.SNDTIMEO):
-            self.zmq_socket.setsockopt(opt, self._timeout_ms)
-        self.zmq_socket.setsockopt(zmq.LINGER, 0)
+            sock.setsockopt(opt, self._timeout_ms)
+        sock.setsockopt(zmq.LINGER, 0)
 
     def send(self, command) -> None:
         try:
@@ -223,6 +228,7 @@ class LiveView:
             elif not server.running:
                 raise ValueError(f"{server!r} is not running")
             zmq_url = server.zmq_url
+        assert zmq_url is not None   # a running server has its URLs
         self.server = server
         try:
             self._window = _TimeoutWindow(zmq_url, timeout_s)
