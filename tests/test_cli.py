@@ -213,7 +213,7 @@ def test_report_marks_timings_and_missing_peers(tmp_path):
     text = path.read_text()
     host = machine().split(" (", 1)[0]
     assert f"13 µs (machine-dependent: measured on {host}" in text and machine() in text
-    assert tolerance_of(claims[0]) == "as stated in the claim" and tolerance_of(claims[1]) == "—"
+    assert tolerance_of(claims[0]) == "step median <= 15 µs" and tolerance_of(claims[1]) == "—"
     rows = [dict(method="movement_primitives (not installed)", t=0.0, remaining=2.0, median_us=float("nan"),
                  p99_us=float("nan"), n=0)]
     table = cost.format_table(rows)

@@ -57,7 +57,7 @@ def test_study_is_listed_and_writes_its_files(study):
     text = report.read_text()
     assert "## stability" in text and "stability/fig_V.png" in text
     for c in res.claims:
-        assert set(c) == {"claim", "paper", "measured", "holds"}
+        assert set(c) == {"claim", "paper", "measured", "holds", "tolerance"}   # tolerance: the test behind holds
         assert isinstance(c["holds"], bool)
 
 

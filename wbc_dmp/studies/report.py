@@ -20,6 +20,7 @@ from pathlib import Path
 SECTION = "SECTION.md"
 CLAIMS = "claims.json"
 REPORT = "REPORT.md"
+_INEQUALITY = re.compile(r"[^:;,]*?(<=|>=|≤|≥|<|>)\s*[-+]?[0-9.]+\s*(x\b|µs|ms|s\b|deg|mm|m\b|%)?")
 _COMPARATOR = re.compile(r"(<=|>=|<|>|≤|≥|=|\bwithin\b|\bexactly\b|\bno\b|\bnever\b|\bevery\b)")
 
 
@@ -79,7 +80,11 @@ def tolerance_of(claim: dict) -> str:
     tol = claim.get("tolerance")
     if tol:
         return str(tol)
-    return "as stated in the claim" if _COMPARATOR.search(str(claim.get("claim", ""))) else "—"
+    text = str(claim.get("claim", ""))
+    m = _INEQUALITY.search(text)
+    if m:   # "E-1..E-4: |final - desired| <= 0.1 s (...)" -> "|final - desired| <= 0.1 s"
+        return m.group(0).strip()
+    return "as stated in the claim" if _COMPARATOR.search(text) else "—"
 
 
 def _cell(text) -> str:
