@@ -3,6 +3,7 @@
 Writes OUT/scenarios/ (CSV and figures) and rebuilds OUT/REPORT.md from every study section in OUT.
 Usage: python studies/fig2_4_scenarios.py [--out OUT] [--quick] [--no-progress] (the same as `wbc-dmp study scenarios`).
 """
+
 import sys
 
 from wbc_dmp.cli import main

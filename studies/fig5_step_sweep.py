@@ -3,6 +3,7 @@
 Writes OUT/step-sweep/ (CSV and figures) and rebuilds OUT/REPORT.md from every study section in OUT.
 Usage: python studies/fig5_step_sweep.py [--out OUT] [--quick] [--no-progress] (the same as `wbc-dmp study step-sweep`).
 """
+
 import sys
 
 from wbc_dmp.cli import main

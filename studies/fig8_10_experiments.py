@@ -3,6 +3,7 @@
 Writes OUT/experiments/ (CSV and figures) and rebuilds OUT/REPORT.md from every study section in OUT.
 Usage: python studies/fig8_10_experiments.py [--out OUT] [--quick] [--no-progress] [--seeds A:B] [--html FILE] (the same as `wbc-dmp study experiments`).
 """
+
 import sys
 
 from wbc_dmp.cli import main

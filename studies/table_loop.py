@@ -3,6 +3,7 @@
 Writes OUT/loop/ (CSV and figures) and rebuilds OUT/REPORT.md from every study section in OUT.
 Usage: python studies/table_loop.py [--out OUT] [--quick] [--no-progress] (the same as `wbc-dmp study loop`).
 """
+
 import sys
 
 from wbc_dmp.cli import main

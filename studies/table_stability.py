@@ -3,6 +3,7 @@
 Writes OUT/stability/ (CSV and figures) and rebuilds OUT/REPORT.md from every study section in OUT.
 Usage: python studies/table_stability.py [--out OUT] [--quick] [--no-progress] (the same as `wbc-dmp study stability`).
 """
+
 import sys
 
 from wbc_dmp.cli import main

@@ -2,6 +2,7 @@
 user mistakes end with status 2 and one line naming the argument, the value and the valid choices
 (no traceback); ``--debug`` shows the traceback; Ctrl-C ends a live run cleanly; ``--help``
 documents every option; REPORT.md keeps every study's section."""
+
 from __future__ import annotations
 
 import argparse
@@ -23,8 +24,16 @@ ENV.pop(cli.DEBUG_ENV, None)
 
 
 def _popen(args, cwd, env=ENV, **kw):
-    return subprocess.Popen([sys.executable, "-m", "wbc_dmp.cli", *args], cwd=cwd, env=env, text=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "wbc_dmp.cli", *args],
+        cwd=cwd,
+        env=env,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +84,7 @@ def test_user_mistakes_are_one_line_usage_errors(files):
     assert len(BAD) >= 15
     before = sorted(p.name for p in files.iterdir())
     procs = []
-    for args, sub, need in BAD:   # all at once: each is a fresh interpreter
+    for args, sub, need in BAD:  # all at once: each is a fresh interpreter
         args = [a.format(d=files) for a in args]
         procs.append((args, sub, need, _popen(args, cwd=files)))
     for args, sub, need, proc in procs:
@@ -89,7 +98,7 @@ def test_user_mistakes_are_one_line_usage_errors(files):
         assert lines[1].startswith(f"{prog}: error: "), shown
         for s in need:
             assert s in lines[1], (s, shown)
-    assert sorted(p.name for p in files.iterdir()) == before   # no output written, no results/ folder
+    assert sorted(p.name for p in files.iterdir()) == before  # no output written, no results/ folder
 
 
 @pytest.mark.parametrize("how", ["flag", "env"])
@@ -133,9 +142,13 @@ def test_help_documents_every_option_with_its_default():
             assert all(str(c) in action.help for c in action.choices), (prog, name, action.help)
         seen += 1
     assert seen >= 15
-    out = subprocess.run([sys.executable, "-m", "wbc_dmp.cli", "run", "--help"], env={**ENV, "COLUMNS": "200"},
-                         capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "wbc_dmp.cli", "run", "--help"],
+        env={**ENV, "COLUMNS": "200"},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "60, 125, 500" in out and "E-1, E-2, E-3, E-4, stress" in out and "default: 125)" in out
 
 
@@ -145,10 +158,13 @@ def test_ctrl_c_ends_a_live_run_cleanly(tmp_path):
     try:
         url = proc.stdout.readline()
         assert url.startswith("viewer: http://127.0.0.1:"), url
-        progress = proc.stderr.readline()   # the first progress line comes with the first tick
+        progress = proc.stderr.readline()  # the first progress line comes with the first tick
         assert re.match(r"view: t = +0\.0 / 53\.0 s", progress), progress
-        servers = [pid for pid in map(int, filter(str.isdigit, os.listdir("/proc")))
-                   if _cmdline(pid).count(str(proc.pid)) and "wbc_dmp.viz._launcher" in _cmdline(pid)]
+        servers = [
+            pid
+            for pid in map(int, filter(str.isdigit, os.listdir("/proc")))
+            if _cmdline(pid).count(str(proc.pid)) and "wbc_dmp.viz._launcher" in _cmdline(pid)
+        ]
         assert len(servers) == 1, servers
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
@@ -176,8 +192,12 @@ def _cmdline(pid: int) -> str:
 def test_run_prints_a_rounded_one_row_table(capsys):
     from wbc_dmp.sim.experiments import SUMMARY_HEADER, format_summary
 
-    row = {k: 0.1 + 1e-12 for k in SUMMARY_HEADER} | {"experiment": "E-3", "final_time": 40.32000000000331,
-                                                       "limit_violations": 0, "tracker_lost": float("nan")}
+    row = {k: 0.1 + 1e-12 for k in SUMMARY_HEADER} | {
+        "experiment": "E-3",
+        "final_time": 40.32000000000331,
+        "limit_violations": 0,
+        "tracker_lost": float("nan"),
+    }
     head, values = format_summary(row).splitlines()
     cells = dict(zip(head.split(), values.split(), strict=True))
     assert list(cells) == SUMMARY_HEADER
@@ -193,9 +213,9 @@ def test_report_keeps_every_study_section(tmp_path):
     for name in ("canonical", "step-sweep"):
         assert (tmp_path / name / "SECTION.md").is_file() and (tmp_path / name / "claims.json").is_file()
         assert f"\n## {name}: " in report
-    assert report.index("## canonical: ") < report.index("## step-sweep: ")   # the study order, not the run order
+    assert report.index("## canonical: ") < report.index("## step-sweep: ")  # the study order, not the run order
     assert "| holds if | holds |" in report and "RMSE to the demonstration < 10 mm" in report
-    assert r"\|final - paper\| <= 0.02 s" in report   # cells escape |
+    assert r"\|final - paper\| <= 0.02 s" in report  # cells escape |
     # re-running one study replaces only its own section
     assert cli.main(["study", "canonical", "--out", str(tmp_path), "--quick", "--no-progress"]) == 0
     again = (tmp_path / "REPORT.md").read_text()
@@ -207,30 +227,58 @@ def test_report_marks_timings_and_missing_peers(tmp_path):
     from wbc_dmp.studies._common import StudyResult
     from wbc_dmp.studies.report import machine, tolerance_of, write_report
 
-    claims = [dict(claim="step median <= 15 µs", paper="-", measured="13 µs", holds=True, machine_dependent=True),
-              dict(claim="a claim without a threshold", paper="-", measured="x", holds=False)]
+    claims = [
+        dict(claim="step median <= 15 µs", paper="-", measured="13 µs", holds=True, machine_dependent=True),
+        dict(claim="a claim without a threshold", paper="-", measured="x", holds=False),
+    ]
     path = write_report(tmp_path, [StudyResult("cost", "## cost: x\n", [], claims)])
     text = path.read_text()
     host = machine().split(" (", 1)[0]
     assert f"13 µs (machine-dependent: measured on {host}" in text and machine() in text
     assert tolerance_of(claims[0]) == "step median <= 15 µs" and tolerance_of(claims[1]) == "—"
-    rows = [dict(method="movement_primitives (not installed)", t=0.0, remaining=2.0, median_us=float("nan"),
-                 p99_us=float("nan"), n=0)]
+    rows = [
+        dict(
+            method="movement_primitives (not installed)",
+            t=0.0,
+            remaining=2.0,
+            median_us=float("nan"),
+            p99_us=float("nan"),
+            n=0,
+        )
+    ]
     table = cost.format_table(rows)
     assert "| movement_primitives | — | not installed | not installed | — |" in table and "nan" not in table
 
 
 # ------------------------------------------------------------------ studies/: one short script per figure or table
 def test_every_study_has_a_top_level_script(tmp_path):
-    scripts = {p.name: re.search(r'main\(\["study", "([a-z-]+)"', p.read_text())
-               for p in sorted((ROOT / "studies").glob("*.py")) if p.name != "make_demo.py"}
+    scripts = {
+        p.name: re.search(r'main\(\["study", "([a-z-]+)"', p.read_text())
+        for p in sorted((ROOT / "studies").glob("*.py"))
+        if p.name != "make_demo.py"
+    }
     named = {name: m.group(1) for name, m in scripts.items() if m}
     assert set(named) == set(scripts), "a script in studies/ that runs no study"
     assert sorted(set(named.values())) == sorted(cli.STUDIES)
-    assert all(len(p.read_text().splitlines()) <= 15 for p in (ROOT / "studies").glob("*.py"))   # the package keeps the logic
+    assert all(
+        len(p.read_text().splitlines()) <= 15 for p in (ROOT / "studies").glob("*.py")
+    )  # the package keeps the logic
     readme = (ROOT / "README.md").read_text()
     assert all(f"studies/{name}" in readme for name in scripts)
-    out = subprocess.run([sys.executable, str(ROOT / "studies" / "fig1_canonical.py"), "--out", str(tmp_path),
-                          "--quick", "--no-progress"], env=ENV, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "studies" / "fig1_canonical.py"),
+            "--out",
+            str(tmp_path),
+            "--quick",
+            "--no-progress",
+        ],
+        env=ENV,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "canonical" / "fig1_canonical.png").is_file() and (tmp_path / "REPORT.md").is_file()

@@ -8,6 +8,7 @@ A claim is a dict ``{"claim", "paper", "measured", "holds"}`` with optional ``"t
 behind "holds": what must be true for "yes") and ``"machine_dependent"`` (a timing: the figure moves with
 the host, so the report names the machine it was measured on).
 """
+
 from __future__ import annotations
 
 import json
@@ -35,8 +36,10 @@ def machine() -> str:
                     break
     except OSError:
         pass
-    return (f"{platform.node() or 'this machine'} ({cpu}, {os.cpu_count() or '?'} logical cores, "
-            f"Python {platform.python_version()})")
+    return (
+        f"{platform.node() or 'this machine'} ({cpu}, {os.cpu_count() or '?'} logical cores, "
+        f"Python {platform.python_version()})"
+    )
 
 
 def _jsonable(c: dict) -> dict:
@@ -53,9 +56,14 @@ def write_section(out: Path, result, quick: bool = False) -> Path:
     d = Path(out) / result.name
     d.mkdir(parents=True, exist_ok=True)
     (d / SECTION).write_text(result.report_md.rstrip() + "\n")
-    meta = dict(name=result.name, seconds=getattr(result, "seconds", None), quick=bool(quick),
-                generated=time.strftime("%Y-%m-%d %H:%M:%S"), machine=machine(),
-                claims=[_jsonable(c) for c in result.claims])
+    meta = dict(
+        name=result.name,
+        seconds=getattr(result, "seconds", None),
+        quick=bool(quick),
+        generated=time.strftime("%Y-%m-%d %H:%M:%S"),
+        machine=machine(),
+        claims=[_jsonable(c) for c in result.claims],
+    )
     (d / CLAIMS).write_text(json.dumps(meta, indent=1, ensure_ascii=False) + "\n")
     return d
 
@@ -82,7 +90,7 @@ def tolerance_of(claim: dict) -> str:
         return str(tol)
     text = str(claim.get("claim", ""))
     m = _INEQUALITY.search(text)
-    if m:   # "E-1..E-4: |final - desired| <= 0.1 s (...)" -> "|final - desired| <= 0.1 s"
+    if m:  # "E-1..E-4: |final - desired| <= 0.1 s (...)" -> "|final - desired| <= 0.1 s"
         return m.group(0).strip()
     return "as stated in the claim" if _COMPARATOR.search(text) else "—"
 
@@ -97,30 +105,43 @@ def write_report(out: Path, results=None, order: list[str] | None = None) -> Pat
     for r in results or []:
         write_section(out, r)
     secs = read_sections(out, order)
-    lines = ["# wbc-dmp report", "",
-             f"Rebuilt {time.strftime('%Y-%m-%d %H:%M:%S')} from the {len(secs)} study section(s) in this folder "
-             "(each study writes `<study>/SECTION.md` and `<study>/claims.json`; running one study replaces only its "
-             "own section).", ""]
+    lines = [
+        "# wbc-dmp report",
+        "",
+        f"Rebuilt {time.strftime('%Y-%m-%d %H:%M:%S')} from the {len(secs)} study section(s) in this folder "
+        "(each study writes `<study>/SECTION.md` and `<study>/claims.json`; running one study replaces only its "
+        "own section).",
+        "",
+    ]
     if secs:
         lines += ["| study | run at | on | seconds | grid |", "|---|---|---|---|---|"]
         for s in secs:
             secs_txt = f"{s['seconds']:.1f}" if isinstance(s.get("seconds"), (int, float)) else "—"
-            lines.append(f"| {s['name']} | {s.get('generated', '—')} | {_cell(s.get('machine', '—'))} | {secs_txt} | "
-                         f"{'quick' if s.get('quick') else 'full'} |")
+            lines.append(
+                f"| {s['name']} | {s.get('generated', '—')} | {_cell(s.get('machine', '—'))} | {secs_txt} | "
+                f"{'quick' if s.get('quick') else 'full'} |"
+            )
         lines.append("")
     claims = [(s, c) for s in secs for c in s["claims"]]
     if claims:
-        lines += ["## Claims at a glance", "",
-                  "\"holds if\" is the test behind yes/no. Timings are machine-dependent: they move with the host "
-                  "and its load, and are marked with the machine they were measured on.", "",
-                  "| study | claim | paper | this implementation | holds if | holds |", "|---|---|---|---|---|---|"]
+        lines += [
+            "## Claims at a glance",
+            "",
+            '"holds if" is the test behind yes/no. Timings are machine-dependent: they move with the host '
+            "and its load, and are marked with the machine they were measured on.",
+            "",
+            "| study | claim | paper | this implementation | holds if | holds |",
+            "|---|---|---|---|---|---|",
+        ]
         for s, c in claims:
             measured = str(c.get("measured", ""))
             if c.get("machine_dependent"):
                 host = str(s.get("machine", "this machine")).split(" (", 1)[0]
                 measured += f" (machine-dependent: measured on {host}, see the table above)"
-            lines.append(f"| {s['name']} | {_cell(c.get('claim', ''))} | {_cell(c.get('paper', ''))} | "
-                         f"{_cell(measured)} | {_cell(tolerance_of(c))} | {'yes' if c.get('holds') else '**no**'} |")
+            lines.append(
+                f"| {s['name']} | {_cell(c.get('claim', ''))} | {_cell(c.get('paper', ''))} | "
+                f"{_cell(measured)} | {_cell(tolerance_of(c))} | {'yes' if c.get('holds') else '**no**'} |"
+            )
         lines.append("")
     for s in secs:
         lines.append(s["md"].rstrip())
