@@ -154,7 +154,10 @@ def test_help_documents_every_option_with_its_default():
 
 @pytest.mark.slow
 def test_ctrl_c_ends_a_live_run_cleanly(tmp_path):
-    proc = _popen(["run", "E-1", "--view"], cwd=tmp_path)
+    # SIGINT at its default in the child even when this test runs where it is ignored (a background job)
+    proc = _popen(
+        ["run", "E-1", "--view"], cwd=tmp_path, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)
+    )
     try:
         url = proc.stdout.readline()
         assert url.startswith("viewer: http://127.0.0.1:"), url
