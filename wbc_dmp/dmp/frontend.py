@@ -45,8 +45,9 @@ The fault ladder (each a recorded outcome, never an exception):
   acceleration bounded by ``goal_accel_max`` and its speed by ``goal_speed_max``; (21) is fed the
   filter's own velocity. Since the reference's response to the goal's acceleration has an
   L-infinity gain of ``1 + 2 e⁻²`` (:func:`goal_acceleration_gain`), the goal's motion adds at
-  most 1.27 ``goal_accel_max`` to ``|ẍ_ref|``: after a 1 m jump, a re-acquisition, a deadline
-  jump that moves (22), or a projection onto the workspace alike.
+  most 1.27 ``goal_accel_max`` to ``|ẍ_ref|`` (plus ``push_accel`` for handing the goal over
+  only when holding it would show): after a 1 m jump, a re-acquisition, a deadline jump that
+  moves (22), or a projection onto the workspace alike.
 """
 from __future__ import annotations
 
@@ -57,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from ._validate import choice, positive
-from .goal import GoalFaults
+from .goal import GoalFaults, read_sample
 
 __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]
 
@@ -132,11 +133,14 @@ class FrontEndConfig:
     goal_filter_hz : float
         Bandwidth of the governor's critically damped goal filter (Hz); with the estimate's
         velocity fed forward it lags a target accelerating at a by ``a / ω²`` only.
-    push_tol, push_tol_time : float
-        Between estimates the governor's goal is handed to the DMP only when it has moved by more
-        than ``push_tol`` (m), or its velocity by more than ``push_tol / push_tol_time`` (m/s: 0.1 mm/s,
-        which (21) turns into an offset of D τ / K x 0.1 mm/s = 0.04 mm at τ = 6.25 s)
-        (a goal frame update costs the DMP about 10 µs).
+    push_accel, push_period : float
+        Between estimates the governor's goal is handed to the DMP when holding the last one
+        would change the reference's acceleration by more than ``push_accel`` (m/s²:
+        ``K |Δg| / τ² + D |Δġ| / τ``), else at most every ``push_period`` (s, the sensor's
+        period). A goal update costs the DMP a new forcing evaluation (~10 µs with its goal
+        frame); with a hand-moved target and tau ~ 4 s it happens at the sensor's rate, as without
+        the governor, and at every tick while the goal slews or tau is small. The bound on the
+        goal's part of ``|ẍ_ref|`` becomes ``1.27 goal_accel_max + push_accel``.
     prediction : {"eq22_smooth", "eq22", "none"}
         Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
         target's current position, its velocity still fed to (21)).
@@ -163,8 +167,8 @@ class FrontEndConfig:
     goal_accel_max: float | None = 1.0
     goal_speed_max: float = 0.25
     goal_filter_hz: float = 1.0
-    push_tol: float = 1e-4
-    push_tol_time: float = 1.0
+    push_accel: float = 0.05
+    push_period: float = 1.0 / 60.0
     prediction: str = "eq22_smooth"
     smooth_time: float = 2.0
 
@@ -173,8 +177,8 @@ class FrontEndConfig:
         choice("feedback", self.feedback, {"goal_used", "measured", "none"})
         choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
         for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_trust", "velocity_cutoff_hz", "max_speed", "jump_floor",
-                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_tol",
-                     "push_tol_time"):
+                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_accel",
+                     "push_period"):
             positive(name, getattr(self, name))
         r = self.reacquire_samples
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
@@ -274,6 +278,7 @@ class TrackerFrontEnd:
         self._gc = [math.nan] * d   # the governor's goal and velocity
         self._gcd = [0.0] * d
         self._settled = False
+        self._t_push = -math.inf
         self.goal[:] = np.nan
         self.goal_velocity[:] = 0.0
         self.position[:] = np.nan
@@ -321,31 +326,10 @@ class TrackerFrontEnd:
         """Feed one tracker sample taken at time ``t`` (s); return whether it was accepted."""
         ev = self.events
         f = ev.faults
-        if type(t) is not float:
-            try:
-                t = float(t)
-            except (TypeError, ValueError):
-                t = math.nan
-        if not math.isfinite(t):
-            f.bad_time += 1
-            f.events.append((t, "bad_time"))
-            return False
-        if x is None:
-            f.missing += 1
-            f.events.append((t, "missing"))
-            return False
-        d = self.d
-        if type(x) is np.ndarray and x.shape == (d,) and x.dtype.kind == "f":
-            xs = x.tolist()
-        else:
-            try:
-                a = np.asarray(x, dtype=float)
-                xs = a.tolist() if a.shape == (d,) else None
-            except (TypeError, ValueError):
-                xs = None
-        if xs is None or not all(map(math.isfinite, xs)) or not math.isfinite(math.hypot(*xs)):
-            f.nonfinite += 1
-            f.events.append((t, "nonfinite"))
+        t, xs, kind = read_sample(t, x, self.d)
+        if kind is not None:
+            setattr(f, kind, getattr(f, kind) + 1)
+            f.events.append((t, kind))
             return False
         if not self._valid or self._lost:
             self._acquire(t, xs, "reacquired" if self._valid else None)
@@ -371,7 +355,7 @@ class TrackerFrontEnd:
         if self._kf is not None:
             self._p, v, a = self._kf.update(dt, xs)
             # a fresh track's velocity is used once the filter trusts it to velocity_trust
-            if self._kf.P[1, 1] <= c.velocity_trust ** 2:
+            if self._kf.P6[3] <= c.velocity_trust ** 2:
                 self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
@@ -403,9 +387,9 @@ class TrackerFrontEnd:
     def tick(self, t: float, dt: float, deadline: float, tau: float | None = None) -> bool:
         """Advance to control time ``t`` (s) with tick length ``dt`` (s) and desired time
         ``deadline`` (s); return True when :attr:`goal` / :attr:`goal_velocity` moved enough to
-        be handed to the DMP (on a fresh estimate, and on every tick while the governor moves the
-        goal by more than ``push_tol``). ``tau`` is accepted for callers that pass the DMP's
-        state; the governor's bound does not depend on it."""
+        be handed to the DMP (on a fresh estimate; between estimates see ``push_accel``). ``tau``
+        is the DMP's current tau (s), used by that hand-over criterion (None: every tick while
+        the goal moves)."""
         if not self._valid:
             return False
         c = self.config
@@ -432,16 +416,27 @@ class TrackerFrontEnd:
         if abs(deadline - self._last_T) > DEADLINE_JUMP_RATE * dt or self._last_T != self._last_T:
             changed = True   # a jump of the deadline; a smoothly moving one waits for the next sample
         governed = c.goal_accel_max is not None
-        if changed:
-            self._estimate_goal(t, deadline)
-        elif not governed or self._settled:
-            return False
         if not governed:
+            if not changed:
+                return False
+            self._estimate_goal(t, deadline)
             gh, gd = self._gh, self._gdh
         else:
-            gh, gd = self._govern(t, dt)
-            if not changed and max(math.dist(gh, self._g), c.push_tol_time * math.dist(gd, self._gd)) < c.push_tol:
+            if not changed and self._settled:
                 return False
+            if changed:
+                self._estimate_goal(t, deadline)
+            gh, gd = self._govern(t, dt)
+            if not changed:
+                # hand the governed goal over when holding the last one would show in the
+                # reference's acceleration: K |Δg| / τ² + D |Δġ| / τ (the DMP's response to a held
+                # goal), or at the sensor's period at the latest
+                tau_h = tau if tau is not None and tau > 0.0 else 1e-3
+                hold = (self.K * math.dist(gh, self._g) / (tau_h * tau_h) + self.D * math.dist(gd, self._gd) / tau_h)
+                if hold < c.push_accel and (t - self._t_push < c.push_period - 1e-9
+                                            or (gh == self._g and gd == self._gd)):
+                    return False
+        self._t_push = t
         self._g = gh
         self._gd = gd
         self.goal[:] = gh
@@ -479,28 +474,32 @@ class TrackerFrontEnd:
         self.velocity[:] = v
 
     def _govern(self, t: float, dt: float):
-        """One tick of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``, ``|g̈| <= a_max``,
-        ``|ġ| <= v_max``, semi-implicit Euler; ĝ is extrapolated from its last evaluation at the
-        estimate's velocity. Returns (g, ġ) as lists."""
+        """One step (of length dt) of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``,
+        ``|g̈| <= a_max``, ``|ġ| <= v_max``, semi-implicit Euler (ω dt <= 0.11 at the sensor's
+        period); ĝ is extrapolated from its last evaluation at the estimate's velocity. Returns
+        (g, ġ) as lists."""
         c = self.config
-        amax: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
         g, gd = self._gc, self._gcd
         tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
         if not all(map(math.isfinite, g)):   # first goal: start on it, at its velocity
             self._gc, self._gcd = list(self._gh), list(tgt_v)
             return self._gc, self._gcd
         w = self._omega
+        w2, w1 = w * w, 2.0 * w
         h = t - self._t_gh
-        tgt = [a + h * b for a, b in zip(self._gh, tgt_v, strict=True)] if c.feedback != "none" else self._gh
-        acc = [w * w * (a - b) + 2.0 * w * (c_ - e) for a, b, c_, e in zip(tgt, g, tgt_v, gd, strict=True)]
+        a_max: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
+        v_max = c.goal_speed_max
+        if c.feedback != "none":
+            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
+        else:
+            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
         an = math.hypot(*acc)
-        limited = an > amax
-        if limited:
-            acc = [x * (amax / an) for x in acc]
-        gd = [x + dt * a for x, a in zip(gd, acc, strict=True)]
+        limited = an > a_max
+        r = dt * (a_max / an) if limited else dt
+        gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
         vn = math.hypot(*gd)
-        if vn > c.goal_speed_max:
-            gd = [x * (c.goal_speed_max / vn) for x in gd]
+        if vn > v_max:
+            gd = [v * (v_max / vn) for v in gd]
             limited = True
         g = [x + dt * v for x, v in zip(g, gd, strict=True)]
         if self.workspace is not None:   # the filter may overshoot the boundary by a little
@@ -511,72 +510,99 @@ class TrackerFrontEnd:
             self.events.governor_ticks += 1
         self._gc, self._gcd = g, gd
         # at rest on a still target: nothing left to integrate until the next estimate
-        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, tgt) < 1e-9)
+        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9)
         return g, gd
 
 class _SharedKalman:
-    """Kalman filter of d independent axes with one covariance: constant velocity (order 2,
-    white acceleration) or constant acceleration (order 3, white jerk). States (order, d)."""
+    """Kalman filter of d independent axes with one covariance: constant velocity (white
+    acceleration) or constant acceleration (white jerk), both written as the 3-state (p, v, a)
+    model (the velocity model keeps a = 0 and no noise on it). Scalar arithmetic on the six
+    entries of the symmetric covariance: for three axes it costs a few µs where numpy's calls on
+    3 x 3 arrays cost ~15 µs (this runs once per sensor sample, inside the tick).
+    ``tests/test_frontend.py`` holds it equal to filterpy's ``KalmanFilter``."""
 
     def __init__(self, cfg: FrontEndConfig):
-        self.n = 3 if cfg.estimator == "kalman_ca" else 2
-        self.q = cfg.jerk_psd if self.n == 3 else cfg.accel_psd
+        self.ca = cfg.estimator == "kalman_ca"
+        self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
         self.R = cfg.noise_std ** 2
-        self.P0 = np.diag([self.R, cfg.speed_prior ** 2, cfg.accel_prior ** 2][:self.n])
+        self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior ** 2, 0.0, cfg.accel_prior ** 2 if self.ca else 0.0]
         self._dt = math.nan
-        self.X: np.ndarray | None = None
-        self.P = self.P0.copy()
+        self._p: list[float] = []   # the state per axis: position, velocity, acceleration (set by start)
+        self._v: list[float] = []
+        self._a: list[float] = []
+        self.P6 = list(self.P0)   # p00 p01 p02 p11 p12 p22
 
-    def _model(self, dt):
-        if dt != self._dt:
-            n, q = self.n, self.q
-            F = np.eye(n)
-            F[0, 1] = dt
-            if n == 3:
-                F[0, 2], F[1, 2] = dt * dt / 2.0, dt
-                Q = q * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6], [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
-                                  [dt ** 3 / 6, dt ** 2 / 2, dt]])
+    @property
+    def P(self) -> np.ndarray:
+        """The shared covariance, shape (3, 3) (the acceleration row is 0 for the velocity model)."""
+        a, b, c, d, e, f = self.P6
+        return np.array([[a, b, c], [b, d, e], [c, e, f]])
+
+    def _q(self, h):
+        if h != self._dt:
+            q = self.q
+            if self.ca:
+                self._Q = (q * h ** 5 / 20, q * h ** 4 / 8, q * h ** 3 / 6, q * h ** 3 / 3, q * h * h / 2, q * h)
             else:
-                Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
-            self._F, self._Q, self._dt = F, Q, dt
-        return self._F, self._Q
+                self._Q = (q * h ** 3 / 3, q * h * h / 2, 0.0, q * h, 0.0, 0.0)
+            self._dt = h
+        return self._Q
 
     def start(self, x: list) -> None:
-        self.X = X = np.zeros((self.n, len(x)))
-        X[0] = x
-        self.P = self.P0.copy()
+        d = len(x)
+        self._p, self._v, self._a = list(x), [0.0] * d, [0.0] * d
+        self.P6 = list(self.P0)
 
-    def _step_cov(self, P, dt):
-        F, Q = self._model(dt)
-        P = F @ P @ F.T + Q
-        k = P[:, 0] / (P[0, 0] + self.R)
-        return P - np.outer(k, P[0]), k
+    def _step_cov(self, P6, h):
+        """Predict over h and correct with one position sample: (P6 after, gain (k0, k1, k2))."""
+        p00, p01, p02, p11, p12, p22 = P6
+        h2 = 0.5 * h * h
+        # A = F P (rows), then F P F^T
+        a00, a01, a02 = p00 + h * p01 + h2 * p02, p01 + h * p11 + h2 * p12, p02 + h * p12 + h2 * p22
+        a11, a12 = p11 + h * p12, p12 + h * p22   # (row 1, column 0 of F P is not needed)
+        q00, q01, q02, q11, q12, q22 = self._q(h)
+        n00 = a00 + h * a01 + h2 * a02 + q00
+        n01 = a01 + h * a02 + q01
+        n02 = a02 + q02
+        n11 = a11 + h * a12 + q11
+        n12 = a12 + q12
+        n22 = p22 + q22
+        s = n00 + self.R
+        k0, k1, k2 = n00 / s, n01 / s, n02 / s
+        return [n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02,
+                n22 - k2 * n02], (k0, k1, k2)
 
     def update(self, dt: float, x: list):
         """Predict over dt, correct with sample x; return (p, v, a) as lists."""
-        F, _ = self._model(dt)
-        X = F @ self.X
-        self.P, k = self._step_cov(self.P, dt)
-        X += np.outer(k, np.asarray(x) - X[0])
-        self.X = X
-        a = X[2].tolist() if self.n == 3 else [0.0] * X.shape[1]
-        return X[0].tolist(), X[1].tolist(), a
+        self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
+        h2 = 0.5 * dt * dt
+        p, v, a = [], [], []
+        for pi, vi, ai, xi in zip(self._p, self._v, self._a, x, strict=True):
+            pp = pi + dt * vi + h2 * ai
+            vp = vi + dt * ai
+            y = xi - pp
+            p.append(pp + k0 * y)
+            v.append(vp + k1 * y)
+            a.append(ai + k2 * y)
+        self._p, self._v, self._a = p, v, a
+        return p, v, a
 
     def steady_velocity_std(self, dt: float) -> float:
         """Std of the velocity error (m/s) that sensor noise alone leaves once the gain has
         converged: ``Σ = A Σ Aᵀ + k R kᵀ`` with ``A = (I - k H) F`` (a target moving exactly as
         the model says; process noise only shapes the gain)."""
-        F, _ = self._model(dt)
-        P = self.P0.copy()
+        P6 = list(self.P0)
         for _ in range(100000):
-            P_new, k = self._step_cov(P, dt)
-            done = np.allclose(P_new, P, rtol=1e-13, atol=0.0)
-            P = P_new
+            new, k = self._step_cov(P6, dt)
+            done = all(abs(a - b) <= 1e-13 * max(abs(a), 1e-300) for a, b in zip(new, P6, strict=True))
+            P6 = new
             if done:
                 break
-        A = (np.eye(self.n) - np.outer(k, np.eye(self.n)[0])) @ F
-        S = np.zeros((self.n, self.n))
-        kk = self.R * np.outer(k, k)
+        F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        kv = np.array(k)
+        A = (np.eye(3) - np.outer(kv, [1.0, 0.0, 0.0])) @ F
+        S = np.zeros((3, 3))
+        kk = self.R * np.outer(kv, kv)
         for _ in range(100000):
             S_new = A @ S @ A.T + kk
             if np.allclose(S_new, S, rtol=1e-13, atol=0.0):
