@@ -425,7 +425,7 @@ def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
     if stable:
         if dt is None:
             T_end = 20.0 / max(-max_real, 1e-6)
-            tt = np.linspace(0.0, T_end, 20001)
+            tt: np.ndarray = np.linspace(0.0, T_end, 20001)
         else:
             n = int(np.ceil(20.0 / max(-np.log(max(max_abs, 1e-12)), 1e-6))) + 50
             tt = np.arange(min(max(n, 200), 200000)) * dt
@@ -443,7 +443,7 @@ def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
     bw_ff = (float("inf") if dt is None else bandwidth(T_ff)) if stable else float("nan")
     reasons = []
     if not stable:
-        where = "max Re(p) = %.4g 1/s" % max_real if dt is None else "max |z| = %.6g" % max_abs
+        where = f"max Re(p) = {max_real:.4g} 1/s" if dt is None else f"max |z| = {max_abs:.6g}"
         reasons.append(f"closed loop unstable ({where}; poles {np.round(poles, 5)})")
     else:
         if not gm > 1.0:

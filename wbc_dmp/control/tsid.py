@@ -77,10 +77,10 @@ import os
 import time
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from numpy._core.umath import clip as _clip
 import proxsuite
 
 from ..robot.model import Robot
@@ -89,7 +89,7 @@ from .limits import JointAccelerationBounds, _resolve
 from .pid import CartesianPid, _all_finite
 
 try:
-    from . import _glue
+    from . import _glue  # type: ignore[attr-defined]  # the compiled extension, when built
 except ImportError:  # not built (no C compiler at install): the numpy implementation is used
     _glue = None
 
@@ -500,7 +500,8 @@ class TsidController:
                 tau += self._h
                 finite = _all_finite(tau.tolist())
                 if finite:
-                    _clip(tau, self._neg_tau_max, self._tau_max, out=tau)
+                    # the public ufuncs: np.clip's wrapper costs ~1 µs more, the private umath.clip is not API
+                    np.minimum(np.maximum(tau, self._neg_tau_max, out=tau), self._tau_max, out=tau)
             if not finite:
                 code = self._decode(TickStatus.BRAKE, dt, tau)
                 self._needs_init = True
@@ -634,7 +635,7 @@ class TsidController:
         """:meth:`_build` with the arithmetic in ``_glue`` (same stages, same buffers)."""
         if prof:
             t0 = time.perf_counter_ns()
-        glue = self._glue
+        glue: Any = self._glue   # not None on this path
         try:
             crossed = glue.state(q, v)
         except (TypeError, ValueError, BufferError):

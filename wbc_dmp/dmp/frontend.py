@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -189,7 +190,7 @@ class FrontEndConfig:
     def paper(cls, **overrides) -> "FrontEndConfig":
         """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
         velocity estimate (the project's first implementation), no governor."""
-        base = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
+        base: dict[str, Any] = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
         base.update(overrides)
         return cls(**base)
 
@@ -339,7 +340,7 @@ class TrackerFrontEnd:
             f.events.append((t, "bad_time"))
             return False
         c = self.config
-        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a)]
+        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
         if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
             f.jumps += 1
             f.events.append((t, "jump"))
@@ -358,7 +359,7 @@ class TrackerFrontEnd:
                 self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
-            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v)]
+            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v, strict=True)]
             self._p = xs
         self._raw = xs
         self._t_last = t
@@ -367,7 +368,6 @@ class TrackerFrontEnd:
 
     def _acquire(self, t, xs, kind):
         """Start a track at sample ``xs``: velocity 0 (prior ``speed_prior``), never from a jump."""
-        c = self.config
         self._valid = True
         self._lost = False
         self._p = list(xs)
@@ -453,9 +453,9 @@ class TrackerFrontEnd:
             gd = [0.0] * self.d
         else:
             k, kdot = self._gain(t, deadline)
-            gh = [pi + k * vi for pi, vi in zip(p, v)]
+            gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
             if c.feedback == "goal_used":   # d/dt (p + k v) = (1 + k') v + k a
-                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a)]
+                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
             else:
                 gd = list(v)
         if self.workspace is not None:
@@ -487,20 +487,21 @@ class TrackerFrontEnd:
         w = self._omega
         w2, w1 = w * w, 2.0 * w
         h = t - self._t_gh
-        a_max, v_max = c.goal_accel_max, c.goal_speed_max
+        a_max: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
+        v_max = c.goal_speed_max
         if c.feedback != "none":
-            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd)]
+            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
         else:
-            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd)]
+            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
         an = math.hypot(*acc)
         limited = an > a_max
         r = dt * (a_max / an) if limited else dt
-        gd = [v + r * a for v, a in zip(gd, acc)]
+        gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
         vn = math.hypot(*gd)
         if vn > v_max:
             gd = [v * (v_max / vn) for v in gd]
             limited = True
-        g = [x + dt * v for x, v in zip(g, gd)]
+        g = [x + dt * v for x, v in zip(g, gd, strict=True)]
         if self.workspace is not None:   # the filter may overshoot the boundary by a little
             g2, out = self.workspace.project(g)
             if out:
@@ -526,7 +527,9 @@ class _SharedKalman:
         self.R = cfg.noise_std ** 2
         self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior ** 2, 0.0, cfg.accel_prior ** 2 if self.ca else 0.0]
         self._dt = math.nan
-        self._p = self._v = self._a = None
+        self._p: list[float] = []   # the state per axis: position, velocity, acceleration (set by start)
+        self._v: list[float] = []
+        self._a: list[float] = []
         self.P6 = list(self.P0)   # p00 p01 p02 p11 p12 p22
 
     @property
@@ -556,7 +559,7 @@ class _SharedKalman:
         h2 = 0.5 * h * h
         # A = F P (rows), then F P F^T
         a00, a01, a02 = p00 + h * p01 + h2 * p02, p01 + h * p11 + h2 * p12, p02 + h * p12 + h2 * p22
-        a10, a11, a12 = p01 + h * p02, p11 + h * p12, p12 + h * p22
+        a11, a12 = p11 + h * p12, p12 + h * p22   # (row 1, column 0 of F P is not needed)
         q00, q01, q02, q11, q12, q22 = self._q(h)
         n00 = a00 + h * a01 + h2 * a02 + q00
         n01 = a01 + h * a02 + q01
@@ -574,7 +577,7 @@ class _SharedKalman:
         self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
         h2 = 0.5 * dt * dt
         p, v, a = [], [], []
-        for pi, vi, ai, xi in zip(self._p, self._v, self._a, x):
+        for pi, vi, ai, xi in zip(self._p, self._v, self._a, x, strict=True):
             pp = pi + dt * vi + h2 * ai
             vp = vi + dt * ai
             y = xi - pp
@@ -591,7 +594,7 @@ class _SharedKalman:
         P6 = list(self.P0)
         for _ in range(100000):
             new, k = self._step_cov(P6, dt)
-            done = all(abs(a - b) <= 1e-13 * max(abs(a), 1e-300) for a, b in zip(new, P6))
+            done = all(abs(a - b) <= 1e-13 * max(abs(a), 1e-300) for a, b in zip(new, P6, strict=True))
             P6 = new
             if done:
                 break

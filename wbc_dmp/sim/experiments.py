@@ -14,6 +14,7 @@ robot), sensed at 60 Hz with 0.25 mm noise.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -42,7 +43,7 @@ SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time",
 @dataclass(frozen=True)
 class Experiment:
     name: str
-    deadline: object
+    deadline: Callable[[float], float]
     desired: float
     description: str
     t_end: float
@@ -158,9 +159,29 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
                 tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)),
                 seed=seed if seed is not None else "", phase_end_time=phase_end_time(log),
                 ideal_final_time=ideal, arrival_error=final - ideal,
-                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),
+                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
                 tracker_lost=math.nan if lost is None else float(lost),
                 target_unreachable=math.nan if unreach is None else float(unreach))
+
+
+def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
+    """Rows of :func:`summary_row` as a rounded, aligned table (two lines per row set: the header
+    line, then one line per row), the columns of ``summary.csv``: 4 significant digits, NaN as
+    ``nan``, integers as they are."""
+    rows = [row] if isinstance(row, dict) else list(row)
+
+    def cell(v) -> str:
+        if isinstance(v, bool) or not isinstance(v, float):
+            return str(v)
+        if not math.isfinite(v):
+            return "nan" if math.isnan(v) else str(v)
+        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
+
+    cells = [[cell(r[k]) for k in header] for r in rows]
+    width = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(header)]
+    lines = ["  ".join(k.rjust(w) for k, w in zip(header, width, strict=True))]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(c, width, strict=True)) for c in cells]
+    return "\n".join(lines)
 
 
 def cli_run(args) -> int:
@@ -170,7 +191,7 @@ def cli_run(args) -> int:
     if args.view:
         from ..viz import live_run_callback
 
-        view, on_tick = live_run_callback(robot)
+        view, on_tick = live_run_callback(robot, t_end=experiments()[args.experiment].t_end)
         print(f"viewer: {view.url}", flush=True)
     try:
         log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo)
@@ -179,8 +200,7 @@ def cli_run(args) -> int:
             view.close()
     dmp = experiment_dmp(str(args.demo)) if getattr(args, "demo", None) is not None else None
     row = summary_row(args.experiment, log, robot, args.seed, dmp)
-    for k in SUMMARY_HEADER:
-        print(f"{k:>22}: {row[k]}")
+    print(format_summary(row))
     if args.html:
         from ..viz import replay_from_log
 
@@ -245,7 +265,8 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
     robot = robot or load_ur5()
     base = dmp or experiment_dmp()
     run_dmp = base.with_config(goal_estimate="external")
-    target = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
+    target: HandTarget | StaticTarget = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed,
+                                                   speed_max=0.02)
     if still:
         target = StaticTarget(target.position(e.desired))
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed)

@@ -123,7 +123,7 @@ def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
+    for a, n in zip(ax[0], names, strict=True):
         a.plot(traces[n]["t"], traces[n][key], "k" if mark is None else "b")
         if mark is not None:
             a.axvline(mark(n), color="g", ls="--", lw=0.8)
@@ -175,7 +175,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     workers = 1 if quick else min(2, os.cpu_count() or 1)
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
-            for job, res in zip(jobs, pool.map(_job, jobs)):
+            for job, res in zip(jobs, pool.map(_job, jobs), strict=True):
                 results[job[:4]] = res
                 bar.update()
             for res in pool.map(_fault_job, faults):
@@ -229,7 +229,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     files += [d / "fig8_deadlines.png", d / "fig9_paths.png", d / "fig10_phase.png"]
     # the goal near the deadline: target, goal used, DMP (distance to the final target position)
     fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names):
+    for a, n in zip(ax[0], names, strict=True):
         tr, T = traces[n], exps[n].desired
         m = (tr["t"] > T - 4.0) & (tr["t"] < T + 1.0)
         gT = tr["target"][np.argmin(np.abs(tr["t"] - T))]
@@ -288,11 +288,11 @@ def _claims(rows, paper_rows, fault_rows):
                            holds=bool(ori <= 2.0)))
     viol = sum(r["limit_violations"] for r in rows + paper_rows) + sum(r["limit_violations"] for r in fault_rows)
     claims.append(dict(claim="no joint limit exceeded by the plant (stress and fault runs included)", paper="-",
-                       measured=f"{viol} violations", holds=viol == 0))
+                       measured=f"{viol} violations", holds=viol == 0, tolerance="0 position / velocity violations and 0 non-finite commands over every run"))
     if pr:
         te = max(r["max_tracking_error_m"] for r in pr)
         claims.append(dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
-                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01)))
+                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01), tolerance="max tracking error < 10 mm on every run"))
     for f in fault_rows:
         inside = f["goal_outside_workspace_mm"] < 1e-6
         if f["case"] == "unreachable":   # projected from t = 0: the goal never moves, the arm must settle
@@ -300,12 +300,15 @@ def _claims(rows, paper_rows, fault_rows):
             measured = (f"goal outside {f['goal_outside_workspace_mm']:.1e} mm, "
                         f"{f['settled_reversals_per_s']:.1f} reversals/s settled")
             what = "goal projected into the workspace, arm at rest without chatter (<= 1 reversal/s)"
+            tol = "goal < 1e-6 mm outside the workspace and <= 1 joint-velocity reversal/s once settled"
         else:
             ok = inside and f["acc_after"] <= f["acc_before"] + f["acc_bound"]
             measured = (f"|xdd_ref| {f['acc_before']:.2f} m/s² before, {f['acc_after']:.2f} after "
                         f"(bound: before + {f['acc_bound']:.2f}); goal outside {f['goal_outside_workspace_mm']:.1e} mm")
             what = "goal inside the workspace, |xdd_ref| after the fault within the DMP's own + 1.27 a_max + push_accel"
-        claims.append(dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok)))
+            tol = "goal < 1e-6 mm outside the workspace and max |xdd_ref| after <= before + 1.27 a_max + push_accel"
+        claims.append(dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok),
+                           tolerance=tol))
     return claims
 
 

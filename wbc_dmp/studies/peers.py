@@ -47,8 +47,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -115,7 +117,7 @@ class Task:
     name: str
     family: str
     dt: float
-    deadline: object
+    deadline: Callable[[float], float]
     final: float
     demo: str
     goal: np.ndarray
@@ -206,7 +208,7 @@ def run_task(task: Task, methods: dict, start: np.ndarray) -> dict:
     """
     n, d, dt = task.n, task.goal.shape[1], task.dt
     live = {k: m for k, m in methods.items() if not isinstance(m, Exception)}
-    tr = {}
+    tr: dict[str, dict[str, Any]] = {}
     for name, m in live.items():
         m.reset(start, task.goal[0], task.deadline(0.0))
         X = np.full((n, 3, d), np.nan)
@@ -581,10 +583,10 @@ def summarise(rows) -> list[dict]:
                 out.append(dict(method=name, family=f, unsupported=rr[0]["note"]))
                 continue
             arr = [r["arrival_error_s"] for r in rr if r["converged"]]
-            def mx(k):
+            def mx(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return max(v) if v else math.nan
-            def mean(k):
+            def mean(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return float(np.mean(v)) if v else math.nan
             pool = np.concatenate([r["_step_us"] for r in rr])
@@ -729,12 +731,12 @@ CHOICES = """How each method is used (every choice that could be disputed):
 def _claims(rows) -> list[dict]:
     by = {(r["method"], r["task"]): r for r in rows}
     claims = []
-    feasible = [by.get(("ruckig", f"{k}-stationary")) for k in ("S-1", "S-3")]
-    feasible = [r for r in feasible if r is not None and r.get("converged") is True]
+    found = [by.get(("ruckig", f"{k}-stationary")) for k in ("S-1", "S-3")]
+    feasible = [r for r in found if r is not None and r.get("converged") is True]
     if feasible:
         worst = max(r["error_at_deadline_mm"] for r in feasible)
         claims.append(dict(claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
-                           paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1))
+                           paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1, tolerance="worst distance at T < 0.1 mm"))
     cuts = [r for r in rows if r["task"].startswith("fig5-2to1")]
     poly = [r for r in cuts if r["method"] == "wbc-dmp-polynomial"]
     rk = [r for r in cuts if r["method"] == "ruckig"]
@@ -743,8 +745,8 @@ def _claims(rows) -> list[dict]:
         worst_r = max(r["arrival_error_s"] if r["converged"] else math.inf for r in rk)
         claims.append(dict(claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
                            "limits is late on the later ones", paper="-", measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
-                           holds=worst_p <= DT + 1e-9 and worst_r > DT))
-    jerk = {}
+                           holds=worst_p <= DT + 1e-9 and worst_r > DT, tolerance="polynomial's worst |error| <= one step (0.01 s) and Ruckig's worst > 0.01 s"))
+    jerk: dict[str, dict[str, list[float]]] = {}
     for r in rows:
         if isinstance(r.get("max_jerk"), float) and math.isfinite(r["max_jerk"]):
             f = family_of(r["task"])
@@ -753,7 +755,7 @@ def _claims(rows) -> list[dict]:
              and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")]
     if jerk and all("ruckig" in by_m for by_m in jerk.values()):
         claims.append(dict(claim="Ruckig's peak jerk is below every DMP's, in every task family", paper="-",
-                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk)))
+                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk), tolerance="Ruckig's highest peak below every other method's lowest, in every family"))
     shape = {}
     for name in ("wbc-dmp-polynomial", "ruckig"):
         v = [r["shape_error_mm"] for r in rows if r["method"] == name and isinstance(r.get("shape_error_mm"), float)]
@@ -761,5 +763,5 @@ def _claims(rows) -> list[dict]:
     if all(math.isfinite(v) for v in shape.values()):
         claims.append(dict(claim="the DMP keeps the demonstrated shape better than Ruckig (mean over tasks)", paper="-",
                            measured=f"{shape['wbc-dmp-polynomial']:.1f} mm vs {shape['ruckig']:.1f} mm",
-                           holds=shape["wbc-dmp-polynomial"] < shape["ruckig"]))
+                           holds=shape["wbc-dmp-polynomial"] < shape["ruckig"], tolerance="the DMP's mean shape error below Ruckig's"))
     return claims

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import DT, READINGS, dmp, demo, final_time_to_target, fmt
+from .setup import DT, dmp, demo, final_time_to_target, fmt
 
 HEADER = ["scenario", "target", "seed", "system", "reading", "desired_time", "final_time"]
 SYSTEMS = [("exponential", "literal"), ("exponential", "direct-tau"), ("polynomial", "consistent")]
@@ -60,7 +60,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     # Fig. 2: deadline profiles
     tt = np.arange(0.0, 4.0, DT)
     fig, ax = plt.subplots(1, 4, figsize=(13, 2.8), sharey=True)
-    for a, sc in zip(ax, scen.values()):
+    for a, sc in zip(ax, scen.values(), strict=True):
         a.plot(tt, [sc(x) for x in tt], "k")
         a.set_title(f"{sc.name}: {sc.description}", fontsize=8)
         a.set_xlabel("t (s)")
@@ -73,7 +73,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     fig3, ax3 = plt.subplots(1, 4, figsize=(13, 3.0), sharey=True)
     fig4, ax4 = plt.subplots(1, 4, figsize=(13, 3.6))
     for j, sc in enumerate(scen.values()):
-        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb"):
+        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb", strict=True):
             row, run_, goal, ideal = simulate(s, r, sc, "moving", 0, keep=True)
             ax3[j].plot(run_.t, run_.s, c, label=f"{s}")
             ax3[j].plot(ideal.t, ideal.s, c + "--", lw=0.8)
@@ -124,9 +124,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         ve = stats(name, "stationary", "exponential", "literal")
         claims.append(dict(claim=f"{name}: polynomial final time", paper=f"{paper[name][1]} s",
                            measured=f"{np.nanmin(vp):.2f}..{np.nanmax(vp):.2f} s over targets/seeds",
-                           holds=bool(np.all(np.abs(vp - sc.final) <= 0.02))))
+                           holds=bool(np.all(np.abs(vp - sc.final) <= 0.02)), tolerance="|final - desired| <= 0.02 s (two 10 ms steps) on every run: stationary and moving target, every seed"))
         claims.append(dict(claim=f"{name}: exponential final time (stationary)", paper=f"{paper[name][0]} s",
-                           measured=f"{fmt(float(ve[0]))} s literal", holds=bool(abs(ve[0] - paper[name][0]) <= 0.02)))
+                           measured=f"{fmt(float(ve[0]))} s literal", holds=bool(abs(ve[0] - paper[name][0]) <= 0.02), tolerance="|final - paper| <= 0.02 s (two 10 ms steps)"))
     md = "\n".join(["## scenarios: Figs. 2-4", "",
                     "Final time against the true target: first t with `|x_g(t) - x(t)| < 0.01 |x_g(t) - x0|`. "
                     f"Moving target: {len(seeds)} seeds, mean ± std.", "", *lines, "",

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -72,6 +73,9 @@ from ..dmp import Dmp
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
 from .setup import BASE, DEFAULT_READING, DT, MU, READINGS, demo, dmp
+
+if TYPE_CHECKING:
+    from ..analysis.loop import LoopAnalysis
 
 NAME = "stability"
 HEADER = ["part", "scenario", "target", "seed", "system", "claim", "holds", "value", "detail"]
@@ -318,7 +322,7 @@ def speed_rollout(system: str, T_hat: float, speed: float, goal_feedback: str = 
     after = r.t >= T_hat - 1e-9
     tau_s = float(r.tau[-1])
     K, D = m.config.K, m.config.damping
-    reading = "consistent" if goal_feedback == "scaled" else "printed"
+    reading: Literal["consistent", "printed"] = "consistent" if goal_feedback == "scaled" else "printed"
     per_a = abs(float(steady_state_tracking_error(K, D, tau_s, 1.0, reading)))
     lim = mu_d / per_a if per_a > 0 else math.inf
     per_s = abs(float(sampled_steady_error(K, D, tau_s, 1.0, reading)))
@@ -524,7 +528,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     b.set_ylabel("steady |g - x| / (mu |g0 - x0|)")
     b.set_title("Real DMP rollouts, goal_feedback='printed'", fontsize=9)
     handles, labels = b.get_legend_handles_labels()
-    uniq = dict(zip(labels, handles))
+    uniq = dict(zip(labels, handles, strict=True))
     b.legend(uniq.values(), uniq.keys(), fontsize=6)
     b.grid(alpha=0.3)
     fig.savefig(d / "fig_speed_limit.png", dpi=110)
@@ -537,7 +541,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     worst_diff = max(r["rel_diff_lyap"] for r in lyap)
     claims.append(dict(claim="printed P solves P A + A^T P = -I/tau_s for (20), K = 1000 and 800",
                        paper="Q = I/tau_s", measured=f"max rel. residual {worst_res:.1e}, |P - lyap|/|lyap| <= {worst_diff:.1e}",
-                       holds=all(r["holds"] for r in lyap) and worst_res < 1e-12))
+                       holds=all(r["holds"] for r in lyap) and worst_res < 1e-12, tolerance="relative residual < 1e-12 and P equal to control.lyap for every K, tau_s"))
     md += ["### 1. The printed P against `control.lyap` (D = 2 sqrt(K))", "",
            "`control.lyap(A.T, I/tau_s)` solves `P A + A^T P + I/tau_s = 0`. P does not depend on tau_s "
            "(so dP/dt = 0 when tau varies). The certificate guarantees V(t) <= V(t0) exp(-rate t), "
@@ -573,7 +577,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         w = worst(v for _, v, _ in vals)
         return f"{ok}/{len(vals)} ({_f(float(w))})", ok == len(vals)
 
-    groups = {}
+    groups: dict = {}
     for c in checks:
         groups.setdefault((c["scenario"], c["target"], c["system"]), []).append(c)
     for (sc, tg, sy), g in groups.items():
@@ -595,12 +599,12 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
 
     ok, n, _ = all_hold("s_monotone", lambda c: True)
     claims.append(dict(claim="s monotone decreasing in [0, 1] (real rollouts)", paper="monotone, -> 0",
-                       measured=f"{ok}/{n} rollouts", holds=ok == n))
+                       measured=f"{ok}/{n} rollouts", holds=ok == n, tolerance="every rollout"))
     ok, n, _ = all_hold("tau_positive_bounded", lambda c: True)
     tmin = min(c["tau_range"][0] for c in checks)
     tmax = max(c["tau_range"][1] for c in checks)
     claims.append(dict(claim="tau > 0 and bounded (real rollouts)", paper="tau > 0, bounded for all t",
-                       measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s", holds=ok == n))
+                       measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s", holds=ok == n, tolerance="every rollout: 0 < tau < infinity"))
     pj_poly = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "polynomial")
     pj_exp = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "exponential")
     tau_sw = min(c["tau_range"][0] for c in checks if c["system"] == "polynomial")
@@ -608,21 +612,21 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     claims.append(dict(claim="polynomial phase (15) contracting in s above delta", paper="entire DMP globally contracting",
                        measured=f"d(sdot)/ds up to {pj_poly:+.4g} 1/s on the samples, sup 1/(alpha tau delta^2) = "
                                 f"{sup_poly:.4g} 1/s (exponential: {pj_exp:+.3g} 1/s)",
-                       holds=pj_poly < 0))
+                       holds=pj_poly < 0, tolerance="d(sdot)/ds < 0 on every sample above delta"))
     ok, n, sel = all_hold("contraction_once_s0", lambda c: True)
     worst = max(v for _, v, _ in sel)
     claims.append(dict(claim="sym(Theta J Theta^-1) negative definite once s ~ 0 (real rollouts)",
-                       paper="contracting in metric P", measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s", holds=ok == n))
+                       paper="contracting in metric P", measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s", holds=ok == n, tolerance="largest eigenvalue < 0 on every rollout"))
     for tg, paper in (("stationary", "V decays (e, v -> 0)"), ("moving-const", "converges to the moving goal"),
                       ("moving", "converges to the moving goal")):
         ok, n, sel = all_hold("V_decay_once_s0", lambda c, tg=tg: c["target"] == tg)
         worst = max(v for _, v, _ in sel)
         claims.append(dict(claim=f"V = z^T P z decays once s ~ 0, {tg} target (real rollouts)", paper=paper,
-                           measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}", holds=ok == n))
+                           measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}", holds=ok == n, tolerance="V(end) < V(t0) and no increase after t0, every rollout"))
     ok, n, sel = all_hold("incremental_V_decay", lambda c: True)
     claims.append(dict(claim="incremental contraction: two starts converge once s ~ 0 (real rollouts)",
                        paper="globally contracting", measured=f"{ok}/{n}; worst dV(end)/dV(t0) "
-                       f"{max(v for _, v, _ in sel):.3g}", holds=ok == n))
+                       f"{max(v for _, v, _ in sel):.3g}", holds=ok == n, tolerance="dV(end) < dV(t0), every rollout"))
 
     mov = [c for c in checks if c["target"] == "moving"]
     n_inc = sum(1 for c in mov if "V increases" in c["claims"]["V_decay_once_s0"][2])
@@ -635,8 +639,8 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     mu_d = MU * float(np.linalg.norm(demo()[1][-1] - demo()[1][0]))
     md += ["",
            "Findings:", "",
-           f"* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
-           f"[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
+           "* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
+           "[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
            f"* (b') The polynomial phase is **not** contracting in s above delta: d(sdot)/ds = +1/(alpha tau s^2) "
            f"> 0: up to {pj_poly:+.4g} 1/s on the 10 ms samples, {sup_poly:.4g} 1/s as s -> delta+ "
            "(two phases drift apart: s1^2 - s2^2 is constant in phase time). "
@@ -694,22 +698,22 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         measured=(f"{len(an) - len(bad)}/{len(an)} on the predicted side" +
                   ("; wrong side: " + ", ".join(f"tau={r['tau']:.2f} at {r['factor']:.1f}x (error {r['steady_error'] / mu_d:.3f} tol)"
                                                 for r in bad) if bad else "")),
-        holds=not bad))
+        holds=not bad, tolerance="every rollout on the side the analytic limit predicts (outside +-10 % of it)"))
     err_rel = max(abs(r["steady_error"] - r["predicted_sampled"]) / r["predicted_sampled"]
                   for r in speed_runs if r["system"] == "polynomial" and r["predicted_sampled"] > 0)
     side = [r for r in speed_runs if r["kind"] != "paper-speed"]
     bad_s = [r for r in side if r["within"] != (r["speed"] < r["limit_sampled"])]
     claims.append(dict(
         claim="printed (21): real rollouts on the side of the sampled limit mu |g0 - x0| / |D (tau - 1)/K + dt/2|",
-        paper="(not given)", measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts", holds=not bad_s))
+        paper="(not given)", measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts", holds=not bad_s, tolerance="every rollout on the side the sampled limit predicts"))
     claims.append(dict(claim="steady lag of real rollouts = |D (tau - 1)/K + dt/2| c (polynomial)",
-                       paper="(not given)", measured=f"max rel. deviation {err_rel:.2%}", holds=err_rel < 0.01))
+                       paper="(not given)", measured=f"max rel. deviation {err_rel:.2%}", holds=err_rel < 0.01, tolerance="relative deviation < 1 % on every rollout"))
     claims.append(dict(claim="printed (21), tau = 2 s: convergence within mu at the paper's goal speeds",
                        paper="up to 0.5 m/s per DOF", measured=f"lost above {r2['printed_analytic']:.4f} m/s "
-                       f"({r2['printed_sampled']:.4f} m/s sampled)", holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0)))
+                       f"({r2['printed_sampled']:.4f} m/s sampled)", holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0), tolerance="limit speed >= 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
     claims.append(dict(claim="consistent (21): no steady lag at any goal speed", paper="converges",
                        measured=f"only the dt/2 sample-and-hold: lost above {limits[0]['consistent_sampled']:.3g} m/s",
-                       holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0)))
+                       holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0), tolerance="limit speed > 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
     ps = [r for r in speed_runs if r["kind"] == "paper-speed"]
     samp = [r for r in speed_runs if r["kind"] == "sampled"]
     md += ["",
@@ -727,7 +731,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
               "(x ahead of the goal) that the dt/2 delay partly cancels, which moves the limit up by "
               f"{(an[0]['limit_sampled'] / an[0]['limit_analytic'] - 1) * 100:.0f} % at tau = 0.5 s. "
               if bad else "")
-           + (f"On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
+           + ("On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
               + ", ".join(f"{r['steady_error'] / mu_d:.3f}" for r in samp) + " tol). " if samp else "")
            + (f"At the paper's top speed (0.5 m/s per DOF, tau = 2 s) the printed reading settles at "
               f"{ps[0]['steady_error'] / mu_d:.2f} tol, the consistent one at {ps[1]['steady_error'] / mu_d:.2f} tol." if ps else ""),
@@ -761,7 +765,7 @@ GOAL_SPEED = (0.2, 0.1)    #: constant goal velocity of the moving-goal pairs [m
 CONTRACTION_HEADER = ["case", "tau_model", "predicted_rate", "measured_rate", "contracting",
                       "certificate_rate", "agrees", "quantity", "t_start", "t_stop", "detail"]
 #: case -> (displacement, target, goal_feedback of (21))
-REAL_CASES = {
+REAL_CASES: dict[str, tuple[dict, str, str]] = {
     "position": (dict(dx=DX), "stationary", "scaled"),
     "velocity": (dict(dv=DV), "stationary", "scaled"),
     "phase": (dict(ds=DS), "stationary", "scaled"),
@@ -776,7 +780,8 @@ def tau_model_dmp(tau_model: str, goal_feedback: str = "scaled") -> Dmp:
     """The section IV-A polynomial DMP with the tau model ``"held"`` or ``"feedback"``."""
     key = ("polynomial", goal_feedback, tau_model)
     if key not in _FITTED:
-        _FITTED[key] = Dmp.fit(*demo(), config=BASE, system="polynomial", goal_feedback=goal_feedback,
+        t, Y = demo()
+        _FITTED[key] = Dmp.fit(t, Y, config=BASE, system="polynomial", goal_feedback=goal_feedback,
                                tau_update=TAU_UPDATE[tau_model])
     return _FITTED[key]
 
@@ -892,7 +897,7 @@ def step_cost(quick: bool = False) -> dict:
         names.append(tm)
     times = _time_interleaved(jobs, 2.0)
     return {n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
-            for n, ts in zip(names, times)}
+            for n, ts in zip(names, times, strict=True)}
 
 
 # ------------------------------------------------------------------------------------ part 6
@@ -913,7 +918,7 @@ def loop_under_limits():
     return compare_under_limits(log, robot, controller_config(STRESS_RATE_HZ).pid), log
 
 
-def servo_rows() -> tuple[dict, list[dict]]:
+def servo_rows() -> tuple[LoopAnalysis, list[dict]]:
     """The torque-level loop at 60 Hz and the paper's position-servo loop on paper.
 
     Returns ``(torque_loop, rows)``: the 60 Hz torque-level LoopAnalysis (gains of
@@ -927,7 +932,7 @@ def servo_rows() -> tuple[dict, list[dict]]:
     tq = analyse_loop(PIDGains(pid.kp[0], pid.kd[0], pid.ki[0]), dt=1.0 / SERVO_RATE_HZ, delay_steps=1)
     same_wc = design_servo_gain(SERVO_RATE_HZ, SERVO_T, w_crossover=tq.w_gain_cross)
     pm45 = design_servo_gain(SERVO_RATE_HZ, SERVO_T, pm_target=45.0)
-    rows = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
+    rows: list[dict] = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
                  loop=same_wc),
             dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45),
             dict(variant="first design, the hold's sample as the only tick (no computational delay)", T_servo=SERVO_T,
@@ -967,7 +972,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
                            [["t_active_start", lim.t_active[0]], ["t_active_end", lim.t_active[1]],
                             ["k_eff_free_p5", lim.k_eff_free[0]], ["k_eff_free_p95", lim.k_eff_free[1]]]
                            + [[k, float(getattr(lim, k))] for k in lim_fields]))
-    srv_all = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
+    srv_all: list[dict] = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
                     Kp=tq.gains.Kp, Ki=tq.gains.Ki, Kd=tq.gains.Kd, gm=tq.gain_margin, pm=tq.phase_margin_deg,
                     wc=tq.w_gain_cross, bw=tq.bandwidth_fb, stable=tq.stable)]
     srv_all += [dict(variant=r["variant"], T_servo=r["T_servo"], Kp=r["loop"].Kp, Ki=r["loop"].Ki, Kd=r["loop"].Kd,
@@ -984,7 +989,7 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     axs = fig.subplots(2, 3)
     fig.subplots_adjust(left=0.05, right=0.99, bottom=0.07, top=0.95, wspace=0.22, hspace=0.3)
     by = {(r["case"], r["tau_model"]): r for r in rows}
-    for ax, case in zip(axs[0], ("position", "moving goal: phase", "printed (21): phase")):
+    for ax, case in zip(axs[0], ("position", "moving goal: phase", "printed (21): phase"), strict=True):
         for tm, col in (("held", "tab:red"), ("feedback", "tab:blue")):
             r = by.get((case, tm))
             if r is None:
@@ -1044,13 +1049,13 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     real = [r for r in rows if r["quantity"] != "|s_a - s_b|" and not r["case"].startswith(("test double", "printed"))]
     ok_real = [r for r in real if r["contracting"] and r["agrees"]]
     claims.append(dict(claim="contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate",
-                       paper="globally contracting", holds=len(ok_real) == len(real),
+                       paper="globally contracting", holds=len(ok_real) == len(real), tolerance="every pair contracting, its rate within 5 % of (20)",
                        measured=f"{len(ok_real)}/{len(real)} pairs contracting and within 5 % of (20); rates "
                                 f"{min(r['measured_rate'] for r in real):.3g}..{max(r['measured_rate'] for r in real):.3g} 1/s "
                                 f"vs certificate {max(r['certificate_rate'] for r in real):.3g} 1/s"))
     pr = by[("printed (21): phase", "feedback")]
     claims.append(dict(claim="printed (21), tau != 1, members with different tau (phase displaced, tau fed back): contracting",
-                       paper="converges for slow goals", holds=bool(pr["contracting"]),
+                       paper="converges for slow goals", holds=bool(pr["contracting"]), tolerance="distance decays (measured rate > 0)",
                        measured=f"measured {pr['measured_rate']:.3g} 1/s vs predicted {pr['predicted_rate']:.3g} 1/s "
                                 f"(tau {pr['tau_pair'][0]:.3f} / {pr['tau_pair'][1]:.3f} s: each keeps its own lag D (tau - 1) c / K)"))
     dbl = {r["case"]: r for r in rows if r["case"].startswith("test double")}
@@ -1060,13 +1065,13 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
               and not dbl["test double: explicit Euler, dt/tau = 0.01"]["agrees"]
               and not dbl["test double: explicit Euler, dt/tau = 0.1"]["contracting"])
     claims.append(dict(claim="the measurement rejects broken steps (test doubles: D < 0, explicit Euler)", paper="-",
-                       holds=bool(caught),
+                       holds=bool(caught), tolerance="exact step accepted; negative damping and explicit Euler rejected",
                        measured="; ".join(f"{k[13:]}: {v['measured_rate']:.3g} vs {v['predicted_rate']:.3g} 1/s"
                                           for k, v in dbl.items())))
     ph = {tm: by[("phase above delta", tm)] for tm in TAU_MODELS}
     for tm in TAU_MODELS:
         claims.append(dict(claim=f"polynomial phase contracting above delta, tau {tm}", paper="globally contracting",
-                           holds=bool(ph[tm]["contracting"]),
+                           holds=bool(ph[tm]["contracting"]), tolerance="|s_a - s_b| decays (measured rate > 0)",
                            measured=f"|s_a - s_b| rate {ph[tm]['measured_rate']:+.3g} 1/s (model "
                                     f"{ph[tm]['predicted_rate']:+.3g} 1/s)"))
     rj = {(r["tau_model"], r["ds"]): r for r in rej}
@@ -1075,27 +1080,27 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
         on_time = all(abs(rj[(tm, ds)]["phase_end"] - T_fin) <= DT + 1e-9 and not rj[(tm, ds)]["deadline_missed"]
                       for ds in DS_REJECT)
         claims.append(dict(claim=f"phase error of {DS_REJECT[1]:g} injected mid-run: deadline still met, tau {tm}",
-                           paper="(not claimed)", holds=bool(on_time),
+                           paper="(not claimed)", holds=bool(on_time), tolerance="phase ends within one step (0.01 s) of the deadline for both signs, no missed deadline",
                            measured=", ".join(f"ds {ds:+g}: phase ends {rj[(tm, ds)]['phase_end']:.2f} s"
                                               f"{' (missed)' if rj[(tm, ds)]['deadline_missed'] else ''}"
                                               for ds in DS_REJECT) + f" (deadline {T_fin:g} s)"))
     k_act = lim.k_eff[lim.active]
     claims.append(dict(claim="loop model describes the UR5 while torque / velocity limits are active "
                              "(effective gain within the free ticks' 5-95 % band)", paper="-",
-                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))),
+                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))), tolerance="every active tick's gain in the free ticks' 5-95 % band",
                        measured=f"effective gain {lim.k_eff_active_median:.2f} (median), {lim.k_eff_active_min:.3f} (min) "
                                 f"over {lim.n_active} ticks; free ticks {lim.k_eff_free[0]:.2f}..{lim.k_eff_free[1]:.2f}"))
     k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
     err_rel = float(lim.err_sim[k_rel])
     claims.append(dict(claim="loop model describes the recovery once every limit has released (within 10 % of the "
                              "error at release)", paper="-",
-                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel),
+                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel), tolerance="max difference < 10 % of the error at release",
                        measured=f"restarted model within {1000 * lim.err_restart_diff_max:.2f} mm of the robot's error "
                                 f"({1000 * err_rel:.0f} mm at release, peak {1000 * lim.err_sim_active:.0f} mm)"))
     s0 = srv[0]["loop"]
     claims.append(dict(claim="paper's 60 Hz outer PI on a position servo (T_s = 20 ms) at the torque loop's crossover: "
                              ">= 45 deg phase margin (the gain files' criterion)",
-                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0),
+                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0), tolerance="stable and phase margin >= 45 deg",
                        measured=f"GM {s0.gain_margin:.2f}, PM {s0.phase_margin_deg:.1f} deg vs torque-level "
                                 f"GM {tq.gain_margin:.2f}, PM {tq.phase_margin_deg:.1f} deg"))
 
