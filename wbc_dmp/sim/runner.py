@@ -72,6 +72,14 @@ class RunLog:
     stage_us: np.ndarray | None = None
     """With ``profile=True``: (n, len(stage_names)) µs per stage of each tick."""
     stage_names: tuple = ()
+    deadline_requested: np.ndarray | None = None
+    """(n,) s: the deadline asked for at each tick (``deadline`` is the one the DMP was handed)."""
+    feasibility: list = field(default_factory=list)
+    """With a deadline supervisor: its :class:`~wbc_dmp.sim.feasibility.FeasibilityCheck` records."""
+    deadline_feasible: bool | None = None
+    earliest_feasible_time: float = math.nan
+    flag_time: float = math.nan
+    """First tick time at which a requested deadline was found infeasible (s; nan: never or not checked)."""
 
     @classmethod
     def empty(cls, n: int) -> "RunLog":
@@ -118,10 +126,14 @@ class ClosedLoop:
     use_goal_velocity : bool
         Feed the estimated goal velocity to the DMP (eqs. 21-22); False sets the front-end's
         ``feedback="none"``.
+    supervisor : DeadlineSupervisor, optional
+        Decides at each deadline change which deadline the DMP is handed
+        (:mod:`wbc_dmp.sim.feasibility`); None: the requested one, unchecked.
     """
 
     def __init__(self, robot: Robot, dmp: Dmp, controller: TsidController, sensor, plant: Plant | None = None,
-                 frontend: FrontEndConfig | TrackerFrontEnd | None = None, use_goal_velocity: bool = True):
+                 frontend: FrontEndConfig | TrackerFrontEnd | None = None, use_goal_velocity: bool = True,
+                 supervisor=None):
         if dmp.n_dims != 3:
             raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
         from ..robot.workspace import reach_shell
@@ -142,6 +154,7 @@ class ClosedLoop:
             frontend = TrackerFrontEnd(3, cfg, dmp.config.K, dmp.config.damping, reach_shell(robot))
         self.frontend = frontend
         self.use_goal_velocity = use_goal_velocity
+        self.supervisor = supervisor
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
             raise ValueError(f"plant: its step {self.plant.dt!r} s must divide the control period "
@@ -177,6 +190,10 @@ class ClosedLoop:
         fe.tick(0.0, dt, deadline(0.0), 1.0)
         goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
+        sup = self.supervisor
+        if sup is not None:
+            sup.reset(q0)
+            log.deadline_requested = np.full(n, np.nan)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
         ref_block = ref.block.reshape(9)   # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
@@ -195,6 +212,11 @@ class ClosedLoop:
             t = k * dt
             q, v = plant.q, plant.v
             T_hat = deadline(t)
+            if sup is not None:   # the feasibility check, at a deadline change (timed into this tick)
+                log.deadline_requested[k] = T_hat
+                cs = perf()
+                T_hat = sup.deadline(t, T_hat, ex, q)
+                sup_us = (perf() - cs) * 1e6
             # the tracker's samples due since the last tick (simulated hardware: not timed)
             n_smp = 0
             while True:
@@ -225,6 +247,8 @@ class ClosedLoop:
                 ex.step(dt, T_hat, out=ref)
             c1 = perf()
             log.tick_us[k] = (c1 - c0) * 1e6
+            if sup is not None:
+                log.tick_us[k] += sup_us
             if profile:
                 row = log.stage_us[k]
                 row[0] = (ca - c0) * 1e6
@@ -261,6 +285,11 @@ class ClosedLoop:
         log.sensor_faults = dict(nonfinite=f.nonfinite, missing=f.missing, jumps=f.jumps, dropouts=ev.lost_count,
                                  bad_time=f.bad_time, reacquisitions=ev.reacquisitions)
         log.frontend = ev
+        if sup is not None:
+            log.feasibility = list(sup.checks)
+            log.deadline_feasible = sup.deadline_feasible
+            log.earliest_feasible_time = sup.earliest_feasible_time
+            log.flag_time = sup.flag_time
         # angle of R0^T R: acos((trace - 1) / 2), clipped against round-off
         tr = np.einsum("ij,nij->n", R0, tool_R)
         log.orientation_error_deg = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
