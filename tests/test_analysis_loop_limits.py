@@ -74,7 +74,7 @@ def stress():
     from wbc_dmp.robot import load_ur5
     from wbc_dmp.sim.experiments import controller_config, run_experiment
 
-    log = run_experiment("stress", rate_hz=125.0)
+    log = run_experiment("stress", rate_hz=125.0, deadline_policy="strict")
     return compare_under_limits(log, load_ur5(), controller_config(125.0).pid), log
 
 

@@ -32,7 +32,7 @@ def assert_within_limits(log, robot):
 
 @pytest.mark.parametrize("rate", [60.0, 500.0])
 def test_stress_run_binds_limits_but_never_exceeds_them(robot, rate):
-    log = run_experiment("stress", rate)
+    log = run_experiment("stress", rate, deadline_policy="strict")
     assert_within_limits(log, robot)
     row = summary_row("stress", log, robot)
     # the cut is violent enough that the limits bind: torque and velocity near their margins

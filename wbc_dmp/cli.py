@@ -19,6 +19,7 @@ STUDIES = {
     "stability": "stability",
     "loop": "loop",
     "peers": "peers",
+    "feasibility": "feasibility",
 }
 
 
@@ -80,6 +81,13 @@ def main(argv: list[str] | None = None) -> int:
     pr.add_argument("--seed", type=int, default=0)
     pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
                     help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one")
+    pr.add_argument("--deadline", default=None, metavar="T:D,...",
+                    help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
+                         "e.g. 0:40,12:13; overrides the experiment's")
+    pr.add_argument("--deadline-policy", default="feasible", choices=["feasible", "strict"],
+                    help="feasible: adopt the earliest feasible deadline when the requested one is not; "
+                         "strict: try anyway (both check and record)")
+    pr.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the one-row summary as CSV")
     a = p.parse_args(argv)
     if a.cmd == "study":
         have = available_studies()
@@ -125,6 +133,11 @@ def main(argv: list[str] | None = None) -> int:
                 experiments.experiment_dmp(str(a.demo))
             except (ValueError, OSError) as exc:
                 p.error(f"--demo: {exc}")
+        if a.deadline is not None:
+            try:
+                a.deadline = experiments.parse_deadline_profile(a.deadline)
+            except ValueError as exc:
+                p.error(f"--deadline: {exc}")
         return experiments.cli_run(a)
     return 2
 

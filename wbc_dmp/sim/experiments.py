@@ -36,7 +36,12 @@ SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time",
                   "tick_median_us", "tick_p99_us",
                   # added with the tracker front-end (issue 10): the three final times, the seed, the faults
                   "seed", "phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
-                  "tracker_lost", "target_unreachable"]
+                  "tracker_lost", "target_unreachable",
+                  # added with the deadline feasibility check (issue 13)
+                  "deadline_feasible", "earliest_feasible_time", "flag_time"]
+
+#: the deadline policy of :func:`make_loop` / :func:`run_experiment` (README: "Deadline feasibility")
+DEFAULT_DEADLINE_POLICY = "feasible"
 
 
 @dataclass(frozen=True)
@@ -85,8 +90,14 @@ def controller_config(rate_hz: float):
 
 def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
               profile: bool = False, accelerated: bool | None = None, demo: str | Path | None = None,
-              frontend: FrontEndConfig | None = None) -> ClosedLoop:
+              frontend: FrontEndConfig | None = None, deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
+              supervisor_config=None) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
+
+    ``deadline_policy``: ``"feasible"`` or ``"strict"`` (:mod:`wbc_dmp.sim.feasibility`; both check each
+    deadline change and record it), or None: no check at all (the loop as it was before the check);
+    ``supervisor_config`` (a :class:`~wbc_dmp.sim.feasibility.SupervisorConfig`) overrides the check's settings
+    (its policy is replaced by ``deadline_policy``).
 
     ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
     ``demo``: a demonstration CSV to learn the DMP from instead of the shipped one (None);
@@ -100,19 +111,86 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
     cfg = controller_config(rate_hz)
     ctrl = TsidController(robot, cfg, profile=profile, accelerated=accelerated)
     plant_cfg = replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt))
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig())
+    sup = None
+    if deadline_policy is not None:
+        from .feasibility import DeadlineSupervisor, SupervisorConfig
+
+        sup = DeadlineSupervisor(robot, replace(supervisor_config or SupervisorConfig(), policy=deadline_policy))
+    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig(),
+                      supervisor=sup)
 
 
 def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None,
-                   demo: str | Path | None = None, frontend: FrontEndConfig | None = None) -> RunLog:
-    """Run one experiment; ``name`` in :func:`experiments`; ``demo`` and ``frontend`` as in
-    :func:`make_loop`."""
+                   demo: str | Path | None = None, frontend: FrontEndConfig | None = None,
+                   deadline_policy: str | None = DEFAULT_DEADLINE_POLICY, deadline=None,
+                   supervisor_config=None) -> RunLog:
+    """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy`` and
+    ``supervisor_config`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
+    experiment's (e.g. :func:`parse_deadline_profile`)."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    loop = make_loop(rate_hz, seed, target, demo=demo, frontend=frontend)
-    return loop.run(e.deadline, e.t_end, on_tick=on_tick)
+    loop = make_loop(rate_hz, seed, target, demo=demo, frontend=frontend, deadline_policy=deadline_policy,
+                     supervisor_config=supervisor_config)
+    return loop.run(e.deadline if deadline is None else deadline, e.t_end, on_tick=on_tick)
+
+
+def parse_deadline_profile(text: str):
+    """A piecewise-constant deadline profile from ``"t0:T0,t1:T1,..."`` (s since the start: from time
+    ``t_i`` on, the deadline is ``T_i``). Times strictly increasing and >= 0, deadlines > 0; before ``t0``
+    the first deadline holds. Returns a callable ``t -> T_hat``. Raises ``ValueError`` naming each problem
+    (one line per problem)."""
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"deadline profile must be 'time:deadline' pairs separated by commas, got {text!r}")
+    problems, pairs = [], []
+    for i, item in enumerate(text.split(",")):
+        parts = item.strip().split(":")
+        if len(parts) != 2:
+            problems.append(f"pair {i + 1} {item.strip()!r}: expected 'time:deadline'")
+            continue
+        try:
+            tt, T = float(parts[0]), float(parts[1])
+        except ValueError:
+            problems.append(f"pair {i + 1} {item.strip()!r}: time and deadline must be numbers")
+            continue
+        if not (math.isfinite(tt) and math.isfinite(T)):
+            problems.append(f"pair {i + 1} {item.strip()!r}: time and deadline must be finite")
+            continue
+        if tt < 0.0:
+            problems.append(f"pair {i + 1} {item.strip()!r}: time {tt:g} s is negative")
+        if T <= 0.0:
+            problems.append(f"pair {i + 1} {item.strip()!r}: deadline {T:g} s must be > 0")
+        if pairs and tt <= pairs[-1][0]:
+            problems.append(f"pair {i + 1} {item.strip()!r}: time {tt:g} s does not follow {pairs[-1][0]:g} s "
+                            f"(times must be strictly increasing)")
+        pairs.append((tt, T))
+    if problems:
+        raise ValueError("deadline profile: " + "; ".join(problems))
+    times = [p[0] for p in pairs]
+    values = [p[1] for p in pairs]
+
+    def profile(t: float) -> float:
+        k = 0
+        for j, tj in enumerate(times):
+            if t >= tj - 1e-9:
+                k = j
+        return values[k]
+
+    profile.pairs = tuple(pairs)
+    return profile
+
+
+def write_summary_csv(path, row: dict) -> Path:
+    """The one-row summary of a run (columns :data:`SUMMARY_HEADER`) as a CSV file at ``path``."""
+    import csv
+
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(SUMMARY_HEADER)
+        w.writerow([row[k] for k in SUMMARY_HEADER])
+    return path
 
 
 def phase_end_time(log: RunLog, delta: float = 0.01) -> float:
@@ -160,11 +238,14 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
                 ideal_final_time=ideal, arrival_error=final - ideal,
                 max_orientation_error_deg=float(np.max(log.orientation_error_deg)),
                 tracker_lost=math.nan if lost is None else float(lost),
-                target_unreachable=math.nan if unreach is None else float(unreach))
+                target_unreachable=math.nan if unreach is None else float(unreach),
+                deadline_feasible="" if log.deadline_feasible is None else bool(log.deadline_feasible),
+                earliest_feasible_time=float(log.earliest_feasible_time), flag_time=float(log.flag_time))
 
 
 def cli_run(args) -> int:
-    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE]``."""
+    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE] [--deadline PAIRS]
+    [--deadline-policy P] [--csv FILE]``."""
     robot = load_ur5()
     on_tick, view = None, None
     if args.view:
@@ -173,7 +254,12 @@ def cli_run(args) -> int:
         view, on_tick = live_run_callback(robot)
         print(f"viewer: {view.url}", flush=True)
     try:
-        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo)
+        profile = getattr(args, "deadline", None)
+        if isinstance(profile, str):
+            profile = parse_deadline_profile(profile)
+        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo,
+                             deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
+                             deadline=profile)
     finally:
         if view is not None:
             view.close()
@@ -181,6 +267,8 @@ def cli_run(args) -> int:
     row = summary_row(args.experiment, log, robot, args.seed, dmp)
     for k in SUMMARY_HEADER:
         print(f"{k:>22}: {row[k]}")
+    if getattr(args, "csv", None) is not None:
+        print(f"summary: {write_summary_csv(args.csv, row)}")
     if args.html:
         from ..viz import replay_from_log
 

@@ -493,13 +493,14 @@ class DeadlineSupervisor:
         self.flag_time = math.nan
         self._requested = math.nan      # requested deadline last decided on
         self._adopted = math.nan        # deadline handed to the DMP for it
-        self._feasible_T = math.inf     # earliest deadline known feasible
+        self._last = None               # (t, earliest_uniform, phase time left) of the last check
 
     def deadline(self, t: float, requested: float, ex, q: np.ndarray) -> float:
         """The deadline (s) to hand the DMP this tick, for the requested one, execution ``ex``, joints ``q``."""
         if abs(requested - self._requested) <= self.config.tol and not math.isnan(self._adopted):
-            return self._adopted                                          # rung 0
-        if requested >= self._feasible_T:
+            # rung 0: the DMP keeps what was decided: the requested deadline as it moves, or the adopted one
+            return self._adopted if self._adopted != self._requested else requested
+        if self._known_feasible(t, requested, ex):
             self._requested, self._adopted = requested, requested         # rung 1
             return requested
         res = check(ex, self.robot, q, self._R_ref, requested, self.config, self._limits)
@@ -508,15 +509,25 @@ class DeadlineSupervisor:
         if res.failed:
             self._adopted = requested                                     # rung 4
             return requested
-        if res.feasible:
-            self._feasible_T = min(self._feasible_T, requested)
-        else:
-            if math.isnan(self.flag_time):
-                self.flag_time = t                                        # rung 3
-            if math.isfinite(res.adopted) and res.adopted > requested:
-                self._feasible_T = res.adopted
+        if math.isfinite(res.earliest_uniform):
+            self._last = (res.t, res.earliest_uniform, ex.phase.theta_to(ex.s, ex.phase.delta))
+        if not res.feasible and math.isnan(self.flag_time):
+            self.flag_time = t                                            # rung 3
         self._adopted = res.adopted
         return res.adopted
+
+    def _known_feasible(self, t: float, requested: float, ex) -> bool:
+        """Rung 1: the last check's earliest remaining time, shrunk with the phase time left since, at
+        most ``1/safety`` of the requested remaining time. The remaining path is a suffix of the checked
+        one, so its stretch factor is no larger (exact for the polynomial law while the goal holds; a moving
+        goal moves the path, hence the factor ``safety`` = 2)."""
+        if self._last is None:
+            return False
+        t_c, E, theta_c = self._last
+        if theta_c <= 0.0:
+            return requested >= E
+        left = (E - t_c) * ex.phase.theta_to(ex.s, ex.phase.delta) / theta_c
+        return requested - t >= 2.0 * left
 
     # ---------------------------------------------------------------- summary of a run
     @property

@@ -909,7 +909,7 @@ def loop_under_limits():
     from ..sim.experiments import controller_config, run_experiment
 
     robot = load_ur5()
-    log = run_experiment("stress", rate_hz=STRESS_RATE_HZ)
+    log = run_experiment("stress", rate_hz=STRESS_RATE_HZ, deadline_policy="strict")
     return compare_under_limits(log, robot, controller_config(STRESS_RATE_HZ).pid), log
 
 
