@@ -102,6 +102,8 @@ class SupervisorConfig:
         Also compute the TOPP-RA bound at each check (tens of ms; see the module docstring).
     a_max : float or None
         Joint acceleration limit (rad/s²) for both bounds; None: none (the torque limit bounds q̈).
+    max_iter : int
+        Rollouts per check at most (:func:`check`), >= 1.
     """
 
     policy: str = "feasible"
@@ -112,11 +114,12 @@ class SupervisorConfig:
     min_remaining: float = 0.2
     topp: bool = False
     a_max: float | None = None
+    max_iter: int = 4
 
     def __post_init__(self):
         if self.policy not in POLICIES:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
-        for name, lo in (("n_points", 4), ("n_grid", 4), ("n_roll", 20)):
+        for name, lo in (("n_points", 4), ("n_grid", 4), ("n_roll", 20), ("max_iter", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
@@ -178,6 +181,7 @@ class FeasibilityCheck:
     wall_ms, topp_ms : float   wall time of the check (TOPP-RA included) and of TOPP-RA alone (ms)
     predicted_arrival : float  when the stretched rollout converges (the DMP's final time it predicts)
     failed : str               why the check failed ("" when it did not)
+    iterations : int           rollouts made (see :func:`check`)
     """
 
     t: float
@@ -193,6 +197,7 @@ class FeasibilityCheck:
     topp_ms: float = math.nan
     predicted_arrival: float = math.nan
     failed: str = ""
+    iterations: int = 0
 
 
 # ------------------------------------------------------------------ the remaining path
@@ -417,9 +422,33 @@ def topp_time(path, grid: np.ndarray, limits: JointLimitSet, model=None, sd_end:
     return float(np.sum(2.0 * ds / v))
 
 
+def _bound(ex, robot, q, R_ref, T_roll, cfg, limits):
+    """(a) for the rollout with deadline ``T_roll``: ``(earliest, lam, binding, path, grid, final, T_r)``."""
+    t = float(ex.t)
+    sig, X, T_r, final = remaining_path(ex, T_roll, cfg.n_roll, cfg.min_remaining)
+    # the path to convergence (or to the end of the rollout), n_points spread by sample_points
+    end = (final - t) if math.isfinite(final) else sig[-1]
+    end = max(min(end, sig[-1]), sig[1])
+    idx = np.unique(np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points)).clip(0, len(sig) - 1))
+    s_pts, X_pts = sig[idx], X[idx]     # rollout samples themselves (no interpolation between steps)
+    Q = joint_path(robot, q, X_pts, R_ref)
+    path = _spline(s_pts, Q)
+    grid = sample_points(sig, X, s_pts[-1], cfg.n_grid)
+    lam, binding = uniform_scale(path, grid, limits, robot.model)
+    E = t + lam * (T_r - t) if math.isfinite(lam) else math.inf
+    return E, lam, binding, path, grid, final, T_r
+
+
 def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: SupervisorConfig | None = None,
           limits: JointLimitSet | None = None, topp: bool | None = None) -> FeasibilityCheck:
     """Both bounds for the execution ``ex`` at its current time, the robot at ``q`` (6,) holding ``R_ref``.
+
+    The rollout is made with the deadline in question, because the DMP's step at a deadline change is not
+    a pure stretch: the goal-velocity feedback ``D tau gd`` of (21) changes with tau inside that step and
+    bends the path's start (the acceleration of the change tick). So: roll out with
+    ``T_0 = max(requested, t + min_remaining)``; feasible when ``earliest(T_0) <= requested``; otherwise
+    re-roll with ``T_{k+1} = earliest(T_k)`` until a deadline is feasible by its own rollout
+    (``earliest(T_k) <= T_k``), at most ``max_iter`` rollouts; that ``T_k`` is ``earliest_uniform``.
 
     Returns a :class:`FeasibilityCheck` (``adopted`` set by the policy of ``cfg``); never raises on a
     failed check (``failed`` says why)."""
@@ -430,20 +459,24 @@ def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: Sup
     t = float(ex.t)
     res = FeasibilityCheck(t=t, requested=float(deadline), adopted=float(deadline))
     try:
-        sig, X, T_r, final = remaining_path(ex, deadline, cfg.n_roll, cfg.min_remaining)
-        res.rolled = T_r
-        # the path to convergence (or to the end of the rollout), n_points evenly in σ
-        end = (final - t) if math.isfinite(final) else sig[-1]
-        end = max(min(end, sig[-1]), sig[1])
-        idx = np.unique(np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points)).clip(0, len(sig) - 1))
-        s_pts, X_pts = sig[idx], X[idx]     # rollout samples themselves (no interpolation between steps)
-        Q = joint_path(robot, q, X_pts, R_ref)
-        path = _spline(s_pts, Q)
-        grid = sample_points(sig, X, s_pts[-1], cfg.n_grid)
-        lam, binding = uniform_scale(path, grid, limits, robot.model)
-        res.scale, res.binding = lam, binding
-        res.earliest_uniform = t + lam * (T_r - t) if math.isfinite(lam) else math.inf
-        res.predicted_arrival = t + lam * (final - t) if math.isfinite(lam) and math.isfinite(final) else math.nan
+        T_k = max(float(deadline), t + cfg.min_remaining)
+        for it in range(1, cfg.max_iter + 1):
+            E, lam, binding, path, grid, final, T_r = _bound(ex, robot, q, R_ref, T_k, cfg, limits)
+            res.iterations = it
+            if T_k == deadline and E <= deadline + 1e-9:
+                earliest = E                  # the requested deadline is feasible
+                break
+            if E <= T_k + 1e-9:
+                earliest = T_k                # feasible by its own rollout
+                break
+            if not math.isfinite(E) or it == cfg.max_iter:
+                earliest = E
+                break
+            T_k = E
+        res.rolled, res.scale, res.binding = T_r, lam, binding
+        res.earliest_uniform = earliest
+        res.predicted_arrival = (earliest + (final - T_r) * (earliest - t) / (T_r - t)
+                                 if math.isfinite(final) and math.isfinite(earliest) else math.nan)
         if topp and math.isfinite(lam):
             c0 = time.perf_counter()
             sd_end = 1.0 / lam if lam > 0.0 else 0.0

@@ -51,7 +51,10 @@ def _job(args):
     from ..robot import load_ur5
     from ..sim.experiments import goal_jitter_mm, run_experiment
 
-    log = run_experiment(name, rate, seed, frontend=_frontend(label))
+    # the stress row shows the limit handling of a cut the arm cannot make: the strict deadline policy
+    # (the feasible policy's stress run is in the feasibility study); E-1..E-4 are the same under both
+    log = run_experiment(name, rate, seed, frontend=_frontend(label),
+                         **({"deadline_policy": "strict"} if name == "stress" else {}))
     row = summary_row(name, log, load_ur5(), seed)
     desired = experiments()[name].desired
     row.update(robot_final_time=log.robot_final_time(), wall_s=log.wall_s, sim_s=float(log.t[-1]), frontend=label,
