@@ -483,3 +483,23 @@ def test_goal_whose_squared_norm_overflows_is_a_fault():
     assert ex.goal_faults == 2 and np.all(np.isfinite(ex.x))
     ex.step(0.01, 1.0, goal=np.array([1e100, 0.0, 0.0]))
     assert ex.goal_faults == 2 and np.all(np.isfinite(ex.x))
+
+
+def test_exponential_exact_law_meets_a_cut_at_every_step_time(demo):
+    """Beyond the paper: tau = alpha (T - t) / ln(s / s_end) brings the exponential phase to exp(-alpha) at T."""
+    import math
+
+    t, Y = demo
+    d = Dmp.fit(t, Y, system="exponential", law="exponential_exact")
+    for t_step in (0.0, 0.25, 0.5, 0.75, 0.9):
+        run = d.rollout(DT, deadline=step(2.0, 1.0, t_step), t_end=3.0)
+        k = int(round(1.0 / DT))
+        assert run.s[k] == pytest.approx(math.exp(-d.config.alpha), rel=1e-6), t_step
+        assert abs(run.final_time - 1.0) <= DT + 1e-9, t_step
+    # a smoothly moving deadline: the returned acceleration matches the finite difference of the velocity
+    run = d.rollout(DT, deadline=lambda tt: 2.0 + 0.8 * min(max(tt - 0.3, 0.0), 1.0), t_end=1.8)
+    fd = np.gradient(run.xd, run.t, axis=0)
+    k = slice(int(0.5 / DT), int(1.2 / DT))
+    assert np.max(np.abs(run.xdd[k] - fd[k])) < 0.05 * np.max(np.abs(run.xdd[k])) + 1e-3
+    with pytest.raises(ValueError, match="exponential"):
+        Dmp.fit(t, Y, system="polynomial", law="exponential_exact")

@@ -29,10 +29,12 @@ class DmpConfig:
     ----------
     system : {"polynomial", "exponential"}
         Canonical system: (15)-(17) or (2).
-    law : {"auto", "adaptive", "polynomial", "forward_simulation", "constant"}
+    law : {"auto", "adaptive", "polynomial", "forward_simulation", "constant", "exponential_exact"}
         Temporal law. ``"auto"``: ``"polynomial"`` (16) for the polynomial system and
         ``"adaptive"`` (10)-(14) for the exponential one. ``"forward_simulation"`` is the baseline
-        (9) (exponential system); ``"constant"`` keeps tau from the initial deadline.
+        (9) (exponential system); ``"constant"`` keeps tau from the initial deadline;
+        ``"exponential_exact"`` (exponential system, beyond the paper): tau = alpha (T_hat - t) / ln(s / s_end),
+        see :mod:`.timing`.
     K, D : float
         Stiffness (1/s^2 in phase time) and damping; ``D=None`` means ``2 sqrt(K)``.
     alpha, delta : float
@@ -148,7 +150,7 @@ class DmpConfig:
         if self.tau_update == "every_step" and law != "polynomial":
             raise ValueError(f"tau_update 'every_step' recomputes tau from (16): it needs law='polynomial', "
                              f"got law={law!r}")
-        if law in ("adaptive", "forward_simulation") and self.system != "exponential":
+        if law in ("adaptive", "forward_simulation", "exponential_exact") and self.system != "exponential":
             raise ValueError(f"law {law!r} (eqs. 9-14) needs system='exponential', got system={self.system!r}")
 
     @property
@@ -768,6 +770,19 @@ class Execution:
             self.tau = tau
             return dt / tau, taudot
         if law == "constant":
+            return dt / tau, 0.0
+        if law == "exponential_exact":
+            s_end = math.exp(-cfg.alpha)   # the demonstration's end phase (tau = T_d, section II)
+            if self.s > s_end and (deadline != self._last_deadline or self.t == 0.0 or self.deadline_missed):
+                tau, missed = timing.exponential_exact_tau(cfg.alpha, self.s, s_end, self.t, deadline, dt,
+                                                           self.tau_min, self.tau_max)
+                if missed:
+                    self.deadline_missed = True
+                jump = abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt
+                clamped = tau <= self.tau_min or tau >= self.tau_max
+                rate = 0.0 if (jump or missed or clamped) else (deadline - self._last_deadline) / dt
+                self.tau = tau
+                return dt / tau, cfg.alpha * rate / math.log(self.s / s_end)
             return dt / tau, 0.0
         tau_hat = self.dmp.tau_demo * deadline / self.dmp.duration  # eq. (14)
         if law == "adaptive":

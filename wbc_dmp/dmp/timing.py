@@ -8,6 +8,11 @@ transformation system are integrated without error from the temporal law itself.
   exponential system.
 * :func:`polynomial_tau`: tau of (16), recomputed whenever the deadline changes (polynomial system).
 * :func:`baseline_update`: the forward-simulation baseline (9) that the paper replaces.
+* :func:`exponential_exact_tau` (``law="exponential_exact"``, beyond the paper): the exponential system's
+  own exact deadline law. With ``ds/dt = -alpha s / tau`` and tau held, ``s(t') = s exp(-alpha (t' - t)/tau)``
+  reaches the demonstration's end phase ``s_end = exp(-alpha)`` at ``T_hat`` exactly when
+  ``tau = alpha (T_hat - t) / ln(s / s_end)``; like (16) it is recomputed when the deadline changes and held
+  in between, ``dtau/dt = alpha T_hat' / ln(s / s_end)`` along a moving deadline, held once ``s <= s_end``.
 
 Readings chosen where the printed equations do not hold together (NOTES.md):
 
@@ -34,7 +39,7 @@ from __future__ import annotations
 
 import math
 
-LAWS = {"adaptive", "polynomial", "forward_simulation", "constant"}
+LAWS = {"adaptive", "polynomial", "forward_simulation", "constant", "exponential_exact"}
 
 
 def adaptive_control(s: float, s_hat: float, ratio: float, tau_hat: float, delta: float,
@@ -88,3 +93,16 @@ def baseline_update(lam: float, t_pred: float, t_pred_prev: float, deadline: flo
     p = kp * (t_pred - deadline)
     lam = lam - p if sign == "corrected" else lam + p
     return lam - kd * (t_pred - t_pred_prev)
+
+
+def exponential_exact_tau(alpha: float, s: float, s_end: float, t: float, deadline: float, dt: float,
+                          tau_min: float, tau_max: float):
+    """tau that brings the exponential phase (2) from ``s`` to ``s_end`` at ``deadline`` (s) exactly:
+    ``alpha (T_hat - t) / ln(s / s_end)``, clamped to ``[tau_min, tau_max]``; returns ``(tau, missed)``.
+
+    ``missed`` is True when the deadline is less than one control step ahead (or past): it is then treated
+    as one step away, as in :func:`polynomial_tau`. Needs ``s > s_end``."""
+    remaining = deadline - t
+    missed = remaining < dt
+    tau = alpha * max(remaining, dt) / math.log(s / s_end)
+    return min(max(tau, tau_min), tau_max), missed

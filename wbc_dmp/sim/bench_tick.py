@@ -42,6 +42,11 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     if tsid.ACCELERATED:
         base = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
         res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
+    # the deadline feasibility check (default policy, one check at t = 0 here) against no check at all
+    bare = make_loop(rate_hz, seed, deadline_policy=None).run(e.deadline, t_end)
+    res["feasibility"] = dict(with_check=(*_stats(plain.tick_us), float(np.max(plain.tick_us))),
+                              without=(*_stats(bare.tick_us), float(np.max(bare.tick_us))),
+                              checks=[c.wall_ms for c in plain.feasibility])
     return res
 
 
@@ -99,6 +104,13 @@ def format_table(res: dict) -> str:
         bm, bp = b["tick"]
         lines.append(f"| baseline: the same tick, numpy glue | {bm:.1f} | {bp:.1f} |")
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
+    f = res.get("feasibility")
+    if f is not None:
+        (m1, p1, x1), (m0, p0, x0) = f["with_check"], f["without"]
+        lines.append(f"| whole tick with the deadline feasibility check (default) / without, median | {m1:.1f} | "
+                     f"{m0:.1f} (ratio {m1 / m0:.2f}) |")
+        lines.append(f"| ... p99 / max (the check runs inside the tick of a change: {len(f['checks'])} check(s), "
+                     f"{', '.join(f'{c:.1f}' for c in f['checks'])} ms) | {p1:.1f} / {x1:.0f} | {p0:.1f} / {x0:.0f} |")
     lines += ["", f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
               f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
               + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else ".")]

@@ -84,6 +84,8 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     methods = {
         "exponential+adaptive": Dmp.fit(t, Y, system="exponential", n_kernels=n_kernels),
         "polynomial": Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels),
+        "exponential+exact (beyond the paper)": Dmp.fit(t, Y, system="exponential", law="exponential_exact",
+                                                        n_kernels=n_kernels),
         "baseline (9)": Dmp.fit(t, Y, system="exponential", law="forward_simulation", n_kernels=n_kernels),
     }
     jobs = []

@@ -17,6 +17,7 @@ BASE = DmpConfig(K=1000.0, alpha=4.0, n_kernels=100, k_tau=1.0, delta=0.01, mu=M
 READINGS = {
     ("exponential", "literal"): dict(system="exponential"),
     ("exponential", "direct-tau"): dict(system="exponential", tau_response="direct"),
+    ("exponential", "exact"): dict(system="exponential", law="exponential_exact"),
     ("polynomial", "consistent"): dict(system="polynomial"),
     ("polynomial", "literal"): dict(system="polynomial", tau_reading="literal"),
     ("baseline", "corrected"): dict(system="exponential", law="forward_simulation"),
@@ -26,6 +27,8 @@ READINGS = {
 READING_NOTES = {
     ("exponential", "literal"): "(10)-(14) as printed: first-order tau with k_tau = 1 s^-1",
     ("exponential", "direct-tau"): "tau = u at every step (no first-order lag)",
+    ("exponential", "exact"): "beyond the paper: tau = alpha (T_hat - t) / ln(s / s_end), s_end = exp(-alpha), "
+                              "recomputed when T_hat changes",
     ("polynomial", "consistent"): "(16) with alpha in the denominator: s reaches 0 at T_hat",
     ("polynomial", "literal"): "(16) as printed: tau = 2 alpha (T_hat - t)/s^2",
     ("baseline", "corrected"): "(9) with -k_p: forward simulation every step",

@@ -43,6 +43,33 @@ def sweep(readings=None, quick: bool = False, progress: bool = False) -> list[di
     return rows
 
 
+EXACT_HEADER = ["family", "law", "final_min", "final_max", "worst_abs_error", "max_tau_jump", "tau_total_variation"]
+
+
+def exact_vs_adaptive(quick: bool = False) -> list[dict]:
+    """The exponential system's exact law against the adaptive law (10)-(14) (literal and direct-tau) over
+    the sweep: final times per family, and how smooth tau is (largest step-to-step change of tau, total
+    variation of tau over the run, both in s), medians over the family's step times for the latter."""
+    out = []
+    fams = {"2 -> 1 s": [c for c in sorted(set(grid(quick))) if c[2] == 1.0],
+            "2 -> 3 s": [c for c in sorted(set(grid(quick))) if c[2] == 3.0]}
+    for fam, cells in fams.items():
+        for reading in ("literal", "direct-tau", "exact"):
+            d = dmp("exponential", reading)
+            finals, jumps, tvs = [], [], []
+            for t_step, before, after in cells:
+                run = d.rollout(DT, deadline=step(before, after, t_step), t_end=after + 2.0, stop_on_convergence=True)
+                finals.append(run.final_time if run.final_time is not None else float("nan"))
+                dtau = np.abs(np.diff(run.tau))
+                jumps.append(float(dtau.max()))
+                tvs.append(float(dtau.sum()))
+            f = np.array(finals)
+            out.append(dict(family=fam, law=reading, final_min=float(np.nanmin(f)), final_max=float(np.nanmax(f)),
+                            worst_abs_error=float(np.nanmax(np.abs(f - cells[0][2]))),
+                            max_tau_jump=float(np.median(jumps)), tau_total_variation=float(np.median(tvs))))
+    return out
+
+
 def lookup(rows, system, reading, t_step):
     for r in rows:
         if r["system"] == system and r["reading"] == reading and abs(r["t_step"] - t_step) < 1e-9:
@@ -90,15 +117,17 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     files.append(d / "fig5_step_sweep.png")
 
     claims, lines = [], []
-    lines += ["| step | paper exp | exp (literal) | exp (direct-tau) | paper poly | poly (consistent) | poly (literal) | baseline (corrected) |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["| step | paper exp | exp (literal) | exp (direct-tau) | exp (exact, beyond the paper) | paper poly | poly (consistent) | "
+              "poly (literal) | baseline (corrected) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for tp, b, a, e, p in PAPER:
         ex_l = lookup(rows, "exponential", "literal", tp)
         ex_d = lookup(rows, "exponential", "direct-tau", tp)
+        ex_x = lookup(rows, "exponential", "exact", tp)
         po = lookup(rows, "polynomial", "consistent", tp)
         po_l = lookup(rows, "polynomial", "literal", tp)
         bl = lookup(rows, "baseline", "corrected", tp)
-        lines.append(f"| {b:.0f} -> {a:.0f} s at {tp:.2f} s | {e:.2f} | {fmt(ex_l)} | {fmt(ex_d)} | {p:.2f} | {fmt(po)} | "
+        lines.append(f"| {b:.0f} -> {a:.0f} s at {tp:.2f} s | {e:.2f} | {fmt(ex_l)} | {fmt(ex_d)} | {fmt(ex_x)} | {p:.2f} | {fmt(po)} | "
                      f"{fmt(po_l)} | {fmt(bl)} |")
         claims.append(dict(claim=f"poly final time, {b:.0f}->{a:.0f} s at {tp:.2f} s", paper=f"{p:.2f} s",
                            measured=f"{fmt(po)} s (printed (16): {fmt(po_l)})",
@@ -118,10 +147,23 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
                        measured=f"worst |error| {worst_down:.3f} s", holds=worst_down <= DT + 1e-9))
     claims.append(dict(claim="polynomial error never worse than exponential's", paper="outperforms",
                        measured=f"worst polynomial |error| {worst:.3f} s", holds=never_worse))
+    ex_rows = exact_vs_adaptive(quick)
+    files.append(write_csv(d / "exact_vs_adaptive.csv", EXACT_HEADER, [[r[k] for k in EXACT_HEADER] for r in ex_rows]))
+    ex_lines = ["| family | exponential law | final time (s) | worst error (s) | largest tau step (s, median) | "
+                "total variation of tau (s, median) |", "|---|---|---|---|---|---|"]
+    for r in ex_rows:
+        ex_lines.append(f"| {r['family']} | {r['law']} | {fmt(r['final_min'])} .. {fmt(r['final_max'])} | "
+                        f"{fmt(r['worst_abs_error'])} | {r['max_tau_jump']:.3f} | {r['tau_total_variation']:.3f} |")
+    exact_down = [r for r in ex_rows if r["law"] == "exact" and r["family"] == "2 -> 1 s"][0]
+    claims.append(dict(claim="exponential exact law (beyond the paper) meets a 2 -> 1 s cut within one step", paper="-",
+                       measured=f"worst |error| {exact_down['worst_abs_error']:.3f} s",
+                       holds=exact_down["worst_abs_error"] <= DT + 1e-9))
     md = ["## step-sweep: Fig. 5", "",
           "A deadline step applied at every 0.05 s, stationary goal (1, 1). Final time = first time "
           "`|g - x| < 0.01 |g - x0|`. Readings: " + "; ".join(f"**{s} ({r})**: {READING_NOTES[(s, r)]}" for s, r in READINGS) + ".",
           "", *lines, "",
+          "The exponential system's exact law against the adaptive law (`exact_vs_adaptive.csv`):", "",
+          *ex_lines, "",
           "Where this differs from the paper, and why:",
           "",
           "- **Polynomial**: agrees within one or two steps. For a 2 -> 3 s step late in the run it arrives up to "
@@ -137,6 +179,11 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
           "lag-free reading tau = u (1.06 s). No reading reproduces all three printed numbers; the demonstration's "
           "amplitude and speed profile are not given in the paper either, and they set how far the DMP still has to "
           "go when the deadline moves.",
+          "- **Exponential, exact law** (beyond the paper, `law=\"exponential_exact\"`): tau = alpha (T_hat - t) / "
+          "ln(s / s_end) brings the phase to the demonstration's end phase exp(-alpha) at T_hat exactly, so every "
+          "2 -> 1 s cut ends at 1.00 s, where the literal adaptive law (10) lags (table above); like (16) its tau jumps at "
+          "the change (the adaptive law's moves smoothly, by its first-order lag), and a late 2 -> 3 s step "
+          "arrives early by the same end-of-phase effect as the polynomial system's (see `exact_vs_adaptive`).",
           "- **Baseline (9)**: with the corrected sign and forward simulation every step it meets nearly every "
           "deadline (its predictor is exact), at 100-1000 times the cost of a step (see `cost`); with the printed "
           "sign lambda runs away and the DMP finishes at ~0.1 s whatever the deadline.",
