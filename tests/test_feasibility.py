@@ -175,3 +175,40 @@ def test_feasible_policy_at_500_hz_arrives_when_predicted(robot):
     # measured: 2.3 mm max tracking error, arrival 0.008 s after the prediction
     assert np.nanmax(log.tracking_error()) < 0.01
     assert abs(log.robot_final_time() - log.earliest_feasible_time) < 0.1
+
+
+@pytest.mark.slow
+def test_feasibility_study_writes_its_table(tmp_path):
+    import csv
+
+    from wbc_dmp.studies import feasibility as study
+
+    res = study.run(tmp_path, quick=True, progress=False, cases=["stress"])
+    assert res.report_md.startswith("## feasibility")
+    rows = list(csv.DictReader((tmp_path / "feasibility" / "feasibility.csv").open()))
+    assert list(rows[0]) == study.HEADER
+    assert {r["policy"] for r in rows} == {"strict", "feasible"}
+    assert (tmp_path / "feasibility" / "feasibility.png").exists()
+    assert all(p.is_relative_to(tmp_path / "feasibility") for p in res.files)
+    assert all(c["holds"] for c in res.claims), res.claims
+
+
+def test_cli_run_deadline_option(tmp_path, capsys):
+    from wbc_dmp.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "stress", "--deadline", "0:40,12:-3"])
+    assert exc.value.code == 2
+    assert "--deadline" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_run_writes_the_summary_csv(tmp_path, capsys):
+    from wbc_dmp.cli import main
+
+    out = tmp_path / "run.csv"
+    assert main(["run", "stress", "--deadline", "0:40,15:3", "--csv", str(out)]) == 0
+    head, vals = out.read_text().splitlines()
+    row = dict(zip(head.split(","), vals.split(",")))
+    assert row["deadline_feasible"] == "False" and float(row["flag_time"]) == pytest.approx(15.0, abs=0.05)
+    assert 15.0 < float(row["earliest_feasible_time"]) < 20.0

@@ -74,15 +74,18 @@ def _fmt(x, nd=2):
     return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}"
 
 
-def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
+def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> StudyResult:
+    """The study: ``DIR/feasibility/feasibility.csv``, ``feasibility.png`` and the REPORT.md section;
+    ``cases``: a subset of :data:`CASES` (default both)."""
     import matplotlib.pyplot as plt
 
     d = study_dir(out, "feasibility")
-    rows = sweep(quick, progress)
+    rows = sweep(quick, progress, cases)
     files = [write_csv(d / "feasibility.csv", HEADER, [[r[k] for k in HEADER] for r in rows])]
 
-    fig, axes = plt.subplots(1, len(CASES), figsize=(5.2 * len(CASES), 4.0), squeeze=False)
-    for ax, case in zip(axes[0], CASES):
+    shown = [c for c in CASES if any(r["case"] == c for r in rows)]
+    fig, axes = plt.subplots(1, len(shown), figsize=(5.2 * len(shown), 4.0), squeeze=False)
+    for ax, case in zip(axes[0], shown):
         rr = [r for r in rows if r["case"] == case]
         if not rr:
             continue
