@@ -52,8 +52,10 @@ it is what a cell would run beside the loop, and here it is off in the loop by d
 The decision ladder (:meth:`DeadlineSupervisor.deadline`, once per tick)
 ------------------------------------------------------------------------
 0. the requested deadline is the one last decided on (within ``tol``): nothing to do (the common case);
-1. it is later than a deadline already found feasible: feasible without a check (a longer stretch of a
-   feasible plan lowers every speed and inertial torque; gravity does not change);
+1. it is later than the deadline the DMP is on, which was found feasible (a longer stretch of a feasible plan
+   lowers every speed and inertial torque; gravity does not change), or its remaining time is at least
+   ``skip_factor`` (10) times the earliest remaining time of the last check, shrunk with the phase since:
+   feasible without a check (so a slow ramp such as E-2's costs no check per tick);
 2. otherwise check: ``earliest_uniform <= T̂`` → feasible, adopted as requested;
 3. infeasible: flagged (time recorded); ``policy="feasible"`` hands the DMP ``max(T̂, earliest_uniform)``,
    ``policy="strict"`` hands it ``T̂`` (today's behaviour: it tries anyway);
@@ -104,6 +106,9 @@ class SupervisorConfig:
         Joint acceleration limit (rad/s²) for both bounds; None: none (the torque limit bounds q̈).
     max_iter : int
         Rollouts per check at most (:func:`check`), >= 1.
+    skip_factor : float
+        Rung 1 (b) of the ladder: no check when the requested remaining time is at least this many times
+        the last check's earliest remaining time (shrunk with the phase), >= 1.
     """
 
     policy: str = "feasible"
@@ -115,6 +120,7 @@ class SupervisorConfig:
     topp: bool = False
     a_max: float | None = None
     max_iter: int = 4
+    skip_factor: float = 10.0
 
     def __post_init__(self):
         if self.policy not in POLICIES:
@@ -127,6 +133,8 @@ class SupervisorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0.0 < v < math.inf):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.skip_factor, (int, float)) and 1.0 <= self.skip_factor < math.inf):
+            raise ValueError(f"skip_factor must be a finite number >= 1, got {self.skip_factor!r}")
         if self.a_max is not None and not (0.0 < self.a_max < math.inf):
             raise ValueError(f"a_max must be None or a finite number > 0, got {self.a_max!r}")
 
@@ -527,6 +535,7 @@ class DeadlineSupervisor:
         self._requested = math.nan      # requested deadline last decided on
         self._adopted = math.nan        # deadline handed to the DMP for it
         self._last = None               # (t, earliest_uniform, phase time left) of the last check
+        self._adopted_ok = False        # the deadline handed to the DMP was found feasible
 
     def deadline(self, t: float, requested: float, ex, q: np.ndarray) -> float:
         """The deadline (s) to hand the DMP this tick, for the requested one, execution ``ex``, joints ``q``."""
@@ -535,32 +544,38 @@ class DeadlineSupervisor:
             return self._adopted if self._adopted != self._requested else requested
         if self._known_feasible(t, requested, ex):
             self._requested, self._adopted = requested, requested         # rung 1
+            self._adopted_ok = True
             return requested
         res = check(ex, self.robot, q, self._R_ref, requested, self.config, self._limits)
         self.checks.append(res)
         self._requested = requested
         if res.failed:
-            self._adopted = requested                                     # rung 4
+            self._adopted, self._adopted_ok = requested, False            # rung 4
             return requested
         if math.isfinite(res.earliest_uniform):
             self._last = (res.t, res.earliest_uniform, ex.phase.theta_to(ex.s, ex.phase.delta))
         if not res.feasible and math.isnan(self.flag_time):
             self.flag_time = t                                            # rung 3
         self._adopted = res.adopted
+        self._adopted_ok = res.feasible or res.adopted > requested
         return res.adopted
 
     def _known_feasible(self, t: float, requested: float, ex) -> bool:
-        """Rung 1: the last check's earliest remaining time, shrunk with the phase time left since, at
-        most ``1/safety`` of the requested remaining time. The remaining path is a suffix of the checked
-        one, so its stretch factor is no larger (exact for the polynomial law while the goal holds; a moving
-        goal moves the path, hence the factor ``safety`` = 2)."""
+        """Rung 1, no check needed: (a) the requested deadline is later than the one the DMP is on, which
+        was found feasible (a slower stretch of a feasible plan); or (b) its remaining time is at least
+        ``skip_factor`` times the last check's earliest remaining time, shrunk with the phase time left
+        since (the remaining path is a suffix of the checked one; the factor covers what a check at the
+        change itself would add: the change's own step bends the path, which moved the stress run's
+        earliest remaining time from 0.75 to 1.51 s, and a moving goal moves the path)."""
         if self._last is None:
             return False
+        if not math.isnan(self._adopted) and requested >= self._adopted and self._adopted_ok:
+            return True
         t_c, E, theta_c = self._last
         if theta_c <= 0.0:
-            return requested >= E
+            return False
         left = (E - t_c) * ex.phase.theta_to(ex.s, ex.phase.delta) / theta_c
-        return requested - t >= 2.0 * left
+        return requested - t >= self.config.skip_factor * left
 
     # ---------------------------------------------------------------- summary of a run
     @property
