@@ -525,6 +525,8 @@ class DeadlineSupervisor:
         if not isinstance(self.config, SupervisorConfig):
             raise ValueError(f"config must be a SupervisorConfig, got {self.config!r}")
         self._limits = JointLimitSet.of_robot(self.robot, self.config.a_max)
+        import toppra  # noqa: F401  (imported here, not in the first check: ~0.5 s the loop must not pay)
+
         self.reset(np.array(self.robot.q0))
 
     def reset(self, q0: np.ndarray) -> None:
