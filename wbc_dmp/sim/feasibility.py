@@ -41,13 +41,15 @@ step); neither is a bound from the arm's measured velocity. ``earliest_topp = t_
 
 What it costs, where it runs
 ----------------------------
-A check is a rollout of the copy (~400 DMP steps), ``n_points`` IK solves (warm-started from the previous
-point), one spline and, for (a), ``n_grid`` calls of ``pinocchio.rnea``: a few ms in Python (measured:
-``SupervisorConfig`` docstring, REPORT.md ``## feasibility``). TOPP-RA on the same grid costs tens of ms;
-it is what a cell would run beside the loop, and here it is off in the loop by default
-(``topp=False``) and computed in the feasibility study. In the simulated loop the check runs
-*synchronously*, inside the tick where the deadline changed (its wall time is added to that tick's
-``tick_us``), so a change is flagged at the tick it arrives: 0 s of simulated latency, one long tick.
+One bound is a rollout of the copy (to the deadline in steps of at most ``tau / sqrt(K) / 4``: ~700 DMP steps in
+the stress run, about two thirds of the time), ``n_points`` IK solves (warm-started from the previous point), one
+spline and ``n_grid`` calls of ``pinocchio.rnea``; a check that iterates (see :func:`check`) repeats it. Measured
+(2 cores, shared): 17 ms for the check at t = 0, 38-72 ms for the stress run's cut (3 rollouts); TOPP-RA on the
+same grid adds 5-10 ms and is off in the loop by default (``topp=False``; the feasibility study turns it on).
+In the simulated loop the check runs *synchronously*, inside the tick where the deadline changed (its wall time
+is added to that tick's ``tick_us``), so a change is flagged at the tick it arrives: 0 s of simulated latency, one
+long tick. A real 500 Hz loop cannot take that tick: there it belongs beside the loop (a thread), and the flag
+arrives one check later.
 
 The decision ladder (:meth:`DeadlineSupervisor.deadline`, once per tick)
 ------------------------------------------------------------------------
@@ -456,7 +458,9 @@ def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: Sup
     bends the path's start (the acceleration of the change tick). So: roll out with
     ``T_0 = max(requested, t + min_remaining)``; feasible when ``earliest(T_0) <= requested``; otherwise
     re-roll with ``T_{k+1} = earliest(T_k)`` until a deadline is feasible by its own rollout
-    (``earliest(T_k) <= T_k``), at most ``max_iter`` rollouts; that ``T_k`` is ``earliest_uniform``.
+    (``earliest(T_k) <= T_k``), at most ``max_iter`` rollouts; that ``T_k`` is ``earliest_uniform``. For a
+    feasible request ``earliest_uniform`` is the estimate of the requested deadline's own rollout (no
+    iteration: it is not needed for the decision, and a shorter deadline's rollout would bend differently).
 
     Returns a :class:`FeasibilityCheck` (``adopted`` set by the policy of ``cfg``); never raises on a
     failed check (``failed`` says why)."""
