@@ -150,7 +150,7 @@ def test_infeasible_cut_is_flagged_at_the_change(stress_runs):
 @pytest.mark.slow
 def test_feasible_policy_keeps_the_tool_on_the_dmp_path(robot, stress_runs):
     strict, feas = stress_runs["strict"], stress_runs["feasible"]
-    # 125 Hz: measured 9.9 mm (strict: 228 mm, cutting corners at the torque and speed limits)
+    # 125 Hz: measured 8.3 mm (strict: 244 mm, cutting corners at the torque and speed limits)
     assert np.nanmax(feas.tracking_error()) < 0.015
     assert np.nanmax(feas.tracking_error()) < 0.1 * np.nanmax(strict.tracking_error())
     assert abs(feas.robot_final_time() - feas.earliest_feasible_time) < 0.1
@@ -172,7 +172,7 @@ def test_summary_csv_has_the_new_columns(tmp_path, robot, stress_runs):
 @pytest.mark.slow
 def test_feasible_policy_at_500_hz_arrives_when_predicted(robot):
     log = run_experiment("stress", 500.0, deadline_policy="feasible")
-    # measured: 2.3 mm max tracking error, arrival 0.008 s after the prediction
+    # measured: 2.0 mm max tracking error, arrival within one tick of the prediction
     assert np.nanmax(log.tracking_error()) < 0.01
     assert abs(log.robot_final_time() - log.earliest_feasible_time) < 0.1
 

@@ -44,8 +44,8 @@ What it costs, where it runs
 One bound is a rollout of the copy (to the deadline in steps of at most ``tau / sqrt(K) / 4``: ~700 DMP steps in
 the stress run, about two thirds of the time), ``n_points`` IK solves (warm-started from the previous point), one
 spline and ``n_grid`` calls of ``pinocchio.rnea``; a check that iterates (see :func:`check`) repeats it. Measured
-(2 cores, shared): 17 ms for the check at t = 0, 38-72 ms for the stress run's cut (3 rollouts); TOPP-RA on the
-same grid adds 5-10 ms and is off in the loop by default (``topp=False``; the feasibility study turns it on).
+(2 cores, shared): 17-41 ms for the check at t = 0, 38-82 ms for the stress run's cut (3 rollouts); TOPP-RA on
+the same grid adds 5-14 ms and is off in the loop by default (``topp=False``; the feasibility study turns it on).
 In the simulated loop the check runs *synchronously*, inside the tick where the deadline changed (its wall time
 is added to that tick's ``tick_us``), so a change is flagged at the tick it arrives: 0 s of simulated latency, one
 long tick. A real 500 Hz loop cannot take that tick: there it belongs beside the loop (a thread), and the flag
@@ -439,7 +439,8 @@ def _bound(ex, robot, q, R_ref, T_roll, cfg, limits):
     # the path to convergence (or to the end of the rollout), n_points spread by sample_points
     end = (final - t) if math.isfinite(final) else sig[-1]
     end = max(min(end, sig[-1]), sig[1])
-    idx = np.unique(np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points)).clip(0, len(sig) - 1))
+    idx = np.unique(np.concatenate([np.arange(min(4, len(sig))),   # the change's own first steps, always
+                                    np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points))]).clip(0, len(sig) - 1))
     s_pts, X_pts = sig[idx], X[idx]     # rollout samples themselves (no interpolation between steps)
     Q = joint_path(robot, q, X_pts, R_ref)
     path = _spline(s_pts, Q)
@@ -492,7 +493,10 @@ def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: Sup
         if topp and math.isfinite(lam):
             c0 = time.perf_counter()
             sd_end = 1.0 / lam if lam > 0.0 else 0.0
-            res.earliest_topp = t + topp_time(path, grid, limits, robot.model, sd_end=sd_end)
+            T_opt = topp_time(path, grid, limits, robot.model, sd_end=sd_end)
+            if not math.isfinite(T_opt):   # TOPP-RA's numerics failed on the graded grid: once more on an even one
+                T_opt = topp_time(path, np.linspace(0.0, grid[-1], cfg.n_grid), limits, robot.model, sd_end=sd_end)
+            res.earliest_topp = t + T_opt
             res.topp_ms = (time.perf_counter() - c0) * 1e3
     except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
         res.failed = str(exc)
