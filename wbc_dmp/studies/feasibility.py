@@ -90,8 +90,9 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
         if not rr:
             continue
         t_c = rr[0]["change_time"]
-        eu = float(np.nanmedian([r["earliest_uniform"] for r in rr]))
-        et = float(np.nanmedian([r["earliest_topp"] for r in rr]))
+        at = [r for r in rr if r["flagged"]] or rr   # the bounds of the checks that flagged the cut
+        eu = float(np.nanmedian([r["earliest_uniform"] for r in at]))
+        et = float(np.nanmedian([r["earliest_topp"] for r in at]))
         req = np.array(sorted({r["requested_deadline"] for r in rr}))
         ax.plot(req - t_c, req - t_c, "k:", lw=0.8, label="achieved = requested")
         ax.axhline(eu - t_c, color="tab:green", ls="--", lw=1, label=f"earliest_uniform {eu:.2f} s")
