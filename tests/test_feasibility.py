@@ -212,3 +212,27 @@ def test_cli_run_writes_the_summary_csv(tmp_path, capsys):
     row = dict(zip(head.split(","), vals.split(",")))
     assert row["deadline_feasible"] == "False" and float(row["flag_time"]) == pytest.approx(15.0, abs=0.05)
     assert 15.0 < float(row["earliest_feasible_time"]) < 20.0
+
+
+def test_a_failed_check_leaves_the_deadline_as_requested(robot):
+    # a goal 3 m from the base: the IK of the remaining path cannot converge; the check says so, never raises
+    from wbc_dmp.sim.experiments import experiment_dmp
+
+    ex = experiment_dmp().start(10.0, x0=robot.tool_position(robot.q0), goal=[3.0, 0.0, 0.3])
+    R = robot.tool_placement(robot.q0).rotation
+    res = F.check(ex, robot, np.array(robot.q0), R, 2.0)
+    assert res.failed and res.adopted == 2.0
+    sup = F.DeadlineSupervisor(robot)
+    assert sup.deadline(0.0, 2.0, ex, np.array(robot.q0)) == 2.0
+    assert sup.checks[-1].failed and math.isnan(sup.flag_time)
+
+
+@pytest.mark.slow
+def test_a_slow_ramp_costs_one_check_and_changes_nothing():
+    # E-2: the deadline moves 50 -> 35 s over [5, 20] s, every tick; far from the bound, so only t = 0 is checked
+    a = run_experiment("E-2", 125.0, deadline_policy=None)
+    b = run_experiment("E-2", 125.0, deadline_policy="feasible")
+    assert len(b.feasibility) == 1 and b.feasibility[0].t == 0.0 and b.deadline_feasible
+    for f in ("q", "tau", "ref_x", "deadline"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert np.array_equal(b.deadline, b.deadline_requested)
