@@ -236,3 +236,16 @@ def test_a_slow_ramp_costs_one_check_and_changes_nothing():
     for f in ("q", "tau", "ref_x", "deadline"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
     assert np.array_equal(b.deadline, b.deadline_requested)
+
+
+@pytest.mark.slow
+def test_a_check_beside_the_loop_flags_after_its_latency():
+    log = run_experiment("stress", 125.0, deadline_policy="feasible",
+                         supervisor_config=F.SupervisorConfig(latency=0.04))
+    assert log.flag_time == pytest.approx(15.04, abs=0.01)
+    k = int(round(15.0 * 125))
+    assert log.deadline[k] == 40.0 and log.deadline[k + 5] == pytest.approx(log.earliest_feasible_time)
+    # measured 8.7 mm (synchronous: 8.3 mm)
+    assert np.nanmax(log.tracking_error()) < 0.015
+    with pytest.raises(ValueError, match="latency"):
+        F.SupervisorConfig(latency=-1.0)

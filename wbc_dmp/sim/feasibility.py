@@ -112,6 +112,10 @@ class SupervisorConfig:
     skip_factor : float
         Rung 1 (b) of the ladder: no check when the requested remaining time is at least this many times
         the last check's earliest remaining time (shrunk with the phase), >= 1.
+    latency : float
+        0 (default): the check's decision applies at the tick of the change (synchronous). > 0 (s): a check
+        beside the loop, emulated: its result is known ``latency`` later (the flag time too), and until then
+        the DMP keeps the deadline it had (a change is not passed on unchecked).
     """
 
     policy: str = "feasible"
@@ -124,6 +128,7 @@ class SupervisorConfig:
     a_max: float | None = None
     max_iter: int = 4
     skip_factor: float = 10.0
+    latency: float = 0.0
 
     def __post_init__(self):
         if self.policy not in POLICIES:
@@ -138,6 +143,8 @@ class SupervisorConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if not (isinstance(self.skip_factor, (int, float)) and 1.0 <= self.skip_factor < math.inf):
             raise ValueError(f"skip_factor must be a finite number >= 1, got {self.skip_factor!r}")
+        if not (isinstance(self.latency, (int, float)) and 0.0 <= self.latency < math.inf):
+            raise ValueError(f"latency must be a finite number >= 0, got {self.latency!r}")
         if self.a_max is not None and not (0.0 < self.a_max < math.inf):
             raise ValueError(f"a_max must be None or a finite number > 0, got {self.a_max!r}")
 
@@ -545,9 +552,23 @@ class DeadlineSupervisor:
         self._adopted = math.nan        # deadline handed to the DMP for it
         self._last = None               # (t, earliest_uniform, phase time left) of the last check
         self._adopted_ok = False        # the deadline handed to the DMP was found feasible
+        self._pending = None            # (time the result is known, check) of a check beside the loop
+        self._hold = math.nan           # deadline held while it runs
+        self._handed = math.nan         # deadline handed to the DMP at the last tick
+        self._theta_at_check = 0.0      # phase time left at the last check
 
     def deadline(self, t: float, requested: float, ex, q: np.ndarray) -> float:
         """The deadline (s) to hand the DMP this tick, for the requested one, execution ``ex``, joints ``q``."""
+        self._handed = self._decide(t, requested, ex, q)
+        return self._handed
+
+    def _decide(self, t, requested, ex, q):
+        if self._pending is not None:                                     # a check beside the loop
+            t_ready, res = self._pending
+            if t < t_ready - 1e-9:
+                return self._hold
+            self._pending = None
+            return self._apply(t, res, ex)
         if abs(requested - self._requested) <= self.config.tol and not math.isnan(self._adopted):
             # rung 0: the DMP keeps what was decided: the requested deadline as it moves, or the adopted one
             return self._adopted if self._adopted != self._requested else requested
@@ -558,11 +579,22 @@ class DeadlineSupervisor:
         res = check(ex, self.robot, q, self._R_ref, requested, self.config, self._limits)
         self.checks.append(res)
         self._requested = requested
+        self._theta_at_check = ex.phase.theta_to(ex.s, ex.phase.delta)
+        if self.config.latency > 0.0:
+            # the result arrives `latency` later; meanwhile the DMP keeps the deadline it had
+            self._pending = (t + self.config.latency, res)
+            self._hold = self._handed if not math.isnan(self._handed) else requested
+            return self._hold
+        return self._apply(t, res, ex)
+
+    def _apply(self, t, res, ex):
+        """Rungs 2-4 for the check ``res`` (made at ``res.t``), known at time ``t``."""
+        requested = res.requested
         if res.failed:
             self._adopted, self._adopted_ok = requested, False            # rung 4
             return requested
         if math.isfinite(res.earliest_uniform):
-            self._last = (res.t, res.earliest_uniform, ex.phase.theta_to(ex.s, ex.phase.delta))
+            self._last = (res.t, res.earliest_uniform, self._theta_at_check)
         if not res.feasible and math.isnan(self.flag_time):
             self.flag_time = t                                            # rung 3
         self._adopted = res.adopted
