@@ -27,6 +27,7 @@ STUDIES = {
     "stability": "stability",
     "loop": "loop",
     "peers": "peers",
+    "feasibility": "feasibility",
 }
 
 #: ``wbc-dmp run`` experiments (the keys of :func:`wbc_dmp.sim.experiments.experiments`; a test keeps them equal)
@@ -239,6 +240,14 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
                     help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one "
                          "(default: models/demo_reach_10s.csv)")
+    pr.add_argument("--deadline", default=None, metavar="T:D,...",
+                    help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
+                         "e.g. 0:40,12:13; overrides the experiment's (default: the experiment's profile)")
+    pr.add_argument("--deadline-policy", default="feasible", choices=["feasible", "strict"],
+                    help="feasible: adopt the earliest feasible deadline when the requested one is not; "
+                         "strict: try anyway (both check and record); choices: feasible, strict (default: feasible)")
+    pr.add_argument("--csv", type=Path, default=None, metavar="FILE",
+                    help="write the one-row summary (the columns of summary.csv) to FILE (.csv) (default: none)")
     return p
 
 
@@ -304,11 +313,18 @@ def _run(a) -> int:
         check_out_file("--html", a.html, (".html", ".htm"))
     from .sim import experiments
 
+    if a.csv is not None:
+        check_out_file("--csv", a.csv, (".csv",))
     if a.demo is not None:
         try:
             experiments.experiment_dmp(str(a.demo))
         except (ValueError, OSError) as exc:
             raise UsageError(f"--demo: {exc}") from exc
+    if a.deadline is not None:
+        try:
+            a.deadline = experiments.parse_deadline_profile(a.deadline)
+        except ValueError as exc:
+            raise UsageError(f"--deadline {a.deadline}: {exc}") from exc
     return experiments.cli_run(a)
 
 
