@@ -108,8 +108,10 @@ def test_jump_of_1m_is_reacquired_and_the_reference_stays_followable(robot):
     log = _fault_run(robot, "jump-1m")
     ev = log.frontend
     assert ev.reacquisitions == 1 and ev.target_unreachable is not None and ev.target_unreachable >= 20.0
-    # never a velocity from the jump: the estimate stays at the hand's speed (<= 0.035 m/s)
-    assert np.max(np.linalg.norm(np.diff(log.goal_meas, axis=0), axis=1)) > 0.5   # the jump itself ...
+    # the jump itself is in the estimate (its velocity after a jump: tests/test_frontend.py) ...
+    assert np.max(np.linalg.norm(np.diff(log.goal_meas, axis=0), axis=1)) > 0.5
+    # ... but the goal handed to the DMP moves at the governor's speed at most
+    assert np.max(np.linalg.norm(log.goal_vel, axis=1)) <= 0.25 + 1e-9
     k = log.t > 19.0
     shell = reach_shell(robot)
     assert all(math.dist(shell.project(list(g))[0], g) < 1e-9 for g in log.goal_used)

@@ -47,25 +47,31 @@ def test_kalman_velocity_converges_and_its_stated_noise_gain_holds(estimator):
     assert 0.6 * stated < std < 1.5 * stated, (std, stated)
 
 
-def test_kalman_matches_filterpy_on_the_same_samples():
+@pytest.mark.parametrize("estimator", ["kalman_ca", "kalman_cv"])
+def test_kalman_matches_filterpy_on_the_same_samples(estimator):
     filterpy = pytest.importorskip("filterpy.kalman")
-    from filterpy.common import Q_discrete_white_noise
 
-    cfg = FrontEndConfig(goal_accel_max=None)
+    cfg = FrontEndConfig(goal_accel_max=None, estimator=estimator, velocity_trust=10.0)
     fe = TrackerFrontEnd(3, cfg)
     xs = ramp(300, seed=3)
     kfs = []
     for i in range(3):
-        kf = filterpy.KalmanFilter(dim_x=3, dim_z=1)
-        kf.F = np.array([[1, DT, DT * DT / 2], [0, 1, DT], [0, 0, 1]])
-        kf.H = np.array([[1.0, 0, 0]])
+        if estimator == "kalman_ca":   # white jerk of spectral density q
+            kf = filterpy.KalmanFilter(dim_x=3, dim_z=1)
+            kf.F = np.array([[1, DT, DT * DT / 2], [0, 1, DT], [0, 0, 1]])
+            kf.H = np.array([[1.0, 0, 0]])
+            kf.Q = cfg.jerk_psd * np.array([[DT ** 5 / 20, DT ** 4 / 8, DT ** 3 / 6],
+                                            [DT ** 4 / 8, DT ** 3 / 3, DT ** 2 / 2], [DT ** 3 / 6, DT ** 2 / 2, DT]])
+            kf.x = np.array([[xs[0, i]], [0.0], [0.0]])
+            kf.P = np.diag([cfg.noise_std ** 2, cfg.speed_prior ** 2, cfg.accel_prior ** 2])
+        else:                          # white acceleration of spectral density q
+            kf = filterpy.KalmanFilter(dim_x=2, dim_z=1)
+            kf.F = np.array([[1, DT], [0, 1]])
+            kf.H = np.array([[1.0, 0]])
+            kf.Q = cfg.accel_psd * np.array([[DT ** 3 / 3, DT ** 2 / 2], [DT ** 2 / 2, DT]])
+            kf.x = np.array([[xs[0, i]], [0.0]])
+            kf.P = np.diag([cfg.noise_std ** 2, cfg.speed_prior ** 2])
         kf.R = np.array([[cfg.noise_std ** 2]])
-        # white jerk of spectral density q: filterpy's continuous-white-noise form, var = q
-        kf.Q = Q_discrete_white_noise(3, dt=DT, var=cfg.jerk_psd, block_size=1, order_by_dim=False)
-        kf.Q = cfg.jerk_psd * np.array([[DT ** 5 / 20, DT ** 4 / 8, DT ** 3 / 6], [DT ** 4 / 8, DT ** 3 / 3, DT ** 2 / 2],
-                                        [DT ** 3 / 6, DT ** 2 / 2, DT]])
-        kf.x = np.array([[xs[0, i]], [0.0], [0.0]])
-        kf.P = np.diag([cfg.noise_std ** 2, cfg.speed_prior ** 2, cfg.accel_prior ** 2])
         kfs.append(kf)
     fe.sample(0.0, xs[0])
     for k in range(1, len(xs)):
@@ -247,3 +253,119 @@ def test_external_goal_estimate_uses_the_goal_as_given():
     assert not np.allclose(ea.goal, g)                   # (22) moved it
     with pytest.raises(ValueError, match="K"):
         a.with_config(K=10.0)
+
+
+def test_clock_faults_neither_freeze_nor_raise():
+    fe = TrackerFrontEnd(3, FrontEndConfig(goal_accel_max=None))
+    xs = ramp(600)
+    for k, x in enumerate(xs):
+        t = k * DT
+        if k == 60:
+            assert not fe.sample(1000.0, x)          # stamped far in the future: rejected
+            assert not fe.sample(1e70, x)            # ... without an overflow
+        fe.sample(t, x)
+        fe.tick(t, DT, 40.0)
+    assert fe.events.faults.bad_time == 2 and not fe.lost
+    np.testing.assert_allclose(fe.position, xs[-1], atol=1e-3)   # still tracking
+    assert np.linalg.norm(fe.velocity - [0.02, -0.01, 0.0]) < 2e-3
+
+
+def test_a_constant_sensor_latency_is_not_silence():
+    fe = TrackerFrontEnd(3, FrontEndConfig(goal_accel_max=None))
+    xs = ramp(600)
+    for k, x in enumerate(xs):
+        t = k * DT
+        fe.sample(t - 0.2, x)                        # every sample 0.2 s old (> lost_timeout)
+        fe.tick(t, DT, 40.0)
+    assert fe.events.lost_count == 0 and fe.events.reacquisitions == 0
+    assert np.linalg.norm(fe.velocity - [0.02, -0.01, 0.0]) < 2e-3
+
+
+def test_repeated_outlier_frames_do_not_start_a_track():
+    fe = TrackerFrontEnd(3, FrontEndConfig(goal_accel_max=None))
+    xs = ramp(300)
+    for k, x in enumerate(xs):
+        t = k * DT
+        if k == 100:
+            for _ in range(5):
+                fe.sample(t, x + [0.5, 0.0, 0.0])  # the same outlier frame, five times
+        fe.sample(t, x)
+        fe.tick(t, DT, 40.0)
+    assert fe.events.reacquisitions == 0
+    np.testing.assert_allclose(fe.position, xs[-1], atol=1e-3)
+
+
+@pytest.mark.parametrize("deadline, dt", [(math.nan, DT), (math.inf, DT), (0.0, DT), (-1.0, DT), (40.0, math.nan),
+                                          (40.0, 0.0)])
+def test_bad_deadline_or_tick_length_holds_the_goal(deadline, dt):
+    fe = TrackerFrontEnd(3)
+    xs = ramp(120)
+    for k, x in enumerate(xs[:60]):
+        fe.sample(k * DT, x)
+        fe.tick(k * DT, DT, 40.0)
+    g = fe.goal.copy()
+    for k, x in enumerate(xs[60:], start=60):
+        fe.sample(k * DT, x)
+        assert fe.tick(k * DT, dt, deadline) is False
+    assert np.all(np.isfinite(fe.goal)) and np.array_equal(fe.goal, g)
+
+
+def test_the_derivative_includes_a_moving_deadline():
+    """(22) under a deadline ramp: the velocity fed back is the derivative of the goal used."""
+    fe = TrackerFrontEnd(3, FrontEndConfig(prediction="eq22", goal_accel_max=None, noise_std=1e-7))
+    dt = 0.002
+    xs = ramp(3000, noise=0.0)
+    ts, gs, gds = [], [], []
+    last = -1
+    for k in range(int(40.0 / dt)):
+        t = k * dt
+        j = int(t / DT + 1e-9)                        # samples due by the tick, as the runner polls them
+        if j > last:
+            fe.sample(j * DT, xs[j])
+            last = j
+        fe.tick(t, dt, 30.0 + 0.5 * t)               # the deadline moves at 0.5 s/s
+        ts.append(t)
+        gs.append(fe.goal.copy())
+        gds.append(fe.goal_velocity.copy())
+    t, g, gd = np.array(ts), np.array(gs), np.array(gds)
+    m = (t > 5.0) & (t < 35.0)
+    # the goal is held between samples: its rate over one sample period against the velocity fed back
+    j = np.nonzero(np.diff(g[:, 0]) != 0.0)[0] + 1
+    jm = j[m[j]]
+    rate = np.diff(g[jm, 0]) / np.diff(t[jm])
+    mid = 0.5 * (gd[jm[1:], 0] + gd[jm[:-1], 0])
+    assert np.median(np.abs(rate - mid)) < 2e-5
+    # without the dT/dt term the mismatch would be t^2/T^2 dT/dt v, 1-3 mm/s here
+
+
+def test_a_late_first_sample_is_slewed_to_from_the_seeded_goal():
+    """The DMP starts on its demonstration's goal before any valid sample; the governor starts
+    there too (seed), so the first estimate 0.3 m away moves the goal within the bound."""
+    t = np.linspace(0, 10, 601)
+    Y = np.stack([0.5 - 0.02 * t, 0.1 - 0.02 * t, 0.3 - 0.015 * t], 1)
+    dmp = Dmp.fit(t, Y, config=DmpConfig(K=800.0, alpha=20.0, goal_estimate="external"))
+    fe = TrackerFrontEnd(3, FrontEndConfig(), dmp.config.K, dmp.config.damping)
+    dt = 0.002
+    fe.sample(0.0, None)
+    fe.tick(0.0, dt, 10.0)
+    assert not fe.valid
+    fe.seed(dmp.goal_demo)
+    ex, ex2 = dmp.start(10.0, goal=dmp.goal_demo), dmp.start(10.0, goal=dmp.goal_demo)
+    ref, ref2 = Reference.zeros(3), Reference.zeros(3)
+    acc = []
+    for k in range(int(12 / dt)):
+        tk = k * dt
+        j = int(round(tk / DT))
+        if abs(tk - j * DT) < dt / 2:
+            fe.sample(j * DT, None if tk < 0.5 else dmp.goal_demo + [0.3, 0.0, 0.0])
+        if fe.tick(tk, dt, 10.0, ex.tau):
+            ex.step(dt, 10.0, fe.goal, fe.goal_velocity, out=ref)
+        else:
+            ex.step(dt, 10.0, out=ref)
+        ex2.step(dt, 10.0, out=ref2)
+        acc.append(np.linalg.norm(ref.xdd - ref2.xdd))
+    cfg = FrontEndConfig()
+    assert max(acc) <= goal_acceleration_gain(dmp.config.K) * cfg.goal_accel_max + cfg.push_accel
+    np.testing.assert_allclose(ex.goal, dmp.goal_demo + [0.3, 0.0, 0.0], atol=1e-3)
+    with pytest.raises(ValueError, match="goal"):
+        fe.seed([np.nan, 0.0, 0.0])

@@ -5,8 +5,8 @@ One object owns every real-time decision between the target sensor and the DMP:
 .. code-block:: text
 
     sample (t_k, y_k) ──► gate ──► estimator ──► (22) ──► workspace ──► goal governor ──► DMP
-                            │      (CV Kalman        x̂ = p + k(t,T̂) v   projection    |ġ| ≤ a τ/(D + K Δt/τ)
-                            │       or 1 Hz LP)      ġ = (1 + k̇) v
+                            │      (CA Kalman        x̂ = p + k(t,T̂) v   projection    |g̈| ≤ a_max, |ġ| ≤ v_max
+                            │       or 1 Hz LP)      ġ = (1 + k̇) v + k a               (g, ġ) to (21)
                             └─ jump? → candidate track → re-acquire after n consistent samples
 
 Estimator (``estimator="kalman_ca"``, the default): a constant-acceleration Kalman filter per
@@ -47,11 +47,14 @@ The fault ladder (each a recorded outcome, never an exception):
   L-infinity gain of ``1 + 2 e⁻²`` (:func:`goal_acceleration_gain`), the goal's motion adds at
   most 1.27 ``goal_accel_max`` to ``|ẍ_ref|`` (plus ``push_accel`` for handing the goal over
   only when holding it would show): after a 1 m jump, a re-acquisition, a deadline jump that
-  moves (22), or a projection onto the workspace alike.
+  moves (22), alike, provided the governor starts on the DMP's own goal (:meth:`TrackerFrontEnd.seed`
+  when the DMP starts before any valid sample). Not covered: the velocity's outward component
+  dropped on the workspace boundary (a step of at most the goal's speed).
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -212,8 +215,8 @@ class FrontEndEvents:
     governor_ticks: int = 0
     """Ticks on which the governor limited the goal's motion."""
     faults: GoalFaults = field(default_factory=GoalFaults)
-    log: list = field(default_factory=list)
-    """``(t, kind)`` of every lost / re-acquisition / first-projection event."""
+    log: deque = field(default_factory=lambda: deque(maxlen=256))
+    """``(t, kind)`` of the last 256 lost / re-acquisition / first-projection events."""
 
 
 class TrackerFrontEnd:
@@ -271,7 +274,8 @@ class TrackerFrontEnd:
         self._fresh = False         # a new estimate since the last tick
         self._g = [math.nan] * d    # goal handed to the DMP
         self._gd = [0.0] * d
-        self._last_T = math.nan
+        self._T_prev = math.nan      # the deadline of the last tick, and its rate (jumps excluded)
+        self._Tdot = 0.0
         self._gh = [math.nan] * d   # goal estimate (22), projected, and its velocity
         self._gdh = [0.0] * d
         self._t_gh = 0.0
@@ -279,10 +283,23 @@ class TrackerFrontEnd:
         self._gcd = [0.0] * d
         self._settled = False
         self._t_push = -math.inf
+        self._t_tick = math.inf      # control time of the last tick (inf: none yet, no future check)
+        self._t_seen = -math.inf     # control time at which the last accepted sample was used
         self.goal[:] = np.nan
         self.goal_velocity[:] = 0.0
         self.position[:] = np.nan
         self.velocity[:] = 0.0
+
+    def seed(self, goal) -> None:
+        """Start the governor on ``goal`` (m, shape (d,)): the goal the DMP starts with when no
+        valid sample has arrived yet, so that the first estimate is slewed to, not jumped to."""
+        g = [float(x) for x in np.asarray(goal, dtype=float).reshape(self.d)]
+        if not all(map(math.isfinite, g)):
+            raise ValueError(f"goal must be finite, got {goal!r}")
+        self._gc, self._gcd = list(g), [0.0] * self.d
+        self._g, self._gd = list(g), [0.0] * self.d
+        self.goal[:] = g
+        self.goal_velocity[:] = 0.0
 
     @property
     def valid(self) -> bool:
@@ -300,26 +317,28 @@ class TrackerFrontEnd:
             return math.nan
         return self._kf.steady_velocity_std(dt)
 
-    def _gain(self, t: float, deadline: float) -> tuple[float, float]:
-        """(22)'s gain ``k`` and its time derivative: ``x̂ = p + k v``, ``dx̂/dt = (1 + k̇) v``.
+    def _gain(self, t: float, deadline: float) -> tuple[float, float, float]:
+        """(22)'s gain ``k`` and its partial derivatives: ``x̂ = p + k v``,
+        ``dx̂/dt = (1 + ∂k/∂t + ∂k/∂T̂ dT̂/dt) v + k a``. Returns ``(k, ∂k/∂t, ∂k/∂T̂)``.
 
         ``"eq22"``: ``k = r t / T̂`` with ``r = max(T̂ - t, 0)``, as printed; the goal's velocity
         ``(1 + k̇) v = 2 r v / T̂`` falls to zero at T̂ and jumps back to ``v`` after it.
         ``"eq22_smooth"``: ``r`` replaced by ``h(r) = r (1 - exp(-r / t_b))``, equal to r far from
         the deadline, with ``h(0) = h'(0) = 0``: the goal reaches the target at T̂ already moving
-        with it, so the DMP has no velocity step to catch up with after the deadline.
+        with it, so the DMP has no velocity step to catch up with after the deadline. Zero for a
+        deadline that is past, not finite or not positive.
         """
         r = deadline - t
-        if r <= 0.0 or self.config.prediction == "none":
-            return 0.0, 0.0
+        if not (0.0 < deadline < math.inf) or not r > 0.0 or self.config.prediction == "none":
+            return 0.0, 0.0, 0.0
         w = t / deadline
         if self.config.prediction == "eq22":
-            return r * w, 1.0 - 2.0 * t / deadline
+            return r * w, 1.0 - 2.0 * w, w * w
         tb = self.config.smooth_time
         e = math.exp(-r / tb)
         h = r * (1.0 - e)
         dh = 1.0 - e + (r / tb) * e     # dh/dr
-        return h * w, h / deadline - dh * w
+        return h * w, h / deadline - dh * w, dh * w - h * w / deadline
 
     # ------------------------------------------------------------------ samples
     def sample(self, t, x) -> bool:
@@ -331,6 +350,13 @@ class TrackerFrontEnd:
             setattr(f, kind, getattr(f, kind) + 1)
             f.events.append((t, kind))
             return False
+        c = self.config
+        if t > self._t_tick + c.lost_timeout:
+            # stamped in the future of the control clock (a clock fault): believing it would
+            # freeze the track (every later sample would look older); reject it
+            f.bad_time += 1
+            f.events.append((t, "bad_time"))
+            return False
         if not self._valid or self._lost:
             self._acquire(t, xs, "reacquired" if self._valid else None)
             return True
@@ -339,12 +365,17 @@ class TrackerFrontEnd:
             f.bad_time += 1
             f.events.append((t, "bad_time"))
             return False
-        c = self.config
+        if dt > c.lost_timeout:
+            # a gap longer than the lost timeout: nothing to predict over, a fresh track
+            self._acquire(t, xs, "reacquired")
+            return True
         pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
         if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
             f.jumps += 1
             f.events.append((t, "jump"))
             cand = self._cand
+            if cand and t <= cand[-1][0]:
+                return False   # the same frame again: no evidence of a new track
             if cand and math.dist(xs, cand[-1][1]) > c.max_speed * (t - cand[-1][0]) + c.jump_floor:
                 cand.clear()   # not the same new track
             cand.append((t, xs))
@@ -393,9 +424,14 @@ class TrackerFrontEnd:
         if not self._valid:
             return False
         c = self.config
+        if not (dt > 0.0 and math.isfinite(dt) and math.isfinite(t) and deadline > 0.0 and math.isfinite(deadline)):
+            return False   # a bad clock or deadline from the caller: hold everything (never NaN)
+        self._t_tick = t
         changed = self._fresh
         self._fresh = False
-        if not self._lost and t - self._t_last > c.lost_timeout:
+        if changed:
+            self._t_seen = t   # silence is measured on the control clock (a constant sensor latency is not silence)
+        if not self._lost and t - self._t_seen > c.lost_timeout:
             self._lost = True
             ev = self.events
             ev.lost_count += 1
@@ -413,7 +449,11 @@ class TrackerFrontEnd:
                 v = [0.0] * self.d
             self._v = v
             changed = True
-        if abs(deadline - self._last_T) > DEADLINE_JUMP_RATE * dt or self._last_T != self._last_T:
+        step = deadline - self._T_prev
+        jump = not abs(step) <= DEADLINE_JUMP_RATE * dt   # (also the first tick: no previous deadline)
+        self._Tdot = 0.0 if jump else step / dt
+        self._T_prev = deadline
+        if jump:
             changed = True   # a jump of the deadline; a smoothly moving one waits for the next sample
         governed = c.goal_accel_max is not None
         if not governed:
@@ -444,15 +484,19 @@ class TrackerFrontEnd:
         return True
 
     def _estimate_goal(self, t: float, deadline: float) -> None:
-        """(22), its velocity and the workspace projection, from the current estimate."""
+        """(22), its velocity and the workspace projection, from the current estimate brought
+        from its sample's time to the tick's (not while lost: the goal rests where last seen)."""
         c = self.config
-        self._last_T = deadline
         p, v = self._p, self._v
+        h = t - self._t_last
+        if not self._lost and 0.0 < h < c.lost_timeout and any(v):
+            p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
         if c.feedback == "none":
             gh = list(p)
             gd = [0.0] * self.d
         else:
-            k, kdot = self._gain(t, deadline)
+            k, k_t, k_T = self._gain(t, deadline)
+            kdot = k_t + k_T * self._Tdot
             gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
             if c.feedback == "goal_used":   # d/dt (p + k v) = (1 + k') v + k a
                 gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]

@@ -5,8 +5,8 @@ centre (on the base axis at the shoulder-lift height), the tool's largest distan
 bent by at least ``elbow_margin`` rad (a straight elbow is a singularity: there the task-space QP
 can only chatter between the joint limits) and, by default, the tool orientation of the home pose
 held (the controller's orientation task holds it). A goal beyond that radius is projected onto
-the boundary. The inner region near the base is not excluded: the model has no self-collision
-geometry to say where.
+the boundary. The inner region near the base is not excluded, nor the space below the mounting
+plane: the model has no self-collision or environment geometry to say where.
 """
 from __future__ import annotations
 
@@ -58,7 +58,8 @@ class ReachShell:
         return max(self.radii)
 
     def radius_at(self, elevation: float) -> float:
-        """Reach at ``elevation`` (rad), interpolated linearly (m)."""
+        """Reach at ``elevation`` (rad), interpolated linearly (m); outside the swept elevations the
+        nearest swept radius (the sweep's first and last bins)."""
         el, r = self.elevations, self.radii
         i = bisect_left(el, elevation)
         if i <= 0:
@@ -187,6 +188,8 @@ def reach_shell(robot, elbow_margin: float = 0.5, hold_orientation: bool = True,
     elbow_margin = positive("elbow_margin", elbow_margin)
     if elbow_margin >= math.pi:
         raise ValueError(f"elbow_margin must be < pi, got {elbow_margin!r}")
+    if isinstance(n_bins, bool) or not isinstance(n_bins, (int, np.integer)) or not 2 <= n_bins <= 3600:
+        raise ValueError(f"n_bins must be an integer in [2, 3600], got {n_bins!r}")
     return _shell(id(robot.model), robot, elbow_margin, bool(hold_orientation), int(n_bins))
 
 

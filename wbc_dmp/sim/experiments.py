@@ -362,9 +362,14 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
                          reach_shell(robot))
     dt = 1.0 / rate_hz
     x0 = robot.tool_position(robot.q0)
-    fe.sample(*sensor.poll(0.0))
+    first = sensor.poll(0.0)
+    if first is not None:
+        fe.sample(*first)
     fe.tick(0.0, dt, e.deadline(0.0))
-    ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=fe.goal.copy())
+    goal0 = fe.goal.copy() if fe.valid else run_dmp.goal_demo.copy()
+    if not fe.valid:
+        fe.seed(goal0)
+    ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=goal0)
     ref = Reference.zeros(3)
     gv = fe.goal_velocity if fe.config.feedback != "none" else None
     for k in range(int(math.floor(e.t_end / dt + 1e-9)) + 1):

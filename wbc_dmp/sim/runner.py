@@ -145,7 +145,14 @@ class ClosedLoop:
         self.ctrl = controller
         self.plant = plant or Plant(robot)
         self.sensor = sensor
-        if not isinstance(frontend, TrackerFrontEnd):
+        if isinstance(frontend, TrackerFrontEnd):
+            if not use_goal_velocity and frontend.config.feedback != "none":
+                raise ValueError("use_goal_velocity=False needs a front-end with feedback='none', got "
+                                 f"feedback={frontend.config.feedback!r} (or pass a FrontEndConfig)")
+            if (frontend.K, frontend.D) != (dmp.config.K, dmp.config.damping):
+                raise ValueError(f"frontend: its K, D = {frontend.K!r}, {frontend.D!r} must be the DMP's "
+                                 f"({dmp.config.K!r}, {dmp.config.damping!r}): the governor's bound uses them")
+        else:
             cfg = frontend or FrontEndConfig()
             if not isinstance(cfg, FrontEndConfig):
                 raise ValueError(f"frontend must be a FrontEndConfig or a TrackerFrontEnd, got {frontend!r}")
@@ -189,6 +196,8 @@ class ClosedLoop:
             fe.sample(*first)
         fe.tick(0.0, dt, deadline(0.0), 1.0)
         goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
+        if not fe.valid:
+            fe.seed(goal0)   # the governor starts on the goal the DMP starts with
         ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
         sup = self.supervisor
         if sup is not None:

@@ -140,10 +140,10 @@ def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
 
 
 def _spread(values):
-    """(median, worst by magnitude) of finite values, NaN when none."""
-    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
-    if a.size == 0:
-        return math.nan, math.nan
+    """(median, worst by magnitude) of the values; NaN (a run that never got there) is the worst."""
+    a = np.asarray([math.nan if v is None else v for v in values], float)
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        return (float(np.median(a[np.isfinite(a)])) if np.any(np.isfinite(a)) else math.nan), math.nan
     return float(np.median(a)), float(a[np.argmax(np.abs(a))])
 
 
@@ -264,26 +264,32 @@ def _paper(rows):
 def _claims(rows, paper_rows, fault_rows):
     pr = _paper(rows)
     claims = []
+    def worst(values, limit, unit="s", nd=3):
+        """(text, holds): the largest |value|; a run that never got there (NaN) fails the claim."""
+        a = np.abs(np.asarray(values, float))
+        bad = int(np.count_nonzero(~np.isfinite(a)))
+        w = float(np.max(a[np.isfinite(a)])) if bad < a.size else math.nan
+        text = f"worst {w:.{nd}f} {unit} over {a.size} runs" + (f", {bad} never reached" if bad else "")
+        return text, bool(bad == 0 and w <= limit)
+
     if pr:
-        arr = max(abs(r["arrival_error"]) for r in pr)
-        ph = max(abs(r["phase_end_time"] - r["desired_time"]) for r in pr)
-        fin = max(abs(r["final_time"] - r["desired_time"]) for r in pr)
-        ori = max(r["max_orientation_error_deg"] for r in pr)
-        n = len(pr)
+        n_arr = worst([r["arrival_error"] for r in pr], 0.1)
+        n_ph = worst([r["phase_end_time"] - r["desired_time"] for r in pr], 0.02)
+        n_fin = worst([r["final_time"] - r["desired_time"] for r in pr], 0.1)
+        n_ori = worst([r["max_orientation_error_deg"] for r in pr], 1.0, "deg")
         claims += [
             dict(claim="E-1..E-4: |final - ideal final| <= 0.1 s (arrival_error, tolerance 0.1 s)", paper="±0.1 s",
-                 measured=f"worst {arr:.3f} s over {n} runs", holds=bool(arr <= 0.1)),
+                 measured=n_arr[0], holds=n_arr[1]),
             dict(claim="E-1..E-4: |phase end - desired| <= 0.02 s", paper="±0.1 s (Fig. 10)",
-                 measured=f"worst {ph:.3f} s over {n} runs", holds=bool(ph <= 0.02)),
+                 measured=n_ph[0], holds=n_ph[1]),
             dict(claim="E-1..E-4: |final - desired| <= 0.1 s (mu ball on the DMP, vs the desired time)",
-                 paper="±0.1 s", measured=f"worst {fin:.3f} s over {n} runs", holds=bool(fin <= 0.1)),
-            dict(claim="E-1..E-4: tool orientation drift <= 1 deg", paper="-", measured=f"max {ori:.3f} deg",
-                 holds=bool(ori <= 1.0)),
+                 paper="±0.1 s", measured=n_fin[0], holds=n_fin[1]),
+            dict(claim="E-1..E-4: tool orientation drift <= 1 deg", paper="-", measured=n_ori[0], holds=n_ori[1]),
         ]
     if paper_rows:
-        arr = max(abs(r["arrival_error"]) for r in paper_rows)
+        n_arr = worst([r["arrival_error"] for r in paper_rows], 0.1)
         claims.append(dict(claim="printed pairing of (21)/(22): |arrival_error| <= 0.1 s", paper="±0.1 s",
-                           measured=f"worst {arr:.3f} s over {len(paper_rows)} runs", holds=bool(arr <= 0.1)))
+                           measured=n_arr[0], holds=n_arr[1]))
     st = [r for r in rows if r["experiment"] == "stress"]
     if st:
         ori = max(r["max_orientation_error_deg"] for r in st)
