@@ -484,12 +484,13 @@ class TrackerFrontEnd:
         return True
 
     def _estimate_goal(self, t: float, deadline: float) -> None:
-        """(22), its velocity and the workspace projection, from the current estimate brought
-        from its sample's time to the tick's (not while lost: the goal rests where last seen)."""
+        """(22), its velocity and the workspace projection, from the current estimate; the Kalman
+        estimate is brought from its sample's time to the tick's (not while lost: the goal rests
+        where last seen; the low-pass of the printed pairing is used as it is)."""
         c = self.config
         p, v = self._p, self._v
         h = t - self._t_last
-        if not self._lost and 0.0 < h < c.lost_timeout and any(v):
+        if self._kf is not None and not self._lost and 0.0 < h < c.lost_timeout and any(v):
             p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
         if c.feedback == "none":
             gh = list(p)
