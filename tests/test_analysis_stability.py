@@ -330,8 +330,8 @@ def test_phase_displacement_invalidates_the_cached_forcing(demo2):
     ex = _running(_dmp(demo2))
     a = perturb_execution(ex, ds=-0.1)
     b = perturb_execution(ex, ds=-0.1)
-    b._Fa_valid = True          # what a helper that forgot to reset the cache would leave
-    b._y_phase = b.s            # ... with the cache claiming to be current
+    b.position._Fa_valid = True  # what a helper that forgot to reset the cache would leave
+    b.position._y_phase = b.s   # ... with the cache claiming to be current
     a.step(DT, 2.0)
     b.step(DT, 2.0)
     assert not np.allclose(a.x, b.x, atol=1e-9)

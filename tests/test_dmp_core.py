@@ -436,7 +436,7 @@ def test_copies_of_a_running_execution_are_independent_and_exact(system):
             np.testing.assert_array_equal(r.block, ref.block)
             np.testing.assert_array_equal(c.x, ex.x)
             np.testing.assert_array_equal(c.v, ex.v)
-    assert copies[0]._zf is not ex._zf and np.shares_memory(copies[0].v, copies[0]._zf)
+    assert copies[0].position._zf is not ex.position._zf and np.shares_memory(copies[0].v, copies[0].position._zf)
 
 
 def test_reference_rows_stay_views_of_their_block_or_the_block_is_dropped():

@@ -1239,15 +1239,15 @@ def perturb_execution(ex, dx=None, dv=None, ds: float = 0.0):
     if not np.isfinite(ds) or not 0.0 < ex.s + ds <= 1.0:
         raise ValueError(f"ds must keep the phase in (0, 1]: s = {ex.s!r}, ds = {ds!r}")
     c = copy.deepcopy(ex, memo={id(ex.dmp): ex.dmp, id(ex.phase): ex.phase})
+    pos = c.position
     if dx is not None:
         dx = vec("dx", dx)
-        c.x += dx
-        c._zf[0] += dx          # row 0 of the state: e = x - goal
+        pos.x += dx
+        pos._zf[0] += dx        # row 0 of the state: e = x - goal
     if dv is not None:
-        c._zf[1] += vec("dv", dv)   # row 1: v (``c.v`` is a view of it)
+        pos._zf[1] += vec("dv", dv)   # row 1: v (``c.v`` is a view of it)
     if ds:
-        c.s += ds
-        c._Fa_valid = False     # the forcing input cached for the next step belongs to the old phase
+        c.s += ds               # the clock's phase; the forcing inputs cached for the next step are dropped
     return c
 
 

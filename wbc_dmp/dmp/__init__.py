@@ -10,12 +10,16 @@ Public API::
 from .basis import Forcing, activations, features, fit_weights, kernel_widths
 from .goal import GoalEstimator, goal_estimate
 from .phase import ExponentialPhase, PolynomialPhase, make_phase
+from .clock import Clock
+from .orientation import OrientationReference, QuaternionSystem
+from .position import PositionSystem
 from .primitive import Dmp, DmpConfig, Execution, Reference, Rollout
 from .spatial import rotodilation
 from .transform import Discretisation
 
 __all__ = [
-    "Dmp", "DmpConfig", "Execution", "Reference", "Rollout",
+    "Dmp", "DmpConfig", "Execution", "Reference", "Rollout", "OrientationReference",
+    "Clock", "PositionSystem", "QuaternionSystem",
     "ExponentialPhase", "PolynomialPhase", "make_phase",
     "Forcing", "activations", "features", "fit_weights", "kernel_widths",
     "GoalEstimator", "goal_estimate", "rotodilation", "Discretisation",

@@ -3,22 +3,31 @@
 The learned :class:`Dmp` is immutable (like a Pinocchio ``model``); an :class:`Execution` holds the
 mutable state of one run (like ``data``) and preallocates every array its :meth:`Execution.step`
 uses.
+
+Layout: time is one thing, space is several. An :class:`Execution` is one
+:class:`~.clock.Clock` (phase, tau law, deadline, sub-steps, ``deadline_missed``) driving a
+:class:`~.position.PositionSystem` (eq. 7/21) and, for a full-pose DMP, a
+:class:`~.orientation.QuaternionSystem` (unit quaternion) on the same sub-step grid, so both see
+the same ``s(t)``, ``tau(t)``, ``tau'(t)`` and finish together. This module holds the configuration,
+the learning (:meth:`Dmp.fit`) and the façade; :class:`Reference` is re-exported from
+:mod:`.position`.
 """
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
 from . import timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
-from .goal import goal_estimate_gain
-from .phase import ExponentialPhase, PolynomialPhase, make_phase
-from .spatial import rotodilation, rotodilation3_values, unit3
-from .transform import Discretisation
+from .clock import Clock
+from .orientation import (OrientationModel, OrientationReference, QuaternionSystem, continuous_hemisphere,
+                          fit_orientation, UNIT_NORM_TOL)
+from .phase import ExponentialPhase, make_phase
+from .position import PositionSystem, Reference, _as_vector, _usable, _vec  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)
@@ -162,6 +171,21 @@ class DmpConfig:
         return 2.0 * math.sqrt(self.K) if self.D is None else float(self.D)
 
 
+def _check_orientation(Q, n):
+    """(n, 4) unit quaternions (w, x, y, z): finite, norms within UNIT_NORM_TOL of 1 (normalised),
+    made hemisphere-continuous."""
+    Q = np.array(finite_array("orientation", Q, 2))
+    if Q.shape != (n, 4):
+        raise ValueError(f"orientation must have shape ({n}, 4) (w, x, y, z per sample), got {Q.shape}")
+    norms = np.linalg.norm(Q, axis=1)
+    bad = np.nonzero(np.abs(norms - 1.0) > UNIT_NORM_TOL)[0]
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(f"orientation[{k}] is not a unit quaternion: |q| = {norms[k]!r} "
+                         f"(tolerance {UNIT_NORM_TOL})")
+    return continuous_hemisphere(Q / norms[:, None])
+
+
 def _check_demo(t, Y):
     t = np.array(finite_array("t", t, 1))  # copies: the learned model owns (and freezes) its arrays
     Y = np.array(finite_array("Y", Y))
@@ -181,53 +205,6 @@ def _check_demo(t, Y):
         raise ValueError(f"the demonstration's start equals its goal on every axis ({Y[0].tolist()}): "
                          "the fractions of eq. (12) divide by zero")
     return t, Y
-
-
-@dataclass
-class Reference:
-    """Cartesian reference handed to a tracking controller, shape (d,) each (SI units).
-
-    ``block`` is an optional (3, d) array whose rows *are* ``x``, ``xd`` and ``xdd`` (as made
-    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. It is
-    dropped (set to None) when the three arrays are not its rows, e.g. after
-    ``dataclasses.replace(ref, x=...)``; copies and pickles keep the rows as views of their own
-    block.
-    """
-
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-    block: np.ndarray | None = field(default=None, repr=False, compare=False)
-
-    def __post_init__(self):
-        b = self.block
-        if b is not None:
-            rows = (self.x, self.xd, self.xdd)
-            ok = (isinstance(b, np.ndarray) and b.ndim == 2 and b.shape[0] == 3 and b.flags.c_contiguous
-                  and b.dtype == np.float64
-                  and all(isinstance(r, np.ndarray) and r.base is b and r.shape == b.shape[1:]
-                          and r.ctypes.data == b[i].ctypes.data for i, r in enumerate(rows)))
-            if not ok:
-                self.block = None
-
-    @classmethod
-    def zeros(cls, d: int) -> "Reference":
-        """Zeros, with the three rows in one (3, d) ``block``."""
-        b = np.zeros((3, d))
-        return cls(b[0], b[1], b[2], b)
-
-    def __getstate__(self):
-        # numpy pickles and deep-copies a view as an independent array: keep only the block
-        if self.block is None:
-            return dict(self.__dict__)
-        return {"block": self.block}
-
-    def __setstate__(self, state):
-        if "x" in state:
-            self.__dict__.update(state)
-            return
-        b = state["block"]
-        self.x, self.xd, self.xdd, self.block = b[0], b[1], b[2], b
 
 
 class Dmp:
@@ -251,8 +228,10 @@ class Dmp:
         Learned forcing term (demonstration frame).
     """
 
-    def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing):
+    def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing,
+                 orientation: OrientationModel | None = None):
         self.config = config
+        self.orientation = orientation
         for a in (t_demo, y_demo, s_demo, tau_demo_profile):
             a.setflags(write=False)
         self.t_demo = t_demo
@@ -277,24 +256,39 @@ class Dmp:
 
     # ------------------------------------------------------------------ learning
     @classmethod
-    def fit(cls, t, Y, config: DmpConfig | None = None, **overrides) -> "Dmp":
+    def fit(cls, t, Y=None, config: DmpConfig | None = None, orientation=None, **overrides) -> "Dmp":
         """Learn a DMP from one demonstration.
 
         Parameters
         ----------
-        t : array, shape (n,)
-            Sample times (s), strictly increasing, n >= 5.
+        t : array, shape (n,), or a path
+            Sample times (s), strictly increasing, n >= 5. A path (str or Path) with ``Y`` left
+            out reads a demonstration CSV (``t,x,y,z`` or ``t,x,y,z,qw,qx,qy,qz``, see
+            :func:`wbc_dmp.sim.demos.load_demo`), with its orientation when it has one.
         Y : array, shape (n, d) or (n,)
             Positions (m or any unit); start and goal must differ on at least one axis.
         config : DmpConfig, optional
             Defaults from the paper's simulation setup; keyword ``overrides`` replace fields.
+        orientation : array, shape (n, 4), optional
+            Unit quaternions (w, x, y, z) of the demonstration: learns a full-pose DMP whose
+            quaternion system (:mod:`.orientation`) runs on the position's clock. Norms within
+            ``UNIT_NORM_TOL`` of 1 are normalised; sign flips between samples are undone.
 
         Returns
         -------
         Dmp
         """
+        if Y is None:
+            if not isinstance(t, (str, Path)):
+                raise ValueError(f"Y: the positions are missing (or pass a CSV path as t), got t={type(t).__name__}")
+            from ..sim.demos import load_pose_demo
+
+            t, Y, Q = load_pose_demo(Path(t))
+            if orientation is None:
+                orientation = Q
         config = replace(config or DmpConfig(), **overrides) if overrides else (config or DmpConfig())
         t, Y = _check_demo(t, Y)
+        Q = None if orientation is None else _check_orientation(orientation, t.shape[0])
         t = t - t[0]
         T = float(t[-1])
         phase = make_phase(config.system, config.alpha, config.delta, config.tau_reading)
@@ -319,7 +313,10 @@ class Dmp:
         widths = kernel_widths(centres)
         fit = s > config.delta
         W = fit_weights(s[fit], f_target[fit], centres, widths, config.regression, config.ridge)
-        return cls(config, t, Y, s, tau, Forcing(centres, widths, W))
+        om = None
+        if Q is not None:
+            om = fit_orientation(t, Q, s, tau, K, D, centres, widths, config.regression, config.ridge, config.delta)
+        return cls(config, t, Y, s, tau, Forcing(centres, widths, W), om)
 
     #: config fields that only change how an execution runs, not what was learned
     RUNTIME_FIELDS = frozenset({"goal_feedback", "goal_estimate", "tau_update", "mu", "max_deadline_rate", "substep_theta",
@@ -334,7 +331,7 @@ class Dmp:
             raise ValueError(f"with_config: {bad[0]!r} changes what is learned; fit a new Dmp "
                              f"(run-time fields: {sorted(self.RUNTIME_FIELDS)})")
         return Dmp(replace(self.config, **overrides), self.t_demo, self.y_demo, self.s_demo,
-                   self.tau_demo_profile, self.forcing)
+                   self.tau_demo_profile, self.forcing, self.orientation)
 
     @staticmethod
     def _demo_phase(phase, t, T):
@@ -348,7 +345,8 @@ class Dmp:
         return s, np.array([phase.tau_for_deadline(si, r) for si, r in zip(s, remaining)])
 
     # ------------------------------------------------------------------ running
-    def start(self, deadline: float | None = None, x0=None, goal=None) -> "Execution":
+    def start(self, deadline: float | None = None, x0=None, goal=None, q0=None,
+              goal_orientation=None) -> "Execution":
         """A fresh execution from ``x0`` (default: the demonstration's start) towards ``goal``.
 
         Parameters
@@ -356,11 +354,19 @@ class Dmp:
         deadline : float, optional
             Initial desired execution time T_hat (s); default the demonstration's duration.
         x0, goal : array, shape (d,), optional
+        q0, goal_orientation : array, shape (4,), optional
+            Start and goal orientation (unit quaternions w, x, y, z) of a full-pose DMP; default
+            the demonstration's. An error for a position-only DMP.
         """
-        return Execution(self, self.duration if deadline is None else deadline, x0, goal)
+        return Execution(self, self.duration if deadline is None else deadline, x0, goal, q0, goal_orientation)
+
+    @property
+    def has_orientation(self) -> bool:
+        """Whether this DMP has a quaternion system (learned from a full-pose demonstration)."""
+        return self.orientation is not None
 
     def rollout(self, dt: float, deadline=None, goal=None, goal_velocity=None, t_end: float | None = None,
-                x0=None, stop_on_convergence: bool = False) -> "Rollout":
+                x0=None, stop_on_convergence: bool = False, q0=None, goal_orientation=None) -> "Rollout":
         """Run a whole deadline profile and goal trajectory in one call.
 
         Parameters
@@ -378,21 +384,28 @@ class Dmp:
             Duration simulated; default ``1.5 * max(T_hat(0), T_d) + 0.5``.
         stop_on_convergence : bool
             Stop at the first step where the convergence criterion holds.
+        q0, goal_orientation : array, shape (4,), optional
+            Start and goal orientation of a full-pose DMP (see :meth:`start`).
 
         Returns
         -------
         Rollout
+            With ``q``, ``w``, ``wd`` for a full-pose DMP.
         """
         dt = positive("dt", dt)
         T0 = _sample(deadline, 0, 0.0, 1) if deadline is not None else self.duration
         if t_end is None:
             t_end = 1.5 * max(float(T0), self.duration) + 0.5
         n = int(round(positive("t_end", t_end) / dt))
-        ex = self.start(T0, x0, _sample(goal, 0, 0.0, 2) if goal is not None else None)
+        ex = self.start(T0, x0, _sample(goal, 0, 0.0, 2) if goal is not None else None, q0, goal_orientation)
         d = self.n_dims
-        rec = Rollout.empty(n + 1, d)
+        rec = Rollout.empty(n + 1, d, self.has_orientation)
         ref = Reference.zeros(d)
+        if rec.q is not None:
+            ex.reference()
         rec.record(0, ex, ex.x, ex.v / ex.tau, np.zeros(d), float(T0))
+        if rec.q is not None:
+            rec.wd[0] = 0.0
         k_last = n
         for k in range(n):
             tk = k * dt
@@ -436,6 +449,9 @@ class Rollout:
         Goal used by the transformation system (the estimate (22) when velocities are given).
     final_time : float or None
         Time of first convergence (s).
+    q, w, wd : array, shape (n, 4), (n, 3), (n, 3), or None
+        Full-pose DMPs: orientation (w, x, y, z), angular velocity (rad/s) and acceleration
+        (rad/s^2, with the tau-dot term), world frame.
     """
 
     t: np.ndarray
@@ -450,12 +466,18 @@ class Rollout:
     final_time: float | None = None
     converged: bool = False
     deadline_missed: bool = False
+    q: np.ndarray | None = None
+    w: np.ndarray | None = None
+    wd: np.ndarray | None = None
 
     @classmethod
-    def empty(cls, n, d):
+    def empty(cls, n, d, orientation: bool = False):
         z1 = lambda: np.full(n, np.nan)  # noqa: E731
         z2 = lambda: np.full((n, d), np.nan)  # noqa: E731
-        return cls(z1(), z1(), z1(), z1(), z2(), z2(), z2(), z2(), z2())
+        rec = cls(z1(), z1(), z1(), z1(), z2(), z2(), z2(), z2(), z2())
+        if orientation:
+            rec.q, rec.w, rec.wd = np.full((n, 4), np.nan), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        return rec
 
     def record(self, k, ex, x, xd, xdd, deadline):
         self.t[k] = ex.t
@@ -467,14 +489,24 @@ class Rollout:
         self.xdd[k] = xdd
         self.v[k] = ex.v
         self.goal[k] = ex.goal
+        if self.q is not None:
+            self.q[k] = ex.orientation_reference.q
+            self.w[k] = ex.orientation_reference.w
+            self.wd[k] = ex.orientation_reference.wd
 
     def truncate(self, n):
-        for name in ("t", "s", "tau", "deadline", "x", "xd", "xdd", "v", "goal"):
-            setattr(self, name, getattr(self, name)[:n])
+        for name in ("t", "s", "tau", "deadline", "x", "xd", "xdd", "v", "goal", "q", "w", "wd"):
+            a = getattr(self, name)
+            if a is not None:
+                setattr(self, name, a[:n])
 
 
 class Execution:
     """State of one DMP run, advanced by :meth:`step` in a control loop.
+
+    One :class:`~.clock.Clock` (``clock``) drives the :class:`~.position.PositionSystem`
+    (``position``) and, for a full-pose DMP, the :class:`~.orientation.QuaternionSystem`
+    (``orientation``) on the same sub-step grid.
 
     Attributes (read them; do not write them)
     ----------
@@ -486,8 +518,12 @@ class Execution:
         Position and tau-scaled velocity of the transformation system.
     goal : array, shape (d,)
         Goal currently used (estimate (22) when a goal velocity is given).
+    orientation_reference : OrientationReference or None
+        Full-pose DMPs: q (4,), w (3,) rad/s, wd (3,) rad/s^2 at the end of the last step.
     converged : bool
-        Whether ``|g - x| < mu |g - x0|`` has held at some step; ``final_time`` is the first such time.
+        Whether ``|g - x| < mu |g - x0|`` has held at some step (and, for a full-pose DMP, the
+        angle to the goal orientation below ``max(mu |e0|, 1e-3 rad)`` at the same step);
+        ``final_time`` is the first such time.
     deadline_missed : bool
         True once the DMP was still running at a time later than the deadline, or was asked
         to finish in less than one control step.
@@ -497,351 +533,79 @@ class Execution:
         Extra phase-time sub-steps taken because the phase ran fast (small tau).
     """
 
-    # attributes that are views of other attributes: numpy's deepcopy/pickle would detach them
-    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u")
-
-    def _bind_views(self):
-        d = self.d
-        zf = self._zf
-        self._z = zf[:2]
-        self.v = zf[1]
-        self._FF = zf[2:4]
-        self._Fa = zf[2]
-        self._Fb = zf[3]
-        self._S = self._S_aug[:, :d]
-        self._S_aug_flat = self._S_aug.reshape(-1)
-        self._SBT_top = self._SBT[:d]
-        self._u = self._y[:d]
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        for k in self._VIEWS:
-            state.pop(k, None)
-        return state
-
-    def __setstate__(self, state):
-        """Copies (``copy.deepcopy``, pickle) get their own views of their own buffers."""
-        self.__dict__.update(state)
-        self._bind_views()
-
-    def __init__(self, dmp: Dmp, deadline: float, x0=None, goal=None):
-        cfg = dmp.config
-        self.dmp = dmp
-        self.cfg = cfg
-        self.law = cfg.resolved_law
-        self.phase = dmp.phase
-        d = dmp.n_dims
-        self.d = d
+    def __init__(self, dmp: Dmp, deadline: float, x0=None, goal=None, q0=None, goal_orientation=None):
         deadline = positive("deadline", deadline)
-        self.x0 = dmp.x0_demo.copy() if x0 is None else _vec("x0", x0, d)
-        self.goal = dmp.goal_demo.copy() if goal is None else _vec("goal", goal, d)
-        self._goal_list = self.goal.tolist()
-        self._goal_used_list = self.goal.tolist()
-        self._gd_list = [0.0] * d
-        self._zero = np.zeros(d)
-        self.t = 0.0
-        self.s = 1.0
-        # tau scales linearly with the execution time (eq. 14)
-        self.tau0 = dmp.tau_demo * deadline / dmp.duration
-        self.tau = self.tau0
-        self.tau_min = cfg.tau_min_ratio * dmp.tau_demo
-        self.tau_max = cfg.tau_max_ratio * dmp.tau_demo
-        self.x = self.x0.copy()
-        self._zf = np.zeros((5, d))  # rows: e = x - goal, v, F_a, F_b, goal (one product per step)
+        self.dmp = dmp
+        self.cfg = dmp.config
+        self.phase = dmp.phase
+        self.law = dmp.config.resolved_law
+        self.d = dmp.n_dims
+        self.clock = clock = Clock(dmp, deadline)
+        self.position = pos = PositionSystem(dmp, clock, x0, goal)
+        clock.ratio = pos._ratio
+        clock.predictor = pos.predict_finish_time
+        if dmp.orientation is None:
+            if q0 is not None or goal_orientation is not None:
+                raise ValueError("q0, goal_orientation: this DMP has no orientation (fit it with orientation=...)")
+            self.orientation = None
+            self.orientation_reference = None
+        else:
+            self.orientation = QuaternionSystem(dmp, clock, pos, q0, goal_orientation)
+            self.orientation_reference = self.orientation.out
         self.converged = False
         self.final_time: float | None = None
-        self.deadline_missed = False
-        self.goal_faults = 0
-        self.substeps_taken = 0
-        self._last_deadline = deadline
-        self._s_hat = 1.0
-        self._lam = 1.0
-        self._t_pred_prev = math.nan
-        self._K = cfg.K
-        self._D = cfg.damping
-        self._disc = Discretisation(cfg.K, cfg.damping)
-        self._theta_max = cfg.substep_theta or dmp._dtheta_demo / cfg.n_kernels
-        self._s_list = dmp._s_table.tolist()
-        self._has_gd = False
-        # preallocated work arrays
-        n_k = dmp.forcing.centres.shape[0]
-        self._delta = np.empty(d)
-        self._delta_demo = dmp.goal_demo - dmp.x0_demo
-        self._delta_demo_list = self._delta_demo.tolist()
-        self._demo_unit = unit3(self._delta_demo_list) if d == 3 and cfg.spatial == "rotodilation" else None
-        self._x0_list = self.x0.tolist()
-        self._BT = np.empty((d + 1, n_k))  # B^T psi -> [W^T psi, total]
-        self._BT[:d] = dmp.forcing.weights.T
-        self._BT[d] = 1.0
-        self._S_aug = np.zeros((d, d + 1))  # [S | -delta], S the roto-dilation (8), written in place
-        self._S_aug[:, :d] = np.eye(d)
-        # [S_aug B^T; 1^T]: psi -> [u; total] with F = K (s / total) u, refreshed on a goal change
-        self._SBT = np.empty((d + 1, n_k))
-        self._SBT[d] = 1.0
-        self._c_last = 0.0  # K s / total of the last forcing evaluation (reused on a goal change)
-        self._y_phase = math.nan  # phase of that evaluation
-        self._psi = np.empty(n_k)
-        fc = dmp.forcing
-        # -h (s - c)^2 = [s^2, s, 1] @ expo
-        self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
-        self._s3 = np.ones(3)
-        self._y = np.empty(d + 1)   # [u; total] of the last forcing evaluation
-        self._bind_views()
-        # one step: [e'; v'; F_a'] = M3 @ [e; v; F_a; F_b; g], M3 = [[P | G | 0]; [0 0 0 1 0]]
-        # (the discretisation, plus F_b carried into the next step's F_a), refreshed when h changes
-        self._M3 = np.zeros((3, 5))
-        self._M3[2, 3] = 1.0
-        self._M3_h = math.nan
-        self._tmp3 = np.empty((3, d))
-        # [x; xd; xdd] = O @ [e; v; F_a; F_b; g]; O depends on tau and taudot only (cached)
-        self._O = np.zeros((3, 5))
-        self._O[0, 0] = self._O[0, 4] = 1.0
-        self._O_key = (math.nan, math.nan)
-        self._gd = np.zeros(d)
-        self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
-        self._k_gd = math.nan     # the factor it was computed with (nan: stale)
-        self._fast_poly = (self.law == "polynomial" and cfg.tau_reading != "literal"
-                           and cfg.tau_update == "on_change")
-        self._eq22 = cfg.goal_estimate == "eq22"
-        self._inv_delta = np.zeros(d)
-        self._Fa_valid = False
-        self._set_goal_frame()
 
-    # -------------------------------------------------------------- helpers
-    def _set_goal_frame(self, goal: list | None = None):
-        """Recompute everything that depends on the goal: S (eq. 8), the input map, (12)'s axes.
+    # read-only views of the parts' state, under the names an execution always had
+    t = property(lambda self: self.clock.t)
+    tau = property(lambda self: self.clock.tau)
+    tau0 = property(lambda self: self.clock.tau0)
+    deadline_missed = property(lambda self: self.clock.deadline_missed)
+    substeps_taken = property(lambda self: self.clock.substeps_taken)
+    x = property(lambda self: self.position.x)
+    v = property(lambda self: self.position.v)
+    goal = property(lambda self: self.position.goal)
+    x0 = property(lambda self: self.position.x0)
+    goal_faults = property(lambda self: self.position.goal_faults)
 
-        ``goal`` is ``self.goal.tolist()`` when the caller has it. Scalar arithmetic: for a
-        handful of coordinates it is cheaper than numpy's calls (this runs at the goal
-        sensor's rate).
-        """
-        cfg, d = self.cfg, self.d
-        if goal is None:
-            goal = self.goal.tolist()
-        dl = [g - x for g, x in zip(goal, self._x0_list)]
-        self._delta[:] = dl
-        nd = math.hypot(*dl)
-        self._delta_norm = nd
-        m = cfg.mu * nd
-        self._tol2 = m * m   # (a float ** raises on overflow; * gives inf)
-        # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
-        # folded into the forcing weights once here rather than at every evaluation
-        vals = None
-        if cfg.spatial == "rotodilation" and d == 3:
-            vals = rotodilation3_values(self._delta_demo_list, dl, self._demo_unit)
-        if vals is not None:
-            self._S_aug_flat[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
-                                   vals[6], vals[7], vals[8], -dl[2])
-        else:
-            if cfg.spatial == "rotodilation":
-                rotodilation(self._delta_demo, self._delta, out=self._S)
-            np.negative(self._delta, out=self._S_aug[:, d])
-        np.dot(self._S_aug, self._BT, out=self._SBT_top)
-        zf = self._zf
-        zf[4] = goal
-        np.subtract(self.x, self.goal, out=zf[0])
-        self._goal_used_list = goal
-        self._Fa_valid = False
-        self._axes_valid = False
+    @property
+    def s(self) -> float:
+        """Phase. Writable for perturbation studies (:func:`wbc_dmp.analysis.stability.perturb_execution`):
+        a written phase invalidates the forcing inputs cached for the next step."""
+        return self.clock.s
 
-    def _update_axes(self):
-        """Axes used by the fractions of (12): displacement above fraction_axis_tol of the total."""
-        nd = self._delta_norm
-        axes = np.abs(self._delta) > self.cfg.fraction_axis_tol * nd if nd > 0 else np.zeros(self.d, bool)
-        self._inv_delta[:] = 0.0
-        self._inv_delta[axes] = 1.0 / self._delta[axes]
-        self._any_axis = bool(axes.any())
-        self._inv_list = self._inv_delta.tolist()
-        self._ratio_rows = [(self._S[i] * self._inv_delta[i]).tolist() for i in range(self.d) if axes[i]]
-        self._mu2 = self.cfg.mu ** 2
-        self._axes_valid = True
-
-    def _input(self, s, tau, out):
-        """F of the phase-time system (eq. 21 with K f) at phase s, written into out (d,)."""
-        s3 = self._s3
-        s3[0] = s * s
-        s3[1] = s
-        psi = self._psi
-        np.dot(s3, self._expo, out=psi)  # -h (s - c)^2 expanded: one product
-        np.exp(psi, out=psi)
-        y = self._y
-        np.dot(self._SBT, psi, out=y)
-        self._y_phase = s
-        total = y[self.d]
-        if total > 0.0:
-            c = self._c_last = self._K * s / total
-            np.multiply(self._u, c, out=out)
-        else:
-            self._c_last = 0.0
-            np.multiply(self._delta, -self._K * s, out=out)
-        if self._has_gd:
-            self._add_feedback(tau, out)
-        return out
-
-    def _add_feedback(self, tau, out):
-        """``out += D tau gd`` (the consistent (21)) or ``D gd`` (the printed one)."""
-        k = self._D * (tau if self.cfg.goal_feedback == "scaled" else 1.0)
-        if k != self._k_gd:
-            np.multiply(self._gd, k, out=self._kgd)
-            self._k_gd = k
-        out += self._kgd
-
-    def _input_again(self, tau, out):
-        """F at the phase of the last forcing evaluation, in the current goal frame.
-
-        The kernel values ``psi`` depend on the phase only, so a new goal needs one product
-        with the refreshed weights, not a new evaluation of the kernels.
-        """
-        if self._c_last > 0.0:
-            np.dot(self._SBT, self._psi, out=self._y)
-            np.multiply(self._u, self._c_last, out=out)
-        else:
-            np.multiply(self._delta, -self._K * self.s, out=out)
-        if self._has_gd:
-            self._add_feedback(tau, out)
-        return out
-
-    def _ratio(self):
-        """|x_bar| / |x_bar_d| of eq. (12) at the current phase (1 when ill-defined).
-
-        ``x_bar_d`` is the transformed demonstration's remaining fraction, interpolated linearly
-        between demonstration samples: ``S (g_d - x_d(s)) / (g - x0)`` per axis. Scalar
-        arithmetic: for a handful of coordinates it is cheaper than numpy's calls.
-        """
-        if not self._axes_valid:
-            self._update_axes()
-        if not self._any_axis:
-            return 1.0
-        st = self._s_list
-        rt = self.dmp._r_list
-        s = self.s
-        i = bisect_left(st, s)
-        if i <= 0:
-            rd = rt[0]
-        elif i >= len(st):
-            rd = rt[-1]
-        else:
-            w = (s - st[i - 1]) / (st[i] - st[i - 1])
-            rd = [a + w * (b - a) for a, b in zip(rt[i - 1], rt[i])]
-        xbar_d2 = 0.0
-        for row in self._ratio_rows:  # rows of S scaled by 1 / (g - x0), used axes only
-            y = 0.0
-            for r, c in zip(row, rd):
-                y += r * c
-            xbar_d2 += y * y
-        if xbar_d2 <= self._mu2:
-            return 1.0
-        xbar2 = 0.0
-        for e, inv in zip(self._zf[0].tolist(), self._inv_list):
-            y = e * inv
-            xbar2 += y * y
-        return math.sqrt(xbar2 / xbar_d2)
-
-    # -------------------------------------------------------------- temporal laws
-    def _advance_time(self, dt, deadline):
-        """Advance tau over one step; return (dtheta, taudot at the end of the step)."""
-        tau = self.tau
-        if self._fast_poly and deadline == self._last_deadline and self.t != 0.0 and not self.deadline_missed:
-            return dt / tau, 0.0   # the branch below with nothing to update (the common case)
-        cfg = self.cfg
-        law = self.law
-        if law == "polynomial":
-            changed = deadline != self._last_deadline
-            jump = abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt
-            rate = 0.0 if jump else (deadline - self._last_deadline) / dt
-            # (16) "needs to be updated only when there is a change in T_hat": with the exact
-            # phase step tau stays correct, and an unchanged tau keeps the discretisation cached
-            # (the printed reading is recomputed every step: that is how it integrates to (17);
-            # tau_update="every_step" recomputes the consistent one too: (16) as feedback on s)
-            if self.s > self.phase.delta and (changed or self.t == 0.0 or self.deadline_missed
-                                              or cfg.tau_reading == "literal"
-                                              or cfg.tau_update == "every_step"):
-                tau, missed = timing.polynomial_tau(self.phase, self.s, self.t, deadline, dt,
-                                                    self.tau_min, self.tau_max)
-                if missed:
-                    self.deadline_missed = True
-                # d/dt of (16) along the phase (0 while tau is clamped or the deadline is past)
-                clamped = tau <= self.tau_min or tau >= self.tau_max
-                taudot = 0.0 if (missed or clamped) else self.phase.tau_rate(self.s, rate)
-            else:
-                taudot = 0.0
-            self.tau = tau
-            return dt / tau, taudot
-        if law == "constant":
-            return dt / tau, 0.0
-        tau_hat = self.dmp.tau_demo * deadline / self.dmp.duration  # eq. (14)
-        if law == "adaptive":
-            if cfg.desired_phase == "analytic":
-                s_hat = math.exp(-cfg.alpha * self.t / tau_hat)
-            else:
-                s_hat = self._s_hat
-                self._s_hat = s_hat * math.exp(-cfg.alpha * dt / tau_hat)
-            ratio = self._ratio() if self.s > cfg.delta else 1.0
-            u = timing.adaptive_control(self.s, s_hat, ratio, tau_hat, cfg.delta, self.tau_min, self.tau_max)
-            if cfg.tau_response == "first_order":
-                tau_end, dtheta, taudot = timing.first_order_response(tau, u, cfg.k_tau, dt)
-            else:
-                # tau = u: a change larger than a deadline moving at max_deadline_rate would cause
-                # is a jump, whose (impulsive) derivative is left out of the acceleration
-                big = abs(u - tau) > cfg.max_deadline_rate * dt * self.dmp.tau_demo / self.dmp.duration
-                tau_end, dtheta, taudot = u, dt / u, (0.0 if big else (u - tau) / dt)
-            self.tau = tau_end
-            return dtheta, taudot
-        # forward-simulation baseline (9)
-        t_pred = self.predict_finish_time(self._lam * self.tau0, dt)
-        prev = t_pred if math.isnan(self._t_pred_prev) else self._t_pred_prev
-        kp = cfg.baseline_kp if cfg.baseline_kp is not None else 1.0 / self.dmp.duration
-        lam = timing.baseline_update(self._lam, t_pred, prev, deadline, kp, cfg.baseline_kd, cfg.baseline_sign)
-        lam = min(max(lam, self.tau_min / self.tau0), self.tau_max / self.tau0)
-        self._lam = lam
-        self._t_pred_prev = t_pred
-        new_tau = lam * self.tau0
-        taudot = (new_tau - tau) / dt
-        self.tau = new_tau
-        return dt / new_tau, taudot
+    @s.setter
+    def s(self, value: float) -> None:
+        self.clock.s = float(value)
+        self.position._Fa_valid = False
+        if self.orientation is not None:
+            self.orientation._Fa_valid = False
 
     def predict_finish_time(self, tau: float, dt: float, max_time: float | None = None) -> float:
-        """Forward-simulate the rest of the run with constant ``tau`` (the predictor of (9)).
-
-        Returns the predicted time (s, from the start) of convergence, or ``t + max_time`` when
-        it does not converge within ``max_time`` (default ``10 T_d``). The state is not changed.
-        """
-        max_time = 10.0 * self.dmp.duration if max_time is None else max_time
-        disc = Discretisation(self._K, self._D)
-        dtheta = dt / tau
-        disc.update(dtheta)
-        zf = self._zf[:4].copy()
-        tmp = np.empty((2, self.d))
-        s = self.s
-        Fa, Fb = zf[2], zf[3]
-        self._input(s, tau, Fa)
-        tol2 = (self.cfg.mu * self._delta_norm) ** 2
-        e = zf[0]
-        integrate = self.phase.integrate_step
-        for k in range(1, int(max_time / dt) + 1):
-            s = integrate(s, dtheta)
-            self._input(s, tau, Fb)
-            disc.step(zf, tmp)
-            Fa[:] = Fb
-            if float(e @ e) < tol2:
-                return self.t + k * dt
-        return self.t + max_time
+        """The predictor of (9): :meth:`.PositionSystem.predict_finish_time`."""
+        return self.position.predict_finish_time(tau, dt, max_time)
 
     def reference(self, out: Reference | None = None) -> Reference:
         """The reference at the current time without advancing: ``x``, ``v / tau`` and the
         acceleration with tau held (use it for the first tick of a loop; :meth:`step` returns
-        the next ones)."""
+        the next ones). A full-pose DMP also refreshes :attr:`orientation_reference`."""
         if out is None:
             out = Reference.zeros(self.d)
-        F = self._input(self.s, self.tau, np.empty(self.d))
-        out.x[:] = self.x
-        np.divide(self.v, self.tau, out=out.xd)
-        out.xdd[:] = (-self._K * self._zf[0] - self._D * self.v + F) / (self.tau * self.tau)
+        self.position.reference(out)
+        if self.orientation is not None:
+            self.orientation.reference()
         return out
+
+    def set_goal_orientation(self, goal) -> None:
+        """A new goal orientation (4,), unit quaternion (w, x, y, z), either sign; takes effect at
+        the next step, with no jump in the angular velocity."""
+        if self.orientation is None:
+            raise ValueError("goal_orientation: this DMP has no orientation")
+        self.orientation.set_goal(goal)
 
     # -------------------------------------------------------------- the step
     def step(self, dt: float, deadline: float, goal=None, goal_velocity=None,
-             out: Reference | None = None) -> Reference:
+             out: Reference | None = None, goal_orientation=None,
+             orientation_out: OrientationReference | None = None) -> Reference:
         """Advance the DMP by one control period.
 
         Parameters
@@ -864,6 +628,11 @@ class Execution:
             so a controller faster than its goal sensor pays for it only at the sensor's rate.
         out : Reference, optional
             Written in place (no allocation). Otherwise a new Reference is returned.
+        goal_orientation : array, shape (4,), optional
+            Full-pose DMPs: a new goal orientation (see :meth:`set_goal_orientation`).
+        orientation_out : OrientationReference, optional
+            Full-pose DMPs: also written with q, omega, omega' (the object in
+            :attr:`orientation_reference` is always written).
 
         Returns
         -------
@@ -875,135 +644,26 @@ class Execution:
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
         if not (deadline > 0.0 and deadline < math.inf):
             raise ValueError(f"deadline must be a finite number > 0, got {deadline!r}")
-        cfg = self.cfg
-        zf = self._zf
-        FF = self._FF
-        # --- goal (bad measurements are held over, never raised)
-        new_meas = False
-        if goal is not None:
-            g = goal if type(goal) is np.ndarray else _as_vector("goal", goal, self.d)
-            gl = g.tolist()
-            if gl != self._goal_list:  # an unchanged value was checked when it arrived
-                if g.shape != (self.d,):
-                    raise ValueError(f"goal must have shape ({self.d},), got {g.shape}")
-                if _usable(gl):
-                    self._goal_list = gl
-                    new_meas = True
-                else:
-                    self.goal_faults += 1
-        if goal_velocity is not None:
-            gv = (goal_velocity if type(goal_velocity) is np.ndarray
-                  else _as_vector("goal_velocity", goal_velocity, self.d))
-            if gv.shape != (self.d,):
-                raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
-            gl = gv.tolist()
-            if gl != self._gd_list and not _usable(gl):
-                self.goal_faults += 1
-                gv = self._zero
-                gl = self._zero.tolist()
-            if gl != self._gd_list or not self._has_gd:
-                self._gd_list = gl
-                self._gd[:] = gv
-                self._k_gd = math.nan
-                self._has_gd = True
-                new_meas = True
-                self._Fa_valid = False
-        if self._has_gd and self._eq22:
-            # eq. (22), evaluated when a measurement arrives or the deadline jumps, and held in
-            # between (a smoothly moving deadline moves the estimate by far less than the goal's
-            # own motion between two measurements)
-            if new_meas or abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt:
-                # goal_estimate(goal_meas, gd, t, deadline), in scalars
-                k = goal_estimate_gain(self.t, deadline)
-                ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list)]
-                if ghat != self._goal_used_list:
-                    self.goal[:] = ghat
-                    self._set_goal_frame(ghat)
-        elif new_meas and self._goal_list != self._goal_used_list:
-            self.goal[:] = self._goal_list
-            self._set_goal_frame(self._goal_list)
-        # --- time
-        tau_a = self.tau
-        dtheta, taudot = self._advance_time(dt, deadline)
-        tau_b = self.tau
-        # --- transformation system, exact in phase time, sub-stepped when the phase runs fast
-        if dtheta <= self._theta_max:
-            n_sub = 1
-        else:
-            n_sub = min(int(math.ceil(dtheta / self._theta_max)), 1000)
-            self.substeps_taken += n_sub - 1
-        h = dtheta / n_sub
-        disc = self._disc
-        disc.update(h)
-        if h != self._M3_h:
-            self._M3[:2, :4] = disc.M
-            self._M3_h = h
-        if not self._Fa_valid:
-            if self._y_phase == self.s:
-                self._input_again(tau_a, FF[0])
-            else:
-                self._input(self.s, tau_a, FF[0])
-        s = self.s
-        integrate = self.phase.integrate_step
-        Fb, M3, tmp = self._Fb, self._M3, self._tmp3
-        for j in range(1, n_sub + 1):
-            s = integrate(s, h)
-            self._input(s, tau_b if j == n_sub else tau_a + (tau_b - tau_a) * (j / n_sub), Fb)
-            np.dot(M3, zf, out=tmp)   # Discretisation.step, with F_a <- F_b in the same product
-            zf[:3] = tmp
-        self._Fa_valid = True
-        self.s = s
-        self.t += dt
-        self._last_deadline = deadline
-        # --- outputs: [x; xd; xdd] = O zf, x = e + g, xdd = (dv/dtheta - v taudot) / tau^2,
-        # dv/dtheta = -K e - D v + F_b
-        O = self._O
-        if tau_b != self._O_key[0] or taudot != self._O_key[1]:
-            itau2 = 1.0 / (tau_b * tau_b)
-            O[1, 1] = 1.0 / tau_b
-            O[2] = (-self._K * itau2, -(self._D + taudot) * itau2, 0.0, itau2, 0.0)
-            self._O_key = (tau_b, taudot)
+        pos = self.position
+        if goal is not None or goal_velocity is not None or pos._has_gd:
+            pos.take_goal(dt, deadline, goal, goal_velocity)
+        ori = self.orientation
+        if goal_orientation is not None:
+            self.set_goal_orientation(goal_orientation)
+        clock = self.clock
+        clock.advance(dt, deadline)
         if out is None:
             out = Reference.zeros(self.d)
-        B = out.block
-        if B is not None:
-            np.dot(O, zf, out=B)
-            x = out.x   # B[0], checked when out was made
-            if x.base is not B:
-                x = B[0]   # a row reassigned since: the state never reads a stale array
-            self.x[:] = x
-        else:
-            np.add(self.goal, zf[0], out=self.x)
-            out.x[:] = self.x
-            np.dot(O[1], zf, out=out.xd)
-            np.dot(O[2], zf, out=out.xdd)
+        done = pos.advance(out)
+        if ori is not None:
+            done = ori.advance() and done
+            if orientation_out is not None:
+                orientation_out.block[:] = ori.out.block
         # --- convergence and deadline
         if not self.converged:
-            e = zf[0]
-            if float(e @ e) < self._tol2:
+            if done:
                 self.converged = True
-                self.final_time = self.t
-            elif self.t > deadline + 1e-9:
-                self.deadline_missed = True
+                self.final_time = clock.t
+            elif clock.t > deadline + 1e-9:
+                clock.deadline_missed = True
         return out
-
-
-def _usable(values: list) -> bool:
-    """A measurement whose squared norm is finite: no NaN or inf, and no overflow in the
-    products that use it (no floating-point warning either)."""
-    h = math.hypot(*values)
-    return math.isfinite(h * h)
-
-
-def _as_vector(name, value, d):
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a numeric array of shape ({d},), got {value!r}") from None
-
-
-def _vec(name, value, d):
-    a = finite_array(name, value, 1)
-    if a.shape != (d,):
-        raise ValueError(f"{name} must have shape ({d},), got {a.shape}")
-    return a.copy()

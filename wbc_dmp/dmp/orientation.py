@@ -1,0 +1,419 @@
+"""The unit-quaternion transformation system, driven by the same clock as the position system.
+
+Convention: quaternions are ``(w, x, y, z)``, scalar first (as pytransform3d and the demonstration
+CSV; Pinocchio's ``Quaternion.coeffs()`` is ``(x, y, z, w)``: convert at the robot's boundary).
+Angular velocities are in the world frame, ``q' = 1/2 omega (x) q``.
+
+The standard unit-quaternion DMP (Ude et al. 2014; pytransform3d / movement_primitives'
+``CartesianDMP``), written as the analogue of (7) in phase time ``theta`` (``d theta = dt / tau``)::
+
+    e(q)       = 2 log(g (x) q_bar)                  rotation vector from q to the goal g (rad)
+    d eta/dtheta = K e(q) - D eta - K e0 s + K S_o f(s)      eta = tau omega   (tau eta' = ...)
+    dq/dtheta  = 1/2 eta (x) q                       integrated by the exponential map
+
+with ``e0 = 2 log(g (x) q0_bar)`` and ``S_o`` the roto-dilation (8) carrying the demonstrated
+``e0`` onto the new one (identity when either is zero). The outputs a controller needs are
+``omega = eta / tau`` and, since tau varies, ``omega' = (d eta/dtheta) / tau^2 - eta tau' / tau^2``
+(the rotational twin of ``x'' = v'/tau - v tau'/tau^2``).
+
+Integration over a (sub-)step of phase time h: the linear part is the position system's, so
+``[z; eta]`` with ``z = -e(q)`` is advanced by the same exact discretisation
+(:class:`.transform.Discretisation`) and the rotation ``dphi = z' - z`` (the phase-time integral of
+``eta`` over the step in that model) is applied by the exponential map, ``q <- exp(dphi / 2) (x) q``;
+``z`` is then recomputed from the new ``q`` through the log map. This is exact for a rotation
+about a fixed axis, keeps the stiff K stable when tau becomes small (as for position), and keeps
+``|q| = 1`` (renormalised every step against round-off). ``log`` takes the shortest arc, so ``g``
+and ``-g`` are the same goal, and ``q`` itself never jumps between hemispheres.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .basis import fit_weights
+from .spatial import rotodilation3_values, unit3
+
+__all__ = ["OrientationModel", "OrientationReference", "QuaternionSystem", "fit_orientation",
+           "quat_mul", "quat_conj", "quat_log", "quat_exp", "quat_error", "continuous_hemisphere",
+           "quat_to_matrix", "matrix_to_quat", "angle_between", "UNIT_NORM_TOL"]
+
+#: A demonstrated quaternion whose norm differs from 1 by more than this is an error (not a typo
+#: to normalise away); smaller deviations (rounding in a CSV) are normalised.
+UNIT_NORM_TOL = 1e-3
+#: Orientation convergence: angle to the goal below ``max(mu |e0|, ORIENTATION_TOL_FLOOR)`` (rad).
+ORIENTATION_TOL_FLOOR = 1e-3
+
+
+# ---------------------------------------------------------------- quaternion algebra (scalar)
+def quat_mul(a, b):
+    """Hamilton product ``a (x) b`` of two (w, x, y, z) sequences -> tuple of 4 floats."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_conj(q):
+    """Conjugate (the inverse of a unit quaternion) -> tuple of 4 floats."""
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+def quat_log(q):
+    """``log`` of a unit quaternion, shortest arc: the 3-vector ``v`` with ``q = +-exp(v)``,
+    ``|v| <= pi/2`` (half the rotation angle times the axis) -> tuple of 3 floats."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-12:
+        # log ~ v (1 + n^2/(3 w^2)) for small n: the first-order term suffices to round-off here
+        return (x, y, z)
+    k = math.atan2(n, w) / n
+    return (k * x, k * y, k * z)
+
+
+def quat_exp(v):
+    """``exp`` of a 3-vector (half-angle times axis) -> unit quaternion, tuple (w, x, y, z)."""
+    x, y, z = v
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-8:
+        k = 1.0 - n * n / 6.0
+        return (1.0 - n * n / 2.0, k * x, k * y, k * z)
+    k = math.sin(n) / n
+    return (math.cos(n), k * x, k * y, k * z)
+
+
+def quat_error(g, q):
+    """``e = 2 log(g (x) q_bar)``: the rotation vector (rad, world frame) taking q to g, the
+    shortest way (angle in [0, pi]) -> tuple of 3 floats."""
+    lx, ly, lz = quat_log(quat_mul(g, quat_conj(q)))
+    return (2.0 * lx, 2.0 * ly, 2.0 * lz)
+
+
+def angle_between(a, b) -> float:
+    """Rotation angle (rad, in [0, pi]) between two unit quaternions (q and -q are the same)."""
+    d = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
+    return 2.0 * math.acos(min(d, 1.0))
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def matrix_to_quat(R) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3) (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    i = int(np.argmax([tr, R[0, 0], R[1, 1], R[2, 2]]))
+    if i == 0:
+        r = math.sqrt(1.0 + tr)
+        q = [r / 2, (R[2, 1] - R[1, 2]) / (2 * r), (R[0, 2] - R[2, 0]) / (2 * r), (R[1, 0] - R[0, 1]) / (2 * r)]
+    else:
+        j, k = (i % 3) + 1, ((i + 1) % 3) + 1
+        a, b, c = i - 1, j - 1, k - 1
+        r = math.sqrt(1.0 + R[a, a] - R[b, b] - R[c, c])
+        q = [0.0] * 4
+        q[0] = (R[c, b] - R[b, c]) / (2 * r)
+        q[i] = r / 2
+        q[j] = (R[b, a] + R[a, b]) / (2 * r)
+        q[k] = (R[c, a] + R[a, c]) / (2 * r)
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def continuous_hemisphere(Q: np.ndarray) -> np.ndarray:
+    """Flip signs so that consecutive quaternions have a non-negative dot product (q and -q are
+    the same rotation; a demonstration may switch between them): (n, 4) -> a new (n, 4)."""
+    Q = np.array(Q, dtype=float)
+    for k in range(1, Q.shape[0]):
+        if float(Q[k] @ Q[k - 1]) < 0.0:
+            Q[k] = -Q[k]
+    return Q
+
+
+# ---------------------------------------------------------------- learning
+@dataclass(frozen=True, eq=False)
+class OrientationModel:
+    """What a DMP learned about orientation from one demonstration.
+
+    Attributes
+    ----------
+    q_demo : array, shape (n, 4)
+        Demonstrated unit quaternions (w, x, y, z), hemisphere-continuous.
+    weights : array, shape (n_kernels, 3)
+        Forcing weights (the kernels are the position forcing term's: same phase, same centres).
+    q0_demo, goal_demo : array, shape (4,)
+    e0_demo : array, shape (3,)
+        ``2 log(g_d (x) q0_d_bar)`` (rad).
+    """
+
+    q_demo: np.ndarray
+    weights: np.ndarray
+    q0_demo: np.ndarray
+    goal_demo: np.ndarray
+    e0_demo: np.ndarray
+
+
+def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """World-frame angular velocity (rad/s) along a sampled quaternion path, (n,) and (n, 4) ->
+    (n, 3): central differences ``2 log(q_{k+1} (x) q_{k-1}_bar) / (t_{k+1} - t_{k-1})``, one-sided
+    at the ends (second order inside, first at the ends)."""
+    n = Q.shape[0]
+    W = np.empty((n, 3))
+    for k in range(n):
+        a, b = max(k - 1, 0), min(k + 1, n - 1)
+        W[k] = quat_error(Q[b], Q[a])
+        W[k] /= t[b] - t[a]
+    return W
+
+
+def fit_orientation(t, Q, s, tau, K, D, centres, widths, regression, ridge, delta) -> OrientationModel:
+    """Learn the orientation forcing term from a demonstration (the analogue of (7)'s fit).
+
+    Parameters
+    ----------
+    t : array, shape (n,)
+        Times from 0 (s).
+    Q : array, shape (n, 4)
+        Unit quaternions (w, x, y, z), already checked and hemisphere-continuous.
+    s, tau : array, shape (n,)
+        Phase and tau along the demonstration (from the position fit: one clock).
+    K, D, centres, widths, regression, ridge, delta
+        As for the position system.
+
+    Notes
+    -----
+    ``f_target = (tau eta' - K e + D eta) / K + e0 s`` with ``eta = tau omega``,
+    ``e = 2 log(g (x) q_bar)`` along the demonstration: (7) with ``g - x`` replaced by ``e``.
+    """
+    g, q0 = Q[-1], Q[0]
+    omega = angular_velocity(t, Q)
+    eta = tau[:, None] * omega
+    etad = np.gradient(eta, t, axis=0, edge_order=2)
+    E = np.array([quat_error(g, q) for q in Q])
+    e0 = E[0]
+    f_target = (tau[:, None] * etad - K * E + D * eta) / K + e0 * s[:, None]
+    fit = s > delta
+    W = fit_weights(s[fit], f_target[fit], centres, widths, regression, ridge)
+    arrays = [np.array(a, dtype=float) for a in (Q, W, q0, g, e0)]
+    for a in arrays:
+        a.setflags(write=False)
+    return OrientationModel(*arrays)
+
+
+# ---------------------------------------------------------------- outputs
+class OrientationReference:
+    """Orientation reference handed to a tracking controller, rows of one (10,) ``block``.
+
+    Attributes
+    ----------
+    q : array, shape (4,)
+        Unit quaternion (w, x, y, z).
+    w : array, shape (3,)
+        Angular velocity (rad/s, world frame).
+    wd : array, shape (3,)
+        Angular acceleration (rad/s^2, world frame), with the tau-dot term.
+    """
+
+    __slots__ = ("block", "q", "w", "wd")
+
+    def __init__(self, block: np.ndarray | None = None):
+        b = np.zeros(10) if block is None else block
+        b[0] = 1.0 if block is None else b[0]
+        self.block = b
+        self.q, self.w, self.wd = b[0:4], b[4:7], b[7:10]
+
+    def __getstate__(self):
+        return {"block": self.block}
+
+    def __setstate__(self, state):
+        self.__init__(state["block"])
+
+    def __repr__(self):
+        return f"OrientationReference(q={self.q.tolist()}, w={self.w.tolist()}, wd={self.wd.tolist()})"
+
+
+# ---------------------------------------------------------------- the running system
+class QuaternionSystem:
+    """The orientation transformation system of one run, driven by a :class:`~.clock.Clock`.
+
+    Parameters
+    ----------
+    dmp : Dmp
+        A DMP with an orientation part (``dmp.orientation``).
+    clock : Clock
+        The run's temporal core (shared with the position system).
+    shared : PositionSystem
+        The run's position system, whose kernels this system shares (same phase, same centres):
+        its kernel values are reused when they are current, saving one evaluation per step.
+    q0, goal : array, shape (4,), optional
+        Start and goal orientation (default: the demonstration's), unit quaternions (w, x, y, z).
+
+    Attributes (read them)
+    ----------
+    q : tuple of 4 float
+        Current orientation; ``eta`` (3 floats): tau-scaled angular velocity (rad).
+    goal : tuple of 4 float
+    out : OrientationReference
+        q, omega (rad/s), omega' (rad/s^2) at the end of the last step (written in place).
+    """
+
+    def __init__(self, dmp, clock, shared, q0=None, goal=None):
+        om = dmp.orientation
+        cfg = dmp.config
+        self.clock = clock
+        self.shared = shared
+        self._K = cfg.K
+        self._D = cfg.damping
+        self._mu = cfg.mu
+        self._spatial = cfg.spatial == "rotodilation"
+        n_k = dmp.forcing.centres.shape[0]
+        self._psi = np.empty(n_k)
+        self._WT = np.ascontiguousarray(om.weights.T)       # (3, n_k), demonstration frame
+        self._B = np.empty((4, n_k))                        # [S_o W^T; 1]: psi -> [u; total]
+        self._B[3] = 1.0
+        self._y = np.empty(4)
+        e0d = om.e0_demo.tolist()
+        self._e0_demo = e0d
+        self._demo_unit = unit3(e0d) if math.hypot(*e0d) > 1e-9 else None
+        self.q0 = _unit("q0", om.q0_demo if q0 is None else q0)
+        self.q = self.q0
+        self.eta = (0.0, 0.0, 0.0)
+        self.goal = self.q0
+        self._Fa = (0.0, 0.0, 0.0)
+        self._Fa_valid = False
+        self._m, self._m_h = None, math.nan
+        self.out = OrientationReference()
+        self.set_goal(om.goal_demo if goal is None else goal)
+        self.reference()
+
+    # -------------------------------------------------------------- goal
+    def set_goal(self, goal) -> None:
+        """A new goal orientation (4,), unit quaternion (either sign). The state (q, eta) is kept,
+        so omega does not jump; e0, S_o and the forcing input follow the new goal."""
+        g = _unit("goal", goal)
+        self.goal = g
+        e0 = quat_error(g, self.q0)
+        self._e0 = e0
+        n0 = math.sqrt(e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2])
+        tol = max(self._mu * n0, ORIENTATION_TOL_FLOOR)
+        self._tol2 = tol * tol
+        vals = None
+        if self._spatial and self._demo_unit is not None and n0 > 1e-9:
+            vals = rotodilation3_values(self._e0_demo, list(e0), self._demo_unit)
+        if vals is None:
+            S = np.eye(3)
+        else:
+            S = np.array(vals).reshape(3, 3)
+        np.dot(S, self._WT, out=self._B[:3])
+        self._z = [-c for c in quat_error(g, self.q)]
+        self._Fa_valid = False
+
+    # -------------------------------------------------------------- forcing
+    def _input(self, s: float) -> list:
+        """F of the orientation system at phase s: ``K s (S_o W^T psi / sum psi - e0)`` (3 floats)."""
+        sh = self.shared
+        psi = sh._psi if sh._y_phase == s else sh.kernels(s, self._psi)
+        y0, y1, y2, total = np.dot(self._B, psi, out=self._y).tolist()
+        e0 = self._e0
+        Ks = self._K * s
+        if total > 0.0:
+            c = Ks / total
+            return [c * y0 - Ks * e0[0], c * y1 - Ks * e0[1], c * y2 - Ks * e0[2]]
+        return [-Ks * e0[0], -Ks * e0[1], -Ks * e0[2]]
+
+    # -------------------------------------------------------------- the step
+    def advance(self) -> bool:
+        """Walk the clock's sub-step grid of this step; write ``q``, ``omega``, ``omega'`` into
+        :attr:`out`; return whether the angle to the goal is below the tolerance now.
+
+        Per sub-step of phase time h (coordinates unrolled: scalars cost less than numpy calls
+        for three numbers)::
+
+            [z'; eta'] = M [z; eta; F_a; F_b]      M = the position system's exact (2, 4) map
+            q' = exp((z' - z) / 2) (x) q            the rotation of the sub-step, exponential map
+            z' = -2 log(g (x) q'_bar)               the spring state re-read from the new q
+        """
+        clock = self.clock
+        # the linear part is the position system's (same K, D, h): its discretisation, already
+        # brought to this step's h by PositionSystem.advance, which runs first
+        disc = self.shared._disc
+        if disc.h != self._m_h:
+            self._m = disc.M.tolist()
+            self._m_h = disc.h
+        (p00, p01, ga0, gb0), (p10, p11, ga1, gb1) = self._m
+        if not self._Fa_valid:
+            self._Fa = self._input(clock.s_start)
+        fa0, fa1, fa2 = self._Fa
+        z0, z1, z2 = self._z
+        n0, n1, n2 = self.eta
+        q = self.q
+        g = self.goal
+        s_sub = clock.s_sub
+        for j in range(clock.n_sub):
+            fb0, fb1, fb2 = self._input(s_sub[j])
+            y0 = p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0
+            y1 = p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1
+            y2 = p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2
+            n0 = p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0
+            n1 = p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1
+            n2 = p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2
+            # the rotation of this sub-step, by the exponential map (world frame: exp (x) q)
+            q = quat_mul(quat_exp((0.5 * (y0 - z0), 0.5 * (y1 - z1), 0.5 * (y2 - z2))), q)
+            e0, e1, e2 = quat_error(g, q)
+            z0, z1, z2 = -e0, -e1, -e2
+            fa0, fa1, fa2 = fb0, fb1, fb2
+        w, x, y, zz = q
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)   # round-off only: |q| = 1 to 1e-16
+        w, x, y, zz = w * r, x * r, y * r, zz * r
+        self.q = (w, x, y, zz)
+        self.eta = (n0, n1, n2)
+        self._z = (z0, z1, z2)
+        self._Fa = (fa0, fa1, fa2)
+        self._Fa_valid = True
+        tau = clock.tau
+        it = 1.0 / tau
+        it2 = it * it
+        # omega = eta / tau;  omega' = (d eta/dtheta - eta tau') / tau^2,  d eta/dtheta = -K z - D eta + F_b
+        K = self._K
+        Dt = self._D + clock.taudot
+        self.out.block[:] = (w, x, y, zz, n0 * it, n1 * it, n2 * it,
+                             (-K * z0 - Dt * n0 + fa0) * it2, (-K * z1 - Dt * n1 + fa1) * it2,
+                             (-K * z2 - Dt * n2 + fa2) * it2)
+        return z0 * z0 + z1 * z1 + z2 * z2 < self._tol2
+
+    def reference(self) -> OrientationReference:
+        """The reference at the current time without advancing (tau held), into :attr:`out`."""
+        clock = self.clock
+        tau = clock.tau
+        F = self._input(clock.s)
+        z, eta = self._z, self.eta
+        K, D = self._K, self._D
+        self.out.block[:] = (*self.q, *(c / tau for c in eta),
+                             *((-K * z[i] - D * eta[i] + F[i]) / (tau * tau) for i in range(3)))
+        return self.out
+
+    @property
+    def angle_to_goal(self) -> float:
+        """Angle (rad) between the current orientation and the goal."""
+        return math.sqrt(sum(c * c for c in self._z))
+
+
+def _unit(name, q) -> tuple:
+    """A (4,) quaternion within :data:`UNIT_NORM_TOL` of unit norm, normalised -> tuple."""
+    a = np.asarray(q, dtype=float)
+    if a.shape != (4,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite quaternion (w, x, y, z) of shape (4,), got {q!r}")
+    n = float(np.linalg.norm(a))
+    if abs(n - 1.0) > UNIT_NORM_TOL:
+        raise ValueError(f"{name} must be a unit quaternion (|q| within {UNIT_NORM_TOL} of 1), got |q| = {n!r}")
+    return tuple((a / n).tolist())
