@@ -113,21 +113,38 @@ class PostureConfig(_PdGains):
 
 
 @dataclass(frozen=True)
-class OrientationConfig(_PdGains):
-    """PD keeping the tool orientation near its reference (the start orientation).
+class OrientationConfig:
+    """PID of the tool orientation task, per world axis, the structure of :class:`PidConfig`.
 
-    ``ω̇* = kp log(R_ref Rᵀ) - kd ω`` (world frame).
+    ``ω̇* = ω̇_r + kd (ω_r - ω) + kp e + ki ∫e dt`` with ``e = log(R_r Rᵀ)`` (the rotation vector
+    from the tool's orientation R to the reference R_r, world frame). With a position-only DMP
+    the reference is the start orientation held (``ω_r = ω̇_r = 0``); a full-pose DMP feeds its
+    quaternion system's q, ω, ω̇. ``kp, kd`` place the error poles of ``s² + kd s + kp`` at
+    ``-10, -10``; ``ki = 0``: the 6-joint UR5 realises the position and orientation tasks
+    together (the posture term aside), so there is no steady error to integrate; raise it if
+    a model error leaves one.
 
     Attributes
     ----------
-    kp : float
+    kp : tuple of 3 float
         Stiffness (1/s²), >= 0.
-    kd : float
+    kd : tuple of 3 float
         Damping (1/s), >= 0.
+    ki : tuple of 3 float
+        Integral gain (1/s³), >= 0.
+    integral_limit : tuple of 3 float
+        Anti-windup clamp (rad·s) on each component of ``∫e dt``, >= 0.
     """
 
-    kp: float = 100.0
-    kd: float = 20.0
+    kp: tuple[float, ...] = (100.0, 100.0, 100.0)
+    kd: tuple[float, ...] = (20.0, 20.0, 20.0)
+    ki: tuple[float, ...] = (0.0, 0.0, 0.0)
+    integral_limit: tuple[float, ...] = (0.05, 0.05, 0.05)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd", "ki", "integral_limit"):
+            object.__setattr__(self, name, check_vector(f"OrientationConfig.{name}", getattr(self, name), 3,
+                                                        lo=0.0))
 
 
 @dataclass(frozen=True)

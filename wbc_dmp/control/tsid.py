@@ -15,8 +15,10 @@ Problem (variables ``x = q̈ ∈ R⁶``)
   leaves exactly that drift in ``data.a``), so ``J_p q̈ + J̇_p q̇`` is the second
   derivative of the tool position.
 * ``a*`` comes from the Cartesian PID (:class:`~wbc_dmp.control.pid.CartesianPid`);
-  ``ω̇* = k_p log(R_ref Rᵀ) − k_d ω`` keeps the tool orientation near its start
-  (weight 0 switches it off); ``q̈_post = k_p (q_post − q) − k_d q̇``.
+  ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p log(R_r Rᵀ) + k_i ∫log(R_r Rᵀ)`` is the same PID on the
+  orientation: it holds the start orientation (``ω_r = ω̇_r = 0``), or tracks a full-pose DMP's
+  quaternion reference (:meth:`TsidController.set_orientation_target`) (weight 0 switches it
+  off); ``q̈_post = k_p (q_post − q) − k_d q̇``.
 * ``w_q > 0`` makes the Hessian positive definite whatever the Jacobian's rank.
 
 In ProxQP's form ``½ xᵀ H x + gᵀ x``, ``l ≤ C x ≤ u``, ``l_box ≤ x ≤ u_box``::
@@ -251,8 +253,13 @@ class TsidController:
         self._sw = np.sqrt(np.array([1.0] * 3 + [w.orientation / w.position] * 3))
         self._SW = np.repeat(self._sw[:, None], n, axis=1)   # (6, n): no broadcasting in the hot path
         self._sq_wq = math.sqrt(w.posture / w.position)
-        self._kp_o = np.full(3, cfg.orientation.kp)
-        self._kd_o = np.full(3, cfg.orientation.kd)
+        o = cfg.orientation
+        self._kp_o = np.array(o.kp)
+        self._kd_o = np.array(o.kd)
+        self._ki_o = np.array(o.ki)
+        self._lim_o = np.array(o.integral_limit)
+        self._neg_lim_o = -self._lim_o
+        self._hold_only = not any(o.ki)   # no integral: the hold law needs no integral state
 
         # workspaces --------------------------------------------------------
         self._z = np.zeros(2 * n + 1)        # [q; v; 1]
@@ -293,6 +300,13 @@ class TsidController:
         self._J = np.zeros((6, n))
         self._jdv = np.zeros(6)
         self._R_ref = np.eye(3)
+        self._R_ref_flat = self._R_ref.reshape(9)
+        self._ori_ref = np.zeros(10)          # [q_r (w, x, y, z); ω_r; ω̇_r] of a tracked orientation
+        self._w_ref = self._ori_ref[4:7]
+        self._wd_ref = self._ori_ref[7:10]
+        self._tracking = False                # ω_r, ω̇_r set (a full-pose reference), else R_ref held
+        self._I_o = np.zeros(3)               # ∫ log(R_r Rᵀ) dt, clamped (rad·s)
+        self._e_o = np.zeros(3)
         self._q_post = np.array(robot.q0)
         self.problem = QpProblem(
             H=self._H, g=self._g, C=np.zeros((n, n)), l=self._l, u=self._u,
@@ -361,6 +375,9 @@ class TsidController:
                 raise ValueError(f"{name} must be a finite array of shape ({self.n},), got {a!r}")
         n = self.n
         self._R_ref[:] = self.robot.tool_placement(q).rotation
+        self._ori_ref[:] = 0.0
+        self._tracking = False
+        self._I_o[:] = 0.0
         self._q_post[:] = p
         # r_post = −w_q½ (k_p (q_post − q) − k_d v) = w_q½ (k_p q + k_d v − k_p q_post)
         kp, kd = self.config.posture.kp, self.config.posture.kd
@@ -376,11 +393,36 @@ class TsidController:
         self._needs_init = True
 
     def set_orientation_reference(self, R: np.ndarray) -> None:
-        """Set the tool orientation the orientation task holds, shape (3, 3), a rotation."""
+        """Set the tool orientation the orientation task holds, shape (3, 3), a rotation
+        (``ω_r = ω̇_r = 0`` until :meth:`set_orientation_target`)."""
         R = np.asarray(R, dtype=float)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             raise ValueError(f"R must be a 3x3 rotation matrix, got {R!r}")
         self._R_ref[:] = R
+        self._ori_ref[4:] = 0.0
+        self._tracking = False
+
+    def set_orientation_target(self, ref: np.ndarray) -> None:
+        """The orientation reference of this tick, tracked with feedforward:
+        ``ref = [q_r (w, x, y, z); ω_r (rad/s); ω̇_r (rad/s²)]``, shape (10,), world frame (e.g.
+        the ``block`` of a :class:`wbc_dmp.dmp.OrientationReference`). ``q_r`` is normalised;
+        a non-finite reference is kept out (the last one is held), as the position reference's
+        faults are handled by the tick. Per tick: scalar arithmetic, no allocation."""
+        vals = ref.tolist() if type(ref) is np.ndarray else list(ref)
+        if len(vals) != 10:
+            raise ValueError(f"ref must have shape (10,) ([q; w; wd]), got {np.shape(ref)}")
+        if not math.isfinite(sum(vals)):
+            return
+        w, x, y, z = vals[:4]
+        n2 = w * w + x * x + y * y + z * z
+        if not n2 > 0.0:
+            return
+        k = 2.0 / n2
+        self._R_ref_flat[:] = (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
+                               k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
+                               k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
+        self._ori_ref[:] = vals
+        self._tracking = True
 
     @property
     def counts(self) -> np.ndarray:
@@ -604,7 +646,7 @@ class TsidController:
         meas = self._meas
         meas[:3] = oMf.translation
         if self._use_ori:
-            self._orientation_task(J, oMf)
+            self._orientation_task(J, oMf, dt)
             meas[3:6] = self._xd
         else:
             J[:3].dot(self._v, out=self._meas_xd)
@@ -663,7 +705,7 @@ class TsidController:
         if dt != pid._dt:
             pid._set_dt(dt)
         if self._use_ori:
-            self._orientation_task(J, oMf)
+            self._orientation_task(J, oMf, dt)
         try:
             code = glue.task(J, jdv, oMf.translation, ref)
         except ValueError:   # a strided or byte-swapped reference from compute_stacked: copy it
@@ -695,13 +737,41 @@ class TsidController:
         self._jdv = jdv
         return J, jdv, oMf
 
-    def _orientation_task(self, J, oMf) -> None:
-        """Tool twist into ``_twist`` and ``ω̇* = k_p log(R_ref Rᵀ) − k_d ω`` into ``_a_ori``."""
+    def _orientation_task(self, J, oMf, dt) -> None:
+        """Tool twist into ``_twist`` and the orientation PID into ``_a_ori`` (world frame):
+
+        ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p e + k_i I``, ``e = log(R_r Rᵀ)``,
+        ``I_k = clamp(I_{k−1} + dt e_k, ±integral_limit)`` (the position PID's structure).
+        Holding a fixed R_r with no integral gain this is ``k_p e − k_d ω``, computed as such.
+        Computed here in numpy for both builds (the compiled ``_glue`` takes ``_a_ori`` as
+        data), so the two paths stay equal by construction.
+        """
         J.dot(self._v, out=self._twist)
         self._R_ref.dot(oMf.rotation.T, out=self._R_err)
-        np.multiply(pin.log3(self._R_err), self._kp_o, out=self._a_ori)
-        np.multiply(self._omega, self._kd_o, out=self._tmp3)
-        self._a_ori -= self._tmp3
+        e = pin.log3(self._R_err)
+        a = self._a_ori
+        np.multiply(e, self._kp_o, out=a)
+        if self._hold_only and not self._tracking:
+            np.multiply(self._omega, self._kd_o, out=self._tmp3)
+            a -= self._tmp3
+            return
+        tmp = self._tmp3
+        np.subtract(self._w_ref, self._omega, out=tmp)
+        tmp *= self._kd_o
+        a += tmp
+        a += self._wd_ref
+        if not self._hold_only:
+            I = self._I_o
+            np.multiply(e, dt, out=tmp)
+            I += tmp
+            _clip(I, self._neg_lim_o, self._lim_o, out=I)
+            np.multiply(I, self._ki_o, out=tmp)
+            a += tmp
+
+    @property
+    def orientation_integral(self) -> np.ndarray:
+        """``∫ log(R_r Rᵀ) dt`` of the orientation PID (rad·s), shape (3,), a copy."""
+        return self._I_o.copy()
 
     def _as_state(self, q, v):
         """``q, v`` as native float64 arrays of shape (n,), accepting what the numpy path's

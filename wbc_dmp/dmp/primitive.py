@@ -264,7 +264,7 @@ class Dmp:
         t : array, shape (n,), or a path
             Sample times (s), strictly increasing, n >= 5. A path (str or Path) with ``Y`` left
             out reads a demonstration CSV (``t,x,y,z`` or ``t,x,y,z,qw,qx,qy,qz``, see
-            :func:`wbc_dmp.sim.demos.load_demo`), with its orientation when it has one.
+            :mod:`.demo_file`), with its orientation when it has one.
         Y : array, shape (n, d) or (n,)
             Positions (m or any unit); start and goal must differ on at least one axis.
         config : DmpConfig, optional
@@ -281,9 +281,9 @@ class Dmp:
         if Y is None:
             if not isinstance(t, (str, Path)):
                 raise ValueError(f"Y: the positions are missing (or pass a CSV path as t), got t={type(t).__name__}")
-            from ..sim.demos import load_pose_demo
+            from .demo_file import read_demo
 
-            t, Y, Q = load_pose_demo(Path(t))
+            t, Y, Q = read_demo(t)
             if orientation is None:
                 orientation = Q
         config = replace(config or DmpConfig(), **overrides) if overrides else (config or DmpConfig())

@@ -1,13 +1,13 @@
 """Synthesised demonstrations (stored as CSV under models/) and their loader."""
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .._resources import data_path
-from ..dmp._validate import finite_array, positive
+from ..dmp._validate import positive
+from ..dmp.demo_file import read_demo, write_demo
 
 REACH_CSV = data_path("models", "demo_reach_10s.csv")
 
@@ -41,27 +41,22 @@ def reach_demo(start=(0.583, 0.109, 0.300), goal=(0.35, -0.10, 0.15), duration: 
     return t, Y
 
 
-def save_demo(path: Path, t: np.ndarray, Y: np.ndarray) -> Path:
-    """Write ``t, x, y, z`` columns with a header."""
-    path = Path(path)
-    np.savetxt(path, np.column_stack([t, Y]), delimiter=",", header="t,x,y,z", comments="", fmt="%.9g")
-    return path
+def save_demo(path: Path, t: np.ndarray, Y: np.ndarray, Q: np.ndarray | None = None) -> Path:
+    """Write ``t,x,y,z`` columns with a header (``t,x,y,z,qw,qx,qy,qz`` with quaternions ``Q``
+    (n, 4), w first), the format :func:`load_demo` reads."""
+    return write_demo(path, t, Y, Q)
 
 
 def load_demo(path: Path = REACH_CSV):
-    """Read a demonstration CSV (header ``t,x,y,...``) -> ``(t (n,), Y (n, d))``."""
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"path: no demonstration file at {path}")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported below
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise ValueError(f"{path.name}: not a CSV of numbers below a header line ({exc})") from None
-    data = finite_array(f"demonstration {path.name}", data, 2)
-    if data.shape[1] < 2:
-        raise ValueError(f"{path.name}: needs a time column and at least one position column")
-    if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0):
-        raise ValueError(f"{path.name}: needs two or more rows with strictly increasing times (column t)")
-    return data[:, 0], data[:, 1:]
+    """Read a demonstration CSV -> ``(t (n,), Y (n, 3))`` (the positions of a full-pose file too).
+
+    The format and its checks: :mod:`wbc_dmp.dmp.demo_file` (``t,x,y,z`` or
+    ``t,x,y,z,qw,qx,qy,qz``; every problem in one ValueError)."""
+    t, Y, _ = read_demo(path)
+    return t, Y
+
+
+def load_pose_demo(path: Path = REACH_CSV):
+    """Read a demonstration CSV -> ``(t (n,), Y (n, 3), Q (n, 4) or None)``, Q unit quaternions
+    (w, x, y, z), hemisphere-continuous."""
+    return read_demo(path)
