@@ -93,10 +93,10 @@ def test_run_with_own_demo(tmp_path, capsys):
 
 @pytest.mark.parametrize("content, message", [
     (None, "--demo: path: no demonstration file at"),
-    ("t,x,y,z\n0,1,a,3\n", "--demo: bad.csv: not a CSV of numbers below a header line"),
-    ("t,x,y\n0,1,2\n1,2,3\n", "--demo: path: the experiments need a 3-D demonstration .*bad.csv has 2"),
-    ("t,x,y,z\n0,1,2,3\n", "--demo: bad.csv: needs two or more rows with strictly increasing times"),
-    ("t,x,y,z\n", "--demo: bad.csv: needs a time column"),
+    ("t,x,y,z\n0,1,a,3\n", "--demo: bad.csv: not a number: line 2 column y: 'a'; 1 sample.*at least 5"),
+    ("t,x,y\n0,1,2\n1,2,3\n", "--demo: bad.csv: missing column.s. z .the header must be t,x,y,z or t,x,y,z,qw"),
+    ("t,x,y,z\n0,1,2,3\n", "--demo: bad.csv: 1 sample.s.; a demonstration needs at least 5"),
+    ("t,x,y,z\n", "--demo: bad.csv: 0 sample.s.; a demonstration needs at least 5"),
 ])
 def test_bad_demo_is_a_one_line_usage_error(tmp_path, capsys, content, message):
     bad = tmp_path / "bad.csv"

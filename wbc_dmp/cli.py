@@ -79,7 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     pr.add_argument("--html", type=Path, default=None, help="write a self-contained offline replay")
     pr.add_argument("--seed", type=int, default=0)
     pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
-                    help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one")
+                    help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
+                         "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose")
+    pr.add_argument("--csv", type=Path, default=None, metavar="FILE",
+                    help="write the run's one-row summary (the columns of study experiments' summary.csv)")
     a = p.parse_args(argv)
     if a.cmd == "study":
         have = available_studies()

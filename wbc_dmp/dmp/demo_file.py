@@ -130,7 +130,7 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         raise ValueError(f"{name}: " + "; ".join(problems))
     linenos = [r[0] for r in rows]
     data = np.array([r[1] for r in rows], dtype=float)
-    t = data[:, 0]
+    t = data[:, 0].tolist()
     dup, back = [], []
     for k in range(1, len(t)):
         if not (math.isfinite(t[k]) and math.isfinite(t[k - 1])):
@@ -143,6 +143,7 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         problems.append(f"duplicate times: {_listed(dup)}")
     if back:
         problems.append(f"times must increase: {_listed(back)}")
+    t = data[:, 0]
     Y = data[:, 1:4]
     Q = data[:, 4:8] if nc == 8 else None
     if Q is not None:

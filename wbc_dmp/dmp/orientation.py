@@ -37,7 +37,7 @@ from .spatial import rotodilation3_values, unit3
 
 __all__ = ["OrientationModel", "OrientationReference", "QuaternionSystem", "fit_orientation",
            "quat_mul", "quat_conj", "quat_log", "quat_exp", "quat_error", "continuous_hemisphere",
-           "quat_to_matrix", "matrix_to_quat", "angle_between", "UNIT_NORM_TOL"]
+           "quat_to_matrix", "matrix_to_quat", "matrices_to_quats", "angle_between", "UNIT_NORM_TOL"]
 
 #: A demonstrated quaternion whose norm differs from 1 by more than this is an error (not a typo
 #: to normalise away); smaller deviations (rounding in a CSV) are normalised.
@@ -128,6 +128,27 @@ def matrix_to_quat(R) -> np.ndarray:
     q = np.array(q)
     q /= np.linalg.norm(q)
     return -q if q[0] < 0 else q
+
+
+def matrices_to_quats(R: np.ndarray) -> np.ndarray:
+    """:func:`matrix_to_quat` over a stack, (n, 3, 3) -> (n, 4) (w, x, y, z), w >= 0."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    # 4 |q_i|^2 for each component; the largest gives the best-conditioned formula
+    cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], 1)
+    i = np.argmax(cand, axis=1)
+    r = np.sqrt(np.maximum(cand[np.arange(len(R)), i], 1e-300))
+    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    rows = {0: (r * r, d21, d02, d10), 1: (d21, r * r, s01, s02), 2: (d02, s01, r * r, s12),
+            3: (d10, s02, s12, r * r)}
+    Q = np.empty((len(R), 4))
+    for k, comps in rows.items():
+        m = i == k
+        Q[m] = np.stack([c[m] for c in comps], 1) / (2.0 * r[m, None])
+    Q /= np.linalg.norm(Q, axis=1)[:, None]
+    Q[Q[:, 0] < 0] *= -1.0
+    return Q
 
 
 def continuous_hemisphere(Q: np.ndarray) -> np.ndarray:

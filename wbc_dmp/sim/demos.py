@@ -29,9 +29,7 @@ def reach_demo(start=(0.583, 0.109, 0.300), goal=(0.35, -0.10, 0.15), duration: 
     duration = positive("duration", duration)
     n = int(round(duration * positive("rate_hz", rate_hz))) + 1
     t = np.linspace(0.0, duration, n)
-    u = t / duration
-    v = 1.0 / (1.0 - ramp / 2.0)
-    p = np.where(u < ramp, v * u * u / (2 * ramp), v * (u - ramp / 2.0))
+    p = _progress(t / duration, ramp)
     a, b = np.asarray(start, float), np.asarray(goal, float)
     seg = b - a
     horiz = np.array([-seg[1], seg[0], 0.0])
@@ -39,6 +37,38 @@ def reach_demo(start=(0.583, 0.109, 0.300), goal=(0.35, -0.10, 0.15), duration: 
     bump = np.sin(np.pi * p)[:, None]
     Y = a + p[:, None] * seg + bump * (lift * np.array([0.0, 0.0, 1.0]) + bulge * horiz)
     return t, Y
+
+
+#: The UR5's home tool0 orientation (w, x, y, z): the approach axis points down.
+HOME_ORIENTATION = (0.0, -0.7071067812, 0.7071067812, 0.0)
+REACH_POSE_CSV = data_path("models", "demo_reach_pose_10s.csv")
+
+
+def reach_pose_demo(turn_deg: float = 60.0, axis=(0.3, 0.0, 1.0), q_start=HOME_ORIENTATION, **kwargs):
+    """The reach of :func:`reach_demo` with the tool turning as it goes (a grasp): the
+    orientation rotates by ``turn_deg`` about the world ``axis``, with the same progress as the
+    position, from ``q_start`` (w, x, y, z; default the home tool orientation).
+
+    Returns
+    -------
+    t : (n,) s ; Y : (n, 3) m ; Q : (n, 4) unit quaternions (w, x, y, z)
+    """
+    from ..dmp.orientation import quat_exp, quat_mul
+
+    t, Y = reach_demo(**kwargs)
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    p = _progress(t / t[-1], kwargs.get("ramp", 0.15))
+    half = 0.5 * np.radians(turn_deg)
+    q0 = np.asarray(q_start, float) / np.linalg.norm(q_start)
+    Q = np.array([quat_mul(quat_exp(tuple(half * pk * a)), q0) for pk in p])
+    return t, Y, Q
+
+
+def _progress(u, ramp):
+    """The progress p(u) of :func:`reach_demo`: uniform acceleration over ``ramp``, then constant speed."""
+    v = 1.0 / (1.0 - ramp / 2.0)
+    return np.where(u < ramp, v * u * u / (2 * ramp), v * (u - ramp / 2.0))
 
 
 def save_demo(path: Path, t: np.ndarray, Y: np.ndarray, Q: np.ndarray | None = None) -> Path:

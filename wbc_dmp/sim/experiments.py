@@ -25,7 +25,7 @@ from ..control import TsidController, load_tsid_config
 from ..dmp import Dmp, DmpConfig
 from ..dmp.frontend import FrontEndConfig
 from ..robot import Plant, load_ur5
-from .demos import REACH_CSV, load_demo
+from .demos import REACH_CSV, load_demo, load_pose_demo
 from .runner import ClosedLoop, RunLog, physics_step, qp_failures
 from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
@@ -36,7 +36,10 @@ SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time",
                   "tick_median_us", "tick_p99_us",
                   # added with the tracker front-end (issue 10): the three final times, the seed, the faults
                   "seed", "phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
-                  "tracker_lost", "target_unreachable"]
+                  "tracker_lost", "target_unreachable",
+                  # added with the full pose (issue 11): tool vs goal orientation at the final time,
+                  # tool vs the orientation reference over the run (the start orientation without one)
+                  "final_orientation_error_deg", "max_orientation_tracking_error_deg"]
 
 
 @dataclass(frozen=True)
@@ -63,14 +66,13 @@ def experiments() -> dict[str, Experiment]:
 
 @lru_cache(maxsize=None)
 def experiment_dmp(path: str = str(REACH_CSV)) -> Dmp:
-    """The DMP of section IV-B learned from the stored demonstration (or another ``t,x,y,z`` CSV at ``path``)."""
-    t, Y = load_demo(Path(path))
-    if Y.shape[1] != 3:
-        raise ValueError(f"path: the experiments need a 3-D demonstration (columns t,x,y,z); {Path(path).name} "
-                         f"has {Y.shape[1]} position column(s)")
+    """The DMP of section IV-B learned from the stored demonstration, or from another
+    demonstration file at ``path``: ``t,x,y,z`` (position) or ``t,x,y,z,qw,qx,qy,qz`` (full pose:
+    the quaternion system runs on the same clock), see :mod:`wbc_dmp.dmp.demo_file`."""
+    t, Y, Q = load_pose_demo(Path(path))
     T_d = float(t[-1] - t[0])
     cfg = DmpConfig(system="polynomial", K=800.0, alpha=2.0 * T_d, n_kernels=100, k_tau=1.0, delta=0.01, mu=0.01)
-    return Dmp.fit(t, Y, config=cfg)
+    return Dmp.fit(t, Y, config=cfg, orientation=Q)
 
 
 def controller_config(rate_hz: float):
@@ -132,7 +134,9 @@ def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
     goal = log.target[k]
     # the desired time is the final deadline of E-1..E-4; for the stress run (a deadline already
     # past) it is when the DMP is asked to be done
-    run = dmp.rollout(dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True)
+    kw = dict(q0=log.q0_tool, goal_orientation=log.goal_orientation) if dmp.has_orientation else {}
+    run = dmp.rollout(dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True,
+                      **kw)
     return math.nan if run.final_time is None else float(run.final_time)
 
 
@@ -160,11 +164,14 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
                 ideal_final_time=ideal, arrival_error=final - ideal,
                 max_orientation_error_deg=float(np.max(log.orientation_error_deg)),
                 tracker_lost=math.nan if lost is None else float(lost),
-                target_unreachable=math.nan if unreach is None else float(unreach))
+                target_unreachable=math.nan if unreach is None else float(unreach),
+                final_orientation_error_deg=log.final_orientation_error_deg(),
+                max_orientation_tracking_error_deg=float(np.max(log.orientation_tracking_error_deg)))
 
 
 def cli_run(args) -> int:
-    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE]``."""
+    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE] [--csv FILE]``; ``--csv``
+    writes the run's summary row with the header of ``study experiments``' summary.csv."""
     robot = load_ur5()
     on_tick, view = None, None
     if args.view:
@@ -181,6 +188,10 @@ def cli_run(args) -> int:
     row = summary_row(args.experiment, log, robot, args.seed, dmp)
     for k in SUMMARY_HEADER:
         print(f"{k:>22}: {row[k]}")
+    if getattr(args, "csv", None) is not None:
+        from ..studies._common import write_csv
+
+        print(f"summary: {write_csv(Path(args.csv), SUMMARY_HEADER, [[row[k] for k in SUMMARY_HEADER]])}")
     if args.html:
         from ..viz import replay_from_log
 

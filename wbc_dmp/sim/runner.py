@@ -16,6 +16,7 @@ import numpy as np
 from ..control import STAGES, TickStatus, TsidController
 from ..dmp import Dmp, Reference
 from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
+from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
 from ..robot import Plant, Robot
 
 
@@ -35,6 +36,12 @@ class RunLog:
     goal_used : (n, 3)     goal used by the DMP (eq. 22, projected, governed)
     goal_vel : (n, 3)      velocity fed to (21) (m/s)
     orientation_error_deg : (n,)   angle between the tool orientation and its start orientation (deg)
+    orientation_tracking_error_deg : (n,)   angle between the tool orientation and the orientation
+                           reference of the tick (deg): the DMP's for a full-pose DMP, else the start one
+    ref_q : (n, 4)         orientation reference (w, x, y, z) (full-pose DMP; else the start orientation)
+    ref_w : (n, 3)         reference angular velocity (rad/s, world; zeros without orientation DMP)
+    tool_q : (n, 4)        tool0 orientation (w, x, y, z), same hemisphere as ref_q
+    tool_w : (n, 3)        tool0 angular velocity (rad/s, world)
     s, tau_dmp, deadline : (n,)
     status : (n,) int      TickStatus of the QP
     tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs;
@@ -59,6 +66,16 @@ class RunLog:
     tick_us: np.ndarray
     goal_vel: np.ndarray | None = None
     orientation_error_deg: np.ndarray | None = None
+    orientation_tracking_error_deg: np.ndarray | None = None
+    ref_q: np.ndarray | None = None
+    ref_w: np.ndarray | None = None
+    tool_q: np.ndarray | None = None
+    tool_w: np.ndarray | None = None
+    goal_orientation: np.ndarray | None = None
+    """Goal orientation (w, x, y, z) of the run: the placed demonstration's final one for a
+    full-pose DMP, the start orientation otherwise."""
+    q0_tool: np.ndarray | None = None
+    """Tool orientation (w, x, y, z) at t = 0."""
     dmp_final_time: float | None = None
     deadline_missed: bool = False
     plant_record: dict = field(default_factory=dict)
@@ -89,6 +106,17 @@ class RunLog:
         """|x_ref(t) - x_tool(t)| at each tick (m): the reference the tick tracked, at its own time."""
         return np.linalg.norm(self.ref_x - self.tool, axis=1)
 
+    def final_orientation_error_deg(self) -> float:
+        """Angle (deg) between the tool orientation and the goal orientation at the final time:
+        the DMP's final time (its first convergence), or the last tick if it never converged."""
+        if self.tool_q is None or self.goal_orientation is None:
+            return math.nan
+        k = len(self.t) - 1
+        if self.dmp_final_time is not None:
+            k = min(int(np.searchsorted(self.t, self.dmp_final_time - 1e-9)), k)
+        d = abs(float(self.tool_q[k] @ self.goal_orientation))
+        return math.degrees(2.0 * math.acos(min(d, 1.0)))
+
     def robot_final_time(self, mu: float = 0.01) -> float | None:
         """First tick time with ``|target - tool| < mu |target - tool_0|`` (s), or None."""
         err = np.linalg.norm(self.target - self.tool, axis=1)
@@ -104,7 +132,13 @@ class ClosedLoop:
     ----------
     robot : Robot
     dmp : Dmp
-        A 3-D DMP in the robot base frame (tool0 position).
+        A 3-D DMP in the robot base frame (tool0 position), or a full-pose one (position and
+        unit quaternion). A full-pose demonstration is placed at the tool's start pose: the
+        DMP starts at the tool's position and orientation ``q_tool(0)``; its goal orientation is
+        the demonstration's final one carried over with the same world-frame rotation,
+        ``g = (q_d(T) ⊗ q̄_d(0)) ⊗ q_tool(0)`` (positions: the start is the tool's, the goal
+        is the target's, the path between them the demonstration's by (8)). The controller
+        then tracks its orientation reference (q, ω, ω̇) with the orientation PID.
     controller : TsidController
         Its ``dt`` is the control period.
     plant : Plant, optional
@@ -170,13 +204,30 @@ class ClosedLoop:
         x0 = self.robot.tool_position(q0)
         log.x0 = x0.copy()
         R0 = self.robot.tool_placement(q0).rotation.copy()
+        q0_tool = matrix_to_quat(R0)
+        full_pose = self.dmp.has_orientation
+        if full_pose:
+            om = self.dmp.orientation
+            goal_q = np.array(quat_mul(quat_mul(om.goal_demo, quat_conj(om.q0_demo)), q0_tool))
+        else:
+            goal_q = q0_tool.copy()
+        log.goal_orientation = goal_q
+        log.q0_tool = q0_tool
+        ref_q = np.empty((n, 4))
+        ref_w = np.zeros((n, 3))
+        tool_w = np.empty((n, 3))
         # the goal before any sample: the first sample, taken at t = 0
         first = sensor.poll(0.0)
         if first is not None:
             fe.sample(*first)
         fe.tick(0.0, dt, deadline(0.0), 1.0)
         goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
-        ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
+        if full_pose:
+            ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0, q0=q0_tool, goal_orientation=goal_q)
+            ori_block = ex.orientation_reference.block   # written in place by every step
+        else:
+            ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
+            ori_block = None
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
         ref_block = ref.block.reshape(9)   # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
@@ -209,6 +260,9 @@ class ClosedLoop:
             log.ref_xdd[k] = ref.xdd
             log.s[k] = ex.s
             log.tau_dmp[k] = ex.tau
+            if ori_block is not None:
+                ref_q[k] = ori_block[:4]
+                ref_w[k] = ori_block[4:7]
             c0 = perf()
             # --- goal from the new samples: estimate, (22), workspace, governor
             for j in range(n_smp):
@@ -216,6 +270,8 @@ class ClosedLoop:
             fresh = fe.tick(t, dt, T_hat, ex.tau)
             ca = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
+            if ori_block is not None:
+                ctrl.set_orientation_target(ori_block)
             ctrl.compute_stacked(q, v, ref_block, dt, out=tau)
             cb = perf()
             # --- DMP: the reference for the next tick, from the goal known now
@@ -240,6 +296,7 @@ class ClosedLoop:
             oMf = ctrl.data.oMf[ctrl.fid]
             log.tool[k] = oMf.translation
             tool_R[k] = oMf.rotation
+            tool_w[k] = ctrl._twist[3:]
             if not batch_target:
                 log.target[k] = sensor.target.position(t)
             log.goal_meas[k] = fe.position
@@ -264,6 +321,15 @@ class ClosedLoop:
         # angle of R0^T R: acos((trace - 1) / 2), clipped against round-off
         tr = np.einsum("ij,nij->n", R0, tool_R)
         log.orientation_error_deg = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+        if not full_pose:
+            ref_q[:] = q0_tool
+        tool_q = matrices_to_quats(tool_R)
+        tool_q *= np.where(np.einsum("ij,ij->i", tool_q, ref_q) < 0.0, -1.0, 1.0)[:, None]
+        dots = np.abs(np.einsum("ij,ij->i", tool_q, ref_q)) / np.linalg.norm(ref_q, axis=1)
+        log.orientation_tracking_error_deg = np.degrees(2.0 * np.arccos(np.clip(dots, 0.0, 1.0)))
+        log.ref_q, log.ref_w, log.tool_q = ref_q, ref_w, tool_q
+        # the tool's angular velocity is the orientation task's twist (zeros when the task is off)
+        log.tool_w = tool_w if ctrl._use_ori else np.zeros((n, 3))
         return log
 
 
