@@ -4,26 +4,34 @@ Convention: quaternions are ``(w, x, y, z)``, scalar first (as pytransform3d and
 CSV; Pinocchio's ``Quaternion.coeffs()`` is ``(x, y, z, w)``: convert at the robot's boundary).
 Angular velocities are in the world frame, ``q' = 1/2 omega (x) q``.
 
-The standard unit-quaternion DMP (Ude et al. 2014; pytransform3d / movement_primitives'
-``CartesianDMP``), written as the analogue of (7) in phase time ``theta`` (``d theta = dt / tau``)::
+The unit-quaternion DMP (Ude et al. 2014; pytransform3d / movement_primitives' ``CartesianDMP``),
+written as the analogue of (7) in phase time ``theta`` (``d theta = dt / tau``), in the goal's
+exponential chart::
 
-    e(q)       = 2 log(g (x) q_bar)                  rotation vector from q to the goal g (rad)
-    d eta/dtheta = K e(q) - D eta - K e0 s + K S_o f(s)      eta = tau omega   (tau eta' = ...)
-    dq/dtheta  = 1/2 eta (x) q                       integrated by the exponential map
+    e(q) = 2 log(g (x) q_bar)          rotation vector from q to the goal g (rad), |e| <= pi
+    z = -e,   q = exp(z / 2) (x) g     the state: q is a function of z and g (unit by construction)
+    dz/dtheta = zeta                   zeta = tau dz/dt
+    dzeta/dtheta = -K z - D zeta - K e0 s + K S_o f(s)
 
-with ``e0 = 2 log(g (x) q0_bar)`` and ``S_o`` the roto-dilation (8) carrying the demonstrated
-``e0`` onto the new one (identity when either is zero). The outputs a controller needs are
-``omega = eta / tau`` and, since tau varies, ``omega' = (d eta/dtheta) / tau^2 - eta tau' / tau^2``
-(the rotational twin of ``x'' = v'/tau - v tau'/tau^2``).
+with ``e0 = 2 log(g (x) q0_bar)`` and ``S_o`` the roto-dilation (8) carrying the demonstrated ``e0``
+onto the new one (identity when either is zero). The outputs a controller needs follow from
+``dz/dt = J_r^-1(e) omega`` (J_r the right Jacobian of SO(3)): ``omega = J_r(e) zeta / tau`` and,
+since tau varies, ``omega' = [J_r(e) (dzeta/dtheta - zeta tau') + (dJ_r/dtheta) zeta] / tau^2`` (the
+rotational twin of ``x'' = v'/tau - v tau'/tau^2``).
 
-Integration over a (sub-)step of phase time h: the linear part is the position system's, so
-``[z; eta]`` with ``z = -e(q)`` is advanced by the same exact discretisation
-(:class:`.transform.Discretisation`) and the rotation ``dphi = z' - z`` (the phase-time integral of
-``eta`` over the step in that model) is applied by the exponential map, ``q <- exp(dphi / 2) (x) q``;
-``z`` is then recomputed from the new ``q`` through the log map. This is exact for a rotation
-about a fixed axis, keeps the stiff K stable when tau becomes small (as for position), and keeps
-``|q| = 1`` (renormalised every step against round-off). ``log`` takes the shortest arc, so ``g``
-and ``-g`` are the same goal, and ``q`` itself never jumps between hemispheres.
+Reading, and where it departs from Ude's form. Ude's spring and damper act on ``eta = tau omega``
+(``tau eta' = K e - D eta + ...``, q integrated as ``q' = exp(dt omega / 2) (x) q``); here they act on
+``zeta = tau e'``-with-sign, the velocity in the goal's chart. The two are the same for a rotation
+about a fixed axis (``J_r(e) v = v`` for v parallel to e), and differ by ``J_r - I = 1/2 e x . + O(e^2)``
+otherwise. The reason is the integration: in the chart the system is the position system's
+linear one, discretised exactly (:class:`.transform.Discretisation`, the same (2, 4) map), stable for
+the stiff K when tau becomes small, and consistent to round-off between q, omega and omega'. Ude's
+form has to integrate q and e separately, and with K = 1000 an O(h) drift of e between them shows
+K-fold in omega' (measured with a curved rotation at 500 Hz: omega' off by 30 % of its peak).
+The rotation of each step is still applied by the exponential map,
+``q' = exp(z'/2) (x) exp(-z/2) (x) q = exp(z'/2) (x) g``. A new goal re-reads z the shortest way
+and takes the sign of g that keeps q where it is (g and -g are the same goal; q never jumps
+hemispheres), and zeta so that omega does not jump.
 """
 from __future__ import annotations
 
@@ -92,6 +100,39 @@ def quat_error(g, q):
     shortest way (angle in [0, pi]) -> tuple of 3 floats."""
     lx, ly, lz = quat_log(quat_mul(g, quat_conj(q)))
     return (2.0 * lx, 2.0 * ly, 2.0 * lz)
+
+
+def _jr_coeffs(e0: float, e1: float, e2: float):
+    """``(c_inv, c2, c3)`` of the right Jacobian of SO(3) at the rotation vector e:
+    ``J_r^-1(e) v = v + 1/2 e x v + c_inv e x (e x v)``,
+    ``J_r(e) v = v - c2 e x v + c3 e x (e x v)`` (series below 1e-4 rad)."""
+    th2 = e0 * e0 + e1 * e1 + e2 * e2
+    if th2 < 1e-8:
+        return 1.0 / 12.0 + th2 / 720.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    th = math.sqrt(th2)
+    sn, cs = math.sin(th), math.cos(th)
+    c_inv = 1.0 / th2 - (1.0 + cs) / (2.0 * th * sn) if sn > 1e-9 else 1.0 / th2
+    return c_inv, (1.0 - cs) / th2, (th - sn) / (th2 * th)
+
+
+def _jr_output_coeffs(th2: float):
+    """``(c2, c3, c2'/theta, c3'/theta)`` at ``theta^2 = th2``: :func:`_jr_coeffs`' c2, c3 and their
+    derivatives by theta over theta, for ``(dJ_r/dtheta) v`` along a moving rotation vector (one
+    sqrt, sin and cos; series below 1e-4 rad)."""
+    if th2 < 1e-8:
+        return (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0, -1.0 / 12.0 + th2 / 180.0, -1.0 / 60.0 + th2 / 1260.0)
+    th = math.sqrt(th2)
+    sn, cs = math.sin(th), math.cos(th)
+    c2 = (1.0 - cs) / th2
+    c3 = (th - sn) / (th2 * th)
+    return c2, c3, (sn / th - 2.0 * c2) / th2, (c2 - 3.0 * c3) / th2
+
+
+def _cross_terms(e0, e1, e2, a, b, v0, v1, v2):
+    """``v + a e x v + b e x (e x v)`` for 3-vectors given as scalars -> 3 floats."""
+    c0, c1, c2 = e1 * v2 - e2 * v1, e2 * v0 - e0 * v2, e0 * v1 - e1 * v0
+    d0, d1, d2 = e1 * c2 - e2 * c1, e2 * c0 - e0 * c2, e0 * c1 - e1 * c0
+    return v0 + a * c0 + b * d0, v1 + a * c1 + b * d1, v2 + a * c2 + b * d2
 
 
 def angle_between(a, b) -> float:
@@ -174,7 +215,7 @@ class OrientationModel:
         Forcing weights (the kernels are the position forcing term's: same phase, same centres).
     q0_demo, goal_demo : array, shape (4,)
     e0_demo : array, shape (3,)
-        ``2 log(g_d (x) q0_d_bar)`` (rad).
+        ``2 log(g_d (x) q0_d_bar)`` (rad), the chart's start (|e0| > pi for a turn of more than pi).
     """
 
     q_demo: np.ndarray
@@ -187,7 +228,7 @@ class OrientationModel:
 def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """World-frame angular velocity (rad/s) along a sampled quaternion path, (n,) and (n, 4) ->
     (n, 3): central differences ``2 log(q_{k+1} (x) q_{k-1}_bar) / (t_{k+1} - t_{k-1})``, one-sided
-    at the ends (second order inside, first at the ends)."""
+    at the ends (second order inside, first at the ends). For checks and figures."""
     n = Q.shape[0]
     W = np.empty((n, 3))
     for k in range(n):
@@ -195,6 +236,20 @@ def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
         W[k] = quat_error(Q[b], Q[a])
         W[k] /= t[b] - t[a]
     return W
+
+
+def chart_path(Q: np.ndarray, g) -> np.ndarray:
+    """``z_k = -2 log(g (x) q_k_bar)`` along a path (n, 4) -> (n, 3), continuous: walking back from
+    the goal, each sample takes the representative (``z`` or ``z (1 - 2 pi / |z|)``, the same
+    rotation) nearest its successor, so a turn of more than pi is not folded back."""
+    Z = np.array([[-c for c in quat_error(g, q)] for q in Q])
+    for k in range(len(Z) - 2, -1, -1):
+        n = float(np.linalg.norm(Z[k]))
+        if n > 1e-9:
+            alt = Z[k] * (1.0 - 2.0 * math.pi / n)
+            if np.linalg.norm(alt - Z[k + 1]) < np.linalg.norm(Z[k] - Z[k + 1]):
+                Z[k] = alt
+    return Z
 
 
 def fit_orientation(t, Q, s, tau, K, D, centres, widths, regression, ridge, delta) -> OrientationModel:
@@ -213,16 +268,15 @@ def fit_orientation(t, Q, s, tau, K, D, centres, widths, regression, ridge, delt
 
     Notes
     -----
-    ``f_target = (tau eta' - K e + D eta) / K + e0 s`` with ``eta = tau omega``,
-    ``e = 2 log(g (x) q_bar)`` along the demonstration: (7) with ``g - x`` replaced by ``e``.
+    ``f_target = (tau zeta' + K z + D zeta) / K + e0 s`` with ``z = -2 log(g (x) q_bar)`` along the
+    demonstration (:func:`chart_path`), ``zeta = tau dz/dt``: (7)'s fit with ``x - g`` replaced by z.
     """
     g, q0 = Q[-1], Q[0]
-    omega = angular_velocity(t, Q)
-    eta = tau[:, None] * omega
-    etad = np.gradient(eta, t, axis=0, edge_order=2)
-    E = np.array([quat_error(g, q) for q in Q])
-    e0 = E[0]
-    f_target = (tau[:, None] * etad - K * E + D * eta) / K + e0 * s[:, None]
+    Z = chart_path(Q, g)
+    zeta = tau[:, None] * np.gradient(Z, t, axis=0, edge_order=2)
+    zetad = np.gradient(zeta, t, axis=0, edge_order=2)
+    e0 = -Z[0]
+    f_target = (tau[:, None] * zetad + K * Z + D * zeta) / K + e0 * s[:, None]
     fit = s > delta
     W = fit_weights(s[fit], f_target[fit], centres, widths, regression, ridge)
     arrays = [np.array(a, dtype=float) for a in (Q, W, q0, g, e0)]
@@ -282,7 +336,7 @@ class QuaternionSystem:
     Attributes (read them)
     ----------
     q : tuple of 4 float
-        Current orientation; ``eta`` (3 floats): tau-scaled angular velocity (rad).
+        Current orientation; ``zeta`` (3 floats): tau-scaled velocity in the goal's chart (rad).
     goal : tuple of 4 float
     out : OrientationReference
         q, omega (rad/s), omega' (rad/s^2) at the end of the last step (written in place).
@@ -307,37 +361,50 @@ class QuaternionSystem:
         self._e0_demo = e0d
         self._demo_unit = unit3(e0d) if math.hypot(*e0d) > 1e-9 else None
         self.q0 = _unit("q0", om.q0_demo if q0 is None else q0)
-        self.q = self.q0
-        self.eta = (0.0, 0.0, 0.0)
-        self.goal = self.q0
+        self.zeta = (0.0, 0.0, 0.0)
         self._Fa = (0.0, 0.0, 0.0)
         self._Fa_valid = False
         self._m, self._m_h = None, math.nan
         self.out = OrientationReference()
+        self.out.block[:4] = self.q0
         self.set_goal(om.goal_demo if goal is None else goal)
         self.reference()
 
     # -------------------------------------------------------------- goal
     def set_goal(self, goal) -> None:
-        """A new goal orientation (4,), unit quaternion (either sign). The state (q, eta) is kept,
-        so omega does not jump; e0, S_o and the forcing input follow the new goal."""
+        """A new goal orientation (4,), unit quaternion (either sign). q and omega are kept (no
+        jump): z is re-read the shortest way, zeta = J_r^-1(e) tau omega; e0, S_o and the forcing
+        input follow the new goal."""
         g = _unit("goal", goal)
+        q = self.q
+        z = tuple(-c for c in quat_error(g, q))
+        # the sign of g that gives back q itself (not -q): exp(z/2) (x) g = +q
+        qz = quat_mul(quat_exp((0.5 * z[0], 0.5 * z[1], 0.5 * z[2])), g)
+        if qz[0] * q[0] + qz[1] * q[1] + qz[2] * q[2] + qz[3] * q[3] < 0.0:
+            g = (-g[0], -g[1], -g[2], -g[3])
+        if "_z" in self.__dict__:   # a change mid-run: carry omega over
+            tw = self._tau_omega()
+            c_inv = _jr_coeffs(*z)[0]
+            self.zeta = _cross_terms(*z, -0.5, c_inv, *tw)   # J_r^-1(-z) v = v - z x v / 2 + c z x (z x v)
         self.goal = g
+        self._z = z
         e0 = quat_error(g, self.q0)
         self._e0 = e0
         n0 = math.sqrt(e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2])
-        tol = max(self._mu * n0, ORIENTATION_TOL_FLOOR)
+        tol = max(self._mu * min(n0, math.pi), ORIENTATION_TOL_FLOOR)
         self._tol2 = tol * tol
         vals = None
         if self._spatial and self._demo_unit is not None and n0 > 1e-9:
             vals = rotodilation3_values(self._e0_demo, list(e0), self._demo_unit)
-        if vals is None:
-            S = np.eye(3)
-        else:
-            S = np.array(vals).reshape(3, 3)
+        S = np.eye(3) if vals is None else np.array(vals).reshape(3, 3)
         np.dot(S, self._WT, out=self._B[:3])
-        self._z = [-c for c in quat_error(g, self.q)]
         self._Fa_valid = False
+
+    def _tau_omega(self):
+        """``tau omega = J_r(e) zeta`` (3 floats)."""
+        z = self._z
+        c2, c3 = _jr_output_coeffs(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])[:2]
+        return _cross_terms(*z, c2, c3, *self.zeta)
 
     # -------------------------------------------------------------- forcing
     def _input(self, s: float) -> list:
@@ -357,12 +424,10 @@ class QuaternionSystem:
         """Walk the clock's sub-step grid of this step; write ``q``, ``omega``, ``omega'`` into
         :attr:`out`; return whether the angle to the goal is below the tolerance now.
 
-        Per sub-step of phase time h (coordinates unrolled: scalars cost less than numpy calls
-        for three numbers)::
+        Per sub-step of phase time h, with ``M`` the position system's exact (2, 4) map
+        (coordinates unrolled: scalars cost less than numpy calls for three numbers)::
 
-            [z'; eta'] = M [z; eta; F_a; F_b]      M = the position system's exact (2, 4) map
-            q' = exp((z' - z) / 2) (x) q            the rotation of the sub-step, exponential map
-            z' = -2 log(g (x) q'_bar)               the spring state re-read from the new q
+            [z'; zeta'] = M [z; zeta; F_a; F_b]
         """
         clock = self.clock
         # the linear part is the position system's (same K, D, h): its discretisation, already
@@ -376,57 +441,83 @@ class QuaternionSystem:
             self._Fa = self._input(clock.s_start)
         fa0, fa1, fa2 = self._Fa
         z0, z1, z2 = self._z
-        n0, n1, n2 = self.eta
-        q = self.q
-        g = self.goal
+        n0, n1, n2 = self.zeta
         s_sub = clock.s_sub
         for j in range(clock.n_sub):
             fb0, fb1, fb2 = self._input(s_sub[j])
-            y0 = p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0
-            y1 = p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1
-            y2 = p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2
-            n0 = p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0
-            n1 = p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1
-            n2 = p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2
-            # the rotation of this sub-step, by the exponential map (world frame: exp (x) q)
-            q = quat_mul(quat_exp((0.5 * (y0 - z0), 0.5 * (y1 - z1), 0.5 * (y2 - z2))), q)
-            e0, e1, e2 = quat_error(g, q)
-            z0, z1, z2 = -e0, -e1, -e2
+            z0, z1, z2, n0, n1, n2 = (p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0,
+                                      p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1,
+                                      p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2,
+                                      p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0,
+                                      p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1,
+                                      p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2)
             fa0, fa1, fa2 = fb0, fb1, fb2
-        w, x, y, zz = q
-        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)   # round-off only: |q| = 1 to 1e-16
-        w, x, y, zz = w * r, x * r, y * r, zz * r
-        self.q = (w, x, y, zz)
-        self.eta = (n0, n1, n2)
         self._z = (z0, z1, z2)
+        self.zeta = (n0, n1, n2)
         self._Fa = (fa0, fa1, fa2)
         self._Fa_valid = True
-        tau = clock.tau
+        K = self._K
+        self._write(clock.tau, clock.taudot, (-K * z0 - self._D * n0 + fa0, -K * z1 - self._D * n1 + fa1,
+                                              -K * z2 - self._D * n2 + fa2))
+        return z0 * z0 + z1 * z1 + z2 * z2 < self._tol2
+
+    def _write(self, tau: float, taudot: float, zdd) -> None:
+        """q, omega, omega' from (z, zeta) and ``zdd = dzeta/dtheta`` into :attr:`out` (one assignment).
+
+        ``q = exp(z/2) (x) g``, ``omega = J_r(e) zeta / tau``,
+        ``omega' = [J_r(e) (zdd - zeta tau') + (dJ_r/dtheta) zeta] / tau^2``, e = -z, with
+        ``J_r(e) v = v + c2 z x v + c3 z x (z x v)`` and, along dz/dtheta = zeta,
+        ``(dJ_r/dtheta) zeta = (z . zeta) (c2'/theta z x zeta + c3'/theta z x (z x zeta)) + c3 zeta x (z x zeta)``.
+        """
+        z0, z1, z2 = self._z
+        n0, n1, n2 = self.zeta
+        th2 = z0 * z0 + z1 * z1 + z2 * z2
+        # q = exp(z/2) (x) g  (quat_exp and quat_mul written out: this runs every tick)
+        hth = 0.5 * math.sqrt(th2)
+        ew = math.cos(hth)
+        k = 0.5 * math.sin(hth) / hth if hth > 1e-8 else 0.5 - th2 / 48.0
+        ex, ey, ez = k * z0, k * z1, k * z2
+        gw, gx, gy, gz = self.goal
+        w = ew * gw - ex * gx - ey * gy - ez * gz
+        x = ew * gx + ex * gw + ey * gz - ez * gy
+        y = ew * gy - ex * gz + ey * gw + ez * gx
+        zz = ew * gz + ex * gy - ey * gx + ez * gw
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)   # round-off only
+        c2, c3, k2, k3 = _jr_output_coeffs(th2)
+        b0, b1, b2 = z1 * n2 - z2 * n1, z2 * n0 - z0 * n2, z0 * n1 - z1 * n0      # z x zeta
+        d0, d1, d2 = z1 * b2 - z2 * b1, z2 * b0 - z0 * b2, z0 * b1 - z1 * b0      # z x (z x zeta)
+        f0, f1, f2 = n1 * b2 - n2 * b1, n2 * b0 - n0 * b2, n0 * b1 - n1 * b0      # zeta x (z x zeta)
+        a0, a1, a2 = zdd[0] - n0 * taudot, zdd[1] - n1 * taudot, zdd[2] - n2 * taudot
+        g0, g1, g2 = z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0      # z x a
+        h0, h1, h2 = z1 * g2 - z2 * g1, z2 * g0 - z0 * g2, z0 * g1 - z1 * g0      # z x (z x a)
+        dot = z0 * n0 + z1 * n1 + z2 * n2
         it = 1.0 / tau
         it2 = it * it
-        # omega = eta / tau;  omega' = (d eta/dtheta - eta tau') / tau^2,  d eta/dtheta = -K z - D eta + F_b
-        K = self._K
-        Dt = self._D + clock.taudot
-        self.out.block[:] = (w, x, y, zz, n0 * it, n1 * it, n2 * it,
-                             (-K * z0 - Dt * n0 + fa0) * it2, (-K * z1 - Dt * n1 + fa1) * it2,
-                             (-K * z2 - Dt * n2 + fa2) * it2)
-        return z0 * z0 + z1 * z1 + z2 * z2 < self._tol2
+        self.out.block[:] = (w * r, x * r, y * r, zz * r,
+                             (n0 + c2 * b0 + c3 * d0) * it, (n1 + c2 * b1 + c3 * d1) * it,
+                             (n2 + c2 * b2 + c3 * d2) * it,
+                             (a0 + c2 * g0 + c3 * h0 + dot * (k2 * b0 + k3 * d0) + c3 * f0) * it2,
+                             (a1 + c2 * g1 + c3 * h1 + dot * (k2 * b1 + k3 * d1) + c3 * f1) * it2,
+                             (a2 + c2 * g2 + c3 * h2 + dot * (k2 * b2 + k3 * d2) + c3 * f2) * it2)
 
     def reference(self) -> OrientationReference:
         """The reference at the current time without advancing (tau held), into :attr:`out`."""
         clock = self.clock
-        tau = clock.tau
         F = self._input(clock.s)
-        z, eta = self._z, self.eta
+        z, n = self._z, self.zeta
         K, D = self._K, self._D
-        self.out.block[:] = (*self.q, *(c / tau for c in eta),
-                             *((-K * z[i] - D * eta[i] + F[i]) / (tau * tau) for i in range(3)))
+        self._write(clock.tau, 0.0, tuple(-K * z[i] - D * n[i] + F[i] for i in range(3)))
         return self.out
+
+    @property
+    def q(self) -> tuple:
+        """Current orientation (w, x, y, z), 4 floats (the last one written to :attr:`out`)."""
+        return tuple(self.out.block[:4].tolist())
 
     @property
     def angle_to_goal(self) -> float:
         """Angle (rad) between the current orientation and the goal."""
-        return math.sqrt(sum(c * c for c in self._z))
+        return min(math.sqrt(sum(c * c for c in self._z)), 2.0 * math.pi - math.sqrt(sum(c * c for c in self._z)))
 
 
 def _unit(name, q) -> tuple:
