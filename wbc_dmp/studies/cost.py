@@ -2,7 +2,8 @@
 
 Median and p99 over many steps, 3-D, 100 kernels, stationary goal, measured in one process so
 that the ratios compare like with like; movement_primitives' own step on the same demonstration
-as the peer. "At t" means windows of consecutive steps starting at t (the proposed laws cost the
+as the peer. The full pose (position + unit quaternion, 100 kernels each, one clock) is timed in
+the same run beside the 3-D step, with movement_primitives' ``CartesianDMP.step`` as its peer. "At t" means windows of consecutive steps starting at t (the proposed laws cost the
 same at any t; the baseline's forward simulation costs in proportion to the remaining horizon).
 
 The methods are measured interleaved, one window of each in turn, so that a burst of noise from
@@ -29,6 +30,21 @@ def demo_3d(duration: float = 2.0, dt: float = DT):
     Y = np.stack([p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p),
                   0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1)
     return t, Y
+
+
+def demo_pose(duration: float = 2.0, dt: float = DT, turn_deg: float = 90.0):
+    """:func:`demo_3d` with the orientation turning by ``turn_deg`` about a tilted axis, plus a
+    sideways wobble (the axis is not fixed): ``(t, Y (n, 3), Q (n, 4) w, x, y, z)``."""
+    from ..dmp.orientation import quat_exp
+
+    t, Y = demo_3d(duration, dt)
+    p = t / duration
+    a = np.array([0.3, -0.5, 1.0]) / np.linalg.norm([0.3, -0.5, 1.0])
+    side = np.cross(a, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    half = 0.5 * np.radians(turn_deg)
+    Q = np.array([quat_exp(tuple(half * pk * a + 0.15 * np.sin(np.pi * pk) ** 2 * side)) for pk in p])
+    return t, Y, Q
 
 
 def _window(ex, out: np.ndarray, r: int, reps: int, deadline: float, window: int, dt: float, ref) -> int:
@@ -97,13 +113,66 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
         base = name.startswith("baseline")
         jobs.append(dict(method=f"{name}, dt = 2 ms", t=0.0, ex=dmp.start(T),
                          reps=max(baseline_reps // 4, 10) if base else reps, window=5 if base else 20, dt=0.002))
+    # the full pose: position + unit quaternion on one clock, 100 kernels each, same law and demo
+    tq, Yq, Qq = demo_pose()
+    pose = Dmp.fit(tq, Yq, orientation=Qq, system="polynomial", n_kernels=n_kernels)
+    for dt in (DT, 0.002):
+        label = "polynomial, 6-D (position + quaternion)" + ("" if dt == DT else ", dt = 2 ms")
+        jobs.append(dict(method=label, t=0.0, ex=pose.start(T), reps=reps, window=20, dt=dt))
     rows = []
     for j, ts in zip(jobs, _time_interleaved(jobs, T)):
         ts = ts * 1e6
         rows.append(dict(method=j["method"], t=j["t"], remaining=T - j["t"], median_us=float(np.median(ts)),
                          p99_us=float(np.percentile(ts, 99)), n=len(ts)))
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
+    rows.append(_peer_cartesian(tq, Yq, Qq, reps, n_kernels))
     return rows
+
+
+def _time_peer(peer, y0, n_vel, period, reps) -> np.ndarray:
+    """µs per ``peer.step(y, yd)`` over ``reps`` steps, restarting from ``y0`` every ``period``."""
+    ts = np.empty(reps)
+    y, yd = y0.copy(), np.zeros(n_vel)
+    for r in range(reps):
+        if r % period == 0:
+            peer.reset()
+            y, yd = y0.copy(), np.zeros(n_vel)
+        t0 = time.perf_counter()
+        y, yd = peer.step(y, yd)
+        ts[r] = time.perf_counter() - t0
+    return ts * 1e6
+
+
+def _peer_cartesian(t, Y, Q, reps, n_kernels):
+    """movement_primitives' ``CartesianDMP.step`` (position + quaternion, no temporal adaptation)
+    on the same full-pose demonstration."""
+    try:
+        from movement_primitives.dmp import CartesianDMP
+    except ImportError:  # pragma: no cover - the peer is a test extra
+        return dict(method="movement_primitives CartesianDMP (not installed)", t=0.0, remaining=float(t[-1]),
+                    median_us=float("nan"), p99_us=float("nan"), n=0)
+    P = np.hstack([Y, Q])
+    peer = CartesianDMP(execution_time=float(t[-1]), dt=DT, n_weights_per_dim=n_kernels)
+    peer.imitate(t, P)
+    peer.configure(start_y=P[0], goal_y=P[-1])
+    ts = _time_peer(peer, P[0], 6, len(t) - 1, reps)
+    return dict(method="movement_primitives CartesianDMP.step (6-D, no adaptation)", t=0.0, remaining=float(t[-1]),
+                median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
+
+
+def pose_ratios(rows) -> list[tuple[str, float, float]]:
+    """(label, 6-D median / 3-D median, 6-D p99 / 3-D p99) of the polynomial step, per dt."""
+    by = {r["method"]: r for r in rows}
+    out = []
+    for suffix, label in (("", "dt = 10 ms"), (", dt = 2 ms", "dt = 2 ms")):
+        a = by.get("polynomial, 6-D (position + quaternion)" + suffix)
+        b = by.get("polynomial" + suffix if suffix else "polynomial")
+        if a is None or b is None:
+            continue
+        if not suffix:   # the 3-D row at t = 0
+            b = next(r for r in rows if r["method"] == "polynomial" and r["t"] == 0.0)
+        out.append((label, a["median_us"] / b["median_us"], a["p99_us"] / b["p99_us"]))
+    return out
 
 
 def _peer_movement_primitives(t, Y, reps, n_kernels):
@@ -115,16 +184,7 @@ def _peer_movement_primitives(t, Y, reps, n_kernels):
     peer = DMP(n_dims=Y.shape[1], execution_time=float(t[-1]), dt=DT, n_weights_per_dim=n_kernels)
     peer.imitate(t, Y)
     peer.configure(start_y=Y[0], goal_y=Y[-1])
-    ts = np.empty(reps)
-    y, yd = Y[0].copy(), np.zeros(Y.shape[1])
-    for r in range(reps):
-        if r % (len(t) - 1) == 0:
-            peer.reset()
-            y, yd = Y[0].copy(), np.zeros(Y.shape[1])
-        t0 = time.perf_counter()
-        y, yd = peer.step(y, yd)
-        ts[r] = time.perf_counter() - t0
-    ts *= 1e6
+    ts = _time_peer(peer, Y[0], Y.shape[1], len(t) - 1, reps)
     return dict(method="movement_primitives DMP.step (rk4-cython, no adaptation)", t=0.0, remaining=float(t[-1]),
                 median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
 
@@ -151,6 +211,10 @@ def format_table(rows) -> str:
     lines.append("|---|---|---|")
     for t, a, b in ratios(rows):
         lines.append(f"| {t} | {a:.0f}x | {b:.0f}x |")
+    pr = pose_ratios(rows)
+    if pr:
+        lines += ["", "| full pose, polynomial | 6-D / 3-D median | 6-D / 3-D p99 |", "|---|---|---|"]
+        lines += [f"| {label} | {a:.2f}x | {b:.2f}x |" for label, a, b in pr]
     return "\n".join(lines)
 
 
@@ -182,8 +246,12 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     r0 = ratios(rows)[0]
     prop = max(r["median_us"] for r in rows if r["method"] in ("exponential+adaptive", "polynomial"))
     r_fast = ratios(rows)[-1]
+    pr = pose_ratios(rows)
+    worst = max(a for _, a, _ in pr)
     claims = [
         dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0),
+        dict(claim="6-D step (position + quaternion) median <= 2x the 3-D step, same run", paper="-",
+             measured=", ".join(f"{a:.2f}x ({label})" for label, a, _ in pr), holds=worst <= 2.0),
         dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 10 ms", paper="computationally expensive",
              measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial", holds=min(r0[1], r0[2]) >= 100.0),
         dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 2 ms (500 Hz)", paper="less desirable for "
