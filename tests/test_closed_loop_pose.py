@@ -103,3 +103,29 @@ def test_orientation_tracking_is_the_same_in_both_builds(robot):
         for name in ("H", "g", "a_task"):
             np.testing.assert_allclose(getattr(probs[0], name), getattr(probs[1], name), rtol=0, atol=1e-10)
     assert np.any(ex.orientation_reference.w != 0.0)
+
+
+def test_replay_turns_the_tool_frame_triad(tmp_path):
+    """The offline replay carries a triad at the tool point whose quaternion track is the tool's."""
+    from test_viz_scene import _commands
+    from wbc_dmp.viz import load_ur5 as viz_ur5
+    from wbc_dmp.viz import write_replay_html
+    from wbc_dmp.dmp.orientation import quat_exp
+
+    t = np.linspace(0, 1, 101)
+    q = np.zeros((101, 6))
+    pts = np.c_[np.linspace(0.3, 0.5, 101), np.zeros(101), np.linspace(0.2, 0.4, 101)]
+    Q = np.array([quat_exp((0.0, 0.0, 0.5 * math.radians(90.0) * u)) for u in t])   # 90 deg about z
+    rep = write_replay_html(tmp_path / "r.html", *viz_ur5(), t, q, reference=pts, tool=pts, tool_q=Q,
+                            reference_q=Q, fps=20)
+    cmds = _commands(rep.path.read_text())
+    objs = {c["path"] for c in cmds if c["type"] == "set_object"}
+    assert any(p.endswith("/overlay/tool_frame") for p in objs)
+    assert any(p.endswith("/overlay/reference_frame") for p in objs)
+    clips = {a["path"]: a["clip"] for c in cmds if c["type"] == "set_animation" for a in c["animations"]}
+    clip = next(c for p, c in clips.items() if p.endswith("/overlay/tool_frame"))
+    tracks = {tr["name"]: tr for tr in clip["tracks"]}
+    last = tracks[".quaternion"]["keys"][-1]["value"] if ".quaternion" in tracks else \
+        next(tr for n, tr in tracks.items() if "quaternion" in n)["keys"][-1]["value"]
+    # three.js order (x, y, z, w): the last key is the 90 deg turn about z
+    np.testing.assert_allclose(last, [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)], atol=1e-9)

@@ -98,6 +98,59 @@ def _fault_job(case):
                                                                     "qp_failures")})
 
 
+def _pose_job(args):
+    """E-3 with a full-pose demonstration (the shipped 60 deg turn, or another file): summary row
+    and the orientation traces of the figure."""
+    label, demo = args
+    from ..robot import load_ur5
+    from ..sim.experiments import experiment_dmp, run_experiment
+
+    log = run_experiment("E-3", PAPER_RATE, 0, demo=demo)
+    row = summary_row("E-3", log, load_ur5(), 0, experiment_dmp(str(demo)))
+    g = log.goal_orientation
+
+    def to_goal(Q):
+        return np.degrees(2.0 * np.arccos(np.clip(np.abs(Q @ g), 0.0, 1.0)))
+
+    k = slice(None, None, 4)
+    trace = dict(t=log.t[k], ref_to_goal=to_goal(log.ref_q)[k], tool_to_goal=to_goal(log.tool_q)[k],
+                 ref_w=log.ref_w[k], tool_w=log.tool_w[k], track=log.orientation_tracking_error_deg[k],
+                 turn=float(to_goal(log.q0_tool[None])[0]))
+    row.update(label=label)
+    return row, trace
+
+
+def _pose_figure(pose, path):
+    """Orientation over time, DMP reference vs tool: angle to the goal orientation, angular
+    velocity, and the tracking error, one column per full-pose run."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, len(pose), figsize=(4.2 * len(pose), 7.0), squeeze=False, sharex=True)
+    for j, (label, (row, tr)) in enumerate(pose.items()):
+        a = ax[0][j]
+        a.plot(tr["t"], tr["ref_to_goal"], "r", lw=1.5, label="DMP reference")
+        a.plot(tr["t"], tr["tool_to_goal"], "b--", lw=1, label="UR5 tool0")
+        a.axvline(40.0, color="g", ls="--", lw=0.8)
+        a.set_title(f"E-3, {label}: final {row['final_orientation_error_deg']:.2f} deg", fontsize=9)
+        a.set_ylabel("angle to goal orientation (deg)")
+        a = ax[1][j]
+        for i, c in enumerate("xyz"):
+            a.plot(tr["t"], tr["ref_w"][:, i], "rgb"[i], lw=1.5, label=f"DMP w_{c}")
+            a.plot(tr["t"], tr["tool_w"][:, i], "k:", lw=0.8)
+        a.set_ylabel("angular velocity (rad/s; dotted: tool)")
+        a = ax[2][j]
+        a.plot(tr["t"], tr["track"], "k", lw=1)
+        a.set_ylabel("tool vs reference (deg)")
+        a.set_xlabel("t (s)")
+        for r in range(3):
+            ax[r][j].grid(alpha=0.3)
+        ax[0][j].legend(fontsize=7)
+        ax[1][j].legend(fontsize=6, ncol=3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _rest_demo_job(name):
     """The finding on a demonstration that ends at rest (still goal, DMP alone, seed 0)."""
     from ..dmp import Dmp
@@ -199,6 +252,20 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     if fault_rows:
         files.append(write_csv(d / "faults.csv", FAULT_HEADER, [[r[k] for k in FAULT_HEADER] for r in fault_rows]))
 
+    # the full pose: E-3 with the shipped full-pose demonstration (60 deg turn) and a 110 deg turn
+    from ..sim.demos import REACH_POSE_CSV, reach_pose_demo, save_demo
+
+    pose_jobs = [("60 deg turn (shipped)", REACH_POSE_CSV)]
+    if not quick:
+        t110, Y110, Q110 = reach_pose_demo(turn_deg=110.0, axis=(0.4, -0.3, 1.0))
+        pose_jobs.append(("110 deg turn", save_demo(d / "demo_turn110.csv", t110, Y110, Q110)))
+    pose = {label: _pose_job((label, demo)) for label, demo in pose_jobs}
+    pose_rows = [row for row, _ in pose.values()]
+    files.append(write_csv(d / "summary_full_pose.csv", ["demonstration", *SUMMARY_HEADER],
+                           [[row["label"], *[row[k] for k in SUMMARY_HEADER]] for row in pose_rows]))
+    _pose_figure(pose, d / "orientation.png")
+    files.append(d / "orientation.png")
+
     traces = {n: results[(n, fig_rate, s0, "default")][1] for n in names}
     # Fig. 8: deadline profiles
     _time_series(traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png",
@@ -245,17 +312,24 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
         from ..viz import replay_from_log
 
         files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"]))
-    return StudyResult("experiments", _report(rows, paper_rows, fault_rows, rest, names, rates, seeds), files,
-                       _claims(rows, paper_rows, fault_rows))
+    return StudyResult("experiments", _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows),
+                       files, _claims(rows, paper_rows, fault_rows, pose_rows))
 
 
 def _paper(rows):
     return [r for r in rows if r["experiment"] != "stress"]
 
 
-def _claims(rows, paper_rows, fault_rows):
+def _claims(rows, paper_rows, fault_rows, pose_rows=()):
     pr = _paper(rows)
     claims = []
+    for r in pose_rows:
+        claims.append(dict(claim=f"full pose, E-3, {r['label']}: tool within 1 deg of the goal orientation at the "
+                           "final time, within 0.5 deg of the DMP's orientation reference throughout", paper="-",
+                           measured=f"{r['final_orientation_error_deg']:.3f} deg at the final time, "
+                           f"{r['max_orientation_tracking_error_deg']:.3f} deg max tracking",
+                           holds=bool(r["final_orientation_error_deg"] <= 1.0
+                                      and r["max_orientation_tracking_error_deg"] <= 0.5)))
     if pr:
         arr = max(abs(r["arrival_error"]) for r in pr)
         ph = max(abs(r["phase_end_time"] - r["desired_time"]) for r in pr)
@@ -296,7 +370,7 @@ def _claims(rows, paper_rows, fault_rows):
     return claims
 
 
-def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds) -> str:
+def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=()) -> str:
     seed_txt = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})"
     lines = ["## experiments: Figs. 8-10 (simulated UR5)", "",
              f"E-1..E-4 and the stress run at {', '.join(f'{r:.0f}' for r in rates)} Hz, {seed_txt}; each cell is the "
@@ -390,6 +464,21 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds) -> str:
                   "(see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
                   "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
                   "changes beyond 1 % of the speed limit per second over the last 3 s.", ""]
+    if pose_rows:
+        lines += ["### The full pose (E-3, 125 Hz, seed 0): a quaternion DMP on the same clock, tracked by the "
+                  "orientation PID", "",
+                  "The demonstration's orientation is placed at the tool's start pose (its rotation carried over in "
+                  "world axes); the goal orientation is its final one. Final: tool vs goal orientation at the DMP's "
+                  "final time; tracking: tool vs the DMP's orientation reference, max over the run.", "",
+                  "| demonstration | final - desired (s) | arrival error (s) | final orient. err (deg) | "
+                  "max orient. tracking err (deg) | max track err (mm) | violations | QP fallbacks |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in pose_rows:
+            lines.append(f"| {r['label']} | {_fmt(r['final_time'] - r['desired_time'], 3)} | "
+                         f"{_fmt(r['arrival_error'], 3)} | {r['final_orientation_error_deg']:.3f} | "
+                         f"{r['max_orientation_tracking_error_deg']:.3f} | {1000 * r['max_tracking_error_m']:.2f} | "
+                         f"{r['limit_violations']} | {r['qp_failures']} |")
+        lines += ["", "![Orientation over time](experiments/orientation.png)", ""]
     lines += ["![Fig. 8](experiments/fig8_deadlines.png)", "", "![Fig. 9](experiments/fig9_paths.png)", "",
               "![Fig. 10](experiments/fig10_phase.png)", "",
               "![The goal near the deadline](experiments/goal_near_deadline.png)", ""]

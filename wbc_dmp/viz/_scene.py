@@ -28,7 +28,8 @@ import meshcat.transformations as tf
 
 __all__ = [
     "Camera", "DEFAULT_CAMERA", "COLORS", "ROBOT_NODE", "OVERLAY_NODE", "TARGET_NODE",
-    "GOAL_NODE", "REFERENCE_NODE", "TOOL_NODE", "load_ur5", "resolve_models", "add_robot",
+    "GOAL_NODE", "REFERENCE_NODE", "TOOL_NODE", "TOOL_FRAME_NODE", "REFERENCE_FRAME_NODE", "add_triads",
+    "pose_matrix", "load_ur5", "resolve_models", "add_robot",
     "add_markers", "apply_camera", "apply_plain_style", "place", "polyline",
 ]
 
@@ -39,6 +40,11 @@ TARGET_NODE = "overlay/target"
 GOAL_NODE = "overlay/goal_estimate"
 REFERENCE_NODE = "overlay/reference"
 TOOL_NODE = "overlay/tool"
+#: triads (x red, y green, z blue) of the tool frame and of the DMP's orientation reference
+TOOL_FRAME_NODE = "overlay/tool_frame"
+REFERENCE_FRAME_NODE = "overlay/reference_frame"
+TOOL_FRAME_SCALE = 0.12
+REFERENCE_FRAME_SCALE = 0.07
 
 #: 0xRRGGBB per overlay; chosen to be far from the robot's greys and blue-greys.
 COLORS = {
@@ -229,6 +235,30 @@ def add_markers(vis: meshcat.Visualizer) -> None:
                                  (GOAL_NODE, GOAL_RADIUS, COLORS["goal_estimate"])):
         vis[node].set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=colour))
         vis[node].set_property("visible", False)
+
+
+def add_triads(vis: meshcat.Visualizer, reference: bool = True) -> None:
+    """Create the tool frame's triad (and the orientation reference's, smaller), hidden until placed."""
+    nodes = [(TOOL_FRAME_NODE, TOOL_FRAME_SCALE)] + ([(REFERENCE_FRAME_NODE, REFERENCE_FRAME_SCALE)] if reference else [])
+    for node, scale in nodes:
+        vis[node].set_object(mg.triad(scale))
+        vis[node].set_property("visible", False)
+
+
+def pose_matrix(p, q_wxyz) -> np.ndarray:
+    """4x4 homogeneous matrix of position ``p`` (3,) and unit quaternion ``q`` (w, x, y, z)."""
+    T = tf.quaternion_matrix(np.asarray(q_wxyz, float))   # meshcat's transformations: w first
+    T[:3, 3] = p
+    return T
+
+
+def place_pose(vis: meshcat.Visualizer, node: str, p, q_wxyz) -> None:
+    """Put a triad ``node`` at pose (p, q); ``None`` or a NaN hides it."""
+    if p is None or q_wxyz is None or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q_wxyz))):
+        vis[node].set_property("visible", False)
+        return
+    vis[node].set_transform(pose_matrix(p, q_wxyz))
+    vis[node].set_property("visible", True)
 
 
 def place(vis: meshcat.Visualizer, node: str, p) -> None:

@@ -26,7 +26,8 @@ import meshcat.transformations as tf
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
 from ._offline import offline_visualizer
-from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_NODE, TARGET_NODE, TOOL_NODE,
+from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_FRAME_NODE, REFERENCE_NODE, TARGET_NODE,
+                     TOOL_FRAME_NODE, TOOL_NODE, add_triads, pose_matrix,
                      Camera, add_markers, add_robot, apply_camera, apply_plain_style, polyline,
                      resolve_models)
 
@@ -103,7 +104,8 @@ def subsample_indices(t, fps: float) -> np.ndarray:
 
 
 def write_replay_html(path, model, collision_model, visual_model, t, q, target=None,
-                      goal_est=None, reference=None, tool=None, *, fps: float = 30.0,
+                      goal_est=None, reference=None, tool=None, *, tool_q=None, reference_q=None,
+                      fps: float = 30.0,
                       camera: Camera = DEFAULT_CAMERA, plain: bool = False,
                       autoplay: bool = True, progressive: bool = True,
                       max_chunks: int = 120) -> Replay:
@@ -123,6 +125,10 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
         Target and goal-estimate positions; rows with NaN hide the sphere.
     reference, tool : array, shape (n, 3), optional
         DMP reference point and executed tool point; their traces are drawn.
+    tool_q, reference_q : array, shape (n, 4), optional
+        Tool orientation and the DMP's orientation reference (w, x, y, z): a triad at the tool
+        point (and a smaller one at the reference point) turns with each, so the tool frame's
+        orientation can be watched.
     fps : float
         Replay frame rate; the log is subsampled to it.
     camera : Camera
@@ -195,6 +201,25 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
     for name, node_name in (("target", TARGET_NODE), ("goal_est", GOAL_NODE)):
         if name in series:
             _marker_clip(vis, anim, node_name, series[name][index], frames, fps)
+
+    # Frames: the tool's triad (and the orientation reference's) turning along the run.
+    frames_q = [(TOOL_FRAME_NODE, "tool", tool_q), (REFERENCE_FRAME_NODE, "reference", reference_q)]
+    frames_q = [(nd, key, np.asarray(qq, float)) for nd, key, qq in frames_q if qq is not None and key in series]
+    if frames_q:
+        add_triads(vis, reference=any(nd == REFERENCE_FRAME_NODE for nd, _, _ in frames_q))
+    for node_name, key, qq in frames_q:
+        if qq.shape != (n, 4):
+            raise ValueError(f"{key}_q must have shape ({n}, 4); got {qq.shape}")
+        pts, qs = series[key][index], qq[index]
+        xyzw = np.ascontiguousarray(qs[:, [1, 2, 3, 0]])
+        _continuous_quaternions(xyzw)
+        node = vis[node_name]
+        node.set_transform(pose_matrix(pts[0], qs[0]))
+        node.set_property("visible", True)
+        anim.clips[node.path] = AnimationClip(tracks={
+            "position": AnimationTrack("position", "vector3", frames, pts.tolist()),
+            "quaternion": AnimationTrack("quaternion", "quaternion", frames, xyzw.tolist()),
+        }, fps=fps)
 
     # Paths.
     chunk = 0

@@ -26,7 +26,8 @@ import zmq
 import meshcat
 from meshcat.visualizer import ViewerWindow
 
-from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_NODE, TARGET_NODE, TOOL_NODE,
+from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_NODE, TARGET_NODE, TOOL_FRAME_NODE, TOOL_NODE,
+                     add_triads, place_pose,
                      Camera, add_markers, add_robot, apply_camera, apply_plain_style, place,
                      polyline, resolve_models)
 from .server import MeshcatServer
@@ -233,6 +234,7 @@ class LiveView:
             apply_camera(self.vis, camera)
             self.robot = add_robot(self.vis, model, collision_model, visual_model)
             add_markers(self.vis)
+            add_triads(self.vis, reference=False)
             self._paths = {
                 "reference": _LivePath(self.vis, REFERENCE_NODE, COLORS["reference"], min_step,
                                        chunk_points),
@@ -258,7 +260,7 @@ class LiveView:
         return self._window.zmq_url
 
     def display(self, q, target=None, goal_est=None, ref_point=None, tool_point=None, *,
-                t: float | None = None, force: bool = False) -> bool:
+                t: float | None = None, force: bool = False, tool_q=None) -> bool:
         """Show one instant; drawn only when the rate limiter lets it through.
 
         Parameters
@@ -271,6 +273,8 @@ class LiveView:
             DMP reference point and tool point; appended to their paths on every call.
         t : float, optional
             Simulated time (s): rate limiting and pacing follow it; else wall time.
+        tool_q : array, shape (4,), optional
+            Tool orientation (w, x, y, z): the tool frame's triad is drawn at ``tool_point``.
         force : bool
             Draw regardless of the rate limiter (e.g. the final state).
 
@@ -285,6 +289,8 @@ class LiveView:
         self.robot.display(np.asarray(q, dtype=float))
         place(self.vis, TARGET_NODE, target)
         place(self.vis, GOAL_NODE, goal_est)
+        if tool_q is not None:
+            place_pose(self.vis, TOOL_FRAME_NODE, tool_point, tool_q)
         for path in self._paths.values():
             path.flush()
         self.n_drawn += 1
