@@ -6,6 +6,12 @@ Public API::
     ex = dmp.start(deadline=2.0)                       # one run (mutable state)
     ref = ex.step(dt, deadline, goal, goal_velocity)   # Reference(x, xd, xdd), shape (d,) each
     run = dmp.rollout(dt, deadline=..., goal=...)      # a whole profile at once
+
+    pose = Dmp.fit(t, Y, orientation=Q)                # full pose: + unit quaternions (n, 4), w first
+    ex = pose.start(); ex.step(...)                    # ex.orientation_reference: q, w, wd (same clock)
+
+Layout: ``clock`` (time: phase, tau law, deadline, sub-steps), ``position`` and ``orientation`` (the
+transformation systems the clock drives), ``primitive`` (Dmp, DmpConfig, Execution), ``demo_file``.
 """
 from .basis import Forcing, activations, features, fit_weights, kernel_widths
 from .goal import GoalEstimator, goal_estimate
