@@ -170,3 +170,27 @@ def test_bad_orientation_inputs_raise_naming_the_argument():
         Dmp.fit(T_D, Y_D, orientation=Q)
     with pytest.raises(ValueError, match="orientation must have shape"):
         Dmp.fit(T_D, Y_D, orientation=Q_D[:, :3])
+
+
+def test_chart_form_and_udes_form_differ_little_on_a_curved_rotation():
+    """Where the two formulations differ (the rotation axis moves: here a 120 deg turn with a
+    sideways wobble of up to 0.6 rad), the gap to CartesianDMP is the fixed-axis gap plus what
+    the formulation adds. Measured: max gap 3.424 / 3.424 / 3.425 deg for wobble 0 / 0.3 / 0.6
+    rad, dominated by the peer's own reproduction error on this demonstration (which arrives at
+    full speed: CartesianDMP 3.5 deg from the demonstration at worst, ours 0.7 deg)."""
+    mp = pytest.importorskip("movement_primitives.dmp")
+    gaps = []
+    for wobble in (0.0, 0.6):
+        t, Y, Q = pose_demo(turn_deg=120.0, wobble=wobble)
+        peer = mp.CartesianDMP(execution_time=2.0, dt=DT, n_weights_per_dim=100)
+        peer.imitate(t, np.hstack([Y, Q]))
+        peer.configure(start_y=np.hstack([Y[0], Q[0]]), goal_y=np.hstack([Y[-1], Q[-1]]))
+        _, P = peer.open_loop()
+        run = Dmp.fit(t, Y, orientation=Q).rollout(DT, t_end=2.0)
+        n = min(len(P), len(run.q))
+        gap = np.array([_angle_deg(run.q[k], P[k, 3:]) for k in range(n)])
+        ours = max(_angle_deg(run.q[k], Q[k]) for k in range(n))
+        theirs = max(_angle_deg(P[k, 3:], Q[k]) for k in range(n))
+        assert ours <= theirs
+        gaps.append(gap)
+    assert abs(gaps[1].max() - gaps[0].max()) < 0.05 and abs(gaps[1].mean() - gaps[0].mean()) < 0.1

@@ -376,6 +376,9 @@ class QuaternionSystem:
         jump): z is re-read the shortest way, zeta = J_r^-1(e) tau omega; e0, S_o and the forcing
         input follow the new goal."""
         g = _unit("goal", goal)
+        cur = self.__dict__.get("goal")
+        if cur is not None and (g == cur or g == (-cur[0], -cur[1], -cur[2], -cur[3])):
+            return   # the same goal handed again (e.g. every tick): nothing to recompute
         q = self.q
         z = tuple(-c for c in quat_error(g, q))
         # the sign of g that gives back q itself (not -q): exp(z/2) (x) g = +q

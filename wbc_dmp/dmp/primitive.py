@@ -226,6 +226,9 @@ class Dmp:
         Phase along the demonstration.
     forcing : Forcing
         Learned forcing term (demonstration frame).
+    orientation : OrientationModel or None
+        The unit-quaternion part of a full-pose DMP (:mod:`.orientation`; its forcing term uses
+        the same kernels on the same phase), None for a position-only DMP.
     """
 
     def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing,
