@@ -105,7 +105,10 @@ class Clock:
         tau_a = self.tau
         self.s_start = s
         self.tau_start = tau_a
-        dtheta, taudot = self._advance_tau(dt, deadline)
+        if self._fast_poly and deadline == self._last_deadline and self.t != 0.0 and not self.deadline_missed:
+            dtheta, taudot = dt / tau_a, 0.0   # _advance_tau with nothing to update (the common case)
+        else:
+            dtheta, taudot = self._advance_tau(dt, deadline)
         tau_b = self.tau
         self.taudot = taudot
         # sub-steps: the forcing term is sampled at least once per kernel spacing
@@ -137,8 +140,6 @@ class Clock:
     def _advance_tau(self, dt, deadline):
         """Advance tau over one step; return (dtheta, taudot at the end of the step)."""
         tau = self.tau
-        if self._fast_poly and deadline == self._last_deadline and self.t != 0.0 and not self.deadline_missed:
-            return dt / tau, 0.0   # the branch below with nothing to update (the common case)
         cfg = self.cfg
         law = self.law
         if law == "polynomial":

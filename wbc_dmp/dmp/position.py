@@ -430,9 +430,9 @@ class PositionSystem:
         n_sub = clock.n_sub
         h = clock.h
         tau_a = clock.tau_start
-        disc = self._disc
-        disc.update(h)
-        if h != self._M3_h:
+        if h != self._M3_h:   # (the orientation system reads the same discretisation after this)
+            disc = self._disc
+            disc.update(h)
             self._M3[:2, :4] = disc.M
             self._M3_h = h
         if not self._Fa_valid:
