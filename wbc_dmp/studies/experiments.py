@@ -388,9 +388,10 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
              "pipeline: it removes the lag the shipped demonstration has by itself (it arrives at full speed, and a "
              "forcing term ∝ s cannot hold a final velocity: +0.10..+0.14 s for the ideal profile too).", "",
              "| experiment | rate (Hz) | desired (s) | final - desired (s) | ideal - desired (s) | arrival error (s) | "
-             "phase end - desired (s) | max track err (mm) | max orient. err (deg) | max |tau|/limit | max |v|/limit | "
+             "phase end - desired (s) | max track err (mm) | max orient. err (deg) | final orient. err (deg) | "
+             "max orient. tracking err (deg) | max |tau|/limit | max |v|/limit | "
              "violations | QP fallbacks | tick median / p99 (µs) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in names:
         for r in rates:
             rr = [x for x in rows if x["experiment"] == n and x["control_rate_hz"] == r]
@@ -405,7 +406,9 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
                 f"| {n} | {r:.0f} | {des:.1f} | {sp('final_time', des)} | {sp('ideal_final_time', des)} | "
                 f"{sp('arrival_error')} | {sp('phase_end_time', des)} | "
                 f"{1000 * max(x['max_tracking_error_m'] for x in rr):.2f} | "
-                f"{max(x['max_orientation_error_deg'] for x in rr):.3f} | {max(x['max_torque_ratio'] for x in rr):.2f} | "
+                f"{max(x['max_orientation_error_deg'] for x in rr):.3f} | "
+                f"{max(x['final_orientation_error_deg'] for x in rr):.3f} | "
+                f"{max(x['max_orientation_tracking_error_deg'] for x in rr):.3f} | {max(x['max_torque_ratio'] for x in rr):.2f} | "
                 f"{max(x['max_velocity_ratio'] for x in rr):.2f} | {sum(x['limit_violations'] for x in rr)} | "
                 f"{sum(x['qp_failures'] for x in rr)} | {np.median([x['tick_median_us'] for x in rr]):.0f} / "
                 f"{np.median([x['tick_p99_us'] for x in rr]):.0f} |")
