@@ -7,7 +7,7 @@ import pytest
 from wbc_dmp.cli import main
 from wbc_dmp.dmp import Dmp
 from wbc_dmp.dmp.demo_file import MIN_DISPLACEMENT, read_demo, write_demo
-from wbc_dmp.dmp.orientation import UNIT_NORM_TOL, quat_exp, quat_mul
+from wbc_dmp.dmp.orientation import UNIT_NORM_TOL
 from wbc_dmp.sim.demos import REACH_POSE_CSV, load_demo, load_pose_demo, reach_pose_demo
 
 POSE = "t,x,y,z,qw,qx,qy,qz"
