@@ -2,7 +2,9 @@
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
 The baseline, measured in the same run on the same experiment, is the same controller with its
-per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``.
+per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``. The full-pose tick
+(the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
+measured in the same run too.
 """
 from __future__ import annotations
 
@@ -42,6 +44,11 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     if tsid.ACCELERATED:
         base = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
         res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
+    # the full pose: the shipped full-pose demonstration, its orientation tracked by the QP
+    from .demos import REACH_POSE_CSV
+
+    pose = make_loop(rate_hz, seed, demo=REACH_POSE_CSV).run(e.deadline, t_end)
+    res["full_pose"] = dict(tick=_stats(pose.tick_us), realtime=t_end / pose.wall_s)
     return res
 
 
@@ -99,6 +106,11 @@ def format_table(res: dict) -> str:
         bm, bp = b["tick"]
         lines.append(f"| baseline: the same tick, numpy glue | {bm:.1f} | {bp:.1f} |")
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
+    fp = res.get("full_pose")
+    if fp is not None:
+        fm, fpp = fp["tick"]
+        lines.append(f"| full pose (position + quaternion DMP, orientation PID tracking it) | {fm:.1f} | {fpp:.1f} |")
+        lines.append(f"| ratio full pose / 3-D | {fm / m:.2f} | {fpp / p:.2f} |")
     lines += ["", f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
               f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
               + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else ".")]
