@@ -96,9 +96,12 @@ class RunLog:
         return cls(a(), a(6), a(6), a(6), a(3), a(3), a(3), a(3), a(3), a(3), a(3), a(), a(), a(),
                    np.zeros(n, dtype=np.int8), a(), a(3), a())
 
+    #: per-run arrays (not one row per tick), left alone by :meth:`truncate`
+    _PER_RUN = ("x0", "goal_orientation", "q0_tool")
+
     def truncate(self, n: int) -> None:
         for k, v in list(self.__dict__.items()):
-            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] > n:
+            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] > n and k not in self._PER_RUN:
                 setattr(self, k, v[:n])
 
     # ---------------------------------------------------------------- metrics
