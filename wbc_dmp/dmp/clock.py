@@ -6,7 +6,8 @@ step the clock advances tau by the temporal law ((9), (10)-(14) or (16), :mod:`.
 it into the exact phase-time increment ``dtheta = integral dt / tau``, splits it into sub-steps
 no longer than one kernel spacing, and integrates the phase (2)/(15) exactly over each of them.
 The transformation systems then walk the same grid: they see the same ``s(t)``, ``tau(t)`` and
-``tau'(t)`` and so finish together.
+``tau'(t)`` and so finish together; the clock keeps the run's flags (``converged``, ``final_time``,
+``deadline_missed``) from what they report at the end of each step (:meth:`Clock.finish`).
 
 Per step (:meth:`Clock.advance`)::
 
@@ -57,6 +58,9 @@ class Clock:
     deadline_missed : bool
         True once the run was still going later than the deadline, or was asked to finish in
         less than one control step.
+    converged, final_time : bool, float or None
+        Whether every transformation system was within its convergence ball at the end of some
+        step, and the first such time (s) (:meth:`finish`).
     substeps_taken : int
         Extra sub-steps taken because the phase ran fast (small tau).
     """
@@ -83,6 +87,8 @@ class Clock:
         self.tau_sub = [self.tau0] * MAX_SUBSTEPS
         self.theta_max = cfg.substep_theta or dmp._dtheta_demo / cfg.n_kernels
         self.deadline_missed = False
+        self.converged = False
+        self.final_time: float | None = None
         self.substeps_taken = 0
         self._last_deadline = deadline
         self._s_hat = 1.0
@@ -135,6 +141,16 @@ class Clock:
         self.t += dt
         self._last_deadline = deadline
         return n_sub
+
+    def finish(self, done: bool, deadline: float) -> None:
+        """End-of-step bookkeeping shared by every transformation system: ``done`` (all systems
+        within their convergence balls this step) sets ``converged`` and ``final_time`` (s) the
+        first time; still running later than ``deadline`` (s) sets ``deadline_missed``."""
+        if done:
+            self.converged = True
+            self.final_time = self.t
+        elif self.t > deadline + 1e-9:
+            self.deadline_missed = True
 
     # -------------------------------------------------------------- temporal laws
     def _advance_tau(self, dt, deadline):

@@ -555,14 +555,14 @@ class Execution:
         else:
             self.orientation = QuaternionSystem(dmp, clock, pos, q0, goal_orientation)
             self.orientation_reference = self.orientation.out
-        self.converged = False
-        self.final_time: float | None = None
 
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)
     tau = property(lambda self: self.clock.tau)
     tau0 = property(lambda self: self.clock.tau0)
     deadline_missed = property(lambda self: self.clock.deadline_missed)
+    converged = property(lambda self: self.clock.converged)
+    final_time = property(lambda self: self.clock.final_time)
     substeps_taken = property(lambda self: self.clock.substeps_taken)
     x = property(lambda self: self.position.x)
     v = property(lambda self: self.position.v)
@@ -662,11 +662,7 @@ class Execution:
             done = ori.advance() and done
             if orientation_out is not None:
                 orientation_out.block[:] = ori.out.block
-        # --- convergence and deadline
-        if not self.converged:
-            if done:
-                self.converged = True
-                self.final_time = clock.t
-            elif clock.t > deadline + 1e-9:
-                clock.deadline_missed = True
+        # --- convergence and deadline (the clock's bookkeeping, for every system at once)
+        if not clock.converged:
+            clock.finish(done, deadline)
         return out
