@@ -238,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--seed", type=seed_int, default=0, metavar="N",
                     help="seed of the hand-moved target and the sensor noise, an integer >= 0 (default: 0)")
     pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
-                    help="your own demonstration, a CSV with header t,x,y,z (s, m), instead of the shipped one "
+                    help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
+                         "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose "
                          "(default: models/demo_reach_10s.csv)")
     pr.add_argument("--deadline", default=None, metavar="T:D,...",
                     help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "

@@ -2,7 +2,9 @@
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
 The baseline, measured in the same run on the same experiment, is the same controller with its
-per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``.
+per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``. The full-pose tick
+(the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
+measured in the same run too.
 """
 from __future__ import annotations
 
@@ -47,6 +49,11 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     res["feasibility"] = dict(with_check=(*_stats(plain.tick_us), float(np.max(plain.tick_us))),
                               without=(*_stats(bare.tick_us), float(np.max(bare.tick_us))),
                               checks=[c.wall_ms for c in plain.feasibility])
+    # the full pose: the shipped full-pose demonstration, its orientation tracked by the QP
+    from .demos import REACH_POSE_CSV
+
+    pose = make_loop(rate_hz, seed, demo=REACH_POSE_CSV).run(e.deadline, t_end)
+    res["full_pose"] = dict(tick=_stats(pose.tick_us), realtime=t_end / pose.wall_s)
     return res
 
 
@@ -111,6 +118,11 @@ def format_table(res: dict) -> str:
                      f"{m0:.1f} (ratio {m1 / m0:.2f}) |")
         lines.append(f"| ... p99 / max (the check runs inside the tick of a change: {len(f['checks'])} check(s), "
                      f"{', '.join(f'{c:.1f}' for c in f['checks'])} ms) | {p1:.1f} / {x1:.0f} | {p0:.1f} / {x0:.0f} |")
+    fp = res.get("full_pose")
+    if fp is not None:
+        fm, fpp = fp["tick"]
+        lines.append(f"| full pose (position + quaternion DMP, orientation PID tracking it) | {fm:.1f} | {fpp:.1f} |")
+        lines.append(f"| ratio full pose / 3-D | {fm / m:.2f} | {fpp / p:.2f} |")
     lines += ["", f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
               f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
               + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else ".")]
