@@ -60,7 +60,7 @@ BAD = [
     (["run", "stress", "--html", "{d}/replay.txt"], "run", ["--html", "replay.txt", "'.txt'", ".html"]),
     (["run", "E-3", "--html", "{d}/a_dir"], "run", ["--html", "a_dir", "is a folder"]),
     (["run", "E-3", "--demo", "{d}/missing.csv"], "run", ["--demo", "missing.csv", "no demonstration file"]),
-    (["run", "E-3", "--demo", "{d}/two_cols.csv"], "run", ["--demo", "two_cols.csv", "3-D", "t,x,y,z"]),
+    (["run", "E-3", "--demo", "{d}/two_cols.csv"], "run", ["--demo", "two_cols.csv", "missing column", "t,x,y,z"]),
     (["bench", "--reps", "-5"], "bench", ["argument --reps", "'-5'", "an integer >= 1"]),
     (["bench", "--reps", "0"], "bench", ["argument --reps", "'0'", "an integer >= 1"]),
     (["bench", "nope"], "bench", ["argument WHAT", "'nope'", "'dmp'", "'tick'"]),

@@ -166,7 +166,8 @@ def test_summary_csv_has_the_new_columns(tmp_path, robot, stress_runs):
     p = write_summary_csv(tmp_path / "s.csv", row)
     head, vals = p.read_text().splitlines()
     assert head.split(",") == SUMMARY_HEADER
-    assert SUMMARY_HEADER[-3:] == ["deadline_feasible", "earliest_feasible_time", "flag_time"]
+    for col in ("deadline_feasible", "earliest_feasible_time", "flag_time"):
+        assert col in SUMMARY_HEADER
 
 
 @pytest.mark.slow

@@ -571,6 +571,8 @@ class Execution:
     goal = property(lambda self: self.position.goal)
     x0 = property(lambda self: self.position.x0)
     goal_faults = property(lambda self: self.position.goal_faults)
+    last_deadline = property(lambda self: self.clock._last_deadline)
+    """The deadline (s) the last step was taken with."""
 
     @property
     def s(self) -> float:

@@ -241,7 +241,7 @@ def remaining_path(ex, deadline: float, n_roll: int = 400, min_remaining: float 
     t0 = ex.t
     T = float(deadline)
     if T - t0 < min_remaining:
-        T = float(ex._last_deadline)
+        T = float(ex.last_deadline)
         if T - t0 < min_remaining:
             T = t0 + 1.0
     c = copy.deepcopy(ex, memo={id(ex.dmp): ex.dmp})
