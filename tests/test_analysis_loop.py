@@ -1,11 +1,12 @@
 """The per-axis Cartesian PID + feedforward loop after inverse dynamics (wbc_dmp.analysis.loop)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import control as ct
 from scipy.optimize import brentq
 
+import control as ct
 from wbc_dmp.analysis.loop import (
     DEFAULT_GAINS,
     DEFAULT_RATES_HZ,
@@ -112,8 +113,7 @@ def test_discrete_poles_match_hand_built_closed_loop(default_rates, rate):
     Kp, Kd = DEFAULT_GAINS.Kp, DEFAULT_GAINS.Kd
     # state [x, xdot, u_prev]; u_k = -(Kp x_k + Kd xdot_k) applied at k + 1
     Acl = np.array([[1.0, T, T**2 / 2], [0.0, 1.0, T], [-Kp, -Kd, 0.0]])
-    np.testing.assert_allclose(np.sort_complex(a.poles), np.sort_complex(np.linalg.eigvals(Acl)),
-                               atol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(a.poles), np.sort_complex(np.linalg.eigvals(Acl)), atol=1e-9)
     # exact polynomials of L equal the control.sample_system interconnection
     Lss = ct.ss2tf(loop_transfer(DEFAULT_GAINS, T, 1))
     z = np.exp(1j * np.array([1.0, 10.0, 50.0]) * T)
@@ -193,8 +193,9 @@ def test_feedforward_model_matches_independent_simulation():
     # no delay -> exact tracking
     xr0, x0 = simulate_sampled_loop(DEFAULT_GAINS, T, n, a_ref=a_ref, delay=0)
     np.testing.assert_allclose(x0, xr0, atol=1e-12)
-    assert np.allclose(np.squeeze(analyse_loop(DEFAULT_GAINS, T, delay_steps=0).T_ff(
-        np.exp(1j * np.array([1.0, 30.0]) * T))), 1.0)
+    assert np.allclose(
+        np.squeeze(analyse_loop(DEFAULT_GAINS, T, delay_steps=0).T_ff(np.exp(1j * np.array([1.0, 30.0]) * T))), 1.0
+    )
 
 
 def test_discrete_bandwidth_against_grid(default_rates):
@@ -256,6 +257,7 @@ def test_compare_step_detects_mismatch(default_rates):
 # ------------------------------------------------------------------ figures
 def test_figures_written(tmp_path, default_rates):
     from matplotlib.figure import Figure
+
     from wbc_dmp.analysis.stability import check_lyapunov_decay, rollout_linear_dmp
 
     f1 = plot_bode_nyquist(default_rates, tmp_path / "bode.png")

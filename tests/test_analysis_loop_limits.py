@@ -1,10 +1,11 @@
 """The tracking loop under active limits and the paper's position-servo loop (wbc_dmp.analysis.loop_limits)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import control as ct
 
+import control as ct
 from wbc_dmp.analysis.loop import PIDGains, analyse_loop
 from wbc_dmp.analysis.loop_limits import (
     compare_under_limits,
@@ -47,7 +48,7 @@ def test_servo_loop_margins_match_an_independent_model(T):
 def test_servo_designs_meet_their_criteria():
     pm45 = design_servo_gain(60.0, 0.02, pm_target=45.0)
     assert pm45.phase_margin_deg == pytest.approx(45.0, abs=0.01)
-    assert pm45.Kp == pytest.approx(pm45.Ki * 0.02)   # PI zero on the servo pole
+    assert pm45.Kp == pytest.approx(pm45.Ki * 0.02)  # PI zero on the servo pole
     wc = design_servo_gain(60.0, 0.02, w_crossover=20.0)
     assert wc.w_gain_cross == pytest.approx(20.0, rel=1e-3)
     # an instantaneous servo sampled with a hold is one sample late: with the tick of delay and the
@@ -61,8 +62,12 @@ def test_servo_designs_meet_their_criteria():
     assert servo_loop(60.0, 0.02, Kp=0.9).phase_margin_deg == np.inf
     # the same gains on a slower servo lose phase margin
     assert servo_loop(60.0, 0.1, wc.Kp, wc.Ki).phase_margin_deg < wc.phase_margin_deg - 10
-    for kw, word in ((dict(T_servo=0.0), "T_servo"), (dict(rate_hz=-1.0), "rate_hz"), (dict(Kp=-1.0), "Kp"),
-                     (dict(delay_steps=1.5), "delay_steps")):
+    for kw, word in (
+        (dict(T_servo=0.0), "T_servo"),
+        (dict(rate_hz=-1.0), "rate_hz"),
+        (dict(Kp=-1.0), "Kp"),
+        (dict(delay_steps=1.5), "delay_steps"),
+    ):
         with pytest.raises(ValueError, match=word):
             servo_loop(**kw)
     with pytest.raises(ValueError, match="w_crossover"):
@@ -80,24 +85,24 @@ def stress():
 
 def test_stress_run_leaves_the_linear_model_while_limited(stress):
     lim, log = stress
-    assert lim.n_active > 0 and lim.t_active[0] >= 15.0 - 1e-9   # the deadline cut at t = 15 s
+    assert lim.n_active > 0 and lim.t_active[0] >= 15.0 - 1e-9  # the deadline cut at t = 15 s
     lo, hi = lim.k_eff_free
     # the method sees k ~ 1 where the model holds; with the orientation task on (weight 10, the
     # shipped controllers) the position loop's effective gain on free ticks is 1.00-1.09 measured
     assert 0.95 < lo <= hi < 1.15
     k = lim.k_eff[lim.active]
-    assert np.nanmin(k) < lo                                       # ... and not while a limit is active
+    assert np.nanmin(k) < lo  # ... and not while a limit is active
     assert lim.k_eff_active_min < 0.1 and lim.bandwidth_effective < lim.bandwidth_nominal
     assert lim.err_sim_active > 0.05 and lim.err_model_active > 0.05
     k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
-    assert lim.err_restart_diff_max < 0.1 * lim.err_sim[k_rel]    # recovery: linear again
+    assert lim.err_restart_diff_max < 0.1 * lim.err_sim[k_rel]  # recovery: linear again
     assert lim.err_plateau == pytest.approx(lim.plateau_predicted, rel=0.2)
     assert lim.tail_rate_measured > 0 and lim.tail_rate_model > 0
 
 
 def test_quiet_run_has_no_active_limit():
     from wbc_dmp.robot import load_ur5
-    from wbc_dmp.sim.experiments import controller_config, make_loop, experiments
+    from wbc_dmp.sim.experiments import controller_config, experiments, make_loop
 
     e = experiments()["E-3"]
     log = make_loop(125.0).run(e.deadline, 2.0)

@@ -1,11 +1,12 @@
 """Claims of paper section III-C / eq (21), checked numerically (wbc_dmp.analysis.stability)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import control as ct
 from hypothesis import given, settings, strategies as st
 
+import control as ct
 from wbc_dmp.analysis.stability import (
     check_contraction,
     check_lyapunov,
@@ -75,8 +76,11 @@ def test_paper_P_exact_for_all_positive_gains(K, D, tau):
 
 @pytest.mark.parametrize(
     "K, D, tau, word",
-    [(-100.0, 20.0, 1.0, "not positive definite"), (100.0, -20.0, 1.0, "not Hurwitz"),
-     (100.0, 20.0, -1.0, "no Lyapunov function")],
+    [
+        (-100.0, 20.0, 1.0, "not positive definite"),
+        (100.0, -20.0, 1.0, "not Hurwitz"),
+        (100.0, 20.0, -1.0, "no Lyapunov function"),
+    ],
 )
 def test_lyapunov_check_fails_for_unstable_cases(K, D, tau, word):
     r = check_lyapunov(K, D, tau)
@@ -191,8 +195,7 @@ def test_steady_tracking_error_matches_rollout(tau, reading):
     K, D = K_SIM, D_of(K_SIM)
     c = np.array([0.05, -0.02])
     g = lambda t: np.array([1.0, 1.0]) + c * t
-    r = rollout_linear_dmp(6 * tau, 0.02, K, D, [0.0, 0.0], g, tau=tau, reading=reading,
-                           goal_dot=lambda t: c)
+    r = rollout_linear_dmp(6 * tau, 0.02, K, D, [0.0, 0.0], g, tau=tau, reading=reading, goal_dot=lambda t: c)
     err = r.goal[-1] - r.x[-1]
     np.testing.assert_allclose(err, steady_state_tracking_error(K, D, tau, c, reading), atol=1e-6)
     if reading == "consistent":
@@ -236,8 +239,17 @@ def test_goal_faster_than_limit_fails_the_checkers():
     out = {}
     for reading, factor in (("printed", 1.2), ("printed", 0.8), ("consistent", 1.2)):
         c = np.array([factor * lim, 0.0])
-        r = rollout_linear_dmp(25.0, 0.01, K, D, [0.0, 0.0], lambda t, c=c: np.array([1.0, 1.0]) + c * t,
-                               tau=tau, reading=reading, goal_dot=lambda t, c=c: c)
+        r = rollout_linear_dmp(
+            25.0,
+            0.01,
+            K,
+            D,
+            [0.0, 0.0],
+            lambda t, c=c: np.array([1.0, 1.0]) + c * t,
+            tau=tau,
+            reading=reading,
+            goal_dot=lambda t, c=c: c,
+        )
         err = np.linalg.norm(r.goal[-1] - r.x[-1])
         dc = check_lyapunov_decay(r.t, r.s, r.tau, r.x, r.v, r.goal, K, D, goal_dot=r.goal_dot)
         out[(reading, factor)] = (err, dc)
@@ -319,8 +331,12 @@ def test_perturb_execution_displaces_a_copy_only(demo2):
     c.step(DT, 2.0)
     ex.step(DT, 2.0)
     assert not np.allclose(c.x, ex.x)
-    for kw, word in ((dict(dx=[0.1]), "dx"), (dict(dv=[np.nan, 0.0]), "dv"), (dict(ds=0.5), "ds"),
-                     (dict(ds=-1.0), "ds")):
+    for kw, word in (
+        (dict(dx=[0.1]), "dx"),
+        (dict(dv=[np.nan, 0.0]), "dv"),
+        (dict(ds=0.5), "ds"),
+        (dict(ds=-1.0), "ds"),
+    ):
         with pytest.raises(ValueError, match=word):
             perturb_execution(ex, **kw)
 
@@ -331,7 +347,7 @@ def test_phase_displacement_invalidates_the_cached_forcing(demo2):
     a = perturb_execution(ex, ds=-0.1)
     b = perturb_execution(ex, ds=-0.1)
     b.position._Fa_valid = True  # what a helper that forgot to reset the cache would leave
-    b.position._y_phase = b.s   # ... with the cache claiming to be current
+    b.position._y_phase = b.s  # ... with the cache claiming to be current
     a.step(DT, 2.0)
     b.step(DT, 2.0)
     assert not np.allclose(a.x, b.x, atol=1e-9)
@@ -352,12 +368,13 @@ def test_exact_step_double_contracts_at_the_model_rate():
 def test_negative_damping_step_is_not_contracting():
     K, D = K_SIM, D_of(K_SIM)
     pair = [LinearStep(K, -D, 1.0, [0.0], [1.0]), LinearStep(K, -D, 1.0, [0.01], [1.0])]
-    mc = measure_contraction(run_ensemble(pair, DT, 1.0, 1.0), K, D)   # the analysis assumes D > 0
+    mc = measure_contraction(run_ensemble(pair, DT, 1.0, 1.0), K, D)  # the analysis assumes D > 0
     assert not mc.contracting and not mc.agrees and mc.measured_rate < 0
     assert "below the certificate" in mc.reason
     # told the step's own gains, the paper's P is indefinite: no certificate at all
-    nd = measure_contraction(run_ensemble([LinearStep(K, -D, 1.0, [0.0], [1.0]),
-                                           LinearStep(K, -D, 1.0, [0.01], [1.0])], DT, 1.0, 1.0), K, -D)
+    nd = measure_contraction(
+        run_ensemble([LinearStep(K, -D, 1.0, [0.0], [1.0]), LinearStep(K, -D, 1.0, [0.01], [1.0])], DT, 1.0, 1.0), K, -D
+    )
     assert not nd.holds and "not positive definite" in nd.reason
 
 
@@ -384,7 +401,7 @@ def test_real_step_contracts_like_the_model(demo2, tau_update, displacement):
     assert mc.holds, mc.reason
     assert abs(mc.measured_rate - mc.predicted_rate) < 0.05 * mc.predicted_rate
     if "ds" not in displacement:
-        assert mc.t_start == pytest.approx(1.0)   # same phase: (20) governs the difference at once
+        assert mc.t_start == pytest.approx(1.0)  # same phase: (20) governs the difference at once
         assert mc.measured_rate == pytest.approx(mc.predicted_rate, rel=1e-6)
 
 
@@ -425,8 +442,9 @@ def test_phase_contraction_held_versus_feedback(demo2):
     tt = np.arange(w.sum()) * DT + fb.t_start
     slope = np.polyfit(tt - tt[0], np.log(np.sqrt(T_hat - tt)), 1)[0]
     assert fb.measured_rate == pytest.approx(-slope, rel=1e-6)
-    np.testing.assert_allclose(phase_model(0.5, 0.0, [0.0, 1.0], 4.0, "feedback", deadline=2.0),
-                               [0.5, 0.5 / np.sqrt(2.0)])
+    np.testing.assert_allclose(
+        phase_model(0.5, 0.0, [0.0, 1.0], 4.0, "feedback", deadline=2.0), [0.5, 0.5 / np.sqrt(2.0)]
+    )
     np.testing.assert_allclose(phase_model(0.5, 0.0, [0.0, 0.375], 4.0, "held", tau0=1.0), [0.5, 0.25])
     with pytest.raises(ValueError, match="tau_model"):
         phase_model(0.5, 0.0, [0.0], 4.0, "sometimes")
@@ -440,7 +458,7 @@ def test_tau_update_option(demo2):
     prof = lambda t: 2.0 if t < 0.9 else 1.0  # noqa: E731
     a = _dmp(demo2).rollout(DT, deadline=prof)
     b = _dmp(demo2, tau_update="every_step").rollout(DT, deadline=prof)
-    np.testing.assert_allclose(b.x, a.x, atol=1e-9)   # unperturbed: the same tau up to round-off
+    np.testing.assert_allclose(b.x, a.x, atol=1e-9)  # unperturbed: the same tau up to round-off
     np.testing.assert_allclose(b.tau, a.tau, rtol=1e-9)
     assert a.final_time == b.final_time
 

@@ -1,5 +1,6 @@
 """The benchmark entry points run and report what they claim (timings are not asserted, except
 one loose ratio)."""
+
 from __future__ import annotations
 
 import pytest
@@ -13,8 +14,7 @@ from wbc_dmp.sim import bench_tick
 def test_tick_benchmark_reports_stages_baseline_and_realtime(tmp_path):
     res = bench_tick.measure(n_ticks=500)
     assert res["n"] >= 500
-    assert set(res["stages"]) == {"sense", "dmp", "limits", "kinematics", "task", "qp_data", "solve", "decode",
-                                  "tick"}
+    assert set(res["stages"]) == {"sense", "dmp", "limits", "kinematics", "task", "qp_data", "solve", "decode", "tick"}
     med, p99 = res["tick"]
     assert 0 < med <= p99
     assert res["realtime"] > 1.0
@@ -26,7 +26,7 @@ def test_tick_benchmark_reports_stages_baseline_and_realtime(tmp_path):
         assert "ratio baseline / compiled" in table
     else:
         assert res["baseline"] is None and "numpy glue" in table
-    assert 0.05 < res["fresh"].mean() < 0.2            # 60 Hz samples at 500 Hz ticks: ~12 %
+    assert 0.05 < res["fresh"].mean() < 0.2  # 60 Hz samples at 500 Hz ticks: ~12 %
     bench_tick.plot(res, tmp_path / "hist.png")
     assert (tmp_path / "hist.png").stat().st_size > 10_000
 

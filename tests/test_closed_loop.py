@@ -1,4 +1,5 @@
 """The DMP on the simulated UR5 in closed loop: limits, faults, and the experiments' timing."""
+
 import math
 
 import numpy as np
@@ -121,7 +122,7 @@ def test_jump_of_1m_is_reacquired_and_the_reference_stays_followable(robot):
     own = np.max(np.linalg.norm(log.ref_xdd[~k], axis=1))
     assert own < 0.5
     assert np.max(np.linalg.norm(log.ref_xdd[k], axis=1)) <= bound + own
-    assert np.nanmax(log.tracking_error()) < 0.002    # and the arm follows it
+    assert np.nanmax(log.tracking_error()) < 0.002  # and the arm follows it
 
 
 def test_reappearing_target_is_reacquired_after_the_tracker_was_lost(robot):
@@ -157,7 +158,7 @@ def test_unreachable_target_is_projected_and_the_arm_settles_without_chatter(rob
     ev = log.frontend
     assert ev.target_unreachable == 0.0
     goal = log.goal_used[-1]
-    assert np.linalg.norm(goal - [1.5, 0.0, 0.3]) > 0.5          # projected, well inside
+    assert np.linalg.norm(goal - [1.5, 0.0, 0.3]) > 0.5  # projected, well inside
     # arrives near the closest reachable point, then rests there: within ~1 s no chatter
     d = np.linalg.norm(log.tool - goal, axis=1)
     k_arr = int(np.argmax(d < 0.005))

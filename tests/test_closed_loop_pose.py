@@ -1,6 +1,7 @@
 """The full pose in closed loop: a full-pose DMP (position + unit quaternion on one clock) tracked by
 the QP's position and orientation PIDs, on the shipped full-pose demonstration and on one with a
 110 deg turn; the summary's orientation columns; ``wbc-dmp run --csv``."""
+
 import csv
 import math
 
@@ -42,13 +43,14 @@ def test_full_pose_closed_loop_tracks_the_orientation_and_arrives(robot, turn110
     om = dmp.orientation
     placed = np.array(quat_mul(quat_mul(om.goal_demo, quat_conj(om.q0_demo)), log.q0_tool))
     assert abs(float(placed @ log.goal_orientation)) == pytest.approx(1.0, abs=1e-12)
-    assert math.degrees(2 * math.acos(min(1.0, abs(float(log.q0_tool @ log.goal_orientation))))) == \
-        pytest.approx(turn_deg, abs=1e-3)
+    assert math.degrees(2 * math.acos(min(1.0, abs(float(log.q0_tool @ log.goal_orientation))))) == pytest.approx(
+        turn_deg, abs=1e-3
+    )
     # the tool turns with the DMP (measured: 0.06 / 0.11 deg) and is within the DMP's own mu ball of
     # the goal orientation at the final time (measured: 0.39 / 0.71 deg; mu = 1 % of the turn)
     assert row["max_orientation_tracking_error_deg"] < 0.3
     assert row["final_orientation_error_deg"] <= dmp.config.mu * turn_deg + 0.05
-    assert row["max_orientation_error_deg"] == pytest.approx(turn_deg, abs=0.5)   # it did turn
+    assert row["max_orientation_error_deg"] == pytest.approx(turn_deg, abs=0.5)  # it did turn
     # position as before: sub-millimetre tracking, and the full-pose DMP arrives on time
     assert row["max_tracking_error_m"] < 1e-3
     assert abs(row["arrival_error"]) <= 0.1
@@ -75,7 +77,7 @@ def test_run_csv_writes_the_summary_row(tmp_path, capsys):
     with out.open() as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == SUMMARY_HEADER and len(rows) == 2
-    row = dict(zip(rows[0], rows[1]))
+    row = dict(zip(rows[0], rows[1], strict=False))
     assert row["experiment"] == "E-3" and float(row["control_rate_hz"]) == 60.0
     assert int(row["limit_violations"]) == 0
     assert 0.0 <= float(row["final_orientation_error_deg"]) < 1.0
@@ -92,7 +94,7 @@ def test_orientation_tracking_is_the_same_in_both_builds(robot):
     for c in ctrls:
         c.reset(robot.q0)
     ref = ex.reference()
-    for k in range(50):
+    for _ in range(50):
         ex.step(0.002, 10.0, out=ref)
         q = np.asarray(robot.q0) + 0.01 * rng.standard_normal(6)
         v = 0.1 * rng.standard_normal(6)
@@ -108,16 +110,16 @@ def test_orientation_tracking_is_the_same_in_both_builds(robot):
 def test_replay_turns_the_tool_frame_triad(tmp_path):
     """The offline replay carries a triad at the tool point whose quaternion track is the tool's."""
     from test_viz_scene import _commands
-    from wbc_dmp.viz import load_ur5 as viz_ur5
-    from wbc_dmp.viz import write_replay_html
     from wbc_dmp.dmp.orientation import quat_exp
+    from wbc_dmp.viz import load_ur5 as viz_ur5, write_replay_html
 
     t = np.linspace(0, 1, 101)
     q = np.zeros((101, 6))
     pts = np.c_[np.linspace(0.3, 0.5, 101), np.zeros(101), np.linspace(0.2, 0.4, 101)]
-    Q = np.array([quat_exp((0.0, 0.0, 0.5 * math.radians(90.0) * u)) for u in t])   # 90 deg about z
-    rep = write_replay_html(tmp_path / "r.html", *viz_ur5(), t, q, reference=pts, tool=pts, tool_q=Q,
-                            reference_q=Q, fps=20)
+    Q = np.array([quat_exp((0.0, 0.0, 0.5 * math.radians(90.0) * u)) for u in t])  # 90 deg about z
+    rep = write_replay_html(
+        tmp_path / "r.html", *viz_ur5(), t, q, reference=pts, tool=pts, tool_q=Q, reference_q=Q, fps=20
+    )
     cmds = _commands(rep.path.read_text())
     objs = {c["path"] for c in cmds if c["type"] == "set_object"}
     assert any(p.endswith("/overlay/tool_frame") for p in objs)
@@ -125,7 +127,10 @@ def test_replay_turns_the_tool_frame_triad(tmp_path):
     clips = {a["path"]: a["clip"] for c in cmds if c["type"] == "set_animation" for a in c["animations"]}
     clip = next(c for p, c in clips.items() if p.endswith("/overlay/tool_frame"))
     tracks = {tr["name"]: tr for tr in clip["tracks"]}
-    last = tracks[".quaternion"]["keys"][-1]["value"] if ".quaternion" in tracks else \
-        next(tr for n, tr in tracks.items() if "quaternion" in n)["keys"][-1]["value"]
+    last = (
+        tracks[".quaternion"]["keys"][-1]["value"]
+        if ".quaternion" in tracks
+        else next(tr for n, tr in tracks.items() if "quaternion" in n)["keys"][-1]["value"]
+    )
     # three.js order (x, y, z, w): the last key is the 90 deg turn about z
     np.testing.assert_allclose(last, [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)], atol=1e-9)

@@ -3,6 +3,7 @@
 The reference here is a minimum-jerk Cartesian path generated in the test (a DMP is plugged
 in by the closed-loop runner, wbc_dmp.sim).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -63,9 +64,18 @@ def run(robot, ref, T_end, config=None, q0=None, v0=None):
         q, v = plant.q, plant.v
         x_r, xd_r, xdd_r = ref(t)
         ctrl.compute(q, v, x_r, xd_r, xdd_r, dt, out=tau)
-        for key, val in (("t", t), ("q", q), ("v", v), ("tau", tau.copy()),
-                         ("x", robot.tool_position(q)), ("x_ref", x_r), ("status", int(ctrl.status)),
-                         ("qdd", ctrl.qdd), ("lo", ctrl.bounds.lo.copy()), ("hi", ctrl.bounds.hi.copy())):
+        for key, val in (
+            ("t", t),
+            ("q", q),
+            ("v", v),
+            ("tau", tau.copy()),
+            ("x", robot.tool_position(q)),
+            ("x_ref", x_r),
+            ("status", int(ctrl.status)),
+            ("qdd", ctrl.qdd),
+            ("lo", ctrl.bounds.lo.copy()),
+            ("hi", ctrl.bounds.hi.copy()),
+        ):
             log[key].append(val)
         plant.step_to(t + dt, tau)
     return Run(**{k: np.array(v) for k, v in log.items()}, plant=plant)
@@ -76,13 +86,15 @@ def assert_limits_held(robot, r: Run, *, q_tol=1e-3):
     crossed a hard limit, and the controller's margined position/velocity limits held."""
     L, H = robot.limits, robot.hard_limits
     assert np.all(np.isfinite(r.tau)), "a NaN/inf torque left the controller"
-    assert np.all(np.abs(r.tau) <= L.tau_max + 1e-9), \
+    assert np.all(np.abs(r.tau) <= L.tau_max + 1e-9), (
         f"torque ratio {np.max(np.abs(r.tau) / L.tau_max):.4f} of the margined limit"
+    )
     rec = r.plant.record
     assert not rec.any_violation, f"plant limit violation: {rec.summary()}"
     assert rec.nonfinite_commands == 0 and not rec.saturated_commands.any()
-    assert np.all(np.abs(r.v) <= L.v_max * (1 + 1e-3)), \
+    assert np.all(np.abs(r.v) <= L.v_max * (1 + 1e-3)), (
         f"speed ratio {np.max(np.abs(r.v) / L.v_max):.4f} of the margined limit"
+    )
     assert np.all(r.q <= L.q_max + q_tol) and np.all(r.q >= L.q_min - q_tol)
     assert np.all(np.abs(r.v) <= H.v_max)
 
@@ -107,6 +119,7 @@ def test_smooth_reference_with_orientation_task(robot):
     err = np.linalg.norm(r.x - r.x_ref, axis=1)
     assert err.max() < 3e-3
     import pinocchio as pin
+
     R_end = robot.tool_placement(r.q[-1]).rotation
     assert np.linalg.norm(pin.log3(R0.T @ R_end)) < 0.05, "the tool orientation should stay near its start"
 
@@ -160,7 +173,7 @@ def test_position_limit_binds_and_holds(robot):
         p = 10 * s**3 - 15 * s**4 + 6 * s**5
         pd = (30 * s**2 - 60 * s**3 + 30 * s**4) / T if t < T else 0.0
         pdd = (60 * s - 180 * s**2 + 120 * s**3) / T**2 if t < T else 0.0
-        dphi = 1.6                                  # would take the pan 0.8 rad past the limit
+        dphi = 1.6  # would take the pan 0.8 rad past the limit
         phi, w, wd = phi0 + dphi * p, dphi * pd, dphi * pdd
         c, sn = np.cos(phi), np.sin(phi)
         x = np.array([r_xy * c, r_xy * sn, x0[2]])

@@ -1,4 +1,5 @@
 """controllers/tsid.toml <-> TsidConfig."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -59,19 +60,22 @@ def test_bad_value_in_file_names_file_and_key(tmp_path):
     assert str(p) in str(ei.value)
 
 
-@pytest.mark.parametrize("make, name", [
-    (lambda: TsidConfig(dt=0.0), "TsidConfig.dt"),
-    (lambda: TsidConfig(dt=1.0), "TsidConfig.dt"),
-    (lambda: TaskWeights(position=0.0), "TaskWeights.position"),
-    (lambda: TaskWeights(orientation=-1.0), "TaskWeights.orientation"),
-    (lambda: TaskWeights(posture=0.0), "TaskWeights.posture"),
-    (lambda: PostureConfig(kp=-1.0), "PostureConfig.kp"),
-    (lambda: OrientationConfig(kd=float("inf")), "OrientationConfig.kd"),
-    (lambda: SolverConfig(eps_abs=0.0), "SolverConfig.eps_abs"),
-    (lambda: SolverConfig(max_iter=0), "SolverConfig.max_iter"),
-    (lambda: SolverConfig(max_iter=True), "SolverConfig.max_iter"),
-    (lambda: replace(TsidConfig(), pid="fast"), "TsidConfig.pid"),
-])
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: TsidConfig(dt=0.0), "TsidConfig.dt"),
+        (lambda: TsidConfig(dt=1.0), "TsidConfig.dt"),
+        (lambda: TaskWeights(position=0.0), "TaskWeights.position"),
+        (lambda: TaskWeights(orientation=-1.0), "TaskWeights.orientation"),
+        (lambda: TaskWeights(posture=0.0), "TaskWeights.posture"),
+        (lambda: PostureConfig(kp=-1.0), "PostureConfig.kp"),
+        (lambda: OrientationConfig(kd=float("inf")), "OrientationConfig.kd"),
+        (lambda: SolverConfig(eps_abs=0.0), "SolverConfig.eps_abs"),
+        (lambda: SolverConfig(max_iter=0), "SolverConfig.max_iter"),
+        (lambda: SolverConfig(max_iter=True), "SolverConfig.max_iter"),
+        (lambda: replace(TsidConfig(), pid="fast"), "TsidConfig.pid"),
+    ],
+)
 def test_bad_values_raise_naming_the_argument(make, name):
     with pytest.raises(ValueError, match=name.replace(".", r"\.")):
         make()

@@ -1,5 +1,6 @@
 """The compiled per-tick arithmetic (wbc_dmp.control._glue) against the numpy reference path:
 same QP data, same torques, same fault handling, tick after tick."""
+
 from __future__ import annotations
 
 import os
@@ -28,8 +29,9 @@ def _pair(robot, orientation=0.0, **kw):
 def test_ci_builds_the_compiled_module():
     """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
     if not os.environ.get("CI") and tsid._glue is None:
-        pytest.skip("wbc_dmp.control._glue is not built here (no C compiler or Python headers?); "
-                    "outside CI it is optional")
+        pytest.skip(
+            "wbc_dmp.control._glue is not built here (no C compiler or Python headers?); outside CI it is optional"
+        )
     assert tsid._glue is not None, "wbc_dmp.control._glue was not built (no C compiler or Python headers?)"
     assert tsid.ACCELERATED
 
@@ -82,7 +84,7 @@ def test_faults_match(robot):
         assert ref_ctrl.status == fast.status == expected
         np.testing.assert_allclose(tb, ta, rtol=1e-9, atol=1e-9)
         assert np.all(np.isfinite(tb))
-    np.testing.assert_array_equal(fast.pid.integral, I0)   # bad references never reach the integral
+    np.testing.assert_array_equal(fast.pid.integral, I0)  # bad references never reach the integral
     # lists and integer arrays are accepted like by the numpy path; wrong shapes name the argument
     tb = fast.compute(list(q), [0] * 6, x, z, z)
     assert np.all(np.isfinite(tb))
@@ -156,13 +158,16 @@ def test_unusual_layouts_are_copied_not_misread(robot):
     """Byte-swapped, strided and packed inputs give the numpy path's torques (the compiled path
     reads only native float64 at whole-element strides; anything else is copied first)."""
     ref_ctrl, fast = _pair(robot)
-    rec = np.zeros(6, dtype=[("q", "<f8"), ("pad", "i4")])   # packed: stride 12 bytes
+    rec = np.zeros(6, dtype=[("q", "<f8"), ("pad", "i4")])  # packed: stride 12 bytes
     for q, v, x, xd, xdd in _sample_states(robot, 6, seed=15):
         rec["q"] = q
         ref = np.stack([x, xd, xdd])
         ta = ref_ctrl.compute(q, v, x, xd, xdd)
-        for qq, vv, rr in ((q.astype(">f8"), v, ref), (rec["q"], v[::-1][::-1], ref.T.copy().T),
-                           (list(q), v.astype(np.float32).astype(float), ref.astype(">f8"))):
+        for qq, vv, rr in (
+            (q.astype(">f8"), v, ref),
+            (rec["q"], v[::-1][::-1], ref.T.copy().T),
+            (list(q), v.astype(np.float32).astype(float), ref.astype(">f8")),
+        ):
             tb = fast.compute_stacked(qq, vv, rr)
             np.testing.assert_allclose(tb, ta, rtol=1e-6, atol=1e-6)
             fast.pid.reset()
@@ -177,7 +182,7 @@ def test_unusual_layouts_are_copied_not_misread(robot):
 
 
 @needs_glue
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")   # numpy's overflow warnings on absurd values
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow warnings on absurd values
 def test_overflowing_but_finite_state_is_not_a_fault_on_either_path(robot):
     """Finiteness is per element: huge finite values whose sum overflows are not called NaN."""
     ref_ctrl, fast = _pair(robot)

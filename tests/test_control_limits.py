@@ -1,11 +1,11 @@
 """Joint position/velocity limits -> acceleration bounds (wbc_dmp.control.limits)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from wbc_dmp.control import JointAccelerationBounds, acceleration_bounds, is_viable
 from wbc_dmp.robot import braking_torque_bounds, load_ur5
@@ -21,8 +21,12 @@ def robot():
 @pytest.fixture(scope="module")
 def lim(robot):
     L = robot.limits
-    return dict(q_min=np.array(L.q_min), q_max=np.array(L.q_max), v_max=np.array(L.v_max),
-                brake_accel=np.array(robot.brake_accel))
+    return dict(
+        q_min=np.array(L.q_min),
+        q_max=np.array(L.q_max),
+        v_max=np.array(L.v_max),
+        brake_accel=np.array(robot.brake_accel),
+    )
 
 
 def _bounds(q, v, lim, dt=DT):
@@ -87,8 +91,7 @@ def test_recursive_feasibility_of_the_double_integrator(j, x0, v0, seed):
     robot = _ROBOT
     L = robot.limits
     q_min, q_max, v_max, b = L.q_min[j], L.q_max[j], L.v_max[j], robot.brake_accel[j]
-    lim1 = dict(q_min=np.array([q_min]), q_max=np.array([q_max]), v_max=np.array([v_max]),
-                brake_accel=np.array([b]))
+    lim1 = dict(q_min=np.array([q_min]), q_max=np.array([q_max]), v_max=np.array([v_max]), brake_accel=np.array([b]))
     q = np.array([q_min + (x0 + 1.0) / 2.0 * (q_max - q_min)])
     v = np.array([v0 * v_max])
     if not is_viable(q, v, **lim1)[0]:
@@ -111,9 +114,9 @@ def test_crossing_bounds_resolve_towards_braking(lim):
     b = lim["brake_accel"]
     q = 0.5 * (lim["q_min"] + lim["q_max"])
     v = np.zeros(6)
-    q[2] = lim["q_max"][2] + 0.3           # past the upper limit
-    v[2] = -1.5 * lim["v_max"][2]          # and over-speed downwards
-    q[3] = lim["q_min"][3] - 0.3           # mirror image on another joint
+    q[2] = lim["q_max"][2] + 0.3  # past the upper limit
+    v[2] = -1.5 * lim["v_max"][2]  # and over-speed downwards
+    q[3] = lim["q_min"][3] - 0.3  # mirror image on another joint
     v[3] = 1.5 * lim["v_max"][3]
     lo, hi = _bounds(q, v, lim)
     for j, sign in ((2, +1.0), (3, -1.0)):
@@ -153,6 +156,7 @@ def test_braking_acceleration_is_achievable_within_the_torque_limits(robot):
     assert worst > 0.5, "the estimate should not be absurdly conservative"
     # and a QP forcing the hardest braking on every joint at once stays feasible
     import proxsuite
+
     data = robot.create_data()
     for _ in range(200):
         q = rng.uniform(-np.pi, np.pi, 6)

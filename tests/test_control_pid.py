@@ -1,4 +1,5 @@
 """Cartesian PID law (wbc_dmp.control.pid)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +9,7 @@ from wbc_dmp.control import CartesianPid, PidConfig
 
 
 def test_law_matches_the_equation():
-    cfg = PidConfig(kp=(100.0, 200.0, 300.0), kd=(10.0, 20.0, 30.0), ki=(5.0, 6.0, 7.0),
-                    integral_limit=(1.0, 1.0, 1.0))
+    cfg = PidConfig(kp=(100.0, 200.0, 300.0), kd=(10.0, 20.0, 30.0), ki=(5.0, 6.0, 7.0), integral_limit=(1.0, 1.0, 1.0))
     pid = CartesianPid(cfg)
     rng = np.random.default_rng(0)
     I = np.zeros(3)
@@ -27,7 +27,7 @@ def test_anti_windup_clamp_and_recovery():
     cfg = PidConfig(kp=(0.0,) * 3, kd=(0.0,) * 3, ki=(100.0,) * 3, integral_limit=(0.01, 0.02, 0.03))
     pid = CartesianPid(cfg)
     z = np.zeros(3)
-    for _ in range(10000):                       # 20 s of a 1 m error
+    for _ in range(10000):  # 20 s of a 1 m error
         a = pid.update(z, z, np.array([1.0, -1.0, 1.0]), z, z, 0.002)
     np.testing.assert_allclose(pid.integral, [0.01, -0.02, 0.03])
     np.testing.assert_allclose(a, [1.0, -2.0, 3.0])

@@ -1,5 +1,6 @@
 """The TSID QP: agreement with independent solvers, kinematics against finite differences,
 problem data, fallbacks."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -47,8 +48,12 @@ def _sample_states(robot, n, seed):
 def _active(p, x, tol=1e-6):
     """Number of active box and torque constraints at x."""
     tau_rows = p.C @ x
-    return int(np.sum(np.abs(x - p.l_box) < tol) + np.sum(np.abs(x - p.u_box) < tol)
-               + np.sum(np.abs(tau_rows - p.l) < tol) + np.sum(np.abs(tau_rows - p.u) < tol))
+    return int(
+        np.sum(np.abs(x - p.l_box) < tol)
+        + np.sum(np.abs(x - p.u_box) < tol)
+        + np.sum(np.abs(tau_rows - p.l) < tol)
+        + np.sum(np.abs(tau_rows - p.u) < tol)
+    )
 
 
 @pytest.mark.parametrize("orientation", [0.0, 0.1])
@@ -85,6 +90,7 @@ def test_warm_started_proxqp_agrees_with_independent_solver(robot, solver, orien
 def test_agreement_along_a_trajectory_near_limits(robot):
     """Consecutive ticks (the warm start's real use) of a stiff reference near the limits."""
     from wbc_dmp.robot import Plant
+
     ctrl = TsidController(robot)
     plant = Plant(robot)
     ctrl.reset(plant.q)
@@ -214,7 +220,7 @@ def test_nonfinite_reference_brakes(robot):
     assert ctrl.status == TickStatus.BRAKE
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= robot.limits.tau_max)
     assert np.all(np.sign(ctrl.qdd) == -np.sign(v)), "braking must oppose the motion"
-    np.testing.assert_array_equal(ctrl.pid.integral, integral)   # integral not polluted
+    np.testing.assert_array_equal(ctrl.pid.integral, integral)  # integral not polluted
     ctrl.compute(q, v, _x(robot, q), np.full(3, np.inf), np.zeros(3))
     assert ctrl.status == TickStatus.BRAKE
     # and it recovers
@@ -237,6 +243,7 @@ def test_nonfinite_state_holds_gravity_compensation(robot):
 def test_solver_failure_chain(robot, monkeypatch):
     """Warm failure -> cold retry; cold failure -> relaxed; relaxed failure -> brake."""
     import proxsuite
+
     infeasible = proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
     ctrl = TsidController(robot)
     q, v = robot.q0.copy(), np.full(6, 0.3)
@@ -271,11 +278,11 @@ def test_really_infeasible_problem_takes_the_closest_feasible_path(robot):
     """A braking acceleration the drives cannot deliver makes the bounds and the torque limits
     inconsistent for a fast joint near its limit: ProxQP must report it, the controller must
     end up on the relaxed or braking path, and the torque must stay finite and within limits."""
-    fast = load_ur5(brake_accel=500.0)           # deliberately not achievable
+    fast = load_ur5(brake_accel=500.0)  # deliberately not achievable
     ctrl = TsidController(fast)
     q = fast.q0.copy()
     v = np.zeros(6)
-    q[1] = fast.limits.q_max[1] + 0.05          # past the margined limit: the bound asks for -500 rad/s²
+    q[1] = fast.limits.q_max[1] + 0.05  # past the margined limit: the bound asks for -500 rad/s²
     v[1] = 2.5
     args = (q, v, _x(fast, q), np.zeros(3), np.zeros(3))
     ctrl.compute(q, np.zeros(6), _x(fast, q), np.zeros(3), np.zeros(3))
@@ -346,7 +353,7 @@ def test_stacked_reference_gives_the_same_torque(robot, orientation):
     for q, v, x, xd, xdd in _sample_states(robot, 20, seed=5):
         ta = a.compute(q, v, x, xd, xdd)
         tb = b.compute_stacked(q, v, np.stack([x, xd, xdd]))
-        np.testing.assert_allclose(tb, ta, rtol=1e-9, atol=1e-9)   # rounding apart (SIMD alignment)
+        np.testing.assert_allclose(tb, ta, rtol=1e-9, atol=1e-9)  # rounding apart (SIMD alignment)
         assert a.status == b.status
     np.testing.assert_allclose(b.pid.integral, a.pid.integral, rtol=1e-12, atol=1e-15)
     with pytest.raises(ValueError, match="ref must have shape"):

@@ -1,4 +1,5 @@
 """Demonstration files (``t,x,y,z`` / ``t,x,y,z,qw,qx,qy,qz``): every problem named, sign flips undone."""
+
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ from wbc_dmp.dmp.orientation import UNIT_NORM_TOL
 from wbc_dmp.sim.demos import REACH_POSE_CSV, load_demo, load_pose_demo, reach_pose_demo
 
 POSE = "t,x,y,z,qw,qx,qy,qz"
-ROWS = ["{t},{x},0.1,0.2,1,0,0,0".format(t=1.0 + 0.1 * k, x=0.01 * k) for k in range(6)]
+ROWS = [f"{1.0 + 0.1 * k},{0.01 * k},0.1,0.2,1,0,0,0" for k in range(6)]
 
 
 def _file(tmp_path, header, rows):
@@ -20,22 +21,39 @@ def _file(tmp_path, header, rows):
     return p
 
 
-@pytest.mark.parametrize("header, rows, message", [
-    ("t,x,y", [r.split(",", 3)[0] + ",0,0" for r in ROWS], r"missing column\(s\) z"),
-    ("t,x,y,z,speed", [r[:-8] + ",1" for r in ROWS], r"extra column\(s\) 'speed'"),
-    ("t,x,y,z,qw,qx,qy", ROWS, r"missing column\(s\) qz"),
-    ("t,y,x,z", [",".join(r.split(",")[:4]) for r in ROWS], "columns must be in the order t,x,y,z"),
-    (POSE, ROWS[:3] + ["1.3,0.03,0.1,0.2,1,0,0"] + ROWS[4:], "rows must have 8 fields like the header: line 5 has 7"),
-    (POSE, ROWS[:2] + ["1.2,abc,0.1,0.2,1,0,0,0"] + ROWS[3:], "not a number: line 4 column x: 'abc'"),
-    (POSE, ROWS[:2] + ["1.2,nan,0.1,0.2,1,0,0,0"] + ROWS[3:], r"non-finite values \(NaN or inf\): line 4 column x"),
-    (POSE, ROWS[:2] + ["1.1,0.02,0.1,0.2,1,0,0,0"] + ROWS[3:], "duplicate times: t = 1.1 at lines 3 and 4"),
-    (POSE, ROWS[:2] + ["1.05,0.02,0.1,0.2,1,0,0,0"] + ROWS[3:], r"times must increase: line 4 \(t = 1.05 after 1.1\)"),
-    (POSE, ROWS[:2] + ["1.2,0.02,0.1,0.2,0.9,0,0,0"] + ROWS[3:],
-     rf"quaternions must have unit norm \(within {UNIT_NORM_TOL}\): line 4 \(\|q\| = 0.9\)"),
-    (POSE, ROWS[:4], r"4 sample\(s\); a demonstration needs at least 5"),
-    (POSE, [r.replace(f",{0.01 * k}," if k else ",0.0,", ",0.5,") for k, r in enumerate(ROWS)],
-     rf"start and end are 0 m apart; at least {MIN_DISPLACEMENT} m is needed"),
-])
+@pytest.mark.parametrize(
+    "header, rows, message",
+    [
+        ("t,x,y", [r.split(",", 3)[0] + ",0,0" for r in ROWS], r"missing column\(s\) z"),
+        ("t,x,y,z,speed", [r[:-8] + ",1" for r in ROWS], r"extra column\(s\) 'speed'"),
+        ("t,x,y,z,qw,qx,qy", ROWS, r"missing column\(s\) qz"),
+        ("t,y,x,z", [",".join(r.split(",")[:4]) for r in ROWS], "columns must be in the order t,x,y,z"),
+        (
+            POSE,
+            ROWS[:3] + ["1.3,0.03,0.1,0.2,1,0,0"] + ROWS[4:],
+            "rows must have 8 fields like the header: line 5 has 7",
+        ),
+        (POSE, ROWS[:2] + ["1.2,abc,0.1,0.2,1,0,0,0"] + ROWS[3:], "not a number: line 4 column x: 'abc'"),
+        (POSE, ROWS[:2] + ["1.2,nan,0.1,0.2,1,0,0,0"] + ROWS[3:], r"non-finite values \(NaN or inf\): line 4 column x"),
+        (POSE, ROWS[:2] + ["1.1,0.02,0.1,0.2,1,0,0,0"] + ROWS[3:], "duplicate times: t = 1.1 at lines 3 and 4"),
+        (
+            POSE,
+            ROWS[:2] + ["1.05,0.02,0.1,0.2,1,0,0,0"] + ROWS[3:],
+            r"times must increase: line 4 \(t = 1.05 after 1.1\)",
+        ),
+        (
+            POSE,
+            ROWS[:2] + ["1.2,0.02,0.1,0.2,0.9,0,0,0"] + ROWS[3:],
+            rf"quaternions must have unit norm \(within {UNIT_NORM_TOL}\): line 4 \(\|q\| = 0.9\)",
+        ),
+        (POSE, ROWS[:4], r"4 sample\(s\); a demonstration needs at least 5"),
+        (
+            POSE,
+            [r.replace(f",{0.01 * k}," if k else ",0.0,", ",0.5,") for k, r in enumerate(ROWS)],
+            rf"start and end are 0 m apart; at least {MIN_DISPLACEMENT} m is needed",
+        ),
+    ],
+)
 def test_each_problem_has_its_own_message(tmp_path, header, rows, message):
     with pytest.raises(ValueError, match=message):
         read_demo(_file(tmp_path, header, rows))
@@ -62,9 +80,9 @@ def test_missing_file_and_empty_file(tmp_path):
 def test_sign_flips_are_undone_and_small_norm_errors_normalised(tmp_path):
     t, Y, Q = reach_pose_demo(turn_deg=120.0)
     Qf = Q.copy()
-    Qf[::7] *= -1.0            # q and -q: the same rotation, a flip every 7 samples
+    Qf[::7] *= -1.0  # q and -q: the same rotation, a flip every 7 samples
     Qf[3] *= 1.0 + 0.5 * UNIT_NORM_TOL
-    p = write_demo(tmp_path / "flips.csv", t + 3.0, Y, Qf)   # any start time
+    p = write_demo(tmp_path / "flips.csv", t + 3.0, Y, Qf)  # any start time
     t2, Y2, Q2 = read_demo(p)
     np.testing.assert_allclose(t2, t + 3.0, atol=1e-9)
     assert np.all(np.einsum("ij,ij->i", Q2[1:], Q2[:-1]) > 0.0)

@@ -1,11 +1,21 @@
 """DMP core: learning, phase systems, temporal laws, moving goals, integration accuracy."""
+
 import math
 
 import numpy as np
 import pytest
 
-from wbc_dmp.dmp import (Dmp, DmpConfig, Discretisation, ExponentialPhase, GoalEstimator,
-                         PolynomialPhase, Reference, goal_estimate, rotodilation)
+from wbc_dmp.dmp import (
+    Discretisation,
+    Dmp,
+    DmpConfig,
+    ExponentialPhase,
+    GoalEstimator,
+    PolynomialPhase,
+    Reference,
+    goal_estimate,
+    rotodilation,
+)
 from wbc_dmp.sim.scenarios import rotated_sinusoid, step
 
 DT = 0.01
@@ -38,7 +48,7 @@ def test_reproduces_demonstration_under_constant_deadline(dmp, demo):
 def test_reproduces_3d_demonstration(demo):
     t = np.linspace(0, 3.0, 301)
     p = t / 3.0
-    Y = np.stack([0.4 * p, 0.2 * np.sin(np.pi * p), 0.3 * p ** 2], axis=1)
+    Y = np.stack([0.4 * p, 0.2 * np.sin(np.pi * p), 0.3 * p**2], axis=1)
     for system in ("exponential", "polynomial"):
         run = Dmp.fit(t, Y, system=system).rollout(DT, deadline=3.0, t_end=3.0)
         assert rmse(run.x, Y) < 0.005
@@ -93,6 +103,7 @@ def test_literal_polynomial_reading_stalls_at_one():
 def test_discretisation_matches_matrix_exponential():
     from scipy.integrate import quad_vec
     from scipy.linalg import expm
+
     K, D = 1000.0, 2 * math.sqrt(1000.0)
     for h in (1e-4, 0.01, 0.3, 5.0):
         for KD in ((K, D), (K, 10.0), (K, 100.0)):
@@ -195,8 +206,7 @@ def test_moving_goal_is_reached(demo):
     gv = np.tile([0.2, 0.1], (n, 1))
     goal = np.array([1.0, 1.0]) + np.cumsum(np.vstack([[0, 0], gv[:-1] * DT]), axis=0)
     for system in ("exponential", "polynomial"):
-        run = Dmp.fit(t, Y, system=system).rollout(DT, deadline=2.0, goal=goal, goal_velocity=gv,
-                                                   t_end=(n - 1) * DT)
+        run = Dmp.fit(t, Y, system=system).rollout(DT, deadline=2.0, goal=goal, goal_velocity=gv, t_end=(n - 1) * DT)
         assert run.converged, system
         err = np.linalg.norm(run.x - goal, axis=1)
         # it keeps following the goal after convergence (measured: 1 mm poly, 4 mm exp at 3.99 s)
@@ -204,7 +214,7 @@ def test_moving_goal_is_reached(demo):
         if system == "polynomial":
             # measured: converges at 1.99 s
             assert run.final_time == pytest.approx(2.0, abs=0.05)
-            assert np.max(err[int(2.1 / DT):]) < 0.01
+            assert np.max(err[int(2.1 / DT) :]) < 0.01
 
 
 def test_rotated_and_scaled_goal_keeps_shape(demo):
@@ -304,9 +314,22 @@ def test_bad_demonstration_raises(kwargs, msg):
         Dmp.fit(kwargs["t"], kwargs["Y"])
 
 
-@pytest.mark.parametrize("field,value", [("n_kernels", 1), ("K", 0.0), ("K", -1.0), ("D", -2.0),
-                                         ("alpha", 0.0), ("delta", -0.1), ("delta", 1.5), ("k_tau", 0.0),
-                                         ("mu", float("nan")), ("system", "cubic"), ("law", "magic")])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("n_kernels", 1),
+        ("K", 0.0),
+        ("K", -1.0),
+        ("D", -2.0),
+        ("alpha", 0.0),
+        ("delta", -0.1),
+        ("delta", 1.5),
+        ("k_tau", 0.0),
+        ("mu", float("nan")),
+        ("system", "cubic"),
+        ("law", "magic"),
+    ],
+)
 def test_bad_config_raises_naming_the_argument(field, value):
     with pytest.raises(ValueError, match=field):
         DmpConfig(**{field: value})
@@ -317,8 +340,16 @@ def test_incompatible_law_raises():
         DmpConfig(system="exponential", law="polynomial")
 
 
-@pytest.mark.parametrize("dt,deadline,name", [(0.0, 2.0, "dt"), (-0.01, 2.0, "dt"), (0.01, float("nan"), "deadline"),
-                                              (0.01, 0.0, "deadline"), (0.01, -1.0, "deadline")])
+@pytest.mark.parametrize(
+    "dt,deadline,name",
+    [
+        (0.0, 2.0, "dt"),
+        (-0.01, 2.0, "dt"),
+        (0.01, float("nan"), "deadline"),
+        (0.01, 0.0, "deadline"),
+        (0.01, -1.0, "deadline"),
+    ],
+)
 def test_bad_step_arguments_raise(demo, dt, deadline, name):
     ex = Dmp.fit(*demo).start()
     with pytest.raises(ValueError, match=name):
@@ -354,10 +385,8 @@ def test_printed_16_stalls_short_of_the_goal(demo):
 
 def test_literal_and_direct_readings_acceleration_matches_finite_difference(demo):
     t, Y = demo
-    for kw in (dict(system="polynomial", tau_reading="literal"),
-               dict(system="exponential", tau_response="direct")):
-        run = Dmp.fit(t, Y, **kw).rollout(DT, deadline=lambda tt: 2.0 + 0.8 * min(max(tt - 0.3, 0.0), 1.0),
-                                          t_end=1.8)
+    for kw in (dict(system="polynomial", tau_reading="literal"), dict(system="exponential", tau_response="direct")):
+        run = Dmp.fit(t, Y, **kw).rollout(DT, deadline=lambda tt: 2.0 + 0.8 * min(max(tt - 0.3, 0.0), 1.0), t_end=1.8)
         fd = (run.xd[2:] - run.xd[:-2]) / (2 * DT)
         k = slice(35, 125)  # inside the ramp: away from its kinks at 0.3 s and 1.3 s
         scale = np.max(np.abs(run.xdd[k]))
@@ -421,7 +450,7 @@ def test_copies_of_a_running_execution_are_independent_and_exact(system):
     import pickle
 
     t = np.linspace(0.0, 2.0, 201)
-    Y = np.stack([t, np.sin(t), 0.5 * t ** 2], axis=1)
+    Y = np.stack([t, np.sin(t), 0.5 * t**2], axis=1)
     ex = Dmp.fit(t, Y, system=system).start(2.0)
     ref = Reference.zeros(3)
     for _ in range(30):
@@ -451,7 +480,7 @@ def test_reference_rows_stay_views_of_their_block_or_the_block_is_dropped():
     assert dataclasses.replace(ref, x=np.ones(3)).block is None
     # a row reassigned after construction never corrupts the execution's own state
     t = np.linspace(0.0, 1.0, 101)
-    Y = np.stack([t, t ** 2, np.sin(t)], axis=1)
+    Y = np.stack([t, t**2, np.sin(t)], axis=1)
     ex_a, ex_b = (Dmp.fit(t, Y).start(1.0) for _ in range(2))
     ra, rb = Reference.zeros(3), Reference.zeros(3)
     rb.x = np.full(3, 7.0)
@@ -465,10 +494,10 @@ def test_goal_estimator_never_raises_on_odd_dtypes():
     est = GoalEstimator(3)
     assert not est.update(0.0, np.array([1.0, None, 2.0], dtype=object))
     assert est.faults.nonfinite == 1
-    assert est.update(0.1, np.array(["1", "2", "3"]))          # numeric strings convert, as before
+    assert est.update(0.1, np.array(["1", "2", "3"]))  # numeric strings convert, as before
     np.testing.assert_array_equal(est.position, [1.0, 2.0, 3.0])
     assert est.update(0.2, np.array([1, 2, 3], dtype=np.int64))
-    est.velocity_cutoff_hz = math.inf                          # attributes are read at each update
+    est.velocity_cutoff_hz = math.inf  # attributes are read at each update
     assert est.update(0.3, np.array([1.0, 2.0, 3.03]))
     assert est.velocity[2] == pytest.approx(0.3)
 
@@ -476,7 +505,7 @@ def test_goal_estimator_never_raises_on_odd_dtypes():
 def test_goal_whose_squared_norm_overflows_is_a_fault():
     """A goal is usable when |g|^2 is finite: 1e200 m is refused (held) like NaN, 1e100 m is not."""
     t = np.linspace(0.0, 1.0, 101)
-    Y = np.stack([t, t ** 2, np.sin(t)], axis=1)
+    Y = np.stack([t, t**2, np.sin(t)], axis=1)
     ex = Dmp.fit(t, Y).start(1.0)
     for g in (np.array([1e200, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0])):
         ex.step(0.01, 1.0, goal=g)

@@ -1,13 +1,13 @@
 """The unit-quaternion DMP on the shared clock: properties, the tau-dot term, goal changes, and the
 cross-check against movement_primitives' CartesianDMP."""
+
 import copy
 import math
 import pickle
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from test_dmp_properties import deadline_profiles, profile_fn
 from wbc_dmp.dmp import Dmp, OrientationReference, Reference
@@ -23,14 +23,19 @@ def pose_demo(turn_deg=120.0, axis=(0.3, -0.5, 1.0), wobble=0.3, duration=2.0, q
     rest), from ``q_start``."""
     t = np.linspace(0.0, duration, int(round(duration / DT)) + 1)
     p = t / duration
-    Y = np.stack([p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p),
-                  0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1)
+    Y = np.stack(
+        [p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p), 0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1
+    )
     a = np.asarray(axis, float) / np.linalg.norm(axis)
     side = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
     side /= np.linalg.norm(side)
     half = 0.5 * math.radians(turn_deg)
-    Q = np.array([quat_mul(quat_exp(tuple(half * pk * a + 0.5 * wobble * math.sin(math.pi * pk) ** 2 * side)), q_start)
-                  for pk in p])
+    Q = np.array(
+        [
+            quat_mul(quat_exp(tuple(half * pk * a + 0.5 * wobble * math.sin(math.pi * pk) ** 2 * side)), q_start)
+            for pk in p
+        ]
+    )
     return t, Y, Q
 
 
@@ -83,7 +88,7 @@ def test_omega_is_the_derivative_of_q_and_omega_dot_carries_the_tau_dot_term():
     W = angular_velocity(run.t, run.q)
     assert np.max(np.abs(W[3:-3] - run.w[3:-3])) <= 2e-3 * np.max(np.abs(run.w))
     fd = np.gradient(run.w, run.t, axis=0)
-    m = (run.t > 0.05) & (run.t < 0.95)   # inside the ramp, away from its kinks
+    m = (run.t > 0.05) & (run.t < 0.95)  # inside the ramp, away from its kinks
     err = np.max(np.abs(fd[m] - run.wd[m]))
     taudot = np.gradient(run.tau, run.t)
     without = run.wd + (run.w * run.tau[:, None]) * taudot[:, None] / run.tau[:, None] ** 2
@@ -114,7 +119,7 @@ def test_q_and_minus_q_are_the_same_goal_and_the_home_orientation_has_no_flip():
     dmp = Dmp.fit(t, Y, orientation=Q)
     a = dmp.rollout(DT, goal_orientation=Q[-1], q0=HOME_ORIENTATION)
     b = dmp.rollout(DT, goal_orientation=-Q[-1], q0=-np.asarray(HOME_ORIENTATION))
-    ang = [angle_between(p, q) for p, q in zip(a.q, b.q)]
+    ang = [angle_between(p, q) for p, q in zip(a.q, b.q, strict=False)]
     assert max(ang) < 1e-7
     for run in (a, b):
         assert np.all(np.einsum("ij,ij->i", run.q[1:], run.q[:-1]) > 0.0)

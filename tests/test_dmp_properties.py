@@ -1,8 +1,8 @@
 """Property tests over random deadline profiles, and the comparison with a peer library."""
+
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from wbc_dmp.dmp import Dmp
 from wbc_dmp.sim.scenarios import rotated_sinusoid
@@ -39,6 +39,7 @@ def profile_fn(T0, changes):
             if t >= t_c - 1e-9:
                 T = T_new
         return T
+
     return f
 
 

@@ -1,4 +1,5 @@
 """Deadline feasibility: the two bounds on hand-computable paths, their order, the supervisor in the loop."""
+
 import math
 
 import numpy as np
@@ -6,8 +7,13 @@ import pytest
 
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.sim import feasibility as F
-from wbc_dmp.sim.experiments import (SUMMARY_HEADER, parse_deadline_profile, run_experiment, summary_row,
-                                     write_summary_csv)
+from wbc_dmp.sim.experiments import (
+    SUMMARY_HEADER,
+    parse_deadline_profile,
+    run_experiment,
+    summary_row,
+    write_summary_csv,
+)
 
 pytest.importorskip("toppra")
 
@@ -75,8 +81,10 @@ def test_topp_never_exceeds_uniform_on_random_paths(robot, seed):
 
     rng = np.random.default_rng(seed)
     s = np.linspace(0.0, 2.0, 40)
-    Q = np.array(robot.q0) + sum(rng.normal(0, 0.4, 6)[None, :] * np.sin((k + 1) * np.pi * s / 2.0 + rng.uniform(0, 6))[:, None]
-                                 / (k + 1) for k in range(3))
+    Q = np.array(robot.q0) + sum(
+        rng.normal(0, 0.4, 6)[None, :] * np.sin((k + 1) * np.pi * s / 2.0 + rng.uniform(0, 6))[:, None] / (k + 1)
+        for k in range(3)
+    )
     path = toppra.SplineInterpolator(s, Q)
     grid = np.linspace(0.0, 2.0, 80)
     lim = F.JointLimitSet.of_robot(robot, a_max=20.0)
@@ -210,7 +218,7 @@ def test_cli_run_writes_the_summary_csv(tmp_path, capsys):
     out = tmp_path / "run.csv"
     assert main(["run", "stress", "--deadline", "0:40,15:3", "--csv", str(out)]) == 0
     head, vals = out.read_text().splitlines()
-    row = dict(zip(head.split(","), vals.split(",")))
+    row = dict(zip(head.split(","), vals.split(","), strict=False))
     assert row["deadline_feasible"] == "False" and float(row["flag_time"]) == pytest.approx(15.0, abs=0.05)
     assert 15.0 < float(row["earliest_feasible_time"]) < 20.0
 
@@ -241,8 +249,9 @@ def test_a_slow_ramp_costs_one_check_and_changes_nothing():
 
 @pytest.mark.slow
 def test_a_check_beside_the_loop_flags_after_its_latency():
-    log = run_experiment("stress", 125.0, deadline_policy="feasible",
-                         supervisor_config=F.SupervisorConfig(latency=0.04))
+    log = run_experiment(
+        "stress", 125.0, deadline_policy="feasible", supervisor_config=F.SupervisorConfig(latency=0.04)
+    )
     assert log.flag_time == pytest.approx(15.04, abs=0.01)
     k = int(round(15.0 * 125))
     assert log.deadline[k] == 40.0 and log.deadline[k + 5] == pytest.approx(log.earliest_feasible_time)

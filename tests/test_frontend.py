@@ -1,4 +1,5 @@
 """The tracker front-end: estimator, (22) and its derivative, faults, governor, workspace."""
+
 import math
 
 import numpy as np
@@ -41,7 +42,7 @@ def test_kalman_velocity_converges_and_its_stated_noise_gain_holds(estimator):
             if k > 400:
                 errs.append(fe.velocity - [0.02, -0.01, 0.0])
     errs = np.array(errs)
-    assert np.max(np.abs(errs.mean(axis=0))) < 1e-3          # no lag on a ramp
+    assert np.max(np.abs(errs.mean(axis=0))) < 1e-3  # no lag on a ramp
     std = errs.std(axis=0).mean()
     stated = TrackerFrontEnd(3, cfg).velocity_noise_std()
     assert 0.6 * stated < std < 1.5 * stated, (std, stated)
@@ -56,22 +57,23 @@ def test_kalman_matches_filterpy_on_the_same_samples(estimator):
     xs = ramp(300, seed=3)
     kfs = []
     for i in range(3):
-        if estimator == "kalman_ca":   # white jerk of spectral density q
+        if estimator == "kalman_ca":  # white jerk of spectral density q
             kf = filterpy.KalmanFilter(dim_x=3, dim_z=1)
             kf.F = np.array([[1, DT, DT * DT / 2], [0, 1, DT], [0, 0, 1]])
             kf.H = np.array([[1.0, 0, 0]])
-            kf.Q = cfg.jerk_psd * np.array([[DT ** 5 / 20, DT ** 4 / 8, DT ** 3 / 6],
-                                            [DT ** 4 / 8, DT ** 3 / 3, DT ** 2 / 2], [DT ** 3 / 6, DT ** 2 / 2, DT]])
+            kf.Q = cfg.jerk_psd * np.array(
+                [[DT**5 / 20, DT**4 / 8, DT**3 / 6], [DT**4 / 8, DT**3 / 3, DT**2 / 2], [DT**3 / 6, DT**2 / 2, DT]]
+            )
             kf.x = np.array([[xs[0, i]], [0.0], [0.0]])
-            kf.P = np.diag([cfg.noise_std ** 2, cfg.speed_prior ** 2, cfg.accel_prior ** 2])
-        else:                          # white acceleration of spectral density q
+            kf.P = np.diag([cfg.noise_std**2, cfg.speed_prior**2, cfg.accel_prior**2])
+        else:  # white acceleration of spectral density q
             kf = filterpy.KalmanFilter(dim_x=2, dim_z=1)
             kf.F = np.array([[1, DT], [0, 1]])
             kf.H = np.array([[1.0, 0]])
-            kf.Q = cfg.accel_psd * np.array([[DT ** 3 / 3, DT ** 2 / 2], [DT ** 2 / 2, DT]])
+            kf.Q = cfg.accel_psd * np.array([[DT**3 / 3, DT**2 / 2], [DT**2 / 2, DT]])
             kf.x = np.array([[xs[0, i]], [0.0]])
-            kf.P = np.diag([cfg.noise_std ** 2, cfg.speed_prior ** 2])
-        kf.R = np.array([[cfg.noise_std ** 2]])
+            kf.P = np.diag([cfg.noise_std**2, cfg.speed_prior**2])
+        kf.R = np.array([[cfg.noise_std**2]])
         kfs.append(kf)
     fe.sample(0.0, xs[0])
     for k in range(1, len(xs)):
@@ -99,9 +101,12 @@ def test_the_velocity_fed_to_21_is_the_derivative_of_the_goal_used(prediction):
     if prediction == "eq22":
         k = goal_estimate_gain(20.0, 40.0)
         j = np.argmin(np.abs(t - 20.0))
-        np.testing.assert_allclose(g[j], np.asarray([0.4, 0.0, 0.2]) + t[j] * np.array([0.02, -0.01, 0.0])
-                                   + k * np.array([0.02, -0.01, 0.0]), atol=2e-4)
-    else:   # reaches the target at the deadline already moving with it
+        np.testing.assert_allclose(
+            g[j],
+            np.asarray([0.4, 0.0, 0.2]) + t[j] * np.array([0.02, -0.01, 0.0]) + k * np.array([0.02, -0.01, 0.0]),
+            atol=2e-4,
+        )
+    else:  # reaches the target at the deadline already moving with it
         j = np.argmin(np.abs(t - 40.0))
         np.testing.assert_allclose(gd[j - 1], [0.02, -0.01, 0.0], atol=1e-3)
 
@@ -118,8 +123,8 @@ def test_a_1m_jump_is_reacquired_without_a_velocity_from_the_jump():
         vmax = max(vmax, float(np.linalg.norm(fe.velocity)))
     ev = fe.events
     assert ev.reacquisitions == 1 and ev.faults.jumps == FrontEndConfig().reacquire_samples
-    assert not any(accepted[150:150 + FrontEndConfig().reacquire_samples - 1])
-    assert vmax < 0.05                                   # the target moves at 0.022 m/s
+    assert not any(accepted[150 : 150 + FrontEndConfig().reacquire_samples - 1])
+    assert vmax < 0.05  # the target moves at 0.022 m/s
     assert fe.position[1] == pytest.approx(xs[-1, 1], abs=0.002)
 
 
@@ -142,7 +147,7 @@ def test_bad_samples_never_raise_and_are_counted():
         fe.tick(k * DT, DT, 40.0)
     fe.sample(math.nan, [0.4, 0, 0.2])
     f = fe.events.faults
-    assert f.missing == 1 and f.nonfinite == 3 and f.bad_time == 1 and f.jumps == 1   # 1e308: finite, a jump
+    assert f.missing == 1 and f.nonfinite == 3 and f.bad_time == 1 and f.jumps == 1  # 1e308: finite, a jump
     assert np.all(np.isfinite(fe.goal))
 
 
@@ -178,7 +183,7 @@ def test_governor_bounds_the_goals_acceleration_and_speed_after_a_jump():
         if abs(t - j * DT) < dt / 2:
             fe.sample(j * DT, xs[j])
         fe.tick(t, dt, 40.0)
-        if not gs or fe._gcd != vs[-1] or fe._gc != gs[-1]:   # an integration step of the filter
+        if not gs or fe._gcd != vs[-1] or fe._gc != gs[-1]:  # an integration step of the filter
             ts.append(t)
             gs.append(list(fe._gc))
             vs.append(list(fe._gcd))
@@ -186,7 +191,7 @@ def test_governor_bounds_the_goals_acceleration_and_speed_after_a_jump():
     a = np.diff(v, axis=0) / np.diff(t)[:, None]
     assert np.max(np.linalg.norm(v, axis=1)) <= cfg.goal_speed_max + 1e-9
     assert np.max(np.linalg.norm(a, axis=1)) <= cfg.goal_accel_max * (1 + 1e-6)
-    np.testing.assert_allclose(g[-1], xs[-1], atol=1e-4)      # and it gets there
+    np.testing.assert_allclose(g[-1], xs[-1], atol=1e-4)  # and it gets there
 
 
 def test_goal_acceleration_gain_closed_form_and_numeric():
@@ -194,7 +199,7 @@ def test_goal_acceleration_gain_closed_form_and_numeric():
     assert goal_acceleration_gain(K) == pytest.approx(1 + 2 * math.exp(-2))
     near = goal_acceleration_gain(K, 2 * math.sqrt(K) * (1 + 1e-4))
     assert near == pytest.approx(1 + 2 * math.exp(-2), rel=1e-3)
-    assert goal_acceleration_gain(K, 0.5 * math.sqrt(K)) > 1.5    # under-damped: larger gain
+    assert goal_acceleration_gain(K, 0.5 * math.sqrt(K)) > 1.5  # under-damped: larger gain
 
 
 def test_dmp_follows_a_governed_goal_within_the_stated_acceleration_bound():
@@ -229,9 +234,14 @@ def test_dmp_follows_a_governed_goal_within_the_stated_acceleration_bound():
 
 
 def test_config_errors_name_the_argument():
-    for kw, name in [(dict(estimator="ekf"), "estimator"), (dict(feedback="x"), "feedback"),
-                     (dict(lost_timeout=0.0), "lost_timeout"), (dict(reacquire_samples=0), "reacquire_samples"),
-                     (dict(goal_accel_max=-1.0), "goal_accel_max"), (dict(prediction="none2"), "prediction")]:
+    for kw, name in [
+        (dict(estimator="ekf"), "estimator"),
+        (dict(feedback="x"), "feedback"),
+        (dict(lost_timeout=0.0), "lost_timeout"),
+        (dict(reacquire_samples=0), "reacquire_samples"),
+        (dict(goal_accel_max=-1.0), "goal_accel_max"),
+        (dict(prediction="none2"), "prediction"),
+    ]:
         with pytest.raises(ValueError, match=name):
             FrontEndConfig(**kw)
     with pytest.raises(ValueError, match="d must"):
@@ -245,12 +255,12 @@ def test_external_goal_estimate_uses_the_goal_as_given():
     b = a.with_config(goal_estimate="external")
     ea, eb = a.start(2.0), b.start(2.0)
     gd = np.array([0.1, 0.0])
-    for k in range(50):   # a measurement that moves: (22) is re-evaluated on each new one
+    for k in range(50):  # a measurement that moves: (22) is re-evaluated on each new one
         g = np.array([1.1 + 1e-3 * k, 0.9])
         ea.step(0.01, 2.0, g, gd)
         eb.step(0.01, 2.0, g, gd)
-    np.testing.assert_array_equal(eb.goal, g)            # used as it is
-    assert not np.allclose(ea.goal, g)                   # (22) moved it
+    np.testing.assert_array_equal(eb.goal, g)  # used as it is
+    assert not np.allclose(ea.goal, g)  # (22) moved it
     with pytest.raises(ValueError, match="K"):
         a.with_config(K=10.0)
 
@@ -261,12 +271,12 @@ def test_clock_faults_neither_freeze_nor_raise():
     for k, x in enumerate(xs):
         t = k * DT
         if k == 60:
-            assert not fe.sample(1000.0, x)          # stamped far in the future: rejected
-            assert not fe.sample(1e70, x)            # ... without an overflow
+            assert not fe.sample(1000.0, x)  # stamped far in the future: rejected
+            assert not fe.sample(1e70, x)  # ... without an overflow
         fe.sample(t, x)
         fe.tick(t, DT, 40.0)
     assert fe.events.faults.bad_time == 2 and not fe.lost
-    np.testing.assert_allclose(fe.position, xs[-1], atol=1e-3)   # still tracking
+    np.testing.assert_allclose(fe.position, xs[-1], atol=1e-3)  # still tracking
     assert np.linalg.norm(fe.velocity - [0.02, -0.01, 0.0]) < 2e-3
 
 
@@ -275,7 +285,7 @@ def test_a_constant_sensor_latency_is_not_silence():
     xs = ramp(600)
     for k, x in enumerate(xs):
         t = k * DT
-        fe.sample(t - 0.2, x)                        # every sample 0.2 s old (> lost_timeout)
+        fe.sample(t - 0.2, x)  # every sample 0.2 s old (> lost_timeout)
         fe.tick(t, DT, 40.0)
     assert fe.events.lost_count == 0 and fe.events.reacquisitions == 0
     assert np.linalg.norm(fe.velocity - [0.02, -0.01, 0.0]) < 2e-3
@@ -295,8 +305,9 @@ def test_repeated_outlier_frames_do_not_start_a_track():
     np.testing.assert_allclose(fe.position, xs[-1], atol=1e-3)
 
 
-@pytest.mark.parametrize("deadline, dt", [(math.nan, DT), (math.inf, DT), (0.0, DT), (-1.0, DT), (40.0, math.nan),
-                                          (40.0, 0.0)])
+@pytest.mark.parametrize(
+    "deadline, dt", [(math.nan, DT), (math.inf, DT), (0.0, DT), (-1.0, DT), (40.0, math.nan), (40.0, 0.0)]
+)
 def test_bad_deadline_or_tick_length_holds_the_goal(deadline, dt):
     fe = TrackerFrontEnd(3)
     xs = ramp(120)
@@ -319,11 +330,11 @@ def test_the_derivative_includes_a_moving_deadline():
     last = -1
     for k in range(int(40.0 / dt)):
         t = k * dt
-        j = int(t / DT + 1e-9)                        # samples due by the tick, as the runner polls them
+        j = int(t / DT + 1e-9)  # samples due by the tick, as the runner polls them
         if j > last:
             fe.sample(j * DT, xs[j])
             last = j
-        fe.tick(t, dt, 30.0 + 0.5 * t)               # the deadline moves at 0.5 s/s
+        fe.tick(t, dt, 30.0 + 0.5 * t)  # the deadline moves at 0.5 s/s
         ts.append(t)
         gs.append(fe.goal.copy())
         gds.append(fe.goal_velocity.copy())

@@ -1,5 +1,6 @@
 """Packaging: the shipped data found in a checkout, a wheel and a zip; the sdist and wheel contents;
 the version in one place; a user's own demonstration (``wbc-dmp run --demo FILE``)."""
+
 from __future__ import annotations
 
 import ast
@@ -60,8 +61,11 @@ def test_data_path_errors_name_the_argument():
 
 def test_setup_copies_the_same_folders():
     tree = ast.parse((ROOT / "setup.py").read_text())
-    value = next(n.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                 and any(getattr(t, "id", None) == "DATA_FOLDERS" for t in n.targets))
+    value = next(
+        n.value
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and any(getattr(t, "id", None) == "DATA_FOLDERS" for t in n.targets)
+    )
     assert ast.literal_eval(value) == FOLDERS
 
 
@@ -86,19 +90,22 @@ def test_run_with_own_demo(tmp_path, capsys):
     own = save_demo(tmp_path / "my_reach.csv", t, Y + np.array([0.0, 0.05, -0.02]))
     loop = make_loop(demo=own)
     np.testing.assert_allclose(loop.dmp.goal_demo, Y[-1] + [0.0, 0.05, -0.02])
-    assert experiment_dmp(str(own)).forcing is loop.dmp.forcing   # the same learned DMP (run-time options aside)
+    assert experiment_dmp(str(own)).forcing is loop.dmp.forcing  # the same learned DMP (run-time options aside)
     assert main(["run", "E-3", "--rate", "60", "--demo", str(own)]) == 0
-    head, values = capsys.readouterr().out.splitlines()[-2:]   # the rounded one-row summary table
+    head, values = capsys.readouterr().out.splitlines()[-2:]  # the rounded one-row summary table
     assert dict(zip(head.split(), values.split(), strict=True))["limit_violations"] == "0"
 
 
-@pytest.mark.parametrize("content, message", [
-    (None, "--demo: path: no demonstration file at"),
-    ("t,x,y,z\n0,1,a,3\n", "--demo: bad.csv: not a number: line 2 column y: 'a'; 1 sample.*at least 5"),
-    ("t,x,y\n0,1,2\n1,2,3\n", "--demo: bad.csv: missing column.s. z .the header must be t,x,y,z or t,x,y,z,qw"),
-    ("t,x,y,z\n0,1,2,3\n", "--demo: bad.csv: 1 sample.s.; a demonstration needs at least 5"),
-    ("t,x,y,z\n", "--demo: bad.csv: 0 sample.s.; a demonstration needs at least 5"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (None, "--demo: path: no demonstration file at"),
+        ("t,x,y,z\n0,1,a,3\n", "--demo: bad.csv: not a number: line 2 column y: 'a'; 1 sample.*at least 5"),
+        ("t,x,y\n0,1,2\n1,2,3\n", "--demo: bad.csv: missing column.s. z .the header must be t,x,y,z or t,x,y,z,qw"),
+        ("t,x,y,z\n0,1,2,3\n", "--demo: bad.csv: 1 sample.s.; a demonstration needs at least 5"),
+        ("t,x,y,z\n", "--demo: bad.csv: 0 sample.s.; a demonstration needs at least 5"),
+    ],
+)
 def test_bad_demo_is_a_one_line_usage_error(tmp_path, capsys, content, message):
     bad = tmp_path / "bad.csv"
     if content is not None:
@@ -125,16 +132,44 @@ def built(tmp_path_factory):
     if not _can_build_wheel_offline():
         pytest.skip("building a wheel without the network needs the `wheel` package or setuptools >= 70.1")
     tmp = tmp_path_factory.mktemp("dist")
-    name = subprocess.run([sys.executable, "-c", "import sys; from setuptools import build_meta as b; "
-                           "print(b.build_sdist(sys.argv[1]))", str(tmp)],
-                          cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
+    name = (
+        subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from setuptools import build_meta as b; print(b.build_sdist(sys.argv[1]))",
+                str(tmp),
+            ],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        .stdout.strip()
+        .splitlines()[-1]
+    )
     sdist = tmp / name
     with tarfile.open(sdist) as tar:
         tar.extractall(tmp / "src", **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     (src,) = (tmp / "src").iterdir()
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-                    "-w", str(tmp / "wheel"), str(src)], check=True, capture_output=True, text=True,
-                   env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"})
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(tmp / "wheel"),
+            str(src),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"},
+    )
     (wheel,) = (tmp / "wheel").glob("wbc_dmp-*.whl")
     return sdist, wheel
 
@@ -144,8 +179,15 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
     sdist, _ = built
     with tarfile.open(sdist) as tar:
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    need = {"setup.py", "pyproject.toml", "MANIFEST.in", "README.md", "wbc_dmp/control/_glue.c",
-            "wbc_dmp/py.typed", "wbc_dmp/_resources.py"}
+    need = {
+        "setup.py",
+        "pyproject.toml",
+        "MANIFEST.in",
+        "README.md",
+        "wbc_dmp/control/_glue.c",
+        "wbc_dmp/py.typed",
+        "wbc_dmp/_resources.py",
+    }
     need |= {f"{folder}/{name}" for folder in FOLDERS for name in shipped(folder)}
     assert need <= names, sorted(need - names)
     assert not any(n.endswith((".so", ".pyc")) or n.startswith("wbc_dmp/_data") for n in names)
@@ -164,15 +206,24 @@ def test_wheel_carries_the_data_and_finds_it_from_a_zip(built, tmp_path):
     assert not any(n.startswith(("models/", "controllers/", "tests/")) for n in names)
     assert f"\nVersion: {wbc_dmp.__version__}\n" in meta
     # the wheel itself on sys.path (zipimport): every shipped file is found and read
-    code = ("import wbc_dmp, wbc_dmp._resources as r\n"
-            "assert '.whl' in wbc_dmp.__file__, wbc_dmp.__file__\n"
-            "for f in r.FOLDERS:\n"
-            "    for n in r.data_files(f):\n"
-            "        print(f, n, r.data_path(f, n).stat().st_size)\n"
-            "from wbc_dmp.sim.experiments import controller_config, experiment_dmp\n"
-            "print(controller_config(125.0).dt, experiment_dmp().goal_demo.shape)\n")
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True, capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(wheel)}).stdout.splitlines()
-    assert out[:-1] == [f"{folder} {name} {(ROOT / folder / name).stat().st_size}"
-                        for folder in FOLDERS for name in shipped(folder)]
+    code = (
+        "import wbc_dmp, wbc_dmp._resources as r\n"
+        "assert '.whl' in wbc_dmp.__file__, wbc_dmp.__file__\n"
+        "for f in r.FOLDERS:\n"
+        "    for n in r.data_files(f):\n"
+        "        print(f, n, r.data_path(f, n).stat().st_size)\n"
+        "from wbc_dmp.sim.experiments import controller_config, experiment_dmp\n"
+        "print(controller_config(125.0).dt, experiment_dmp().goal_demo.shape)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(wheel)},
+    ).stdout.splitlines()
+    assert out[:-1] == [
+        f"{folder} {name} {(ROOT / folder / name).stat().st_size}" for folder in FOLDERS for name in shipped(folder)
+    ]
     assert out[-1] == "0.008 (3,)"

@@ -1,4 +1,5 @@
 """models/ur5.toml <-> RobotConfig, and load_ur5."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -48,21 +49,24 @@ def test_unknown_key_is_an_error(tmp_path):
         load_robot_config(p)
 
 
-@pytest.mark.parametrize("make, name", [
-    (lambda: LimitMargins(position=0.5), "LimitMargins.position"),
-    (lambda: LimitMargins(velocity=-0.1), "LimitMargins.velocity"),
-    (lambda: LimitMargins(effort=1.0), "LimitMargins.effort"),
-    (lambda: LimitMargins(effort="0.1"), "LimitMargins.effort"),
-    (lambda: BrakingConfig(safety=0.0), "BrakingConfig.safety"),
-    (lambda: BrakingConfig(n_samples=5), "BrakingConfig.n_samples"),
-    (lambda: PlantConfig(dt=0.0), "PlantConfig.dt"),
-    (lambda: PlantConfig(dt=0.1), "PlantConfig.dt"),
-    (lambda: PlantConfig(integrator="euler"), "PlantConfig.integrator"),
-    (lambda: PlantConfig(viscous=(1.0,) * 5), "PlantConfig.viscous"),
-    (lambda: PlantConfig(coulomb=(-1.0,) * 6), r"PlantConfig.coulomb\[0\]"),
-    (lambda: RobotConfig(q0=(0.0,) * 7), "RobotConfig.q0"),
-    (lambda: RobotConfig(tool_frame=""), "RobotConfig.tool_frame"),
-])
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: LimitMargins(position=0.5), "LimitMargins.position"),
+        (lambda: LimitMargins(velocity=-0.1), "LimitMargins.velocity"),
+        (lambda: LimitMargins(effort=1.0), "LimitMargins.effort"),
+        (lambda: LimitMargins(effort="0.1"), "LimitMargins.effort"),
+        (lambda: BrakingConfig(safety=0.0), "BrakingConfig.safety"),
+        (lambda: BrakingConfig(n_samples=5), "BrakingConfig.n_samples"),
+        (lambda: PlantConfig(dt=0.0), "PlantConfig.dt"),
+        (lambda: PlantConfig(dt=0.1), "PlantConfig.dt"),
+        (lambda: PlantConfig(integrator="euler"), "PlantConfig.integrator"),
+        (lambda: PlantConfig(viscous=(1.0,) * 5), "PlantConfig.viscous"),
+        (lambda: PlantConfig(coulomb=(-1.0,) * 6), r"PlantConfig.coulomb\[0\]"),
+        (lambda: RobotConfig(q0=(0.0,) * 7), "RobotConfig.q0"),
+        (lambda: RobotConfig(tool_frame=""), "RobotConfig.tool_frame"),
+    ],
+)
 def test_bad_values_raise_naming_the_argument(make, name):
     with pytest.raises(ValueError, match=name.replace(".", r"\.") if "\\" not in name else name):
         make()
@@ -78,7 +82,7 @@ def test_load_ur5_bad_arguments():
     with pytest.raises(ValueError, match="brake_accel"):
         load_ur5(brake_accel=-1.0)
     with pytest.raises(ValueError, match="q0"):
-        load_ur5(config=RobotConfig(q0=(0.0, 0.0, 3.1, 0.0, 0.0, 0.0)))   # elbow inside the margin
+        load_ur5(config=RobotConfig(q0=(0.0, 0.0, 3.1, 0.0, 0.0, 0.0)))  # elbow inside the margin
     with pytest.raises(ValueError, match="config"):
         load_ur5(config=42)
 
@@ -98,7 +102,7 @@ def test_ur5_limits_come_from_the_model():
     np.testing.assert_allclose(r.limits.q_max, H.q_max - m.position * (H.q_max - H.q_min))
     assert np.all(r.brake_accel > 0)
     with pytest.raises(ValueError):
-        r.q0[0] = 1.0    # read-only
+        r.q0[0] = 1.0  # read-only
     r2 = load_ur5(margins=LimitMargins(effort=0.3))
     np.testing.assert_allclose(r2.limits.tau_max, 0.7 * H.tau_max)
     assert np.all(r2.brake_accel < r.brake_accel), "less torque, less braking"

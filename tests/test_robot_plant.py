@@ -1,4 +1,5 @@
 """The simulated arm (wbc_dmp.robot.Plant)."""
+
 from __future__ import annotations
 
 import math
@@ -21,7 +22,7 @@ def _energy_drift(robot, integrator):
     p = Plant(robot, PlantConfig(integrator=integrator), gravity=False, v=V0)
     E0 = p.energy()
     E = np.empty(2000)
-    for k in range(2000):           # 2 s at 1 kHz, zero torque
+    for k in range(2000):  # 2 s at 1 kHz, zero torque
         p.step()
         E[k] = p.energy()
     assert not p.record.any_violation
@@ -64,7 +65,7 @@ def test_zero_order_hold_and_clock(robot):
     tau = np.array([5.0, 0, 0, 0, 0, 0])
     p.set_torque(tau)
     p.step(3)
-    np.testing.assert_array_equal(p.tau, tau)      # held, not reset
+    np.testing.assert_array_equal(p.tau, tau)  # held, not reset
     # time is a step count: no accumulation drift
     p.reset(robot.q0)
     for k in range(1, 10001):
@@ -85,7 +86,7 @@ def test_nonfinite_torque_is_replaced_by_braking_and_recorded(robot):
     p = Plant(robot, v=np.array([0.5, -0.5, 0.5, 1.0, 1.0, -1.0]))
     p.step_to(0.1, np.zeros(6))
     t_bad = p.t
-    p.step_to(1.5, np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))    # never raises
+    p.step_to(1.5, np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))  # never raises
     assert p.record.nonfinite_commands == 1
     assert p.record.first_nonfinite_command == pytest.approx(t_bad)
     assert np.all(np.isfinite(p.q)) and np.all(np.isfinite(p.tau))
@@ -108,8 +109,7 @@ def test_limit_crossings_are_recorded_not_raised(robot):
     assert np.all(np.isnan(rec.first_velocity_violation[rec.velocity_violations == 0]))
     assert rec.max_velocity_excess[j] > 0.0
     s = rec.summary()
-    assert set(s) >= {"position_violations", "velocity_violations", "first_position_violation",
-                      "nonfinite_commands"}
+    assert set(s) >= {"position_violations", "velocity_violations", "first_position_violation", "nonfinite_commands"}
     p.reset(robot.q0)
     assert not p.record.any_violation
 

@@ -1,4 +1,5 @@
 """The studies on reduced grids: their files, their columns, and the claims that hold."""
+
 import csv
 import math
 
@@ -36,8 +37,14 @@ def test_step_sweep_polynomial_never_worse_than_exponential(sweep_rows):
 
 def test_step_sweep_exponential_error_grows_with_step_time(sweep_rows):
     for after in (1.0, 3.0):
-        rr = sorted((r for r in sweep_rows if r["system"] == "exponential" and r["reading"] == "literal"
-                     and r["deadline_after"] == after), key=lambda r: r["t_step"])
+        rr = sorted(
+            (
+                r
+                for r in sweep_rows
+                if r["system"] == "exponential" and r["reading"] == "literal" and r["deadline_after"] == after
+            ),
+            key=lambda r: r["t_step"],
+        )
         err = [abs(r["final_time"] - after) for r in rr]
         assert err[-1] > err[0] + 0.05
         # non-decreasing up to one control step of jitter
@@ -51,6 +58,7 @@ def test_literal_readings_fail_as_documented(sweep_rows):
 
 def test_scenarios_polynomial_meets_stationary_deadlines():
     from wbc_dmp.sim.scenarios import paper_scenarios
+
     for sc in paper_scenarios().values():
         row = scenarios.simulate("polynomial", "consistent", sc, "stationary", 0)[0]
         assert abs(row["final_time"] - sc.final) <= 0.02, row
@@ -100,8 +108,16 @@ def test_experiments_study_over_two_seeds_writes_the_new_columns(tmp_path):
     rows = read_csv(tmp_path / "experiments" / "summary.csv")
     assert [r["seed"] for r in rows] == ["0", "1"]
     for r in rows:
-        for col in ("phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
-                    "tracker_lost", "target_unreachable", "final_time", "max_tracking_error_m"):
+        for col in (
+            "phase_end_time",
+            "ideal_final_time",
+            "arrival_error",
+            "max_orientation_error_deg",
+            "tracker_lost",
+            "target_unreachable",
+            "final_time",
+            "max_tracking_error_m",
+        ):
             assert col in r
         assert abs(float(r["arrival_error"]) - (float(r["final_time"]) - float(r["ideal_final_time"]))) < 1e-4
     assert "arrival error" in res.report_md

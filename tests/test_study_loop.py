@@ -1,4 +1,5 @@
 """The PID loop model against the simulated UR5, and the loop study's files."""
+
 import pytest
 
 from wbc_dmp.analysis.loop import PIDGains, analyse_loop, compare_step

@@ -1,17 +1,25 @@
 """The peers study on a reduced grid: every method/task row present, finite where supported."""
+
 import math
 import sys
 
 import numpy as np
 import pytest
-from test_studies import read_csv   # the CSV reader the study tests share
 
+from test_studies import read_csv  # the CSV reader the study tests share
 from wbc_dmp.cli import available_studies
 from wbc_dmp.studies import peers
 from wbc_dmp.studies._peers_methods import METHODS, Unsupported, make_methods
 
-NUMERIC = ["shape_error_mm", "max_speed", "max_acceleration", "max_jerk", "step_median_us", "step_p99_us",
-           "error_at_deadline_mm"]
+NUMERIC = [
+    "shape_error_mm",
+    "max_speed",
+    "max_acceleration",
+    "max_jerk",
+    "step_median_us",
+    "step_p99_us",
+    "error_at_deadline_mm",
+]
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +37,7 @@ def test_table_has_every_method_and_task(quick_run):
     assert len(rows) == len(METHODS) * len(tasks)
     for r in rows:
         if r["converged"] == "unsupported":
-            assert r["note"], r    # the reason is given
+            assert r["note"], r  # the reason is given
             continue
         assert r["converged"] in ("True", "False"), r
         for k in NUMERIC:
@@ -60,7 +68,7 @@ def test_wbc_dmp_polynomial_meets_stationary_deadline_steps(quick_run):
 
 
 def test_missing_peer_gives_unsupported_rows(monkeypatch):
-    monkeypatch.setitem(sys.modules, "ruckig", None)   # import ruckig -> ModuleNotFoundError
+    monkeypatch.setitem(sys.modules, "ruckig", None)  # import ruckig -> ModuleNotFoundError
     demos = peers.demos_and_dmps()
     t, Y, dmps = demos["sim"]
     methods = make_methods(t, Y, dmps)
@@ -118,9 +126,14 @@ def test_study_without_any_peer_package(tmp_path, monkeypatch):
     assert "unsupported" in res.report_md and all(c["holds"] is not None for c in res.claims)
 
 
-@pytest.mark.parametrize("cls, kw", [("RuckigMethod", dict(limits="robot")),
-                                     ("MovementPrimitivesMethod", dict(mode="pause")),
-                                     ("PydmpsMethod", dict(goal_mode="guess"))])
+@pytest.mark.parametrize(
+    "cls, kw",
+    [
+        ("RuckigMethod", dict(limits="robot")),
+        ("MovementPrimitivesMethod", dict(mode="pause")),
+        ("PydmpsMethod", dict(goal_mode="guess")),
+    ],
+)
 def test_adapters_reject_unknown_options(cls, kw):
     from wbc_dmp.studies import _peers_methods as pm
 

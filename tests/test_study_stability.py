@@ -1,4 +1,5 @@
 """The stability study (section III-C) on real DMP rollouts: its files, its claims, and its checkers."""
+
 from __future__ import annotations
 
 import csv
@@ -21,8 +22,13 @@ from wbc_dmp.sim.scenarios import paper_scenarios
 from wbc_dmp.studies import stability as st
 from wbc_dmp.studies.setup import DT
 
-STATIONARY_CLAIMS = ("s_monotone", "tau_positive_bounded", "contraction_once_s0", "V_decay_once_s0",
-                     "incremental_V_decay")
+STATIONARY_CLAIMS = (
+    "s_monotone",
+    "tau_positive_bounded",
+    "contraction_once_s0",
+    "V_decay_once_s0",
+    "incremental_V_decay",
+)
 
 
 def read_csv(path):
@@ -57,7 +63,7 @@ def test_study_is_listed_and_writes_its_files(study):
     text = report.read_text()
     assert "## stability" in text and "stability/fig_V.png" in text
     for c in res.claims:
-        assert set(c) == {"claim", "paper", "measured", "holds", "tolerance"}   # tolerance: the test behind holds
+        assert set(c) == {"claim", "paper", "measured", "holds", "tolerance"}  # tolerance: the test behind holds
         assert isinstance(c["holds"], bool)
 
 
@@ -75,7 +81,9 @@ def test_lyapunov_residual_tiny_for_both_gains(K):
         assert r["decay_rate_bound"] == pytest.approx(1.0 / (r["tau_s"] * r["P_eig_max"]))
         assert r["decay_rate_true"] == pytest.approx(2 * math.sqrt(K) / r["tau_s"], rel=1e-6)
         assert r["decay_rate_bound"] < r["decay_rate_true"] / 100
-    np.testing.assert_allclose([rows[0]["P11"], rows[0]["P12"], rows[0]["P22"]], paper_P(K, 2 * math.sqrt(K))[[0, 0, 1], [0, 1, 1]])
+    np.testing.assert_allclose(
+        [rows[0]["P11"], rows[0]["P12"], rows[0]["P22"]], paper_P(K, 2 * math.sqrt(K))[[0, 0, 1], [0, 1, 1]]
+    )
 
 
 def test_lyapunov_claim_holds(study):
@@ -85,8 +93,11 @@ def test_lyapunov_claim_holds(study):
 
 # ------------------------------------------------------------------ part 2
 def test_every_stationary_trajectory_passes(study):
-    rows = [r for r in read_csv(study[0] / "stability" / "results.csv")
-            if r["part"] == "trajectory" and r["target"] == "stationary"]
+    rows = [
+        r
+        for r in read_csv(study[0] / "stability" / "results.csv")
+        if r["part"] == "trajectory" and r["target"] == "stationary"
+    ]
     assert len(rows) == 8 * len(st.TRAJ_CLAIMS)
     for r in rows:
         if r["claim"] in STATIONARY_CLAIMS:
@@ -109,7 +120,7 @@ def test_stationary_checks_numerically(system):
         assert rep.holds, rep.reason
         # contraction rate in the paper's metric: -1/(2 tau lambda_max(P)) at the largest tau after t0
         lam = np.linalg.eigvalsh(paper_P(K, D)).max()
-        tau_after = r.tau[rep.contraction.start_index:]
+        tau_after = r.tau[rep.contraction.start_index :]
         assert rep.contraction.max_eig == pytest.approx(-1.0 / (2 * tau_after.max() * lam), rel=1e-9)
         assert np.all(np.diff(r.s) <= 1e-12) and r.s[-1] < st.S_EPS
         assert rep.decay.V_final_ratio < 1e-2
@@ -175,8 +186,9 @@ def test_speed_limit_table_and_claims(study):
     assert r2["consistent_sampled"] == pytest.approx(0.01 * math.sqrt(2) / (DT / 2))
     claims = {c["claim"]: c for c in study[1].claims}
     assert not claims["printed (21), tau = 2 s: convergence within mu at the paper's goal speeds"]["holds"]
-    assert any(k.startswith("printed (21): real rollouts on the side of the sampled") and v["holds"]
-               for k, v in claims.items())
+    assert any(
+        k.startswith("printed (21): real rollouts on the side of the sampled") and v["holds"] for k, v in claims.items()
+    )
     # quick grid: tau = 0.5 at 1.1 x the continuous limit stays within mu (the dt/2 delay): reported, not hidden
     c = next(v for k, v in claims.items() if "analytic limit" in k)
     assert not c["holds"] and "tau=0.50" in c["measured"]
@@ -194,7 +206,7 @@ def test_negative_tau_in_real_rollout_is_reported(real):
     r, K, D = real
     k0 = int(np.argmax(r.s <= st.S_EPS))
     tau = r.tau.copy()
-    tau[k0 + 20:] *= -1.0
+    tau[k0 + 20 :] *= -1.0
     bad = replace(r, tau=tau)
     tc = check_tau(bad.tau)
     assert not tc.holds and tc.first_violation == k0 + 20 and tc.tau_min < 0
@@ -203,8 +215,13 @@ def test_negative_tau_in_real_rollout_is_reported(real):
     dc = check_lyapunov_decay(bad.t, bad.s, bad.tau, bad.x, bad.v, bad.goal, K, D, s_eps=st.S_EPS)
     assert not dc.holds and "tau <= 0" in dc.reason
     # through the study's own path
-    res = st.check_rollout("polynomial", paper_scenarios()["S-1"], "stationary", incremental=False,
-                           rollout_override=lambda ro: replace(ro, tau=np.where(ro.s < 0.5, -ro.tau, ro.tau)))
+    res = st.check_rollout(
+        "polynomial",
+        paper_scenarios()["S-1"],
+        "stationary",
+        incremental=False,
+        rollout_override=lambda ro: replace(ro, tau=np.where(ro.s < 0.5, -ro.tau, ro.tau)),
+    )
     for name in ("tau_positive_bounded", "contraction_once_s0", "V_decay_once_s0"):
         assert not res["claims"][name][0], name
 
@@ -247,8 +264,9 @@ def test_printed_goal_above_limit_fails_decay_on_real_rollout():
     m = st.fitted("polynomial", "printed")
     c = np.array([0.3, 0.3]) / math.sqrt(2.0)
     gd = np.tile(c, (len(ro.t), 1))
-    dc = check_lyapunov_decay(ro.t, ro.s, ro.tau, ro.x, ro.v, ro.goal, m.config.K, m.config.damping,
-                              s_eps=st.S_EPS, goal_dot=gd)
+    dc = check_lyapunov_decay(
+        ro.t, ro.s, ro.tau, ro.x, ro.v, ro.goal, m.config.K, m.config.damping, s_eps=st.S_EPS, goal_dot=gd
+    )
     assert not dc.holds and "exponential bound" in dc.reason
     assert not r["within"]
 
@@ -289,8 +307,8 @@ def test_phase_rejection_and_cost(study):
         if r["tau_model"] == "feedback" or float(r["ds"]) == 0.0:
             assert abs(late) <= DT + 1e-9 and r["deadline_missed"] == "False", r
     held = {float(r["ds"]): r for r in rej if r["tau_model"] == "held"}
-    assert float(held[-0.05]["phase_end"]) < 3.0 - 0.1           # runs ahead: ends early
-    assert held[0.05]["deadline_missed"] == "True"                 # behind: rescued only by the missed branch
+    assert float(held[-0.05]["phase_end"]) < 3.0 - 0.1  # runs ahead: ends early
+    assert held[0.05]["deadline_missed"] == "True"  # behind: rescued only by the missed branch
     cost = {r["tau_model"]: r for r in read_csv(d / "step_cost.csv")}
     assert set(cost) == {"held", "feedback"} and all(float(r["median_us"]) > 0 for r in cost.values())
 
@@ -302,7 +320,7 @@ def test_loop_limits_and_servo_files(study):
     assert lim["bandwidth_effective"] < lim["bandwidth_nominal"]
     srv = read_csv(d / "servo_loop.csv")
     assert srv[0]["variant"].startswith("torque-level")
-    assert float(srv[0]["phase_margin_deg"]) == pytest.approx(46.9, abs=0.1)   # the loop study's 60 Hz figure
+    assert float(srv[0]["phase_margin_deg"]) == pytest.approx(46.9, abs=0.1)  # the loop study's 60 Hz figure
     assert float(srv[1]["w_crossover_rad_s"]) == pytest.approx(float(srv[0]["w_crossover_rad_s"]), rel=1e-3)
     assert all(r["stable"] == "True" for r in srv)
     claims = {c["claim"]: c for c in study[1].claims}

@@ -1,21 +1,29 @@
 """wbc_dmp.viz without a browser: frame subsampling, the rate limiter, the offline scene recorder,
 the COLLADA reader, the live view's incremental paths and its timeouts."""
+
 from __future__ import annotations
 
 import contextlib
 import io
 
-import numpy as np
-import pytest
 import meshcat.geometry as mg
 import meshcat.transformations as tf
+import numpy as np
+import pytest
 from meshcat.animation import Animation, AnimationFrameVisualizer
 from meshcat.commands import SetAnimation, SetObject, SetProperty, SetTransform
 from meshcat.path import Path as MPath
 from meshcat.visualizer import ViewerWindow
 
-from wbc_dmp.viz import (LiveView, MeshcatServer, RateLimiter, count_commands, load_ur5,
-                         subsample_indices, write_replay_html)
+from wbc_dmp.viz import (
+    LiveView,
+    MeshcatServer,
+    RateLimiter,
+    count_commands,
+    load_ur5,
+    subsample_indices,
+    write_replay_html,
+)
 from wbc_dmp.viz._collada import read_collada
 from wbc_dmp.viz._offline import OfflineWindow
 
@@ -64,8 +72,7 @@ def test_replay_is_self_contained(tmp_path, ur5):
     q = np.zeros((101, 6))
     q[:, 1] = np.linspace(-1.5, -0.5, 101)
     pts = np.c_[np.linspace(0.3, 0.5, 101), np.zeros(101), np.linspace(0.2, 0.4, 101)]
-    rep = write_replay_html(tmp_path / "r.html", *ur5, t, q, pts, pts, pts, pts, fps=20,
-                            max_chunks=8)
+    rep = write_replay_html(tmp_path / "r.html", *ur5, t, q, pts, pts, pts, pts, fps=20, max_chunks=8)
     html = rep.path.read_text()
     assert rep.n_frames == 21 and rep.duration == pytest.approx(1.0) and rep.chunk_frames == 3
     assert "<script src" not in html and "viewer.connect" not in html  # no file, no server
@@ -136,10 +143,13 @@ def test_offline_static_html_equals_server_static_html():
     anim = Animation()
     AnimationFrameVisualizer(anim, box, 0).set_transform(np.eye(4))
     AnimationFrameVisualizer(anim, box, 10).set_transform(tf.translation_matrix([0.1, 0, 0]))
-    cmds = [SetObject(mg.Box([0.1, 0.2, 0.3]), mg.MeshLambertMaterial(color=0xFF0000), box),
-            SetTransform(np.eye(4), box), SetProperty("visible", False, box),
-            SetObject(mg.Box([0.1, 0.2, 0.3]), mg.MeshLambertMaterial(color=0x00FF00), box),
-            SetAnimation(anim)]
+    cmds = [
+        SetObject(mg.Box([0.1, 0.2, 0.3]), mg.MeshLambertMaterial(color=0xFF0000), box),
+        SetTransform(np.eye(4), box),
+        SetProperty("visible", False, box),
+        SetObject(mg.Box([0.1, 0.2, 0.3]), mg.MeshLambertMaterial(color=0x00FF00), box),
+        SetAnimation(anim),
+    ]
     offline = OfflineWindow()
     for c in cmds:
         offline.send(c)
@@ -180,16 +190,20 @@ def test_live_view_paths_grow_by_pieces_and_server_ends(ur5):
         q = np.zeros(6)
         s = np.linspace(0, 1, 1001)
         tool = np.c_[0.3 + 0.2 * s, -0.1 + 0.2 * s, 0.3 + 0 * s]  # 0.28 m: ~280 kept points
-        drawn = [view.display(q, [0.5, 0, 0.3], [0.48, 0, 0.3], p + 0.01, p, t=ti)
-                 for ti, p in zip(s, tool, strict=True)]
+        drawn = [
+            view.display(q, [0.5, 0, 0.3], [0.48, 0, 0.3], p + 0.01, p, t=ti) for ti, p in zip(s, tool, strict=True)
+        ]
         view.display(q, None, None, tool[-1], tool[-1], t=1.0, force=True)
         assert 29 <= sum(drawn) <= 32
         n_points = view._paths["tool"].n_points
         assert 250 <= n_points <= 290
         kept = np.array(view._paths["tool"]._piece)
         html = view.static_html()
-        pieces = {c["path"]: _line_points(c) for c in _commands(html)
-                  if c["type"] == "set_object" and "/overlay/tool/" in c["path"]}
+        pieces = {
+            c["path"]: _line_points(c)
+            for c in _commands(html)
+            if c["type"] == "set_object" and "/overlay/tool/" in c["path"]
+        }
         assert len(pieces) >= 5
         assert all(len(p) <= 50 + 40 for p in pieces.values())  # a piece + one frame's points
         ordered = [pieces[k] for k in sorted(pieces)]
@@ -198,7 +212,7 @@ def test_live_view_paths_grow_by_pieces_and_server_ends(ur5):
         path = np.concatenate([ordered[0]] + [p[1:] for p in ordered[1:]])
         assert len(path) == n_points
         assert np.allclose(path[-1], tool[-1]) and np.allclose(path[0], tool[0])
-        assert np.array_equal(path[-len(kept):], kept.astype(np.float32))
+        assert np.array_equal(path[-len(kept) :], kept.astype(np.float32))
         assert np.all(np.linalg.norm(np.diff(path, axis=0), axis=1) >= 1e-3 - 1e-7)
         view.reset_paths()
         assert not [c for c in _commands(view.static_html()) if "/overlay/tool/" in c["path"]]
@@ -214,7 +228,7 @@ def _commands(html: str) -> list[dict]:
 
     import umsgpack
 
-    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)', html)
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 

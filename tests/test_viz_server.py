@@ -1,5 +1,6 @@
 """The meshcat server: bound to 127.0.0.1 only (read from the kernel's socket table), and gone
 after its context manager, after SIGTERM/SIGINT/SIGKILL to its parent, and at a normal exit."""
+
 from __future__ import annotations
 
 import os
@@ -38,7 +39,7 @@ def _decode_ipv4(hex_addr: str) -> str:
 
 def _decode_ipv6(hex_addr: str) -> str:
     raw = bytes.fromhex(hex_addr)
-    words = b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))
+    words = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
     return socket.inet_ntop(socket.AF_INET6, words)
 
 
@@ -80,8 +81,7 @@ def test_server_listens_on_loopback_only():
         assert server.zmq_url.startswith("tcp://127.0.0.1:")
         assert server.web_url.startswith("http://127.0.0.1:")
         table = listening_sockets(server.pid)
-        assert sorted(table) == sorted([("tcp", "127.0.0.1", zmq_port),
-                                        ("tcp", "127.0.0.1", web_port)]), table
+        assert sorted(table) == sorted([("tcp", "127.0.0.1", zmq_port), ("tcp", "127.0.0.1", web_port)]), table
 
         if shutil.which("ss"):
             out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
@@ -146,9 +146,13 @@ _PARENT = textwrap.dedent("""
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL", "exit"])
 def test_no_server_left_after_parent_ends(how):
     """A subprocess plays the project's process; ending it in any way ends its server."""
-    parent = subprocess.Popen([sys.executable, "-c", _PARENT, "exit" if how == "exit" else "with"],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True)
+    parent = subprocess.Popen(
+        [sys.executable, "-c", _PARENT, "exit" if how == "exit" else "with"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         pid = int(parent.stdout.readline())
         assert listening_sockets(pid), "server not listening"
@@ -162,8 +166,7 @@ def test_no_server_left_after_parent_ends(how):
         if parent.poll() is None:
             parent.kill()
             parent.wait()
-    expected = {"SIGTERM": -signal.SIGTERM, "SIGINT": -signal.SIGINT, "SIGKILL": -signal.SIGKILL,
-                "exit": 0}[how]
+    expected = {"SIGTERM": -signal.SIGTERM, "SIGINT": -signal.SIGINT, "SIGKILL": -signal.SIGKILL, "exit": 0}[how]
     assert parent.returncode == expected, parent.stderr.read()
     # SIGKILL leaves no chance to clean up: the launcher's parent watchdog ends it (< 1 s).
     assert _gone(pid, 5.0), f"server {pid} survived its parent ({how})"

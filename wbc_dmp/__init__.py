@@ -6,6 +6,7 @@ Subpackages: :mod:`wbc_dmp.dmp` (the paper's DMP, numpy only), :mod:`wbc_dmp.rob
 :mod:`wbc_dmp.studies` (the paper's figures and tables). :func:`data_path` finds the shipped robot,
 controller and demonstration files (``models/``, ``controllers/``), in a checkout or an installed wheel.
 """
+
 from ._resources import data_path
 
 __version__ = "0.1.0"

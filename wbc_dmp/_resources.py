@@ -14,6 +14,7 @@ that lives until the interpreter exits, so every caller gets a real :class:`~pat
 A user's own files need none of this: every loader takes a path (``load_demo(path)``,
 ``load_tsid_config(path)``, ``load_robot_config(path)``, ``wbc-dmp run --demo FILE``).
 """
+
 from __future__ import annotations
 
 import atexit
@@ -45,12 +46,14 @@ def data_files(folder: str) -> list[str]:
     """Names of the files shipped in ``folder`` (``"models"`` or ``"controllers"``), sorted."""
     root = _folder(folder)
     if not root.is_dir():
-        raise ValueError(f"folder: no shipped {folder!r} folder in this install (looked in "
-                         f"{resources.files(__package__) / '_data'} and {_CHECKOUT})")
+        raise ValueError(
+            f"folder: no shipped {folder!r} folder in this install (looked in "
+            f"{resources.files(__package__) / '_data'} and {_CHECKOUT})"
+        )
     return sorted(p.name for p in root.iterdir() if p.is_file())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def data_path(folder: str, name: str) -> Path:
     """Path of a shipped file, e.g. ``data_path("models", "demo_reach_10s.csv")``.
 

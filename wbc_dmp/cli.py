@@ -5,6 +5,7 @@ argument, the value and the valid choices, after a one-line usage; ``--debug`` (
 ``WBC_DMP_DEBUG=1``) shows the traceback instead. Every path is checked before any work starts.
 Ctrl-C ends a run with one line (status 130), the viewer's server ended.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -94,8 +95,9 @@ def rate_hz(text: str) -> float:
     for v in RATES:
         if r == v:
             return v
-    raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {valid} Hz, the rates with a shipped "
-                                     "controller file)")
+    raise argparse.ArgumentTypeError(
+        f"invalid value {text!r} (valid: {valid} Hz, the rates with a shipped controller file)"
+    )
 
 
 def _int_at_least(lo: int, what: str):
@@ -107,6 +109,7 @@ def _int_at_least(lo: int, what: str):
         if v is None or v < lo:
             raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
         return v
+
     parse.__name__ = f"integer >= {lo}"
     return parse
 
@@ -143,8 +146,9 @@ def check_out_file(arg: str, path: Path, suffixes: tuple[str, ...]) -> Path:
     if path.is_dir():
         raise UsageError(f"{arg} {path}: is a folder (give a file name ending in {' or '.join(suffixes)})")
     if path.suffix.lower() not in suffixes:
-        raise UsageError(f"{arg} {path}: unsupported file type {path.suffix or '(none)'!r} "
-                         f"(valid: {', '.join(suffixes)})")
+        raise UsageError(
+            f"{arg} {path}: unsupported file type {path.suffix or '(none)'!r} (valid: {', '.join(suffixes)})"
+        )
     check_out_dir(arg, path.parent, path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
@@ -170,85 +174,176 @@ _FMT = argparse.RawDescriptionHelpFormatter
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``wbc-dmp`` parser (every option with its default and valid values in ``--help``)."""
-    p = _Parser(prog="wbc-dmp", usage="%(prog)s [--version] [--debug] {study,bench,run} ...",
-                description=__doc__, formatter_class=_FMT)
+    p = _Parser(
+        prog="wbc-dmp",
+        usage="%(prog)s [--version] [--debug] {study,bench,run} ...",
+        description=__doc__,
+        formatter_class=_FMT,
+    )
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    p.add_argument("--debug", action="store_true",
-                   help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1",
+    )
     common = _Parser(add_help=False)
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1")
+    common.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help=f"show the Python traceback of an error (for bug reports); also {DEBUG_ENV}=1",
+    )
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{study,bench,run}", parser_class=_Parser)
 
     names = ", ".join(["all", *STUDIES])
     ps = sub.add_parser(
-        "study", prog="wbc-dmp study", parents=[common], formatter_class=_FMT, usage="%(prog)s NAME [--out DIR] [options]",
+        "study",
+        prog="wbc-dmp study",
+        parents=[common],
+        formatter_class=_FMT,
+        usage="%(prog)s NAME [--out DIR] [options]",
         help="reproduce the paper's figures and tables (results under --out, report in --out/REPORT.md)",
         description="Run one study (or all) and rebuild DIR/REPORT.md from every study section present in DIR "
-                    "(running one study keeps the others' results).",
+        "(running one study keeps the others' results).",
         epilog="examples:\n  wbc-dmp study all --out results\n  wbc-dmp study experiments --seeds 0:5 "
-               "--html e1.html\n\n'study all' takes about 1-1.5 min on 2 cores (more on a busy machine).")
+        "--html e1.html\n\n'study all' takes about 1-1.5 min on 2 cores (more on a busy machine).",
+    )
     ps.add_argument("name", choices=["all", *STUDIES], metavar="NAME", help=f"which study: {names}")
-    ps.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
-                    help="results folder; each study writes DIR/<study>/, REPORT.md is rebuilt from all of them; "
-                         "missing folders (parents too) are created (default: results)")
+    ps.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        metavar="DIR",
+        help="results folder; each study writes DIR/<study>/, REPORT.md is rebuilt from all of them; "
+        "missing folders (parents too) are created (default: results)",
+    )
     ps.add_argument("--quick", action="store_true", help="reduced grids, as in the tests (default: off)")
-    ps.add_argument("--no-progress", action="store_true",
-                    help="no progress bars or per-study lines on stderr (default: shown)")
-    ps.add_argument("--html", type=Path, default=None, metavar="FILE",
-                    help="experiments (or all) only: also write an offline replay of E-1 to FILE (.html); "
-                         "missing folders are created (default: none)")
-    ps.add_argument("--seeds", default=None, metavar="A:B",
-                    help="experiments (or all) only: run target seeds A..B-1, or A alone (default: seed 0 only); "
-                         "0:20 takes ~5 min on 2 cores")
+    ps.add_argument(
+        "--no-progress", action="store_true", help="no progress bars or per-study lines on stderr (default: shown)"
+    )
+    ps.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="experiments (or all) only: also write an offline replay of E-1 to FILE (.html); "
+        "missing folders are created (default: none)",
+    )
+    ps.add_argument(
+        "--seeds",
+        default=None,
+        metavar="A:B",
+        help="experiments (or all) only: run target seeds A..B-1, or A alone (default: seed 0 only); "
+        "0:20 takes ~5 min on 2 cores",
+    )
 
-    pb = sub.add_parser("bench", prog="wbc-dmp bench", parents=[common], formatter_class=_FMT,
-                        usage="%(prog)s [dmp|tick|all] [--reps N] [--plot FILE]",
-                        help="per-step cost benchmarks (medians and p99 in µs)",
-                        description="Time the DMP step (dmp) or the whole closed-loop control tick (tick).")
-    pb.add_argument("what", nargs="?", default="dmp", choices=["dmp", "tick", "all"], metavar="WHAT",
-                    help="dmp: one DMP step against the baseline (9) and movement_primitives; tick: the whole "
-                         "500 Hz control tick of E-3 by stage; all: both (default: dmp)")
-    pb.add_argument("--reps", type=reps_int, default=10000, metavar="N",
-                    help="steps (dmp) or ticks (tick) to time, an integer >= 1 (default: 10000)")
-    pb.add_argument("--plot", type=Path, default=None, metavar="FILE",
-                    help="tick (or all) only: histogram of the tick durations, a figure file such as .png "
-                         "(default: none)")
+    pb = sub.add_parser(
+        "bench",
+        prog="wbc-dmp bench",
+        parents=[common],
+        formatter_class=_FMT,
+        usage="%(prog)s [dmp|tick|all] [--reps N] [--plot FILE]",
+        help="per-step cost benchmarks (medians and p99 in µs)",
+        description="Time the DMP step (dmp) or the whole closed-loop control tick (tick).",
+    )
+    pb.add_argument(
+        "what",
+        nargs="?",
+        default="dmp",
+        choices=["dmp", "tick", "all"],
+        metavar="WHAT",
+        help="dmp: one DMP step against the baseline (9) and movement_primitives; tick: the whole "
+        "500 Hz control tick of E-3 by stage; all: both (default: dmp)",
+    )
+    pb.add_argument(
+        "--reps",
+        type=reps_int,
+        default=10000,
+        metavar="N",
+        help="steps (dmp) or ticks (tick) to time, an integer >= 1 (default: 10000)",
+    )
+    pb.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="tick (or all) only: histogram of the tick durations, a figure file such as .png (default: none)",
+    )
 
     rates = ", ".join(_fmt_rate(r) for r in RATES)
     pr = sub.add_parser(
-        "run", prog="wbc-dmp run", parents=[common], formatter_class=_FMT,
+        "run",
+        prog="wbc-dmp run",
+        parents=[common],
+        formatter_class=_FMT,
         usage="%(prog)s EXPERIMENT [--rate HZ] [options]",
         help="one closed-loop UR5 experiment; prints its summary row",
         description="Run one closed-loop experiment on the simulated UR5 and print its summary row (the columns "
-                    "of experiments/summary.csv).",
+        "of experiments/summary.csv).",
         epilog="experiments:\n  E-1  T_hat 35 -> 50 s over [5, 20] s      E-2  T_hat 50 -> 35 s over [5, 20] s\n"
-               "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
-               "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)")
-    pr.add_argument("experiment", choices=EXPERIMENTS, metavar="EXPERIMENT",
-                    help=f"which experiment: {', '.join(EXPERIMENTS)}")
-    pr.add_argument("--rate", type=rate_hz, default=125.0, metavar="HZ",
-                    help=f"control rate in Hz, one of {rates} (a shipped controller file each; default: 125)")
-    pr.add_argument("--view", action="store_true",
-                    help="stream to a live meshcat viewer on 127.0.0.1, slowed to real time (~45-55 s); "
-                         "prints its URL and a progress line (default: off)")
-    pr.add_argument("--html", type=Path, default=None, metavar="FILE",
-                    help="write a self-contained offline replay to FILE (.html); missing folders are created "
-                         "(default: none)")
-    pr.add_argument("--seed", type=seed_int, default=0, metavar="N",
-                    help="seed of the hand-moved target and the sensor noise, an integer >= 0 (default: 0)")
-    pr.add_argument("--demo", type=Path, default=None, metavar="FILE",
-                    help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
-                         "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose "
-                         "(default: models/demo_reach_10s.csv)")
-    pr.add_argument("--deadline", default=None, metavar="T:D,...",
-                    help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
-                         "e.g. 0:40,12:13; overrides the experiment's (default: the experiment's profile)")
-    pr.add_argument("--deadline-policy", default="feasible", choices=["feasible", "strict"],
-                    help="feasible: adopt the earliest feasible deadline when the requested one is not; "
-                         "strict: try anyway (both check and record); choices: feasible, strict (default: feasible)")
-    pr.add_argument("--csv", type=Path, default=None, metavar="FILE",
-                    help="write the one-row summary (the columns of summary.csv) to FILE (.csv) (default: none)")
+        "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
+        "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)",
+    )
+    pr.add_argument(
+        "experiment", choices=EXPERIMENTS, metavar="EXPERIMENT", help=f"which experiment: {', '.join(EXPERIMENTS)}"
+    )
+    pr.add_argument(
+        "--rate",
+        type=rate_hz,
+        default=125.0,
+        metavar="HZ",
+        help=f"control rate in Hz, one of {rates} (a shipped controller file each; default: 125)",
+    )
+    pr.add_argument(
+        "--view",
+        action="store_true",
+        help="stream to a live meshcat viewer on 127.0.0.1, slowed to real time (~45-55 s); "
+        "prints its URL and a progress line (default: off)",
+    )
+    pr.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write a self-contained offline replay to FILE (.html); missing folders are created (default: none)",
+    )
+    pr.add_argument(
+        "--seed",
+        type=seed_int,
+        default=0,
+        metavar="N",
+        help="seed of the hand-moved target and the sensor noise, an integer >= 0 (default: 0)",
+    )
+    pr.add_argument(
+        "--demo",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
+        "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose "
+        "(default: models/demo_reach_10s.csv)",
+    )
+    pr.add_argument(
+        "--deadline",
+        default=None,
+        metavar="T:D,...",
+        help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
+        "e.g. 0:40,12:13; overrides the experiment's (default: the experiment's profile)",
+    )
+    pr.add_argument(
+        "--deadline-policy",
+        default="feasible",
+        choices=["feasible", "strict"],
+        help="feasible: adopt the earliest feasible deadline when the requested one is not; "
+        "strict: try anyway (both check and record); choices: feasible, strict (default: feasible)",
+    )
+    pr.add_argument(
+        "--csv",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the one-row summary (the columns of summary.csv) to FILE (.csv) (default: none)",
+    )
     return p
 
 
@@ -258,8 +353,10 @@ def _check_study(a) -> dict:
     takes_exp = a.name in ("all", "experiments")
     for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
         if val is not None and not takes_exp:
-            raise UsageError(f"{opt} {val}: only the experiments study takes it (valid with: study experiments, "
-                             f"study all), not study {a.name}")
+            raise UsageError(
+                f"{opt} {val}: only the experiments study takes it (valid with: study experiments, "
+                f"study all), not study {a.name}"
+            )
     exp_kw: dict = {}
     if a.html is not None:
         exp_kw["html"] = check_out_file("--html", a.html, (".html", ".htm"))
@@ -290,8 +387,9 @@ def _study(a) -> int:
 def _bench(a) -> int:
     if a.plot is not None:
         if a.what == "dmp":
-            raise UsageError(f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, "
-                             "bench all)")
+            raise UsageError(
+                f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, bench all)"
+            )
         check_out_file("--plot", a.plot, _figure_suffixes())
     from .studies import cost
 
@@ -339,8 +437,11 @@ def _interrupted() -> int:
     if servers is not None:
         servers.stop_all_servers()
     lead = "\n" if sys.stderr.isatty() else ""
-    print(f"{lead}wbc-dmp: interrupted" + (" (viewer server ended)" if servers is not None else ""),
-          file=sys.stderr, flush=True)
+    print(
+        f"{lead}wbc-dmp: interrupted" + (" (viewer server ended)" if servers is not None else ""),
+        file=sys.stderr,
+        flush=True,
+    )
     return 130
 
 

@@ -10,6 +10,20 @@
   are active (effective gain, bandwidth, recovery), and the paper's 60 Hz outer loop on a position servo.
 * :mod:`wbc_dmp.analysis.figures`: Bode/Nyquist, pole map and V plots (Agg canvas).
 """
+
+from .figures import plot_bode_nyquist, plot_pole_map, plot_V  # noqa: F401
+from .loop import (  # noqa: F401
+    DEFAULT_GAINS,
+    DEFAULT_RATES_HZ,
+    PIDGains,
+    analyse_loop,
+    analyse_rates,
+    bandwidth,
+    compare_step,
+    reference_bandwidth,
+    step_metrics,
+)
+from .loop_limits import compare_under_limits, design_servo_gain, servo_loop  # noqa: F401
 from .stability import (  # noqa: F401
     READINGS,
     check_contraction,
@@ -29,16 +43,3 @@ from .stability import (  # noqa: F401
     steady_state_tracking_error,
     system_matrix,
 )
-from .loop import (  # noqa: F401
-    DEFAULT_GAINS,
-    DEFAULT_RATES_HZ,
-    PIDGains,
-    analyse_loop,
-    analyse_rates,
-    bandwidth,
-    compare_step,
-    reference_bandwidth,
-    step_metrics,
-)
-from .loop_limits import compare_under_limits, design_servo_gain, servo_loop  # noqa: F401
-from .figures import plot_bode_nyquist, plot_pole_map, plot_V  # noqa: F401

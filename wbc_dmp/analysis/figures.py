@@ -2,10 +2,11 @@
 
 Each helper returns a :class:`matplotlib.figure.Figure` and, if ``path`` is given, saves a PNG.
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping, Optional
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -70,7 +71,7 @@ def plot_bode_nyquist(analyses, path=None, omega=None, title: str = "Loop L = C 
         if L.dt not in (None, 0):
             w = w[w < np.pi / L.dt]
         H = _freq_resp(L, w)
-        line, = ax_m.semilogx(w, 20 * np.log10(np.abs(H)), label=label)
+        (line,) = ax_m.semilogx(w, 20 * np.log10(np.abs(H)), label=label)
         ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(H))), color=line.get_color())
         ax_n.plot(H.real, H.imag, color=line.get_color(), label=label)
         ax_n.plot(H.real, -H.imag, color=line.get_color(), ls=":", lw=0.8)
@@ -125,8 +126,9 @@ def plot_pole_map(analyses, path=None, title: str = "Closed-loop poles") -> Figu
         if dt is None:
             ax_s.plot(p.real, p.imag, markers[i % len(markers)], label=label, mfc="none")
         else:
-            ax_z.plot(p.real, p.imag, markers[i % len(markers)], mfc="none",
-                      label=f"{label}: max|z| = {np.abs(p).max():.4f}")
+            ax_z.plot(
+                p.real, p.imag, markers[i % len(markers)], mfc="none", label=f"{label}: max|z| = {np.abs(p).max():.4f}"
+            )
     ax_s.axvline(0.0, color="k", lw=0.6)
     ax_s.set_xlabel("Re s [1/s]")
     ax_s.set_ylabel("Im s [1/s]")
@@ -146,8 +148,9 @@ def plot_pole_map(analyses, path=None, title: str = "Closed-loop poles") -> Figu
     return fig
 
 
-def plot_V(t, V=None, bound=None, path=None, t_start: Optional[float] = None,
-           title: str = "Lyapunov function V = z^T P z") -> Figure:
+def plot_V(
+    t, V=None, bound=None, path=None, t_start: float | None = None, title: str = "Lyapunov function V = z^T P z"
+) -> Figure:
     """V along a trajectory with its exponential bound (log scale).
 
     Parameters

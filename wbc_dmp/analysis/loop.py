@@ -31,12 +31,14 @@ discrete-time systems (i.e. at ``z = jw`` instead of ``z = exp(jw Ts)``) and fai
 fixed upstream in python-control PR #1212.  :func:`bandwidth` here uses ``control.bandwidth`` for
 continuous systems and its own bisection on ``z = exp(j w Ts)`` for discrete ones.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
 
 import numpy as np
+
 import control as ct
 
 __all__ = [
@@ -86,7 +88,7 @@ class PIDGains:
 DEFAULT_GAINS = PIDGains()
 
 
-def plant(dt: Optional[float] = None) -> ct.StateSpace:
+def plant(dt: float | None = None) -> ct.StateSpace:
     """Double integrator per axis, input acceleration [m/s^2], outputs ``[x, xdot]`` [m, m/s].
 
     Parameters
@@ -99,14 +101,21 @@ def plant(dt: Optional[float] = None) -> ct.StateSpace:
     control.StateSpace
         1 input, 2 outputs, 2 states.
     """
-    sysc = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), np.zeros((2, 1)),
-                 inputs=["a"], outputs=["x", "xdot"], name="plant")
+    sysc = ct.ss(
+        [[0.0, 1.0], [0.0, 0.0]],
+        [[0.0], [1.0]],
+        np.eye(2),
+        np.zeros((2, 1)),
+        inputs=["a"],
+        outputs=["x", "xdot"],
+        name="plant",
+    )
     if dt is None:
         return sysc
     return ct.sample_system(sysc, dt, "zoh", name="plant_d")
 
 
-def controller(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None) -> ct.StateSpace:
+def controller(gains: PIDGains = DEFAULT_GAINS, dt: float | None = None) -> ct.StateSpace:
     """Feedback part of the PID: inputs ``[x_r - x, xdot_r - xdot]``, output acceleration.
 
     Parameters
@@ -145,8 +154,7 @@ def _delay(dt: float, steps: int) -> ct.StateSpace:
     return ct.ss(A, B, C, [[0.0]], dt, name=f"delay{steps}")
 
 
-def loop_transfer(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
-                  delay_steps: int = 1) -> ct.StateSpace:
+def loop_transfer(gains: PIDGains = DEFAULT_GAINS, dt: float | None = None, delay_steps: int = 1) -> ct.StateSpace:
     """Loop transfer at the plant input, ``L = C P`` (continuous) or ``z^-d C_d P_d`` (discrete).
 
     Parameters
@@ -213,7 +221,7 @@ def bandwidth(sys, dbdrop: float = -3.0) -> float:
     return float(0.5 * (lo + hi))
 
 
-def _tracking_error_bandwidth(E, level: float, Ts: Optional[float]) -> float:
+def _tracking_error_bandwidth(E, level: float, Ts: float | None) -> float:
     """First frequency [rad/s] where ``|E(jw)|`` (tracking error per unit reference) exceeds level."""
     if Ts is None:
         w = np.logspace(-2, 5, 20001)
@@ -284,7 +292,7 @@ class LoopAnalysis:
 
     holds: bool
     gains: PIDGains
-    dt: Optional[float]
+    dt: float | None
     delay_steps: int
     L: ct.TransferFunction
     T_fb: ct.TransferFunction
@@ -322,7 +330,7 @@ class LoopAnalysis:
         return "continuous" if self.dt is None else f"{self.rate_hz:g} Hz"
 
 
-def _loop_polynomials(gains: PIDGains, dt: Optional[float], delay_steps: int):
+def _loop_polynomials(gains: PIDGains, dt: float | None, delay_steps: int):
     """Exact numerator/denominator polynomials of L and of its pieces (highest power first).
 
     ``L = N / Dn`` with ``N = Nc Npx + Kd Dc Npv`` and ``Dn = z^d Dc Dp`` where ``Px = Npx/Dp``,
@@ -373,8 +381,9 @@ def _margins(L) -> tuple[float, float, float, float, float, float]:
     return gm_up, gm_lo, pm, sm, w_pc, w_gc
 
 
-def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
-                 delay_steps: int = 1, tracking_level: float = 0.1) -> LoopAnalysis:
+def analyse_loop(
+    gains: PIDGains = DEFAULT_GAINS, dt: float | None = None, delay_steps: int = 1, tracking_level: float = 0.1
+) -> LoopAnalysis:
     """Margins, poles, bandwidths and step metrics of the per-axis tracking loop.
 
     Parameters
@@ -453,19 +462,44 @@ def analyse_loop(gains: PIDGains = DEFAULT_GAINS, dt: Optional[float] = None,
         if not pm > 0.0:
             reasons.append(f"phase margin {pm:.4g} deg <= 0")
     return LoopAnalysis(
-        holds=not reasons, gains=gains, dt=dt, delay_steps=delay_steps if dt is not None else 0,
-        L=L, T_fb=T_fb, T_ff=T_ff, T_step=T_step, S=S, poles=poles, max_real=max_real,
-        max_abs_z=max_abs, stable=stable, gain_margin=gm,
+        holds=not reasons,
+        gains=gains,
+        dt=dt,
+        delay_steps=delay_steps if dt is not None else 0,
+        L=L,
+        T_fb=T_fb,
+        T_ff=T_ff,
+        T_step=T_step,
+        S=S,
+        poles=poles,
+        max_real=max_real,
+        max_abs_z=max_abs,
+        stable=stable,
+        gain_margin=gm,
         gain_margin_db=float(20 * np.log10(gm)) if gm > 0 else float("-inf"),
-        gain_margin_lower=gm_lo, phase_margin_deg=pm, w_gain_cross=wgc, w_phase_cross=wpc,
-        stability_margin=sm, bandwidth_fb=bw_fb, bandwidth_ff=bw_ff,
-        tracking_bandwidth=track_bw, tracking_level=tracking_level, rise_time=rise,
-        overshoot=over, settling_time=settle, step_info=info, reason="; ".join(reasons),
+        gain_margin_lower=gm_lo,
+        phase_margin_deg=pm,
+        w_gain_cross=wgc,
+        w_phase_cross=wpc,
+        stability_margin=sm,
+        bandwidth_fb=bw_fb,
+        bandwidth_ff=bw_ff,
+        tracking_bandwidth=track_bw,
+        tracking_level=tracking_level,
+        rise_time=rise,
+        overshoot=over,
+        settling_time=settle,
+        step_info=info,
+        reason="; ".join(reasons),
     )
 
 
-def analyse_rates(gains: PIDGains = DEFAULT_GAINS, rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
-                  delay_steps: int = 1, include_continuous: bool = True) -> dict[str, LoopAnalysis]:
+def analyse_rates(
+    gains: PIDGains = DEFAULT_GAINS,
+    rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
+    delay_steps: int = 1,
+    include_continuous: bool = True,
+) -> dict[str, LoopAnalysis]:
     """:func:`analyse_loop` for the continuous loop and each control rate.
 
     Parameters
@@ -576,7 +610,7 @@ def reference_bandwidth(t, x, fraction: float = 0.99, detrend: str = "line") -> 
     return ReferenceBandwidth(f, 2 * np.pi * f, fraction, freqs, cum)
 
 
-def step_metrics(t, y, y0: Optional[float] = None, y_final: Optional[float] = None) -> dict:
+def step_metrics(t, y, y0: float | None = None, y_final: float | None = None) -> dict:
     """10-90 % rise time, overshoot, settling time of a measured step (``control.step_info``).
 
     Parameters
@@ -634,9 +668,15 @@ class StepComparison:
     reason: str = ""
 
 
-def compare_step(t_meas, y_meas, model_info, rel_tol: float = 0.1,
-                 overshoot_atol: float = 2.0, y0: Optional[float] = None,
-                 y_final: Optional[float] = None) -> StepComparison:
+def compare_step(
+    t_meas,
+    y_meas,
+    model_info,
+    rel_tol: float = 0.1,
+    overshoot_atol: float = 2.0,
+    y0: float | None = None,
+    y_final: float | None = None,
+) -> StepComparison:
     """Compare a measured step response with the loop model.
 
     Parameters
@@ -677,8 +717,14 @@ def compare_step(t_meas, y_meas, model_info, rel_tol: float = 0.1,
             f"{overshoot_atol:g} + {rel_tol:g}*{abs(os_m):.3g})"
         )
     return StepComparison(
-        holds=not reasons, rise_time_meas=tr_r, rise_time_model=tr_m, rise_time_rel_err=tr_err,
-        overshoot_meas=os_r, overshoot_model=os_m, overshoot_abs_err=os_err, measured=m,
+        holds=not reasons,
+        rise_time_meas=tr_r,
+        rise_time_model=tr_m,
+        rise_time_rel_err=tr_err,
+        overshoot_meas=os_r,
+        overshoot_model=os_m,
+        overshoot_abs_err=os_err,
+        measured=m,
         reason="; ".join(reasons),
     )
 

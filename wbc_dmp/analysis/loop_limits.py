@@ -26,12 +26,13 @@ r"""Where the linear tracking-loop analysis stops describing the robot, and the 
    applied one tick later (``z^-1``), the servo sampled with a zero-order hold:
    ``L(z) = z^-1 C(z) P_zoh(z)``, ``P_zoh = (1 - a)/(z - a)``, ``a = exp(-Ts/T_s)``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
+
 import control as ct
 
 from .loop import PIDGains, _margins, analyse_loop, bandwidth
@@ -264,15 +265,38 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     err_model = np.linalg.norm(log.ref_x - x_m, axis=1)
     nan = float("nan")
     if not active.any():
-        return LimitedLoop(active, clamped, (nan, nan), 0, k_eff, nan, nan, _free(k_eff, active, n2),
-                           err_sim, err_model, nan, nan, lin.gain_margin_lower, lin.bandwidth_fb, nan, nan,
-                           nan, nan, nan, nan, nan, nan, _pole_rate(lin, dt))
+        return LimitedLoop(
+            active,
+            clamped,
+            (nan, nan),
+            0,
+            k_eff,
+            nan,
+            nan,
+            _free(k_eff, active, n2),
+            err_sim,
+            err_model,
+            nan,
+            nan,
+            lin.gain_margin_lower,
+            lin.bandwidth_fb,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            _pole_rate(lin, dt),
+        )
     ia = np.nonzero(active)[0]
     k_act = k_eff[ia]
     k_med = float(np.nanmedian(k_act))
     k_min = float(np.nanmin(k_act))
-    scaled, scaled_min = (analyse_loop(PIDGains(k * gains.Kp, k * gains.Kd, k * gains.Ki), dt=dt, delay_steps=0)
-                          for k in (k_med, k_min))
+    scaled, scaled_min = (
+        analyse_loop(PIDGains(k * gains.Kp, k * gains.Kd, k * gains.Ki), dt=dt, delay_steps=0) for k in (k_med, k_min)
+    )
     busy = active | clamped
     free_after = np.nonzero(~busy & (np.arange(t.size) > ia[-1]))[0]
     t_rel = err_rel = diff = tail_m = tail_mod = plateau = nan
@@ -280,8 +304,9 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
         r = int(free_after[0])
         t_rel = float(t[r])
         plateau = float(gains.Ki * np.linalg.norm(integral[r]) / gains.Kp)
-        x_r, _ = simulate_linear_loop(gains, dt, log.ref_x[r:], log.ref_xd[r:], log.ref_xdd[r:], log.tool[r], xd[r],
-                                      integral[r - 1])
+        x_r, _ = simulate_linear_loop(
+            gains, dt, log.ref_x[r:], log.ref_xd[r:], log.ref_xdd[r:], log.tool[r], xd[r], integral[r - 1]
+        )
         e_r = np.linalg.norm(log.ref_x[r:] - x_r, axis=1)
         diff = float(np.max(np.abs(err_sim[r:] - e_r)))
         err_rel = float(np.max(err_sim[(t >= t_rel + 0.4) & (t <= t_rel + 0.6)]))
@@ -290,15 +315,28 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
             tail_m = -_slope(t[r:][tail], err_sim[r:][tail])
             tail_mod = -_slope(t[r:][tail], e_r[tail])
     return LimitedLoop(
-        active=active, clamped=clamped, t_active=(float(t[ia[0]]), float(t[ia[-1]])), n_active=int(ia.size),
-        k_eff=k_eff, k_eff_active_median=k_med, k_eff_active_min=k_min,
-        k_eff_free=_free(k_eff, active, n2), err_sim=err_sim, err_model=err_model,
-        err_sim_active=float(err_sim[ia].max()), err_model_active=float(err_model[ia].max()),
-        gain_margin_lower=lin.gain_margin_lower, bandwidth_nominal=lin.bandwidth_fb,
+        active=active,
+        clamped=clamped,
+        t_active=(float(t[ia[0]]), float(t[ia[-1]])),
+        n_active=int(ia.size),
+        k_eff=k_eff,
+        k_eff_active_median=k_med,
+        k_eff_active_min=k_min,
+        k_eff_free=_free(k_eff, active, n2),
+        err_sim=err_sim,
+        err_model=err_model,
+        err_sim_active=float(err_sim[ia].max()),
+        err_model_active=float(err_model[ia].max()),
+        gain_margin_lower=lin.gain_margin_lower,
+        bandwidth_nominal=lin.bandwidth_fb,
         bandwidth_effective=scaled.bandwidth_fb if scaled.stable else nan,
-        bandwidth_effective_min=scaled_min.bandwidth_fb if scaled_min.stable else nan, t_release=t_rel,
-        plateau_predicted=plateau, err_plateau=err_rel,
-        err_restart_diff_max=diff, tail_rate_measured=tail_m, tail_rate_model=tail_mod,
+        bandwidth_effective_min=scaled_min.bandwidth_fb if scaled_min.stable else nan,
+        t_release=t_rel,
+        plateau_predicted=plateau,
+        err_plateau=err_rel,
+        err_restart_diff_max=diff,
+        tail_rate_measured=tail_m,
+        tail_rate_model=tail_mod,
         tail_rate_pole=_pole_rate(lin, dt),
     )
 
@@ -371,15 +409,21 @@ def _servo_polys(rate_hz, T_servo, Kp, Ki, Kd, delay_steps):
     a = float(np.exp(-Ts / T_servo))
     # P = (1 - a) / (z - a);  C = Nc / Dc with Dc = z (z - 1) (covers the I and D terms)
     Np, Dp = np.array([1.0 - a]), np.array([1.0, -a])
-    Nc = (Kp * np.array([1.0, -1.0, 0.0]) + Ki * Ts * np.array([1.0, 0.0, 0.0])
-          + Kd / Ts * np.array([1.0, -2.0, 1.0]))
+    Nc = Kp * np.array([1.0, -1.0, 0.0]) + Ki * Ts * np.array([1.0, 0.0, 0.0]) + Kd / Ts * np.array([1.0, -2.0, 1.0])
     Dc = np.array([1.0, -1.0, 0.0])
     zd = np.concatenate([[1.0], np.zeros(delay_steps)])
     return Ts, Np, Dp, Nc, Dc, zd
 
 
-def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki: float = 0.0,
-               Kd: float = 0.0, delay_steps: int = 1, with_bandwidth: bool = True) -> ServoLoop:
+def servo_loop(
+    rate_hz: float = 60.0,
+    T_servo: float = 0.02,
+    Kp: float = 1.0,
+    Ki: float = 0.0,
+    Kd: float = 0.0,
+    delay_steps: int = 1,
+    with_bandwidth: bool = True,
+) -> ServoLoop:
     r"""Margins of an outer PID on a position-servoed joint (see the module docstring, part 2).
 
     Parameters
@@ -418,7 +462,7 @@ def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki
     T_fb = ct.tf(np.trim_zeros(N, "f"), char, dt=Ts)
     # feedforward: q = z^-d P (q_r + C e)  ->  q / q_r = z^-d P (1 + C) / (1 + L)
     T_ff = ct.tf(np.polymul(Np, np.polyadd(Dc, Nc)), char, dt=Ts)
-    with warnings.catch_warnings():   # L has its integrator's pole on z = 1
+    with warnings.catch_warnings():  # L has its integrator's pole on z = 1
         warnings.simplefilter("ignore", RuntimeWarning)
         gm, _, pm, _, _, wgc = _margins(L)
         # L(-1) is real: when negative, the Nyquist frequency is a phase crossover that
@@ -428,12 +472,31 @@ def servo_loop(rate_hz: float = 60.0, T_servo: float = 0.02, Kp: float = 1.0, Ki
             gm = min(gm, 1.0 / abs(L_nyq))
         bw_fb = bandwidth(T_fb) if stable and with_bandwidth else float("nan")
         bw_ff = bandwidth(T_ff) if stable and with_bandwidth else float("nan")
-    return ServoLoop(float(rate_hz), float(T_servo), float(Kp), float(Ki), float(Kd), int(delay_steps), L, poles,
-                     stable, gm, pm, wgc, bw_fb, bw_ff)
+    return ServoLoop(
+        float(rate_hz),
+        float(T_servo),
+        float(Kp),
+        float(Ki),
+        float(Kd),
+        int(delay_steps),
+        L,
+        poles,
+        stable,
+        gm,
+        pm,
+        wgc,
+        bw_fb,
+        bw_ff,
+    )
 
 
-def design_servo_gain(rate_hz: float = 60.0, T_servo: float = 0.02, pm_target: Optional[float] = 45.0,
-                      w_crossover: Optional[float] = None, delay_steps: int = 1) -> ServoLoop:
+def design_servo_gain(
+    rate_hz: float = 60.0,
+    T_servo: float = 0.02,
+    pm_target: float | None = 45.0,
+    w_crossover: float | None = None,
+    delay_steps: int = 1,
+) -> ServoLoop:
     r"""An outer PI for the position-servoed joint, for a phase margin or for a crossover frequency.
 
     The servo has unit DC gain, so a proportional outer gain alone has no crossover below 1 and is

@@ -37,12 +37,15 @@ and ``"none"`` = eq (7) (no goal-velocity feedback) for comparison.
 (The printed (21) also writes ``f(s)`` instead of ``K f(s)``; that only rescales the learned weights
 and is irrelevant once ``f = 0``.)
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Literal, Optional, Union
+from typing import Literal
 
 import numpy as np
+
 import control as ct
 
 __all__ = [
@@ -108,9 +111,7 @@ def paper_P(K: float, D: float) -> np.ndarray:
     D = float(D)
     if K == 0.0 or D == 0.0:
         raise ValueError("paper_P needs K != 0 and D != 0 (it divides by both)")
-    return 0.5 * np.array(
-        [[K / D + 1.0 / D + D / K, 1.0 / K], [1.0 / K, 1.0 / D + 1.0 / (K * D)]]
-    )
+    return 0.5 * np.array([[K / D + 1.0 / D + D / K, 1.0 / K], [1.0 / K, 1.0 / D + 1.0 / (K * D)]])
 
 
 def system_matrix(K: float, D: float, tau_s: float) -> np.ndarray:
@@ -263,19 +264,32 @@ def check_lyapunov(K: float, D: float, tau_s: float, rtol: float = 1e-9) -> Lyap
     if not P_pd:
         reasons.append(f"paper's P is not positive definite (eigenvalues {P_eigs})")
     if not Qp_pd:
-        reasons.append(
-            f"-(P A + A^T P) is not positive definite (eigenvalues {Qp_eigs}): V is no Lyapunov function"
-        )
+        reasons.append(f"-(P A + A^T P) is not positive definite (eigenvalues {Qp_eigs}): V is no Lyapunov function")
     if not hurwitz:
         reasons.append(f"A is not Hurwitz (eigenvalues {A_eigs})")
     if lyap_err:
         reasons.append(lyap_err)
     return LyapunovCheck(
         holds=solves and P_pd and Qp_pd and hurwitz,
-        K=K, D=D, tau_s=tau_s, A=A, A_eigs=A_eigs, Q=Q, P_paper=P, P_lyap=X,
-        residual=residual, rel_residual=rel_res, rel_diff_P=rel_diff, paper_P_solves=solves,
-        P_paper_eigs=P_eigs, P_paper_pos_def=P_pd, P_lyap_pos_def=X_pd,
-        Q_paper=Qp, Q_paper_eigs=Qp_eigs, Q_paper_pos_def=Qp_pd, decay_rate=rate,
+        K=K,
+        D=D,
+        tau_s=tau_s,
+        A=A,
+        A_eigs=A_eigs,
+        Q=Q,
+        P_paper=P,
+        P_lyap=X,
+        residual=residual,
+        rel_residual=rel_res,
+        rel_diff_P=rel_diff,
+        paper_P_solves=solves,
+        P_paper_eigs=P_eigs,
+        P_paper_pos_def=P_pd,
+        P_lyap_pos_def=X_pd,
+        Q_paper=Qp,
+        Q_paper_eigs=Qp_eigs,
+        Q_paper_pos_def=Qp_pd,
+        decay_rate=rate,
         reason="; ".join(reasons),
     )
 
@@ -321,7 +335,7 @@ class PhaseCheck:
     s_min: float
     s_max: float
     max_increase: float
-    first_violation: Optional[int]
+    first_violation: int | None
     s_final: float
     reason: str = ""
 
@@ -374,8 +388,13 @@ def check_phase(t, s, atol: float = 1e-12) -> PhaseCheck:
         )
         first = k if first is None else min(first, k)
     return PhaseCheck(
-        holds=not reasons, s_min=float(np.nanmin(s)), s_max=float(np.nanmax(s)),
-        max_increase=max_inc, first_violation=first, s_final=float(s[-1]), reason="; ".join(reasons),
+        holds=not reasons,
+        s_min=float(np.nanmin(s)),
+        s_max=float(np.nanmax(s)),
+        max_increase=max_inc,
+        first_violation=first,
+        s_final=float(s[-1]),
+        reason="; ".join(reasons),
     )
 
 
@@ -398,7 +417,7 @@ class TauCheck:
     tau_min: float
     tau_max: float
     n_nonpositive: int
-    first_violation: Optional[int]
+    first_violation: int | None
     reason: str = ""
 
 
@@ -429,26 +448,24 @@ def check_tau(tau, tau_upper: float = np.inf, tau_lower: float = 0.0) -> TauChec
     if low.size:
         k = int(low[0])
         first = k if first is None else min(first, k)
-        reasons.append(
-            f"tau <= {tau_lower:g} s at {low.size} sample(s), first at index {k} (tau = {tau[k]:.4g} s)"
-        )
+        reasons.append(f"tau <= {tau_lower:g} s at {low.size} sample(s), first at index {k} (tau = {tau[k]:.4g} s)")
     high = np.nonzero(tau > tau_upper)[0]
     if high.size:
         k = int(high[0])
         first = k if first is None else min(first, k)
-        reasons.append(
-            f"tau > {tau_upper:g} s at {high.size} sample(s), first at index {k} (tau = {tau[k]:.4g} s)"
-        )
+        reasons.append(f"tau > {tau_upper:g} s at {high.size} sample(s), first at index {k} (tau = {tau[k]:.4g} s)")
     fin = tau[np.isfinite(tau)]
     return TauCheck(
         holds=not reasons,
         tau_min=float(fin.min()) if fin.size else float("nan"),
         tau_max=float(fin.max()) if fin.size else float("nan"),
-        n_nonpositive=int(low.size), first_violation=first, reason="; ".join(reasons),
+        n_nonpositive=int(low.size),
+        first_violation=first,
+        reason="; ".join(reasons),
     )
 
 
-def _start_index(s: np.ndarray, s_eps: float) -> Optional[int]:
+def _start_index(s: np.ndarray, s_eps: float) -> int | None:
     idx = np.nonzero(s <= s_eps)[0]
     return int(idx[0]) if idx.size else None
 
@@ -490,17 +507,15 @@ class ContractionCheck:
 
     holds: bool
     max_eig: float
-    worst_index: Optional[int]
+    worst_index: int | None
     contraction_rate: float
     n_checked: int
-    start_index: Optional[int]
+    start_index: int | None
     metric: np.ndarray
     reason: str = ""
 
 
-def check_contraction(
-    t, s, tau, K: float, D: float, s_eps: float = 1e-3, metric="paper"
-) -> ContractionCheck:
+def check_contraction(t, s, tau, K: float, D: float, s_eps: float = 1e-3, metric="paper") -> ContractionCheck:
     r"""Check (c): contraction of (20) in the metric P once the phase has converged.
 
     For each sample with ``s <= s_eps`` the Jacobian of (19)/(20) with respect to ``[e, v]`` is
@@ -537,12 +552,17 @@ def check_contraction(
     try:
         M = _metric(K, D, metric)
     except (ValueError, np.linalg.LinAlgError) as exc:
-        return ContractionCheck(False, np.nan, None, np.nan, 0, None, np.full((2, 2), np.nan),
-                                f"no metric: {exc}")
+        return ContractionCheck(False, np.nan, None, np.nan, 0, None, np.full((2, 2), np.nan), f"no metric: {exc}")
     k0 = _start_index(s, s_eps)
     if k0 is None:
         return ContractionCheck(
-            False, np.nan, None, np.nan, 0, None, M,
+            False,
+            np.nan,
+            None,
+            np.nan,
+            0,
+            None,
+            M,
             f"s never reaches s_eps = {s_eps:g} (min s = {np.nanmin(s):.4g}): fixed point s = 0 not reached",
         )
     Ms = 0.5 * (M + M.T)
@@ -550,7 +570,13 @@ def check_contraction(
         L = np.linalg.cholesky(Ms)
     except np.linalg.LinAlgError:
         return ContractionCheck(
-            False, np.nan, None, np.nan, 0, k0, M,
+            False,
+            np.nan,
+            None,
+            np.nan,
+            0,
+            k0,
+            M,
             f"metric is not positive definite (eigenvalues {np.linalg.eigvalsh(Ms)}); "
             f"no contraction certificate (A0 eigenvalues {np.linalg.eigvals(system_matrix(K, D, 1.0))})",
         )
@@ -561,8 +587,9 @@ def check_contraction(
     taus = tau[idx]
     if np.any(~np.isfinite(taus)) or np.any(taus == 0):
         bad = idx[(~np.isfinite(taus)) | (taus == 0)][0]
-        return ContractionCheck(False, np.nan, int(bad), np.nan, idx.size, k0, M,
-                                f"tau is zero or not finite at index {bad}")
+        return ContractionCheck(
+            False, np.nan, int(bad), np.nan, idx.size, k0, M, f"tau is zero or not finite at index {bad}"
+        )
     F0 = Theta @ A0 @ Theta_inv
     # eigenvalues of sym(F) scale with 1/tau: compute for tau = 1 and rescale (exactly linear).
     w0 = np.linalg.eigvalsh(0.5 * (F0 + F0.T))
@@ -576,8 +603,14 @@ def check_contraction(
             f"{max_eig:.4g} 1/s at index {int(idx[j])} (tau = {taus[j]:.4g} s)"
         )
     return ContractionCheck(
-        holds=max_eig < 0, max_eig=max_eig, worst_index=int(idx[j]), contraction_rate=-max_eig,
-        n_checked=int(idx.size), start_index=k0, metric=M, reason=reason,
+        holds=max_eig < 0,
+        max_eig=max_eig,
+        worst_index=int(idx[j]),
+        contraction_rate=-max_eig,
+        n_checked=int(idx.size),
+        start_index=k0,
+        metric=M,
+        reason=reason,
     )
 
 
@@ -610,7 +643,7 @@ class DecayCheck:
     holds: bool
     V: np.ndarray
     V_bound: np.ndarray
-    start_index: Optional[int]
+    start_index: int | None
     t_start: float
     max_rel_increase: float
     max_bound_excess: float
@@ -620,8 +653,19 @@ class DecayCheck:
 
 
 def check_lyapunov_decay(
-    t, s, tau, x, v, goal, K: float, D: float, s_eps: float = 1e-3, rtol: float = 1e-3,
-    atol: float = 1e-14, goal_dot=None, P=None,
+    t,
+    s,
+    tau,
+    x,
+    v,
+    goal,
+    K: float,
+    D: float,
+    s_eps: float = 1e-3,
+    rtol: float = 1e-3,
+    atol: float = 1e-14,
+    goal_dot=None,
+    P=None,
 ) -> DecayCheck:
     r"""Check (d): ``V = z^T P z`` decays once the phase has converged.
 
@@ -676,14 +720,30 @@ def check_lyapunov_decay(
     V = (Pm[0, 0] * e**2 + 2 * Pm[0, 1] * e * w + Pm[1, 1] * w**2).sum(axis=1)
     if not P_pd:
         return DecayCheck(
-            False, V, nanv, None, np.nan, np.nan, np.nan, np.nan, np.nan,
+            False,
+            V,
+            nanv,
+            None,
+            np.nan,
+            np.nan,
+            np.nan,
+            np.nan,
+            np.nan,
             f"P is not positive definite (eigenvalues {P_eigs}): V is no Lyapunov function "
             f"(gains K = {K:g}, D = {D:g})",
         )
     k0 = _start_index(s, s_eps)
     if k0 is None:
         return DecayCheck(
-            False, V, nanv, None, np.nan, np.nan, np.nan, np.nan, np.nan,
+            False,
+            V,
+            nanv,
+            None,
+            np.nan,
+            np.nan,
+            np.nan,
+            np.nan,
+            np.nan,
             f"s never reaches s_eps = {s_eps:g} (min s = {np.nanmin(s):.4g})",
         )
     reasons = []
@@ -722,9 +782,16 @@ def check_lyapunov_decay(
                 f"{Vs[-1] / scale:.3g}"
             )
     return DecayCheck(
-        holds=not reasons, V=V, V_bound=bound, start_index=k0, t_start=float(t[k0]),
-        max_rel_increase=max_inc, max_bound_excess=max_exc, decay_rate_per_tau=float(rate),
-        V_final_ratio=float(Vs[-1] / scale), reason="; ".join(reasons),
+        holds=not reasons,
+        V=V,
+        V_bound=bound,
+        start_index=k0,
+        t_start=float(t[k0]),
+        max_rel_increase=max_inc,
+        max_bound_excess=max_exc,
+        decay_rate_per_tau=float(rate),
+        V_final_ratio=float(Vs[-1] / scale),
+        reason="; ".join(reasons),
     )
 
 
@@ -753,8 +820,18 @@ class TrajectoryReport:
 
 
 def check_trajectory(
-    t, s, tau, x, v, goal, K: float, D: float, s_eps: float = 1e-3, tau_upper: float = np.inf,
-    goal_dot=None, rtol: float = 1e-3,
+    t,
+    s,
+    tau,
+    x,
+    v,
+    goal,
+    K: float,
+    D: float,
+    s_eps: float = 1e-3,
+    tau_upper: float = np.inf,
+    goal_dot=None,
+    rtol: float = 1e-3,
 ) -> TrajectoryReport:
     """Run checks (a)-(d) on one rollout (the arrays a DMP rollout exposes).
 
@@ -777,15 +854,17 @@ def check_trajectory(
     tc = check_tau(tau, tau_upper=tau_upper)
     cc = check_contraction(t, s, tau, K, D, s_eps=s_eps)
     dc = check_lyapunov_decay(t, s, tau, x, v, goal, K, D, s_eps=s_eps, goal_dot=goal_dot, rtol=rtol)
-    parts = [f"{name}: {r.reason}" for name, r in
-             (("phase", ph), ("tau", tc), ("contraction", cc), ("decay", dc)) if not r.holds]
-    return TrajectoryReport(
-        holds=not parts, phase=ph, tau=tc, contraction=cc, decay=dc, reason="; ".join(parts)
-    )
+    parts = [
+        f"{name}: {r.reason}"
+        for name, r in (("phase", ph), ("tau", tc), ("contraction", cc), ("decay", dc))
+        if not r.holds
+    ]
+    return TrajectoryReport(holds=not parts, phase=ph, tau=tc, contraction=cc, decay=dc, reason="; ".join(parts))
 
 
-def phase_jacobian(s, tau, alpha: float, kind: str = "exponential", delta: float = 0.01,
-                   alpha_prime: Optional[float] = None):
+def phase_jacobian(
+    s, tau, alpha: float, kind: str = "exponential", delta: float = 0.01, alpha_prime: float | None = None
+):
     r"""``d(sdot)/ds`` of the canonical system [1/s] (negative = contracting in s).
 
     Parameters
@@ -843,7 +922,7 @@ class Rollout:
     goal_dot: np.ndarray
 
 
-def _fn_of_t(obj, d: Optional[int] = None) -> Callable[[float], np.ndarray]:
+def _fn_of_t(obj, d: int | None = None) -> Callable[[float], np.ndarray]:
     if callable(obj):
         return obj
     val = np.asarray(obj, dtype=float)
@@ -851,9 +930,20 @@ def _fn_of_t(obj, d: Optional[int] = None) -> Callable[[float], np.ndarray]:
 
 
 def rollout_linear_dmp(
-    T: float, dt: float, K: float, D: float, x0, goal, tau: Union[float, Callable] = 1.0,
-    alpha: float = 4.0, reading: Reading = "none", goal_dot: Optional[Callable] = None,
-    forcing: Optional[Callable] = None, v0=None, s0: float = 1.0, substeps: Optional[int] = None,
+    T: float,
+    dt: float,
+    K: float,
+    D: float,
+    x0,
+    goal,
+    tau: float | Callable = 1.0,
+    alpha: float = 4.0,
+    reading: Reading = "none",
+    goal_dot: Callable | None = None,
+    forcing: Callable | None = None,
+    v0=None,
+    s0: float = 1.0,
+    substeps: int | None = None,
 ) -> Rollout:
     r"""Integrate (19)/(21) with an exponential phase ``tau sdot = -alpha s`` (RK4, fixed step).
 
@@ -908,7 +998,7 @@ def rollout_linear_dmp(
     f_fn = forcing if forcing is not None else (lambda ss: np.zeros(d))
 
     def rhs(tt, y):
-        ss, xx, vv = y[0], y[1:1 + d], y[1 + d:]
+        ss, xx, vv = y[0], y[1 : 1 + d], y[1 + d :]
         ta = float(tau_fn(tt))
         g = np.asarray(g_fn(tt), dtype=float)
         if reading == "consistent":
@@ -944,7 +1034,7 @@ def rollout_linear_dmp(
     taus = np.array([float(tau_fn(tt)) for tt in t])
     goals = np.array([np.broadcast_to(np.asarray(g_fn(tt), float), (d,)) for tt in t])
     gds = np.array([np.broadcast_to(np.asarray(gd_fn(tt), float), (d,)) for tt in t])
-    return Rollout(t=t, s=Y[:, 0], tau=taus, x=Y[:, 1:1 + d], v=Y[:, 1 + d:], goal=goals, goal_dot=gds)
+    return Rollout(t=t, s=Y[:, 0], tau=taus, x=Y[:, 1 : 1 + d], v=Y[:, 1 + d :], goal=goals, goal_dot=gds)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1043,8 +1133,9 @@ def _sim_constant_speed(K, D, tau, c, reading, horizon, dt):
     return np.arange(n) * dt, -E  # g - x
 
 
-def moving_goal_error_model(K: float, D: float, tau: float, reading: Reading,
-                            _peak: bool = True) -> MovingGoalErrorModel:
+def moving_goal_error_model(
+    K: float, D: float, tau: float, reading: Reading, _peak: bool = True
+) -> MovingGoalErrorModel:
     """Analytic error dynamics of (21) for a goal moving at constant speed (see the class).
 
     Parameters
@@ -1122,13 +1213,19 @@ class GoalSpeedLimit:
     transient_peak_per_speed: float
     transient_speed_limit: float
     holds: bool = True
-    c_check: Optional[float] = None
+    c_check: float | None = None
     reason: str = ""
 
 
 def goal_speed_limit(
-    K: float, D: float, tau: float, mu_distance: float, reading: Reading = "consistent",
-    simulate: bool = True, c_check: Optional[float] = None, c_max: float = 1e3,
+    K: float,
+    D: float,
+    tau: float,
+    mu_distance: float,
+    reading: Reading = "consistent",
+    simulate: bool = True,
+    c_check: float | None = None,
+    c_max: float = 1e3,
 ) -> GoalSpeedLimit:
     r"""Goal speed at which convergence of (21) to within ``mu_distance`` is lost.
 
@@ -1172,7 +1269,7 @@ def goal_speed_limit(
         # time-stepped run at unit speed gives |g - x|(t) = |c| err1(t) for every c.  "Lost" means
         # |c| err1 > mu over the whole last 10 % of the horizon, i.e. |c| > mu / min(tail of err1).
         _, err1 = _sim_constant_speed(K, D, tau, 1.0, reading, horizon, dt)
-        tail_min = float(np.min(np.abs(err1[int(0.9 * err1.size):])))
+        tail_min = float(np.min(np.abs(err1[int(0.9 * err1.size) :])))
         # below ~1e-12 m per m/s the tail is round-off: no lag, no limit up to c_max
         lim_s = mu_distance / tail_min if tail_min > 1e-12 else np.inf
         if lim_s > c_max:
@@ -1189,10 +1286,19 @@ def goal_speed_limit(
                 f"tau = {tau:g} s): steady |g - x| = {per * abs(c_check):.4g} m > mu = {mu_distance:g} m"
             )
     return GoalSpeedLimit(
-        reading=reading, K=float(K), D=float(D), tau=float(tau), mu_distance=float(mu_distance),
-        steady_error_per_speed=per, speed_limit_analytic=float(lim_a),
-        speed_limit_simulated=float(lim_s), transient_peak_per_speed=float(tpk),
-        transient_speed_limit=float(lim_t), holds=holds, c_check=c_check, reason=reason,
+        reading=reading,
+        K=float(K),
+        D=float(D),
+        tau=float(tau),
+        mu_distance=float(mu_distance),
+        steady_error_per_speed=per,
+        speed_limit_analytic=float(lim_a),
+        speed_limit_simulated=float(lim_s),
+        transient_peak_per_speed=float(tpk),
+        transient_speed_limit=float(lim_t),
+        holds=holds,
+        c_check=c_check,
+        reason=reason,
     )
 
 
@@ -1243,11 +1349,11 @@ def perturb_execution(ex, dx=None, dv=None, ds: float = 0.0):
     if dx is not None:
         dx = vec("dx", dx)
         pos.x += dx
-        pos._zf[0] += dx        # row 0 of the state: e = x - goal
+        pos._zf[0] += dx  # row 0 of the state: e = x - goal
     if dv is not None:
-        pos._zf[1] += vec("dv", dv)   # row 1: v (``c.v`` is a view of it)
+        pos._zf[1] += vec("dv", dv)  # row 1: v (``c.v`` is a view of it)
     if ds:
-        c.s += ds               # the clock's phase; the forcing inputs cached for the next step are dropped
+        c.s += ds  # the clock's phase; the forcing inputs cached for the next step are dropped
     return c
 
 
@@ -1383,8 +1489,17 @@ def run_ensemble(members, dt: float, t_end: float, deadline, goal=None, goal_vel
             mb.step(dt, T_hat, g, gv)
         dl[k] = T_hat
         record(k, gv)
-    return EnsembleRun(t, s, tau, z, dl, goal_used, gvel_fed, [getattr(mb, "final_time", None) for mb in members],
-                       [bool(getattr(mb, "deadline_missed", False)) for mb in members])
+    return EnsembleRun(
+        t,
+        s,
+        tau,
+        z,
+        dl,
+        goal_used,
+        gvel_fed,
+        [getattr(mb, "final_time", None) for mb in members],
+        [bool(getattr(mb, "deadline_missed", False)) for mb in members],
+    )
 
 
 def _p_norm(dz: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -1410,8 +1525,9 @@ def _expm_A0(K: float, D: float, theta: np.ndarray) -> np.ndarray:
     return sla.expm(np.multiply.outer(np.asarray(theta, dtype=float), A0))
 
 
-def _predict_linear(K: float, D: float, z0: np.ndarray, dtheta: np.ndarray, tau: np.ndarray,
-                    goal: np.ndarray, goal_velocity: np.ndarray) -> np.ndarray:
+def _predict_linear(
+    K: float, D: float, z0: np.ndarray, dtheta: np.ndarray, tau: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray
+) -> np.ndarray:
     r"""One member's ``z = [e, w]`` predicted by the linear model (20)/(21) from ``z0``, driven by the
     recorded inputs exactly as the step sees them.
 
@@ -1483,8 +1599,7 @@ class RateComparison:
 def _no_rate(cls, n: int, reason: str, t_start: float = np.nan, t_stop: float = np.nan):
     """A ``cls`` (a RateComparison) for a run on which no rate could be measured."""
     nan_n = np.full(n, np.nan)
-    return cls(False, False, False, np.nan, np.nan, t_start, t_stop, dist=nan_n, dist_pred=nan_n.copy(),
-               reason=reason)
+    return cls(False, False, False, np.nan, np.nan, t_start, t_stop, dist=nan_n, dist_pred=nan_n.copy(), reason=reason)
 
 
 @dataclass
@@ -1531,9 +1646,17 @@ class MeasuredContraction(RateComparison):
     reason: str = ""
 
 
-def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: float = 1e-3,
-                        t_from: float = -np.inf, decay: float = 1e-6, rtol: float = 0.05,
-                        floor: float = 1e-13) -> MeasuredContraction:
+def measure_contraction(
+    run: EnsembleRun,
+    K: float,
+    D: float,
+    P=None,
+    s_eps: float = 1e-3,
+    t_from: float = -np.inf,
+    decay: float = 1e-6,
+    rtol: float = 0.05,
+    floor: float = 1e-13,
+) -> MeasuredContraction:
     r"""Contraction of (19)/(21) measured on real executions, against (20) and its certificate.
 
     For each member i > 0 the distance ``|z_0 - z_i|_P`` (metric P) is compared with the distance
@@ -1584,22 +1707,33 @@ def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: flo
     n = run.t.size
     nan_n = np.full(n, np.nan)
     if not P_pd:
-        return _no_rate(MeasuredContraction, n,
-                        f"metric P is not positive definite (eigenvalues {P_eigs}; K = {K:g}, D = {D:g})")
+        return _no_rate(
+            MeasuredContraction, n, f"metric P is not positive definite (eigenvalues {P_eigs}; K = {K:g}, D = {D:g})"
+        )
     # (20) governs the difference once the forcing inputs cancel: same phase, or phase converged
     same_phase = np.ptp(run.s, axis=0) <= 1e-12
     ok = (np.all(run.s <= s_eps, axis=0) | same_phase) & (run.t >= t_from - 1e-12)
     if not ok.any():
-        return _no_rate(MeasuredContraction, n,
-                        f"the members never share their phase nor all reach s <= {s_eps:g} after t = {t_from:g} s")
+        return _no_rate(
+            MeasuredContraction,
+            n,
+            f"the members never share their phase nor all reach s <= {s_eps:g} after t = {t_from:g} s",
+        )
     k0 = int(np.argmax(ok))
     tt = run.t[k0:]
     inv_tau = 1.0 / run.tau[:, k0:]
-    theta = np.concatenate([np.zeros((inv_tau.shape[0], 1)),
-                            np.cumsum(0.5 * (inv_tau[:, 1:] + inv_tau[:, :-1]) * np.diff(tt), axis=1)], axis=1)
-    zpred = np.stack([_predict_linear(K, D, run.z[j, k0], np.diff(theta[j]), run.tau[j, k0:],
-                                      run.goal[k0:], run.goal_velocity[k0:])
-                      for j in range(run.z.shape[0])])       # (m, n - k0, 2, d), own coordinates
+    theta = np.concatenate(
+        [np.zeros((inv_tau.shape[0], 1)), np.cumsum(0.5 * (inv_tau[:, 1:] + inv_tau[:, :-1]) * np.diff(tt), axis=1)],
+        axis=1,
+    )
+    zpred = np.stack(
+        [
+            _predict_linear(
+                K, D, run.z[j, k0], np.diff(theta[j]), run.tau[j, k0:], run.goal[k0:], run.goal_velocity[k0:]
+            )
+            for j in range(run.z.shape[0])
+        ]
+    )  # (m, n - k0, 2, d), own coordinates
     # common coordinates [e, tau_ref (xdot - xdot_g)]: w_j = tau_j (xdot - xdot_g) rescaled to one
     # tau, so members running with different tau are compared in the same units (equal tau: [e, w])
     tau_ref = float(run.tau[0, k0])
@@ -1618,44 +1752,60 @@ def measure_contraction(run: EnsembleRun, K: float, D: float, P=None, s_eps: flo
         # small constant offset)
         below = np.nonzero(dp < max(decay * d0, 10.0 * float(dp[-1])))[0]
         k1 = int(below[0]) if below.size else dp.size - 1
-        dm = dist[k0:k0 + k1 + 1]
+        dm = dist[k0 : k0 + k1 + 1]
         use = np.arange(k1 + 1)
         if np.all(np.isfinite(dm)):
-            use = use[dm > floor]        # a measured distance at round-off carries no rate
+            use = use[dm > floor]  # a measured distance at round-off carries no rate
         if use.size < 5:
             cand = (np.nan, np.nan, i, dist, dp, k1, use.size)
         else:
-            meas = (-_log_slope(tt[use], dm[use]) if np.all(np.isfinite(dm[use])) else -np.inf)
+            meas = -_log_slope(tt[use], dm[use]) if np.all(np.isfinite(dm[use])) else -np.inf
             pred = -_log_slope(tt[use], dp[use])
             cand = (meas, pred, i, dist, dp, k1, use.size)
         if best is None or not (cand[0] >= best[0]):
             best = cand
     if best is None:
-        return _no_rate(MeasuredContraction, n, "no displacement between the members at the window start",
-                        float(run.t[k0]))
+        return _no_rate(
+            MeasuredContraction, n, "no displacement between the members at the window start", float(run.t[k0])
+        )
     meas, pred, i, dist, dp, k1, n_use = best
-    tau_max = float(np.max(run.tau[:, k0:k0 + k1 + 1]))
+    tau_max = float(np.max(run.tau[:, k0 : k0 + k1 + 1]))
     cert = 1.0 / (2.0 * float(P_eigs.max()) * tau_max) if tau_max > 0 else -np.inf
     dpred = nan_n.copy()
-    dpred[k0:k0 + k1 + 1] = dp[:k1 + 1]
+    dpred[k0 : k0 + k1 + 1] = dp[: k1 + 1]
     reasons = []
     if not np.isfinite(meas) or not np.isfinite(pred):
-        reasons.append(f"fewer than 5 usable samples in the window ({n_use})" if n_use < 5
-                       else "the measured distance is not finite (diverged)")
+        reasons.append(
+            f"fewer than 5 usable samples in the window ({n_use})"
+            if n_use < 5
+            else "the measured distance is not finite (diverged)"
+        )
         contracting = agrees = False
     else:
         contracting = bool(meas >= cert and cert > 0)
         agrees = bool(abs(meas - pred) <= rtol * abs(pred))
         if not contracting:
-            reasons.append(f"measured rate {meas:.4g} 1/s below the certificate's {cert:.4g} 1/s "
-                           f"(member {i}: the distance does not contract as III-C claims)")
+            reasons.append(
+                f"measured rate {meas:.4g} 1/s below the certificate's {cert:.4g} 1/s "
+                f"(member {i}: the distance does not contract as III-C claims)"
+            )
         if not agrees:
-            reasons.append(f"measured rate {meas:.4g} 1/s vs predicted {pred:.4g} 1/s by (20) "
-                           f"(relative difference {abs(meas - pred) / abs(pred):.3g} > {rtol:g})")
+            reasons.append(
+                f"measured rate {meas:.4g} 1/s vs predicted {pred:.4g} 1/s by (20) "
+                f"(relative difference {abs(meas - pred) / abs(pred):.3g} > {rtol:g})"
+            )
     return MeasuredContraction(
-        contracting=contracting, agrees=agrees, holds=contracting and agrees, measured_rate=float(meas),
-        predicted_rate=float(pred), certificate_rate=float(cert), t_start=float(run.t[k0]),
-        t_stop=float(run.t[k0 + k1]), n_samples=int(n_use), dist=dist, dist_pred=dpred,
+        contracting=contracting,
+        agrees=agrees,
+        holds=contracting and agrees,
+        measured_rate=float(meas),
+        predicted_rate=float(pred),
+        certificate_rate=float(cert),
+        t_start=float(run.t[k0]),
+        t_stop=float(run.t[k0 + k1]),
+        n_samples=int(n_use),
+        dist=dist,
+        dist_pred=dpred,
         reason="; ".join(reasons),
     )
 
@@ -1690,8 +1840,7 @@ class MeasuredPhaseContraction(RateComparison):
 TAU_MODELS: tuple[str, ...] = ("held", "feedback")
 
 
-def phase_model(s0: float, t0: float, t, alpha: float, tau_model: str, tau0: float = np.nan,
-                deadline: float = np.nan):
+def phase_model(s0: float, t0: float, t, alpha: float, tau_model: str, tau0: float = np.nan, deadline: float = np.nan):
     r"""The polynomial phase (15) above delta from ``s(t0) = s0`` under one tau model (closed form).
 
     * ``"held"`` (tau held between deadline changes, as (16) is stated): ``tau ds/dt = -1/(alpha s)``
@@ -1733,8 +1882,15 @@ def phase_model(s0: float, t0: float, t, alpha: float, tau_model: str, tau0: flo
     raise ValueError(f"tau_model must be one of {TAU_MODELS}, got {tau_model!r}")
 
 
-def measure_phase_contraction(run: EnsembleRun, alpha: float, delta: float, tau_model: str,
-                              t_from: float, rtol: float = 0.05, floor: float = 1e-14) -> MeasuredPhaseContraction:
+def measure_phase_contraction(
+    run: EnsembleRun,
+    alpha: float,
+    delta: float,
+    tau_model: str,
+    t_from: float,
+    rtol: float = 0.05,
+    floor: float = 1e-14,
+) -> MeasuredPhaseContraction:
     r"""Contraction of the polynomial phase (15) above delta, measured between executions.
 
     The predicted phase distance comes from :func:`phase_model` for the named tau model, started
@@ -1768,16 +1924,19 @@ def measure_phase_contraction(run: EnsembleRun, alpha: float, delta: float, tau_
         return _no_rate(MeasuredPhaseContraction, n, f"no member above delta = {delta:g} at t = {t_from:g} s")
     stop = np.nonzero(~above[k0:])[0]
     k1 = k0 + (int(stop[0]) - 1 if stop.size else n - 1 - k0)
-    dl = run.deadline[k0 + 1:k1 + 1]
+    dl = run.deadline[k0 + 1 : k1 + 1]
     if dl.size and np.ptp(dl) > 0:
-        return _no_rate(MeasuredPhaseContraction, n, "the deadline changes inside the window: no closed-form prediction")
+        return _no_rate(
+            MeasuredPhaseContraction, n, "the deadline changes inside the window: no closed-form prediction"
+        )
     T_hat = float(dl[0]) if dl.size else float(run.deadline[k0])
-    tt = run.t[k0:k1 + 1]
-    pred = [phase_model(run.s[j, k0], tt[0], tt, alpha, tau_model, run.tau[j, k0], T_hat)
-            for j in range(run.s.shape[0])]
+    tt = run.t[k0 : k1 + 1]
+    pred = [
+        phase_model(run.s[j, k0], tt[0], tt, alpha, tau_model, run.tau[j, k0], T_hat) for j in range(run.s.shape[0])
+    ]
     best = None
     for i in range(1, run.s.shape[0]):
-        dm = np.abs(run.s[0, k0:k1 + 1] - run.s[i, k0:k1 + 1])
+        dm = np.abs(run.s[0, k0 : k1 + 1] - run.s[i, k0 : k1 + 1])
         dp = np.abs(pred[0] - pred[i])
         use = np.nonzero((dm > floor) & np.isfinite(dp) & (dp > floor))[0]
         if use.size < 5:
@@ -1786,16 +1945,32 @@ def measure_phase_contraction(run: EnsembleRun, alpha: float, delta: float, tau_
         if best is None or cand[0] < best[0]:
             best = cand
     if best is None:
-        return _no_rate(MeasuredPhaseContraction, n, "fewer than 5 samples with a phase distance in the window",
-                        float(tt[0]), float(tt[-1]))
+        return _no_rate(
+            MeasuredPhaseContraction,
+            n,
+            "fewer than 5 samples with a phase distance in the window",
+            float(tt[0]),
+            float(tt[-1]),
+        )
     meas, prd, dm, dp = best
     dist, dist_p = nan_n.copy(), nan_n.copy()
-    dist[k0:k1 + 1], dist_p[k0:k1 + 1] = dm, dp
+    dist[k0 : k1 + 1], dist_p[k0 : k1 + 1] = dm, dp
     agrees = bool(abs(meas - prd) <= rtol * abs(prd))
-    reason = "" if agrees else (f"measured phase rate {meas:.4g} 1/s vs {prd:.4g} 1/s predicted by the "
-                                f"'{tau_model}' model")
-    return MeasuredPhaseContraction(bool(meas > 0), agrees, agrees, float(meas), float(prd), float(tt[0]),
-                                    float(tt[-1]), dist=dist, dist_pred=dist_p, reason=reason)
+    reason = (
+        "" if agrees else (f"measured phase rate {meas:.4g} 1/s vs {prd:.4g} 1/s predicted by the '{tau_model}' model")
+    )
+    return MeasuredPhaseContraction(
+        bool(meas > 0),
+        agrees,
+        agrees,
+        float(meas),
+        float(prd),
+        float(tt[0]),
+        float(tt[-1]),
+        dist=dist,
+        dist_pred=dist_p,
+        reason=reason,
+    )
 
 
 class LinearStep:
@@ -1833,8 +2008,9 @@ class LinearStep:
         self.goal = np.array(goal, dtype=float)
         self.v = np.zeros_like(self.x) if v0 is None else np.array(v0, dtype=float)
         if self.goal.shape != self.x.shape or self.v.shape != self.x.shape:
-            raise ValueError(f"x0, goal, v0 must have the same shape (d,), got {self.x.shape}, "
-                             f"{self.goal.shape}, {self.v.shape}")
+            raise ValueError(
+                f"x0, goal, v0 must have the same shape (d,), got {self.x.shape}, {self.goal.shape}, {self.v.shape}"
+            )
         self.t, self.s = 0.0, 0.0
         self.final_time, self.deadline_missed = None, False
         self._dt: float | None = None

@@ -42,6 +42,7 @@ the tool (``tool0``) in the world frame. ``compute`` never raises on non-finite 
 returns a non-finite torque: it degrades and says so in ``status`` (see :mod:`wbc_dmp.control.tsid`).
 It raises ``ValueError`` only on programming errors (bad ``dt``, wrong shapes).
 """
+
 from .config import (
     DEFAULT_TSID_TOML,
     OrientationConfig,

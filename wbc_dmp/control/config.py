@@ -2,6 +2,7 @@
 
 The defaults below equal the shipped ``controllers/tsid.toml``; a test keeps them equal.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -75,12 +76,9 @@ class TaskWeights:
     posture: float = 1e-3
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", check_float(
-            "TaskWeights.position", self.position, lo=0.0, lo_open=True))
-        object.__setattr__(self, "orientation", check_float(
-            "TaskWeights.orientation", self.orientation, lo=0.0))
-        object.__setattr__(self, "posture", check_float(
-            "TaskWeights.posture", self.posture, lo=0.0, lo_open=True))
+        object.__setattr__(self, "position", check_float("TaskWeights.position", self.position, lo=0.0, lo_open=True))
+        object.__setattr__(self, "orientation", check_float("TaskWeights.orientation", self.orientation, lo=0.0))
+        object.__setattr__(self, "posture", check_float("TaskWeights.posture", self.posture, lo=0.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -143,8 +141,7 @@ class OrientationConfig:
 
     def __post_init__(self) -> None:
         for name in ("kp", "kd", "ki", "integral_limit"):
-            object.__setattr__(self, name, check_vector(f"OrientationConfig.{name}", getattr(self, name), 3,
-                                                        lo=0.0))
+            object.__setattr__(self, name, check_vector(f"OrientationConfig.{name}", getattr(self, name), 3, lo=0.0))
 
 
 @dataclass(frozen=True)
@@ -167,10 +164,12 @@ class SolverConfig:
     max_iter: int = 200
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "eps_abs", check_float(
-            "SolverConfig.eps_abs", self.eps_abs, lo=0.0, lo_open=True))
-        object.__setattr__(self, "eps_duality_gap_abs", check_float(
-            "SolverConfig.eps_duality_gap_abs", self.eps_duality_gap_abs, lo=0.0, lo_open=True))
+        object.__setattr__(self, "eps_abs", check_float("SolverConfig.eps_abs", self.eps_abs, lo=0.0, lo_open=True))
+        object.__setattr__(
+            self,
+            "eps_duality_gap_abs",
+            check_float("SolverConfig.eps_duality_gap_abs", self.eps_duality_gap_abs, lo=0.0, lo_open=True),
+        )
         object.__setattr__(self, "max_iter", check_int("SolverConfig.max_iter", self.max_iter, lo=1))
 
 
@@ -199,8 +198,13 @@ class TsidConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", check_float("TsidConfig.dt", self.dt, lo=0.0, hi=0.1, lo_open=True))
-        for name, cls in (("pid", PidConfig), ("weights", TaskWeights), ("posture", PostureConfig),
-                          ("orientation", OrientationConfig), ("solver", SolverConfig)):
+        for name, cls in (
+            ("pid", PidConfig),
+            ("weights", TaskWeights),
+            ("posture", PostureConfig),
+            ("orientation", OrientationConfig),
+            ("solver", SolverConfig),
+        ):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"TsidConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
 

@@ -63,11 +63,13 @@ acceleration is not exactly constant and the realised ``q⁺`` differs from the 
 by ``O(dt² Δa)`` (with 2 semi-implicit sub-steps per period: ``¼ dt² a`` at most,
 about 1e-6 rad at 2 ms). The controller's margined limits absorb this.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 __all__ = ["acceleration_bounds", "JointAccelerationBounds", "is_viable"]
+
 
 def _resolve(lo: np.ndarray, hi: np.ndarray, v: np.ndarray) -> None:
     """In place: where ``lo > hi`` set both to the bound that decelerates ``v``."""
@@ -148,9 +150,11 @@ def is_viable(q, v, q_min, q_max, v_max, brake_accel, tol: float = 0.0) -> np.nd
     up = np.sqrt(2.0 * b * np.maximum(np.asarray(q_max) - q, 0.0))
     dn = np.sqrt(2.0 * b * np.maximum(q - np.asarray(q_min), 0.0))
     return (
-        (q <= np.asarray(q_max) + tol) & (q >= np.asarray(q_min) - tol)
+        (q <= np.asarray(q_max) + tol)
+        & (q >= np.asarray(q_min) - tol)
         & (np.abs(v) <= np.asarray(v_max) + tol)
-        & (v <= up + tol) & (-v <= dn + tol)
+        & (v <= up + tol)
+        & (-v <= dn + tol)
     )
 
 
@@ -213,8 +217,8 @@ class JointAccelerationBounds:
         self._Y0, self._Y1, self._Y2, self._Y3 = self._Yv
         self._h_up, self._h_dn = self._h[:n], self._h[n:]
         self._zeros = np.zeros(2 * n)
-        self.lo = np.zeros(n)          # lower bound buffer (rad/s²)
-        self.hi = self._h_up           # upper bound buffer (rad/s²), a view
+        self.lo = np.zeros(n)  # lower bound buffer (rad/s²)
+        self.hi = self._h_up  # upper bound buffer (rad/s²), a view
         self._neg_b2 = -np.concatenate([self.brake_accel, self.brake_accel])
         self.crossings = 0
         self.dt = -1.0
@@ -229,29 +233,33 @@ class JointAccelerationBounds:
         if dt == self.dt:
             return
         n = self.n
-        S = np.vstack([np.eye(n), -np.eye(n)])             # side k: s_k = S q, w_k = S v
-        P = np.concatenate([self.q_max, -self.q_min])      # mirrored upper limits
+        S = np.vstack([np.eye(n), -np.eye(n)])  # side k: s_k = S q, w_k = S v
+        P = np.concatenate([self.q_max, -self.q_min])  # mirrored upper limits
         b = np.concatenate([self.brake_accel, self.brake_accel])
         vmax = np.concatenate([self.v_max, self.v_max])
         Z = np.zeros((2 * n, n))
         bS = b[:, None] * S
-        A = np.block([
-            [Z, -S / dt],                                   # velocity bound
-            [-2.0 * S / dt**2, -2.0 * S / dt],              # one-step position bound
-            [-2.0 * bS / dt**2, -bS / dt],                  # Δ / dt²
-            [Z, -S / dt],                                   # -v/dt (then - b/2)
-        ])
-        c = np.concatenate([
-            vmax / dt,
-            2.0 * P / dt**2,
-            (2.0 * b * P) / dt**2 + 0.25 * b**2,
-            -0.5 * b,
-        ])
-        Ac = np.hstack([A, c[:, None]])    # acts on [q; v; 1]
+        A = np.block(
+            [
+                [Z, -S / dt],  # velocity bound
+                [-2.0 * S / dt**2, -2.0 * S / dt],  # one-step position bound
+                [-2.0 * bS / dt**2, -bS / dt],  # Δ / dt²
+                [Z, -S / dt],  # -v/dt (then - b/2)
+            ]
+        )
+        c = np.concatenate(
+            [
+                vmax / dt,
+                2.0 * P / dt**2,
+                (2.0 * b * P) / dt**2 + 0.25 * b**2,
+                -0.5 * b,
+            ]
+        )
+        Ac = np.hstack([A, c[:, None]])  # acts on [q; v; 1]
         if self._A is None:
             self._A = np.ascontiguousarray(Ac)
         else:
-            self._A[:] = Ac   # in place: the compiled controller path holds this buffer
+            self._A[:] = Ac  # in place: the compiled controller path holds this buffer
         self.dt = dt
 
     def compute(self, q, v, lo: np.ndarray | None = None, hi: np.ndarray | None = None):
@@ -272,7 +280,7 @@ class JointAccelerationBounds:
         n = self.n
         z = self._z
         z[:n] = q
-        z[n:2 * n] = v
+        z[n : 2 * n] = v
         self.compute_stacked(z)
         if lo is None:
             lo = np.empty(n)
@@ -301,20 +309,20 @@ class JointAccelerationBounds:
         """
         self._A.dot(z, out=self._Y)
         d = self._Y2
-        np.maximum(d, self._zeros, out=d)          # (array operands: a scalar costs ~0.2 µs more)
+        np.maximum(d, self._zeros, out=d)  # (array operands: a scalar costs ~0.2 µs more)
         np.sqrt(d, out=d)
-        d += self._Y3                                # viability bound
+        d += self._Y3  # viability bound
         h = self._h
         np.minimum(self._Y0, self._Y1, out=h)
         np.minimum(h, d, out=h)
-        np.maximum(h, self._neg_b2, out=h)           # never ask for more than b
+        np.maximum(h, self._neg_b2, out=h)  # never ask for more than b
         lo = self.lo
         np.negative(self._h_dn, out=lo)
-        hl = h.tolist()                              # hi − lo = h_up + h_dn, in scalars
+        hl = h.tolist()  # hi − lo = h_up + h_dn, in scalars
         n = self.n
         for i in range(n):
             if hl[i] + hl[i + n] < 0.0:
-                _resolve(lo, self.hi, z[n:2 * n])
+                _resolve(lo, self.hi, z[n : 2 * n])
                 self.crossings += 1
                 return True
         return False

@@ -1,4 +1,5 @@
 """Cartesian PID tracking law on the tool position (3-D, world frame)."""
+
 from __future__ import annotations
 
 import math

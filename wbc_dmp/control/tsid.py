@@ -72,6 +72,7 @@ Every tick the solver status is checked; the path taken is recorded as a
 
 The output torque is always clipped to the controller's (margined) effort limit.
 """
+
 from __future__ import annotations
 
 import math
@@ -167,16 +168,19 @@ class QpProblem:
     Jdot_v: np.ndarray
     a_task: np.ndarray
 
-    def copy(self) -> "QpProblem":
+    def copy(self) -> QpProblem:
         """Deep copy (independent arrays)."""
         return QpProblem(**{k: np.array(getattr(self, k)) for k in self.__dataclass_fields__})
 
     def qpsolvers_kwargs(self) -> dict:
         """Arguments for ``qpsolvers.solve_qp(**kw, solver=...)`` (``G x ≤ h`` form)."""
         return dict(
-            P=np.array(self.H), q=np.array(self.g),
-            G=np.vstack([self.C, -self.C]), h=np.concatenate([self.u, -self.l]),
-            lb=np.array(self.l_box), ub=np.array(self.u_box),
+            P=np.array(self.H),
+            q=np.array(self.g),
+            G=np.vstack([self.C, -self.C]),
+            h=np.concatenate([self.u, -self.l]),
+            lb=np.array(self.l_box),
+            ub=np.array(self.u_box),
         )
 
     def torque(self, qdd: np.ndarray) -> np.ndarray:
@@ -223,8 +227,9 @@ class TsidController:
     Not thread-safe (one workspace per controller).
     """
 
-    def __init__(self, robot: Robot, config: TsidConfig | None = None, *, profile: bool = False,
-                 accelerated: bool | None = None) -> None:
+    def __init__(
+        self, robot: Robot, config: TsidConfig | None = None, *, profile: bool = False, accelerated: bool | None = None
+    ) -> None:
         cfg = TsidConfig() if config is None else config
         if not isinstance(cfg, TsidConfig):
             raise ValueError(f"config must be a TsidConfig, got {cfg!r}")
@@ -251,7 +256,7 @@ class TsidController:
         w = cfg.weights
         self._use_ori = w.orientation > 0.0
         self._sw = np.sqrt(np.array([1.0] * 3 + [w.orientation / w.position] * 3))
-        self._SW = np.repeat(self._sw[:, None], n, axis=1)   # (6, n): no broadcasting in the hot path
+        self._SW = np.repeat(self._sw[:, None], n, axis=1)  # (6, n): no broadcasting in the hot path
         self._sq_wq = math.sqrt(w.posture / w.position)
         o = cfg.orientation
         self._kp_o = np.array(o.kp)
@@ -259,24 +264,24 @@ class TsidController:
         self._ki_o = np.array(o.ki)
         self._lim_o = np.array(o.integral_limit)
         self._neg_lim_o = -self._lim_o
-        self._hold_only = not any(o.ki)   # no integral: the hold law needs no integral state
+        self._hold_only = not any(o.ki)  # no integral: the hold law needs no integral state
 
         # workspaces --------------------------------------------------------
-        self._z = np.zeros(2 * n + 1)        # [q; v; 1]
+        self._z = np.zeros(2 * n + 1)  # [q; v; 1]
         self._z[2 * n] = 1.0
         self._q = self._z[:n]
-        self._v = self._z[n:2 * n]
-        self._twist = np.zeros(6)            # tool [linear; angular] velocity
+        self._v = self._z[n : 2 * n]
+        self._twist = np.zeros(6)  # tool [linear; angular] velocity
         self._xd = self._twist[:3]
         self._omega = self._twist[3:]
-        self._a_task = np.zeros(6)           # [a*; ω̇*]
+        self._a_task = np.zeros(6)  # [a*; ω̇*]
         self._a_pos = self._a_task[:3]
         self._a_ori = self._a_task[3:]
-        self._A = np.zeros((6 + n, n))       # [W½ J; w_q½ I]
+        self._A = np.zeros((6 + n, n))  # [W½ J; w_q½ I]
         self._A[6:] = self._sq_wq * np.eye(n)
         self._A_top = self._A[:6]
         self._AT = self._A.T
-        self._r = np.zeros(6 + n)            # [W½ (J̇q̇ − a_task); −w_q½ q̈_post]
+        self._r = np.zeros(6 + n)  # [W½ (J̇q̇ − a_task); −w_q½ q̈_post]
         self._r_task = self._r[:6]
         self._r_post = self._r[6:]
         self._P_post = np.zeros((n, 2 * n + 1))  # r_post = P_post @ [q; v; 1]
@@ -284,39 +289,48 @@ class TsidController:
         self._g = np.zeros(n)
         self._l = np.zeros(n)
         self._u = np.zeros(n)
-        self._ref9 = np.zeros(9)             # [x_ref; xd_ref; xdd_ref] for compute()
+        self._ref9 = np.zeros(9)  # [x_ref; xd_ref; xdd_ref] for compute()
         self._ref_x, self._ref_xd, self._ref_xdd = self._ref9[:3], self._ref9[3:6], self._ref9[6:]
-        self._meas = self.pid.measured       # [x; xd; 0] of the tool, read by the PID
+        self._meas = self.pid.measured  # [x; xd; 0] of the tool, read by the PID
         self._meas_xd = self._meas[3:6]
-        self._lo = self.bounds.lo            # the bounds object's buffers (stable)
+        self._lo = self.bounds.lo  # the bounds object's buffers (stable)
         self._hi = self.bounds.hi
         self._qdd = np.zeros(n)
-        self._qdd_src = self._qdd            # array the last torque was decoded from
+        self._qdd_src = self._qdd  # array the last torque was decoded from
         self._tau = np.zeros(n)
         self._tmp3 = np.zeros(3)
         self._R_err = np.zeros((3, 3))
-        self._M = self.data.M                # views of pinocchio's workspace, refreshed by computeAllTerms
+        self._M = self.data.M  # views of pinocchio's workspace, refreshed by computeAllTerms
         self._h = self.data.nle
         self._J = np.zeros((6, n))
         self._jdv = np.zeros(6)
         self._R_ref = np.eye(3)
         self._R_ref_flat = self._R_ref.reshape(9)
-        self._ori_ref = np.zeros(10)          # [q_r (w, x, y, z); ω_r; ω̇_r] of a tracked orientation
+        self._ori_ref = np.zeros(10)  # [q_r (w, x, y, z); ω_r; ω̇_r] of a tracked orientation
         self._w_ref = self._ori_ref[4:7]
         self._wd_ref = self._ori_ref[7:10]
-        self._tracking = False                # ω_r, ω̇_r set (a full-pose reference), else R_ref held
-        self._I_o = np.zeros(3)               # ∫ log(R_r Rᵀ) dt, clamped (rad·s)
+        self._tracking = False  # ω_r, ω̇_r set (a full-pose reference), else R_ref held
+        self._I_o = np.zeros(3)  # ∫ log(R_r Rᵀ) dt, clamped (rad·s)
         self._e_o = np.zeros(3)
         self._q_post = np.array(robot.q0)
         self.problem = QpProblem(
-            H=self._H, g=self._g, C=np.zeros((n, n)), l=self._l, u=self._u,
-            l_box=self._lo, u_box=self._hi, M=np.zeros((n, n)), h=np.zeros(n),
-            J=np.zeros((6, n)), Jdot_v=np.zeros(6), a_task=self._a_task,
+            H=self._H,
+            g=self._g,
+            C=np.zeros((n, n)),
+            l=self._l,
+            u=self._u,
+            l_box=self._lo,
+            u_box=self._hi,
+            M=np.zeros((n, n)),
+            h=np.zeros(n),
+            J=np.zeros((6, n)),
+            Jdot_v=np.zeros(6),
+            a_task=self._a_task,
         )
 
         s = cfg.solver
         self._qp = proxsuite.proxqp.dense.QP(n, 0, n, box_constraints=True)
-        self._qp_relaxed = proxsuite.proxqp.dense.QP(n, 0, n)   # torque limits only
+        self._qp_relaxed = proxsuite.proxqp.dense.QP(n, 0, n)  # torque limits only
         self._g_relaxed = np.zeros(n)
         for qp, guess in ((self._qp, _WARM), (self._qp_relaxed, _COLD)):
             st = qp.settings
@@ -338,16 +352,41 @@ class TsidController:
         if accelerated is None:
             accelerated = ACCELERATED and n <= _glue.MAXN
         if accelerated and _glue is None:
-            raise ValueError("accelerated=True, but wbc_dmp.control._glue is not built (reinstall with a C compiler: "
-                             "pip install -e .)")
+            raise ValueError(
+                "accelerated=True, but wbc_dmp.control._glue is not built (reinstall with a C compiler: "
+                "pip install -e .)"
+            )
         self.accelerated = bool(accelerated)
         self._glue = None
         if self.accelerated:
             b, pid = self.bounds, self.pid
             self._glue = _glue.Glue(
-                n, self._z, b._A, b._Y, b._neg_b2, b._h, b.lo, pid._z, pid._G, pid._lim_s, pid._neg_lim_s,
-                pid.measured, self._P_post, self._SW, self._sw, self._A, self._r, self._a_task, self._H, self._g,
-                self._l, self._u, self._tau_max, self._neg_tau_max, (self._M, self._h, self._x_main))
+                n,
+                self._z,
+                b._A,
+                b._Y,
+                b._neg_b2,
+                b._h,
+                b.lo,
+                pid._z,
+                pid._G,
+                pid._lim_s,
+                pid._neg_lim_s,
+                pid.measured,
+                self._P_post,
+                self._SW,
+                self._sw,
+                self._A,
+                self._r,
+                self._a_task,
+                self._H,
+                self._g,
+                self._l,
+                self._u,
+                self._tau_max,
+                self._neg_tau_max,
+                (self._M, self._h, self._x_main),
+            )
 
         self.status = TickStatus.SOLVED
         self._counts = [0] * len(TickStatus)
@@ -383,7 +422,7 @@ class TsidController:
         kp, kd = self.config.posture.kp, self.config.posture.kd
         P = self._P_post
         P[:, :n] = self._sq_wq * kp * np.eye(n)
-        P[:, n:2 * n] = self._sq_wq * kd * np.eye(n)
+        P[:, n : 2 * n] = self._sq_wq * kd * np.eye(n)
         P[:, 2 * n] = -self._sq_wq * kp * p
         # leaves data.nle = g(q): the HOLD command until a valid state arrives
         pin.computeAllTerms(self.model, self.data, q, np.zeros(self.n))
@@ -418,9 +457,17 @@ class TsidController:
         if not n2 > 0.0:
             return
         k = 2.0 / n2
-        self._R_ref_flat[:] = (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
-                               k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
-                               k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
+        self._R_ref_flat[:] = (
+            1.0 - k * (y * y + z * z),
+            k * (x * y - z * w),
+            k * (x * z + y * w),
+            k * (x * y + z * w),
+            1.0 - k * (x * x + z * z),
+            k * (y * z - x * w),
+            k * (x * z - y * w),
+            k * (y * z + x * w),
+            1.0 - k * (x * x + y * y),
+        )
         self._ori_ref[:] = vals
         self._tracking = True
 
@@ -446,8 +493,9 @@ class TsidController:
         return dt
 
     # ------------------------------------------------------------- the tick
-    def compute(self, q, v, x_ref, xd_ref, xdd_ref, dt: float | None = None,
-                out: np.ndarray | None = None) -> np.ndarray:
+    def compute(
+        self, q, v, x_ref, xd_ref, xdd_ref, dt: float | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """One control tick: measured state and tool reference -> joint torque.
 
         Parameters
@@ -484,8 +532,9 @@ class TsidController:
             raise
         return self._ref9
 
-    def compute_stacked(self, q, v, ref: np.ndarray, dt: float | None = None,
-                        out: np.ndarray | None = None) -> np.ndarray:
+    def compute_stacked(
+        self, q, v, ref: np.ndarray, dt: float | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """:meth:`compute` with the reference as one array (saves a few copies per tick).
 
         Parameters
@@ -516,11 +565,10 @@ class TsidController:
         if code == 0:
             if self._needs_init:
                 code = self._solve_chain()
-            else:   # fast path of _solve_chain: warm-started update + solve
+            else:  # fast path of _solve_chain: warm-started update + solve
                 qp = self._qp
                 try:
-                    qp.update(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u,
-                              l_box=self._lo, u_box=self._hi)
+                    qp.update(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u, l_box=self._lo, u_box=self._hi)
                     qp.solve()
                     ok = self._info_main.status == _SOLVED
                 except Exception:
@@ -534,7 +582,7 @@ class TsidController:
             self.stage_ns[4] = t1 - t0
             t0 = t1
         tau = self._tau if out is None else out
-        if code == 0:   # fast path of _decode
+        if code == 0:  # fast path of _decode
             if self._glue is not None:
                 finite = self._glue.decode(tau)
             else:
@@ -619,7 +667,7 @@ class TsidController:
         z = self._z
         try:
             z[:n] = q
-            z[n:2 * n] = v
+            z[n : 2 * n] = v
         except ValueError:
             for name, a in (("q", q), ("v", v)):
                 if np.shape(a) != (n,):
@@ -677,7 +725,7 @@ class TsidController:
         """:meth:`_build` with the arithmetic in ``_glue`` (same stages, same buffers)."""
         if prof:
             t0 = time.perf_counter_ns()
-        glue: Any = self._glue   # not None on this path
+        glue: Any = self._glue  # not None on this path
         try:
             crossed = glue.state(q, v)
         except (TypeError, ValueError, BufferError):
@@ -709,7 +757,7 @@ class TsidController:
             self._orientation_task(J, oMf, dt)
         try:
             code = glue.task(J, jdv, oMf.translation, ref)
-        except ValueError:   # a strided or byte-swapped reference from compute_stacked: copy it
+        except ValueError:  # a strided or byte-swapped reference from compute_stacked: copy it
             code = glue.task(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64))
         if code:
             return TickStatus.BRAKE
@@ -765,7 +813,7 @@ class TsidController:
             I = self._I_o
             np.multiply(e, dt, out=tmp)
             I += tmp
-            _clip(I, self._neg_lim_o, self._lim_o, out=I)
+            np.minimum(np.maximum(I, self._neg_lim_o, out=I), self._lim_o, out=I)
             np.multiply(I, self._ki_o, out=tmp)
             a += tmp
 
@@ -794,19 +842,17 @@ class TsidController:
             if warm_failed:
                 code = TickStatus.COLD_RETRY
             elif not self._needs_init:
-                qp.update(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u,
-                          l_box=self._lo, u_box=self._hi)
+                qp.update(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u, l_box=self._lo, u_box=self._hi)
                 qp.solve()
                 if self._info_main.status == _SOLVED:
                     self._qdd_src = self._x_main
                     return TickStatus.SOLVED
                 code = TickStatus.COLD_RETRY
             else:
-                code = TickStatus.SOLVED   # first tick after a reset or a fallback: cold start is normal
+                code = TickStatus.SOLVED  # first tick after a reset or a fallback: cold start is normal
             self._needs_init = True
             qp.settings.initial_guess = _COLD
-            qp.init(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u,
-                    l_box=self._lo, u_box=self._hi)
+            qp.init(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u, l_box=self._lo, u_box=self._hi)
             qp.solve()
             qp.settings.initial_guess = _WARM
             if self._info_main.status == _SOLVED:
@@ -861,7 +907,7 @@ class TsidController:
                 if not _all_finite(tau.tolist()):
                     raise FloatingPointError("non-finite braking torque")
             if code >= TickStatus.RELAXED:
-                self._needs_init = True   # the main QP's warm start is stale
+                self._needs_init = True  # the main QP's warm start is stale
         except Exception:
             # HOLD: the bias torque h of the last valid state (gravity, plus the Coriolis
             # terms of its velocity); pinocchio is never called on a non-finite state,

@@ -13,20 +13,37 @@ Public API::
 Layout: ``clock`` (time: phase, tau law, deadline, sub-steps), ``position`` and ``orientation`` (the
 transformation systems the clock drives), ``primitive`` (Dmp, DmpConfig, Execution), ``demo_file``.
 """
+
 from .basis import Forcing, activations, features, fit_weights, kernel_widths
-from .goal import GoalEstimator, goal_estimate
-from .phase import ExponentialPhase, PolynomialPhase, make_phase
 from .clock import Clock
+from .goal import GoalEstimator, goal_estimate
 from .orientation import OrientationReference, QuaternionSystem
+from .phase import ExponentialPhase, PolynomialPhase, make_phase
 from .position import PositionSystem
 from .primitive import Dmp, DmpConfig, Execution, Reference, Rollout
 from .spatial import rotodilation
 from .transform import Discretisation
 
 __all__ = [
-    "Dmp", "DmpConfig", "Execution", "Reference", "Rollout", "OrientationReference",
-    "Clock", "PositionSystem", "QuaternionSystem",
-    "ExponentialPhase", "PolynomialPhase", "make_phase",
-    "Forcing", "activations", "features", "fit_weights", "kernel_widths",
-    "GoalEstimator", "goal_estimate", "rotodilation", "Discretisation",
+    "Dmp",
+    "DmpConfig",
+    "Execution",
+    "Reference",
+    "Rollout",
+    "OrientationReference",
+    "Clock",
+    "PositionSystem",
+    "QuaternionSystem",
+    "ExponentialPhase",
+    "PolynomialPhase",
+    "make_phase",
+    "Forcing",
+    "activations",
+    "features",
+    "fit_weights",
+    "kernel_widths",
+    "GoalEstimator",
+    "goal_estimate",
+    "rotodilation",
+    "Discretisation",
 ]

@@ -1,4 +1,5 @@
 """Argument checks shared by the DMP modules; each raises a ValueError naming the argument."""
+
 from __future__ import annotations
 
 import math

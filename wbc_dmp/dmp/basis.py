@@ -6,6 +6,7 @@ values at N instants spread uniformly over the demonstration's duration. Eq. (5)
 never reaches (NOTES.md); it is the special case T = 1 of the rule used here for the exponential
 system, and it is meaningless for the polynomial system.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -21,9 +21,11 @@ Per step (:meth:`Clock.advance`)::
 The per-step state lives in plain attributes and two preallocated lists (``s_sub``,
 ``tau_sub``, length :data:`MAX_SUBSTEPS`), so a compiled step can mirror it one to one.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from . import timing
 
@@ -94,12 +96,11 @@ class Clock:
         self._s_hat = 1.0
         self._lam = 1.0
         self._t_pred_prev = math.nan
-        self._fast_poly = (self.law == "polynomial" and cfg.tau_reading != "literal"
-                           and cfg.tau_update == "on_change")
+        self._fast_poly = self.law == "polynomial" and cfg.tau_reading != "literal" and cfg.tau_update == "on_change"
         #: ``|x_bar| / |x_bar_d|`` of (12) at the current phase (adaptive law), set by the owner
-        self.ratio = None
+        self.ratio: Callable[[], float] | None = None
         #: ``tau -> predicted finish time`` (baseline (9)), set by the owner
-        self.predictor = None
+        self.predictor: Callable[[float, float, float | None], float] | None = None
 
     # -------------------------------------------------------------- the step
     def advance(self, dt: float, deadline: float) -> int:
@@ -112,7 +113,7 @@ class Clock:
         self.s_start = s
         self.tau_start = tau_a
         if self._fast_poly and deadline == self._last_deadline and self.t != 0.0 and not self.deadline_missed:
-            dtheta, taudot = dt / tau_a, 0.0   # _advance_tau with nothing to update (the common case)
+            dtheta, taudot = dt / tau_a, 0.0  # _advance_tau with nothing to update (the common case)
         else:
             dtheta, taudot = self._advance_tau(dt, deadline)
         tau_b = self.tau
@@ -166,11 +167,16 @@ class Clock:
             # phase step tau stays correct, and an unchanged tau keeps the discretisation cached
             # (the printed reading is recomputed every step: that is how it integrates to (17);
             # tau_update="every_step" recomputes the consistent one too: (16) as feedback on s)
-            if self.s > self.phase.delta and (changed or self.t == 0.0 or self.deadline_missed
-                                              or cfg.tau_reading == "literal"
-                                              or cfg.tau_update == "every_step"):
-                tau, missed = timing.polynomial_tau(self.phase, self.s, self.t, deadline, dt,
-                                                    self.tau_min, self.tau_max)
+            if self.s > self.phase.delta and (
+                changed
+                or self.t == 0.0
+                or self.deadline_missed
+                or cfg.tau_reading == "literal"
+                or cfg.tau_update == "every_step"
+            ):
+                tau, missed = timing.polynomial_tau(
+                    self.phase, self.s, self.t, deadline, dt, self.tau_min, self.tau_max
+                )
                 if missed:
                     self.deadline_missed = True
                 # d/dt of (16) along the phase (0 while tau is clamped or the deadline is past)
@@ -183,10 +189,11 @@ class Clock:
         if law == "constant":
             return dt / tau, 0.0
         if law == "exponential_exact":
-            s_end = math.exp(-cfg.alpha)   # the demonstration's end phase (tau = T_d, section II)
+            s_end = math.exp(-cfg.alpha)  # the demonstration's end phase (tau = T_d, section II)
             if self.s > s_end and (deadline != self._last_deadline or self.t == 0.0 or self.deadline_missed):
-                tau, missed = timing.exponential_exact_tau(cfg.alpha, self.s, s_end, self.t, deadline, dt,
-                                                           self.tau_min, self.tau_max)
+                tau, missed = timing.exponential_exact_tau(
+                    cfg.alpha, self.s, s_end, self.t, deadline, dt, self.tau_min, self.tau_max
+                )
                 if missed:
                     self.deadline_missed = True
                 jump = abs(deadline - self._last_deadline) > cfg.max_deadline_rate * dt
@@ -214,7 +221,8 @@ class Clock:
             self.tau = tau_end
             return dtheta, taudot
         # forward-simulation baseline (9)
-        t_pred = self.predictor(self._lam * self.tau0, dt)
+        assert self.predictor is not None, "the forward-simulation law needs a predictor"
+        t_pred = self.predictor(self._lam * self.tau0, dt, None)
         prev = t_pred if math.isnan(self._t_pred_prev) else self._t_pred_prev
         kp = cfg.baseline_kp if cfg.baseline_kp is not None else 1.0 / self.dmp.duration
         lam = timing.baseline_update(self._lam, t_pred, prev, deadline, kp, cfg.baseline_kd, cfg.baseline_sign)

@@ -15,6 +15,7 @@ between a new start and goal divides by that distance). Sign flips between conse
 quaternions (q and -q are the same rotation) are undone silently; norms within the tolerance are
 normalised.
 """
+
 from __future__ import annotations
 
 import math
@@ -32,7 +33,7 @@ POSE_COLUMNS = POSITION_COLUMNS + ("qw", "qx", "qy", "qz")
 MIN_SAMPLES = 5
 #: Smallest start-to-end distance (m) of a demonstration.
 MIN_DISPLACEMENT = 1e-3
-_SHOW = 3   # problems of one kind listed before "and N more"
+_SHOW = 3  # problems of one kind listed before "and N more"
 
 
 def _header_problems(cols: list[str]) -> list[str]:
@@ -93,8 +94,10 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         raise ValueError(f"{name}: cannot be read as text ({exc})") from None
     lines = [(k + 1, ln.strip()) for k, ln in enumerate(text.splitlines()) if ln.strip()]
     if not lines:
-        raise ValueError(f"{name}: empty; needs a header line {','.join(POSITION_COLUMNS)} "
-                         f"or {','.join(POSE_COLUMNS)} and rows of numbers")
+        raise ValueError(
+            f"{name}: empty; needs a header line {','.join(POSITION_COLUMNS)} "
+            f"or {','.join(POSE_COLUMNS)} and rows of numbers"
+        )
     cols = [c.strip() for c in lines[0][1].split(",")]
     problems = _header_problems(cols)
     if problems:
@@ -107,7 +110,7 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
             bad_count.append(f"line {lineno} has {len(fields)}")
             continue
         vals = []
-        for c, f in zip(cols, fields):
+        for c, f in zip(cols, fields, strict=False):
             try:
                 v = float(f)
             except ValueError:
@@ -148,15 +151,20 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     Q = data[:, 4:8] if nc == 8 else None
     if Q is not None:
         norms = np.linalg.norm(Q, axis=1)
-        far = [f"line {linenos[k]} (|q| = {norms[k]:.6g})" for k in range(len(norms))
-               if math.isfinite(norms[k]) and abs(norms[k] - 1.0) > UNIT_NORM_TOL]
+        far = [
+            f"line {linenos[k]} (|q| = {norms[k]:.6g})"
+            for k in range(len(norms))
+            if math.isfinite(norms[k]) and abs(norms[k] - 1.0) > UNIT_NORM_TOL
+        ]
         if far:
             problems.append(f"quaternions must have unit norm (within {UNIT_NORM_TOL}): {_listed(far)}")
     if np.all(np.isfinite(Y[[0, -1]])):
         dist = float(np.linalg.norm(Y[-1] - Y[0]))
         if dist < MIN_DISPLACEMENT:
-            problems.append(f"start and end are {dist:.3g} m apart; at least {MIN_DISPLACEMENT} m is needed to "
-                            "scale the movement to a new start and goal (eq. 8)")
+            problems.append(
+                f"start and end are {dist:.3g} m apart; at least {MIN_DISPLACEMENT} m is needed to "
+                "scale the movement to a new start and goal (eq. 8)"
+            )
     if problems:
         raise ValueError(f"{name}: " + "; ".join(problems))
     if Q is not None:
@@ -168,7 +176,7 @@ def write_demo(path, t, Y, Q=None) -> Path:
     """Write a demonstration file (``t,x,y,z`` or, with ``Q`` (n, 4) w-first, the full pose)."""
     path = Path(path)
     cols = [np.asarray(t, float)[:, None], np.asarray(Y, float)]
-    header = POSITION_COLUMNS
+    header: tuple[str, ...] = POSITION_COLUMNS
     if Q is not None:
         cols.append(np.asarray(Q, float))
         header = POSE_COLUMNS

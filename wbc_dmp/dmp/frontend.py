@@ -51,6 +51,7 @@ The fault ladder (each a recorded outcome, never an exception):
   when the DMP starts before any valid sample). Not covered: the velocity's outward component
   dropped on the workspace boundary (a step of at most the goal's speed).
 """
+
 from __future__ import annotations
 
 import math
@@ -179,9 +180,24 @@ class FrontEndConfig:
         choice("estimator", self.estimator, {"kalman_ca", "kalman_cv", "lowpass"})
         choice("feedback", self.feedback, {"goal_used", "measured", "none"})
         choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
-        for name in ("noise_std", "jerk_psd", "accel_psd", "speed_prior", "accel_prior", "velocity_trust", "velocity_cutoff_hz", "max_speed", "jump_floor",
-                     "lost_timeout", "velocity_decay", "smooth_time", "goal_speed_max", "goal_filter_hz", "push_accel",
-                     "push_period"):
+        for name in (
+            "noise_std",
+            "jerk_psd",
+            "accel_psd",
+            "speed_prior",
+            "accel_prior",
+            "velocity_trust",
+            "velocity_cutoff_hz",
+            "max_speed",
+            "jump_floor",
+            "lost_timeout",
+            "velocity_decay",
+            "smooth_time",
+            "goal_speed_max",
+            "goal_filter_hz",
+            "push_accel",
+            "push_period",
+        ):
             positive(name, getattr(self, name))
         r = self.reacquire_samples
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
@@ -190,7 +206,7 @@ class FrontEndConfig:
             positive("goal_accel_max", self.goal_accel_max)
 
     @classmethod
-    def paper(cls, **overrides) -> "FrontEndConfig":
+    def paper(cls, **overrides) -> FrontEndConfig:
         """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
         velocity estimate (the project's first implementation), no governor."""
         base: dict[str, Any] = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
@@ -237,8 +253,9 @@ class TrackerFrontEnd:
         Reachable-workspace projection (e.g. :class:`wbc_dmp.robot.workspace.ReachShell`).
     """
 
-    def __init__(self, d: int, config: FrontEndConfig | None = None, K: float = 800.0, D: float | None = None,
-                 workspace=None):
+    def __init__(
+        self, d: int, config: FrontEndConfig | None = None, K: float = 800.0, D: float | None = None, workspace=None
+    ):
         if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
             raise ValueError(f"d must be an integer >= 1, got {d!r}")
         self.d = int(d)
@@ -269,22 +286,22 @@ class TrackerFrontEnd:
         self._a = [0.0] * d
         self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
-        self._t_last = -math.inf    # time of the last accepted sample
-        self._cand: list = []       # jump candidates: [(t, x)]
-        self._fresh = False         # a new estimate since the last tick
-        self._g = [math.nan] * d    # goal handed to the DMP
+        self._t_last = -math.inf  # time of the last accepted sample
+        self._cand: list = []  # jump candidates: [(t, x)]
+        self._fresh = False  # a new estimate since the last tick
+        self._g = [math.nan] * d  # goal handed to the DMP
         self._gd = [0.0] * d
-        self._T_prev = math.nan      # the deadline of the last tick, and its rate (jumps excluded)
+        self._T_prev = math.nan  # the deadline of the last tick, and its rate (jumps excluded)
         self._Tdot = 0.0
-        self._gh = [math.nan] * d   # goal estimate (22), projected, and its velocity
+        self._gh = [math.nan] * d  # goal estimate (22), projected, and its velocity
         self._gdh = [0.0] * d
         self._t_gh = 0.0
-        self._gc = [math.nan] * d   # the governor's goal and velocity
+        self._gc = [math.nan] * d  # the governor's goal and velocity
         self._gcd = [0.0] * d
         self._settled = False
         self._t_push = -math.inf
-        self._t_tick = math.inf      # control time of the last tick (inf: none yet, no future check)
-        self._t_seen = -math.inf     # control time at which the last accepted sample was used
+        self._t_tick = math.inf  # control time of the last tick (inf: none yet, no future check)
+        self._t_seen = -math.inf  # control time at which the last accepted sample was used
         self.goal[:] = np.nan
         self.goal_velocity[:] = 0.0
         self.position[:] = np.nan
@@ -337,7 +354,7 @@ class TrackerFrontEnd:
         tb = self.config.smooth_time
         e = math.exp(-r / tb)
         h = r * (1.0 - e)
-        dh = 1.0 - e + (r / tb) * e     # dh/dr
+        dh = 1.0 - e + (r / tb) * e  # dh/dr
         return h * w, h / deadline - dh * w, dh * w - h * w / deadline
 
     # ------------------------------------------------------------------ samples
@@ -375,9 +392,9 @@ class TrackerFrontEnd:
             f.events.append((t, "jump"))
             cand = self._cand
             if cand and t <= cand[-1][0]:
-                return False   # the same frame again: no evidence of a new track
+                return False  # the same frame again: no evidence of a new track
             if cand and math.dist(xs, cand[-1][1]) > c.max_speed * (t - cand[-1][0]) + c.jump_floor:
-                cand.clear()   # not the same new track
+                cand.clear()  # not the same new track
             cand.append((t, xs))
             if len(cand) >= c.reacquire_samples:
                 self._acquire(t, xs, "reacquired")
@@ -386,7 +403,7 @@ class TrackerFrontEnd:
         if self._kf is not None:
             self._p, v, a = self._kf.update(dt, xs)
             # a fresh track's velocity is used once the filter trusts it to velocity_trust
-            if self._kf.P6[3] <= c.velocity_trust ** 2:
+            if self._kf.P6[3] <= c.velocity_trust**2:
                 self._v, self._a = v, a
         else:
             a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
@@ -425,12 +442,12 @@ class TrackerFrontEnd:
             return False
         c = self.config
         if not (dt > 0.0 and math.isfinite(dt) and math.isfinite(t) and deadline > 0.0 and math.isfinite(deadline)):
-            return False   # a bad clock or deadline from the caller: hold everything (never NaN)
+            return False  # a bad clock or deadline from the caller: hold everything (never NaN)
         self._t_tick = t
         changed = self._fresh
         self._fresh = False
         if changed:
-            self._t_seen = t   # silence is measured on the control clock (a constant sensor latency is not silence)
+            self._t_seen = t  # silence is measured on the control clock (a constant sensor latency is not silence)
         if not self._lost and t - self._t_seen > c.lost_timeout:
             self._lost = True
             ev = self.events
@@ -450,11 +467,11 @@ class TrackerFrontEnd:
             self._v = v
             changed = True
         step = deadline - self._T_prev
-        jump = not abs(step) <= DEADLINE_JUMP_RATE * dt   # (also the first tick: no previous deadline)
+        jump = not abs(step) <= DEADLINE_JUMP_RATE * dt  # (also the first tick: no previous deadline)
         self._Tdot = 0.0 if jump else step / dt
         self._T_prev = deadline
         if jump:
-            changed = True   # a jump of the deadline; a smoothly moving one waits for the next sample
+            changed = True  # a jump of the deadline; a smoothly moving one waits for the next sample
         governed = c.goal_accel_max is not None
         if not governed:
             if not changed:
@@ -472,9 +489,10 @@ class TrackerFrontEnd:
                 # reference's acceleration: K |Δg| / τ² + D |Δġ| / τ (the DMP's response to a held
                 # goal), or at the sensor's period at the latest
                 tau_h = tau if tau is not None and tau > 0.0 else 1e-3
-                hold = (self.K * math.dist(gh, self._g) / (tau_h * tau_h) + self.D * math.dist(gd, self._gd) / tau_h)
-                if hold < c.push_accel and (t - self._t_push < c.push_period - 1e-9
-                                            or (gh == self._g and gd == self._gd)):
+                hold = self.K * math.dist(gh, self._g) / (tau_h * tau_h) + self.D * math.dist(gd, self._gd) / tau_h
+                if hold < c.push_accel and (
+                    t - self._t_push < c.push_period - 1e-9 or (gh == self._g and gd == self._gd)
+                ):
                     return False
         self._t_push = t
         self._g = gh
@@ -499,7 +517,7 @@ class TrackerFrontEnd:
             k, k_t, k_T = self._gain(t, deadline)
             kdot = k_t + k_T * self._Tdot
             gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
-            if c.feedback == "goal_used":   # d/dt (p + k v) = (1 + k') v + k a
+            if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
                 gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
             else:
                 gd = list(v)
@@ -526,7 +544,7 @@ class TrackerFrontEnd:
         c = self.config
         g, gd = self._gc, self._gcd
         tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
-        if not all(map(math.isfinite, g)):   # first goal: start on it, at its velocity
+        if not all(map(math.isfinite, g)):  # first goal: start on it, at its velocity
             self._gc, self._gcd = list(self._gh), list(tgt_v)
             return self._gc, self._gcd
         w = self._omega
@@ -547,7 +565,7 @@ class TrackerFrontEnd:
             gd = [v * (v_max / vn) for v in gd]
             limited = True
         g = [x + dt * v for x, v in zip(g, gd, strict=True)]
-        if self.workspace is not None:   # the filter may overshoot the boundary by a little
+        if self.workspace is not None:  # the filter may overshoot the boundary by a little
             g2, out = self.workspace.project(g)
             if out:
                 g, gd = g2, self.workspace.tangential(g2, gd)
@@ -555,8 +573,9 @@ class TrackerFrontEnd:
             self.events.governor_ticks += 1
         self._gc, self._gcd = g, gd
         # at rest on a still target: nothing left to integrate until the next estimate
-        self._settled = (not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9)
+        self._settled = not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9
         return g, gd
+
 
 class _SharedKalman:
     """Kalman filter of d independent axes with one covariance: constant velocity (white
@@ -569,13 +588,13 @@ class _SharedKalman:
     def __init__(self, cfg: FrontEndConfig):
         self.ca = cfg.estimator == "kalman_ca"
         self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
-        self.R = cfg.noise_std ** 2
-        self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior ** 2, 0.0, cfg.accel_prior ** 2 if self.ca else 0.0]
+        self.R = cfg.noise_std**2
+        self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior**2, 0.0, cfg.accel_prior**2 if self.ca else 0.0]
         self._dt = math.nan
-        self._p: list[float] = []   # the state per axis: position, velocity, acceleration (set by start)
+        self._p: list[float] = []  # the state per axis: position, velocity, acceleration (set by start)
         self._v: list[float] = []
         self._a: list[float] = []
-        self.P6 = list(self.P0)   # p00 p01 p02 p11 p12 p22
+        self.P6 = list(self.P0)  # p00 p01 p02 p11 p12 p22
 
     @property
     def P(self) -> np.ndarray:
@@ -587,9 +606,9 @@ class _SharedKalman:
         if h != self._dt:
             q = self.q
             if self.ca:
-                self._Q = (q * h ** 5 / 20, q * h ** 4 / 8, q * h ** 3 / 6, q * h ** 3 / 3, q * h * h / 2, q * h)
+                self._Q = (q * h**5 / 20, q * h**4 / 8, q * h**3 / 6, q * h**3 / 3, q * h * h / 2, q * h)
             else:
-                self._Q = (q * h ** 3 / 3, q * h * h / 2, 0.0, q * h, 0.0, 0.0)
+                self._Q = (q * h**3 / 3, q * h * h / 2, 0.0, q * h, 0.0, 0.0)
             self._dt = h
         return self._Q
 
@@ -604,7 +623,7 @@ class _SharedKalman:
         h2 = 0.5 * h * h
         # A = F P (rows), then F P F^T
         a00, a01, a02 = p00 + h * p01 + h2 * p02, p01 + h * p11 + h2 * p12, p02 + h * p12 + h2 * p22
-        a11, a12 = p11 + h * p12, p12 + h * p22   # (row 1, column 0 of F P is not needed)
+        a11, a12 = p11 + h * p12, p12 + h * p22  # (row 1, column 0 of F P is not needed)
         q00, q01, q02, q11, q12, q22 = self._q(h)
         n00 = a00 + h * a01 + h2 * a02 + q00
         n01 = a01 + h * a02 + q01
@@ -614,8 +633,11 @@ class _SharedKalman:
         n22 = p22 + q22
         s = n00 + self.R
         k0, k1, k2 = n00 / s, n01 / s, n02 / s
-        return [n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02,
-                n22 - k2 * n02], (k0, k1, k2)
+        return [n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02], (
+            k0,
+            k1,
+            k2,
+        )
 
     def update(self, dt: float, x: list):
         """Predict over dt, correct with sample x; return (p, v, a) as lists."""

@@ -1,4 +1,5 @@
 """Moving-goal estimate (eq. 22) and goal velocity from noisy, intermittent position samples."""
+
 from __future__ import annotations
 
 import math
@@ -12,8 +13,9 @@ from ._validate import positive
 _TWO_PI = 2.0 * math.pi
 
 
-def goal_estimate(x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float,
-                  out: np.ndarray | None = None) -> np.ndarray:
+def goal_estimate(
+    x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """Estimated final goal ``x_g + xd_g (T_hat - t) t / T_hat`` (eq. 22).
 
     Parameters
@@ -108,15 +110,23 @@ class GoalEstimator:
         Time (s) after which a silent sensor is a dropout and the velocity is zeroed.
     """
 
-    def __init__(self, d: int, velocity_cutoff_hz: float = 3.0, position_cutoff_hz: float = math.inf,
-                 max_speed: float = 3.0, hold_timeout: float = 0.25):
+    def __init__(
+        self,
+        d: int,
+        velocity_cutoff_hz: float = 3.0,
+        position_cutoff_hz: float = math.inf,
+        max_speed: float = 3.0,
+        hold_timeout: float = 0.25,
+    ):
         if int(d) < 1:
             raise ValueError(f"d must be >= 1, got {d!r}")
         self.d = int(d)
-        self.velocity_cutoff_hz = positive("velocity_cutoff_hz", velocity_cutoff_hz) if math.isfinite(
-            velocity_cutoff_hz) else math.inf
-        self.position_cutoff_hz = math.inf if position_cutoff_hz == math.inf else positive(
-            "position_cutoff_hz", position_cutoff_hz)
+        self.velocity_cutoff_hz = (
+            positive("velocity_cutoff_hz", velocity_cutoff_hz) if math.isfinite(velocity_cutoff_hz) else math.inf
+        )
+        self.position_cutoff_hz = (
+            math.inf if position_cutoff_hz == math.inf else positive("position_cutoff_hz", position_cutoff_hz)
+        )
         self.max_speed = positive("max_speed", max_speed)
         self.hold_timeout = positive("hold_timeout", hold_timeout)
         self.position = np.full(self.d, np.nan)
@@ -177,7 +187,7 @@ class GoalEstimator:
         raw = self._raw
         if math.dist(x, raw) > self.max_speed * dt + 1e-3:
             return self._fault(t, "jumps")
-        a_v = 1.0 - math.exp(-_TWO_PI * self.velocity_cutoff_hz * dt)   # 1 for an infinite cut-off
+        a_v = 1.0 - math.exp(-_TWO_PI * self.velocity_cutoff_hz * dt)  # 1 for an infinite cut-off
         vel = self._vel
         if self._dropout:
             vel = [0.0] * self.d
@@ -186,7 +196,7 @@ class GoalEstimator:
         self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel, strict=True)]
         self.velocity[:] = vel
         if self.position_cutoff_hz == math.inf:
-            pos = x   # passed through exactly
+            pos = x  # passed through exactly
         else:
             a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
             pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos, strict=True)]

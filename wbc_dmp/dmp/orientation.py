@@ -33,6 +33,7 @@ The rotation of each step is still applied by the exponential map,
 and takes the sign of g that keeps q where it is (g and -g are the same goal; q never jumps
 hemispheres), and zeta so that omega does not jump.
 """
+
 from __future__ import annotations
 
 import math
@@ -43,9 +44,23 @@ import numpy as np
 from .basis import fit_weights
 from .spatial import rotodilation3_values, unit3
 
-__all__ = ["OrientationModel", "OrientationReference", "QuaternionSystem", "fit_orientation",
-           "quat_mul", "quat_conj", "quat_log", "quat_exp", "quat_error", "continuous_hemisphere",
-           "quat_to_matrix", "matrix_to_quat", "matrices_to_quats", "angle_between", "UNIT_NORM_TOL"]
+__all__ = [
+    "OrientationModel",
+    "OrientationReference",
+    "QuaternionSystem",
+    "fit_orientation",
+    "quat_mul",
+    "quat_conj",
+    "quat_log",
+    "quat_exp",
+    "quat_error",
+    "continuous_hemisphere",
+    "quat_to_matrix",
+    "matrix_to_quat",
+    "matrices_to_quats",
+    "angle_between",
+    "UNIT_NORM_TOL",
+]
 
 #: A demonstrated quaternion whose norm differs from 1 by more than this is an error (not a typo
 #: to normalise away); smaller deviations (rounding in a CSV) are normalised.
@@ -59,10 +74,12 @@ def quat_mul(a, b):
     """Hamilton product ``a (x) b`` of two (w, x, y, z) sequences -> tuple of 4 floats."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 def quat_conj(q):
@@ -144,9 +161,13 @@ def angle_between(a, b) -> float:
 def quat_to_matrix(q) -> np.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def matrix_to_quat(R) -> np.ndarray:
@@ -166,9 +187,9 @@ def matrix_to_quat(R) -> np.ndarray:
         q[i] = r / 2
         q[j] = (R[b, a] + R[a, b]) / (2 * r)
         q[k] = (R[c, a] + R[a, c]) / (2 * r)
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    qa = np.array(q)
+    qa /= np.linalg.norm(qa)
+    return -qa if qa[0] < 0 else qa
 
 
 def matrices_to_quats(R: np.ndarray) -> np.ndarray:
@@ -181,8 +202,7 @@ def matrices_to_quats(R: np.ndarray) -> np.ndarray:
     r = np.sqrt(np.maximum(cand[np.arange(len(R)), i], 1e-300))
     d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
     s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
-    rows = {0: (r * r, d21, d02, d10), 1: (d21, r * r, s01, s02), 2: (d02, s01, r * r, s12),
-            3: (d10, s02, s12, r * r)}
+    rows = {0: (r * r, d21, d02, d10), 1: (d21, r * r, s01, s02), 2: (d02, s01, r * r, s12), 3: (d10, s02, s12, r * r)}
     Q = np.empty((len(R), 4))
     for k, comps in rows.items():
         m = i == k
@@ -353,8 +373,8 @@ class QuaternionSystem:
         self._spatial = cfg.spatial == "rotodilation"
         n_k = dmp.forcing.centres.shape[0]
         self._psi = np.empty(n_k)
-        self._WT = np.ascontiguousarray(om.weights.T)       # (3, n_k), demonstration frame
-        self._B = np.empty((4, n_k))                        # [S_o W^T; 1]: psi -> [u; total]
+        self._WT = np.ascontiguousarray(om.weights.T)  # (3, n_k), demonstration frame
+        self._B = np.empty((4, n_k))  # [S_o W^T; 1]: psi -> [u; total]
         self._B[3] = 1.0
         self._y = np.empty(4)
         e0d = om.e0_demo.tolist()
@@ -378,17 +398,18 @@ class QuaternionSystem:
         g = _unit("goal", goal)
         cur = self.__dict__.get("goal")
         if cur is not None and (g == cur or g == (-cur[0], -cur[1], -cur[2], -cur[3])):
-            return   # the same goal handed again (e.g. every tick): nothing to recompute
+            return  # the same goal handed again (e.g. every tick): nothing to recompute
         q = self.q
         z = tuple(-c for c in quat_error(g, q))
         # the sign of g that gives back q itself (not -q): exp(z/2) (x) g = +q
         qz = quat_mul(quat_exp((0.5 * z[0], 0.5 * z[1], 0.5 * z[2])), g)
         if qz[0] * q[0] + qz[1] * q[1] + qz[2] * q[2] + qz[3] * q[3] < 0.0:
             g = (-g[0], -g[1], -g[2], -g[3])
-        if "_z" in self.__dict__:   # a change mid-run: carry omega over
+        if "_z" in self.__dict__:  # a change mid-run: carry omega over
             tw = self._tau_omega()
             c_inv = _jr_coeffs(*z)[0]
-            self.zeta = _cross_terms(*z, -0.5, c_inv, *tw)   # J_r^-1(-z) v = v - z x v / 2 + c z x (z x v)
+            # J_r^-1(-z) v = v - z x v / 2 + c z x (z x v)
+            self.zeta = _cross_terms(z[0], z[1], z[2], -0.5, c_inv, tw[0], tw[1], tw[2])
         self.goal = g
         self._z = z
         e0 = quat_error(g, self.q0)
@@ -448,20 +469,25 @@ class QuaternionSystem:
         s_sub = clock.s_sub
         for j in range(clock.n_sub):
             fb0, fb1, fb2 = self._input(s_sub[j])
-            z0, z1, z2, n0, n1, n2 = (p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0,
-                                      p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1,
-                                      p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2,
-                                      p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0,
-                                      p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1,
-                                      p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2)
+            z0, z1, z2, n0, n1, n2 = (
+                p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0,
+                p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1,
+                p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2,
+                p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0,
+                p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1,
+                p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2,
+            )
             fa0, fa1, fa2 = fb0, fb1, fb2
         self._z = (z0, z1, z2)
         self.zeta = (n0, n1, n2)
         self._Fa = (fa0, fa1, fa2)
         self._Fa_valid = True
         K = self._K
-        self._write(clock.tau, clock.taudot, (-K * z0 - self._D * n0 + fa0, -K * z1 - self._D * n1 + fa1,
-                                              -K * z2 - self._D * n2 + fa2))
+        self._write(
+            clock.tau,
+            clock.taudot,
+            (-K * z0 - self._D * n0 + fa0, -K * z1 - self._D * n1 + fa1, -K * z2 - self._D * n2 + fa2),
+        )
         return z0 * z0 + z1 * z1 + z2 * z2 < self._tol2
 
     def _write(self, tau: float, taudot: float, zdd) -> None:
@@ -485,23 +511,29 @@ class QuaternionSystem:
         x = ew * gx + ex * gw + ey * gz - ez * gy
         y = ew * gy - ex * gz + ey * gw + ez * gx
         zz = ew * gz + ex * gy - ey * gx + ez * gw
-        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)   # round-off only
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)  # round-off only
         c2, c3, k2, k3 = _jr_output_coeffs(th2)
-        b0, b1, b2 = z1 * n2 - z2 * n1, z2 * n0 - z0 * n2, z0 * n1 - z1 * n0      # z x zeta
-        d0, d1, d2 = z1 * b2 - z2 * b1, z2 * b0 - z0 * b2, z0 * b1 - z1 * b0      # z x (z x zeta)
-        f0, f1, f2 = n1 * b2 - n2 * b1, n2 * b0 - n0 * b2, n0 * b1 - n1 * b0      # zeta x (z x zeta)
+        b0, b1, b2 = z1 * n2 - z2 * n1, z2 * n0 - z0 * n2, z0 * n1 - z1 * n0  # z x zeta
+        d0, d1, d2 = z1 * b2 - z2 * b1, z2 * b0 - z0 * b2, z0 * b1 - z1 * b0  # z x (z x zeta)
+        f0, f1, f2 = n1 * b2 - n2 * b1, n2 * b0 - n0 * b2, n0 * b1 - n1 * b0  # zeta x (z x zeta)
         a0, a1, a2 = zdd[0] - n0 * taudot, zdd[1] - n1 * taudot, zdd[2] - n2 * taudot
-        g0, g1, g2 = z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0      # z x a
-        h0, h1, h2 = z1 * g2 - z2 * g1, z2 * g0 - z0 * g2, z0 * g1 - z1 * g0      # z x (z x a)
+        g0, g1, g2 = z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0  # z x a
+        h0, h1, h2 = z1 * g2 - z2 * g1, z2 * g0 - z0 * g2, z0 * g1 - z1 * g0  # z x (z x a)
         dot = z0 * n0 + z1 * n1 + z2 * n2
         it = 1.0 / tau
         it2 = it * it
-        self.out.block[:] = (w * r, x * r, y * r, zz * r,
-                             (n0 + c2 * b0 + c3 * d0) * it, (n1 + c2 * b1 + c3 * d1) * it,
-                             (n2 + c2 * b2 + c3 * d2) * it,
-                             (a0 + c2 * g0 + c3 * h0 + dot * (k2 * b0 + k3 * d0) + c3 * f0) * it2,
-                             (a1 + c2 * g1 + c3 * h1 + dot * (k2 * b1 + k3 * d1) + c3 * f1) * it2,
-                             (a2 + c2 * g2 + c3 * h2 + dot * (k2 * b2 + k3 * d2) + c3 * f2) * it2)
+        self.out.block[:] = (
+            w * r,
+            x * r,
+            y * r,
+            zz * r,
+            (n0 + c2 * b0 + c3 * d0) * it,
+            (n1 + c2 * b1 + c3 * d1) * it,
+            (n2 + c2 * b2 + c3 * d2) * it,
+            (a0 + c2 * g0 + c3 * h0 + dot * (k2 * b0 + k3 * d0) + c3 * f0) * it2,
+            (a1 + c2 * g1 + c3 * h1 + dot * (k2 * b1 + k3 * d1) + c3 * f1) * it2,
+            (a2 + c2 * g2 + c3 * h2 + dot * (k2 * b2 + k3 * d2) + c3 * f2) * it2,
+        )
 
     def reference(self) -> OrientationReference:
         """The reference at the current time without advancing (tau held), into :attr:`out`."""

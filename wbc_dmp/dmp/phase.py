@@ -6,6 +6,7 @@ increment ``dtheta = integral dt / tau(t)``, which the laws in :mod:`.timing` co
 Each system exposes the three verbs of a dynamical system: :meth:`differential_equation`,
 :meth:`analytical_solution` (constant tau) and :meth:`integrate_step` (exact in phase time).
 """
+
 from __future__ import annotations
 
 import math
@@ -104,9 +105,7 @@ class PolynomialPhase:
         if self.delta >= 1.0:
             raise ValueError(f"delta must be < 1, got {delta!r}")
         self.alpha_prime = (
-            1.0 / (self.delta**2 * self.alpha)
-            if alpha_prime is None
-            else positive("alpha_prime", alpha_prime)
+            1.0 / (self.delta**2 * self.alpha) if alpha_prime is None else positive("alpha_prime", alpha_prime)
         )
         self.tau_reading = choice("tau_reading", tau_reading, {"consistent", "literal"})
 

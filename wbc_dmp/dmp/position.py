@@ -10,6 +10,7 @@ at the end of the step it writes ``x``, ``x' = v / tau`` and
 
 :class:`Reference` is the output handed to a tracking controller.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,6 +23,7 @@ from ._validate import finite_array
 from .goal import goal_estimate_gain
 from .spatial import rotodilation, rotodilation3_values, unit3
 from .transform import Discretisation
+
 
 @dataclass
 class Reference:
@@ -43,15 +45,25 @@ class Reference:
         b = self.block
         if b is not None:
             rows = (self.x, self.xd, self.xdd)
-            ok = (isinstance(b, np.ndarray) and b.ndim == 2 and b.shape[0] == 3 and b.flags.c_contiguous
-                  and b.dtype == np.float64
-                  and all(isinstance(r, np.ndarray) and r.base is b and r.shape == b.shape[1:]
-                          and r.ctypes.data == b[i].ctypes.data for i, r in enumerate(rows)))
+            ok = (
+                isinstance(b, np.ndarray)
+                and b.ndim == 2
+                and b.shape[0] == 3
+                and b.flags.c_contiguous
+                and b.dtype == np.float64
+                and all(
+                    isinstance(r, np.ndarray)
+                    and r.base is b
+                    and r.shape == b.shape[1:]
+                    and r.ctypes.data == b[i].ctypes.data
+                    for i, r in enumerate(rows)
+                )
+            )
             if not ok:
                 self.block = None
 
     @classmethod
-    def zeros(cls, d: int) -> "Reference":
+    def zeros(cls, d: int) -> Reference:
         """Zeros, with the three rows in one (3, d) ``block``."""
         b = np.zeros((3, d))
         return cls(b[0], b[1], b[2], b)
@@ -160,9 +172,9 @@ class PositionSystem:
         self._psi = np.empty(n_k)
         fc = dmp.forcing
         # -h (s - c)^2 = [s^2, s, 1] @ expo
-        self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres ** 2])
+        self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres**2])
         self._s3 = np.ones(3)
-        self._y = np.empty(d + 1)   # [u; total] of the last forcing evaluation
+        self._y = np.empty(d + 1)  # [u; total] of the last forcing evaluation
         self._bind_views()
         # one step: [e'; v'; F_a'] = M3 @ [e; v; F_a; F_b; g], M3 = [[P | G | 0]; [0 0 0 1 0]]
         # (the discretisation, plus F_b carried into the next step's F_a), refreshed when h changes
@@ -175,8 +187,8 @@ class PositionSystem:
         self._O[0, 0] = self._O[0, 4] = 1.0
         self._O_key = (math.nan, math.nan)
         self._gd = np.zeros(d)
-        self._kgd = np.zeros(d)   # the feedback term of (21), D tau gd (or D gd), cached
-        self._k_gd = math.nan     # the factor it was computed with (nan: stale)
+        self._kgd = np.zeros(d)  # the feedback term of (21), D tau gd (or D gd), cached
+        self._k_gd = math.nan  # the factor it was computed with (nan: stale)
         self._eq22 = cfg.goal_estimate == "eq22"
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
@@ -193,20 +205,32 @@ class PositionSystem:
         cfg, d = self.cfg, self.d
         if goal is None:
             goal = self.goal.tolist()
-        dl = [g - x for g, x in zip(goal, self._x0_list)]
+        dl = [g - x for g, x in zip(goal, self._x0_list, strict=False)]
         self._delta[:] = dl
         nd = math.hypot(*dl)
         self._delta_norm = nd
         m = cfg.mu * nd
-        self._tol2 = m * m   # (a float ** raises on overflow; * gives inf)
+        self._tol2 = m * m  # (a float ** raises on overflow; * gives inf)
         # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
         # folded into the forcing weights once here rather than at every evaluation
         vals = None
         if cfg.spatial == "rotodilation" and d == 3:
             vals = rotodilation3_values(self._delta_demo_list, dl, self._demo_unit)
         if vals is not None:
-            self._S_aug_flat[:] = (vals[0], vals[1], vals[2], -dl[0], vals[3], vals[4], vals[5], -dl[1],
-                                   vals[6], vals[7], vals[8], -dl[2])
+            self._S_aug_flat[:] = (
+                vals[0],
+                vals[1],
+                vals[2],
+                -dl[0],
+                vals[3],
+                vals[4],
+                vals[5],
+                -dl[1],
+                vals[6],
+                vals[7],
+                vals[8],
+                -dl[2],
+            )
         else:
             if cfg.spatial == "rotodilation":
                 rotodilation(self._delta_demo, self._delta, out=self._S)
@@ -228,7 +252,7 @@ class PositionSystem:
         self._any_axis = bool(axes.any())
         self._inv_list = self._inv_delta.tolist()
         self._ratio_rows = [(self._S[i] * self._inv_delta[i]).tolist() for i in range(self.d) if axes[i]]
-        self._mu2 = self.cfg.mu ** 2
+        self._mu2 = self.cfg.mu**2
         self._axes_valid = True
 
     def _input(self, s, tau, out):
@@ -304,17 +328,17 @@ class PositionSystem:
             rd = rt[-1]
         else:
             w = (s - st[i - 1]) / (st[i] - st[i - 1])
-            rd = [a + w * (b - a) for a, b in zip(rt[i - 1], rt[i])]
+            rd = [a + w * (b - a) for a, b in zip(rt[i - 1], rt[i], strict=False)]
         xbar_d2 = 0.0
         for row in self._ratio_rows:  # rows of S scaled by 1 / (g - x0), used axes only
             y = 0.0
-            for r, c in zip(row, rd):
+            for r, c in zip(row, rd, strict=False):
                 y += r * c
             xbar_d2 += y * y
         if xbar_d2 <= self._mu2:
             return 1.0
         xbar2 = 0.0
-        for e, inv in zip(self._zf[0].tolist(), self._inv_list):
+        for e, inv in zip(self._zf[0].tolist(), self._inv_list, strict=False):
             y = e * inv
             xbar2 += y * y
         return math.sqrt(xbar2 / xbar_d2)
@@ -384,8 +408,11 @@ class PositionSystem:
                 else:
                     self.goal_faults += 1
         if goal_velocity is not None:
-            gv = (goal_velocity if type(goal_velocity) is np.ndarray
-                  else _as_vector("goal_velocity", goal_velocity, self.d))
+            gv = (
+                goal_velocity
+                if type(goal_velocity) is np.ndarray
+                else _as_vector("goal_velocity", goal_velocity, self.d)
+            )
             if gv.shape != (self.d,):
                 raise ValueError(f"goal_velocity must have shape ({self.d},), got {gv.shape}")
             gl = gv.tolist()
@@ -408,7 +435,7 @@ class PositionSystem:
             if new_meas or abs(deadline - clock._last_deadline) > cfg.max_deadline_rate * dt:
                 # goal_estimate(goal_meas, gd, t, deadline), in scalars
                 k = goal_estimate_gain(clock.t, deadline)
-                ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list)]
+                ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list, strict=False)]
                 if ghat != self._goal_used_list:
                     self.goal[:] = ghat
                     self._set_goal_frame(ghat)
@@ -430,7 +457,7 @@ class PositionSystem:
         n_sub = clock.n_sub
         h = clock.h
         tau_a = clock.tau_start
-        if h != self._M3_h:   # (the orientation system reads the same discretisation after this)
+        if h != self._M3_h:  # (the orientation system reads the same discretisation after this)
             disc = self._disc
             disc.update(h)
             self._M3[:2, :4] = disc.M
@@ -444,7 +471,7 @@ class PositionSystem:
         Fb, M3, tmp = self._Fb, self._M3, self._tmp3
         if n_sub == 1:
             self._input(clock.s, clock.tau, Fb)
-            np.dot(M3, zf, out=tmp)   # Discretisation.step, with F_a <- F_b in the same product
+            np.dot(M3, zf, out=tmp)  # Discretisation.step, with F_a <- F_b in the same product
             zf[:3] = tmp
         else:
             s_sub, tau_sub = clock.s_sub, clock.tau_sub
@@ -466,9 +493,9 @@ class PositionSystem:
         B = out.block
         if B is not None:
             np.dot(O, zf, out=B)
-            x = out.x   # B[0], checked when out was made
+            x = out.x  # B[0], checked when out was made
             if x.base is not B:
-                x = B[0]   # a row reassigned since: the state never reads a stale array
+                x = B[0]  # a row reassigned since: the state never reads a stale array
             self.x[:] = x
         else:
             np.add(self.goal, zf[0], out=self.x)

@@ -12,6 +12,7 @@ the same ``s(t)``, ``tau(t)``, ``tau'(t)`` and finish together. This module hold
 the learning (:meth:`Dmp.fit`) and the façade; :class:`Reference` is re-exported from
 :mod:`.position`.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,8 +25,14 @@ from . import timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
 from .clock import Clock
-from .orientation import (OrientationModel, OrientationReference, QuaternionSystem, continuous_hemisphere,
-                          fit_orientation, UNIT_NORM_TOL)
+from .orientation import (
+    UNIT_NORM_TOL,
+    OrientationModel,
+    OrientationReference,
+    QuaternionSystem,
+    continuous_hemisphere,
+    fit_orientation,
+)
 from .phase import ExponentialPhase, make_phase
 from .position import PositionSystem, Reference, _as_vector, _usable, _vec  # noqa: F401 (re-exported)
 
@@ -157,8 +164,9 @@ class DmpConfig:
         if law == "polynomial" and self.system != "polynomial":
             raise ValueError("law 'polynomial' (eq. 16) needs system='polynomial', got system='exponential'")
         if self.tau_update == "every_step" and law != "polynomial":
-            raise ValueError(f"tau_update 'every_step' recomputes tau from (16): it needs law='polynomial', "
-                             f"got law={law!r}")
+            raise ValueError(
+                f"tau_update 'every_step' recomputes tau from (16): it needs law='polynomial', got law={law!r}"
+            )
         if law in ("adaptive", "forward_simulation", "exponential_exact") and self.system != "exponential":
             raise ValueError(f"law {law!r} (eqs. 9-14) needs system='exponential', got system={self.system!r}")
 
@@ -183,8 +191,7 @@ def _check_orientation(Q, n):
     bad = np.nonzero(np.abs(norms - 1.0) > UNIT_NORM_TOL)[0]
     if bad.size:
         k = int(bad[0])
-        raise ValueError(f"orientation[{k}] is not a unit quaternion: |q| = {norms[k]!r} "
-                         f"(tolerance {UNIT_NORM_TOL})")
+        raise ValueError(f"orientation[{k}] is not a unit quaternion: |q| = {norms[k]!r} (tolerance {UNIT_NORM_TOL})")
     return continuous_hemisphere(Q / norms[:, None])
 
 
@@ -204,8 +211,10 @@ def _check_demo(t, Y):
         k = int(np.argmax(dt <= 0.0))
         raise ValueError(f"t must be strictly increasing; t[{k}]={t[k]!r} >= t[{k + 1}]={t[k + 1]!r}")
     if np.all(Y[-1] == Y[0]):
-        raise ValueError(f"the demonstration's start equals its goal on every axis ({Y[0].tolist()}): "
-                         "the fractions of eq. (12) divide by zero")
+        raise ValueError(
+            f"the demonstration's start equals its goal on every axis ({Y[0].tolist()}): "
+            "the fractions of eq. (12) divide by zero"
+        )
     return t, Y
 
 
@@ -233,8 +242,16 @@ class Dmp:
         the same kernels on the same phase), None for a position-only DMP.
     """
 
-    def __init__(self, config: DmpConfig, t_demo, y_demo, s_demo, tau_demo_profile, forcing,
-                 orientation: OrientationModel | None = None):
+    def __init__(
+        self,
+        config: DmpConfig,
+        t_demo,
+        y_demo,
+        s_demo,
+        tau_demo_profile,
+        forcing,
+        orientation: OrientationModel | None = None,
+    ):
         self.config = config
         self.orientation = orientation
         for a in (t_demo, y_demo, s_demo, tau_demo_profile):
@@ -261,7 +278,7 @@ class Dmp:
 
     # ------------------------------------------------------------------ learning
     @classmethod
-    def fit(cls, t, Y=None, config: DmpConfig | None = None, orientation=None, **overrides) -> "Dmp":
+    def fit(cls, t, Y=None, config: DmpConfig | None = None, orientation=None, **overrides) -> Dmp:
         """Learn a DMP from one demonstration.
 
         Parameters
@@ -313,8 +330,10 @@ class Dmp:
         tc = np.linspace(0.0, T, config.n_kernels)
         centres = np.interp(tc, t, s)
         if np.any(np.diff(centres) >= 0.0):
-            raise ValueError("the phase system does not decrease along the demonstration; "
-                             f"cannot place {config.n_kernels} distinct kernel centres")
+            raise ValueError(
+                "the phase system does not decrease along the demonstration; "
+                f"cannot place {config.n_kernels} distinct kernel centres"
+            )
         widths = kernel_widths(centres)
         fit = s > config.delta
         W = fit_weights(s[fit], f_target[fit], centres, widths, config.regression, config.ridge)
@@ -324,19 +343,42 @@ class Dmp:
         return cls(config, t, Y, s, tau, Forcing(centres, widths, W), om)
 
     #: config fields that only change how an execution runs, not what was learned
-    RUNTIME_FIELDS = frozenset({"goal_feedback", "goal_estimate", "tau_update", "mu", "max_deadline_rate", "substep_theta",
-                                "fraction_axis_tol", "k_tau", "tau_response", "desired_phase", "baseline_sign",
-                                "baseline_kp", "baseline_kd"})
+    RUNTIME_FIELDS = frozenset(
+        {
+            "goal_feedback",
+            "goal_estimate",
+            "tau_update",
+            "mu",
+            "max_deadline_rate",
+            "substep_theta",
+            "fraction_axis_tol",
+            "k_tau",
+            "tau_response",
+            "desired_phase",
+            "baseline_sign",
+            "baseline_kp",
+            "baseline_kd",
+        }
+    )
 
-    def with_config(self, **overrides) -> "Dmp":
+    def with_config(self, **overrides) -> Dmp:
         """The same learned DMP with run-time options changed (:attr:`RUNTIME_FIELDS` only;
         the others would need a new fit)."""
         bad = sorted(set(overrides) - self.RUNTIME_FIELDS)
         if bad:
-            raise ValueError(f"with_config: {bad[0]!r} changes what is learned; fit a new Dmp "
-                             f"(run-time fields: {sorted(self.RUNTIME_FIELDS)})")
-        return Dmp(replace(self.config, **overrides), self.t_demo, self.y_demo, self.s_demo,
-                   self.tau_demo_profile, self.forcing, self.orientation)
+            raise ValueError(
+                f"with_config: {bad[0]!r} changes what is learned; fit a new Dmp "
+                f"(run-time fields: {sorted(self.RUNTIME_FIELDS)})"
+            )
+        return Dmp(
+            replace(self.config, **overrides),
+            self.t_demo,
+            self.y_demo,
+            self.s_demo,
+            self.tau_demo_profile,
+            self.forcing,
+            self.orientation,
+        )
 
     @staticmethod
     def _demo_phase(phase, t, T):
@@ -347,11 +389,10 @@ class Dmp:
         # literal (16): tau recomputed as time passes -> the printed (17)
         s = np.maximum(phase.paper_solution(t, T), 1e-12)
         remaining = np.maximum(T - t, t[1] - t[0])
-        return s, np.array([phase.tau_for_deadline(si, r) for si, r in zip(s, remaining)])
+        return s, np.array([phase.tau_for_deadline(si, r) for si, r in zip(s, remaining, strict=False)])
 
     # ------------------------------------------------------------------ running
-    def start(self, deadline: float | None = None, x0=None, goal=None, q0=None,
-              goal_orientation=None) -> "Execution":
+    def start(self, deadline: float | None = None, x0=None, goal=None, q0=None, goal_orientation=None) -> Execution:
         """A fresh execution from ``x0`` (default: the demonstration's start) towards ``goal``.
 
         Parameters
@@ -370,8 +411,18 @@ class Dmp:
         """Whether this DMP has a quaternion system (learned from a full-pose demonstration)."""
         return self.orientation is not None
 
-    def rollout(self, dt: float, deadline=None, goal=None, goal_velocity=None, t_end: float | None = None,
-                x0=None, stop_on_convergence: bool = False, q0=None, goal_orientation=None) -> "Rollout":
+    def rollout(
+        self,
+        dt: float,
+        deadline=None,
+        goal=None,
+        goal_velocity=None,
+        t_end: float | None = None,
+        x0=None,
+        stop_on_convergence: bool = False,
+        q0=None,
+        goal_orientation=None,
+    ) -> Rollout:
         """Run a whole deadline profile and goal trajectory in one call.
 
         Parameters
@@ -610,9 +661,16 @@ class Execution:
         self.orientation.set_goal(goal)
 
     # -------------------------------------------------------------- the step
-    def step(self, dt: float, deadline: float, goal=None, goal_velocity=None,
-             out: Reference | None = None, goal_orientation=None,
-             orientation_out: OrientationReference | None = None) -> Reference:
+    def step(
+        self,
+        dt: float,
+        deadline: float,
+        goal=None,
+        goal_velocity=None,
+        out: Reference | None = None,
+        goal_orientation=None,
+        orientation_out: OrientationReference | None = None,
+    ) -> Reference:
         """Advance the DMP by one control period.
 
         Parameters

@@ -1,4 +1,5 @@
 """Roto-dilation (eq. 8): the map that carries the demonstrated displacement onto a new one."""
+
 from __future__ import annotations
 
 import math
@@ -117,6 +118,14 @@ def rotodilation3_values(a, b, a_unit=None):
         return None
     f = (1.0 - c) / sn2  # (1 - cos) / sin^2
     # R = c I + [k]x + f k k^T
-    return (sc * (c + f * k0 * k0), sc * (-k2 + f * k0 * k1), sc * (k1 + f * k0 * k2),
-            sc * (k2 + f * k1 * k0), sc * (c + f * k1 * k1), sc * (-k0 + f * k1 * k2),
-            sc * (-k1 + f * k2 * k0), sc * (k0 + f * k2 * k1), sc * (c + f * k2 * k2))
+    return (
+        sc * (c + f * k0 * k0),
+        sc * (-k2 + f * k0 * k1),
+        sc * (k1 + f * k0 * k2),
+        sc * (k2 + f * k1 * k0),
+        sc * (c + f * k1 * k1),
+        sc * (-k0 + f * k1 * k2),
+        sc * (-k1 + f * k2 * k0),
+        sc * (k0 + f * k2 * k1),
+        sc * (c + f * k2 * k2),
+    )

@@ -35,6 +35,7 @@ Readings chosen where the printed equations do not hold together (NOTES.md):
 * (9): with ``tau' = lambda tau``, the printed ``+ k_p (T_pred - T)`` makes a late prediction slow
   the DMP down further (unstable); ``baseline_sign="corrected"`` (default) uses ``- k_p``.
 """
+
 from __future__ import annotations
 
 import math
@@ -42,8 +43,9 @@ import math
 LAWS = {"adaptive", "polynomial", "forward_simulation", "constant", "exponential_exact"}
 
 
-def adaptive_control(s: float, s_hat: float, ratio: float, tau_hat: float, delta: float,
-                     tau_min: float, tau_max: float) -> float:
+def adaptive_control(
+    s: float, s_hat: float, ratio: float, tau_hat: float, delta: float, tau_min: float, tau_max: float
+) -> float:
     """Control input u of eq. (11), clamped to ``[tau_min, tau_max]``.
 
     Parameters
@@ -75,8 +77,7 @@ def first_order_response(tau: float, u: float, k_tau: float, dt: float):
     return tau_end, dtheta, -k_tau * (tau_end - u)
 
 
-def polynomial_tau(phase, s: float, t: float, deadline: float, dt: float,
-                   tau_min: float, tau_max: float):
+def polynomial_tau(phase, s: float, t: float, deadline: float, dt: float, tau_min: float, tau_max: float):
     """tau of eq. (16) for the polynomial system; returns ``(tau, missed)``.
 
     ``missed`` is True when the deadline is less than one control step ahead (or past).
@@ -87,16 +88,18 @@ def polynomial_tau(phase, s: float, t: float, deadline: float, dt: float,
     return min(max(tau, tau_min), tau_max), missed
 
 
-def baseline_update(lam: float, t_pred: float, t_pred_prev: float, deadline: float,
-                    kp: float, kd: float, sign: str) -> float:
+def baseline_update(
+    lam: float, t_pred: float, t_pred_prev: float, deadline: float, kp: float, kd: float, sign: str
+) -> float:
     """Scaling factor of eq. (9): ``lambda <- lambda -/+ k_p (T_pred - T_hat) - k_d dT_pred``."""
     p = kp * (t_pred - deadline)
     lam = lam - p if sign == "corrected" else lam + p
     return lam - kd * (t_pred - t_pred_prev)
 
 
-def exponential_exact_tau(alpha: float, s: float, s_end: float, t: float, deadline: float, dt: float,
-                          tau_min: float, tau_max: float):
+def exponential_exact_tau(
+    alpha: float, s: float, s_end: float, t: float, deadline: float, dt: float, tau_min: float, tau_max: float
+):
     """tau that brings the exponential phase (2) from ``s`` to ``s_end`` at ``deadline`` (s) exactly:
     ``alpha (T_hat - t) / ln(s / s_end)``, clamped to ``[tau_min, tau_max]``; returns ``(tau, missed)``.
 

@@ -8,6 +8,7 @@ phase time) over a step. This is why a stiff K = 1000 stays stable when tau beco
 (a late 2 s -> 1 s deadline cut): an explicit Euler step of the same system diverges once
 ``sqrt(K) dt / tau`` exceeds about 2.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,9 +16,18 @@ import math
 import numpy as np
 
 
-def forcing_input(form: str, K: float, D: float, s: float, f: np.ndarray, x0: np.ndarray,
-                  g: np.ndarray, tau: float = 1.0, gd: np.ndarray | None = None,
-                  goal_feedback: str = "scaled") -> np.ndarray:
+def forcing_input(
+    form: str,
+    K: float,
+    D: float,
+    s: float,
+    f: np.ndarray,
+    x0: np.ndarray,
+    g: np.ndarray,
+    tau: float = 1.0,
+    gd: np.ndarray | None = None,
+    goal_feedback: str = "scaled",
+) -> np.ndarray:
     """Input F of the phase-time system for the printed forms (for tests and clarity).
 
     Parameters
@@ -34,8 +44,7 @@ def forcing_input(form: str, K: float, D: float, s: float, f: np.ndarray, x0: np
     return F
 
 
-def differential_equation(x: np.ndarray, v: np.ndarray, g: np.ndarray, F: np.ndarray,
-                          K: float, D: float, tau: float):
+def differential_equation(x: np.ndarray, v: np.ndarray, g: np.ndarray, F: np.ndarray, K: float, D: float, tau: float):
     """Time derivatives ``(dx/dt, dv/dt) = (v / tau, (K (g - x) - D v + F) / tau)``."""
     return v / tau, (K * (g - x) - D * v + F) / tau
 
@@ -65,7 +74,7 @@ class Discretisation:
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        del state["_m"]   # a view of M: rebuilt, not copied
+        del state["_m"]  # a view of M: rebuilt, not copied
         return state
 
     def __setstate__(self, state):
@@ -111,8 +120,8 @@ class Discretisation:
             # closed forms below cancel catastrophically for tiny phase steps (tau near tau_max)
             a1 = (1.0, -D)
             a2 = (-D, D * D - K)
-            a3 = (D * D - K, 2.0 * K * D - D ** 3)
-            h2, h3, h4 = h * h, h ** 3, h ** 4
+            a3 = (D * D - K, 2.0 * K * D - D**3)
+            h2, h3, h4 = h * h, h**3, h**4
             g0e = a1[0] * h2 / 2 + a2[0] * h3 / 6 + a3[0] * h4 / 24
             g0v = h + a1[1] * h2 / 2 + a2[1] * h3 / 6 + a3[1] * h4 / 24
             g1e = a1[0] * h2 / 6 + a2[0] * h3 / 24 + a3[0] * h4 / 120

@@ -32,6 +32,7 @@ The plant never raises inside the loop on bad values: a non-finite command is re
 by a safe braking command (gravity compensation + damping) and recorded; limit crossings
 are recorded, not prevented.
 """
+
 from .braking import achievable_braking, braking_torque_bounds
 from .config import (
     DEFAULT_ROBOT_TOML,

@@ -14,14 +14,16 @@ Rules
 * Values are validated by the dataclasses' ``__post_init__``; a ``ValueError``
   raised there is re-raised with the file and table prepended.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import tomllib
 import typing
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence, TypeVar
+from typing import Any, TypeVar
 
 T = TypeVar("T")
 
@@ -58,9 +60,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str) -> T:
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # cls: a dataclass type
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ValueError(
-            f"{where}: unknown key(s) {unknown}; allowed keys are {sorted(fields)}"
-        )
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed keys are {sorted(fields)}")
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
@@ -155,8 +155,7 @@ def check_vector(
     if len(value) != n:
         raise ValueError(f"{name} must have {n} elements, got {len(value)}: {value!r}")
     return tuple(
-        check_float(f"{name}[{i}]", float(v) if hasattr(v, "dtype") else v,
-                    lo=lo, hi=hi, lo_open=lo_open)
+        check_float(f"{name}[{i}]", float(v) if hasattr(v, "dtype") else v, lo=lo, hi=hi, lo_open=lo_open)
         for i, v in enumerate(value)
     )
 

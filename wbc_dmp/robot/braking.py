@@ -18,6 +18,7 @@ vertices for the other half, where the quadratic Coriolis terms are largest), ta
 the largest uniform ``b`` that satisfies every row, and multiplies it by a safety
 factor: a sampled maximum is an estimate, not a certificate.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -94,8 +95,9 @@ def achievable_braking(
     """
     if not 0.0 < safety <= 1.0:
         raise ValueError(f"safety must be in (0, 1], got {safety!r}")
-    m_bar, h_bar = _sample_bounds(model, np.asarray(q_min, float), np.asarray(q_max, float),
-                                  np.asarray(v_max, float), int(n_samples), int(seed))
+    m_bar, h_bar = _sample_bounds(
+        model, np.asarray(q_min, float), np.asarray(q_max, float), np.asarray(v_max, float), int(n_samples), int(seed)
+    )
     slack = np.asarray(tau_max, float) - h_bar
     if np.any(slack <= 0.0):
         j = int(np.argmin(slack))

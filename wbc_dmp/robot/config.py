@@ -7,6 +7,7 @@ URDF does not say: the tool frame, the home pose, the fractions of each limit
 the controller keeps in reserve, how the braking acceleration is estimated, and
 the simulated plant's rate and friction.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -55,12 +56,15 @@ class LimitMargins:
     effort: float = 0.10
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", check_float(
-            "LimitMargins.position", self.position, lo=0.0, hi=0.5, hi_open=True))
-        object.__setattr__(self, "velocity", check_float(
-            "LimitMargins.velocity", self.velocity, lo=0.0, hi=1.0, hi_open=True))
-        object.__setattr__(self, "effort", check_float(
-            "LimitMargins.effort", self.effort, lo=0.0, hi=1.0, hi_open=True))
+        object.__setattr__(
+            self, "position", check_float("LimitMargins.position", self.position, lo=0.0, hi=0.5, hi_open=True)
+        )
+        object.__setattr__(
+            self, "velocity", check_float("LimitMargins.velocity", self.velocity, lo=0.0, hi=1.0, hi_open=True)
+        )
+        object.__setattr__(
+            self, "effort", check_float("LimitMargins.effort", self.effort, lo=0.0, hi=1.0, hi_open=True)
+        )
 
 
 @dataclass(frozen=True)
@@ -85,10 +89,10 @@ class BrakingConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "safety", check_float(
-            "BrakingConfig.safety", self.safety, lo=0.0, hi=1.0, lo_open=True))
-        object.__setattr__(self, "n_samples", check_int(
-            "BrakingConfig.n_samples", self.n_samples, lo=10))
+        object.__setattr__(
+            self, "safety", check_float("BrakingConfig.safety", self.safety, lo=0.0, hi=1.0, lo_open=True)
+        )
+        object.__setattr__(self, "n_samples", check_int("BrakingConfig.n_samples", self.n_samples, lo=10))
         object.__setattr__(self, "seed", check_int("BrakingConfig.seed", self.seed, lo=0))
 
 
@@ -123,15 +127,15 @@ class PlantConfig:
     brake_damping: tuple[float, ...] = (24.0, 24.0, 24.0, 4.4, 4.4, 4.4)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "dt", check_float(
-            "PlantConfig.dt", self.dt, lo=0.0, hi=0.01, lo_open=True))
-        object.__setattr__(self, "integrator", check_choice(
-            "PlantConfig.integrator", self.integrator, INTEGRATORS))
+        object.__setattr__(self, "dt", check_float("PlantConfig.dt", self.dt, lo=0.0, hi=0.01, lo_open=True))
+        object.__setattr__(self, "integrator", check_choice("PlantConfig.integrator", self.integrator, INTEGRATORS))
         for name in ("viscous", "coulomb", "brake_damping"):
-            object.__setattr__(self, name, check_vector(
-                f"PlantConfig.{name}", getattr(self, name), N_JOINTS, lo=0.0))
-        object.__setattr__(self, "coulomb_smoothing", check_float(
-            "PlantConfig.coulomb_smoothing", self.coulomb_smoothing, lo=0.0, lo_open=True))
+            object.__setattr__(self, name, check_vector(f"PlantConfig.{name}", getattr(self, name), N_JOINTS, lo=0.0))
+        object.__setattr__(
+            self,
+            "coulomb_smoothing",
+            check_float("PlantConfig.coulomb_smoothing", self.coulomb_smoothing, lo=0.0, lo_open=True),
+        )
 
 
 @dataclass(frozen=True)

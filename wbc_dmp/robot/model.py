@@ -1,10 +1,11 @@
 """The UR5 model, its limits and its home pose."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -52,7 +53,7 @@ class JointLimits:
         if np.any(self.v_max <= 0) or np.any(self.tau_max <= 0):
             raise ValueError(f"JointLimits.v_max and tau_max must be > 0, got {self.v_max!r}, {self.tau_max!r}")
 
-    def with_margins(self, margins: LimitMargins) -> "JointLimits":
+    def with_margins(self, margins: LimitMargins) -> JointLimits:
         """Limits shrunk by ``margins`` (fractions, see :class:`LimitMargins`)."""
         span = self.q_max - self.q_min
         return JointLimits(
@@ -135,8 +136,14 @@ def _braking(tau_max: tuple, braking: BrakingConfig) -> tuple:
     """Cached :func:`achievable_braking` for the UR5 (deterministic for a given seed)."""
     model = _ur5_model()
     b = achievable_braking(
-        model, model.lowerPositionLimit, model.upperPositionLimit, model.velocityLimit,
-        np.array(tau_max), safety=braking.safety, n_samples=braking.n_samples, seed=braking.seed,
+        model,
+        model.lowerPositionLimit,
+        model.upperPositionLimit,
+        model.velocityLimit,
+        np.array(tau_max),
+        safety=braking.safety,
+        n_samples=braking.n_samples,
+        seed=braking.seed,
     )
     return tuple(b)
 
@@ -191,7 +198,7 @@ def load_ur5(
             raise ValueError(f"margins must be a LimitMargins or a mapping, got {margins!r}")
         cfg = replace(cfg, margins=m)
 
-    model = pin.Model(_ur5_model())   # a private copy: Robot users may not share state
+    model = pin.Model(_ur5_model())  # a private copy: Robot users may not share state
     if model.nq != N_JOINTS or model.nv != N_JOINTS:
         raise ValueError(f"expected a 6-joint UR5, got nq={model.nq}, nv={model.nv}")
     if not model.existFrame(cfg.tool_frame):

@@ -36,6 +36,7 @@ long as it is held, by the plant's own safe braking command
 ``sat(g(q) - D v)`` (gravity compensation plus joint damping ``D =
 config.brake_damping``), recomputed every physics step, and the event is recorded.
 """
+
 from __future__ import annotations
 
 import math
@@ -195,7 +196,7 @@ class Plant:
         self._z_mid = np.concatenate([0.5 * (self._q_max + self._q_min), np.zeros(n)])
         self._z_half = np.concatenate([0.5 * (self._q_max - self._q_min), self._v_max])
         self._z_tmp = np.empty(2 * n)
-        self._tau_cmd = np.zeros(n)      # held (saturated) command
+        self._tau_cmd = np.zeros(n)  # held (saturated) command
         self._tau_applied = np.zeros(n)  # torque applied now: the held command or the braking one, excl. friction
         self._tau_total = np.zeros(n)
         self._tmp = np.empty(n)
@@ -389,14 +390,16 @@ class Plant:
         rec.first_position_violation[first] = t
         rec.position_violations += pos
         excess = np.maximum(q - self._q_max, self._q_min - q)
-        np.maximum(rec.max_position_excess, np.where(pos, np.nan_to_num(excess, nan=np.inf), 0.0),
-                   out=rec.max_position_excess)
+        np.maximum(
+            rec.max_position_excess, np.where(pos, np.nan_to_num(excess, nan=np.inf), 0.0), out=rec.max_position_excess
+        )
         first = fast & (rec.velocity_violations == 0)
         rec.first_velocity_violation[first] = t
         rec.velocity_violations += fast
         vex = np.abs(v) - self._v_max
-        np.maximum(rec.max_velocity_excess, np.where(fast, np.nan_to_num(vex, nan=np.inf), 0.0),
-                   out=rec.max_velocity_excess)
+        np.maximum(
+            rec.max_velocity_excess, np.where(fast, np.nan_to_num(vex, nan=np.inf), 0.0), out=rec.max_velocity_excess
+        )
 
     # -------------------------------------------------------------- utilities
     def energy(self) -> float:

@@ -8,6 +8,7 @@ held (the controller's orientation task holds it). A goal beyond that radius is 
 the boundary. The inner region near the base is not excluded, nor the space below the mounting
 plane: the model has no self-collision or environment geometry to say where.
 """
+
 from __future__ import annotations
 
 import math
@@ -84,7 +85,7 @@ class ReachShell:
         centre through x, True)."""
         c = self.centre
         if (x[0] - c[0]) ** 2 + (x[1] - c[1]) ** 2 + (x[2] - c[2]) ** 2 <= self._inner2:
-            return x, False   # inside the ball every elevation reaches (the common case, per tick)
+            return x, False  # inside the ball every elevation reaches (the common case, per tick)
         d, n, el = self._polar(x)
         r = self.radius_at(el)
         if n <= r:
@@ -138,8 +139,10 @@ def _shell(model_id, robot, elbow_margin: float, hold_orientation: bool, n_bins:
     centre = np.array([0.0, 0.0, data.oMi[model.getJointId("shoulder_lift_joint")].translation[2]])
     family = _orientation_family(robot, q_ref) if hold_orientation else None
     if hold_orientation and family is None:
-        raise ValueError("hold_orientation: this arm's tool orientation cannot be held by the UR joint map; "
-                         "use hold_orientation=False")
+        raise ValueError(
+            "hold_orientation: this arm's tool orientation cannot be held by the UR joint map; "
+            "use hold_orientation=False"
+        )
     edges = np.linspace(-math.pi / 2, math.pi / 2, n_bins + 1)
     best = np.zeros(n_bins)
     rng = np.random.default_rng(0)
@@ -164,8 +167,13 @@ def _shell(model_id, robot, elbow_margin: float, hold_orientation: bool, n_bins:
     keep = best > 0.0
     if keep.sum() < 2:
         raise ValueError("elbow_margin: no reachable configuration found within the joint limits")
-    return ReachShell(tuple(centre.tolist()), tuple(mids[keep].tolist()), tuple(best[keep].tolist()),
-                      float(elbow_margin), bool(hold_orientation))
+    return ReachShell(
+        tuple(centre.tolist()),
+        tuple(mids[keep].tolist()),
+        tuple(best[keep].tolist()),
+        float(elbow_margin),
+        bool(hold_orientation),
+    )
 
 
 def reach_shell(robot, elbow_margin: float = 0.5, hold_orientation: bool = True, n_bins: int = 36) -> ReachShell:

@@ -6,6 +6,7 @@ per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``. 
 (the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
 measured in the same run too.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,17 +39,29 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
     stages = {n: _stats(log.stage_us[:, i]) for i, n in enumerate(log.stage_names)}  # type: ignore[index]
     stages["tick"] = _stats(log.tick_us)
     plain = make_loop(rate_hz, seed).run(e.deadline, t_end)
-    res = dict(stages=stages, n=len(log.t), rate_hz=rate_hz, realtime=t_end / plain.wall_s, wall_s=plain.wall_s,
-               t_sim=t_end, tick=_stats(plain.tick_us), accelerated=tsid.ACCELERATED, baseline=None,
-               tick_us=plain.tick_us, fresh=_fresh(plain))
+    res = dict(
+        stages=stages,
+        n=len(log.t),
+        rate_hz=rate_hz,
+        realtime=t_end / plain.wall_s,
+        wall_s=plain.wall_s,
+        t_sim=t_end,
+        tick=_stats(plain.tick_us),
+        accelerated=tsid.ACCELERATED,
+        baseline=None,
+        tick_us=plain.tick_us,
+        fresh=_fresh(plain),
+    )
     if tsid.ACCELERATED:
         base = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
         res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
     # the deadline feasibility check (default policy, one check at t = 0 here) against no check at all
     bare = make_loop(rate_hz, seed, deadline_policy=None).run(e.deadline, t_end)
-    res["feasibility"] = dict(with_check=(*_stats(plain.tick_us), float(np.max(plain.tick_us))),
-                              without=(*_stats(bare.tick_us), float(np.max(bare.tick_us))),
-                              checks=[c.wall_ms for c in plain.feasibility])
+    res["feasibility"] = dict(
+        with_check=(*_stats(plain.tick_us), float(np.max(plain.tick_us))),
+        without=(*_stats(bare.tick_us), float(np.max(bare.tick_us))),
+        checks=[c.wall_ms for c in plain.feasibility],
+    )
     # the full pose: the shipped full-pose demonstration, its orientation tracked by the QP
     from .demos import REACH_POSE_CSV
 
@@ -70,14 +83,27 @@ def plot(res: dict, path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     lo, hi = 15.0, 600.0
-    bins = np.geomspace(lo, hi, 70).tolist()   # bin edges (a list, as Axes.hist types them)
-    t, fresh = np.clip(res["tick_us"], lo, hi * 0.999), res["fresh"]   # outliers land in the end bins
+    bins = np.geomspace(lo, hi, 70).tolist()  # bin edges (a list, as Axes.hist types them)
+    t, fresh = np.clip(res["tick_us"], lo, hi * 0.999), res["fresh"]  # outliers land in the end bins
     if res["baseline"] is not None:
-        ax.hist(np.clip(res["baseline"]["tick_us"], lo, hi * 0.999), bins, histtype="step", color="gray", lw=1.2,
-                label=f"numpy glue (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)")
-    ax.hist([t[~fresh], t[fresh]], bins, stacked=True, color=["tab:blue", "tab:orange"],
-            label=[f"{'compiled' if res['accelerated'] else 'numpy'} glue, no new sample",
-                   f"... with a new tracker sample ({100 * fresh.mean():.0f} %)"])
+        ax.hist(
+            np.clip(res["baseline"]["tick_us"], lo, hi * 0.999),
+            bins,
+            histtype="step",
+            color="gray",
+            lw=1.2,
+            label=f"numpy glue (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)",
+        )
+    ax.hist(
+        [t[~fresh], t[fresh]],
+        bins,
+        stacked=True,
+        color=["tab:blue", "tab:orange"],
+        label=[
+            f"{'compiled' if res['accelerated'] else 'numpy'} glue, no new sample",
+            f"... with a new tracker sample ({100 * fresh.mean():.0f} %)",
+        ],
+    )
     top = ax.get_ylim()[1]
     for x, lab in ((res["tick"][0], "median"), (res["tick"][1], "p99")):
         ax.axvline(x, color="tab:blue", ls=":", lw=1)
@@ -100,8 +126,12 @@ def plot(res: dict, path) -> None:
 
 def format_table(res: dict) -> str:
     path = "compiled glue (wbc_dmp.control._glue)" if res["accelerated"] else "numpy glue (_glue not built)"
-    lines = [f"Control tick at {res['rate_hz']:.0f} Hz, E-3 with a moving target, {res['n']} ticks, {path}:", "",
-             "| stage | median (µs) | p99 (µs) |", "|---|---|---|"]
+    lines = [
+        f"Control tick at {res['rate_hz']:.0f} Hz, E-3 with a moving target, {res['n']} ticks, {path}:",
+        "",
+        "| stage | median (µs) | p99 (µs) |",
+        "|---|---|---|",
+    ]
     for n, (m, p) in res["stages"].items():
         lines.append(f"| {'**whole tick** (stage timers on)' if n == 'tick' else n} | {m:.1f} | {p:.1f} |")
     m, p = res["tick"]
@@ -114,16 +144,23 @@ def format_table(res: dict) -> str:
     f = res.get("feasibility")
     if f is not None:
         (m1, p1, x1), (m0, p0, x0) = f["with_check"], f["without"]
-        lines.append(f"| whole tick with the deadline feasibility check (default) / without, median | {m1:.1f} | "
-                     f"{m0:.1f} (ratio {m1 / m0:.2f}) |")
-        lines.append(f"| ... p99 / max (the check runs inside the tick of a change: {len(f['checks'])} check(s), "
-                     f"{', '.join(f'{c:.1f}' for c in f['checks'])} ms) | {p1:.1f} / {x1:.0f} | {p0:.1f} / {x0:.0f} |")
+        lines.append(
+            f"| whole tick with the deadline feasibility check (default) / without, median | {m1:.1f} | "
+            f"{m0:.1f} (ratio {m1 / m0:.2f}) |"
+        )
+        lines.append(
+            f"| ... p99 / max (the check runs inside the tick of a change: {len(f['checks'])} check(s), "
+            f"{', '.join(f'{c:.1f}' for c in f['checks'])} ms) | {p1:.1f} / {x1:.0f} | {p0:.1f} / {x0:.0f} |"
+        )
     fp = res.get("full_pose")
     if fp is not None:
         fm, fpp = fp["tick"]
         lines.append(f"| full pose (position + quaternion DMP, orientation PID tracking it) | {fm:.1f} | {fpp:.1f} |")
         lines.append(f"| ratio full pose / 3-D | {fm / m:.2f} | {fpp / p:.2f} |")
-    lines += ["", f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
-              f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
-              + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else ".")]
+    lines += [
+        "",
+        f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
+        f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
+        + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else "."),
+    ]
     return "\n".join(lines)

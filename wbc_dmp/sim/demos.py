@@ -1,4 +1,5 @@
 """Synthesised demonstrations (stored as CSV under models/) and their loader."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,8 +13,15 @@ from ..dmp.demo_file import read_demo, write_demo
 REACH_CSV = data_path("models", "demo_reach_10s.csv")
 
 
-def reach_demo(start=(0.583, 0.109, 0.300), goal=(0.35, -0.10, 0.15), duration: float = 10.0,
-               rate_hz: float = 60.0, lift: float = 0.08, bulge: float = 0.05, ramp: float = 0.15):
+def reach_demo(
+    start=(0.583, 0.109, 0.300),
+    goal=(0.35, -0.10, 0.15),
+    duration: float = 10.0,
+    rate_hz: float = 60.0,
+    lift: float = 0.08,
+    bulge: float = 0.05,
+    ramp: float = 0.15,
+):
     """A 3-D reaching demonstration like Fig. 7: from the UR5's home tool pose to a static object.
 
     The path is the straight segment start -> goal, lifted by ``lift * sin(pi p)`` (m) and bent

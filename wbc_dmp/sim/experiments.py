@@ -11,12 +11,13 @@ The target is moved "by hand": :class:`~wbc_dmp.sim.target.HandTarget`, smooth s
 motion within 0.3 x 1.0 x 0.3 m (the paper's 1.0 m axis is the lateral one in front of the
 robot), sensed at 60 Hz with 0.25 mm noise.
 """
+
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -32,17 +33,35 @@ from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
 
 RATES_HZ = (60.0, 125.0, 500.0)
-SUMMARY_HEADER = ["experiment", "control_rate_hz", "desired_time", "final_time", "max_tracking_error_m",
-                  "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures",
-                  "tick_median_us", "tick_p99_us",
-                  # added with the tracker front-end (issue 10): the three final times, the seed, the faults
-                  "seed", "phase_end_time", "ideal_final_time", "arrival_error", "max_orientation_error_deg",
-                  "tracker_lost", "target_unreachable",
-                  # added with the deadline feasibility check (issue 13)
-                  "deadline_feasible", "earliest_feasible_time", "flag_time",
-                  # added with the full pose (issue 11): tool vs goal orientation at the final time,
-                  # tool vs the orientation reference over the run (the start orientation without one)
-                  "final_orientation_error_deg", "max_orientation_tracking_error_deg"]
+SUMMARY_HEADER = [
+    "experiment",
+    "control_rate_hz",
+    "desired_time",
+    "final_time",
+    "max_tracking_error_m",
+    "max_torque_ratio",
+    "max_velocity_ratio",
+    "limit_violations",
+    "qp_failures",
+    "tick_median_us",
+    "tick_p99_us",
+    # added with the tracker front-end (issue 10): the three final times, the seed, the faults
+    "seed",
+    "phase_end_time",
+    "ideal_final_time",
+    "arrival_error",
+    "max_orientation_error_deg",
+    "tracker_lost",
+    "target_unreachable",
+    # added with the deadline feasibility check (issue 13)
+    "deadline_feasible",
+    "earliest_feasible_time",
+    "flag_time",
+    # added with the full pose (issue 11): tool vs goal orientation at the final time,
+    # tool vs the orientation reference over the run (the start orientation without one)
+    "final_orientation_error_deg",
+    "max_orientation_tracking_error_deg",
+]
 
 #: the deadline policy of :func:`make_loop` / :func:`run_experiment` (README: "Deadline feasibility")
 DEFAULT_DEADLINE_POLICY = "feasible"
@@ -65,12 +84,17 @@ def experiments() -> dict[str, Experiment]:
         "E-2": Experiment("E-2", ramp(50.0, 35.0, 5.0, 20.0), 35.0, "T_hat 50 -> 35 s over [5, 20] s", 38.0),
         "E-3": Experiment("E-3", step(25.0, 40.0, 15.0), 40.0, "T_hat 25 -> 40 s at t = 15 s", 43.0),
         "E-4": Experiment("E-4", step(50.0, 40.0, 20.0), 40.0, "T_hat 50 -> 40 s at t = 20 s", 43.0),
-        "stress": Experiment("stress", step(40.0, 3.0, 15.0), 15.0,
-                             "T_hat 40 -> 3 s at t = 15 s: already past, finish as fast as the limits allow", 20.0),
+        "stress": Experiment(
+            "stress",
+            step(40.0, 3.0, 15.0),
+            15.0,
+            "T_hat 40 -> 3 s at t = 15 s: already past, finish as fast as the limits allow",
+            20.0,
+        ),
     }
 
 
-@lru_cache(maxsize=None)
+@cache
 def experiment_dmp(path: str = str(REACH_CSV)) -> Dmp:
     """The DMP of section IV-B learned from the stored demonstration, or from another
     demonstration file at ``path``: ``t,x,y,z`` (position) or ``t,x,y,z,qw,qx,qy,qz`` (full pose:
@@ -91,10 +115,19 @@ def controller_config(rate_hz: float):
     return load_tsid_config(path)
 
 
-def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, sensor_kwargs=None,
-              profile: bool = False, accelerated: bool | None = None, demo: str | Path | None = None,
-              frontend: FrontEndConfig | None = None, deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
-              supervisor_config=None) -> ClosedLoop:
+def make_loop(
+    rate_hz: float = 125.0,
+    seed: int = 0,
+    target=None,
+    robot=None,
+    sensor_kwargs=None,
+    profile: bool = False,
+    accelerated: bool | None = None,
+    demo: str | Path | None = None,
+    frontend: FrontEndConfig | None = None,
+    deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
+    supervisor_config=None,
+) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
     ``deadline_policy``: ``"feasible"`` or ``"strict"`` (:mod:`wbc_dmp.sim.feasibility`; both check each
@@ -119,14 +152,21 @@ def make_loop(rate_hz: float = 125.0, seed: int = 0, target=None, robot=None, se
         from .feasibility import DeadlineSupervisor, SupervisorConfig
 
         sup = DeadlineSupervisor(robot, replace(supervisor_config or SupervisorConfig(), policy=deadline_policy))
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig(),
-                      supervisor=sup)
+    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig(), supervisor=sup)
 
 
-def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=None, target=None,
-                   demo: str | Path | None = None, frontend: FrontEndConfig | None = None,
-                   deadline_policy: str | None = DEFAULT_DEADLINE_POLICY, deadline=None,
-                   supervisor_config=None) -> RunLog:
+def run_experiment(
+    name: str,
+    rate_hz: float = 125.0,
+    seed: int = 0,
+    on_tick=None,
+    target=None,
+    demo: str | Path | None = None,
+    frontend: FrontEndConfig | None = None,
+    deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
+    deadline=None,
+    supervisor_config=None,
+) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy`` and
     ``supervisor_config`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
     experiment's (e.g. :func:`parse_deadline_profile`)."""
@@ -134,8 +174,15 @@ def run_experiment(name: str, rate_hz: float = 125.0, seed: int = 0, on_tick=Non
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    loop = make_loop(rate_hz, seed, target, demo=demo, frontend=frontend, deadline_policy=deadline_policy,
-                     supervisor_config=supervisor_config)
+    loop = make_loop(
+        rate_hz,
+        seed,
+        target,
+        demo=demo,
+        frontend=frontend,
+        deadline_policy=deadline_policy,
+        supervisor_config=supervisor_config,
+    )
     return loop.run(e.deadline if deadline is None else deadline, e.t_end, on_tick=on_tick)
 
 
@@ -146,7 +193,8 @@ def parse_deadline_profile(text: str):
     (one line per problem)."""
     if not isinstance(text, str) or not text.strip():
         raise ValueError(f"deadline profile must be 'time:deadline' pairs separated by commas, got {text!r}")
-    problems, pairs = [], []
+    problems: list[str] = []
+    pairs: list[tuple[float, float]] = []
     for i, item in enumerate(text.split(",")):
         parts = item.strip().split(":")
         if len(parts) != 2:
@@ -165,8 +213,10 @@ def parse_deadline_profile(text: str):
         if T <= 0.0:
             problems.append(f"pair {i + 1} {item.strip()!r}: deadline {T:g} s must be > 0")
         if pairs and tt <= pairs[-1][0]:
-            problems.append(f"pair {i + 1} {item.strip()!r}: time {tt:g} s does not follow {pairs[-1][0]:g} s "
-                            f"(times must be strictly increasing)")
+            problems.append(
+                f"pair {i + 1} {item.strip()!r}: time {tt:g} s does not follow {pairs[-1][0]:g} s "
+                f"(times must be strictly increasing)"
+            )
         pairs.append((tt, T))
     if problems:
         raise ValueError("deadline profile: " + "; ".join(problems))
@@ -180,7 +230,7 @@ def parse_deadline_profile(text: str):
                 k = j
         return values[k]
 
-    profile.pairs = tuple(pairs)
+    profile.pairs = tuple(pairs)  # type: ignore[attr-defined]  # the parsed pairs, for the report
     return profile
 
 
@@ -214,8 +264,9 @@ def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
     # the desired time is the final deadline of E-1..E-4; for the stress run (a deadline already
     # past) it is when the DMP is asked to be done
     kw = dict(q0=log.q0_tool, goal_orientation=log.goal_orientation) if dmp.has_orientation else {}
-    run = dmp.rollout(dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True,
-                      **kw)
+    run = dmp.rollout(
+        dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True, **kw
+    )
     return math.nan if run.final_time is None else float(run.final_time)
 
 
@@ -232,22 +283,31 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
     ev = log.frontend
     lost = ev.tracker_lost if ev is not None else None
     unreach = ev.target_unreachable if ev is not None else None
-    return dict(experiment=name, control_rate_hz=log.control_rate_hz, desired_time=e.desired,
-                final_time=final,
-                max_tracking_error_m=float(np.nanmax(te)),
-                max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
-                max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(hard.v_max))),
-                limit_violations=viol, qp_failures=qp_failures(log),
-                tick_median_us=float(np.median(log.tick_us)), tick_p99_us=float(np.percentile(log.tick_us, 99)),
-                seed=seed if seed is not None else "", phase_end_time=phase_end_time(log),
-                ideal_final_time=ideal, arrival_error=final - ideal,
-                max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
-                tracker_lost=math.nan if lost is None else float(lost),
-                target_unreachable=math.nan if unreach is None else float(unreach),
-                deadline_feasible="" if log.deadline_feasible is None else bool(log.deadline_feasible),
-                earliest_feasible_time=float(log.earliest_feasible_time), flag_time=float(log.flag_time),
-                final_orientation_error_deg=log.final_orientation_error_deg(),
-                max_orientation_tracking_error_deg=float(np.max(log.orientation_tracking_error_deg)))
+    return dict(
+        experiment=name,
+        control_rate_hz=log.control_rate_hz,
+        desired_time=e.desired,
+        final_time=final,
+        max_tracking_error_m=float(np.nanmax(te)),
+        max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
+        max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(hard.v_max))),
+        limit_violations=viol,
+        qp_failures=qp_failures(log),
+        tick_median_us=float(np.median(log.tick_us)),
+        tick_p99_us=float(np.percentile(log.tick_us, 99)),
+        seed=seed if seed is not None else "",
+        phase_end_time=phase_end_time(log),
+        ideal_final_time=ideal,
+        arrival_error=final - ideal,
+        max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
+        tracker_lost=math.nan if lost is None else float(lost),
+        target_unreachable=math.nan if unreach is None else float(unreach),
+        deadline_feasible="" if log.deadline_feasible is None else bool(log.deadline_feasible),
+        earliest_feasible_time=float(log.earliest_feasible_time),
+        flag_time=float(log.flag_time),
+        final_orientation_error_deg=log.final_orientation_error_deg(),
+        max_orientation_tracking_error_deg=float(np.max(np.asarray(log.orientation_tracking_error_deg))),
+    )
 
 
 def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
@@ -284,9 +344,15 @@ def cli_run(args) -> int:
         profile = getattr(args, "deadline", None)
         if isinstance(profile, str):
             profile = parse_deadline_profile(profile)
-        log = run_experiment(args.experiment, args.rate, args.seed, on_tick=on_tick, demo=args.demo,
-                             deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
-                             deadline=profile)
+        log = run_experiment(
+            args.experiment,
+            args.rate,
+            args.seed,
+            on_tick=on_tick,
+            demo=args.demo,
+            deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
+            deadline=profile,
+        )
     finally:
         if view is not None:
             view.close()
@@ -315,7 +381,7 @@ def goal_jitter_mm(log: RunLog, t0: float, t1: float, window: float = 0.25) -> f
     ker = np.ones(w) / w
     smooth = np.stack([np.convolve(g[:, i], ker, "valid") for i in range(g.shape[1])], 1)
     off = (w - 1) // 2
-    return float(1000.0 * np.sqrt(np.mean(np.sum((g[off:off + len(smooth)] - smooth) ** 2, axis=1))))
+    return float(1000.0 * np.sqrt(np.mean(np.sum((g[off : off + len(smooth)] - smooth) ** 2, axis=1))))
 
 
 def velocity_reversals_per_s(log: RunLog, t0: float, t1: float, robot, deadband: float = 0.01) -> float:
@@ -338,7 +404,7 @@ def rest_demo():
     rest the way a human demonstration does: ``(t (n,), Y (n, 3))``."""
     t, Y = load_demo(REACH_CSV)
     u = (t - t[0]) / (t[-1] - t[0])
-    p_new = u ** 3 * (10 - 15 * u + 6 * u * u)
+    p_new = u**3 * (10 - 15 * u + 6 * u * u)
     # the shipped progress p(u): uniform acceleration over the first 15 %, then constant speed
     ramp = 0.15
     v = 1.0 / (1.0 - ramp / 2.0)
@@ -346,8 +412,15 @@ def rest_demo():
     return t, np.stack([np.interp(p_new, p_old, Y[:, i]) for i in range(Y.shape[1])], 1)
 
 
-def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: FrontEndConfig | None = None,
-               still: bool = False, dmp: Dmp | None = None, robot=None) -> tuple[float, float]:
+def dmp_replay(
+    name: str,
+    seed: int = 0,
+    rate_hz: float = 125.0,
+    frontend: FrontEndConfig | None = None,
+    still: bool = False,
+    dmp: Dmp | None = None,
+    robot=None,
+) -> tuple[float, float]:
     """The experiment's DMP and goal path without the robot (the robot plays no part in the final
     time): the same sensor, front-end and DMP step at ``rate_hz``. ``still``: the target held at
     its position at the desired time. Returns ``(final_time, ideal_final_time)`` (s, NaN if never)."""
@@ -359,13 +432,13 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
     robot = robot or load_ur5()
     base = dmp or experiment_dmp()
     run_dmp = base.with_config(goal_estimate="external")
-    target: HandTarget | StaticTarget = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed,
-                                                   speed_max=0.02)
+    target: HandTarget | StaticTarget = HandTarget(
+        experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02
+    )
     if still:
         target = StaticTarget(target.position(e.desired))
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed)
-    fe = TrackerFrontEnd(3, frontend or FrontEndConfig(), run_dmp.config.K, run_dmp.config.damping,
-                         reach_shell(robot))
+    fe = TrackerFrontEnd(3, frontend or FrontEndConfig(), run_dmp.config.K, run_dmp.config.damping, reach_shell(robot))
     dt = 1.0 / rate_hz
     x0 = robot.tool_position(robot.q0)
     first = sensor.poll(0.0)
@@ -390,8 +463,10 @@ def dmp_replay(name: str, seed: int = 0, rate_hz: float = 125.0, frontend: Front
     goal = target.position(round(e.desired / dt) * dt)
     ideal = base.rollout(dt, deadline=float(e.desired), goal=goal, x0=x0, t_end=e.t_end, stop_on_convergence=True)
     nan = math.nan
-    return (nan if ex.final_time is None else float(ex.final_time),
-            nan if ideal.final_time is None else float(ideal.final_time))
+    return (
+        nan if ex.final_time is None else float(ex.final_time),
+        nan if ideal.final_time is None else float(ideal.final_time),
+    )
 
 
 def fault_cases() -> dict:
@@ -403,12 +478,28 @@ def fault_cases() -> dict:
     e = experiments()["E-3"]
     base = HandTarget(experiment_dmp().goal_demo, extent=(0.3, 1.0, 0.3), seed=0, speed_max=0.02)
     return {
-        "jump-1m": (dict(target=JumpTarget(base, 20.0, [0.0, 1.0, 0.0])), e.deadline, e.t_end,
-                    "the object teleports 1 m sideways at t = 20 s (out of reach: projected)"),
-        "reappear": (dict(target=JumpTarget(base, 20.0, [0.0, -0.5, 0.1]), sensor_kwargs=dict(blackouts=[(19.0, 21.0)])),
-                     e.deadline, e.t_end, "occluded over [19, 21] s, reappears 0.51 m away"),
-        "lost": (dict(sensor_kwargs=dict(blackouts=[(20.0, math.inf)])), e.deadline, e.t_end,
-                 "the tracker goes silent for good at t = 20 s"),
-        "unreachable": (dict(target=StaticTarget([1.5, 0.0, 0.3])), _step(6.0, 6.0, 0.0), 10.0,
-                        "a still target 1.5 m from the base, T = 6 s"),
+        "jump-1m": (
+            dict(target=JumpTarget(base, 20.0, [0.0, 1.0, 0.0])),
+            e.deadline,
+            e.t_end,
+            "the object teleports 1 m sideways at t = 20 s (out of reach: projected)",
+        ),
+        "reappear": (
+            dict(target=JumpTarget(base, 20.0, [0.0, -0.5, 0.1]), sensor_kwargs=dict(blackouts=[(19.0, 21.0)])),
+            e.deadline,
+            e.t_end,
+            "occluded over [19, 21] s, reappears 0.51 m away",
+        ),
+        "lost": (
+            dict(sensor_kwargs=dict(blackouts=[(20.0, math.inf)])),
+            e.deadline,
+            e.t_end,
+            "the tracker goes silent for good at t = 20 s",
+        ),
+        "unreachable": (
+            dict(target=StaticTarget([1.5, 0.0, 0.3])),
+            _step(6.0, 6.0, 0.0),
+            10.0,
+            "a still target 1.5 m from the base, T = 6 s",
+        ),
     }

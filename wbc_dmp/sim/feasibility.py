@@ -65,20 +65,33 @@ The decision ladder (:meth:`DeadlineSupervisor.deadline`, once per tick)
 4. the check itself failed (IK did not converge, a non-finite value): recorded as ``failed``, the deadline
    is left as requested (the loop never raises on it).
 """
+
 from __future__ import annotations
 
 import copy
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..dmp import Reference
 
-__all__ = ["SupervisorConfig", "FeasibilityCheck", "DeadlineSupervisor", "JointLimitSet", "remaining_path",
-           "joint_path", "sample_points", "uniform_scale", "topp_time", "check", "POLICIES"]
+__all__ = [
+    "SupervisorConfig",
+    "FeasibilityCheck",
+    "DeadlineSupervisor",
+    "JointLimitSet",
+    "remaining_path",
+    "joint_path",
+    "sample_points",
+    "uniform_scale",
+    "topp_time",
+    "check",
+    "POLICIES",
+]
 
 POLICIES = ("feasible", "strict")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -164,12 +177,18 @@ class JointLimitSet:
     a_max: np.ndarray | None = None
 
     @classmethod
-    def of_robot(cls, robot, a_max: float | None = None) -> "JointLimitSet":
+    def of_robot(cls, robot, a_max: float | None = None) -> JointLimitSet:
         """The controller's margined limits of ``robot`` (and its braking acceleration)."""
         lim = robot.limits
         n = robot.nv
-        return cls(np.array(lim.q_min), np.array(lim.q_max), np.array(lim.v_max), np.array(lim.tau_max),
-                   np.array(robot.brake_accel), None if a_max is None else np.full(n, float(a_max)))
+        return cls(
+            np.array(lim.q_min),
+            np.array(lim.q_max),
+            np.array(lim.v_max),
+            np.array(lim.tau_max),
+            np.array(robot.brake_accel),
+            None if a_max is None else np.full(n, float(a_max)),
+        )
 
     def velocity_bounds(self, q: np.ndarray) -> np.ndarray:
         """Speed bounds at ``q`` (n,): shape (n, 2), ``[lower, upper]`` (rad/s), viability included."""
@@ -258,7 +277,7 @@ def remaining_path(ex, deadline: float, n_roll: int = 400, min_remaining: float 
     ref = Reference.zeros(ex.d)
     m = 1
     peak = 0.0
-    for k in range(n_max):
+    for _ in range(n_max):
         c.step(dt, T, out=ref)
         sig[m] = c.t - t0
         X[m] = ref.x
@@ -280,7 +299,7 @@ def sample_points(sigma: np.ndarray, X: np.ndarray, end: float, n: int) -> np.nd
 
     ``sigma`` (m,), ``X`` (m, d): the rollout (:func:`remaining_path`). Returns (n,), increasing."""
     m = np.searchsorted(sigma, end, side="right")
-    sg, Xg = sigma[:max(m, 3)], X[:max(m, 3)]
+    sg, Xg = sigma[: max(m, 3)], X[: max(m, 3)]
     acc = np.linalg.norm(np.gradient(np.gradient(Xg, sg, axis=0), sg, axis=0), axis=1)
     w = np.sqrt(acc)
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(sg))])
@@ -295,8 +314,16 @@ def sample_points(sigma: np.ndarray, X: np.ndarray, end: float, n: int) -> np.nd
     return s
 
 
-def joint_path(robot, q_start: np.ndarray, X: np.ndarray, R_ref: np.ndarray, iters: int = 30,
-               tol: float = 1e-7, damping: float = 1e-6, data=None) -> np.ndarray:
+def joint_path(
+    robot,
+    q_start: np.ndarray,
+    X: np.ndarray,
+    R_ref: np.ndarray,
+    iters: int = 30,
+    tol: float = 1e-7,
+    damping: float = 1e-6,
+    data=None,
+) -> np.ndarray:
     """Damped-least-squares IK of the tool points ``X`` (m, shape (m, 3)) with the tool orientation
     ``R_ref`` (3, 3) held, warm-started from ``q_start`` (6,) then from the previous point.
 
@@ -354,8 +381,8 @@ def uniform_scale(path, grid: np.ndarray, limits: JointLimitSet, model=None, dat
     qd = path(grid, 1)
     qdd = path(grid, 2)
     u_best, binding = math.inf, "none"
-    vb = np.array([limits.velocity_bounds(qi) for qi in q])        # (N, n, 2)
-    lim_v = np.where(qd > 0.0, vb[:, :, 1], -vb[:, :, 0])          # speed limit in the direction of motion
+    vb = np.array([limits.velocity_bounds(qi) for qi in q])  # (N, n, 2)
+    lim_v = np.where(qd > 0.0, vb[:, :, 1], -vb[:, :, 0])  # speed limit in the direction of motion
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = np.where(np.abs(qd) > 0.0, (lim_v / np.abs(qd)) ** 2, math.inf)
     if np.any(lim_v <= 0.0) and np.any(uv[lim_v <= 0.0] == 0.0):
@@ -372,7 +399,7 @@ def uniform_scale(path, grid: np.ndarray, limits: JointLimitSet, model=None, dat
     if limits.tau_max is not None and model is not None:
         data = data or model.createData()
         tmax = limits.tau_max
-        for qi, qdi, qddi in zip(q, qd, qdd):
+        for qi, qdi, qddi in zip(q, qd, qdd, strict=False):
             g = pin.computeGeneralizedGravity(model, data, qi).copy()
             if np.any(np.abs(g) > tmax):
                 return math.inf, "torque"
@@ -387,8 +414,9 @@ def uniform_scale(path, grid: np.ndarray, limits: JointLimitSet, model=None, dat
     return 1.0 / math.sqrt(u_best), binding
 
 
-def topp_time(path, grid: np.ndarray, limits: JointLimitSet, model=None, sd_end: float = 0.0,
-              sd_start: float | None = None) -> float:
+def topp_time(
+    path, grid: np.ndarray, limits: JointLimitSet, model=None, sd_end: float = 0.0, sd_start: float | None = None
+) -> float:
     """Minimum duration (s) of ``path`` under the limits, by TOPP-RA (``toppra``).
 
     Parameters
@@ -416,8 +444,9 @@ def topp_time(path, grid: np.ndarray, limits: JointLimitSet, model=None, sd_end:
         def inv_dyn(q, qd, qdd):
             return pin.rnea(model, data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
 
-        cons.append(constraint.JointTorqueConstraint(inv_dyn, np.stack([-limits.tau_max, limits.tau_max], 1),
-                                                     np.zeros(n)))
+        cons.append(
+            constraint.JointTorqueConstraint(inv_dyn, np.stack([-limits.tau_max, limits.tau_max], 1), np.zeros(n))
+        )
     # a boundary speed exactly on the edge of the admissible set sometimes fails TOPP-RA's numerics: retry
     # just inside it (1e-6, then 1e-3 relative), which lengthens the result by as much at most
     for f in (1.0, 1.0 - 1e-6, 0.999):
@@ -445,9 +474,15 @@ def _bound(ex, robot, q, R_ref, T_roll, cfg, limits):
     # the path to convergence (or to the end of the rollout), n_points spread by sample_points
     end = (final - t) if math.isfinite(final) else sig[-1]
     end = max(min(end, sig[-1]), sig[1])
-    idx = np.unique(np.concatenate([np.arange(min(4, len(sig))),   # the change's own first steps, always
-                                    np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points))]).clip(0, len(sig) - 1))
-    s_pts, X_pts = sig[idx], X[idx]     # rollout samples themselves (no interpolation between steps)
+    idx = np.unique(
+        np.concatenate(
+            [
+                np.arange(min(4, len(sig))),  # the change's own first steps, always
+                np.searchsorted(sig, sample_points(sig, X, end, cfg.n_points)),
+            ]
+        ).clip(0, len(sig) - 1)
+    )
+    s_pts, X_pts = sig[idx], X[idx]  # rollout samples themselves (no interpolation between steps)
     Q = joint_path(robot, q, X_pts, R_ref)
     path = _spline(s_pts, Q)
     grid = sample_points(sig, X, s_pts[-1], cfg.n_grid)
@@ -456,8 +491,16 @@ def _bound(ex, robot, q, R_ref, T_roll, cfg, limits):
     return E, lam, binding, path, grid, final, T_r
 
 
-def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: SupervisorConfig | None = None,
-          limits: JointLimitSet | None = None, topp: bool | None = None) -> FeasibilityCheck:
+def check(
+    ex,
+    robot,
+    q: np.ndarray,
+    R_ref: np.ndarray,
+    deadline: float,
+    cfg: SupervisorConfig | None = None,
+    limits: JointLimitSet | None = None,
+    topp: bool | None = None,
+) -> FeasibilityCheck:
     """Both bounds for the execution ``ex`` at its current time, the robot at ``q`` (6,) holding ``R_ref``.
 
     The rollout is made with the deadline in question, because the DMP's step at a deadline change is not
@@ -483,10 +526,10 @@ def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: Sup
             E, lam, binding, path, grid, final, T_r = _bound(ex, robot, q, R_ref, T_k, cfg, limits)
             res.iterations = it
             if T_k == deadline and E <= deadline + 1e-9:
-                earliest = E                  # the requested deadline is feasible
+                earliest = E  # the requested deadline is feasible
                 break
             if E <= T_k + 1e-9:
-                earliest = T_k                # feasible by its own rollout
+                earliest = T_k  # feasible by its own rollout
                 break
             if not math.isfinite(E) or it == cfg.max_iter:
                 earliest = E
@@ -494,13 +537,16 @@ def check(ex, robot, q: np.ndarray, R_ref: np.ndarray, deadline: float, cfg: Sup
             T_k = E
         res.rolled, res.scale, res.binding = T_r, lam, binding
         res.earliest_uniform = earliest
-        res.predicted_arrival = (earliest + (final - T_r) * (earliest - t) / (T_r - t)
-                                 if math.isfinite(final) and math.isfinite(earliest) else math.nan)
+        res.predicted_arrival = (
+            earliest + (final - T_r) * (earliest - t) / (T_r - t)
+            if math.isfinite(final) and math.isfinite(earliest)
+            else math.nan
+        )
         if topp and math.isfinite(lam):
             c0 = time.perf_counter()
             sd_end = 1.0 / lam if lam > 0.0 else 0.0
             T_opt = topp_time(path, grid, limits, robot.model, sd_end=sd_end)
-            if not math.isfinite(T_opt):   # TOPP-RA's numerics failed on the graded grid: once more on an even one
+            if not math.isfinite(T_opt):  # TOPP-RA's numerics failed on the graded grid: once more on an even one
                 T_opt = topp_time(path, np.linspace(0.0, grid[-1], cfg.n_grid), limits, robot.model, sd_end=sd_end)
             res.earliest_topp = t + T_opt
             res.topp_ms = (time.perf_counter() - c0) * 1e3
@@ -530,7 +576,7 @@ class DeadlineSupervisor:
     flag_time : float                   first time a requested deadline was found infeasible (nan: never)
     """
 
-    robot: object
+    robot: Any
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
     checks: list = field(default_factory=list)
     flag_time: float = math.nan
@@ -548,14 +594,14 @@ class DeadlineSupervisor:
         self._R_ref = self.robot.tool_placement(q0).rotation.copy()
         self.checks = []
         self.flag_time = math.nan
-        self._requested = math.nan      # requested deadline last decided on
-        self._adopted = math.nan        # deadline handed to the DMP for it
-        self._last = None               # (t, earliest_uniform, phase time left) of the last check
-        self._adopted_ok = False        # the deadline handed to the DMP was found feasible
-        self._pending = None            # (time the result is known, check) of a check beside the loop
-        self._hold = math.nan           # deadline held while it runs
-        self._handed = math.nan         # deadline handed to the DMP at the last tick
-        self._theta_at_check = 0.0      # phase time left at the last check
+        self._requested = math.nan  # requested deadline last decided on
+        self._adopted = math.nan  # deadline handed to the DMP for it
+        self._last = None  # (t, earliest_uniform, phase time left) of the last check
+        self._adopted_ok = False  # the deadline handed to the DMP was found feasible
+        self._pending = None  # (time the result is known, check) of a check beside the loop
+        self._hold = math.nan  # deadline held while it runs
+        self._handed = math.nan  # deadline handed to the DMP at the last tick
+        self._theta_at_check = 0.0  # phase time left at the last check
 
     def deadline(self, t: float, requested: float, ex, q: np.ndarray) -> float:
         """The deadline (s) to hand the DMP this tick, for the requested one, execution ``ex``, joints ``q``."""
@@ -563,7 +609,7 @@ class DeadlineSupervisor:
         return self._handed
 
     def _decide(self, t, requested, ex, q):
-        if self._pending is not None:                                     # a check beside the loop
+        if self._pending is not None:  # a check beside the loop
             t_ready, res = self._pending
             if t < t_ready - 1e-9:
                 return self._hold
@@ -573,7 +619,7 @@ class DeadlineSupervisor:
             # rung 0: the DMP keeps what was decided: the requested deadline as it moves, or the adopted one
             return self._adopted if self._adopted != self._requested else requested
         if self._known_feasible(t, requested, ex):
-            self._requested, self._adopted = requested, requested         # rung 1
+            self._requested, self._adopted = requested, requested  # rung 1
             self._adopted_ok = True
             return requested
         res = check(ex, self.robot, q, self._R_ref, requested, self.config, self._limits)
@@ -591,12 +637,12 @@ class DeadlineSupervisor:
         """Rungs 2-4 for the check ``res`` (made at ``res.t``), known at time ``t``."""
         requested = res.requested
         if res.failed:
-            self._adopted, self._adopted_ok = requested, False            # rung 4
+            self._adopted, self._adopted_ok = requested, False  # rung 4
             return requested
         if math.isfinite(res.earliest_uniform):
             self._last = (res.t, res.earliest_uniform, self._theta_at_check)
         if not res.feasible and math.isnan(self.flag_time):
-            self.flag_time = t                                            # rung 3
+            self.flag_time = t  # rung 3
         self._adopted = res.adopted
         self._adopted_ok = res.feasible or res.adopted > requested
         return res.adopted

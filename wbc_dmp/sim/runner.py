@@ -5,6 +5,7 @@ control rate (60 Hz as in the paper, 125 / 500 Hz as UR's CB3 / e-Series), and t
 samples at 60 Hz. Only this module composes the boxes of DESIGN.md; each knows nothing of the
 others.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..control import STAGES, TickStatus, TsidController
-from ..dmp import Dmp, Reference
+from ..dmp import Dmp
 from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
 from ..robot import Plant, Robot
@@ -99,10 +100,28 @@ class RunLog:
     """First tick time at which a requested deadline was found infeasible (s; nan: never or not checked)."""
 
     @classmethod
-    def empty(cls, n: int) -> "RunLog":
+    def empty(cls, n: int) -> RunLog:
         a = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
-        return cls(a(), a(6), a(6), a(6), a(3), a(3), a(3), a(3), a(3), a(3), a(3), a(), a(), a(),
-                   np.zeros(n, dtype=np.int8), a(), a(3), a())
+        return cls(
+            a(),
+            a(6),
+            a(6),
+            a(6),
+            a(3),
+            a(3),
+            a(3),
+            a(3),
+            a(3),
+            a(3),
+            a(3),
+            a(),
+            a(),
+            a(),
+            np.zeros(n, dtype=np.int8),
+            a(),
+            a(3),
+            a(),
+        )
 
     #: per-run arrays (not one row per tick), left alone by :meth:`truncate`
     _PER_RUN = ("x0", "goal_orientation", "q0_tool")
@@ -168,9 +187,17 @@ class ClosedLoop:
         (:mod:`wbc_dmp.sim.feasibility`); None: the requested one, unchecked.
     """
 
-    def __init__(self, robot: Robot, dmp: Dmp, controller: TsidController, sensor, plant: Plant | None = None,
-                 frontend: FrontEndConfig | TrackerFrontEnd | None = None, use_goal_velocity: bool = True,
-                 supervisor=None):
+    def __init__(
+        self,
+        robot: Robot,
+        dmp: Dmp,
+        controller: TsidController,
+        sensor,
+        plant: Plant | None = None,
+        frontend: FrontEndConfig | TrackerFrontEnd | None = None,
+        use_goal_velocity: bool = True,
+        supervisor=None,
+    ):
         if dmp.n_dims != 3:
             raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
         from ..robot.workspace import reach_shell
@@ -184,11 +211,15 @@ class ClosedLoop:
         self.sensor = sensor
         if isinstance(frontend, TrackerFrontEnd):
             if not use_goal_velocity and frontend.config.feedback != "none":
-                raise ValueError("use_goal_velocity=False needs a front-end with feedback='none', got "
-                                 f"feedback={frontend.config.feedback!r} (or pass a FrontEndConfig)")
+                raise ValueError(
+                    "use_goal_velocity=False needs a front-end with feedback='none', got "
+                    f"feedback={frontend.config.feedback!r} (or pass a FrontEndConfig)"
+                )
             if (frontend.K, frontend.D) != (dmp.config.K, dmp.config.damping):
-                raise ValueError(f"frontend: its K, D = {frontend.K!r}, {frontend.D!r} must be the DMP's "
-                                 f"({dmp.config.K!r}, {dmp.config.damping!r}): the governor's bound uses them")
+                raise ValueError(
+                    f"frontend: its K, D = {frontend.K!r}, {frontend.D!r} must be the DMP's "
+                    f"({dmp.config.K!r}, {dmp.config.damping!r}): the governor's bound uses them"
+                )
         else:
             cfg = frontend or FrontEndConfig()
             if not isinstance(cfg, FrontEndConfig):
@@ -201,8 +232,10 @@ class ClosedLoop:
         self.supervisor = supervisor
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
-            raise ValueError(f"plant: its step {self.plant.dt!r} s must divide the control period "
-                             f"{controller.dt!r} s (see physics_step)")
+            raise ValueError(
+                f"plant: its step {self.plant.dt!r} s must divide the control period "
+                f"{controller.dt!r} s (see physics_step)"
+            )
 
     def run(self, deadline, t_end: float, on_tick=None, profile: bool = False) -> RunLog:
         """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
@@ -231,6 +264,7 @@ class ClosedLoop:
         full_pose = self.dmp.has_orientation
         if full_pose:
             om = self.dmp.orientation
+            assert om is not None
             goal_q = np.array(quat_mul(quat_mul(om.goal_demo, quat_conj(om.q0_demo)), q0_tool))
         else:
             goal_q = q0_tool.copy()
@@ -246,10 +280,11 @@ class ClosedLoop:
         fe.tick(0.0, dt, deadline(0.0), 1.0)
         goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
         if not fe.valid:
-            fe.seed(goal0)   # the governor starts on the goal the DMP starts with
+            fe.seed(goal0)  # the governor starts on the goal the DMP starts with
         if full_pose:
             ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0, q0=q0_tool, goal_orientation=goal_q)
-            ori_block = ex.orientation_reference.block   # written in place by every step
+            assert ex.orientation_reference is not None
+            ori_block = ex.orientation_reference.block  # written in place by every step
         else:
             ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
             ori_block = None
@@ -275,7 +310,8 @@ class ClosedLoop:
             t = k * dt
             q, v = plant.q, plant.v
             T_hat = deadline(t)
-            if sup is not None:   # the feasibility check, at a deadline change (timed into this tick)
+            if sup is not None:  # the feasibility check, at a deadline change (timed into this tick)
+                assert log.deadline_requested is not None
                 log.deadline_requested[k] = T_hat
                 cs = perf()
                 T_hat = sup.deadline(t, T_hat, ex, q)
@@ -351,8 +387,14 @@ class ClosedLoop:
         log.plant_record = plant.record.summary()
         ev = fe.events
         f = ev.faults
-        log.sensor_faults = dict(nonfinite=f.nonfinite, missing=f.missing, jumps=f.jumps, dropouts=ev.lost_count,
-                                 bad_time=f.bad_time, reacquisitions=ev.reacquisitions)
+        log.sensor_faults = dict(
+            nonfinite=f.nonfinite,
+            missing=f.missing,
+            jumps=f.jumps,
+            dropouts=ev.lost_count,
+            bad_time=f.bad_time,
+            reacquisitions=ev.reacquisitions,
+        )
         log.frontend = ev
         if sup is not None:
             log.feasibility = list(sup.checks)

@@ -1,16 +1,23 @@
 """Scenarios of the paper: the demonstrations, the deadline profiles T_hat(t) and target motions."""
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from ..dmp._validate import positive
 
 
-def rotated_sinusoid(duration: float = 2.0, dt: float = 0.01, start=(0.0, 0.0), goal=(1.0, 1.0),
-                     amplitude: float = 0.2, periods: float = 1.0):
+def rotated_sinusoid(
+    duration: float = 2.0,
+    dt: float = 0.01,
+    start=(0.0, 0.0),
+    goal=(1.0, 1.0),
+    amplitude: float = 0.2,
+    periods: float = 1.0,
+):
     """The 2-DOF demonstration of section IV-A: a sinusoid laid along the line start -> goal.
 
     Progress along the line is linear in time (constant speed) and the lateral offset is
@@ -56,12 +63,14 @@ class DeadlineProfile:
 
 def ramp(T_start: float, T_end: float, t0: float, t1: float) -> Callable[[float], float]:
     """T_hat moving linearly from T_start at t0 to T_end at t1, constant outside."""
+
     def f(t):
         if t <= t0:
             return T_start
         if t >= t1:
             return T_end
         return T_start + (T_end - T_start) * (t - t0) / (t1 - t0)
+
     return f
 
 

@@ -1,4 +1,5 @@
 """A hand-moved target and an optical-tracker-like sensor (60 Hz, sub-millimetre noise)."""
+
 from __future__ import annotations
 
 import math
@@ -30,8 +31,17 @@ class HandTarget:
         The amplitudes are scaled down further so that the speed stays below this (m/s).
     """
 
-    def __init__(self, centre, extent=(1.0, 0.3, 0.3), seed: int = 0, f_min: float = 0.01,
-                 f_max: float = 0.06, n_waves: int = 3, speed_max: float = 0.05, ramp: float = 0.0):
+    def __init__(
+        self,
+        centre,
+        extent=(1.0, 0.3, 0.3),
+        seed: int = 0,
+        f_min: float = 0.01,
+        f_max: float = 0.06,
+        n_waves: int = 3,
+        speed_max: float = 0.05,
+        ramp: float = 0.0,
+    ):
         self.centre = np.array(centre, float)
         self.extent = np.array(extent, float)
         if self.centre.shape != (3,) or self.extent.shape != (3,) or np.any(self.extent <= 0):
@@ -130,9 +140,18 @@ class TrackerSensor:
     (the object occluded, or the tracker off; ``t1 = inf`` for good).
     """
 
-    def __init__(self, target, rate_hz: float = 60.0, noise_std: float = 0.00025, seed: int = 0,
-                 dropout: float = 0.0, nan_rate: float = 0.0, jump_rate: float = 0.0, jump_size: float = 0.2,
-                 blackouts=()):
+    def __init__(
+        self,
+        target,
+        rate_hz: float = 60.0,
+        noise_std: float = 0.00025,
+        seed: int = 0,
+        dropout: float = 0.0,
+        nan_rate: float = 0.0,
+        jump_rate: float = 0.0,
+        jump_size: float = 0.2,
+        blackouts=(),
+    ):
         self.target = target
         self.period = 1.0 / positive("rate_hz", rate_hz)
         self.noise_std = float(noise_std)

@@ -1,11 +1,12 @@
 """Shared plumbing of the studies: output folders, result records, progress."""
+
 from __future__ import annotations
 
 import csv
 import sys
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 
 @dataclass

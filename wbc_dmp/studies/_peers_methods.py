@@ -56,6 +56,7 @@ Choices that could be disputed (each is also stated in the REPORT section):
 - **wbc-dmp** gets the measurement as its ``Execution.step`` documents it: position and velocity
   (eqs. 21-22), position only for a stationary target.
 """
+
 from __future__ import annotations
 
 import math
@@ -65,7 +66,6 @@ import numpy as np
 
 from ..dmp import Dmp, Reference
 from ..dmp._validate import choice
-
 
 #: learned weights of the DMP peers, by (class, demonstration bytes, settings): a fit is
 #: deterministic, and movement_primitives' (a pseudo-inverse) costs ~0.5 s for the E-3 demonstration
@@ -147,8 +147,9 @@ class RuckigMethod:
     name = "ruckig"
     gives_acceleration = True
 
-    def __init__(self, t_demo, Y_demo, limits: str = "deadline", goal_mode: str = "predicted",
-                 target_velocity: str = "measured"):
+    def __init__(
+        self, t_demo, Y_demo, limits: str = "deadline", goal_mode: str = "predicted", target_velocity: str = "measured"
+    ):
         choice("limits", limits, {"deadline", "deadline-floor"})
         choice("goal_mode", goal_mode, {"predicted", "measured"})
         choice("target_velocity", target_velocity, {"measured", "zero"})
@@ -189,7 +190,7 @@ class RuckigMethod:
         if self.limit_mode == "deadline-floor":
             r = max(r, 1.0)
         v, a, j = self.peaks
-        return v * scale * r, a * scale * r * r, j * scale * r ** 3
+        return v * scale * r, a * scale * r * r, j * scale * r**3
 
     def step(self, dt, deadline, goal_meas, goal_vel):
         rk = self._rk
@@ -197,8 +198,7 @@ class RuckigMethod:
             self.otg = rk.Ruckig(self.d)
             self._traj, self._spare = None, rk.Trajectory(self.d)
         inp = self.inp
-        g = _predicted_goal(goal_meas, goal_vel if self.goal_mode == "predicted" else None, self.t, deadline,
-                            self._g)
+        g = _predicted_goal(goal_meas, goal_vel if self.goal_mode == "predicted" else None, self.t, deadline, self._g)
         vmax, amax, jmax = self.limits(g, deadline)
         inp.max_velocity = [vmax] * self.d
         inp.max_acceleration = [amax] * self.d
@@ -226,7 +226,7 @@ class RuckigMethod:
             self._age = 0.0
         else:
             self.errors += 1
-        if self._traj is None:   # nothing to follow yet: hold
+        if self._traj is None:  # nothing to follow yet: hold
             self.xd[:] = 0.0
             self.xdd[:] = 0.0
             return self.x, self.xd, self.xdd
@@ -254,13 +254,22 @@ class MovementPrimitivesMethod:
     name = "movement_primitives"
     gives_acceleration = False
 
-    def __init__(self, t_demo, Y_demo, mode: str = "execution_time", goal_mode: str = "predicted",
-                 dmp: str = "DMP", final_velocity: bool = False, n_weights: int = 100):
+    def __init__(
+        self,
+        t_demo,
+        Y_demo,
+        mode: str = "execution_time",
+        goal_mode: str = "predicted",
+        dmp: str = "DMP",
+        final_velocity: bool = False,
+        n_weights: int = 100,
+    ):
         try:
             from movement_primitives import dmp as mp_dmp
         except ModuleNotFoundError as exc:
-            raise Unsupported(f"movement_primitives is not installed ({exc.name}); "
-                              "pip install movement-primitives pytransform3d") from None
+            raise Unsupported(
+                f"movement_primitives is not installed ({exc.name}); pip install movement-primitives pytransform3d"
+            ) from None
         choice("mode", mode, {"execution_time", "restart"})
         choice("goal_mode", goal_mode, {"predicted", "measured"})
         choice("dmp", dmp, {"DMP", "DMPWithFinalVelocity"})
@@ -307,8 +316,8 @@ class MovementPrimitivesMethod:
         self.y, self.yd = self._start.copy(), np.zeros(self.d)
         self.xdd = np.zeros(self.d)
         self.t = 0.0
-        self.t_origin = 0.0        # wall time of the current phase's start (restart mode)
-        self.T_cur = self._T0      # the deadline the running phase was set for
+        self.t_origin = 0.0  # wall time of the current phase's start (restart mode)
+        self.T_cur = self._T0  # the deadline the running phase was set for
         self._pending = False
 
     def step(self, dt, deadline, goal_meas, goal_vel):
@@ -325,13 +334,17 @@ class MovementPrimitivesMethod:
                 dmp.execution_time_ = max(deadline - self.t, dt)
                 self.t_origin = self.t
             self.T_cur = deadline
-        g = (_predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g) if self.goal_mode == "predicted"
-             else goal_meas)
+        g = (
+            _predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g)
+            if self.goal_mode == "predicted"
+            else goal_meas
+        )
         if self.kind == "DMP":
             dmp.configure(goal_y=np.array(g, float))
         else:
-            dmp.configure(goal_y=np.array(g, float),
-                          goal_yd=np.zeros(self.d) if goal_vel is None else np.array(goal_vel, float))
+            dmp.configure(
+                goal_y=np.array(g, float), goal_yd=np.zeros(self.d) if goal_vel is None else np.array(goal_vel, float)
+            )
         yd_prev = self.yd
         self.y, self.yd = dmp.step(self.y, self.yd)
         self.xdd = (self.yd - yd_prev) / dt
@@ -346,8 +359,9 @@ class PydmpsMethod:
     gives_acceleration = True
     TAU_RANGE = (0.05, 20.0)
 
-    def __init__(self, t_demo, Y_demo, mode: str = "remaining", goal_mode: str = "predicted",
-                 n_bfs: int = 100, ax: float = 1.0):
+    def __init__(
+        self, t_demo, Y_demo, mode: str = "remaining", goal_mode: str = "predicted", n_bfs: int = 100, ax: float = 1.0
+    ):
         try:
             from pydmps.dmp_discrete import DMPs_discrete
         except ModuleNotFoundError as exc:
@@ -401,16 +415,19 @@ class PydmpsMethod:
         if self.mode == "nominal":
             tau = self.T_d / deadline
         else:
-            t_c = -math.log(dmp.cs.x) / dmp.cs.ax     # phase time elapsed, in demonstrations
+            t_c = -math.log(dmp.cs.x) / dmp.cs.ax  # phase time elapsed, in demonstrations
             rem = deadline - self.t
             # after the phase's end or the deadline: the nominal factor (the attractor converges)
             tau = self.T_d * (1.0 - t_c) / rem if (t_c < 1.0 and rem > 0.5 * dt) else self.T_d / deadline
         lo, hi = self.TAU_RANGE
         self.tau = tau = min(max(tau, lo), hi)
-        g = (_predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g) if self.goal_mode == "predicted"
-             else goal_meas)
+        g = (
+            _predicted_goal(goal_meas, goal_vel, self.t, deadline, self._g)
+            if self.goal_mode == "predicted"
+            else goal_meas
+        )
         dmp.goal = np.array(g, float)
-        y, dy, ddy = dmp.step(tau=tau)   # pydmps returns its own state arrays: copied below
+        y, dy, ddy = dmp.step(tau=tau)  # pydmps returns its own state arrays: copied below
         self.t += dt
         self.y = np.array(y)
         np.divide(dy, self.T_d, out=self.xd)

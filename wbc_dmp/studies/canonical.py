@@ -1,4 +1,5 @@
 """Fig. 1: the two canonical systems, and the two DMPs learned from the same demonstration."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ._common import StudyResult, study_dir, write_csv
-from .setup import DT, dmp, demo, fmt
+from .setup import DT, demo, dmp, fmt
 
 
 def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
@@ -20,14 +21,23 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     s_exp = exp_dmp.phase.analytical_solution(tt, exp_dmp.tau_demo)
     s_poly = poly_dmp.phase.analytical_solution(tt, poly_dmp.tau_demo)
     s_17 = poly_dmp.phase.paper_solution(tt, T)
-    runs = {name: m.rollout(DT, deadline=T, t_end=T) for name, m in (("exponential", exp_dmp), ("polynomial", poly_dmp))}
+    runs = {
+        name: m.rollout(DT, deadline=T, t_end=T) for name, m in (("exponential", exp_dmp), ("polynomial", poly_dmp))
+    }
     rmse = {k: float(np.sqrt(np.mean(np.sum((r.x - Y) ** 2, axis=1)))) for k, r in runs.items()}
     # integrated phase against the analytic one (dmpbbo's check)
-    phase_err = {k: float(np.max(np.abs(r.s - m.phase.analytical_solution(r.t, m.tau_demo))))
-                 for (k, r), m in zip(runs.items(), (exp_dmp, poly_dmp), strict=True)}
+    phase_err = {
+        k: float(np.max(np.abs(r.s - m.phase.analytical_solution(r.t, m.tau_demo))))
+        for (k, r), m in zip(runs.items(), (exp_dmp, poly_dmp), strict=True)
+    }
 
-    files = [write_csv(d / "results.csv", ["t", "s_exponential", "s_polynomial", "s_eq17_printed"],
-                       zip(tt, s_exp, s_poly, s_17, strict=True))]
+    files = [
+        write_csv(
+            d / "results.csv",
+            ["t", "s_exponential", "s_polynomial", "s_eq17_printed"],
+            zip(tt, s_exp, s_poly, s_17, strict=True),
+        )
+    ]
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     ax[0].plot(tt, s_exp, "r", label="exponential (2), tau = T")
     ax[0].plot(tt, s_poly, "b", label="polynomial (15)-(16), consistent")
@@ -54,16 +64,33 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     fig.savefig(d / "fig1_canonical.png", dpi=120)
     plt.close(fig)
     files.append(d / "fig1_canonical.png")
-    claims = [dict(claim=f"{k} DMP reproduces the demonstration", paper="both overlap (Fig. 1b)",
-                   measured=f"RMSE {1000 * v:.1f} mm", holds=v < 0.01, tolerance="RMSE to the demonstration < 10 mm") for k, v in rmse.items()]
-    md = "\n".join([
-        "## canonical: Fig. 1", "",
-        "| system | tau for the demo (s) | RMSE to the demo (mm) | final time (s) | max |s_integrated - s_analytic| |",
-        "|---|---|---|---|---|",
-        *[f"| {k} | {m.tau_demo:.2f} | {1000 * rmse[k]:.2f} | {fmt(runs[k].final_time)} | {phase_err[k]:.1e} |"
-          for k, m in (("exponential", exp_dmp), ("polynomial", poly_dmp))],
-        "", "The printed (17) with alpha = 4 (dotted) stays above 0.8 until 0.1 s before the end; the "
-        "consistent reading of (16) gives s = sqrt((T - t)/T), the shape Fig. 1a describes "
-        "(slow decay, then a fast one to 0 at T).", "",
-        "![Fig. 1](canonical/fig1_canonical.png)", ""])
+    claims = [
+        dict(
+            claim=f"{k} DMP reproduces the demonstration",
+            paper="both overlap (Fig. 1b)",
+            measured=f"RMSE {1000 * v:.1f} mm",
+            holds=v < 0.01,
+            tolerance="RMSE to the demonstration < 10 mm",
+        )
+        for k, v in rmse.items()
+    ]
+    md = "\n".join(
+        [
+            "## canonical: Fig. 1",
+            "",
+            "| system | tau for the demo (s) | RMSE to the demo (mm) | final time (s) | max |s_integrated - s_analytic| |",
+            "|---|---|---|---|---|",
+            *[
+                f"| {k} | {m.tau_demo:.2f} | {1000 * rmse[k]:.2f} | {fmt(runs[k].final_time)} | {phase_err[k]:.1e} |"
+                for k, m in (("exponential", exp_dmp), ("polynomial", poly_dmp))
+            ],
+            "",
+            "The printed (17) with alpha = 4 (dotted) stays above 0.8 until 0.1 s before the end; the "
+            "consistent reading of (16) gives s = sqrt((T - t)/T), the shape Fig. 1a describes "
+            "(slow decay, then a fast one to 0 at T).",
+            "",
+            "![Fig. 1](canonical/fig1_canonical.png)",
+            "",
+        ]
+    )
     return StudyResult("canonical", md, files, claims)

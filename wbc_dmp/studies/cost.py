@@ -9,6 +9,7 @@ same at any t; the baseline's forward simulation costs in proportion to the rema
 The methods are measured interleaved, one window of each in turn, so that a burst of noise from
 the host (this is a shared machine) slows them alike instead of moving one ratio.
 """
+
 from __future__ import annotations
 
 import copy
@@ -27,8 +28,9 @@ def demo_3d(duration: float = 2.0, dt: float = DT):
     """A 3-D rotated sinusoid from (0, 0, 0) to (1, 1, 0.5), linear progress, ``duration`` s."""
     t = np.linspace(0.0, duration, int(round(duration / dt)) + 1)
     p = t / duration
-    Y = np.stack([p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p),
-                  0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1)
+    Y = np.stack(
+        [p - 0.15 * np.sin(2 * np.pi * p), p + 0.15 * np.sin(2 * np.pi * p), 0.5 * p + 0.1 * np.sin(np.pi * p)], axis=1
+    )
     return t, Y
 
 
@@ -86,8 +88,7 @@ def _advance(dmp, t_at: float, deadline: float):
     return ex
 
 
-def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9),
-            n_kernels: int = 100) -> list[dict]:
+def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9), n_kernels: int = 100) -> list[dict]:
     """Per-step cost of each method at each fraction of the run (µs).
 
     Returns
@@ -100,21 +101,38 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     methods = {
         "exponential+adaptive": Dmp.fit(t, Y, system="exponential", n_kernels=n_kernels),
         "polynomial": Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels),
-        "exponential+exact (beyond the paper)": Dmp.fit(t, Y, system="exponential", law="exponential_exact",
-                                                        n_kernels=n_kernels),
+        "exponential+exact (beyond the paper)": Dmp.fit(
+            t, Y, system="exponential", law="exponential_exact", n_kernels=n_kernels
+        ),
         "baseline (9)": Dmp.fit(t, Y, system="exponential", law="forward_simulation", n_kernels=n_kernels),
     }
     jobs = []
     for name, dmp in methods.items():
         base = name.startswith("baseline")
         for frac in fractions:
-            jobs.append(dict(method=name, t=frac * T, ex=_advance(dmp, frac * T, T),
-                             reps=baseline_reps if base else reps, window=5 if base else 20, dt=DT))
+            jobs.append(
+                dict(
+                    method=name,
+                    t=frac * T,
+                    ex=_advance(dmp, frac * T, T),
+                    reps=baseline_reps if base else reps,
+                    window=5 if base else 20,
+                    dt=DT,
+                )
+            )
     # the same at a robot's control rate (500 Hz): the baseline simulates 5x more steps
     for name, dmp in methods.items():
         base = name.startswith("baseline")
-        jobs.append(dict(method=f"{name}, dt = 2 ms", t=0.0, ex=dmp.start(T),
-                         reps=max(baseline_reps // 4, 10) if base else reps, window=5 if base else 20, dt=0.002))
+        jobs.append(
+            dict(
+                method=f"{name}, dt = 2 ms",
+                t=0.0,
+                ex=dmp.start(T),
+                reps=max(baseline_reps // 4, 10) if base else reps,
+                window=5 if base else 20,
+                dt=0.002,
+            )
+        )
     # the full pose: position + unit quaternion on one clock, 100 kernels each, same law and demo
     tq, Yq, Qq = demo_pose()
     pose = Dmp.fit(tq, Yq, orientation=Qq, system="polynomial", n_kernels=n_kernels)
@@ -124,8 +142,16 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     rows = []
     for j, ts in zip(jobs, _time_interleaved(jobs, T), strict=True):
         ts = ts * 1e6
-        rows.append(dict(method=j["method"], t=j["t"], remaining=T - j["t"], median_us=float(np.median(ts)),
-                         p99_us=float(np.percentile(ts, 99)), n=len(ts)))
+        rows.append(
+            dict(
+                method=j["method"],
+                t=j["t"],
+                remaining=T - j["t"],
+                median_us=float(np.median(ts)),
+                p99_us=float(np.percentile(ts, 99)),
+                n=len(ts),
+            )
+        )
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
     rows.append(_peer_cartesian(tq, Yq, Qq, reps, n_kernels))
     return rows
@@ -151,15 +177,27 @@ def _peer_cartesian(t, Y, Q, reps, n_kernels):
     try:
         from movement_primitives.dmp import CartesianDMP
     except ImportError:  # pragma: no cover - the peer is a test extra
-        return dict(method="movement_primitives CartesianDMP (not installed)", t=0.0, remaining=float(t[-1]),
-                    median_us=float("nan"), p99_us=float("nan"), n=0)
+        return dict(
+            method="movement_primitives CartesianDMP (not installed)",
+            t=0.0,
+            remaining=float(t[-1]),
+            median_us=float("nan"),
+            p99_us=float("nan"),
+            n=0,
+        )
     P = np.hstack([Y, Q])
     peer = CartesianDMP(execution_time=float(t[-1]), dt=DT, n_weights_per_dim=n_kernels)
     peer.imitate(t, P)
     peer.configure(start_y=P[0], goal_y=P[-1])
     ts = _time_peer(peer, P[0], 6, len(t) - 1, reps)
-    return dict(method="movement_primitives CartesianDMP.step (6-D, no adaptation)", t=0.0, remaining=float(t[-1]),
-                median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
+    return dict(
+        method="movement_primitives CartesianDMP.step (6-D, no adaptation)",
+        t=0.0,
+        remaining=float(t[-1]),
+        median_us=float(np.median(ts)),
+        p99_us=float(np.percentile(ts, 99)),
+        n=reps,
+    )
 
 
 def pose_ratios(rows) -> list[tuple[str, float, float]]:
@@ -171,7 +209,7 @@ def pose_ratios(rows) -> list[tuple[str, float, float]]:
         b = by.get("polynomial" + suffix if suffix else "polynomial")
         if a is None or b is None:
             continue
-        if not suffix:   # the 3-D row at t = 0
+        if not suffix:  # the 3-D row at t = 0
             b = next(r for r in rows if r["method"] == "polynomial" and r["t"] == 0.0)
         out.append((label, a["median_us"] / b["median_us"], a["p99_us"] / b["p99_us"]))
     return out
@@ -181,14 +219,26 @@ def _peer_movement_primitives(t, Y, reps, n_kernels):
     try:
         from movement_primitives.dmp import DMP
     except ImportError:  # pragma: no cover - the peer is a test extra
-        return dict(method="movement_primitives (not installed)", t=0.0, remaining=float(t[-1]),
-                    median_us=float("nan"), p99_us=float("nan"), n=0)
+        return dict(
+            method="movement_primitives (not installed)",
+            t=0.0,
+            remaining=float(t[-1]),
+            median_us=float("nan"),
+            p99_us=float("nan"),
+            n=0,
+        )
     peer = DMP(n_dims=Y.shape[1], execution_time=float(t[-1]), dt=DT, n_weights_per_dim=n_kernels)
     peer.imitate(t, Y)
     peer.configure(start_y=Y[0], goal_y=Y[-1])
     ts = _time_peer(peer, Y[0], Y.shape[1], len(t) - 1, reps)
-    return dict(method="movement_primitives DMP.step (rk4-cython, no adaptation)", t=0.0, remaining=float(t[-1]),
-                median_us=float(np.median(ts)), p99_us=float(np.percentile(ts, 99)), n=reps)
+    return dict(
+        method="movement_primitives DMP.step (rk4-cython, no adaptation)",
+        t=0.0,
+        remaining=float(t[-1]),
+        median_us=float(np.median(ts)),
+        p99_us=float(np.percentile(ts, 99)),
+        n=reps,
+    )
 
 
 def ratios(rows) -> list[tuple[str, float, float]]:
@@ -199,8 +249,13 @@ def ratios(rows) -> list[tuple[str, float, float]]:
         for r in rows:
             if r["method"] == "baseline (9)" + suffix:
                 k = round(r["t"], 6)
-                out.append((f"{r['t']:.1f}{label}", r["median_us"] / by[("exponential+adaptive" + suffix, k)]["median_us"],
-                            r["median_us"] / by[("polynomial" + suffix, k)]["median_us"]))
+                out.append(
+                    (
+                        f"{r['t']:.1f}{label}",
+                        r["median_us"] / by[("exponential+adaptive" + suffix, k)]["median_us"],
+                        r["median_us"] / by[("polynomial" + suffix, k)]["median_us"],
+                    )
+                )
     return out
 
 
@@ -232,8 +287,13 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     reps, breps = (500, 20) if quick else (5000, 200)
     rows = measure(reps, breps)
     sweep = measure(reps // 5, max(breps // 4, 10), fractions=tuple(np.linspace(0.0, 0.95, 8)))
-    files = [write_csv(d / "results.csv", ["method", "t", "remaining", "median_us", "p99_us", "n"],
-                       [[r[k] for k in ("method", "t", "remaining", "median_us", "p99_us", "n")] for r in rows])]
+    files = [
+        write_csv(
+            d / "results.csv",
+            ["method", "t", "remaining", "median_us", "p99_us", "n"],
+            [[r[k] for k in ("method", "t", "remaining", "median_us", "p99_us", "n")] for r in rows],
+        )
+    ]
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for name in ("exponential+adaptive", "polynomial", "baseline (9)"):
         rr = [r for r in sweep if r["method"] == name]
@@ -256,26 +316,53 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     pr = pose_ratios(rows)
     worst = max(a for _, a, _ in pr)
     claims = [
-        dict(claim="proposed step median <= 15 µs", paper="-", measured=f"{prop:.1f} µs", holds=prop <= 15.0,
-             tolerance="the slower of the two proposed laws' medians <= 15 µs", machine_dependent=True),
-        dict(claim="6-D step (position + quaternion) median <= 2x the 3-D step, same run", paper="-",
-             measured=", ".join(f"{a:.2f}x ({label})" for label, a, _ in pr), holds=worst <= 2.0,
-             tolerance="6-D median / 3-D median <= 2 for every law, measured interleaved in one run"),
-        dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 10 ms", paper="computationally expensive",
-             measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial", holds=min(r0[1], r0[2]) >= 100.0,
-             tolerance="both ratios of medians >= 100", machine_dependent=True),
-        dict(claim="baseline (9) >= 100x the proposed at t = 0, dt = 2 ms (500 Hz)", paper="less desirable for "
-             "higher control frequencies", measured=f"{r_fast[1]:.0f}x exponential, {r_fast[2]:.0f}x polynomial",
-             holds=min(r_fast[1], r_fast[2]) >= 100.0, tolerance="both ratios of medians >= 100",
-             machine_dependent=True),
+        dict(
+            claim="proposed step median <= 15 µs",
+            paper="-",
+            measured=f"{prop:.1f} µs",
+            holds=prop <= 15.0,
+            tolerance="the slower of the two proposed laws' medians <= 15 µs",
+            machine_dependent=True,
+        ),
+        dict(
+            claim="6-D step (position + quaternion) median <= 2x the 3-D step, same run",
+            paper="-",
+            measured=", ".join(f"{a:.2f}x ({label})" for label, a, _ in pr),
+            holds=worst <= 2.0,
+            tolerance="6-D median / 3-D median <= 2 for every law, measured interleaved in one run",
+        ),
+        dict(
+            claim="baseline (9) >= 100x the proposed at t = 0, dt = 10 ms",
+            paper="computationally expensive",
+            measured=f"{r0[1]:.0f}x exponential, {r0[2]:.0f}x polynomial",
+            holds=min(r0[1], r0[2]) >= 100.0,
+            tolerance="both ratios of medians >= 100",
+            machine_dependent=True,
+        ),
+        dict(
+            claim="baseline (9) >= 100x the proposed at t = 0, dt = 2 ms (500 Hz)",
+            paper="less desirable for higher control frequencies",
+            measured=f"{r_fast[1]:.0f}x exponential, {r_fast[2]:.0f}x polynomial",
+            holds=min(r_fast[1], r_fast[2]) >= 100.0,
+            tolerance="both ratios of medians >= 100",
+            machine_dependent=True,
+        ),
     ]
-    md = "\n".join([
-        "## cost: one DMP control step", "",
-        f"Median and p99 of one control step (µs), 3-D, 100 kernels, stationary goal, {rows[0]['n']} steps per proposed "
-        "method, measured interleaved in one process (a window of each method in turn) so that a burst of host noise "
-        "slows them alike. The proposed laws cost the same at every t; the baseline (9) forward-simulates the rest of "
-        "the run at every step, so its cost falls with the remaining horizon (figure) and grows with the control rate. "
-        "These are timings: they move with the machine and its load (10-30 % between runs on a shared 2-core VM; the "
-        "ratios move less than the absolute figures). The claims table names the machine.", "",
-        format_table(rows), "", "![cost](cost/cost_vs_horizon.png)", ""])
+    md = "\n".join(
+        [
+            "## cost: one DMP control step",
+            "",
+            f"Median and p99 of one control step (µs), 3-D, 100 kernels, stationary goal, {rows[0]['n']} steps per proposed "
+            "method, measured interleaved in one process (a window of each method in turn) so that a burst of host noise "
+            "slows them alike. The proposed laws cost the same at every t; the baseline (9) forward-simulates the rest of "
+            "the run at every step, so its cost falls with the remaining horizon (figure) and grows with the control rate. "
+            "These are timings: they move with the machine and its load (10-30 % between runs on a shared 2-core VM; the "
+            "ratios move less than the absolute figures). The claims table names the machine.",
+            "",
+            format_table(rows),
+            "",
+            "![cost](cost/cost_vs_horizon.png)",
+            "",
+        ]
+    )
     return StudyResult("cost", md, files, claims)

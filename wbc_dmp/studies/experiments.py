@@ -6,6 +6,7 @@ default seed 0). Beside the default tracker front-end the printed pairing of (21
 (``FrontEndConfig.paper()``) runs on the same seeds at 125 Hz, and the tracker's faults run once
 each. Runs go to two worker processes.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,11 +21,38 @@ from ._common import Progress, StudyResult, study_dir, write_csv
 
 FIG_RATE = 60.0
 PAPER_RATE = 125.0
-RUNS_HEADER = ["experiment", "control_rate_hz", "final_time", "robot_final_time", "phase_end_time", "wall_s", "sim_s",
-               "seed", "frontend", "goal_jitter_mid_mm", "goal_jitter_last_mm"]
-FAULT_HEADER = ["case", "description", "reacquisitions", "tracker_lost", "target_unreachable", "max_ref_acc",
-                "acc_before", "acc_after", "acc_bound", "goal_outside_workspace_mm", "final_goal_to_last_seen_mm", "settled_reversals_per_s",
-                "max_tracking_error_m", "max_torque_ratio", "max_velocity_ratio", "limit_violations", "qp_failures"]
+RUNS_HEADER = [
+    "experiment",
+    "control_rate_hz",
+    "final_time",
+    "robot_final_time",
+    "phase_end_time",
+    "wall_s",
+    "sim_s",
+    "seed",
+    "frontend",
+    "goal_jitter_mid_mm",
+    "goal_jitter_last_mm",
+]
+FAULT_HEADER = [
+    "case",
+    "description",
+    "reacquisitions",
+    "tracker_lost",
+    "target_unreachable",
+    "max_ref_acc",
+    "acc_before",
+    "acc_after",
+    "acc_bound",
+    "goal_outside_workspace_mm",
+    "final_goal_to_last_seen_mm",
+    "settled_reversals_per_s",
+    "max_tracking_error_m",
+    "max_torque_ratio",
+    "max_velocity_ratio",
+    "limit_violations",
+    "qp_failures",
+]
 
 
 def parse_seeds(text: str) -> range:
@@ -53,18 +81,26 @@ def _job(args):
 
     # the stress row shows the limit handling of a cut the arm cannot make: the strict deadline policy
     # (the feasible policy's stress run is in the feasibility study); E-1..E-4 are the same under both
-    log = run_experiment(name, rate, seed, frontend=_frontend(label),
-                         **({"deadline_policy": "strict"} if name == "stress" else {}))
+    log = run_experiment(
+        name, rate, seed, frontend=_frontend(label), **({"deadline_policy": "strict"} if name == "stress" else {})
+    )
     row = summary_row(name, log, load_ur5(), seed)
     desired = experiments()[name].desired
-    row.update(robot_final_time=log.robot_final_time(), wall_s=log.wall_s, sim_s=float(log.t[-1]), frontend=label,
-               goal_jitter_mid_mm=goal_jitter_mm(log, 5.0, desired - 1.0),
-               goal_jitter_last_mm=goal_jitter_mm(log, desired - 1.0, desired))
+    row.update(
+        robot_final_time=log.robot_final_time(),
+        wall_s=log.wall_s,
+        sim_s=float(log.t[-1]),
+        frontend=label,
+        goal_jitter_mid_mm=goal_jitter_mm(log, 5.0, desired - 1.0),
+        goal_jitter_last_mm=goal_jitter_mm(log, desired - 1.0, desired),
+    )
     if not keep:
         return row, None
     k = slice(None, None, max(1, int(round(rate / 30))))
-    trace = {f: getattr(log, f)[k].copy() for f in ("t", "ref_x", "tool", "target", "s", "deadline", "tau", "v",
-                                                      "goal_used", "orientation_error_deg")}
+    trace = {
+        f: getattr(log, f)[k].copy()
+        for f in ("t", "ref_x", "tool", "target", "s", "deadline", "tau", "v", "goal_used", "orientation_error_deg")
+    }
     if keep_log:
         trace["log"] = log
     return row, trace
@@ -86,7 +122,7 @@ def _fault_job(case):
     cfg = FrontEndConfig()
     dmp = experiment_dmp()
     last_seen = float("nan")
-    if ev.log and ev.log[-1][1] == "lost":   # still lost at the end: where did the DMP stop?
+    if ev.log and ev.log[-1][1] == "lost":  # still lost at the end: where did the DMP stop?
         k = int(np.searchsorted(log.t, ev.log[-1][0]))
         last_seen = 1000 * float(np.linalg.norm(log.ref_x[-1] - log.goal_meas[k]))
     # the reference's acceleration before the first fault event (the DMP's own motion) and after it
@@ -95,15 +131,30 @@ def _fault_job(case):
     before = float(np.max(acc[log.t < t_ev])) if np.any(log.t < t_ev) else 0.0
     after = float(np.max(acc[log.t >= t_ev])) if np.any(log.t >= t_ev) else 0.0
     rev = velocity_reversals_per_s(log, t_end - 3.0, t_end, robot) if case == "unreachable" else float("nan")
-    return dict(case=case, description=desc, reacquisitions=ev.reacquisitions,
-                tracker_lost=math.nan if ev.tracker_lost is None else ev.tracker_lost,
-                target_unreachable=math.nan if ev.target_unreachable is None else ev.target_unreachable,
-                max_ref_acc=float(np.max(acc)), acc_before=before, acc_after=after,
-                acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max + cfg.push_accel,
-                goal_outside_workspace_mm=1000 * outside, final_goal_to_last_seen_mm=last_seen,
-                settled_reversals_per_s=rev, **{k: row[k] for k in ("max_tracking_error_m", "max_torque_ratio",
-                                                                    "max_velocity_ratio", "limit_violations",
-                                                                    "qp_failures")})
+    return dict(
+        case=case,
+        description=desc,
+        reacquisitions=ev.reacquisitions,
+        tracker_lost=math.nan if ev.tracker_lost is None else ev.tracker_lost,
+        target_unreachable=math.nan if ev.target_unreachable is None else ev.target_unreachable,
+        max_ref_acc=float(np.max(acc)),
+        acc_before=before,
+        acc_after=after,
+        acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max + cfg.push_accel,
+        goal_outside_workspace_mm=1000 * outside,
+        final_goal_to_last_seen_mm=last_seen,
+        settled_reversals_per_s=rev,
+        **{
+            k: row[k]
+            for k in (
+                "max_tracking_error_m",
+                "max_torque_ratio",
+                "max_velocity_ratio",
+                "limit_violations",
+                "qp_failures",
+            )
+        },
+    )
 
 
 def _pose_job(args):
@@ -121,9 +172,15 @@ def _pose_job(args):
         return np.degrees(2.0 * np.arccos(np.clip(np.abs(Q @ g), 0.0, 1.0)))
 
     k = slice(None, None, 4)
-    trace = dict(t=log.t[k], ref_to_goal=to_goal(log.ref_q)[k], tool_to_goal=to_goal(log.tool_q)[k],
-                 ref_w=log.ref_w[k], tool_w=log.tool_w[k], track=log.orientation_tracking_error_deg[k],
-                 turn=float(to_goal(log.q0_tool[None])[0]))
+    trace = dict(
+        t=log.t[k],
+        ref_to_goal=to_goal(log.ref_q)[k],
+        tool_to_goal=to_goal(log.tool_q)[k],
+        ref_w=log.ref_w[k],
+        tool_w=log.tool_w[k],
+        track=log.orientation_tracking_error_deg[k],
+        turn=float(to_goal(log.q0_tool[None])[0]),
+    )
     row.update(label=label)
     return row, trace
 
@@ -206,8 +263,9 @@ def _fmt(x, nd=2, signed=True):
     return f"{x:+.{nd}f}" if signed else f"{x:.{nd}f}"
 
 
-def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None = None,
-        rates=None, names=None, seeds=None) -> StudyResult:
+def run(
+    out: Path, quick: bool = False, progress: bool = True, html: Path | None = None, rates=None, names=None, seeds=None
+) -> StudyResult:
     import matplotlib.pyplot as plt
 
     d = study_dir(out, "experiments")
@@ -219,8 +277,19 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
         raise ValueError("seeds must hold at least one seed")
     fig_rate = FIG_RATE if FIG_RATE in rates else rates[0]
     s0 = seeds[0]
-    jobs = [(n, r, sd, "default", r == fig_rate and sd == s0, html is not None and n == names[0] and r == fig_rate
-             and sd == s0) for n in names for r in rates for sd in seeds]
+    jobs = [
+        (
+            n,
+            r,
+            sd,
+            "default",
+            r == fig_rate and sd == s0,
+            html is not None and n == names[0] and r == fig_rate and sd == s0,
+        )
+        for n in names
+        for r in rates
+        for sd in seeds
+    ]
     paper_names = [n for n in names if n != "stress"]
     if not quick:
         jobs += [(n, PAPER_RATE, sd, "paper", False, False) for n in paper_names for sd in seeds]
@@ -254,8 +323,13 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
     paper_rows = [results[(n, PAPER_RATE, sd, "paper")][0] for n in paper_names for sd in seeds] if not quick else []
     files = [write_csv(d / "summary.csv", SUMMARY_HEADER, [[row[k] for k in SUMMARY_HEADER] for row in rows])]
     if paper_rows:
-        files.append(write_csv(d / "summary_paper_pairing.csv", SUMMARY_HEADER,
-                               [[row[k] for k in SUMMARY_HEADER] for row in paper_rows]))
+        files.append(
+            write_csv(
+                d / "summary_paper_pairing.csv",
+                SUMMARY_HEADER,
+                [[row[k] for k in SUMMARY_HEADER] for row in paper_rows],
+            )
+        )
     files.append(write_csv(d / "runs.csv", RUNS_HEADER, [[row[k] for k in RUNS_HEADER] for row in rows + paper_rows]))
     if fault_rows:
         files.append(write_csv(d / "faults.csv", FAULT_HEADER, [[r[k] for k in FAULT_HEADER] for r in fault_rows]))
@@ -269,15 +343,21 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
         pose_jobs.append(("110 deg turn", save_demo(d / "demo_turn110.csv", t110, Y110, Q110)))
     pose = {label: _pose_job((label, demo)) for label, demo in pose_jobs}
     pose_rows = [row for row, _ in pose.values()]
-    files.append(write_csv(d / "summary_full_pose.csv", ["demonstration", *SUMMARY_HEADER],
-                           [[row["label"], *[row[k] for k in SUMMARY_HEADER]] for row in pose_rows]))
+    files.append(
+        write_csv(
+            d / "summary_full_pose.csv",
+            ["demonstration", *SUMMARY_HEADER],
+            [[row["label"], *[row[k] for k in SUMMARY_HEADER]] for row in pose_rows],
+        )
+    )
     _pose_figure(pose, d / "orientation.png")
     files.append(d / "orientation.png")
 
     traces = {n: results[(n, fig_rate, s0, "default")][1] for n in names}
     # Fig. 8: deadline profiles
-    _time_series(traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png",
-                 title=lambda n: f"{n}: {exps[n].description}")
+    _time_series(
+        traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png", title=lambda n: f"{n}: {exps[n].description}"
+    )
     # Fig. 9: 3-D paths
     fig = plt.figure(figsize=(3.6 * len(names), 3.6))
     for j, n in enumerate(names):
@@ -320,8 +400,12 @@ def run(out: Path, quick: bool = False, progress: bool = True, html: Path | None
         from ..viz import replay_from_log
 
         files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"]))
-    return StudyResult("experiments", _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows),
-                       files, _claims(rows, paper_rows, fault_rows, pose_rows))
+    return StudyResult(
+        "experiments",
+        _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows),
+        files,
+        _claims(rows, paper_rows, fault_rows, pose_rows),
+    )
 
 
 def _paper(rows):
@@ -331,6 +415,7 @@ def _paper(rows):
 def _claims(rows, paper_rows, fault_rows, pose_rows=()):
     pr = _paper(rows)
     claims = []
+
     def worst(values, limit, unit="s", nd=3):
         """(text, holds): the largest |value|; a run that never got there (NaN) fails the claim."""
         a = np.abs(np.asarray(values, float))
@@ -340,83 +425,135 @@ def _claims(rows, paper_rows, fault_rows, pose_rows=()):
         return text, bool(bad == 0 and w <= limit)
 
     for r in pose_rows:
-        claims.append(dict(claim=f"full pose, E-3, {r['label']}: tool within 1 deg of the goal orientation at the "
-                           "final time, within 0.5 deg of the DMP's orientation reference throughout", paper="-",
-                           measured=f"{r['final_orientation_error_deg']:.3f} deg at the final time, "
-                           f"{r['max_orientation_tracking_error_deg']:.3f} deg max tracking",
-                           holds=bool(r["final_orientation_error_deg"] <= 1.0
-                                      and r["max_orientation_tracking_error_deg"] <= 0.5)))
+        claims.append(
+            dict(
+                claim=f"full pose, E-3, {r['label']}: tool within 1 deg of the goal orientation at the "
+                "final time, within 0.5 deg of the DMP's orientation reference throughout",
+                paper="-",
+                measured=f"{r['final_orientation_error_deg']:.3f} deg at the final time, "
+                f"{r['max_orientation_tracking_error_deg']:.3f} deg max tracking",
+                holds=bool(r["final_orientation_error_deg"] <= 1.0 and r["max_orientation_tracking_error_deg"] <= 0.5),
+            )
+        )
     if pr:
         n_arr = worst([r["arrival_error"] for r in pr], 0.1)
         n_ph = worst([r["phase_end_time"] - r["desired_time"] for r in pr], 0.02)
         n_fin = worst([r["final_time"] - r["desired_time"] for r in pr], 0.1)
         n_ori = worst([r["max_orientation_error_deg"] for r in pr], 1.0, "deg")
         claims += [
-            dict(claim="E-1..E-4: |final - ideal final| <= 0.1 s (arrival_error, tolerance 0.1 s)", paper="±0.1 s",
-                 measured=n_arr[0], holds=n_arr[1]),
-            dict(claim="E-1..E-4: |phase end - desired| <= 0.02 s", paper="±0.1 s (Fig. 10)",
-                 measured=n_ph[0], holds=n_ph[1]),
-            dict(claim="E-1..E-4: |final - desired| <= 0.1 s (mu ball on the DMP, vs the desired time)",
-                 paper="±0.1 s", measured=n_fin[0], holds=n_fin[1]),
+            dict(
+                claim="E-1..E-4: |final - ideal final| <= 0.1 s (arrival_error, tolerance 0.1 s)",
+                paper="±0.1 s",
+                measured=n_arr[0],
+                holds=n_arr[1],
+            ),
+            dict(
+                claim="E-1..E-4: |phase end - desired| <= 0.02 s",
+                paper="±0.1 s (Fig. 10)",
+                measured=n_ph[0],
+                holds=n_ph[1],
+            ),
+            dict(
+                claim="E-1..E-4: |final - desired| <= 0.1 s (mu ball on the DMP, vs the desired time)",
+                paper="±0.1 s",
+                measured=n_fin[0],
+                holds=n_fin[1],
+            ),
             dict(claim="E-1..E-4: tool orientation drift <= 1 deg", paper="-", measured=n_ori[0], holds=n_ori[1]),
         ]
     if paper_rows:
         n_arr = worst([r["arrival_error"] for r in paper_rows], 0.1)
-        claims.append(dict(claim="printed pairing of (21)/(22): |arrival_error| <= 0.1 s", paper="±0.1 s",
-                           measured=n_arr[0], holds=n_arr[1]))
+        claims.append(
+            dict(
+                claim="printed pairing of (21)/(22): |arrival_error| <= 0.1 s",
+                paper="±0.1 s",
+                measured=n_arr[0],
+                holds=n_arr[1],
+            )
+        )
     st = [r for r in rows if r["experiment"] == "stress"]
     if st:
         ori = max(r["max_orientation_error_deg"] for r in st)
-        claims.append(dict(claim="stress run: tool orientation drift <= 2 deg", paper="-", measured=f"max {ori:.3f} deg",
-                           holds=bool(ori <= 2.0)))
+        claims.append(
+            dict(
+                claim="stress run: tool orientation drift <= 2 deg",
+                paper="-",
+                measured=f"max {ori:.3f} deg",
+                holds=bool(ori <= 2.0),
+            )
+        )
     viol = sum(r["limit_violations"] for r in rows + paper_rows) + sum(r["limit_violations"] for r in fault_rows)
-    claims.append(dict(claim="no joint limit exceeded by the plant (stress and fault runs included)", paper="-",
-                       measured=f"{viol} violations", holds=viol == 0, tolerance="0 position / velocity violations and 0 non-finite commands over every run"))
+    claims.append(
+        dict(
+            claim="no joint limit exceeded by the plant (stress and fault runs included)",
+            paper="-",
+            measured=f"{viol} violations",
+            holds=viol == 0,
+            tolerance="0 position / velocity violations and 0 non-finite commands over every run",
+        )
+    )
     if pr:
         te = max(r["max_tracking_error_m"] for r in pr)
-        claims.append(dict(claim="robot and DMP paths overlap", paper="approximately overlap (Fig. 9)",
-                           measured=f"max tracking error {1000 * te:.2f} mm", holds=bool(te < 0.01), tolerance="max tracking error < 10 mm on every run"))
+        claims.append(
+            dict(
+                claim="robot and DMP paths overlap",
+                paper="approximately overlap (Fig. 9)",
+                measured=f"max tracking error {1000 * te:.2f} mm",
+                holds=bool(te < 0.01),
+                tolerance="max tracking error < 10 mm on every run",
+            )
+        )
     for f in fault_rows:
         inside = f["goal_outside_workspace_mm"] < 1e-6
-        if f["case"] == "unreachable":   # projected from t = 0: the goal never moves, the arm must settle
+        if f["case"] == "unreachable":  # projected from t = 0: the goal never moves, the arm must settle
             ok = inside and f["settled_reversals_per_s"] <= 1.0
-            measured = (f"goal outside {f['goal_outside_workspace_mm']:.1e} mm, "
-                        f"{f['settled_reversals_per_s']:.1f} reversals/s settled")
+            measured = (
+                f"goal outside {f['goal_outside_workspace_mm']:.1e} mm, "
+                f"{f['settled_reversals_per_s']:.1f} reversals/s settled"
+            )
             what = "goal projected into the workspace, arm at rest without chatter (<= 1 reversal/s)"
             tol = "goal < 1e-6 mm outside the workspace and <= 1 joint-velocity reversal/s once settled"
         else:
             ok = inside and f["acc_after"] <= f["acc_before"] + f["acc_bound"]
-            measured = (f"|xdd_ref| {f['acc_before']:.2f} m/s² before, {f['acc_after']:.2f} after "
-                        f"(bound: before + {f['acc_bound']:.2f}); goal outside {f['goal_outside_workspace_mm']:.1e} mm")
+            measured = (
+                f"|xdd_ref| {f['acc_before']:.2f} m/s² before, {f['acc_after']:.2f} after "
+                f"(bound: before + {f['acc_bound']:.2f}); goal outside {f['goal_outside_workspace_mm']:.1e} mm"
+            )
             what = "goal inside the workspace, |xdd_ref| after the fault within the DMP's own + 1.27 a_max + push_accel"
             tol = "goal < 1e-6 mm outside the workspace and max |xdd_ref| after <= before + 1.27 a_max + push_accel"
-        claims.append(dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok),
-                           tolerance=tol))
+        claims.append(
+            dict(claim=f"fault '{f['case']}': {what}", paper="-", measured=measured, holds=bool(ok), tolerance=tol)
+        )
     return claims
 
 
 def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=()) -> str:
     seed_txt = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})"
-    lines = ["## experiments: Figs. 8-10 (simulated UR5)", "",
-             f"E-1..E-4 and the stress run at {', '.join(f'{r:.0f}' for r in rates)} Hz, {seed_txt}; each cell is the "
-             "median over seeds / the worst (largest magnitude). Three final times, all from the DMP's reference:",
-             "",
-             "- **phase end**: first tick with s <= delta (what Fig. 10 plots);",
-             "- **final**: first tick with `|g - x| < mu |g - x0|`, g the goal the DMP uses (the paper's criterion);",
-             "- **ideal final**: the same criterion for the *ideal DMP profile* (the dashed lines of Figs. 3-4: the same "
-             "DMP from the same start with the final deadline and the target's true position at the deadline known at "
-             "t = 0); **arrival error** = final - ideal final.", "",
-             "Which of the three the paper's ±0.1 s refers to: most plausibly the phase end. Section IV-B reports it "
-             "beside Fig. 10, which plots the canonical system; and a human demonstration ends at rest, with which the "
-             "mu-ball time of a polynomial DMP moves by seconds with the deadline history (table below), so a ±0.1 s "
-             "figure could not have been that criterion. The arrival error is the fair test of the moving-goal "
-             "pipeline: it removes the lag the shipped demonstration has by itself (it arrives at full speed, and a "
-             "forcing term ∝ s cannot hold a final velocity: +0.10..+0.14 s for the ideal profile too).", "",
-             "| experiment | rate (Hz) | desired (s) | final - desired (s) | ideal - desired (s) | arrival error (s) | "
-             "phase end - desired (s) | max track err (mm) | max orient. err (deg) | final orient. err (deg) | "
-             "max orient. tracking err (deg) | max |tau|/limit | max |v|/limit | "
-             "violations | QP fallbacks | tick median / p99 (µs) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## experiments: Figs. 8-10 (simulated UR5)",
+        "",
+        f"E-1..E-4 and the stress run at {', '.join(f'{r:.0f}' for r in rates)} Hz, {seed_txt}; each cell is the "
+        "median over seeds / the worst (largest magnitude). Three final times, all from the DMP's reference:",
+        "",
+        "- **phase end**: first tick with s <= delta (what Fig. 10 plots);",
+        "- **final**: first tick with `|g - x| < mu |g - x0|`, g the goal the DMP uses (the paper's criterion);",
+        "- **ideal final**: the same criterion for the *ideal DMP profile* (the dashed lines of Figs. 3-4: the same "
+        "DMP from the same start with the final deadline and the target's true position at the deadline known at "
+        "t = 0); **arrival error** = final - ideal final.",
+        "",
+        "Which of the three the paper's ±0.1 s refers to: most plausibly the phase end. Section IV-B reports it "
+        "beside Fig. 10, which plots the canonical system; and a human demonstration ends at rest, with which the "
+        "mu-ball time of a polynomial DMP moves by seconds with the deadline history (table below), so a ±0.1 s "
+        "figure could not have been that criterion. The arrival error is the fair test of the moving-goal "
+        "pipeline: it removes the lag the shipped demonstration has by itself (it arrives at full speed, and a "
+        "forcing term ∝ s cannot hold a final velocity: +0.10..+0.14 s for the ideal profile too).",
+        "",
+        "| experiment | rate (Hz) | desired (s) | final - desired (s) | ideal - desired (s) | arrival error (s) | "
+        "phase end - desired (s) | max track err (mm) | max orient. err (deg) | final orient. err (deg) | "
+        "max orient. tracking err (deg) | max |tau|/limit | max |v|/limit | "
+        "violations | QP fallbacks | tick median / p99 (µs) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for n in names:
         for r in rates:
             rr = [x for x in rows if x["experiment"] == n and x["control_rate_hz"] == r]
@@ -427,6 +564,7 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
             def sp(key, sub=0.0, rr=rr):
                 med, worst = _spread([x[key] - sub for x in rr])
                 return f"{_fmt(med, 3)} / {_fmt(worst, 3)}"
+
             lines.append(
                 f"| {n} | {r:.0f} | {des:.1f} | {sp('final_time', des)} | {sp('ideal_final_time', des)} | "
                 f"{sp('arrival_error')} | {sp('phase_end_time', des)} | "
@@ -436,26 +574,37 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
                 f"{max(x['max_orientation_tracking_error_deg'] for x in rr):.3f} | {max(x['max_torque_ratio'] for x in rr):.2f} | "
                 f"{max(x['max_velocity_ratio'] for x in rr):.2f} | {sum(x['limit_violations'] for x in rr)} | "
                 f"{sum(x['qp_failures'] for x in rr)} | {np.median([x['tick_median_us'] for x in rr]):.0f} / "
-                f"{np.median([x['tick_p99_us'] for x in rr]):.0f} |")
-    lines += ["", "Tick columns: the runs share the 2 cores two at a time, so they are contended figures; "
-              "`wbc-dmp bench tick` measures the tick alone.", ""]
+                f"{np.median([x['tick_p99_us'] for x in rr]):.0f} |"
+            )
+    lines += [
+        "",
+        "Tick columns: the runs share the 2 cores two at a time, so they are contended figures; "
+        "`wbc-dmp bench tick` measures the tick alone.",
+        "",
+    ]
     if paper_rows:
         from ..dmp.frontend import FrontEndConfig, TrackerFrontEnd
 
         fe_new = TrackerFrontEnd(3, FrontEndConfig())
-        lines += ["### The goal pipeline: the printed pairing beside the new default (125 Hz, same seeds)", "",
-                  "Printed pairing: 1 Hz low-pass velocity (the first implementation), (22) as printed, (21) fed the "
-                  "target's velocity. Default: constant-acceleration Kalman filter (velocity noise gain "
-                  f"{1000 * fe_new.velocity_noise_std():.2f} mm/s rms at 60 Hz for 0.25 mm of sensor noise), (22) with "
-                  "the gain smoothed over the last 2 s, (21) fed the derivative of the goal actually used, the goal "
-                  "governor, the reachable workspace. Jitter: rms of the goal used minus its 0.25 s centred moving "
-                  "average, mid-run ([5 s, T - 1 s]) and in the last second.", "",
-                  "| experiment | pipeline | final - desired (s) | arrival error (s) | goal jitter mid-run (mm rms) | "
-                  "goal jitter last second (mm rms) |", "|---|---|---|---|---|---|"]
+        lines += [
+            "### The goal pipeline: the printed pairing beside the new default (125 Hz, same seeds)",
+            "",
+            "Printed pairing: 1 Hz low-pass velocity (the first implementation), (22) as printed, (21) fed the "
+            "target's velocity. Default: constant-acceleration Kalman filter (velocity noise gain "
+            f"{1000 * fe_new.velocity_noise_std():.2f} mm/s rms at 60 Hz for 0.25 mm of sensor noise), (22) with "
+            "the gain smoothed over the last 2 s, (21) fed the derivative of the goal actually used, the goal "
+            "governor, the reachable workspace. Jitter: rms of the goal used minus its 0.25 s centred moving "
+            "average, mid-run ([5 s, T - 1 s]) and in the last second.",
+            "",
+            "| experiment | pipeline | final - desired (s) | arrival error (s) | goal jitter mid-run (mm rms) | "
+            "goal jitter last second (mm rms) |",
+            "|---|---|---|---|---|---|",
+        ]
         for n in [x for x in names if x != "stress"]:
-            for label, src in (("printed pairing", [x for x in paper_rows if x["experiment"] == n]),
-                               ("default", [x for x in rows if x["experiment"] == n
-                                            and x["control_rate_hz"] == PAPER_RATE])):
+            for label, src in (
+                ("printed pairing", [x for x in paper_rows if x["experiment"] == n]),
+                ("default", [x for x in rows if x["experiment"] == n and x["control_rate_hz"] == PAPER_RATE]),
+            ):
                 if not src:
                     continue
                 des = src[0]["desired_time"]
@@ -463,52 +612,81 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
                 a_med, a_w = _spread([x["arrival_error"] for x in src])
                 jm = np.median([x["goal_jitter_mid_mm"] for x in src])
                 jl = np.median([x["goal_jitter_last_mm"] for x in src])
-                lines.append(f"| {n} | {label} | {_fmt(f_med, 3)} / {_fmt(f_w, 3)} | {_fmt(a_med, 3)} / {_fmt(a_w, 3)} | "
-                             f"{jm:.2f} | {jl:.2f} |")
+                lines.append(
+                    f"| {n} | {label} | {_fmt(f_med, 3)} / {_fmt(f_w, 3)} | {_fmt(a_med, 3)} / {_fmt(a_w, 3)} | "
+                    f"{jm:.2f} | {jl:.2f} |"
+                )
         lines.append("")
     if rest:
-        lines += ["### A demonstration that ends at rest (DMP alone, target held still at its position at T, seed 0)",
-                  "", "The shipped path traversed with minimum-jerk progress. With the polynomial law the phase still "
-                  "ends at T, but the position enters the mu ball at the phase where the demonstration did, and after a "
-                  "deadline change that phase comes at a different time:", "",
-                  "| experiment | demonstration | final (s) | ideal final (s) | arrival error (s) |", "|---|---|---|---|---|"]
+        lines += [
+            "### A demonstration that ends at rest (DMP alone, target held still at its position at T, seed 0)",
+            "",
+            "The shipped path traversed with minimum-jerk progress. With the polynomial law the phase still "
+            "ends at T, but the position enters the mu ball at the phase where the demonstration did, and after a "
+            "deadline change that phase comes at a different time:",
+            "",
+            "| experiment | demonstration | final (s) | ideal final (s) | arrival error (s) |",
+            "|---|---|---|---|---|",
+        ]
         for n, res in rest.items():
             for label, (f, i) in res.items():
                 lines.append(f"| {n} | {label} | {_fmt(f, 2, False)} | {_fmt(i, 2, False)} | {_fmt(f - i, 2)} |")
         lines.append("")
     if fault_rows:
-        lines += ["### The tracker's faults in closed loop (E-3 profile, 125 Hz, seed 0)", "",
-                  "| case | what happens | re-acquired | lost at (s) | unreachable at (s) | |xdd_ref| before / after "
-                  "the fault (m/s²) | goal part bound (m/s²) | goal outside workspace (mm) | DMP end to last seen (mm) | "
-                  "reversals/s settled | max track err (mm) | max |tau|/limit | max |v|/limit | violations |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "### The tracker's faults in closed loop (E-3 profile, 125 Hz, seed 0)",
+            "",
+            "| case | what happens | re-acquired | lost at (s) | unreachable at (s) | |xdd_ref| before / after "
+            "the fault (m/s²) | goal part bound (m/s²) | goal outside workspace (mm) | DMP end to last seen (mm) | "
+            "reversals/s settled | max track err (mm) | max |tau|/limit | max |v|/limit | violations |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for f in fault_rows:
-            lines.append(f"| {f['case']} | {f['description']} | {f['reacquisitions']} | {_fmt(f['tracker_lost'], 2, False)} | "
-                         f"{_fmt(f['target_unreachable'], 2, False)} | {f['acc_before']:.2f} / {f['acc_after']:.2f} | "
-                         f"{f['acc_bound']:.2f} | "
-                         f"{f['goal_outside_workspace_mm']:.1e} | {_fmt(f['final_goal_to_last_seen_mm'], 2, False)} | "
-                         f"{_fmt(f['settled_reversals_per_s'], 1, False)} | {1000 * f['max_tracking_error_m']:.2f} | "
-                         f"{f['max_torque_ratio']:.2f} | {f['max_velocity_ratio']:.2f} | {f['limit_violations']} |")
-        lines += ["", "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` + "
-                  "`push_accel` (see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
-                  "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
-                  "changes beyond 1 % of the speed limit per second over the last 3 s.", ""]
+            lines.append(
+                f"| {f['case']} | {f['description']} | {f['reacquisitions']} | {_fmt(f['tracker_lost'], 2, False)} | "
+                f"{_fmt(f['target_unreachable'], 2, False)} | {f['acc_before']:.2f} / {f['acc_after']:.2f} | "
+                f"{f['acc_bound']:.2f} | "
+                f"{f['goal_outside_workspace_mm']:.1e} | {_fmt(f['final_goal_to_last_seen_mm'], 2, False)} | "
+                f"{_fmt(f['settled_reversals_per_s'], 1, False)} | {1000 * f['max_tracking_error_m']:.2f} | "
+                f"{f['max_torque_ratio']:.2f} | {f['max_velocity_ratio']:.2f} | {f['limit_violations']} |"
+            )
+        lines += [
+            "",
+            "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` + "
+            "`push_accel` (see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
+            "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
+            "changes beyond 1 % of the speed limit per second over the last 3 s.",
+            "",
+        ]
     if pose_rows:
-        lines += ["### The full pose (E-3, 125 Hz, seed 0): a quaternion DMP on the same clock, tracked by the "
-                  "orientation PID", "",
-                  "The demonstration's orientation is placed at the tool's start pose (its rotation carried over in "
-                  "world axes); the goal orientation is its final one. Final: tool vs goal orientation at the DMP's "
-                  "final time; tracking: tool vs the DMP's orientation reference, max over the run.", "",
-                  "| demonstration | final - desired (s) | arrival error (s) | final orient. err (deg) | "
-                  "max orient. tracking err (deg) | max track err (mm) | violations | QP fallbacks |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "### The full pose (E-3, 125 Hz, seed 0): a quaternion DMP on the same clock, tracked by the "
+            "orientation PID",
+            "",
+            "The demonstration's orientation is placed at the tool's start pose (its rotation carried over in "
+            "world axes); the goal orientation is its final one. Final: tool vs goal orientation at the DMP's "
+            "final time; tracking: tool vs the DMP's orientation reference, max over the run.",
+            "",
+            "| demonstration | final - desired (s) | arrival error (s) | final orient. err (deg) | "
+            "max orient. tracking err (deg) | max track err (mm) | violations | QP fallbacks |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in pose_rows:
-            lines.append(f"| {r['label']} | {_fmt(r['final_time'] - r['desired_time'], 3)} | "
-                         f"{_fmt(r['arrival_error'], 3)} | {r['final_orientation_error_deg']:.3f} | "
-                         f"{r['max_orientation_tracking_error_deg']:.3f} | {1000 * r['max_tracking_error_m']:.2f} | "
-                         f"{r['limit_violations']} | {r['qp_failures']} |")
+            lines.append(
+                f"| {r['label']} | {_fmt(r['final_time'] - r['desired_time'], 3)} | "
+                f"{_fmt(r['arrival_error'], 3)} | {r['final_orientation_error_deg']:.3f} | "
+                f"{r['max_orientation_tracking_error_deg']:.3f} | {1000 * r['max_tracking_error_m']:.2f} | "
+                f"{r['limit_violations']} | {r['qp_failures']} |"
+            )
         lines += ["", "![Orientation over time](experiments/orientation.png)", ""]
-    lines += ["![Fig. 8](experiments/fig8_deadlines.png)", "", "![Fig. 9](experiments/fig9_paths.png)", "",
-              "![Fig. 10](experiments/fig10_phase.png)", "",
-              "![The goal near the deadline](experiments/goal_near_deadline.png)", ""]
+    lines += [
+        "![Fig. 8](experiments/fig8_deadlines.png)",
+        "",
+        "![Fig. 9](experiments/fig9_paths.png)",
+        "",
+        "![Fig. 10](experiments/fig10_phase.png)",
+        "",
+        "![The goal near the deadline](experiments/goal_near_deadline.png)",
+        "",
+    ]
     return "\n".join(lines)

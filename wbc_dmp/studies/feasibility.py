@@ -6,6 +6,7 @@ below to above the earliest feasible one (:mod:`wbc_dmp.sim.feasibility`); each 
 feasible deadline of the sweep's grid is found first by one probe run that requests "now".
 Times in the CSV are seconds since the start, like the deadlines.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,13 +16,25 @@ import numpy as np
 
 from ._common import Progress, StudyResult, study_dir, write_csv
 
-HEADER = ["case", "policy", "change_time", "requested_deadline", "earliest_uniform", "earliest_topp", "flagged",
-          "flag_time", "final_time", "robot_final_time", "max_tracking_error_m", "limit_violations"]
+HEADER = [
+    "case",
+    "policy",
+    "change_time",
+    "requested_deadline",
+    "earliest_uniform",
+    "earliest_topp",
+    "flagged",
+    "flag_time",
+    "final_time",
+    "robot_final_time",
+    "max_tracking_error_m",
+    "limit_violations",
+]
 RATE_HZ = 125.0
 #: requested remaining time after the change, as multiples of the earliest feasible one
 FACTORS = (0.1, 0.5, 0.8, 1.0, 1.25, 2.0, 5.0)
 FACTORS_QUICK = (0.1, 1.0, 2.0)
-CASES = {"E-3": (25.0, 15.0), "stress": (40.0, 15.0)}   # case -> (deadline before, change time)
+CASES = {"E-3": (25.0, 15.0), "stress": (40.0, 15.0)}  # case -> (deadline before, change time)
 
 
 def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ):
@@ -31,23 +44,37 @@ def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ):
     from ..sim.scenarios import step
 
     before, t_c = CASES[case]
-    log = run_experiment(case, rate_hz, deadline_policy=policy, deadline=step(before, requested, t_c),
-                         supervisor_config=SupervisorConfig(topp=True))
+    log = run_experiment(
+        case,
+        rate_hz,
+        deadline_policy=policy,
+        deadline=step(before, requested, t_c),
+        supervisor_config=SupervisorConfig(topp=True),
+    )
     robot = load_ur5()
     rec = log.plant_record
     viol = int(sum(rec["position_violations"]) + sum(rec["velocity_violations"]) + rec["nonfinite_commands"])
     at = [c for c in log.feasibility if abs(c.t - t_c) < 0.05]
     c = at[0] if at else None
     nan = math.nan
-    row = dict(case=case, policy=policy, change_time=t_c, requested_deadline=requested,
-               earliest_uniform=c.earliest_uniform if c else nan, earliest_topp=c.earliest_topp if c else nan,
-               flagged=bool(c is not None and not c.feasible), flag_time=float(log.flag_time),
-               final_time=nan if log.dmp_final_time is None else float(log.dmp_final_time),
-               robot_final_time=nan if log.robot_final_time() is None else float(log.robot_final_time()),
-               max_tracking_error_m=float(np.nanmax(log.tracking_error())), limit_violations=viol,
-               check_ms=c.wall_ms if c else nan, topp_ms=c.topp_ms if c else nan,
-               max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(robot.hard_limits.tau_max))),
-               max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(robot.hard_limits.v_max))))
+    row = dict(
+        case=case,
+        policy=policy,
+        change_time=t_c,
+        requested_deadline=requested,
+        earliest_uniform=c.earliest_uniform if c else nan,
+        earliest_topp=c.earliest_topp if c else nan,
+        flagged=bool(c is not None and not c.feasible),
+        flag_time=float(log.flag_time),
+        final_time=nan if log.dmp_final_time is None else float(log.dmp_final_time),
+        robot_final_time=nan if (rft := log.robot_final_time()) is None else float(rft),
+        max_tracking_error_m=float(np.nanmax(log.tracking_error())),
+        limit_violations=viol,
+        check_ms=c.wall_ms if c else nan,
+        topp_ms=c.topp_ms if c else nan,
+        max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(robot.hard_limits.tau_max))),
+        max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(robot.hard_limits.v_max))),
+    )
     return row
 
 
@@ -59,7 +86,7 @@ def sweep(quick: bool = False, progress: bool = False, cases=None) -> list[dict]
     rows = []
     for case in cases:
         _, t_c = CASES[case]
-        probe = _run(case, "strict", t_c + 0.01)      # "now": always infeasible, gives the earliest deadline
+        probe = _run(case, "strict", t_c + 0.01)  # "now": always infeasible, gives the earliest deadline
         bar.update()
         E = probe["earliest_uniform"]
         for f in factors:
@@ -85,12 +112,12 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
 
     shown = [c for c in CASES if any(r["case"] == c for r in rows)]
     fig, axes = plt.subplots(1, len(shown), figsize=(5.2 * len(shown), 4.0), squeeze=False)
-    for ax, case in zip(axes[0], shown):
+    for ax, case in zip(axes[0], shown, strict=False):
         rr = [r for r in rows if r["case"] == case]
         if not rr:
             continue
         t_c = rr[0]["change_time"]
-        at = [r for r in rr if r["flagged"]] or rr   # the bounds of the checks that flagged the cut
+        at = [r for r in rr if r["flagged"]] or rr  # the bounds of the checks that flagged the cut
         eu = float(np.nanmedian([r["earliest_uniform"] for r in at]))
         et = float(np.nanmedian([r["earliest_topp"] for r in at]))
         req = np.array(sorted({r["requested_deadline"] for r in rr}))
@@ -101,10 +128,25 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
         for policy, col in (("strict", "tab:red"), ("feasible", "tab:blue")):
             pr = sorted((r for r in rr if r["policy"] == policy), key=lambda r: r["requested_deadline"])
             x = np.array([r["requested_deadline"] for r in pr]) - t_c
-            ax.plot(x, np.array([r["final_time"] for r in pr]) - t_c, "o-", color=col, ms=3, lw=1,
-                    label=f"{policy}: DMP final time")
-            ax.plot(x, np.array([r["robot_final_time"] for r in pr]) - t_c, "s--", color=col, ms=3, lw=0.8,
-                    mfc="none", label=f"{policy}: tool final time")
+            ax.plot(
+                x,
+                np.array([r["final_time"] for r in pr]) - t_c,
+                "o-",
+                color=col,
+                ms=3,
+                lw=1,
+                label=f"{policy}: DMP final time",
+            )
+            ax.plot(
+                x,
+                np.array([r["robot_final_time"] for r in pr]) - t_c,
+                "s--",
+                color=col,
+                ms=3,
+                lw=0.8,
+                mfc="none",
+                label=f"{policy}: tool final time",
+            )
         ax.set_xscale("log")
         ax.set_xlabel(f"requested deadline − change time {t_c:g} s (s)")
         ax.set_ylabel("arrival − change time (s)")
@@ -116,46 +158,75 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
     plt.close(fig)
     files.append(d / "feasibility.png")
 
-    lines = ["| case | policy | requested | earliest uniform / TOPP-RA | flagged at | DMP final | tool final | "
-             "max tracking error (mm) | torque / speed ratio | violations |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | policy | requested | earliest uniform / TOPP-RA | flagged at | DMP final | tool final | "
+        "max tracking error (mm) | torque / speed ratio | violations |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['case']} | {r['policy']} | {_fmt(r['requested_deadline'])} | {_fmt(r['earliest_uniform'])} / "
-                     f"{_fmt(r['earliest_topp'])} | {_fmt(r['flag_time'])} | {_fmt(r['final_time'])} | "
-                     f"{_fmt(r['robot_final_time'])} | {1000 * r['max_tracking_error_m']:.1f} | "
-                     f"{r['max_torque_ratio']:.2f} / {r['max_velocity_ratio']:.2f} | {r['limit_violations']} |")
+        lines.append(
+            f"| {r['case']} | {r['policy']} | {_fmt(r['requested_deadline'])} | {_fmt(r['earliest_uniform'])} / "
+            f"{_fmt(r['earliest_topp'])} | {_fmt(r['flag_time'])} | {_fmt(r['final_time'])} | "
+            f"{_fmt(r['robot_final_time'])} | {1000 * r['max_tracking_error_m']:.1f} | "
+            f"{r['max_torque_ratio']:.2f} / {r['max_velocity_ratio']:.2f} | {r['limit_violations']} |"
+        )
     checks = [r["check_ms"] for r in rows if math.isfinite(r["check_ms"])]
     topps = [r["topp_ms"] for r in rows if math.isfinite(r["topp_ms"])]
     topp_ok = [r for r in rows if math.isfinite(r["earliest_topp"]) and math.isfinite(r["earliest_uniform"])]
     order = all(r["earliest_topp"] <= r["earliest_uniform"] + 1e-6 for r in topp_ok)
-    flagged_in_time = all(abs(r["flag_time"] - r["change_time"]) <= 0.05
-                          for r in rows if r["requested_deadline"] < r["earliest_uniform"] - 1e-6)
+    flagged_in_time = all(
+        abs(r["flag_time"] - r["change_time"]) <= 0.05
+        for r in rows
+        if r["requested_deadline"] < r["earliest_uniform"] - 1e-6
+    )
     feas = [r for r in rows if r["policy"] == "feasible" and r["flagged"]]
     claims = [
-        dict(claim="earliest_topp <= earliest_uniform at every check", paper="-",
-             measured=f"{len(topp_ok)} checks with both bounds", holds=order),
-        dict(claim="an infeasible deadline is flagged within 50 ms of the change", paper="-",
-             measured="at the change tick" if flagged_in_time else "late", holds=flagged_in_time),
-        dict(claim="no joint limit exceeded, either policy", paper="-",
-             measured=f"{sum(r['limit_violations'] for r in rows)} violations",
-             holds=sum(r["limit_violations"] for r in rows) == 0),
+        dict(
+            claim="earliest_topp <= earliest_uniform at every check",
+            paper="-",
+            measured=f"{len(topp_ok)} checks with both bounds",
+            holds=order,
+        ),
+        dict(
+            claim="an infeasible deadline is flagged within 50 ms of the change",
+            paper="-",
+            measured="at the change tick" if flagged_in_time else "late",
+            holds=flagged_in_time,
+        ),
+        dict(
+            claim="no joint limit exceeded, either policy",
+            paper="-",
+            measured=f"{sum(r['limit_violations'] for r in rows)} violations",
+            holds=sum(r["limit_violations"] for r in rows) == 0,
+        ),
     ]
-    md = ["## feasibility: can the arm make the new deadline?", "",
-          f"At t = 15 s the deadline of E-3 (from 25 s) and of the stress run (from 40 s) steps to a requested value "
-          f"swept around the earliest feasible one; {RATE_HZ:.0f} Hz, seed 0, each run under both policies "
-          "(`strict`: the DMP tries anyway; `feasible`: it adopts max(requested, earliest_uniform)). "
-          "earliest_uniform: the DMP's remaining path (IK with the orientation held) uniformly stretched until "
-          "every margined joint velocity (with the viability bound) and torque limit holds (closed form); "
-          "earliest_topp: TOPP-RA along the same spline path, same limits (the time-optimal lower bound). "
-          "Both let the path speed jump at the change, as the DMP's own reference does. Times: s since the start.",
-          "", *lines, "",
-          f"Cost per check (rollout, IK of 50 points, spline, 100 rnea; TOPP-RA included): median "
-          f"{_fmt(float(np.median(checks)) if checks else math.nan, 1)} ms; TOPP-RA alone "
-          f"{_fmt(float(np.median(topps)) if topps else math.nan, 1)} ms (median), synchronous in the tick of the change.",
-          "", "![feasibility](feasibility/feasibility.png)", ""]
+    md = [
+        "## feasibility: can the arm make the new deadline?",
+        "",
+        f"At t = 15 s the deadline of E-3 (from 25 s) and of the stress run (from 40 s) steps to a requested value "
+        f"swept around the earliest feasible one; {RATE_HZ:.0f} Hz, seed 0, each run under both policies "
+        "(`strict`: the DMP tries anyway; `feasible`: it adopts max(requested, earliest_uniform)). "
+        "earliest_uniform: the DMP's remaining path (IK with the orientation held) uniformly stretched until "
+        "every margined joint velocity (with the viability bound) and torque limit holds (closed form); "
+        "earliest_topp: TOPP-RA along the same spline path, same limits (the time-optimal lower bound). "
+        "Both let the path speed jump at the change, as the DMP's own reference does. Times: s since the start.",
+        "",
+        *lines,
+        "",
+        f"Cost per check (rollout, IK of 50 points, spline, 100 rnea; TOPP-RA included): median "
+        f"{_fmt(float(np.median(checks)) if checks else math.nan, 1)} ms; TOPP-RA alone "
+        f"{_fmt(float(np.median(topps)) if topps else math.nan, 1)} ms (median), synchronous in the tick of the change.",
+        "",
+        "![feasibility](feasibility/feasibility.png)",
+        "",
+    ]
     if feas:
         worst = max(r["max_tracking_error_m"] for r in feas)
-        md.insert(-3, f"With the feasible policy, over the infeasible requests: max tracking error "
-                      f"{1000 * worst:.1f} mm, tool arrival − earliest_uniform "
-                      f"{min(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} .. "
-                      f"{max(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} s.\n")
-    return StudyResult("feasibility", "\n".join(md), files, claims)
+        md.insert(
+            -3,
+            f"With the feasible policy, over the infeasible requests: max tracking error "
+            f"{1000 * worst:.1f} mm, tool arrival − earliest_uniform "
+            f"{min(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} .. "
+            f"{max(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} s.\n",
+        )
+    return StudyResult("feasibility", "\n".join(md), files, list(claims))  # type: ignore[arg-type]

@@ -43,6 +43,7 @@ step_median_us, step_p99_us
 Closed loop (``DIR/peers/closed_loop.csv``): each method's reference ``(x, xd, xdd)`` on E-3 fed
 to the same TSID controller (125 Hz) and UR5 plant (1 kHz), as :mod:`wbc_dmp.sim.runner` does.
 """
+
 from __future__ import annotations
 
 import math
@@ -61,32 +62,87 @@ from ._common import Progress, StudyResult, study_dir, write_csv
 from ._peers_methods import METHODS, make_methods
 from .setup import DT, MU, demo, dmp as sim_dmp, fmt
 
-HEADER = ["method", "task", "arrival_error_s", "shape_error_mm", "max_speed", "max_acceleration", "max_jerk",
-          "step_median_us", "step_p99_us", "converged", "settle_error_s", "error_at_deadline_mm", "note"]
-CL_HEADER = ["method", "task", "control_rate_hz", "robot_arrival_error_s", "robot_settle_error_s",
-             "robot_error_at_deadline_mm", "max_tracking_error_mm", "mean_tracking_error_mm", "max_torque_ratio",
-             "max_velocity_ratio", "limit_violations", "qp_failures", "note"]
-VARIANT_HEADER = ["method", "variant", "task", "arrival_error_s", "settle_error_s", "error_at_deadline_mm",
-                  "shape_error_mm", "max_jerk", "converged"]
+HEADER = [
+    "method",
+    "task",
+    "arrival_error_s",
+    "shape_error_mm",
+    "max_speed",
+    "max_acceleration",
+    "max_jerk",
+    "step_median_us",
+    "step_p99_us",
+    "converged",
+    "settle_error_s",
+    "error_at_deadline_mm",
+    "note",
+]
+CL_HEADER = [
+    "method",
+    "task",
+    "control_rate_hz",
+    "robot_arrival_error_s",
+    "robot_settle_error_s",
+    "robot_error_at_deadline_mm",
+    "max_tracking_error_mm",
+    "mean_tracking_error_mm",
+    "max_torque_ratio",
+    "max_velocity_ratio",
+    "limit_violations",
+    "qp_failures",
+    "note",
+]
+VARIANT_HEADER = [
+    "method",
+    "variant",
+    "task",
+    "arrival_error_s",
+    "settle_error_s",
+    "error_at_deadline_mm",
+    "shape_error_mm",
+    "max_jerk",
+    "converged",
+]
 #: variants of each peer tried; the study keeps the one with the best arrival score
 VARIANTS = {
-    "ruckig": [dict(limits=lim, goal_mode=g, target_velocity=v) for lim in ("deadline", "deadline-floor")
-               for g in ("predicted", "measured") for v in ("measured", "zero")],
-    "movement_primitives": [dict(dmp="DMP", mode=m, goal_mode=g, final_velocity=f)
-                            for m in ("execution_time", "restart") for g in ("predicted", "measured")
-                            for f in (False, True)]
-                           + [dict(dmp="DMPWithFinalVelocity", mode=m, goal_mode=g)
-                              for m in ("execution_time", "restart") for g in ("predicted", "measured")],
-    "pydmps": [dict(mode=m, goal_mode=g, ax=a) for m in ("remaining", "nominal") for g in ("predicted", "measured")
-               for a in (1.0, 4.0)],
+    "ruckig": [
+        dict(limits=lim, goal_mode=g, target_velocity=v)
+        for lim in ("deadline", "deadline-floor")
+        for g in ("predicted", "measured")
+        for v in ("measured", "zero")
+    ],
+    "movement_primitives": [
+        dict(dmp="DMP", mode=m, goal_mode=g, final_velocity=f)
+        for m in ("execution_time", "restart")
+        for g in ("predicted", "measured")
+        for f in (False, True)
+    ]
+    + [
+        dict(dmp="DMPWithFinalVelocity", mode=m, goal_mode=g)
+        for m in ("execution_time", "restart")
+        for g in ("predicted", "measured")
+    ],
+    "pydmps": [
+        dict(mode=m, goal_mode=g, ax=a)
+        for m in ("remaining", "nominal")
+        for g in ("predicted", "measured")
+        for a in (1.0, 4.0)
+    ],
 }
 #: the quick run's subset (two of each)
 VARIANTS_QUICK = {
-    "ruckig": [dict(limits="deadline", goal_mode="predicted", target_velocity="measured"),
-               dict(limits="deadline-floor", goal_mode="predicted", target_velocity="measured")],
-    "movement_primitives": [dict(dmp="DMP", mode="restart", goal_mode="predicted", final_velocity=False),
-                            dict(dmp="DMPWithFinalVelocity", mode="restart", goal_mode="predicted")],
-    "pydmps": [dict(mode="remaining", goal_mode="predicted", ax=1.0), dict(mode="nominal", goal_mode="predicted", ax=1.0)],
+    "ruckig": [
+        dict(limits="deadline", goal_mode="predicted", target_velocity="measured"),
+        dict(limits="deadline-floor", goal_mode="predicted", target_velocity="measured"),
+    ],
+    "movement_primitives": [
+        dict(dmp="DMP", mode="restart", goal_mode="predicted", final_velocity=False),
+        dict(dmp="DMPWithFinalVelocity", mode="restart", goal_mode="predicted"),
+    ],
+    "pydmps": [
+        dict(mode="remaining", goal_mode="predicted", ax=1.0),
+        dict(mode="nominal", goal_mode="predicted", ax=1.0),
+    ],
 }
 CL_RATE = 125.0
 WINDOW = 20
@@ -146,14 +202,36 @@ def sim_tasks(quick: bool = False) -> list[Task]:
     for name in names:
         sc = scen[name]
         n = int(round((sc.final + 2.0) / DT)) + 1
-        tasks.append(Task(f"{name}-stationary", "S-stationary", DT, sc, sc.final, "sim", np.tile(g0, (n, 1)), None,
-                          np.tile(g0, (n, 1))))
+        tasks.append(
+            Task(
+                f"{name}-stationary",
+                "S-stationary",
+                DT,
+                sc,
+                sc.final,
+                "sim",
+                np.tile(g0, (n, 1)),
+                None,
+                np.tile(g0, (n, 1)),
+            )
+        )
         pos, vel = random_velocity_target(g0, DT, n, seed=0)
         tasks.append(Task(f"{name}-moving", "S-moving", DT, sc, sc.final, "sim", pos, vel, pos))
     for before, after, ts in fig5_steps(quick):
         n = int(round((after + 2.0) / DT)) + 1
-        tasks.append(Task(f"fig5-{before:.0f}to{after:.0f}-t{ts:g}", f"fig5-{before:.0f}to{after:.0f}", DT,
-                          step(before, after, ts), after, "sim", np.tile(g0, (n, 1)), None, np.tile(g0, (n, 1))))
+        tasks.append(
+            Task(
+                f"fig5-{before:.0f}to{after:.0f}-t{ts:g}",
+                f"fig5-{before:.0f}to{after:.0f}",
+                DT,
+                step(before, after, ts),
+                after,
+                "sim",
+                np.tile(g0, (n, 1)),
+                None,
+                np.tile(g0, (n, 1)),
+            )
+        )
     return tasks
 
 
@@ -194,9 +272,10 @@ def demos_and_dmps():
     e3 = experiment_dmp()
     t_e, Y_e = load_demo()
     e3_exp = Dmp.fit(t_e, Y_e, config=replace(e3.config, system="exponential", alpha=4.0))
-    return {"sim": (t_s, Y_s, {"wbc-dmp-polynomial": sim_dmp("polynomial"),
-                               "wbc-dmp-exponential": sim_dmp("exponential")}),
-            "e3": (t_e - t_e[0], Y_e, {"wbc-dmp-polynomial": e3, "wbc-dmp-exponential": e3_exp})}
+    return {
+        "sim": (t_s, Y_s, {"wbc-dmp-polynomial": sim_dmp("polynomial"), "wbc-dmp-exponential": sim_dmp("exponential")}),
+        "e3": (t_e - t_e[0], Y_e, {"wbc-dmp-polynomial": e3, "wbc-dmp-exponential": e3_exp}),
+    }
 
 
 # ------------------------------------------------------------------------------ running
@@ -219,7 +298,7 @@ def run_task(task: Task, methods: dict, start: np.ndarray) -> dict:
     perf = time.perf_counter
     for k in range(n - 1):
         if k % WINDOW == 0 and order:
-            order.append(order.pop(0))   # rotate who goes first
+            order.append(order.pop(0))  # rotate who goes first
         T = float(task.deadline(k * dt))
         g = task.goal[k]
         gv = None if task.goal_vel is None else task.goal_vel[k]
@@ -269,11 +348,11 @@ def path_distance(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     L2 = np.maximum(np.einsum("sd,sd->s", ab, ab), 1e-300)
     out = np.empty(len(points))
     for i0 in range(0, len(points), 256):
-        P = points[i0:i0 + 256]
+        P = points[i0 : i0 + 256]
         ap = P[:, None, :] - a[None]
         u = np.clip(np.einsum("msd,sd->ms", ap, ab) / L2, 0.0, 1.0)
         diff = ap - u[..., None] * ab[None]
-        out[i0:i0 + 256] = np.sqrt(np.min(np.einsum("msd,msd->ms", diff, diff), axis=1))
+        out[i0 : i0 + 256] = np.sqrt(np.min(np.einsum("msd,msd->ms", diff, diff), axis=1))
     return out
 
 
@@ -306,15 +385,19 @@ def metrics(task: Task, rec: dict, Y_demo: np.ndarray) -> dict:
     jerk = np.linalg.norm(np.diff(xdd[win], axis=0), axis=1) / dt
     sec = lambda v: (v - task.final) if v is not None else math.nan  # noqa: E731
     step_us = rec["step_s"][np.isfinite(rec["step_s"])] * 1e6
-    return dict(arrival_error_s=sec(first), settle_error_s=sec(settle),
-                error_at_deadline_mm=float(np.linalg.norm(task.target[kT] - x[kT]) * 1e3) if kT < n_ok else math.nan,
-                shape_error_mm=float(np.mean(path_distance(pts, path)) * 1e3),
-                max_speed=float(np.max(np.linalg.norm(xd[win], axis=1))),
-                max_acceleration=float(np.max(np.linalg.norm(xdd[win], axis=1))),
-                max_jerk=float(np.max(jerk)) if jerk.size else math.nan,
-                step_median_us=float(np.median(step_us)) if step_us.size else math.nan,
-                step_p99_us=float(np.percentile(step_us, 99)) if step_us.size else math.nan,
-                converged=first is not None, _step_us=step_us)
+    return dict(
+        arrival_error_s=sec(first),
+        settle_error_s=sec(settle),
+        error_at_deadline_mm=float(np.linalg.norm(task.target[kT] - x[kT]) * 1e3) if kT < n_ok else math.nan,
+        shape_error_mm=float(np.mean(path_distance(pts, path)) * 1e3),
+        max_speed=float(np.max(np.linalg.norm(xd[win], axis=1))),
+        max_acceleration=float(np.max(np.linalg.norm(xdd[win], axis=1))),
+        max_jerk=float(np.max(jerk)) if jerk.size else math.nan,
+        step_median_us=float(np.median(step_us)) if step_us.size else math.nan,
+        step_p99_us=float(np.percentile(step_us, 99)) if step_us.size else math.nan,
+        converged=first is not None,
+        _step_us=step_us,
+    )
 
 
 def task_rows(task: Task, methods: dict, recs: dict, Y_demo: np.ndarray, best: dict | None = None) -> list[dict]:
@@ -324,8 +407,11 @@ def task_rows(task: Task, methods: dict, recs: dict, Y_demo: np.ndarray, best: d
     for name in METHODS:
         m = methods.get(name, None)
         if m is None or isinstance(m, Exception):
-            rows.append(dict(method=name, task=task.name, converged="unsupported",
-                             note=str(m) if m is not None else "not built"))
+            rows.append(
+                dict(
+                    method=name, task=task.name, converged="unsupported", note=str(m) if m is not None else "not built"
+                )
+            )
             continue
         rec = recs[name]
         mt = metrics(task, rec, Y_demo)
@@ -338,8 +424,9 @@ def task_rows(task: Task, methods: dict, recs: dict, Y_demo: np.ndarray, best: d
             note.append(_variant_name(best[name]))
         if getattr(m, "errors", 0):
             t_e, msg = m.first_error or (math.nan, "")
-            note.append(f"{m.errors} failed Ruckig calculations (the last trajectory followed), first at "
-                        f"t = {t_e:.2f} s: {msg}")
+            note.append(
+                f"{m.errors} failed Ruckig calculations (the last trajectory followed), first at t = {t_e:.2f} s: {msg}"
+            )
         rows.append(dict(method=name, task=task.name, **mt, note="; ".join(note)))
     return rows
 
@@ -422,7 +509,7 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
         m.reset(x0, task.goal[0], task.deadline(0.0))
         ref = np.zeros(9)
         ref[:3] = x0
-        if hasattr(m, "initial"):   # the first tick tracks the method's own reference at t = 0
+        if hasattr(m, "initial"):  # the first tick tracks the method's own reference at t = 0
             ref[:3], ref[3:6], ref[6:] = m.initial()
         tau = np.zeros(6)
         tool, refx = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
@@ -453,14 +540,23 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
         sec = lambda v: (v - task.final) if v is not None else math.nan  # noqa: E731
         if getattr(m, "gives_acceleration", True) is False:
             note = (note + "; " if note else "") + "acceleration: backward difference of the velocity"
-        out[name] = dict(method=name, task=task.name, control_rate_hz=CL_RATE, robot_arrival_error_s=sec(first),
-                         robot_settle_error_s=sec(settle),
-                         robot_error_at_deadline_mm=float(np.linalg.norm(task.target[kT] - tool[kT]) * 1e3)
-                         if kT < n else math.nan,
-                         max_tracking_error_mm=float(np.max(te) * 1e3), mean_tracking_error_mm=float(np.mean(te) * 1e3),
-                         max_torque_ratio=float(np.max(np.abs(taus) / tau_max)),
-                         max_velocity_ratio=float(np.max(np.abs(vs) / v_max)), limit_violations=viol,
-                         qp_failures=fails, note=note, tool=tool, ref=refx)
+        out[name] = dict(
+            method=name,
+            task=task.name,
+            control_rate_hz=CL_RATE,
+            robot_arrival_error_s=sec(first),
+            robot_settle_error_s=sec(settle),
+            robot_error_at_deadline_mm=float(np.linalg.norm(task.target[kT] - tool[kT]) * 1e3) if kT < n else math.nan,
+            max_tracking_error_mm=float(np.max(te) * 1e3),
+            mean_tracking_error_mm=float(np.mean(te) * 1e3),
+            max_torque_ratio=float(np.max(np.abs(taus) / tau_max)),
+            max_velocity_ratio=float(np.max(np.abs(vs) / v_max)),
+            limit_violations=viol,
+            qp_failures=fails,
+            note=note,
+            tool=tool,
+            ref=refx,
+        )
     return out
 
 
@@ -494,22 +590,31 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
             traces[task.name] = (task, recs, Y_demo)
         bar.update()
     files = [write_csv(d / "peers.csv", HEADER, [[_cell(r.get(k, "")) for k in HEADER] for r in rows])]
-    files.append(write_csv(d / "variants.csv", VARIANT_HEADER,
-                           [[_cell(r.get(k, "")) for k in VARIANT_HEADER] for r in variant_rows]))
+    files.append(
+        write_csv(
+            d / "variants.csv", VARIANT_HEADER, [[_cell(r.get(k, "")) for k in VARIANT_HEADER] for r in variant_rows]
+        )
+    )
     # closed loop on E-3
     t_cl = QUICK_CL_S if quick else None
     t_e, Y_e, dmps_e = demos["e3"]
     cl = closed_loop(e3, make_methods(t_e, Y_e, dmps_e, best), t_end=t_cl)
-    files.append(write_csv(d / "closed_loop.csv", CL_HEADER,
-                           [[_cell(r.get(k, "")) for k in CL_HEADER] for r in cl.values()]))
+    files.append(
+        write_csv(d / "closed_loop.csv", CL_HEADER, [[_cell(r.get(k, "")) for k in CL_HEADER] for r in cl.values()])
+    )
     files.append(_figure(d / "paths.png", traces, cl))
     md = _report(rows, variant_rows, best, variants, cl, quick)
     claims = _claims(rows)
     return StudyResult("peers", md, files, claims)
 
 
-COLORS = {"wbc-dmp-polynomial": "b", "wbc-dmp-exponential": "r", "ruckig": "k", "movement_primitives": "m",
-          "pydmps": "c"}
+COLORS = {
+    "wbc-dmp-polynomial": "b",
+    "wbc-dmp-exponential": "r",
+    "ruckig": "k",
+    "movement_primitives": "m",
+    "pydmps": "c",
+}
 
 
 def _figure(path: Path, traces, cl) -> Path:
@@ -523,11 +628,11 @@ def _figure(path: Path, traces, cl) -> Path:
         task, recs, Y_demo = traces[key]
         kT = min(int(round(task.final / task.dt)), task.n - 1)
         for name, rec in recs.items():
-            a.plot(rec["x"][:kT + 1, i], rec["x"][:kT + 1, j], COLORS[name], lw=1.2, label=name)
+            a.plot(rec["x"][: kT + 1, i], rec["x"][: kT + 1, j], COLORS[name], lw=1.2, label=name)
         x0 = next(iter(recs.values()))["x"][0]
         p = demo_path_to(Y_demo, x0, task.target[kT])
         a.plot(p[:, i], p[:, j], color="0.6", ls="--", lw=1.0, label="demonstration, roto-dilated onto x0 -> target(T)")
-        a.plot(task.target[:kT + 1, i], task.target[:kT + 1, j], "g:", lw=1.0, label="target")
+        a.plot(task.target[: kT + 1, i], task.target[: kT + 1, j], "g:", lw=1.0, label="target")
         a.plot(task.target[kT, i], task.target[kT, j], "g*", ms=10)
         a.set_title(f"{key}: paths to the deadline (T = {task.final:g} s)")
         a.set_xlabel("xyz"[i] + " (m)")
@@ -583,43 +688,69 @@ def summarise(rows) -> list[dict]:
                 out.append(dict(method=name, family=f, unsupported=rr[0]["note"]))
                 continue
             arr = [r["arrival_error_s"] for r in rr if r["converged"]]
+
             def mx(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return max(v) if v else math.nan
+
             def mean(k, rr=rr):
                 v = [r[k] for r in rr if isinstance(r.get(k), float) and math.isfinite(r[k])]
                 return float(np.mean(v)) if v else math.nan
+
             pool = np.concatenate([r["_step_us"] for r in rr])
-            out.append(dict(method=name, family=f, n=len(rr), arrived=len(arr),
-                            arr_mean=float(np.mean(np.abs(arr))) if arr else math.nan,
-                            arr_min=min(arr) if arr else math.nan, arr_max=max(arr) if arr else math.nan,
-                            err_T=mean("error_at_deadline_mm"), shape=mean("shape_error_mm"),
-                            v=mx("max_speed"), a=mx("max_acceleration"), j=mx("max_jerk"),
-                            med=float(np.median(pool)) if pool.size else math.nan,
-                            p99=float(np.percentile(pool, 99)) if pool.size else math.nan))
+            out.append(
+                dict(
+                    method=name,
+                    family=f,
+                    n=len(rr),
+                    arrived=len(arr),
+                    arr_mean=float(np.mean(np.abs(arr))) if arr else math.nan,
+                    arr_min=min(arr) if arr else math.nan,
+                    arr_max=max(arr) if arr else math.nan,
+                    err_T=mean("error_at_deadline_mm"),
+                    shape=mean("shape_error_mm"),
+                    v=mx("max_speed"),
+                    a=mx("max_acceleration"),
+                    j=mx("max_jerk"),
+                    med=float(np.median(pool)) if pool.size else math.nan,
+                    p99=float(np.percentile(pool, 99)) if pool.size else math.nan,
+                )
+            )
     return out
 
 
 def summary_table(rows) -> list[str]:
-    lines = ["| task family | method | arrived | arrival error (s) | at T (mm) | shape (mm) | peak v / a / jerk | "
-             "step median / p99 (µs, pooled) |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| task family | method | arrived | arrival error (s) | at T (mm) | shape (mm) | peak v / a / jerk | "
+        "step median / p99 (µs, pooled) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for s in summarise(rows):
         if "unsupported" in s:
             lines.append(f"| {s['family']} | {s['method']} | unsupported: {s['unsupported']} | | | | | |")
             continue
-        arr = ("—" if s["arrived"] == 0 else
-               (f"{s['arr_min']:+.2f}" if s["n"] == 1 else f"{s['arr_min']:+.2f} .. {s['arr_max']:+.2f}"))
-        lines.append(f"| {s['family']} | {s['method']} | {s['arrived']}/{s['n']} | {arr} | {fmt(s['err_T'], 1)} | "
-                     f"{fmt(s['shape'], 1)} | {s['v']:.2f} / {s['a']:.1f} / {s['j']:.0f} | "
-                     f"{fmt(s['med'], 1)} / {fmt(s['p99'], 1)} |")
+        arr = (
+            "—"
+            if s["arrived"] == 0
+            else (f"{s['arr_min']:+.2f}" if s["n"] == 1 else f"{s['arr_min']:+.2f} .. {s['arr_max']:+.2f}")
+        )
+        lines.append(
+            f"| {s['family']} | {s['method']} | {s['arrived']}/{s['n']} | {arr} | {fmt(s['err_T'], 1)} | "
+            f"{fmt(s['shape'], 1)} | {s['v']:.2f} / {s['a']:.1f} / {s['j']:.0f} | "
+            f"{fmt(s['med'], 1)} / {fmt(s['p99'], 1)} |"
+        )
     return lines
 
 
 def winners_table(rows) -> list[str]:
     """Per task family: the method with the best value of each figure, and the value."""
-    crit = [("closest arrival (mean abs. error, s; none = 2 s)", "arr", min),
-            ("closest at T (mm)", "err_T", min), ("best shape (mm)", "shape", min),
-            ("lowest peak jerk (m/s³)", "j", min), ("cheapest step (median µs)", "med", min)]
+    crit = [
+        ("closest arrival (mean abs. error, s; none = 2 s)", "arr", min),
+        ("closest at T (mm)", "err_T", min),
+        ("best shape (mm)", "shape", min),
+        ("lowest peak jerk (m/s³)", "j", min),
+        ("cheapest step (median µs)", "med", min),
+    ]
     summ = [x for x in summarise(rows) if "unsupported" not in x]
     for x in summ:
         rr = [r for r in rows if r["method"] == x["method"] and family_of(r["task"]) == x["family"]]
@@ -641,39 +772,61 @@ def winners_table(rows) -> list[str]:
 
 
 def _report(rows, variant_rows, best, variants, cl, quick) -> str:
-    lines = ["## peers: Ruckig, movement_primitives and pydmps on the same tasks", "",
-             "Each method on the same tasks, demonstration, goal measurements and deadline profiles, stepped in "
-             "lockstep (per-step cost measured interleaved). Arrival error: first time within the paper's "
-             "`mu = 1 %` ball of the true target, minus the final deadline (range over the family's tasks; "
-             "'arrived' counts tasks where it happened within 2 s after the deadline). 'At T': distance to the "
-             "true target at the deadline (mean). Shape: mean distance of the executed path to the demonstration's "
-             "path roto-dilated (8) onto start -> target(T) (mean over tasks). Peaks are the largest over the "
-             "family (m/s, m/s², m/s³; units of the task: the S-k and Fig. 5 tasks move 1.4 m in 2 s, E-3 0.3 m in "
-             "25-40 s). On E-3 the target moves by up to 0.3 m during the run, so its shape reference (the "
-             "demonstration carried onto start -> target(T)) is one the goal estimate reaches only near the end: "
-             "E-3's shape figures mix shape and goal-following. Step cost: median and p99 over every step of the "
-             "family's tasks, all methods interleaved; on this shared 2-core host the p99 is mostly the host "
-             "(a time slice lost inside a step), so compare p99s within one run only. Full rows: "
-             "`peers/peers.csv`.", "",
-             *summary_table(rows), "",
-             "Who wins what, per family:", "", *winners_table(rows), ""]
-    lines += ["Closed loop, E-3 at 125 Hz (TSID + UR5 plant; the same loop for every method):", "",
-              "| method | robot arrival error (s) | settle (s) | at T (mm) | max / mean tracking error (mm) | "
-              "max torque / speed ratio | limit violations | QP fallbacks | note |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## peers: Ruckig, movement_primitives and pydmps on the same tasks",
+        "",
+        "Each method on the same tasks, demonstration, goal measurements and deadline profiles, stepped in "
+        "lockstep (per-step cost measured interleaved). Arrival error: first time within the paper's "
+        "`mu = 1 %` ball of the true target, minus the final deadline (range over the family's tasks; "
+        "'arrived' counts tasks where it happened within 2 s after the deadline). 'At T': distance to the "
+        "true target at the deadline (mean). Shape: mean distance of the executed path to the demonstration's "
+        "path roto-dilated (8) onto start -> target(T) (mean over tasks). Peaks are the largest over the "
+        "family (m/s, m/s², m/s³; units of the task: the S-k and Fig. 5 tasks move 1.4 m in 2 s, E-3 0.3 m in "
+        "25-40 s). On E-3 the target moves by up to 0.3 m during the run, so its shape reference (the "
+        "demonstration carried onto start -> target(T)) is one the goal estimate reaches only near the end: "
+        "E-3's shape figures mix shape and goal-following. Step cost: median and p99 over every step of the "
+        "family's tasks, all methods interleaved; on this shared 2-core host the p99 is mostly the host "
+        "(a time slice lost inside a step), so compare p99s within one run only. Full rows: "
+        "`peers/peers.csv`.",
+        "",
+        *summary_table(rows),
+        "",
+        "Who wins what, per family:",
+        "",
+        *winners_table(rows),
+        "",
+    ]
+    lines += [
+        "Closed loop, E-3 at 125 Hz (TSID + UR5 plant; the same loop for every method):",
+        "",
+        "| method | robot arrival error (s) | settle (s) | at T (mm) | max / mean tracking error (mm) | "
+        "max torque / speed ratio | limit violations | QP fallbacks | note |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in cl.values():
         if "max_tracking_error_mm" not in r:
             lines.append(f"| {r['method']} | {r['note']} | | | | | | | |")
             continue
-        lines.append(f"| {r['method']} | {fmt(r['robot_arrival_error_s'])} | {fmt(r['robot_settle_error_s'])} | "
-                     f"{fmt(r['robot_error_at_deadline_mm'], 1)} | {r['max_tracking_error_mm']:.2f} / "
-                     f"{r['mean_tracking_error_mm']:.2f} | {r['max_torque_ratio']:.2f} / {r['max_velocity_ratio']:.2f} | "
-                     f"{r['limit_violations']} | {r['qp_failures']} | {r['note']} |")
+        lines.append(
+            f"| {r['method']} | {fmt(r['robot_arrival_error_s'])} | {fmt(r['robot_settle_error_s'])} | "
+            f"{fmt(r['robot_error_at_deadline_mm'], 1)} | {r['max_tracking_error_mm']:.2f} / "
+            f"{r['mean_tracking_error_mm']:.2f} | {r['max_torque_ratio']:.2f} / {r['max_velocity_ratio']:.2f} | "
+            f"{r['limit_violations']} | {r['qp_failures']} | {r['note']} |"
+        )
     if quick:
-        lines += ["", f"_Quick run: reduced grid; E-3 over its first {QUICK_E3_S:g} s only, the closed loop over "
-                  f"{QUICK_CL_S:g} s._"]
-    lines += ["", "Variants of the peers tried (arrival score: mean |arrival error| over every task, 2 s where "
-              "none; ties: lower shape error); the kept one is the one in the tables above:", "",
-              "| method | variant | arrival score (s) | mean shape (mm) | arrived |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"_Quick run: reduced grid; E-3 over its first {QUICK_E3_S:g} s only, the closed loop over "
+            f"{QUICK_CL_S:g} s._",
+        ]
+    lines += [
+        "",
+        "Variants of the peers tried (arrival score: mean |arrival error| over every task, 2 s where "
+        "none; ties: lower shape error); the kept one is the one in the tables above:",
+        "",
+        "| method | variant | arrival score (s) | mean shape (mm) | arrived |",
+        "|---|---|---|---|---|",
+    ]
     for peer in variants:
         for opt in variants[peer]:
             vn = _variant_name(opt)
@@ -681,9 +834,11 @@ def _report(rows, variant_rows, best, variants, cl, quick) -> str:
             if not rr:
                 continue
             mark = " **(kept)**" if best.get(peer) == opt else ""
-            lines.append(f"| {peer} | {vn}{mark} | {arrival_score(rr):.3f} | "
-                         f"{np.mean([r['shape_error_mm'] for r in rr]):.1f} | "
-                         f"{sum(bool(r['converged']) for r in rr)}/{len(rr)} |")
+            lines.append(
+                f"| {peer} | {vn}{mark} | {arrival_score(rr):.3f} | "
+                f"{np.mean([r['shape_error_mm'] for r in rr]):.1f} | "
+                f"{sum(bool(r['converged']) for r in rr)}/{len(rr)} |"
+            )
     lines += ["", CHOICES, "", "![paths](peers/paths.png)", ""]
     return "\n".join(lines)
 
@@ -735,33 +890,63 @@ def _claims(rows) -> list[dict]:
     feasible = [r for r in found if r is not None and r.get("converged") is True]
     if feasible:
         worst = max(r["error_at_deadline_mm"] for r in feasible)
-        claims.append(dict(claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
-                           paper="-", measured=f"worst distance at T {worst:.4f} mm", holds=worst < 0.1, tolerance="worst distance at T < 0.1 mm"))
+        claims.append(
+            dict(
+                claim="Ruckig reaches a stationary goal exactly at T when its limits allow (S-1, S-3)",
+                paper="-",
+                measured=f"worst distance at T {worst:.4f} mm",
+                holds=worst < 0.1,
+                tolerance="worst distance at T < 0.1 mm",
+            )
+        )
     cuts = [r for r in rows if r["task"].startswith("fig5-2to1")]
     poly = [r for r in cuts if r["method"] == "wbc-dmp-polynomial"]
     rk = [r for r in cuts if r["method"] == "ruckig"]
     if poly and rk and all(r.get("converged") in (True, False) for r in poly + rk):
         worst_p = max(abs(r["arrival_error_s"]) if r["converged"] else math.inf for r in poly)
         worst_r = max(r["arrival_error_s"] if r["converged"] else math.inf for r in rk)
-        claims.append(dict(claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
-                           "limits is late on the later ones", paper="-", measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
-                           holds=worst_p <= DT + 1e-9 and worst_r > DT, tolerance="polynomial's worst |error| <= one step (0.01 s) and Ruckig's worst > 0.01 s"))
+        claims.append(
+            dict(
+                claim="2 -> 1 s cuts: the polynomial DMP meets every one; Ruckig with deadline-scaled "
+                "limits is late on the later ones",
+                paper="-",
+                measured=f"worst {worst_p:+.2f} s vs Ruckig {worst_r:+.2f} s",
+                holds=worst_p <= DT + 1e-9 and worst_r > DT,
+                tolerance="polynomial's worst |error| <= one step (0.01 s) and Ruckig's worst > 0.01 s",
+            )
+        )
     jerk: dict[str, dict[str, list[float]]] = {}
     for r in rows:
         if isinstance(r.get("max_jerk"), float) and math.isfinite(r["max_jerk"]):
             f = family_of(r["task"])
             jerk.setdefault(f, {}).setdefault(r["method"], []).append(r["max_jerk"])
-    lower = [f for f, by_m in jerk.items() if "ruckig" in by_m
-             and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")]
+    lower = [
+        f
+        for f, by_m in jerk.items()
+        if "ruckig" in by_m and max(by_m["ruckig"]) < min(min(v) for m, v in by_m.items() if m != "ruckig")
+    ]
     if jerk and all("ruckig" in by_m for by_m in jerk.values()):
-        claims.append(dict(claim="Ruckig's peak jerk is below every DMP's, in every task family", paper="-",
-                           measured=f"{len(lower)} of {len(jerk)} families", holds=len(lower) == len(jerk), tolerance="Ruckig's highest peak below every other method's lowest, in every family"))
+        claims.append(
+            dict(
+                claim="Ruckig's peak jerk is below every DMP's, in every task family",
+                paper="-",
+                measured=f"{len(lower)} of {len(jerk)} families",
+                holds=len(lower) == len(jerk),
+                tolerance="Ruckig's highest peak below every other method's lowest, in every family",
+            )
+        )
     shape = {}
     for name in ("wbc-dmp-polynomial", "ruckig"):
         v = [r["shape_error_mm"] for r in rows if r["method"] == name and isinstance(r.get("shape_error_mm"), float)]
         shape[name] = float(np.mean(v)) if v else math.nan
     if all(math.isfinite(v) for v in shape.values()):
-        claims.append(dict(claim="the DMP keeps the demonstrated shape better than Ruckig (mean over tasks)", paper="-",
-                           measured=f"{shape['wbc-dmp-polynomial']:.1f} mm vs {shape['ruckig']:.1f} mm",
-                           holds=shape["wbc-dmp-polynomial"] < shape["ruckig"], tolerance="the DMP's mean shape error below Ruckig's"))
+        claims.append(
+            dict(
+                claim="the DMP keeps the demonstrated shape better than Ruckig (mean over tasks)",
+                paper="-",
+                measured=f"{shape['wbc-dmp-polynomial']:.1f} mm vs {shape['ruckig']:.1f} mm",
+                holds=shape["wbc-dmp-polynomial"] < shape["ruckig"],
+                tolerance="the DMP's mean shape error below Ruckig's",
+            )
+        )
     return claims

@@ -5,6 +5,7 @@ DMP is given the target's position and velocity each step and uses the estimate 
 feedback (21). The ideal profile (dashed) is the run with the final T_hat and the final target
 position known at t = 0.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,7 +14,7 @@ import numpy as np
 
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import DT, dmp, demo, final_time_to_target, fmt
+from .setup import DT, demo, dmp, final_time_to_target, fmt
 
 HEADER = ["scenario", "target", "seed", "system", "reading", "desired_time", "final_time"]
 SYSTEMS = [("exponential", "literal"), ("exponential", "direct-tau"), ("polynomial", "consistent")]
@@ -33,8 +34,15 @@ def simulate(system, reading, scenario, target, seed, keep=False):
         goal = np.tile(g0, (n, 1))
         run = m.rollout(DT, deadline=scenario, t_end=T_end)
     ft = final_time_to_target(run, goal, x0)
-    row = dict(scenario=scenario.name, target=target, seed=seed, system=system, reading=reading,
-               desired_time=scenario.final, final_time=ft if ft is not None else float("nan"))
+    row = dict(
+        scenario=scenario.name,
+        target=target,
+        seed=seed,
+        system=system,
+        reading=reading,
+        desired_time=scenario.final,
+        final_time=ft if ft is not None else float("nan"),
+    )
     if not keep:
         return row, None, None, None
     k_final = min(int(round(scenario.final / DT)), n - 1)
@@ -48,8 +56,13 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     d = study_dir(out, "scenarios")
     scen = paper_scenarios()
     seeds = [0, 1] if quick else list(range(5))
-    jobs = [(s, r, sc, tg, sd) for (s, r) in SYSTEMS for sc in scen.values()
-            for tg, sds in (("stationary", [0]), ("moving", seeds)) for sd in sds]
+    jobs = [
+        (s, r, sc, tg, sd)
+        for (s, r) in SYSTEMS
+        for sc in scen.values()
+        for tg, sds in (("stationary", [0]), ("moving", seeds))
+        for sd in sds
+    ]
     bar = Progress(len(jobs), "scenarios", progress)
     rows = []
     for s, r, sc, tg, sd in jobs:
@@ -98,12 +111,20 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     files += [d / "fig2_deadlines.png", d / "fig3_phase.png", d / "fig4_trajectories.png"]
 
     def stats(sc, tg, s, r):
-        v = np.array([x["final_time"] for x in rows if x["scenario"] == sc and x["target"] == tg
-                      and x["system"] == s and x["reading"] == r])
+        v = np.array(
+            [
+                x["final_time"]
+                for x in rows
+                if x["scenario"] == sc and x["target"] == tg and x["system"] == s and x["reading"] == r
+            ]
+        )
         return v
 
     paper = {"S-1": (3.6, 3.6), "S-2": (1.5, 1.5), "S-3": (2.98, 3.00), "S-4": (1.5, 1.5)}
-    lines = ["| scenario | desired | paper exp / poly | target | exp literal | exp direct-tau | poly |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scenario | desired | paper exp / poly | target | exp literal | exp direct-tau | poly |",
+        "|---|---|---|---|---|---|---|",
+    ]
     claims = []
     for name, sc in scen.items():
         for tg in ("stationary", "moving"):
@@ -122,24 +143,50 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
             lines.append(f"| {name} | {sc.final} | {pe} / {pp} | {tg} | " + " | ".join(cells) + " |")
         vp = np.concatenate([stats(name, tg, "polynomial", "consistent") for tg in ("stationary", "moving")])
         ve = stats(name, "stationary", "exponential", "literal")
-        claims.append(dict(claim=f"{name}: polynomial final time", paper=f"{paper[name][1]} s",
-                           measured=f"{np.nanmin(vp):.2f}..{np.nanmax(vp):.2f} s over targets/seeds",
-                           holds=bool(np.all(np.abs(vp - sc.final) <= 0.02)), tolerance="|final - desired| <= 0.02 s (two 10 ms steps) on every run: stationary and moving target, every seed"))
-        claims.append(dict(claim=f"{name}: exponential final time (stationary)", paper=f"{paper[name][0]} s",
-                           measured=f"{fmt(float(ve[0]))} s literal", holds=bool(abs(ve[0] - paper[name][0]) <= 0.02), tolerance="|final - paper| <= 0.02 s (two 10 ms steps)"))
-    md = "\n".join(["## scenarios: Figs. 2-4", "",
-                    "Final time against the true target: first t with `|x_g(t) - x(t)| < 0.01 |x_g(t) - x0|`. "
-                    f"Moving target: {len(seeds)} seeds, mean ± std.", "", *lines, "",
-                    "With a stationary goal the polynomial system meets every final deadline within one step; the "
-                    "exponential system's first-order tau law lags (S-2 and S-4 end 0.2-0.3 s late with the literal "
-                    "law, 0.02-0.04 s with tau = u). With the moving target (velocity redrawn in [0, 0.5] m/s per DOF "
-                    "every 10 ms) the polynomial system is 0.04-0.07 s late on the growing deadlines S-1 and S-3: the "
-                    "estimate (22) comes to a stop at the deadline ((T - t) t / T has slope -1 there) while the "
-                    "feedback (21) still assumes the goal's speed, so the DMP overshoots the estimate and settles a "
-                    "little later (see `stability`). The exponential system with the literal law lets tau grow past "
-                    "its target when the goal runs away (the spatial ratio of (11) rises), so its transformation "
-                    "system is too slow to catch a goal moving at ~0.35 m/s: it does not converge within 2 s after "
-                    "the deadline.", "",
-                    "![Fig. 2](scenarios/fig2_deadlines.png)", "", "![Fig. 3](scenarios/fig3_phase.png)", "",
-                    "![Fig. 4](scenarios/fig4_trajectories.png)", ""])
+        claims.append(
+            dict(
+                claim=f"{name}: polynomial final time",
+                paper=f"{paper[name][1]} s",
+                measured=f"{np.nanmin(vp):.2f}..{np.nanmax(vp):.2f} s over targets/seeds",
+                holds=bool(np.all(np.abs(vp - sc.final) <= 0.02)),
+                tolerance="|final - desired| <= 0.02 s (two 10 ms steps) on every run: stationary and moving target, every seed",
+            )
+        )
+        claims.append(
+            dict(
+                claim=f"{name}: exponential final time (stationary)",
+                paper=f"{paper[name][0]} s",
+                measured=f"{fmt(float(ve[0]))} s literal",
+                holds=bool(abs(ve[0] - paper[name][0]) <= 0.02),
+                tolerance="|final - paper| <= 0.02 s (two 10 ms steps)",
+            )
+        )
+    md = "\n".join(
+        [
+            "## scenarios: Figs. 2-4",
+            "",
+            "Final time against the true target: first t with `|x_g(t) - x(t)| < 0.01 |x_g(t) - x0|`. "
+            f"Moving target: {len(seeds)} seeds, mean ± std.",
+            "",
+            *lines,
+            "",
+            "With a stationary goal the polynomial system meets every final deadline within one step; the "
+            "exponential system's first-order tau law lags (S-2 and S-4 end 0.2-0.3 s late with the literal "
+            "law, 0.02-0.04 s with tau = u). With the moving target (velocity redrawn in [0, 0.5] m/s per DOF "
+            "every 10 ms) the polynomial system is 0.04-0.07 s late on the growing deadlines S-1 and S-3: the "
+            "estimate (22) comes to a stop at the deadline ((T - t) t / T has slope -1 there) while the "
+            "feedback (21) still assumes the goal's speed, so the DMP overshoots the estimate and settles a "
+            "little later (see `stability`). The exponential system with the literal law lets tau grow past "
+            "its target when the goal runs away (the spatial ratio of (11) rises), so its transformation "
+            "system is too slow to catch a goal moving at ~0.35 m/s: it does not converge within 2 s after "
+            "the deadline.",
+            "",
+            "![Fig. 2](scenarios/fig2_deadlines.png)",
+            "",
+            "![Fig. 3](scenarios/fig3_phase.png)",
+            "",
+            "![Fig. 4](scenarios/fig4_trajectories.png)",
+            "",
+        ]
+    )
     return StudyResult("scenarios", md, files, claims)

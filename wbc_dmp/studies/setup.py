@@ -1,7 +1,8 @@
 """The simulation setup of section IV-A, shared by the studies, and the readings compared."""
+
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -28,7 +29,7 @@ READING_NOTES = {
     ("exponential", "literal"): "(10)-(14) as printed: first-order tau with k_tau = 1 s^-1",
     ("exponential", "direct-tau"): "tau = u at every step (no first-order lag)",
     ("exponential", "exact"): "beyond the paper: tau = alpha (T_hat - t) / ln(s / s_end), s_end = exp(-alpha), "
-                              "recomputed when T_hat changes",
+    "recomputed when T_hat changes",
     ("polynomial", "consistent"): "(16) with alpha in the denominator: s reaches 0 at T_hat",
     ("polynomial", "literal"): "(16) as printed: tau = 2 alpha (T_hat - t)/s^2",
     ("baseline", "corrected"): "(9) with -k_p: forward simulation every step",
@@ -38,13 +39,13 @@ READING_NOTES = {
 DEFAULT_READING = {"exponential": "literal", "polynomial": "consistent", "baseline": "corrected"}
 
 
-@lru_cache(maxsize=None)
+@cache
 def demo():
     """The 2-DOF rotated sinusoid demonstration, (0, 0) -> (1, 1) in 2 s at dt = 0.01 s."""
     return rotated_sinusoid(2.0, DT)
 
 
-@lru_cache(maxsize=None)
+@cache
 def dmp(system: str, reading: str | None = None) -> Dmp:
     """The DMP learned from :func:`demo` for one (system, reading)."""
     reading = reading or DEFAULT_READING[system]

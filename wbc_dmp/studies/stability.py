@@ -44,6 +44,7 @@ Six parts (``wbc-dmp study stability``):
 Tolerances: ``mu = 0.01`` of the distance from the start to the goal *at t = 0* (the goal moves; a
 tolerance relative to the moving goal's distance would grow with time).
 """
+
 from __future__ import annotations
 
 import math
@@ -88,8 +89,14 @@ TARGETS = ("stationary", "moving", "moving-const")
 LYAP_TAUS = (0.05, 0.5, 1.0, 2.0, 3.6, 40.0)
 LIMIT_TAUS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 3.6, 4.0)
 LIMIT_TAUS_QUICK = (0.5, 1.0, 2.0, 3.0, 4.0)
-TRAJ_CLAIMS = ("s_monotone", "tau_positive_bounded", "phase_contracting_in_s",
-               "contraction_once_s0", "V_decay_once_s0", "incremental_V_decay")
+TRAJ_CLAIMS = (
+    "s_monotone",
+    "tau_positive_bounded",
+    "phase_contracting_in_s",
+    "contraction_once_s0",
+    "V_decay_once_s0",
+    "incremental_V_decay",
+)
 
 
 def damping(K: float) -> float:
@@ -106,16 +113,27 @@ def lyapunov_table(Ks=(K_SIM, K_UR5), taus=LYAP_TAUS) -> list[dict]:
         for tau in taus:
             r = check_lyapunov(K, D, tau)
             eigA = np.sort_complex(r.A_eigs)
-            rows.append(dict(
-                K=K, D=D, tau_s=tau, P11=r.P_paper[0, 0], P12=r.P_paper[0, 1], P22=r.P_paper[1, 1],
-                rel_residual=r.rel_residual, rel_diff_lyap=r.rel_diff_P,
-                P_eig_min=float(r.P_paper_eigs.min()), P_eig_max=float(r.P_paper_eigs.max()),
-                A_eig_re=float(eigA.real.max()), A_eig_im=float(np.abs(eigA.imag).max()),
-                decay_rate_bound=r.decay_rate,
-                # V = z^T P z of (20) really decays like exp(2 Re(lambda) t) (critically damped: t^2 factor)
-                decay_rate_true=float(-2.0 * eigA.real.max()),
-                holds=r.holds, reason=r.reason,
-            ))
+            rows.append(
+                dict(
+                    K=K,
+                    D=D,
+                    tau_s=tau,
+                    P11=r.P_paper[0, 0],
+                    P12=r.P_paper[0, 1],
+                    P22=r.P_paper[1, 1],
+                    rel_residual=r.rel_residual,
+                    rel_diff_lyap=r.rel_diff_P,
+                    P_eig_min=float(r.P_paper_eigs.min()),
+                    P_eig_max=float(r.P_paper_eigs.max()),
+                    A_eig_re=float(eigA.real.max()),
+                    A_eig_im=float(np.abs(eigA.imag).max()),
+                    decay_rate_bound=r.decay_rate,
+                    # V = z^T P z of (20) really decays like exp(2 Re(lambda) t) (critically damped: t^2 factor)
+                    decay_rate_true=float(-2.0 * eigA.real.max()),
+                    holds=r.holds,
+                    reason=r.reason,
+                )
+            )
     return rows
 
 
@@ -156,8 +174,9 @@ def used_goal_velocity(vel, n_rows: int):
     return np.vstack([vel[:1], vel[: n_rows - 1]])
 
 
-def check_rollout(system: str, scen, target: str, seed: int = 0, incremental: bool = True,
-                  rollout_override=None) -> dict:
+def check_rollout(
+    system: str, scen, target: str, seed: int = 0, incremental: bool = True, rollout_override=None
+) -> dict:
     """All III-C claims on one real rollout; returns a dict of claim -> (holds, value, detail) and arrays.
 
     Parameters
@@ -187,16 +206,26 @@ def check_rollout(system: str, scen, target: str, seed: int = 0, incremental: bo
         r = rollout_override(r)
     N = len(r.t)
     gd = used_goal_velocity(vel, N)
-    res = dict(system=system, scenario=scen.name, target=target, seed=seed if vel is not None else "",
-               deadline=scen.final, rollout=r, K=K, D=D)
+    res = dict(
+        system=system,
+        scenario=scen.name,
+        target=target,
+        seed=seed if vel is not None else "",
+        deadline=scen.final,
+        rollout=r,
+        K=K,
+        D=D,
+    )
     out = {}
     ph = check_phase(r.t, r.s)
     out["s_monotone"] = (ph.holds, ph.max_increase, ph.reason or f"s in [{ph.s_min:.3g}, {ph.s_max:.3g}]")
     tau_upper = m.config.tau_max_ratio * m.tau_demo
     tc = check_tau(r.tau, tau_upper=tau_upper)
-    out["tau_positive_bounded"] = (tc.holds, tc.tau_min,
-                                   tc.reason or f"tau in [{tc.tau_min:.3f}, {tc.tau_max:.3f}] s "
-                                                f"(bound {tau_upper:g} s)")
+    out["tau_positive_bounded"] = (
+        tc.holds,
+        tc.tau_min,
+        tc.reason or f"tau in [{tc.tau_min:.3f}, {tc.tau_max:.3f}] s (bound {tau_upper:g} s)",
+    )
     res["tau_range"] = (tc.tau_min, tc.tau_max)
     above = r.s > m.config.delta
     if above.any():
@@ -204,12 +233,13 @@ def check_rollout(system: str, scen, target: str, seed: int = 0, incremental: bo
         pj_max = float(np.max(pj))
     else:
         pj_max = float("nan")
-    out["phase_contracting_in_s"] = (bool(pj_max < 0), pj_max,
-                                     f"max d(sdot)/ds over s > delta = {pj_max:.4g} 1/s")
+    out["phase_contracting_in_s"] = (bool(pj_max < 0), pj_max, f"max d(sdot)/ds over s > delta = {pj_max:.4g} 1/s")
     cc = check_contraction(r.t, r.s, r.tau, K, D, s_eps=S_EPS)
-    out["contraction_once_s0"] = (cc.holds, cc.max_eig,
-                                  cc.reason or f"max eig sym(Theta J Theta^-1) = {cc.max_eig:.4g} 1/s "
-                                               f"over {cc.n_checked} samples")
+    out["contraction_once_s0"] = (
+        cc.holds,
+        cc.max_eig,
+        cc.reason or f"max eig sym(Theta J Theta^-1) = {cc.max_eig:.4g} 1/s over {cc.n_checked} samples",
+    )
     dc = check_lyapunov_decay(r.t, r.s, r.tau, r.x, r.v, r.goal, K, D, s_eps=S_EPS, goal_dot=gd)
     res["decay"] = dc
     k0 = dc.start_index
@@ -221,10 +251,12 @@ def check_rollout(system: str, scen, target: str, seed: int = 0, incremental: bo
         res["err_max_after"] = float(err.max())
         res["err_tail"] = float(np.linalg.norm(goal[:N] - r.x, axis=1)[r.t >= r.t[-1] - 1.0].max())
     else:
-        res.update(V_t0=np.nan, V_max_after=np.nan, V_end=np.nan, t0=np.nan, err_max_after=np.nan,
-                   err_tail=np.nan)
-    out["V_decay_once_s0"] = (dc.holds, dc.V_final_ratio,
-                              dc.reason or f"V(end)/V(t0) = {dc.V_final_ratio:.3g}, t0 = {dc.t_start:.2f} s")
+        res.update(V_t0=np.nan, V_max_after=np.nan, V_end=np.nan, t0=np.nan, err_max_after=np.nan, err_tail=np.nan)
+    out["V_decay_once_s0"] = (
+        dc.holds,
+        dc.V_final_ratio,
+        dc.reason or f"V(end)/V(t0) = {dc.V_final_ratio:.3g}, t0 = {dc.t_start:.2f} s",
+    )
     if incremental:
         kw2 = dict(kw, x0=x0 + X0_SHIFT)
         r2 = m.rollout(DT, **kw2)
@@ -234,11 +266,15 @@ def check_rollout(system: str, scen, target: str, seed: int = 0, incremental: bo
         s_both = np.maximum(r.s[:n2], r2.s[:n2])
         ic = check_lyapunov_decay(r.t[:n2], s_both, r.tau[:n2], dx, dv, np.zeros_like(dx), K, D, s_eps=S_EPS)
         res["incremental"] = ic
-        res["dtau_after"] = (float(np.max(np.abs(r.tau[:n2] - r2.tau[:n2])[ic.start_index:]))
-                             if ic.start_index is not None else np.nan)
-        out["incremental_V_decay"] = (ic.holds, ic.V_final_ratio,
-                                      ic.reason or f"dV(end)/dV(t0) = {ic.V_final_ratio:.3g} "
-                                                   f"(max |tau1 - tau2| after t0 {res['dtau_after']:.2g} s)")
+        res["dtau_after"] = (
+            float(np.max(np.abs(r.tau[:n2] - r2.tau[:n2])[ic.start_index :])) if ic.start_index is not None else np.nan
+        )
+        out["incremental_V_decay"] = (
+            ic.holds,
+            ic.V_final_ratio,
+            ic.reason
+            or f"dV(end)/dV(t0) = {ic.V_final_ratio:.3g} (max |tau1 - tau2| after t0 {res['dtau_after']:.2g} s)",
+        )
     res["claims"] = out
     return res
 
@@ -267,14 +303,21 @@ def speed_limit_table(taus=LIMIT_TAUS, K: float = K_SIM) -> list[dict]:
         per_no = abs(float(steady_state_tracking_error(K, D, tau, 1.0, "none")))
         per_pr = abs(float(sampled_steady_error(K, D, tau, 1.0, "printed")))
         per_co = abs(float(sampled_steady_error(K, D, tau, 1.0, "consistent")))
-        rows.append(dict(
-            tau=tau, K=K, D=D, mu_distance=mu_d,
-            printed_analytic=pr.speed_limit_analytic, printed_simulated=pr.speed_limit_simulated,
-            printed_sampled=mu_d / per_pr if per_pr > 0 else math.inf,
-            consistent_analytic=co.speed_limit_analytic,
-            consistent_sampled=mu_d / per_co, consistent_transient=co.transient_speed_limit,
-            none_analytic=mu_d / per_no,
-        ))
+        rows.append(
+            dict(
+                tau=tau,
+                K=K,
+                D=D,
+                mu_distance=mu_d,
+                printed_analytic=pr.speed_limit_analytic,
+                printed_simulated=pr.speed_limit_simulated,
+                printed_sampled=mu_d / per_pr if per_pr > 0 else math.inf,
+                consistent_analytic=co.speed_limit_analytic,
+                consistent_sampled=mu_d / per_co,
+                consistent_transient=co.transient_speed_limit,
+                none_analytic=mu_d / per_no,
+            )
+        )
     return rows
 
 
@@ -297,8 +340,9 @@ def fitted(system: str, goal_feedback: str) -> Dmp:
     return _FITTED[key]
 
 
-def speed_rollout(system: str, T_hat: float, speed: float, goal_feedback: str = "printed",
-                  direction=(1.0, 1.0)) -> dict:
+def speed_rollout(
+    system: str, T_hat: float, speed: float, goal_feedback: str = "printed", direction=(1.0, 1.0)
+) -> dict:
     """One real rollout with the goal moving at constant ``speed`` [m/s] along ``direction``.
 
     Returns the steady error (max over the last second, against the current goal), the worst error
@@ -327,14 +371,24 @@ def speed_rollout(system: str, T_hat: float, speed: float, goal_feedback: str = 
     lim = mu_d / per_a if per_a > 0 else math.inf
     per_s = abs(float(sampled_steady_error(K, D, tau_s, 1.0, reading)))
     return dict(
-        system=system, T_hat=T_hat, goal_feedback=goal_feedback, reading=reading, speed=speed,
-        tau=tau_s, tau_tail=(float(r.tau[tail].min()), float(r.tau[tail].max())),
-        mu_distance=mu_d, limit_analytic=lim, limit_sampled=mu_d / per_s if per_s > 0 else math.inf,
-        steady_error=float(err[tail].max()), error_after_deadline=float(err[after].max()),
+        system=system,
+        T_hat=T_hat,
+        goal_feedback=goal_feedback,
+        reading=reading,
+        speed=speed,
+        tau=tau_s,
+        tau_tail=(float(r.tau[tail].min()), float(r.tau[tail].max())),
+        mu_distance=mu_d,
+        limit_analytic=lim,
+        limit_sampled=mu_d / per_s if per_s > 0 else math.inf,
+        steady_error=float(err[tail].max()),
+        error_after_deadline=float(err[after].max()),
         predicted_analytic=per_a * speed,
         predicted_sampled=per_s * speed,
-        within=bool(err[tail].max() < mu_d), within_from_deadline=bool(err[after].max() < mu_d),
-        rollout=r, goal=goal,
+        within=bool(err[tail].max() < mu_d),
+        within_from_deadline=bool(err[after].max() < mu_d),
+        rollout=r,
+        goal=goal,
     )
 
 
@@ -397,8 +451,13 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     d = study_dir(out, NAME)
     scen = paper_scenarios()
     seeds = [0] if quick else [0, 1]
-    jobs = [(sy, sc, tg, sd) for sy in SYSTEMS for sc in scen.values() for tg in TARGETS
-            for sd in ([0] if tg == "stationary" else seeds)]
+    jobs = [
+        (sy, sc, tg, sd)
+        for sy in SYSTEMS
+        for sc in scen.values()
+        for tg in TARGETS
+        for sd in ([0] if tg == "stationary" else seeds)
+    ]
     bar = Progress(len(jobs) + n_speed_rollouts(quick), "stability", progress)
 
     # part 1
@@ -418,25 +477,36 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         for name in TRAJ_CLAIMS:
             if name in c["claims"]:
                 h, v, det = c["claims"][name]
-                rows.append(["trajectory", c["scenario"], c["target"], c["seed"], c["system"], name,
-                             bool(h), float(v), det])
+                rows.append(
+                    ["trajectory", c["scenario"], c["target"], c["seed"], c["system"], name, bool(h), float(v), det]
+                )
     for r in speed_runs:
         if r["kind"] == "paper-speed":
             expect = r["speed"] < r["limit_sampled"]
-            name = (f"{r['reading']} reading at the paper's top speed: "
-                    f"{'within' if expect else 'not within'} mu (steady)")
+            name = (
+                f"{r['reading']} reading at the paper's top speed: {'within' if expect else 'not within'} mu (steady)"
+            )
         else:
             below = r["factor"] < 1.0
-            name = (f"{r['factor']:.2f} x {r['kind']} printed limit: "
-                    f"{'within' if below else 'not within'} mu (steady)")
+            name = f"{r['factor']:.2f} x {r['kind']} printed limit: {'within' if below else 'not within'} mu (steady)"
             expect = below
         holds = r["within"] == expect
-        rows.append(["speed-limit", f"T_hat={r['T_hat']:g}s", f"constant {r['speed']:.4g} m/s", "",
-                     r["system"], name, bool(holds), r["steady_error"] / r["mu_distance"],
-                     f"tau = {r['tau']:.3f} s; steady |g - x| / (mu |g0 - x0|) = "
-                     f"{r['steady_error'] / r['mu_distance']:.3f} (predicted {r['predicted_analytic'] / r['mu_distance']:.3f} "
-                     f"continuous, {r['predicted_sampled'] / r['mu_distance']:.3f} sampled); "
-                     f"from the deadline on {r['error_after_deadline'] / r['mu_distance']:.3f}"])
+        rows.append(
+            [
+                "speed-limit",
+                f"T_hat={r['T_hat']:g}s",
+                f"constant {r['speed']:.4g} m/s",
+                "",
+                r["system"],
+                name,
+                bool(holds),
+                r["steady_error"] / r["mu_distance"],
+                f"tau = {r['tau']:.3f} s; steady |g - x| / (mu |g0 - x0|) = "
+                f"{r['steady_error'] / r['mu_distance']:.3f} (predicted {r['predicted_analytic'] / r['mu_distance']:.3f} "
+                f"continuous, {r['predicted_sampled'] / r['mu_distance']:.3f} sampled); "
+                f"from the deadline on {r['error_after_deadline'] / r['mu_distance']:.3f}",
+            ]
+        )
     files = [write_csv(d / "results.csv", HEADER, rows)]
     files.append(write_csv(d / "lyapunov.csv", list(lyap[0])[:-1], [[r[k] for k in list(lyap[0])[:-1]] for r in lyap]))
     files.append(write_csv(d / "speed_limits.csv", list(limits[0]), [[r[k] for k in limits[0]] for r in limits]))
@@ -455,16 +525,35 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
                 continue
             dc = c["decay"]
             t = c["rollout"].t
-            a.semilogy(t, np.where(dc.V > 1e-20, dc.V, np.nan), styles[c["target"]], color=colors[c["system"]],
-                       lw=1.0, label=f"{c['system'][:4]}, {c['target']}")
+            a.semilogy(
+                t,
+                np.where(dc.V > 1e-20, dc.V, np.nan),
+                styles[c["target"]],
+                color=colors[c["system"]],
+                lw=1.0,
+                label=f"{c['system'][:4]}, {c['target']}",
+            )
             if c["target"] == "stationary" and dc.start_index is not None:
                 a.axvline(dc.t_start, color=colors[c["system"]], lw=0.6, alpha=0.5)
             if c["target"] == "moving" and "incremental" in c:
                 ic = c["incremental"]
-                b.semilogy(t[: ic.V.size], np.where(ic.V > 1e-20, ic.V, np.nan), "-", color=colors[c["system"]],
-                           lw=1.0, label=f"{c['system']}: dV")
-                b.semilogy(t[: ic.V.size], np.where(ic.V_bound > 1e-20, ic.V_bound, np.nan), "--",
-                           color=colors[c["system"]], lw=0.7, alpha=0.7, label=f"{c['system']}: bound")
+                b.semilogy(
+                    t[: ic.V.size],
+                    np.where(ic.V > 1e-20, ic.V, np.nan),
+                    "-",
+                    color=colors[c["system"]],
+                    lw=1.0,
+                    label=f"{c['system']}: dV",
+                )
+                b.semilogy(
+                    t[: ic.V.size],
+                    np.where(ic.V_bound > 1e-20, ic.V_bound, np.nan),
+                    "--",
+                    color=colors[c["system"]],
+                    lw=0.7,
+                    alpha=0.7,
+                    label=f"{c['system']}: bound",
+                )
                 if ic.start_index is not None:
                     b.axvline(ic.t_start, color=colors[c["system"]], lw=0.6, alpha=0.5)
         a.set_title(f"{name}: V = z^T P z, z = [x - x_g, v - tau xdot_g]", fontsize=8)
@@ -491,8 +580,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     mu_d = limits[0]["mu_distance"]
     D = damping(K_SIM)
     a.semilogy(tau_fine, mu_d * K_SIM / (D * np.abs(tau_fine - 1.0)), "k", label="printed (21), continuous")
-    a.semilogy(tau_fine, mu_d / np.abs(D * (tau_fine - 1.0) / K_SIM + DT / 2), "k--",
-               label="printed, goal held over dt")
+    a.semilogy(
+        tau_fine, mu_d / np.abs(D * (tau_fine - 1.0) / K_SIM + DT / 2), "k--", label="printed, goal held over dt"
+    )
     a.axhline(mu_d / (DT / 2), color="g", ls="--", label="consistent, goal held over dt")
     a.semilogy(tau_fine, mu_d * math.e * math.sqrt(K_SIM) / tau_fine, "g:", label="consistent, transient peak")
     a.axhline(0.5 * math.sqrt(2.0), color="orange", lw=1.0, label="paper: up to 0.5 m/s per DOF")
@@ -515,8 +605,13 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
             continue
         col = {0.5: "tab:purple", 2.0: "tab:blue", 3.0: "tab:cyan"}.get(round(r["tau"], 1), "tab:red")
         mk = "s" if r["system"] == "exponential" else ("^" if r["kind"] == "sampled" else "o")
-        b.plot([r["speed"] / r["limit_analytic"]], [r["steady_error"] / r["mu_distance"]], mk, color=col,
-               label=f"{r['system'][:4]} tau={r['tau']:.2f} ({r['kind']})")
+        b.plot(
+            [r["speed"] / r["limit_analytic"]],
+            [r["steady_error"] / r["mu_distance"]],
+            mk,
+            color=col,
+            label=f"{r['system'][:4]} tau={r['tau']:.2f} ({r['kind']})",
+        )
     xs = np.array([0.85, 1.3])
     b.plot(xs, xs, "k", lw=0.8, label="continuous prediction")
     for tau_c, col in ((0.5, "tab:purple"), (2.0, "tab:blue"), (3.0, "tab:cyan")):
@@ -539,35 +634,56 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     # part 1
     worst_res = max(r["rel_residual"] for r in lyap)
     worst_diff = max(r["rel_diff_lyap"] for r in lyap)
-    claims.append(dict(claim="printed P solves P A + A^T P = -I/tau_s for (20), K = 1000 and 800",
-                       paper="Q = I/tau_s", measured=f"max rel. residual {worst_res:.1e}, |P - lyap|/|lyap| <= {worst_diff:.1e}",
-                       holds=all(r["holds"] for r in lyap) and worst_res < 1e-12, tolerance="relative residual < 1e-12 and P equal to control.lyap for every K, tau_s"))
-    md += ["### 1. The printed P against `control.lyap` (D = 2 sqrt(K))", "",
-           "`control.lyap(A.T, I/tau_s)` solves `P A + A^T P + I/tau_s = 0`. P does not depend on tau_s "
-           "(so dP/dt = 0 when tau varies). The certificate guarantees V(t) <= V(t0) exp(-rate t), "
-           "rate = lambda_min(Q)/lambda_max(P) = 1/(tau_s lambda_max(P)); the true decay rate of V along (20) "
-           "is 2 sqrt(K)/tau_s (double eigenvalue -sqrt(K)/tau_s, critically damped).", "",
-           "| K | tau_s (s) | P11 | P12 | P22 | rel. residual | vs lyap | eig P | eig A (1/s) | rate bound (1/s) | true rate (1/s) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    claims.append(
+        dict(
+            claim="printed P solves P A + A^T P = -I/tau_s for (20), K = 1000 and 800",
+            paper="Q = I/tau_s",
+            measured=f"max rel. residual {worst_res:.1e}, |P - lyap|/|lyap| <= {worst_diff:.1e}",
+            holds=all(r["holds"] for r in lyap) and worst_res < 1e-12,
+            tolerance="relative residual < 1e-12 and P equal to control.lyap for every K, tau_s",
+        )
+    )
+    md += [
+        "### 1. The printed P against `control.lyap` (D = 2 sqrt(K))",
+        "",
+        "`control.lyap(A.T, I/tau_s)` solves `P A + A^T P + I/tau_s = 0`. P does not depend on tau_s "
+        "(so dP/dt = 0 when tau varies). The certificate guarantees V(t) <= V(t0) exp(-rate t), "
+        "rate = lambda_min(Q)/lambda_max(P) = 1/(tau_s lambda_max(P)); the true decay rate of V along (20) "
+        "is 2 sqrt(K)/tau_s (double eigenvalue -sqrt(K)/tau_s, critically damped).",
+        "",
+        "| K | tau_s (s) | P11 | P12 | P22 | rel. residual | vs lyap | eig P | eig A (1/s) | rate bound (1/s) | true rate (1/s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in lyap:
-        md.append(f"| {r['K']:g} | {r['tau_s']:g} | {r['P11']:.6g} | {r['P12']:.3g} | {r['P22']:.6g} | "
-                  f"{r['rel_residual']:.1e} | {r['rel_diff_lyap']:.1e} | {r['P_eig_min']:.4g}, {r['P_eig_max']:.4g} | "
-                  f"{r['A_eig_re']:.4g} ± {r['A_eig_im']:.2g}j | {r['decay_rate_bound']:.4g} | {r['decay_rate_true']:.4g} |")
+        md.append(
+            f"| {r['K']:g} | {r['tau_s']:g} | {r['P11']:.6g} | {r['P12']:.3g} | {r['P22']:.6g} | "
+            f"{r['rel_residual']:.1e} | {r['rel_diff_lyap']:.1e} | {r['P_eig_min']:.4g}, {r['P_eig_max']:.4g} | "
+            f"{r['A_eig_re']:.4g} ± {r['A_eig_im']:.2g}j | {r['decay_rate_bound']:.4g} | {r['decay_rate_true']:.4g} |"
+        )
     ratio = lyap[0]["decay_rate_true"] / lyap[0]["decay_rate_bound"]
-    md += ["", f"The certificate is valid but conservative: for K = 1000 the guaranteed rate is {ratio:.0f} times "
-           f"slower than the actual one (lambda_max(P) = {lyap[0]['P_eig_max']:.3f} ~ K/(2D)).", ""]
+    md += [
+        "",
+        f"The certificate is valid but conservative: for K = 1000 the guaranteed rate is {ratio:.0f} times "
+        f"slower than the actual one (lambda_max(P) = {lyap[0]['P_eig_max']:.3f} ~ K/(2D)).",
+        "",
+    ]
 
     # part 2
-    md += ["### 2. The claims of III-C on real DMP rollouts", "",
-           "Section IV-A DMPs (exponential: adaptive law (10)-(14), literal; polynomial: (16) consistent). "
-           f"Checks from s <= {S_EPS:g} on (t0). `moving` = the paper's target (velocity redrawn in [0, 0.5] m/s per DOF "
-           "every step), `moving-const` = a seeded constant velocity in [0, 0.5]^2 m/s. V uses the goal the DMP uses "
-           "(estimate (22), clamped at T_hat, so after t0 it is the measured goal) and w = v - tau xdot_g with the "
-           f"velocity fed in that step. Seeds per moving target: {len(seeds)}; a cell gives the share that holds and the "
-           "worst value.", "",
-           "| scenario | target | system | s monotone | tau range (s) | max d(sdot)/ds, s > delta (1/s) | "
-           "contraction once s ~ 0: max eig (1/s) | V decays once s ~ 0: V(end)/V(t0) | max V after t0 / V(t0) | "
-           "two starts: dV(end)/dV(t0) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    md += [
+        "### 2. The claims of III-C on real DMP rollouts",
+        "",
+        "Section IV-A DMPs (exponential: adaptive law (10)-(14), literal; polynomial: (16) consistent). "
+        f"Checks from s <= {S_EPS:g} on (t0). `moving` = the paper's target (velocity redrawn in [0, 0.5] m/s per DOF "
+        "every step), `moving-const` = a seeded constant velocity in [0, 0.5]^2 m/s. V uses the goal the DMP uses "
+        "(estimate (22), clamped at T_hat, so after t0 it is the measured goal) and w = v - tau xdot_g with the "
+        f"velocity fed in that step. Seeds per moving target: {len(seeds)}; a cell gives the share that holds and the "
+        "worst value.",
+        "",
+        "| scenario | target | system | s monotone | tau range (s) | max d(sdot)/ds, s > delta (1/s) | "
+        "contraction once s ~ 0: max eig (1/s) | V decays once s ~ 0: V(end)/V(t0) | max V after t0 / V(t0) | "
+        "two starts: dV(end)/dV(t0) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
 
     def agg(group, name, worst=max):
         vals = [c["claims"][name] for c in group if name in c["claims"]]
@@ -590,43 +706,88 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
         v_cell, _ = agg(g, "V_decay_once_s0")
         vmax = max(c["V_max_after"] / c["V_t0"] for c in g)
         i_cell, _ = agg(g, "incremental_V_decay")
-        md.append(f"| {sc} | {tg} | {sy} | {s_cell} | {'' if t_ok else '**no** '}{tmin:.3f} .. {tmax:.3f} | "
-                  f"{pj:+.4g} | {c_cell} | {v_cell} | {vmax:.3g} | {i_cell} |")
+        md.append(
+            f"| {sc} | {tg} | {sy} | {s_cell} | {'' if t_ok else '**no** '}{tmin:.3f} .. {tmax:.3f} | "
+            f"{pj:+.4g} | {c_cell} | {v_cell} | {vmax:.3g} | {i_cell} |"
+        )
 
     def all_hold(name, pred):
         sel = [c["claims"][name] for c in checks if pred(c) and name in c["claims"]]
         return sum(1 for h, _, _ in sel if h), len(sel), sel
 
     ok, n, _ = all_hold("s_monotone", lambda c: True)
-    claims.append(dict(claim="s monotone decreasing in [0, 1] (real rollouts)", paper="monotone, -> 0",
-                       measured=f"{ok}/{n} rollouts", holds=ok == n, tolerance="every rollout"))
+    claims.append(
+        dict(
+            claim="s monotone decreasing in [0, 1] (real rollouts)",
+            paper="monotone, -> 0",
+            measured=f"{ok}/{n} rollouts",
+            holds=ok == n,
+            tolerance="every rollout",
+        )
+    )
     ok, n, _ = all_hold("tau_positive_bounded", lambda c: True)
     tmin = min(c["tau_range"][0] for c in checks)
     tmax = max(c["tau_range"][1] for c in checks)
-    claims.append(dict(claim="tau > 0 and bounded (real rollouts)", paper="tau > 0, bounded for all t",
-                       measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s", holds=ok == n, tolerance="every rollout: 0 < tau < infinity"))
+    claims.append(
+        dict(
+            claim="tau > 0 and bounded (real rollouts)",
+            paper="tau > 0, bounded for all t",
+            measured=f"{ok}/{n}; tau in [{tmin:.3f}, {tmax:.3f}] s",
+            holds=ok == n,
+            tolerance="every rollout: 0 < tau < infinity",
+        )
+    )
     pj_poly = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "polynomial")
     pj_exp = max(c["claims"]["phase_contracting_in_s"][1] for c in checks if c["system"] == "exponential")
     tau_sw = min(c["tau_range"][0] for c in checks if c["system"] == "polynomial")
-    sup_poly = 1.0 / (BASE.alpha * tau_sw * BASE.delta ** 2)
-    claims.append(dict(claim="polynomial phase (15) contracting in s above delta", paper="entire DMP globally contracting",
-                       measured=f"d(sdot)/ds up to {pj_poly:+.4g} 1/s on the samples, sup 1/(alpha tau delta^2) = "
-                                f"{sup_poly:.4g} 1/s (exponential: {pj_exp:+.3g} 1/s)",
-                       holds=pj_poly < 0, tolerance="d(sdot)/ds < 0 on every sample above delta"))
+    sup_poly = 1.0 / (BASE.alpha * tau_sw * BASE.delta**2)
+    claims.append(
+        dict(
+            claim="polynomial phase (15) contracting in s above delta",
+            paper="entire DMP globally contracting",
+            measured=f"d(sdot)/ds up to {pj_poly:+.4g} 1/s on the samples, sup 1/(alpha tau delta^2) = "
+            f"{sup_poly:.4g} 1/s (exponential: {pj_exp:+.3g} 1/s)",
+            holds=pj_poly < 0,
+            tolerance="d(sdot)/ds < 0 on every sample above delta",
+        )
+    )
     ok, n, sel = all_hold("contraction_once_s0", lambda c: True)
     worst = max(v for _, v, _ in sel)
-    claims.append(dict(claim="sym(Theta J Theta^-1) negative definite once s ~ 0 (real rollouts)",
-                       paper="contracting in metric P", measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s", holds=ok == n, tolerance="largest eigenvalue < 0 on every rollout"))
-    for tg, paper in (("stationary", "V decays (e, v -> 0)"), ("moving-const", "converges to the moving goal"),
-                      ("moving", "converges to the moving goal")):
+    claims.append(
+        dict(
+            claim="sym(Theta J Theta^-1) negative definite once s ~ 0 (real rollouts)",
+            paper="contracting in metric P",
+            measured=f"{ok}/{n}; max eigenvalue {worst:.4g} 1/s",
+            holds=ok == n,
+            tolerance="largest eigenvalue < 0 on every rollout",
+        )
+    )
+    for tg, paper in (
+        ("stationary", "V decays (e, v -> 0)"),
+        ("moving-const", "converges to the moving goal"),
+        ("moving", "converges to the moving goal"),
+    ):
         ok, n, sel = all_hold("V_decay_once_s0", lambda c, tg=tg: c["target"] == tg)
         worst = max(v for _, v, _ in sel)
-        claims.append(dict(claim=f"V = z^T P z decays once s ~ 0, {tg} target (real rollouts)", paper=paper,
-                           measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}", holds=ok == n, tolerance="V(end) < V(t0) and no increase after t0, every rollout"))
+        claims.append(
+            dict(
+                claim=f"V = z^T P z decays once s ~ 0, {tg} target (real rollouts)",
+                paper=paper,
+                measured=f"{ok}/{n}; worst V(end)/V(t0) {worst:.3g}",
+                holds=ok == n,
+                tolerance="V(end) < V(t0) and no increase after t0, every rollout",
+            )
+        )
     ok, n, sel = all_hold("incremental_V_decay", lambda c: True)
-    claims.append(dict(claim="incremental contraction: two starts converge once s ~ 0 (real rollouts)",
-                       paper="globally contracting", measured=f"{ok}/{n}; worst dV(end)/dV(t0) "
-                       f"{max(v for _, v, _ in sel):.3g}", holds=ok == n, tolerance="dV(end) < dV(t0), every rollout"))
+    claims.append(
+        dict(
+            claim="incremental contraction: two starts converge once s ~ 0 (real rollouts)",
+            paper="globally contracting",
+            measured=f"{ok}/{n}; worst dV(end)/dV(t0) {max(v for _, v, _ in sel):.3g}",
+            holds=ok == n,
+            tolerance="dV(end) < dV(t0), every rollout",
+        )
+    )
 
     mov = [c for c in checks if c["target"] == "moving"]
     n_inc = sum(1 for c in mov if "V increases" in c["claims"]["V_decay_once_s0"][2])
@@ -637,115 +798,200 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     P00 = paper_P(K_SIM, damping(K_SIM))[0, 0]
     pred_floor = [P00 * (v * DT / 2) ** 2 for v in gd_const]
     mu_d = MU * float(np.linalg.norm(demo()[1][-1] - demo()[1][0]))
-    md += ["",
-           "Findings:", "",
-           "* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
-           "[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
-           f"* (b') The polynomial phase is **not** contracting in s above delta: d(sdot)/ds = +1/(alpha tau s^2) "
-           f"> 0: up to {pj_poly:+.4g} 1/s on the 10 ms samples, {sup_poly:.4g} 1/s as s -> delta+ "
-           "(two phases drift apart: s1^2 - s2^2 is constant in phase time). "
-           "Convergence still follows because (16) drives s to delta in finite time (the deadline), after which the "
-           "exponential tail (2) is contracting; \"globally contracting\" holds for the exponential system and for "
-           "the polynomial system only from s <= delta on.",
-           "* (d) stationary target: V decays on every rollout, within the certificate's bound "
-           "V(t0) exp(-int dt/(tau lambda_max P)).",
-           f"* (d) `moving` (the paper's target): V does **not** decay on any rollout ({n_inc}/{len(mov)} increase "
-           f"at some step after t0; max V after t0 up to {max(c['V_max_after'] / c['V_t0'] for c in mov):.2g} V(t0)). Cause: with w = v - tau xdot_g the consistent "
-           "(21) gives tau w' = -K e - D w - tau^2 xddot_g - tau taudot xdot_g; the proof of (20) assumes a goal "
-           "without acceleration, while this target's velocity is redrawn every 10 ms (|delta xdot_g| up to 0.5 m/s "
-           "per step), so every step kicks w by tau delta xdot_g. V stays bounded (input-to-state stable): worst "
-           f"|x_g - x| after t0 = {max(c['err_max_after'] for c in mov) * 1000:.1f} mm, over the last second "
-           f"{max(c['err_tail'] for c in mov) * 1000:.1f} mm (mu |g0 - x0| = {mu_d * 1000:.1f} mm).",
-           f"* (d) `moving-const` (zero goal acceleration): V decays on every rollout. Polynomial system: to a floor "
-           f"of {min(floor):.3g}..{max(floor):.3g} m^2 = P11 (|c| dt/2)^2 ({min(pred_floor):.3g}..{max(pred_floor):.3g} "
-           "predicted): the DMP holds the measured goal over each step, half a sample of goal motion. Over a longer "
-           "horizon this floor would cross the exponential bound. Exponential system: the floor is higher while tau "
-           "still relaxes to T_hat (k_tau = 1 1/s), through the -tau taudot xdot_g term.",
-           "* (e) The two-start difference contracts on every rollout, moving targets included (the goal input "
-           "cancels): the contraction claim itself holds on the real system; only V measured against an "
-           "accelerating goal does not decay.", "",
-           "![V along trajectories](stability/fig_V.png)", ""]
+    md += [
+        "",
+        "Findings:",
+        "",
+        "* (a), (b), (c) hold on every rollout. (c) is the same inequality as part 1: the Jacobian of (19) in "
+        "[e, v] is A(tau) whatever s, f and the goal; it only needs tau > 0.",
+        f"* (b') The polynomial phase is **not** contracting in s above delta: d(sdot)/ds = +1/(alpha tau s^2) "
+        f"> 0: up to {pj_poly:+.4g} 1/s on the 10 ms samples, {sup_poly:.4g} 1/s as s -> delta+ "
+        "(two phases drift apart: s1^2 - s2^2 is constant in phase time). "
+        "Convergence still follows because (16) drives s to delta in finite time (the deadline), after which the "
+        'exponential tail (2) is contracting; "globally contracting" holds for the exponential system and for '
+        "the polynomial system only from s <= delta on.",
+        "* (d) stationary target: V decays on every rollout, within the certificate's bound "
+        "V(t0) exp(-int dt/(tau lambda_max P)).",
+        f"* (d) `moving` (the paper's target): V does **not** decay on any rollout ({n_inc}/{len(mov)} increase "
+        f"at some step after t0; max V after t0 up to {max(c['V_max_after'] / c['V_t0'] for c in mov):.2g} V(t0)). Cause: with w = v - tau xdot_g the consistent "
+        "(21) gives tau w' = -K e - D w - tau^2 xddot_g - tau taudot xdot_g; the proof of (20) assumes a goal "
+        "without acceleration, while this target's velocity is redrawn every 10 ms (|delta xdot_g| up to 0.5 m/s "
+        "per step), so every step kicks w by tau delta xdot_g. V stays bounded (input-to-state stable): worst "
+        f"|x_g - x| after t0 = {max(c['err_max_after'] for c in mov) * 1000:.1f} mm, over the last second "
+        f"{max(c['err_tail'] for c in mov) * 1000:.1f} mm (mu |g0 - x0| = {mu_d * 1000:.1f} mm).",
+        f"* (d) `moving-const` (zero goal acceleration): V decays on every rollout. Polynomial system: to a floor "
+        f"of {min(floor):.3g}..{max(floor):.3g} m^2 = P11 (|c| dt/2)^2 ({min(pred_floor):.3g}..{max(pred_floor):.3g} "
+        "predicted): the DMP holds the measured goal over each step, half a sample of goal motion. Over a longer "
+        "horizon this floor would cross the exponential bound. Exponential system: the floor is higher while tau "
+        "still relaxes to T_hat (k_tau = 1 1/s), through the -tau taudot xdot_g term.",
+        "* (e) The two-start difference contracts on every rollout, moving targets included (the goal input "
+        "cancels): the contraction claim itself holds on the real system; only V measured against an "
+        "accelerating goal does not decay.",
+        "",
+        "![V along trajectories](stability/fig_V.png)",
+        "",
+    ]
 
     # part 3
     r2 = next(r for r in limits if r["tau"] == 2.0)
-    md += ["### 3. Moving goal (21): where convergence needs the goal-speed assumption", "",
-           f"Goal at constant speed c once s = 0, tolerance mu |g0 - x0| = {mu_d * 1000:.2f} mm, K = 1000. "
-           "Steady g - x: consistent `D (v - tau xdot_g)` (`goal_feedback=\"scaled\"`, default) 0 for every c; printed "
-           "`D (v - xdot_g)` D (tau - 1) c / K, zero only at tau = 1 s. 'sampled' adds the dt/2 delay of holding the "
-           f"measured goal over a control period (dt = {DT} s). 'transient': peak error when a goal at rest starts "
-           "moving (consistent reading, tau/(e sqrt K) per m/s). The polynomial system with a constant T_hat runs "
-           "at tau = T_hat/2 (T_hat = 2 s: tau = 1 s, where the readings coincide); the exponential one at tau ~ T_hat.", "",
-           "| tau (s) | printed: analytic | printed: simulated | printed: sampled | consistent: analytic | "
-           "consistent: sampled | consistent: transient | (7), no feedback |", "|---|---|---|---|---|---|---|---|"]
+    md += [
+        "### 3. Moving goal (21): where convergence needs the goal-speed assumption",
+        "",
+        f"Goal at constant speed c once s = 0, tolerance mu |g0 - x0| = {mu_d * 1000:.2f} mm, K = 1000. "
+        'Steady g - x: consistent `D (v - tau xdot_g)` (`goal_feedback="scaled"`, default) 0 for every c; printed '
+        "`D (v - xdot_g)` D (tau - 1) c / K, zero only at tau = 1 s. 'sampled' adds the dt/2 delay of holding the "
+        f"measured goal over a control period (dt = {DT} s). 'transient': peak error when a goal at rest starts "
+        "moving (consistent reading, tau/(e sqrt K) per m/s). The polynomial system with a constant T_hat runs "
+        "at tau = T_hat/2 (T_hat = 2 s: tau = 1 s, where the readings coincide); the exponential one at tau ~ T_hat.",
+        "",
+        "| tau (s) | printed: analytic | printed: simulated | printed: sampled | consistent: analytic | "
+        "consistent: sampled | consistent: transient | (7), no feedback |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in limits:
-        md.append(f"| {r['tau']:g} | {_f(r['printed_analytic'], 4)} | {_f(r['printed_simulated'], 4)} | "
-                  f"{_f(r['printed_sampled'], 4)} | {_f(r['consistent_analytic'])} | {_f(r['consistent_sampled'], 3)} | "
-                  f"{_f(r['consistent_transient'], 3)} | {_f(r['none_analytic'], 3)} |")
-    md += ["", "(m/s.) Real rollouts (`Dmp.fit(..., goal_feedback=\"printed\")` unless stated), goal moving along "
-           "(1, 1)/sqrt(2) from t = 0; steady error = max over the last second against the current goal:", "",
-           "| system | T_hat (s) | tau (s) | feedback | c (m/s) | c / limit | steady error / tol | predicted: continuous, sampled | "
-           "from T_hat on / tol | within tol (steady) |", "|---|---|---|---|---|---|---|---|---|---|"]
+        md.append(
+            f"| {r['tau']:g} | {_f(r['printed_analytic'], 4)} | {_f(r['printed_simulated'], 4)} | "
+            f"{_f(r['printed_sampled'], 4)} | {_f(r['consistent_analytic'])} | {_f(r['consistent_sampled'], 3)} | "
+            f"{_f(r['consistent_transient'], 3)} | {_f(r['none_analytic'], 3)} |"
+        )
+    md += [
+        "",
+        '(m/s.) Real rollouts (`Dmp.fit(..., goal_feedback="printed")` unless stated), goal moving along '
+        "(1, 1)/sqrt(2) from t = 0; steady error = max over the last second against the current goal:",
+        "",
+        "| system | T_hat (s) | tau (s) | feedback | c (m/s) | c / limit | steady error / tol | predicted: continuous, sampled | "
+        "from T_hat on / tol | within tol (steady) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in speed_runs:
         fac = "—" if r["kind"] == "paper-speed" else f"{r['factor']:.2f} x {r['kind']}"
-        md.append(f"| {r['system']} | {r['T_hat']:g} | {r['tau']:.3f} | {r['reading']} | {r['speed']:.4f} | {fac} | "
-                  f"{r['steady_error'] / mu_d:.3f} | {r['predicted_analytic'] / mu_d:.3f}, {r['predicted_sampled'] / mu_d:.3f} | "
-                  f"{r['error_after_deadline'] / mu_d:.3f} | {_yes(r['within'])} |")
+        md.append(
+            f"| {r['system']} | {r['T_hat']:g} | {r['tau']:.3f} | {r['reading']} | {r['speed']:.4f} | {fac} | "
+            f"{r['steady_error'] / mu_d:.3f} | {r['predicted_analytic'] / mu_d:.3f}, {r['predicted_sampled'] / mu_d:.3f} | "
+            f"{r['error_after_deadline'] / mu_d:.3f} | {_yes(r['within'])} |"
+        )
     an = [r for r in speed_runs if r["kind"] == "analytic"]
     bad = [r for r in an if r["within"] != (r["factor"] < 1.0)]
-    claims.append(dict(
-        claim="printed (21): real rollouts within mu below and not above the analytic limit (+-10 %)",
-        paper="converges if the goal is slow enough (v >= xdot_g)",
-        measured=(f"{len(an) - len(bad)}/{len(an)} on the predicted side" +
-                  ("; wrong side: " + ", ".join(f"tau={r['tau']:.2f} at {r['factor']:.1f}x (error {r['steady_error'] / mu_d:.3f} tol)"
-                                                for r in bad) if bad else "")),
-        holds=not bad, tolerance="every rollout on the side the analytic limit predicts (outside +-10 % of it)"))
-    err_rel = max(abs(r["steady_error"] - r["predicted_sampled"]) / r["predicted_sampled"]
-                  for r in speed_runs if r["system"] == "polynomial" and r["predicted_sampled"] > 0)
+    claims.append(
+        dict(
+            claim="printed (21): real rollouts within mu below and not above the analytic limit (+-10 %)",
+            paper="converges if the goal is slow enough (v >= xdot_g)",
+            measured=(
+                f"{len(an) - len(bad)}/{len(an)} on the predicted side"
+                + (
+                    "; wrong side: "
+                    + ", ".join(
+                        f"tau={r['tau']:.2f} at {r['factor']:.1f}x (error {r['steady_error'] / mu_d:.3f} tol)"
+                        for r in bad
+                    )
+                    if bad
+                    else ""
+                )
+            ),
+            holds=not bad,
+            tolerance="every rollout on the side the analytic limit predicts (outside +-10 % of it)",
+        )
+    )
+    err_rel = max(
+        abs(r["steady_error"] - r["predicted_sampled"]) / r["predicted_sampled"]
+        for r in speed_runs
+        if r["system"] == "polynomial" and r["predicted_sampled"] > 0
+    )
     side = [r for r in speed_runs if r["kind"] != "paper-speed"]
     bad_s = [r for r in side if r["within"] != (r["speed"] < r["limit_sampled"])]
-    claims.append(dict(
-        claim="printed (21): real rollouts on the side of the sampled limit mu |g0 - x0| / |D (tau - 1)/K + dt/2|",
-        paper="(not given)", measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts", holds=not bad_s, tolerance="every rollout on the side the sampled limit predicts"))
-    claims.append(dict(claim="steady lag of real rollouts = |D (tau - 1)/K + dt/2| c (polynomial)",
-                       paper="(not given)", measured=f"max rel. deviation {err_rel:.2%}", holds=err_rel < 0.01, tolerance="relative deviation < 1 % on every rollout"))
-    claims.append(dict(claim="printed (21), tau = 2 s: convergence within mu at the paper's goal speeds",
-                       paper="up to 0.5 m/s per DOF", measured=f"lost above {r2['printed_analytic']:.4f} m/s "
-                       f"({r2['printed_sampled']:.4f} m/s sampled)", holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0), tolerance="limit speed >= 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
-    claims.append(dict(claim="consistent (21): no steady lag at any goal speed", paper="converges",
-                       measured=f"only the dt/2 sample-and-hold: lost above {limits[0]['consistent_sampled']:.3g} m/s",
-                       holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0), tolerance="limit speed > 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)"))
+    claims.append(
+        dict(
+            claim="printed (21): real rollouts on the side of the sampled limit mu |g0 - x0| / |D (tau - 1)/K + dt/2|",
+            paper="(not given)",
+            measured=f"{len(side) - len(bad_s)}/{len(side)} rollouts",
+            holds=not bad_s,
+            tolerance="every rollout on the side the sampled limit predicts",
+        )
+    )
+    claims.append(
+        dict(
+            claim="steady lag of real rollouts = |D (tau - 1)/K + dt/2| c (polynomial)",
+            paper="(not given)",
+            measured=f"max rel. deviation {err_rel:.2%}",
+            holds=err_rel < 0.01,
+            tolerance="relative deviation < 1 % on every rollout",
+        )
+    )
+    claims.append(
+        dict(
+            claim="printed (21), tau = 2 s: convergence within mu at the paper's goal speeds",
+            paper="up to 0.5 m/s per DOF",
+            measured=f"lost above {r2['printed_analytic']:.4f} m/s ({r2['printed_sampled']:.4f} m/s sampled)",
+            holds=r2["printed_analytic"] >= 0.5 * math.sqrt(2.0),
+            tolerance="limit speed >= 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)",
+        )
+    )
+    claims.append(
+        dict(
+            claim="consistent (21): no steady lag at any goal speed",
+            paper="converges",
+            measured=f"only the dt/2 sample-and-hold: lost above {limits[0]['consistent_sampled']:.3g} m/s",
+            holds=limits[0]["consistent_sampled"] > 0.5 * math.sqrt(2.0),
+            tolerance="limit speed > 0.5 sqrt(2) m/s (0.5 m/s per DOF in 2-D)",
+        )
+    )
     ps = [r for r in speed_runs if r["kind"] == "paper-speed"]
     samp = [r for r in speed_runs if r["kind"] == "sampled"]
-    md += ["",
-           "Findings:", "",
-           f"* Printed (21): the goal-speed assumption is needed whenever tau != 1 s: at tau = 2 s (the exponential "
-           f"system with T_hat = 2 s, the polynomial one with T_hat = 4 s) convergence within mu is lost above "
-           f"{r2['printed_analytic']:.4f} m/s, below the paper's 0.5 m/s per DOF. The paper's condition v >= xdot_g "
-           "compares a tau-scaled velocity (m) with a speed (m/s): in steady tracking v = tau xdot_g, so it reduces to "
-           "tau >= 1 s and does not bound the speed; the condition that matters is c < mu |g0 - x0| K / (D |tau - 1|).",
-           "* Consistent (21): no goal-speed assumption for the steady state (only the sample-and-hold term and "
-           "the transient when the goal accelerates).",
-           "* Real rollouts follow |D (tau - 1)/K + dt/2| c to within " f"{err_rel:.2%}; "
-           f"{len(side) - len(bad_s)}/{len(side)} are on the side of the sampled limit the table predicts. "
-           + ("The continuous limit puts the +-10 % runs on the wrong side for tau < 1 s: there the printed lag is a lead "
-              "(x ahead of the goal) that the dt/2 delay partly cancels, which moves the limit up by "
-              f"{(an[0]['limit_sampled'] / an[0]['limit_analytic'] - 1) * 100:.0f} % at tau = 0.5 s. "
-              if bad else "")
-           + ("On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
-              + ", ".join(f"{r['steady_error'] / mu_d:.3f}" for r in samp) + " tol). " if samp else "")
-           + (f"At the paper's top speed (0.5 m/s per DOF, tau = 2 s) the printed reading settles at "
-              f"{ps[0]['steady_error'] / mu_d:.2f} tol, the consistent one at {ps[1]['steady_error'] / mu_d:.2f} tol." if ps else ""),
-           "* 'From T_hat on' is larger than the steady error right after the deadline"
-           + (f" (consistent reading, 0.71 m/s: {ps[1]['error_after_deadline'] / mu_d:.1f} tol at T_hat, x ahead of the goal)"
-              if ps else "")
-           + ": before T_hat the goal used is the estimate (22), which moves at 2 xdot_g (T_hat - t)/T_hat (slowing to 0 "
-           "at T_hat) while the feedback of (21) assumes xdot_g; after T_hat (clamped) it moves at xdot_g. The DMP "
-           "runs ahead of the estimate while it slows down and settles within a few 0.1 s after T_hat. The exponential "
-           "system's large values are its own lateness: with the goal moving it is still far from it at T_hat"
-           + (" (" + ", ".join(f"{r['error_after_deadline'] / mu_d:.1f}" for r in speed_runs if r["system"] == "exponential")
-              + " tol)." if any(r["system"] == "exponential" for r in speed_runs) else "."),
-           "",
-           "![Speed limits](stability/fig_speed_limit.png)", ""]
+    md += [
+        "",
+        "Findings:",
+        "",
+        f"* Printed (21): the goal-speed assumption is needed whenever tau != 1 s: at tau = 2 s (the exponential "
+        f"system with T_hat = 2 s, the polynomial one with T_hat = 4 s) convergence within mu is lost above "
+        f"{r2['printed_analytic']:.4f} m/s, below the paper's 0.5 m/s per DOF. The paper's condition v >= xdot_g "
+        "compares a tau-scaled velocity (m) with a speed (m/s): in steady tracking v = tau xdot_g, so it reduces to "
+        "tau >= 1 s and does not bound the speed; the condition that matters is c < mu |g0 - x0| K / (D |tau - 1|).",
+        "* Consistent (21): no goal-speed assumption for the steady state (only the sample-and-hold term and "
+        "the transient when the goal accelerates).",
+        "* Real rollouts follow |D (tau - 1)/K + dt/2| c to within "
+        f"{err_rel:.2%}; "
+        f"{len(side) - len(bad_s)}/{len(side)} are on the side of the sampled limit the table predicts. "
+        + (
+            "The continuous limit puts the +-10 % runs on the wrong side for tau < 1 s: there the printed lag is a lead "
+            "(x ahead of the goal) that the dt/2 delay partly cancels, which moves the limit up by "
+            f"{(an[0]['limit_sampled'] / an[0]['limit_analytic'] - 1) * 100:.0f} % at tau = 0.5 s. "
+            if bad
+            else ""
+        )
+        + (
+            "On the sampled limit the runs at 0.95 / 1.05 x are on the predicted side ("
+            + ", ".join(f"{r['steady_error'] / mu_d:.3f}" for r in samp)
+            + " tol). "
+            if samp
+            else ""
+        )
+        + (
+            f"At the paper's top speed (0.5 m/s per DOF, tau = 2 s) the printed reading settles at "
+            f"{ps[0]['steady_error'] / mu_d:.2f} tol, the consistent one at {ps[1]['steady_error'] / mu_d:.2f} tol."
+            if ps
+            else ""
+        ),
+        "* 'From T_hat on' is larger than the steady error right after the deadline"
+        + (
+            f" (consistent reading, 0.71 m/s: {ps[1]['error_after_deadline'] / mu_d:.1f} tol at T_hat, x ahead of the goal)"
+            if ps
+            else ""
+        )
+        + ": before T_hat the goal used is the estimate (22), which moves at 2 xdot_g (T_hat - t)/T_hat (slowing to 0 "
+        "at T_hat) while the feedback of (21) assumes xdot_g; after T_hat (clamped) it moves at xdot_g. The DMP "
+        "runs ahead of the estimate while it slows down and settles within a few 0.1 s after T_hat. The exponential "
+        "system's large values are its own lateness: with the goal moving it is still far from it at T_hat"
+        + (
+            " ("
+            + ", ".join(f"{r['error_after_deadline'] / mu_d:.1f}" for r in speed_runs if r["system"] == "exponential")
+            + " tol)."
+            if any(r["system"] == "exponential" for r in speed_runs)
+            else "."
+        ),
+        "",
+        "![Speed limits](stability/fig_speed_limit.png)",
+        "",
+    ]
     # parts 4-6
     md4, files4, claims4 = measured_parts(d, quick)
     return StudyResult(NAME, "\n".join(md + md4), files + files4, claims + claims4)
@@ -755,15 +1001,26 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
 # Contraction measured on the real step, under both tau models of the polynomial law
 #: tau model (the analysis' name) -> DmpConfig.tau_update
 TAU_UPDATE = {"held": "on_change", "feedback": "every_step"}
-PERTURB_SCENARIO = "S-3"   #: deadline profile of every pair: T_hat 2 -> 3 s at t = 1 s
-PERTURB_AT = 1.5           #: time of the displacement [s] (after the deadline change: T_hat constant)
-DX = (0.01, 0.01)          #: position displacement [m]
-DV = (0.01, -0.01)         #: displacement of v = tau xdot [m]
-DS = -0.02                 #: phase displacement of the contraction pairs [-] (the phase runs ahead)
+PERTURB_SCENARIO = "S-3"  #: deadline profile of every pair: T_hat 2 -> 3 s at t = 1 s
+PERTURB_AT = 1.5  #: time of the displacement [s] (after the deadline change: T_hat constant)
+DX = (0.01, 0.01)  #: position displacement [m]
+DV = (0.01, -0.01)  #: displacement of v = tau xdot [m]
+DS = -0.02  #: phase displacement of the contraction pairs [-] (the phase runs ahead)
 DS_REJECT = (-0.05, 0.05)  #: phase errors injected for the disturbance-rejection runs [-]
-GOAL_SPEED = (0.2, 0.1)    #: constant goal velocity of the moving-goal pairs [m/s]
-CONTRACTION_HEADER = ["case", "tau_model", "predicted_rate", "measured_rate", "contracting",
-                      "certificate_rate", "agrees", "quantity", "t_start", "t_stop", "detail"]
+GOAL_SPEED = (0.2, 0.1)  #: constant goal velocity of the moving-goal pairs [m/s]
+CONTRACTION_HEADER = [
+    "case",
+    "tau_model",
+    "predicted_rate",
+    "measured_rate",
+    "contracting",
+    "certificate_rate",
+    "agrees",
+    "quantity",
+    "t_start",
+    "t_stop",
+    "detail",
+]
 #: case -> (displacement, target, goal_feedback of (21))
 REAL_CASES: dict[str, tuple[dict, str, str]] = {
     "position": (dict(dx=DX), "stationary", "scaled"),
@@ -781,8 +1038,9 @@ def tau_model_dmp(tau_model: str, goal_feedback: str = "scaled") -> Dmp:
     key = ("polynomial", goal_feedback, tau_model)
     if key not in _FITTED:
         t, Y = demo()
-        _FITTED[key] = Dmp.fit(t, Y, config=BASE, system="polynomial", goal_feedback=goal_feedback,
-                               tau_update=TAU_UPDATE[tau_model])
+        _FITTED[key] = Dmp.fit(
+            t, Y, config=BASE, system="polynomial", goal_feedback=goal_feedback, tau_update=TAU_UPDATE[tau_model]
+        )
     return _FITTED[key]
 
 
@@ -794,8 +1052,14 @@ def _goal_inputs(target: str):
     return (lambda t: g0 + c * t), c
 
 
-def run_pair(tau_model: str, perturbation: dict, target: str = "stationary", goal_feedback: str = "scaled",
-             t_at: float = PERTURB_AT, scenario: str = PERTURB_SCENARIO):
+def run_pair(
+    tau_model: str,
+    perturbation: dict,
+    target: str = "stationary",
+    goal_feedback: str = "scaled",
+    t_at: float = PERTURB_AT,
+    scenario: str = PERTURB_SCENARIO,
+):
     """Run the nominal execution to ``t_at``, then it and a displaced copy side by side.
 
     Returns ``(EnsembleRun, Dmp)``; member 0 is the undisplaced copy.
@@ -826,29 +1090,68 @@ def contraction_rows(quick: bool = False) -> list[dict]:
         for tm in TAU_MODELS:
             run, m = run_pair(tm, pert, target, fb)
             mc = measure_contraction(run, K, D, t_from=PERTURB_AT)
-            rows.append(dict(case=case, tau_model=tm, predicted_rate=mc.predicted_rate,
-                             measured_rate=mc.measured_rate, contracting=mc.contracting,
-                             certificate_rate=mc.certificate_rate, agrees=mc.agrees, quantity="e, w in P",
-                             t_start=mc.t_start, t_stop=mc.t_stop, detail=_detail(mc), result=mc, run=run,
-                             tau_pair=(float(run.tau[0, -1]), float(run.tau[1, -1]))))
+            rows.append(
+                dict(
+                    case=case,
+                    tau_model=tm,
+                    predicted_rate=mc.predicted_rate,
+                    measured_rate=mc.measured_rate,
+                    contracting=mc.contracting,
+                    certificate_rate=mc.certificate_rate,
+                    agrees=mc.agrees,
+                    quantity="e, w in P",
+                    t_start=mc.t_start,
+                    t_stop=mc.t_stop,
+                    detail=_detail(mc),
+                    result=mc,
+                    run=run,
+                    tau_pair=(float(run.tau[0, -1]), float(run.tau[1, -1])),
+                )
+            )
             if case == "phase":
                 pc = measure_phase_contraction(run, m.config.alpha, m.config.delta, tm, PERTURB_AT)
-                rows.append(dict(case="phase above delta", tau_model=tm, predicted_rate=pc.predicted_rate,
-                                 measured_rate=pc.measured_rate, contracting=pc.contracting,
-                                 certificate_rate=float("nan"), agrees=pc.agrees, quantity="|s_a - s_b|",
-                                 t_start=pc.t_start, t_stop=pc.t_stop,
-                                 detail=pc.reason or f"window [{pc.t_start:.2f}, {pc.t_stop:.2f}] s (s > delta)",
-                                 result=pc, run=run))
+                rows.append(
+                    dict(
+                        case="phase above delta",
+                        tau_model=tm,
+                        predicted_rate=pc.predicted_rate,
+                        measured_rate=pc.measured_rate,
+                        contracting=pc.contracting,
+                        certificate_rate=float("nan"),
+                        agrees=pc.agrees,
+                        quantity="|s_a - s_b|",
+                        t_start=pc.t_start,
+                        t_stop=pc.t_stop,
+                        detail=pc.reason or f"window [{pc.t_start:.2f}, {pc.t_stop:.2f}] s (s > delta)",
+                        result=pc,
+                        run=run,
+                    )
+                )
     for case, (D_step, tau, scheme) in DOUBLE_CASES.items():
         x0, g = np.zeros(2), np.ones(2)
-        pair = [LinearStep(K, D_step * D, tau, x0, g, scheme=scheme),
-                LinearStep(K, D_step * D, tau, x0 + np.asarray(DX), g, scheme=scheme)]
+        pair = [
+            LinearStep(K, D_step * D, tau, x0, g, scheme=scheme),
+            LinearStep(K, D_step * D, tau, x0 + np.asarray(DX), g, scheme=scheme),
+        ]
         run = run_ensemble(pair, DT, 4.0 * tau, 1.0)
-        mc = measure_contraction(run, K, D)   # the analysis assumes the shipped gains
-        rows.append(dict(case=case, tau_model="held", predicted_rate=mc.predicted_rate,
-                         measured_rate=mc.measured_rate, contracting=mc.contracting,
-                         certificate_rate=mc.certificate_rate, agrees=mc.agrees, quantity="e, w in P",
-                         t_start=mc.t_start, t_stop=mc.t_stop, detail=_detail(mc), result=mc, run=run))
+        mc = measure_contraction(run, K, D)  # the analysis assumes the shipped gains
+        rows.append(
+            dict(
+                case=case,
+                tau_model="held",
+                predicted_rate=mc.predicted_rate,
+                measured_rate=mc.measured_rate,
+                contracting=mc.contracting,
+                certificate_rate=mc.certificate_rate,
+                agrees=mc.agrees,
+                quantity="e, w in P",
+                t_start=mc.t_start,
+                t_stop=mc.t_stop,
+                detail=_detail(mc),
+                result=mc,
+                run=run,
+            )
+        )
     return rows
 
 
@@ -870,10 +1173,18 @@ def rejection_rows() -> list[dict]:
             run, m = run_pair(tm, dict(ds=ds))
             s = run.s[1]
             k = np.nonzero(s <= m.config.delta)[0]
-            rows.append(dict(tau_model=tm, ds=ds, deadline=sc.final, final_time=run.final_time[1],
-                             phase_end=float(run.t[k[0]]) if k.size else float("nan"),
-                             deadline_missed=run.deadline_missed[1], tau_after=float(run.tau[1, -1]),
-                             run=run))
+            rows.append(
+                dict(
+                    tau_model=tm,
+                    ds=ds,
+                    deadline=sc.final,
+                    final_time=run.final_time[1],
+                    phase_end=float(run.t[k[0]]) if k.size else float("nan"),
+                    deadline_missed=run.deadline_missed[1],
+                    tau_after=float(run.tau[1, -1]),
+                    run=run,
+                )
+            )
     return rows
 
 
@@ -896,14 +1207,16 @@ def step_cost(quick: bool = False) -> dict:
         jobs.append(dict(ex=ex, reps=reps, window=500, dt=DT))
         names.append(tm)
     times = _time_interleaved(jobs, 2.0)
-    return {n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
-            for n, ts in zip(names, times, strict=True)}
+    return {
+        n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
+        for n, ts in zip(names, times, strict=True)
+    }
 
 
 # ------------------------------------------------------------------------------------ part 6
-STRESS_RATE_HZ = 125.0   #: control rate of the stress run compared with the linear loop
-SERVO_RATE_HZ = 60.0     #: the paper's outer-loop rate
-SERVO_T = 0.02           #: stated time constant of the UR5 joint position servo [s] (assumption)
+STRESS_RATE_HZ = 125.0  #: control rate of the stress run compared with the linear loop
+SERVO_RATE_HZ = 60.0  #: the paper's outer-loop rate
+SERVO_T = 0.02  #: stated time constant of the UR5 joint position servo [s] (assumption)
 SERVO_T_RANGE = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 
@@ -932,15 +1245,26 @@ def servo_rows() -> tuple[LoopAnalysis, list[dict]]:
     tq = analyse_loop(PIDGains(pid.kp[0], pid.kd[0], pid.ki[0]), dt=1.0 / SERVO_RATE_HZ, delay_steps=1)
     same_wc = design_servo_gain(SERVO_RATE_HZ, SERVO_T, w_crossover=tq.w_gain_cross)
     pm45 = design_servo_gain(SERVO_RATE_HZ, SERVO_T, pm_target=45.0)
-    rows: list[dict] = [dict(variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T,
-                 loop=same_wc),
-            dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45),
-            dict(variant="first design, the hold's sample as the only tick (no computational delay)", T_servo=SERVO_T,
-                 loop=servo_loop(SERVO_RATE_HZ, SERVO_T, same_wc.Kp, same_wc.Ki, delay_steps=0))]
+    rows: list[dict] = [
+        dict(
+            variant=f"PI for the torque loop's crossover ({tq.w_gain_cross:.1f} rad/s)", T_servo=SERVO_T, loop=same_wc
+        ),
+        dict(variant="PI for 45 deg phase margin", T_servo=SERVO_T, loop=pm45),
+        dict(
+            variant="first design, the hold's sample as the only tick (no computational delay)",
+            T_servo=SERVO_T,
+            loop=servo_loop(SERVO_RATE_HZ, SERVO_T, same_wc.Kp, same_wc.Ki, delay_steps=0),
+        ),
+    ]
     for T in SERVO_T_RANGE:
         if T != SERVO_T:
-            rows.append(dict(variant=f"first design, servo actually T = {1000 * T:g} ms", T_servo=T,
-                             loop=servo_loop(SERVO_RATE_HZ, T, same_wc.Kp, same_wc.Ki)))
+            rows.append(
+                dict(
+                    variant=f"first design, servo actually T = {1000 * T:g} ms",
+                    T_servo=T,
+                    loop=servo_loop(SERVO_RATE_HZ, T, same_wc.Kp, same_wc.Ki),
+                )
+            )
     return tq, rows
 
 
@@ -955,33 +1279,113 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     cost = step_cost(quick)
     lim, log = loop_under_limits()
     tq, srv = servo_rows()
-    files = [write_csv(d / "contraction.csv", CONTRACTION_HEADER,
-                       [[r[k] for k in CONTRACTION_HEADER] for r in rows])]
-    files.append(write_csv(d / "phase_rejection.csv",
-                           ["tau_model", "ds", "deadline", "phase_end", "final_time", "deadline_missed", "tau_after"],
-                           [[r["tau_model"], r["ds"], r["deadline"], r["phase_end"],
-                             r["final_time"] if r["final_time"] is not None else float("nan"),
-                             r["deadline_missed"], r["tau_after"]] for r in rej]))
-    files.append(write_csv(d / "step_cost.csv", ["tau_model", "median_us", "p99_us", "steps"],
-                           [[k, v["median_us"], v["p99_us"], v["reps"]] for k, v in cost.items()]))
-    lim_fields = ["n_active", "k_eff_active_median", "k_eff_active_min", "err_sim_active", "err_model_active",
-                  "gain_margin_lower", "bandwidth_nominal", "bandwidth_effective", "bandwidth_effective_min", "t_release",
-                  "plateau_predicted", "err_plateau", "err_restart_diff_max", "tail_rate_measured",
-                  "tail_rate_model", "tail_rate_pole"]
-    files.append(write_csv(d / "loop_limits.csv", ["quantity", "value"],
-                           [["t_active_start", lim.t_active[0]], ["t_active_end", lim.t_active[1]],
-                            ["k_eff_free_p5", lim.k_eff_free[0]], ["k_eff_free_p95", lim.k_eff_free[1]]]
-                           + [[k, float(getattr(lim, k))] for k in lim_fields]))
-    srv_all: list[dict] = [dict(variant="torque-level PID (tsid_60hz.toml), double integrator", T_servo=float("nan"),
-                    Kp=tq.gains.Kp, Ki=tq.gains.Ki, Kd=tq.gains.Kd, gm=tq.gain_margin, pm=tq.phase_margin_deg,
-                    wc=tq.w_gain_cross, bw=tq.bandwidth_fb, stable=tq.stable)]
-    srv_all += [dict(variant=r["variant"], T_servo=r["T_servo"], Kp=r["loop"].Kp, Ki=r["loop"].Ki, Kd=r["loop"].Kd,
-                     gm=r["loop"].gain_margin, pm=r["loop"].phase_margin_deg, wc=r["loop"].w_gain_cross,
-                     bw=r["loop"].bandwidth_fb, stable=r["loop"].stable) for r in srv]
-    files.append(write_csv(d / "servo_loop.csv", ["variant", "T_servo_s", "kp", "ki", "kd", "gain_margin",
-                                                  "phase_margin_deg", "w_crossover_rad_s", "bandwidth_rad_s", "stable"],
-                           [[r["variant"], r["T_servo"], r["Kp"], r["Ki"], r["Kd"], r["gm"], r["pm"], r["wc"],
-                             r["bw"], r["stable"]] for r in srv_all]))
+    files = [write_csv(d / "contraction.csv", CONTRACTION_HEADER, [[r[k] for k in CONTRACTION_HEADER] for r in rows])]
+    files.append(
+        write_csv(
+            d / "phase_rejection.csv",
+            ["tau_model", "ds", "deadline", "phase_end", "final_time", "deadline_missed", "tau_after"],
+            [
+                [
+                    r["tau_model"],
+                    r["ds"],
+                    r["deadline"],
+                    r["phase_end"],
+                    r["final_time"] if r["final_time"] is not None else float("nan"),
+                    r["deadline_missed"],
+                    r["tau_after"],
+                ]
+                for r in rej
+            ],
+        )
+    )
+    files.append(
+        write_csv(
+            d / "step_cost.csv",
+            ["tau_model", "median_us", "p99_us", "steps"],
+            [[k, v["median_us"], v["p99_us"], v["reps"]] for k, v in cost.items()],
+        )
+    )
+    lim_fields = [
+        "n_active",
+        "k_eff_active_median",
+        "k_eff_active_min",
+        "err_sim_active",
+        "err_model_active",
+        "gain_margin_lower",
+        "bandwidth_nominal",
+        "bandwidth_effective",
+        "bandwidth_effective_min",
+        "t_release",
+        "plateau_predicted",
+        "err_plateau",
+        "err_restart_diff_max",
+        "tail_rate_measured",
+        "tail_rate_model",
+        "tail_rate_pole",
+    ]
+    files.append(
+        write_csv(
+            d / "loop_limits.csv",
+            ["quantity", "value"],
+            [
+                ["t_active_start", lim.t_active[0]],
+                ["t_active_end", lim.t_active[1]],
+                ["k_eff_free_p5", lim.k_eff_free[0]],
+                ["k_eff_free_p95", lim.k_eff_free[1]],
+            ]
+            + [[k, float(getattr(lim, k))] for k in lim_fields],
+        )
+    )
+    srv_all: list[dict] = [
+        dict(
+            variant="torque-level PID (tsid_60hz.toml), double integrator",
+            T_servo=float("nan"),
+            Kp=tq.gains.Kp,
+            Ki=tq.gains.Ki,
+            Kd=tq.gains.Kd,
+            gm=tq.gain_margin,
+            pm=tq.phase_margin_deg,
+            wc=tq.w_gain_cross,
+            bw=tq.bandwidth_fb,
+            stable=tq.stable,
+        )
+    ]
+    srv_all += [
+        dict(
+            variant=r["variant"],
+            T_servo=r["T_servo"],
+            Kp=r["loop"].Kp,
+            Ki=r["loop"].Ki,
+            Kd=r["loop"].Kd,
+            gm=r["loop"].gain_margin,
+            pm=r["loop"].phase_margin_deg,
+            wc=r["loop"].w_gain_cross,
+            bw=r["loop"].bandwidth_fb,
+            stable=r["loop"].stable,
+        )
+        for r in srv
+    ]
+    files.append(
+        write_csv(
+            d / "servo_loop.csv",
+            [
+                "variant",
+                "T_servo_s",
+                "kp",
+                "ki",
+                "kd",
+                "gain_margin",
+                "phase_margin_deg",
+                "w_crossover_rad_s",
+                "bandwidth_rad_s",
+                "stable",
+            ],
+            [
+                [r["variant"], r["T_servo"], r["Kp"], r["Ki"], r["Kd"], r["gm"], r["pm"], r["wc"], r["bw"], r["stable"]]
+                for r in srv_all
+            ],
+        )
+    )
 
     # ---------------------------------------------------------------- figure: contraction
     fig = Figure(figsize=(15, 8))
@@ -995,10 +1399,21 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
             if r is None:
                 continue
             res, run = r["result"], r["run"]
-            ax.semilogy(run.t, np.where(res.dist > 1e-16, res.dist, np.nan), color=col, lw=1.0,
-                        label=f"{tm}: measured ({res.measured_rate:.3g} 1/s)")
-            ax.semilogy(run.t, res.dist_pred, "--", color=col, lw=0.8,
-                        label=f"{tm}: (20) predicts ({res.predicted_rate:.3g} 1/s)")
+            ax.semilogy(
+                run.t,
+                np.where(res.dist > 1e-16, res.dist, np.nan),
+                color=col,
+                lw=1.0,
+                label=f"{tm}: measured ({res.measured_rate:.3g} 1/s)",
+            )
+            ax.semilogy(
+                run.t,
+                res.dist_pred,
+                "--",
+                color=col,
+                lw=0.8,
+                label=f"{tm}: (20) predicts ({res.predicted_rate:.3g} 1/s)",
+            )
         ax.set_title(f"{case}: |z_a - z_b|_P, displaced at t = {PERTURB_AT} s ({PERTURB_SCENARIO})", fontsize=8)
         ax.set_xlabel("t (s)")
         ax.legend(fontsize=6)
@@ -1020,11 +1435,19 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
             continue
         col = "tab:red" if r["tau_model"] == "held" else "tab:blue"
         ls = {0.0: "-", DS_REJECT[0]: ":", DS_REJECT[1]: "--"}[r["ds"]]
-        b.plot(r["run"].t, r["run"].s[1], ls, color=col, lw=1.0,
-               label=f"{r['tau_model']}, ds = {r['ds']:+g}: phase ends {r['phase_end']:.2f} s")
+        b.plot(
+            r["run"].t,
+            r["run"].s[1],
+            ls,
+            color=col,
+            lw=1.0,
+            label=f"{r['tau_model']}, ds = {r['ds']:+g}: phase ends {r['phase_end']:.2f} s",
+        )
     b.axvline(paper_scenarios()[PERTURB_SCENARIO].final, color="k", lw=0.7)
-    b.set_title(f"phase error injected at t = {PERTURB_AT} s, deadline {paper_scenarios()[PERTURB_SCENARIO].final:g} s",
-                fontsize=8)
+    b.set_title(
+        f"phase error injected at t = {PERTURB_AT} s, deadline {paper_scenarios()[PERTURB_SCENARIO].final:g} s",
+        fontsize=8,
+    )
     b.set_xlabel("t (s)")
     b.set_ylabel("s")
     b.set_xlim(PERTURB_AT - 0.2, paper_scenarios()[PERTURB_SCENARIO].final + 0.2)
@@ -1048,170 +1471,267 @@ def measured_parts(d: Path, quick: bool) -> tuple[list[str], list[Path], list[di
     claims = []
     real = [r for r in rows if r["quantity"] != "|s_a - s_b|" and not r["case"].startswith(("test double", "printed"))]
     ok_real = [r for r in real if r["contracting"] and r["agrees"]]
-    claims.append(dict(claim="contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate",
-                       paper="globally contracting", holds=len(ok_real) == len(real), tolerance="every pair contracting, its rate within 5 % of (20)",
-                       measured=f"{len(ok_real)}/{len(real)} pairs contracting and within 5 % of (20); rates "
-                                f"{min(r['measured_rate'] for r in real):.3g}..{max(r['measured_rate'] for r in real):.3g} 1/s "
-                                f"vs certificate {max(r['certificate_rate'] for r in real):.3g} 1/s"))
+    claims.append(
+        dict(
+            claim="contraction measured on the real step (displaced pairs, both tau models) = (20)'s rate",
+            paper="globally contracting",
+            holds=len(ok_real) == len(real),
+            tolerance="every pair contracting, its rate within 5 % of (20)",
+            measured=f"{len(ok_real)}/{len(real)} pairs contracting and within 5 % of (20); rates "
+            f"{min(r['measured_rate'] for r in real):.3g}..{max(r['measured_rate'] for r in real):.3g} 1/s "
+            f"vs certificate {max(r['certificate_rate'] for r in real):.3g} 1/s",
+        )
+    )
     pr = by[("printed (21): phase", "feedback")]
-    claims.append(dict(claim="printed (21), tau != 1, members with different tau (phase displaced, tau fed back): contracting",
-                       paper="converges for slow goals", holds=bool(pr["contracting"]), tolerance="distance decays (measured rate > 0)",
-                       measured=f"measured {pr['measured_rate']:.3g} 1/s vs predicted {pr['predicted_rate']:.3g} 1/s "
-                                f"(tau {pr['tau_pair'][0]:.3f} / {pr['tau_pair'][1]:.3f} s: each keeps its own lag D (tau - 1) c / K)"))
+    claims.append(
+        dict(
+            claim="printed (21), tau != 1, members with different tau (phase displaced, tau fed back): contracting",
+            paper="converges for slow goals",
+            holds=bool(pr["contracting"]),
+            tolerance="distance decays (measured rate > 0)",
+            measured=f"measured {pr['measured_rate']:.3g} 1/s vs predicted {pr['predicted_rate']:.3g} 1/s "
+            f"(tau {pr['tau_pair'][0]:.3f} / {pr['tau_pair'][1]:.3f} s: each keeps its own lag D (tau - 1) c / K)",
+        )
+    )
     dbl = {r["case"]: r for r in rows if r["case"].startswith("test double")}
     eu = dbl["test double: explicit Euler, dt/tau = 0.01"]
-    caught = (dbl["test double: exact step"]["contracting"] and dbl["test double: exact step"]["agrees"]
-              and not dbl["test double: negative damping"]["contracting"]
-              and not dbl["test double: explicit Euler, dt/tau = 0.01"]["agrees"]
-              and not dbl["test double: explicit Euler, dt/tau = 0.1"]["contracting"])
-    claims.append(dict(claim="the measurement rejects broken steps (test doubles: D < 0, explicit Euler)", paper="-",
-                       holds=bool(caught), tolerance="exact step accepted; negative damping and explicit Euler rejected",
-                       measured="; ".join(f"{k[13:]}: {v['measured_rate']:.3g} vs {v['predicted_rate']:.3g} 1/s"
-                                          for k, v in dbl.items())))
+    caught = (
+        dbl["test double: exact step"]["contracting"]
+        and dbl["test double: exact step"]["agrees"]
+        and not dbl["test double: negative damping"]["contracting"]
+        and not dbl["test double: explicit Euler, dt/tau = 0.01"]["agrees"]
+        and not dbl["test double: explicit Euler, dt/tau = 0.1"]["contracting"]
+    )
+    claims.append(
+        dict(
+            claim="the measurement rejects broken steps (test doubles: D < 0, explicit Euler)",
+            paper="-",
+            holds=bool(caught),
+            tolerance="exact step accepted; negative damping and explicit Euler rejected",
+            measured="; ".join(
+                f"{k[13:]}: {v['measured_rate']:.3g} vs {v['predicted_rate']:.3g} 1/s" for k, v in dbl.items()
+            ),
+        )
+    )
     ph = {tm: by[("phase above delta", tm)] for tm in TAU_MODELS}
     for tm in TAU_MODELS:
-        claims.append(dict(claim=f"polynomial phase contracting above delta, tau {tm}", paper="globally contracting",
-                           holds=bool(ph[tm]["contracting"]), tolerance="|s_a - s_b| decays (measured rate > 0)",
-                           measured=f"|s_a - s_b| rate {ph[tm]['measured_rate']:+.3g} 1/s (model "
-                                    f"{ph[tm]['predicted_rate']:+.3g} 1/s)"))
+        claims.append(
+            dict(
+                claim=f"polynomial phase contracting above delta, tau {tm}",
+                paper="globally contracting",
+                holds=bool(ph[tm]["contracting"]),
+                tolerance="|s_a - s_b| decays (measured rate > 0)",
+                measured=f"|s_a - s_b| rate {ph[tm]['measured_rate']:+.3g} 1/s (model "
+                f"{ph[tm]['predicted_rate']:+.3g} 1/s)",
+            )
+        )
     rj = {(r["tau_model"], r["ds"]): r for r in rej}
     T_fin = paper_scenarios()[PERTURB_SCENARIO].final
     for tm in TAU_MODELS:
-        on_time = all(abs(rj[(tm, ds)]["phase_end"] - T_fin) <= DT + 1e-9 and not rj[(tm, ds)]["deadline_missed"]
-                      for ds in DS_REJECT)
-        claims.append(dict(claim=f"phase error of {DS_REJECT[1]:g} injected mid-run: deadline still met, tau {tm}",
-                           paper="(not claimed)", holds=bool(on_time), tolerance="phase ends within one step (0.01 s) of the deadline for both signs, no missed deadline",
-                           measured=", ".join(f"ds {ds:+g}: phase ends {rj[(tm, ds)]['phase_end']:.2f} s"
-                                              f"{' (missed)' if rj[(tm, ds)]['deadline_missed'] else ''}"
-                                              for ds in DS_REJECT) + f" (deadline {T_fin:g} s)"))
+        on_time = all(
+            abs(rj[(tm, ds)]["phase_end"] - T_fin) <= DT + 1e-9 and not rj[(tm, ds)]["deadline_missed"]
+            for ds in DS_REJECT
+        )
+        claims.append(
+            dict(
+                claim=f"phase error of {DS_REJECT[1]:g} injected mid-run: deadline still met, tau {tm}",
+                paper="(not claimed)",
+                holds=bool(on_time),
+                tolerance="phase ends within one step (0.01 s) of the deadline for both signs, no missed deadline",
+                measured=", ".join(
+                    f"ds {ds:+g}: phase ends {rj[(tm, ds)]['phase_end']:.2f} s"
+                    f"{' (missed)' if rj[(tm, ds)]['deadline_missed'] else ''}"
+                    for ds in DS_REJECT
+                )
+                + f" (deadline {T_fin:g} s)",
+            )
+        )
     k_act = lim.k_eff[lim.active]
-    claims.append(dict(claim="loop model describes the UR5 while torque / velocity limits are active "
-                             "(effective gain within the free ticks' 5-95 % band)", paper="-",
-                       holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))), tolerance="every active tick's gain in the free ticks' 5-95 % band",
-                       measured=f"effective gain {lim.k_eff_active_median:.2f} (median), {lim.k_eff_active_min:.3f} (min) "
-                                f"over {lim.n_active} ticks; free ticks {lim.k_eff_free[0]:.2f}..{lim.k_eff_free[1]:.2f}"))
+    claims.append(
+        dict(
+            claim="loop model describes the UR5 while torque / velocity limits are active "
+            "(effective gain within the free ticks' 5-95 % band)",
+            paper="-",
+            holds=bool(np.all((k_act >= lim.k_eff_free[0]) & (k_act <= lim.k_eff_free[1]))),
+            tolerance="every active tick's gain in the free ticks' 5-95 % band",
+            measured=f"effective gain {lim.k_eff_active_median:.2f} (median), {lim.k_eff_active_min:.3f} (min) "
+            f"over {lim.n_active} ticks; free ticks {lim.k_eff_free[0]:.2f}..{lim.k_eff_free[1]:.2f}",
+        )
+    )
     k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
     err_rel = float(lim.err_sim[k_rel])
-    claims.append(dict(claim="loop model describes the recovery once every limit has released (within 10 % of the "
-                             "error at release)", paper="-",
-                       holds=bool(lim.err_restart_diff_max < 0.1 * err_rel), tolerance="max difference < 10 % of the error at release",
-                       measured=f"restarted model within {1000 * lim.err_restart_diff_max:.2f} mm of the robot's error "
-                                f"({1000 * err_rel:.0f} mm at release, peak {1000 * lim.err_sim_active:.0f} mm)"))
+    claims.append(
+        dict(
+            claim="loop model describes the recovery once every limit has released (within 10 % of the "
+            "error at release)",
+            paper="-",
+            holds=bool(lim.err_restart_diff_max < 0.1 * err_rel),
+            tolerance="max difference < 10 % of the error at release",
+            measured=f"restarted model within {1000 * lim.err_restart_diff_max:.2f} mm of the robot's error "
+            f"({1000 * err_rel:.0f} mm at release, peak {1000 * lim.err_sim_active:.0f} mm)",
+        )
+    )
     s0 = srv[0]["loop"]
-    claims.append(dict(claim="paper's 60 Hz outer PI on a position servo (T_s = 20 ms) at the torque loop's crossover: "
-                             ">= 45 deg phase margin (the gain files' criterion)",
-                       paper="(not analysed)", holds=bool(s0.stable and s0.phase_margin_deg >= 45.0), tolerance="stable and phase margin >= 45 deg",
-                       measured=f"GM {s0.gain_margin:.2f}, PM {s0.phase_margin_deg:.1f} deg vs torque-level "
-                                f"GM {tq.gain_margin:.2f}, PM {tq.phase_margin_deg:.1f} deg"))
+    claims.append(
+        dict(
+            claim="paper's 60 Hz outer PI on a position servo (T_s = 20 ms) at the torque loop's crossover: "
+            ">= 45 deg phase margin (the gain files' criterion)",
+            paper="(not analysed)",
+            holds=bool(s0.stable and s0.phase_margin_deg >= 45.0),
+            tolerance="stable and phase margin >= 45 deg",
+            measured=f"GM {s0.gain_margin:.2f}, PM {s0.phase_margin_deg:.1f} deg vs torque-level "
+            f"GM {tq.gain_margin:.2f}, PM {tq.phase_margin_deg:.1f} deg",
+        )
+    )
 
-    md = ["### 4. Contraction measured on the real step", "",
-          f"Pairs of `Execution.step` runs: the section IV-A polynomial DMP under {PERTURB_SCENARIO} (T_hat 2 -> 3 s at 1 s) "
-          f"run to t = {PERTURB_AT} s, then copied, one copy displaced through `analysis.stability.perturb_execution` "
-          f"(position {DX} m, velocity v = tau xdot {DV} m, or phase {DS:+g}), both stepped with the same deadline and goal "
-          f"(at rest, or moving at {GOAL_SPEED} m/s). Distance |z_a - z_b| in the paper's P, z = [x - x_g, "
-          "tau (xdot - xdot_g)]; the **predicted** rate is the same least-squares estimator applied to the distance (20) "
-          "predicts from the same states (each member with its own recorded tau, the same held goal), over the window "
-          "where the forcing inputs cancel (same phase, or s <= 1e-3) until the prediction has fallen 1e6-fold; the "
-          "**certificate** is 1/(2 tau lambda_max(P)), what P A + A^T P = -I/tau guarantees. `contracting`: measured >= "
-          "certificate; `agrees`: within 5 % of predicted. tau model `held` = `tau_update=\"on_change\"` (default), "
-          "`feedback` = `\"every_step\"`.", "",
-          "| case | tau model | predicted (1/s) | measured (1/s) | certificate (1/s) | contracting | agrees | window (s) |",
-          "|---|---|---|---|---|---|---|---|"]
+    md = [
+        "### 4. Contraction measured on the real step",
+        "",
+        f"Pairs of `Execution.step` runs: the section IV-A polynomial DMP under {PERTURB_SCENARIO} (T_hat 2 -> 3 s at 1 s) "
+        f"run to t = {PERTURB_AT} s, then copied, one copy displaced through `analysis.stability.perturb_execution` "
+        f"(position {DX} m, velocity v = tau xdot {DV} m, or phase {DS:+g}), both stepped with the same deadline and goal "
+        f"(at rest, or moving at {GOAL_SPEED} m/s). Distance |z_a - z_b| in the paper's P, z = [x - x_g, "
+        "tau (xdot - xdot_g)]; the **predicted** rate is the same least-squares estimator applied to the distance (20) "
+        "predicts from the same states (each member with its own recorded tau, the same held goal), over the window "
+        "where the forcing inputs cancel (same phase, or s <= 1e-3) until the prediction has fallen 1e6-fold; the "
+        "**certificate** is 1/(2 tau lambda_max(P)), what P A + A^T P = -I/tau guarantees. `contracting`: measured >= "
+        'certificate; `agrees`: within 5 % of predicted. tau model `held` = `tau_update="on_change"` (default), '
+        '`feedback` = `"every_step"`.',
+        "",
+        "| case | tau model | predicted (1/s) | measured (1/s) | certificate (1/s) | contracting | agrees | window (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        md.append(f"| {r['case']} | {r['tau_model']} | {_f(r['predicted_rate'], 4)} | {_f(r['measured_rate'], 4)} | "
-                  f"{_f(r['certificate_rate'], 3)} | {_yes(r['contracting'])} | {_yes(r['agrees'])} | "
-                  f"{r['t_start']:.2f}-{r['t_stop']:.2f} |")
-    md += ["", "Findings:", "",
-           "* Displaced in position or velocity, the pair shares its phase and the real step contracts at exactly (20)'s "
-           "rate under both tau models, from the moment of the displacement on (the forcing term cancels: (20) holds "
-           "for the *difference* at any s, not only at s = 0), for a goal at rest or moving at constant speed.",
-           "* Displaced in phase, the pair contracts once both phases are ~0; with tau fed back the two members keep "
-           "different tau (tau_b = tau_a s_a^2/s_b^2) and the prediction with each member's tau still matches.",
-           f"* Printed (21) (tau = 2 s after the change): when the members share tau the goal input cancels and the pair "
-           f"contracts like the consistent one; when their tau differ (phase displaced, tau fed back) each settles at its "
-           f"own lag D (tau - 1) c / K and the distance stops shrinking ({pr['measured_rate']:+.3g} 1/s): the check fails. "
-           "A pair test sees the printed reading's defect only through different tau; the V test of part 2 sees it directly.",
-           "* Test doubles of the step (`analysis.stability.LinearStep`): the exact step passes; a step with the damping "
-           "sign flipped grows (measured < 0); explicit Euler at dt/tau = 0.01 contracts, but "
-           f"{100 * (eu['measured_rate'] / eu['predicted_rate'] - 1):+.0f} % off (20)'s rate (fails `agrees`), at "
-           "dt/tau = 0.1 it diverges. The rows come from the same function the real cases use.", "",
-           "### 5. Both tau models of the polynomial law", "",
-           "Held (default, as section III-B states: tau from (16) only when T_hat changes): between changes "
-           "tau ds/dt = -1/(alpha s) with tau constant, d(sdot)/ds = +1/(alpha tau s^2) > 0: two phases keep s_a^2 - s_b^2 "
-           "and drift apart. Fed back (`tau_update=\"every_step\"`): tau = 2 (T_hat - t)/(alpha s^2) at every step gives "
-           "ds/dt = -s/(2 (T_hat - t)): contracting at 1/(2 (T_hat - t)), two phases keep their ratio and both end at T_hat. "
-           "Unperturbed, the two give the same tau to round-off (every existing figure is unchanged).", "",
-           "| tau model | phase distance rate, measured (1/s) | model (1/s) | window (s) |", "|---|---|---|---|"]
+        md.append(
+            f"| {r['case']} | {r['tau_model']} | {_f(r['predicted_rate'], 4)} | {_f(r['measured_rate'], 4)} | "
+            f"{_f(r['certificate_rate'], 3)} | {_yes(r['contracting'])} | {_yes(r['agrees'])} | "
+            f"{r['t_start']:.2f}-{r['t_stop']:.2f} |"
+        )
+    md += [
+        "",
+        "Findings:",
+        "",
+        "* Displaced in position or velocity, the pair shares its phase and the real step contracts at exactly (20)'s "
+        "rate under both tau models, from the moment of the displacement on (the forcing term cancels: (20) holds "
+        "for the *difference* at any s, not only at s = 0), for a goal at rest or moving at constant speed.",
+        "* Displaced in phase, the pair contracts once both phases are ~0; with tau fed back the two members keep "
+        "different tau (tau_b = tau_a s_a^2/s_b^2) and the prediction with each member's tau still matches.",
+        f"* Printed (21) (tau = 2 s after the change): when the members share tau the goal input cancels and the pair "
+        f"contracts like the consistent one; when their tau differ (phase displaced, tau fed back) each settles at its "
+        f"own lag D (tau - 1) c / K and the distance stops shrinking ({pr['measured_rate']:+.3g} 1/s): the check fails. "
+        "A pair test sees the printed reading's defect only through different tau; the V test of part 2 sees it directly.",
+        "* Test doubles of the step (`analysis.stability.LinearStep`): the exact step passes; a step with the damping "
+        "sign flipped grows (measured < 0); explicit Euler at dt/tau = 0.01 contracts, but "
+        f"{100 * (eu['measured_rate'] / eu['predicted_rate'] - 1):+.0f} % off (20)'s rate (fails `agrees`), at "
+        "dt/tau = 0.1 it diverges. The rows come from the same function the real cases use.",
+        "",
+        "### 5. Both tau models of the polynomial law",
+        "",
+        "Held (default, as section III-B states: tau from (16) only when T_hat changes): between changes "
+        "tau ds/dt = -1/(alpha s) with tau constant, d(sdot)/ds = +1/(alpha tau s^2) > 0: two phases keep s_a^2 - s_b^2 "
+        'and drift apart. Fed back (`tau_update="every_step"`): tau = 2 (T_hat - t)/(alpha s^2) at every step gives '
+        "ds/dt = -s/(2 (T_hat - t)): contracting at 1/(2 (T_hat - t)), two phases keep their ratio and both end at T_hat. "
+        "Unperturbed, the two give the same tau to round-off (every existing figure is unchanged).",
+        "",
+        "| tau model | phase distance rate, measured (1/s) | model (1/s) | window (s) |",
+        "|---|---|---|---|",
+    ]
     for tm in TAU_MODELS:
         r = ph[tm]
-        md.append(f"| {tm} | {r['measured_rate']:+.4f} | {r['predicted_rate']:+.4f} | {r['t_start']:.2f}-{r['t_stop']:.2f} |")
-    md += ["", f"Phase-disturbance rejection: phase error ds injected at t = {PERTURB_AT} s ({PERTURB_SCENARIO}, deadline "
-           f"{T_fin:g} s, goal at rest); 'phase ends' = first sample with s <= delta:", "",
-           "| tau model | ds | phase ends (s) | position converged (s) | deadline missed | tau after (s) |",
-           "|---|---|---|---|---|---|"]
+        md.append(
+            f"| {tm} | {r['measured_rate']:+.4f} | {r['predicted_rate']:+.4f} | {r['t_start']:.2f}-{r['t_stop']:.2f} |"
+        )
+    md += [
+        "",
+        f"Phase-disturbance rejection: phase error ds injected at t = {PERTURB_AT} s ({PERTURB_SCENARIO}, deadline "
+        f"{T_fin:g} s, goal at rest); 'phase ends' = first sample with s <= delta:",
+        "",
+        "| tau model | ds | phase ends (s) | position converged (s) | deadline missed | tau after (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rej:
-        md.append(f"| {r['tau_model']} | {r['ds']:+g} | {r['phase_end']:.2f} | "
-                  f"{_f(r['final_time'] if r['final_time'] is not None else float('nan'), 4)} | "
-                  f"{'yes' if r['deadline_missed'] else 'no'} | {r['tau_after']:.3f} |")
-    md += ["", f"Cost per `Execution.step` (3-D demonstration, 100 kernels, constant deadline, {cost['held']['reps']} "
-           "steps each, timed interleaved): " + ", ".join(f"{k} median {v['median_us']:.2f} µs (p99 {v['p99_us']:.1f} µs)"
-                                                      for k, v in cost.items())
-           + ". Feeding (16) back recomputes tau at every step; tau then changes by round-off, which also re-evaluates "
-           "the exact discretisation of the transformation system, the main part of the extra cost.", "",
-           "Findings: with tau held, a phase error is never corrected: a phase ahead ends early, a phase behind reaches "
-           "T_hat above delta, where the law's missed-deadline branch collapses tau (to finish within one step, flagged "
-           "`deadline_missed`, a jump in the reference). With tau fed back the phase ends at T_hat for either sign, and the "
-           "whole system (phase, then e, w) is contracting.", "",
-           "### 6. The tracking loop under active limits, and the paper's position-servo loop", "",
-           f"Stress run (T_hat 40 -> 3 s at 15 s) at {STRESS_RATE_HZ:g} Hz against the linear loop model (per axis, ZOH "
-           "double integrator, no delay as the simulator applies each torque within its tick), "
-           "`analysis.loop_limits.compare_under_limits`. a* rebuilt with the shipped PID from the log; achieved task "
-           "acceleration from J(q) v; effective gain k = a . a* / |a*|^2 per tick.", "",
-           "| quantity | value |", "|---|---|",
-           f"| ticks at a torque / velocity limit | {lim.n_active} ({lim.t_active[0]:.3f}-{lim.t_active[1]:.3f} s) |",
-           f"| effective gain k while limited: median / min | {lim.k_eff_active_median:.3f} / {lim.k_eff_active_min:.4f} |",
-           f"| k on free ticks with |a*| >= 1 m/s^2 (5-95 %) | {lim.k_eff_free[0]:.3f}-{lim.k_eff_free[1]:.3f} |",
-           f"| lower gain margin of the linear loop | {lim.gain_margin_lower:.4f} |",
-           f"| bandwidth of T_fb: nominal / with k = median / with k = min | {lim.bandwidth_nominal:.1f} / "
-           f"{lim.bandwidth_effective:.1f} / {_f(lim.bandwidth_effective_min)} rad/s |",
-           f"| peak tracking error while limited: UR5 / linear model | {1000 * lim.err_sim_active:.1f} / "
-           f"{1000 * lim.err_model_active:.1f} mm |",
-           f"| peak error of the linear model afterwards (its integral winds up without clamp) | "
-           f"{1000 * np.nanmax(lim.err_model[log.t > lim.t_active[1]]):.1f} mm |",
-           f"| limits and integral clamp released at | {lim.t_release:.3f} s |",
-           f"| error 0.4-0.6 s later: UR5 / Ki I(release) / Kp | {1000 * lim.err_plateau:.2f} / "
-           f"{1000 * lim.plateau_predicted:.2f} mm |",
-           f"| model restarted at release from the measured state: max deviation | {1000 * lim.err_restart_diff_max:.2f} mm |",
-           f"| tail decay rate: UR5 / restarted model / slowest pole | {lim.tail_rate_measured:.3f} / "
-           f"{lim.tail_rate_model:.3f} / {lim.tail_rate_pole:.3f} 1/s |", "",
-           "Where the linear margins stop describing the robot: while any torque or velocity limit is active (here "
-           f"{lim.n_active} ticks), the loop gain drops to k = {lim.k_eff_active_min:.3f}..1, down to the linear loop's lower gain "
-           f"margin ({lim.gain_margin_lower:.4f}, the integrator makes it conditionally stable); the model, which cannot "
-           f"saturate, follows the reference's {np.max(np.linalg.norm(log.ref_xd, axis=1)):.1f} m/s burst and overshoots far "
-           "more than the UR5 does, and its integral winds "
-           "up without bound where the controller's stops at its clamp. Once every limit and the clamp have released, the "
-           "linear model restarted from the measured state (integral included) describes the recovery to within "
-           f"{1000 * lim.err_restart_diff_max:.1f} mm: the wound-up integral (clamped at I_lim per axis) leaves ~Ki |I| / Kp of error that decays with "
-           "the integrator's slow pole. Margins, bandwidths and step metrics of part `loop` hold for the robot only between "
-           "limit episodes.", "",
-           f"The paper's UR5 loop on paper: {SERVO_RATE_HZ:g} Hz outer PI on the joint position servo, servo = first-order "
-           f"lag (T_s = {1000 * SERVO_T:g} ms stated, not measured), one tick of delay, ZOH "
-           "(`analysis.loop_limits.servo_loop`); PI zero on the servo pole (Kp = Ki T_s), Ki by bisection. The torque-level "
-           "loop of this project at the same rate (gains of `controllers/tsid_60hz.toml`, one period of delay) beside it:", "",
-           "| loop | T_s (ms) | Kp | Ki | gain margin | phase margin (deg) | crossover (rad/s) | bandwidth (rad/s) |",
-           "|---|---|---|---|---|---|---|---|"]
+        md.append(
+            f"| {r['tau_model']} | {r['ds']:+g} | {r['phase_end']:.2f} | "
+            f"{_f(r['final_time'] if r['final_time'] is not None else float('nan'), 4)} | "
+            f"{'yes' if r['deadline_missed'] else 'no'} | {r['tau_after']:.3f} |"
+        )
+    md += [
+        "",
+        f"Cost per `Execution.step` (3-D demonstration, 100 kernels, constant deadline, {cost['held']['reps']} "
+        "steps each, timed interleaved): "
+        + ", ".join(f"{k} median {v['median_us']:.2f} µs (p99 {v['p99_us']:.1f} µs)" for k, v in cost.items())
+        + ". Feeding (16) back recomputes tau at every step; tau then changes by round-off, which also re-evaluates "
+        "the exact discretisation of the transformation system, the main part of the extra cost.",
+        "",
+        "Findings: with tau held, a phase error is never corrected: a phase ahead ends early, a phase behind reaches "
+        "T_hat above delta, where the law's missed-deadline branch collapses tau (to finish within one step, flagged "
+        "`deadline_missed`, a jump in the reference). With tau fed back the phase ends at T_hat for either sign, and the "
+        "whole system (phase, then e, w) is contracting.",
+        "",
+        "### 6. The tracking loop under active limits, and the paper's position-servo loop",
+        "",
+        f"Stress run (T_hat 40 -> 3 s at 15 s) at {STRESS_RATE_HZ:g} Hz against the linear loop model (per axis, ZOH "
+        "double integrator, no delay as the simulator applies each torque within its tick), "
+        "`analysis.loop_limits.compare_under_limits`. a* rebuilt with the shipped PID from the log; achieved task "
+        "acceleration from J(q) v; effective gain k = a . a* / |a*|^2 per tick.",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| ticks at a torque / velocity limit | {lim.n_active} ({lim.t_active[0]:.3f}-{lim.t_active[1]:.3f} s) |",
+        f"| effective gain k while limited: median / min | {lim.k_eff_active_median:.3f} / {lim.k_eff_active_min:.4f} |",
+        f"| k on free ticks with |a*| >= 1 m/s^2 (5-95 %) | {lim.k_eff_free[0]:.3f}-{lim.k_eff_free[1]:.3f} |",
+        f"| lower gain margin of the linear loop | {lim.gain_margin_lower:.4f} |",
+        f"| bandwidth of T_fb: nominal / with k = median / with k = min | {lim.bandwidth_nominal:.1f} / "
+        f"{lim.bandwidth_effective:.1f} / {_f(lim.bandwidth_effective_min)} rad/s |",
+        f"| peak tracking error while limited: UR5 / linear model | {1000 * lim.err_sim_active:.1f} / "
+        f"{1000 * lim.err_model_active:.1f} mm |",
+        f"| peak error of the linear model afterwards (its integral winds up without clamp) | "
+        f"{1000 * np.nanmax(lim.err_model[log.t > lim.t_active[1]]):.1f} mm |",
+        f"| limits and integral clamp released at | {lim.t_release:.3f} s |",
+        f"| error 0.4-0.6 s later: UR5 / Ki I(release) / Kp | {1000 * lim.err_plateau:.2f} / "
+        f"{1000 * lim.plateau_predicted:.2f} mm |",
+        f"| model restarted at release from the measured state: max deviation | {1000 * lim.err_restart_diff_max:.2f} mm |",
+        f"| tail decay rate: UR5 / restarted model / slowest pole | {lim.tail_rate_measured:.3f} / "
+        f"{lim.tail_rate_model:.3f} / {lim.tail_rate_pole:.3f} 1/s |",
+        "",
+        "Where the linear margins stop describing the robot: while any torque or velocity limit is active (here "
+        f"{lim.n_active} ticks), the loop gain drops to k = {lim.k_eff_active_min:.3f}..1, down to the linear loop's lower gain "
+        f"margin ({lim.gain_margin_lower:.4f}, the integrator makes it conditionally stable); the model, which cannot "
+        f"saturate, follows the reference's {np.max(np.linalg.norm(log.ref_xd, axis=1)):.1f} m/s burst and overshoots far "
+        "more than the UR5 does, and its integral winds "
+        "up without bound where the controller's stops at its clamp. Once every limit and the clamp have released, the "
+        "linear model restarted from the measured state (integral included) describes the recovery to within "
+        f"{1000 * lim.err_restart_diff_max:.1f} mm: the wound-up integral (clamped at I_lim per axis) leaves ~Ki |I| / Kp of error that decays with "
+        "the integrator's slow pole. Margins, bandwidths and step metrics of part `loop` hold for the robot only between "
+        "limit episodes.",
+        "",
+        f"The paper's UR5 loop on paper: {SERVO_RATE_HZ:g} Hz outer PI on the joint position servo, servo = first-order "
+        f"lag (T_s = {1000 * SERVO_T:g} ms stated, not measured), one tick of delay, ZOH "
+        "(`analysis.loop_limits.servo_loop`); PI zero on the servo pole (Kp = Ki T_s), Ki by bisection. The torque-level "
+        "loop of this project at the same rate (gains of `controllers/tsid_60hz.toml`, one period of delay) beside it:",
+        "",
+        "| loop | T_s (ms) | Kp | Ki | gain margin | phase margin (deg) | crossover (rad/s) | bandwidth (rad/s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in srv_all:
-        md.append(f"| {r['variant']} | {_f(1000 * r['T_servo'], 3)} | {r['Kp']:.4g} | {r['Ki']:.4g} | {_f(r['gm'])} | "
-                  f"{r['pm']:.1f} | {r['wc']:.1f} | {r['bw']:.1f} |")
-    md += ["", "Findings: the position servo turns the plant into a lag with unit DC gain, so the outer loop needs "
-           "integral action (a proportional outer gain alone has no crossover below 1); with the PI zero on the servo "
-           f"pole the loop is an integrator plus delay. At the torque loop's crossover it keeps {s0.phase_margin_deg:.0f} deg "
-           f"(torque level: {tq.phase_margin_deg:.0f} deg, the double integrator costs 90 deg more) and a similar gain margin "
-           f"({s0.gain_margin:.2f} vs {tq.gain_margin:.2f}): both are limited by the one tick of delay. Designed for 45 deg it "
-           f"crosses at {srv[1]['loop'].w_gain_cross:.0f} rad/s with a gain margin of only {srv[1]['loop'].gain_margin:.2f}. "
-           "A servo slower than assumed costs phase margin, a faster one gain margin (the PI zero no longer cancels "
-           "the servo pole). Read with the hold's own sample as the paper's only tick of delay (no computation "
-           f"delay on top), the first design keeps a gain margin of {_f(srv[2]['loop'].gain_margin)} (the phase "
-           f"reaches -180 deg only at the Nyquist frequency) and {srv[2]['loop'].phase_margin_deg:.0f} deg.", "",
-           "![contraction, tau models, stress run](stability/fig_contraction.png)", ""]
+        md.append(
+            f"| {r['variant']} | {_f(1000 * r['T_servo'], 3)} | {r['Kp']:.4g} | {r['Ki']:.4g} | {_f(r['gm'])} | "
+            f"{r['pm']:.1f} | {r['wc']:.1f} | {r['bw']:.1f} |"
+        )
+    md += [
+        "",
+        "Findings: the position servo turns the plant into a lag with unit DC gain, so the outer loop needs "
+        "integral action (a proportional outer gain alone has no crossover below 1); with the PI zero on the servo "
+        f"pole the loop is an integrator plus delay. At the torque loop's crossover it keeps {s0.phase_margin_deg:.0f} deg "
+        f"(torque level: {tq.phase_margin_deg:.0f} deg, the double integrator costs 90 deg more) and a similar gain margin "
+        f"({s0.gain_margin:.2f} vs {tq.gain_margin:.2f}): both are limited by the one tick of delay. Designed for 45 deg it "
+        f"crosses at {srv[1]['loop'].w_gain_cross:.0f} rad/s with a gain margin of only {srv[1]['loop'].gain_margin:.2f}. "
+        "A servo slower than assumed costs phase margin, a faster one gain margin (the PI zero no longer cancels "
+        "the servo pole). Read with the hold's own sample as the paper's only tick of delay (no computation "
+        f"delay on top), the first design keeps a gain margin of {_f(srv[2]['loop'].gain_margin)} (the phase "
+        f"reaches -180 deg only at the Nyquist frequency) and {srv[2]['loop'].phase_margin_deg:.0f} deg.",
+        "",
+        "![contraction, tau models, stress run](stability/fig_contraction.png)",
+        "",
+    ]
     return md, files, claims

@@ -21,23 +21,58 @@ replay_from_log, live_run_callback
 The robot is given as pinocchio ``model``, ``collision_model``, ``visual_model``; with none of
 them, the UR5 of ``example_robot_data`` is loaded (once per process).
 """
+
 from ._scene import COLORS, DEFAULT_CAMERA, Camera, load_ur5
-from .render import (BBox, ImageDiff, Renderer, bounding_box, chromium_available, colour_mask,
-                     configuration_html, count_commands, foreground_mask, image_difference,
-                     load_png, pixel_count, render_configuration, render_replay_frames, save_png)
+from .render import (
+    BBox,
+    ImageDiff,
+    Renderer,
+    bounding_box,
+    chromium_available,
+    colour_mask,
+    configuration_html,
+    count_commands,
+    foreground_mask,
+    image_difference,
+    load_png,
+    pixel_count,
+    render_configuration,
+    render_replay_frames,
+    save_png,
+)
 from .replay import Replay, subsample_indices, write_replay_html
 from .runlog import live_run_callback, replay_from_log
 from .server import MeshcatServer, running_servers, stop_all_servers
 from .viewer import LiveView, RateLimiter
 
 __all__ = [
-    "MeshcatServer", "running_servers", "stop_all_servers",
-    "LiveView", "RateLimiter",
-    "write_replay_html", "Replay", "subsample_indices",
-    "Renderer", "render_configuration", "render_replay_frames", "configuration_html",
-    "count_commands", "chromium_available",
-    "foreground_mask", "colour_mask", "pixel_count", "bounding_box", "image_difference",
-    "BBox", "ImageDiff", "save_png", "load_png",
-    "Camera", "DEFAULT_CAMERA", "COLORS", "load_ur5",
-    "replay_from_log", "live_run_callback",
+    "MeshcatServer",
+    "running_servers",
+    "stop_all_servers",
+    "LiveView",
+    "RateLimiter",
+    "write_replay_html",
+    "Replay",
+    "subsample_indices",
+    "Renderer",
+    "render_configuration",
+    "render_replay_frames",
+    "configuration_html",
+    "count_commands",
+    "chromium_available",
+    "foreground_mask",
+    "colour_mask",
+    "pixel_count",
+    "bounding_box",
+    "image_difference",
+    "BBox",
+    "ImageDiff",
+    "save_png",
+    "load_png",
+    "Camera",
+    "DEFAULT_CAMERA",
+    "COLORS",
+    "load_ur5",
+    "replay_from_log",
+    "live_run_callback",
 ]

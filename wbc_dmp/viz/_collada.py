@@ -15,6 +15,7 @@ and optional ``NORMAL`` inputs, Phong/Lambert/Blinn diffuse colours, ``<unit>`` 
 ``<up_axis>``. Anything else raises :class:`ColladaError` and the caller falls back to
 meshcat's own loader.
 """
+
 from __future__ import annotations
 
 import functools
@@ -99,15 +100,16 @@ def _read_cached(path: str, mtime_ns: int) -> list[MeshPart]:
             faces.append(f + offset)
             offset += len(p)
         normals = None if any(n is None for n in nrm) else np.concatenate(nrm).astype(np.float32)
-        parts.append(MeshPart(rgba, np.concatenate(pos).astype(np.float32), normals,
-                              np.concatenate(faces).astype(np.uint32)))
+        parts.append(
+            MeshPart(rgba, np.concatenate(pos).astype(np.float32), normals, np.concatenate(faces).astype(np.uint32))
+        )
     return parts
 
 
 def _node_matrix(node) -> np.ndarray:
     T = np.eye(4)
     for child in node:
-        tag = child.tag[len(_NS):] if child.tag.startswith(_NS) else child.tag
+        tag = child.tag[len(_NS) :] if child.tag.startswith(_NS) else child.tag
         if tag == "matrix":
             T = T @ _floats(child.text).reshape(4, 4)
         elif tag == "translate":
@@ -155,7 +157,7 @@ def _add_geometry(geometry, T, bindings, ids, chunks) -> None:
     R = T[:3, :3]
     normal_matrix = np.linalg.inv(R).T
     for prim in mesh:
-        tag = prim.tag[len(_NS):]
+        tag = prim.tag[len(_NS) :]
         if tag not in ("triangles", "polylist"):
             if tag in ("polygons", "lines", "linestrips", "trifans", "tristrips"):
                 raise ColladaError(f"<{tag}> not supported")
@@ -186,13 +188,14 @@ def _add_geometry(geometry, T, bindings, ids, chunks) -> None:
         p = positions[uniq[:, 0]] @ R.T + T[:3, 3]
         n = None
         if norm_off is not None:
-            assert normals is not None   # read with the offset
+            assert normals is not None  # read with the offset
             n = normals[uniq[:, 1]] @ normal_matrix.T
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         faces = inverse.reshape(-1, 3)
         c = p[faces]  # drop triangles with two coincident corners (assimp does too)
-        keep = ~(np.all(c[:, 0] == c[:, 1], axis=1) | np.all(c[:, 1] == c[:, 2], axis=1)
-                 | np.all(c[:, 0] == c[:, 2], axis=1))
+        keep = ~(
+            np.all(c[:, 0] == c[:, 1], axis=1) | np.all(c[:, 1] == c[:, 2], axis=1) | np.all(c[:, 0] == c[:, 2], axis=1)
+        )
         faces = faces[keep]
         rgba = _material_rgba(bindings.get(prim.get("material"), prim.get("material")), ids)
         chunks.setdefault(rgba, []).append((p, n, faces))
@@ -247,7 +250,9 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     x, y, z = axis
     c, s, C = np.cos(angle), np.sin(angle), 1 - np.cos(angle)
     M = np.eye(4)
-    M[:3, :3] = [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-                 [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-                 [z * x * C - y * s, z * y * C + x * s, c + z * z * C]]
+    M[:3, :3] = [
+        [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+        [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+        [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+    ]
     return M

@@ -16,6 +16,7 @@ itself within about half a second once its parent is gone (re-parenting changes 
 which covers a parent killed with SIGKILL; then it also removes its log file (LOG_PATH, its
 stderr), which the parent would otherwise have removed.
 """
+
 from __future__ import annotations
 
 import os

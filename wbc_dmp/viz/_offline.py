@@ -7,10 +7,11 @@ stands in for ``meshcat.visualizer.ViewerWindow``: it keeps the server's own sce
 the server's own ``handle_zmq`` code on each command, so ``static_html()`` returns the very page a
 real server would have produced for the same commands (a test holds the two against each other).
 """
+
 from __future__ import annotations
 
-import umsgpack
 import meshcat
+import umsgpack
 from meshcat.servers.tree import SceneTree
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
@@ -54,8 +55,7 @@ class OfflineWindow:
     def send(self, command) -> None:
         """Apply one meshcat command (anything with ``lower()``), as ``ViewerWindow.send`` does."""
         data = command.lower()
-        reply = self._handle([data["type"].encode("utf-8"), data["path"].encode("utf-8"),
-                              umsgpack.packb(data)])
+        reply = self._handle([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
         if reply != b"ok":
             raise RuntimeError(f"meshcat scene rejected {data['type']!r}: {reply!r}")
 

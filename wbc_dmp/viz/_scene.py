@@ -15,22 +15,40 @@ eye at ``eye - target`` through the camera's ``position`` property (in three.js 
 Pinocchio's ``setCameraTarget``/``setCameraPosition``/``setCameraPreset`` call methods that
 meshcat 0.3.2 does not have, and are not used.
 """
+
 from __future__ import annotations
 
 import functools
 import xml.etree.ElementTree as Et
 from dataclasses import dataclass
 
-import numpy as np
 import meshcat
 import meshcat.geometry as mg
 import meshcat.transformations as tf
+import numpy as np
 
 __all__ = [
-    "Camera", "DEFAULT_CAMERA", "COLORS", "ROBOT_NODE", "OVERLAY_NODE", "TARGET_NODE",
-    "GOAL_NODE", "REFERENCE_NODE", "TOOL_NODE", "TOOL_FRAME_NODE", "REFERENCE_FRAME_NODE", "add_triads",
-    "pose_matrix", "load_ur5", "resolve_models", "add_robot",
-    "add_markers", "apply_camera", "apply_plain_style", "place", "polyline",
+    "Camera",
+    "DEFAULT_CAMERA",
+    "COLORS",
+    "ROBOT_NODE",
+    "OVERLAY_NODE",
+    "TARGET_NODE",
+    "GOAL_NODE",
+    "REFERENCE_NODE",
+    "TOOL_NODE",
+    "TOOL_FRAME_NODE",
+    "REFERENCE_FRAME_NODE",
+    "add_triads",
+    "pose_matrix",
+    "load_ur5",
+    "resolve_models",
+    "add_robot",
+    "add_markers",
+    "apply_camera",
+    "apply_plain_style",
+    "place",
+    "polyline",
 ]
 
 # Node names, relative to the visualizer's root ``/meshcat``.
@@ -48,10 +66,10 @@ REFERENCE_FRAME_SCALE = 0.07
 
 #: 0xRRGGBB per overlay; chosen to be far from the robot's greys and blue-greys.
 COLORS = {
-    "target": 0xE01B1B,         # red sphere
+    "target": 0xE01B1B,  # red sphere
     "goal_estimate": 0x12A84B,  # small green sphere
-    "reference": 0x1F5FE0,      # blue line: DMP reference path
-    "tool": 0xF08C00,           # orange line: executed tool path
+    "reference": 0x1F5FE0,  # blue line: DMP reference path
+    "tool": 0xF08C00,  # orange line: executed tool path
 }
 TARGET_RADIUS = 0.035
 GOAL_RADIUS = 0.018
@@ -135,8 +153,11 @@ class _IndexedMesh(mg.Geometry):
         attrs = {"position": mg.pack_numpy_array(self.positions.T)}
         if self.normals is not None:
             attrs["normal"] = mg.pack_numpy_array(self.normals.T)
-        return {"uuid": self.uuid, "type": "BufferGeometry",
-                "data": {"attributes": attrs, "index": mg.pack_numpy_array(self.faces.T)}}
+        return {
+            "uuid": self.uuid,
+            "type": "BufferGeometry",
+            "data": {"attributes": attrs, "index": mg.pack_numpy_array(self.faces.T)},
+        }
 
 
 def _rgb_int(rgba) -> int:
@@ -155,21 +176,18 @@ def _flat_mesh(geometry_object) -> _IndexedMesh | None:
     except ImportError:
         return None
     geom = geometry_object.geometry
-    if not (isinstance(geom, coal.BVHModelBase)
-            and geometry_object.meshPath.lower().endswith((".stl", ".obj"))):
+    if not (isinstance(geom, coal.BVHModelBase) and geometry_object.meshPath.lower().endswith((".stl", ".obj"))):
         return None
     scale = np.asarray(geometry_object.meshScale, dtype=float).reshape(3)
     vertices = np.asarray(geom.vertices(), dtype=float) / np.where(scale == 0, 1.0, scale)
-    tris = np.array([[t[0], t[1], t[2]] for t in
-                     (geom.tri_indices(i) for i in range(geom.num_tris))], dtype=np.int64)
+    tris = np.array([[t[0], t[1], t[2]] for t in (geom.tri_indices(i) for i in range(geom.num_tris))], dtype=np.int64)
     corners = vertices[tris]  # (n, 3, 3): unshared vertices give flat faces
     n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return _IndexedMesh(corners.reshape(-1, 3), np.repeat(n, 3, axis=0),
-                        np.arange(3 * len(tris)).reshape(-1, 3))
+    return _IndexedMesh(corners.reshape(-1, 3), np.repeat(n, 3, axis=0), np.arange(3 * len(tris)).reshape(-1, 3))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _robot_visualizer_class():
     """pinocchio's ``MeshcatVisualizer``, with ``.dae`` meshes sent one binary mesh per material.
 
@@ -196,22 +214,22 @@ def _robot_visualizer_class():
                         if part.rgba[3] < 1.0:
                             material.transparent, material.opacity = True, float(part.rgba[3])
                         node[f"part{i}"].set_object(
-                            mg.Mesh(_IndexedMesh(part.positions, part.normals, part.faces),
-                                    material))
+                            mg.Mesh(_IndexedMesh(part.positions, part.normals, part.faces), material)
+                        )
                     return
             mesh = _flat_mesh(geometry_object)
             if mesh is not None:
                 rgba = geometry_object.meshColor if color is None else color
                 self.viewer[self.getViewerNodeName(geometry_object, geometry_type)].set_object(
-                    mg.Mesh(mesh, mg.MeshPhongMaterial(color=_rgb_int(rgba))))
+                    mg.Mesh(mesh, mg.MeshPhongMaterial(color=_rgb_int(rgba)))
+                )
                 return
             return super().loadViewerGeometryObject(geometry_object, geometry_type, color)
 
     return RobotVisualizer
 
 
-def add_robot(vis: meshcat.Visualizer, model, collision_model=None, visual_model=None,
-              show_collisions: bool = False):
+def add_robot(vis: meshcat.Visualizer, model, collision_model=None, visual_model=None, show_collisions: bool = False):
     """Load the robot's meshes under ``/meshcat/robot`` and return the pinocchio visualizer.
 
     The visualizer is pinocchio's ``MeshcatVisualizer`` (``display(q)``, node names, placements
@@ -231,15 +249,19 @@ def add_robot(vis: meshcat.Visualizer, model, collision_model=None, visual_model
 
 def add_markers(vis: meshcat.Visualizer) -> None:
     """Create the target and goal-estimate spheres (hidden until first placed)."""
-    for node, radius, colour in ((TARGET_NODE, TARGET_RADIUS, COLORS["target"]),
-                                 (GOAL_NODE, GOAL_RADIUS, COLORS["goal_estimate"])):
+    for node, radius, colour in (
+        (TARGET_NODE, TARGET_RADIUS, COLORS["target"]),
+        (GOAL_NODE, GOAL_RADIUS, COLORS["goal_estimate"]),
+    ):
         vis[node].set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=colour))
         vis[node].set_property("visible", False)
 
 
 def add_triads(vis: meshcat.Visualizer, reference: bool = True) -> None:
     """Create the tool frame's triad (and the orientation reference's, smaller), hidden until placed."""
-    nodes = [(TOOL_FRAME_NODE, TOOL_FRAME_SCALE)] + ([(REFERENCE_FRAME_NODE, REFERENCE_FRAME_SCALE)] if reference else [])
+    nodes = [(TOOL_FRAME_NODE, TOOL_FRAME_SCALE)] + (
+        [(REFERENCE_FRAME_NODE, REFERENCE_FRAME_SCALE)] if reference else []
+    )
     for node, scale in nodes:
         vis[node].set_object(mg.triad(scale))
         vis[node].set_property("visible", False)
@@ -247,7 +269,7 @@ def add_triads(vis: meshcat.Visualizer, reference: bool = True) -> None:
 
 def pose_matrix(p, q_wxyz) -> np.ndarray:
     """4x4 homogeneous matrix of position ``p`` (3,) and unit quaternion ``q`` (w, x, y, z)."""
-    T = tf.quaternion_matrix(np.asarray(q_wxyz, float))   # meshcat's transformations: w first
+    T = tf.quaternion_matrix(np.asarray(q_wxyz, float))  # meshcat's transformations: w first
     T[:3, 3] = p
     return T
 

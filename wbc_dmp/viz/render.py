@@ -17,33 +17,67 @@ animator (``viewer.animator.pause()`` then ``seek(t)``, see ``Animator`` in
 Pixel helpers work on ``uint8`` arrays of shape (H, W, 3) against the plain white background that
 ``plain=True`` scenes have.
 """
+
 from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from ._offline import offline_visualizer
-from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_NODE, TARGET_NODE, TOOL_NODE,
-                     Camera, add_markers, add_robot, apply_camera, apply_plain_style, place,
-                     polyline, resolve_models)
+from ._scene import (
+    COLORS,
+    DEFAULT_CAMERA,
+    GOAL_NODE,
+    REFERENCE_NODE,
+    TARGET_NODE,
+    TOOL_NODE,
+    Camera,
+    add_markers,
+    add_robot,
+    apply_camera,
+    apply_plain_style,
+    place,
+    polyline,
+    resolve_models,
+)
 
 __all__ = [
-    "CHROMIUM", "CHROMIUM_ARGS", "DEFAULT_SIZE", "Renderer", "BBox", "ImageDiff",
-    "chromium_available", "count_commands", "configuration_html", "render_configuration",
-    "render_replay_frames", "foreground_mask", "colour_mask", "pixel_count", "bounding_box",
-    "image_difference", "save_png", "load_png",
+    "CHROMIUM",
+    "CHROMIUM_ARGS",
+    "DEFAULT_SIZE",
+    "Renderer",
+    "BBox",
+    "ImageDiff",
+    "chromium_available",
+    "count_commands",
+    "configuration_html",
+    "render_configuration",
+    "render_replay_frames",
+    "foreground_mask",
+    "colour_mask",
+    "pixel_count",
+    "bounding_box",
+    "image_difference",
+    "save_png",
+    "load_png",
 ]
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = (
-    "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-    "--disable-quic", "--no-first-run", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
 )
 DEFAULT_SIZE = (640, 480)  # (width, height) in CSS pixels, device scale factor 1
 
@@ -134,8 +168,13 @@ class Renderer:
     Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, size: tuple[int, int] = DEFAULT_SIZE, executable_path: str = CHROMIUM,
-                 timeout_s: float = 60.0, offline: bool = True) -> None:
+    def __init__(
+        self,
+        size: tuple[int, int] = DEFAULT_SIZE,
+        executable_path: str = CHROMIUM,
+        timeout_s: float = 60.0,
+        offline: bool = True,
+    ) -> None:
         if not chromium_available(executable_path):
             raise FileNotFoundError(f"no Chromium at {executable_path}")
         from playwright.sync_api import sync_playwright
@@ -143,17 +182,24 @@ class Renderer:
         self.size = (int(size[0]), int(size[1]))
         self.offline = bool(offline)
         self.timeout_ms = float(timeout_s) * 1000.0
-        self.requests: list[str] = []   # URLs requested by the last page
-        self.errors: list[str] = []     # uncaught page errors of the last page
+        self.requests: list[str] = []  # URLs requested by the last page
+        self.errors: list[str] = []  # uncaught page errors of the last page
         self._pw = sync_playwright().start()
         try:
             # user_data_dir="": Playwright makes a fresh empty profile and removes it with the
             # browser, also when this process is killed (its driver outlives us long enough).
             self._context = self._pw.chromium.launch_persistent_context(
-                "", executable_path=executable_path, headless=True,
-                args=list(CHROMIUM_ARGS), viewport={"width": self.size[0], "height": self.size[1]},
-                device_scale_factor=1, offline=offline, handle_sigint=False,
-                handle_sigterm=False, handle_sighup=False)
+                "",
+                executable_path=executable_path,
+                headless=True,
+                args=list(CHROMIUM_ARGS),
+                viewport={"width": self.size[0], "height": self.size[1]},
+                device_scale_factor=1,
+                offline=offline,
+                handle_sigint=False,
+                handle_sigterm=False,
+                handle_sighup=False,
+            )
         except BaseException:
             self._pw.stop()
             raise
@@ -161,9 +207,15 @@ class Renderer:
         self._context.set_default_timeout(self.timeout_ms)
 
     # ---------------------------------------------------------------------------------
-    def render_html(self, page_source: str | os.PathLike, *, seek: float | str | None = None,
-                    plain: bool = True, hide: Sequence[str] = (),
-                    out: str | os.PathLike | None = None) -> np.ndarray:
+    def render_html(
+        self,
+        page_source: str | os.PathLike,
+        *,
+        seek: float | str | None = None,
+        plain: bool = True,
+        hide: Sequence[str] = (),
+        out: str | os.PathLike | None = None,
+    ) -> np.ndarray:
         """Screenshot a meshcat page.
 
         Parameters
@@ -190,16 +242,23 @@ class Renderer:
             save_png(image, out)
         return image
 
-    def render_frames(self, page_source: str | os.PathLike, seeks: Sequence[float | str | None],
-                      *, plain: bool = True, hide: Sequence[str] = ()) -> list[np.ndarray]:
+    def render_frames(
+        self,
+        page_source: str | os.PathLike,
+        seeks: Sequence[float | str | None],
+        *,
+        plain: bool = True,
+        hide: Sequence[str] = (),
+    ) -> list[np.ndarray]:
         """Load a page once and screenshot it at each animation time in ``seeks``.
 
         Same parameters as :meth:`render_html`; returns one image per entry of ``seeks``.
         """
         if isinstance(page_source, os.PathLike):
             file = Path(page_source).resolve()
-            return self._render(file.as_uri(), count_commands(file.read_text(encoding="utf-8")),
-                                list(seeks), plain, hide)
+            return self._render(
+                file.as_uri(), count_commands(file.read_text(encoding="utf-8")), list(seeks), plain, hide
+            )
         # Loading from a file is about twice as fast as page.set_content for multi-MB pages;
         # the file is removed as soon as the page has loaded it.
         html = str(page_source)
@@ -207,11 +266,17 @@ class Renderer:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(html)
         file = Path(name)
-        return self._render(file.as_uri(), count_commands(html), list(seeks), plain, hide,
-                            remove=file)
+        return self._render(file.as_uri(), count_commands(html), list(seeks), plain, hide, remove=file)
 
-    def render_url(self, url: str, n_commands: int, *, plain: bool = True,
-                   hide: Sequence[str] = (), out: str | os.PathLike | None = None) -> np.ndarray:
+    def render_url(
+        self,
+        url: str,
+        n_commands: int,
+        *,
+        plain: bool = True,
+        hide: Sequence[str] = (),
+        out: str | os.PathLike | None = None,
+    ) -> np.ndarray:
         """Screenshot a live meshcat page (e.g. ``LiveView.url``) once it has ``n_commands``.
 
         The server replays its scene tree to a new page, one websocket message per command, the
@@ -227,8 +292,9 @@ class Renderer:
             save_png(image, out)
         return image
 
-    def _render(self, url: str, n_commands: int, seeks: list, plain: bool,
-                hide: Sequence[str], remove: Path | None = None) -> list[np.ndarray]:
+    def _render(
+        self, url: str, n_commands: int, seeks: list, plain: bool, hide: Sequence[str], remove: Path | None = None
+    ) -> list[np.ndarray]:
         self.requests, self.errors = [], []
         page = self._context.new_page()
         page.on("request", lambda r: self.requests.append(r.url))
@@ -241,12 +307,12 @@ class Renderer:
                 if remove is not None:
                     remove.unlink(missing_ok=True)
             try:
-                page.wait_for_function(f"window.__wbc_handled >= {n_commands}",
-                                       timeout=self.timeout_ms)
+                page.wait_for_function(f"window.__wbc_handled >= {n_commands}", timeout=self.timeout_ms)
             except Exception as exc:
                 done = page.evaluate("window.__wbc_handled")
-                raise RuntimeError(f"meshcat page applied {done} of {n_commands} commands; "
-                                   f"page errors: {self.errors}") from exc
+                raise RuntimeError(
+                    f"meshcat page applied {done} of {n_commands} commands; page errors: {self.errors}"
+                ) from exc
             page.evaluate(_PREPARE_JS, [bool(plain), [str(h) for h in hide]])
             for seek in seeks:
                 if seek is not None:
@@ -266,7 +332,7 @@ class Renderer:
             finally:
                 self._pw.stop()
 
-    def __enter__(self) -> "Renderer":
+    def __enter__(self) -> Renderer:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -274,9 +340,19 @@ class Renderer:
 
 
 # ------------------------------------------------------------------------- scenes
-def configuration_html(q, model=None, collision_model=None, visual_model=None, *,
-                       camera: Camera = DEFAULT_CAMERA, plain: bool = True, target=None,
-                       goal_est=None, reference=None, tool=None) -> str:
+def configuration_html(
+    q,
+    model=None,
+    collision_model=None,
+    visual_model=None,
+    *,
+    camera: Camera = DEFAULT_CAMERA,
+    plain: bool = True,
+    target=None,
+    goal_est=None,
+    reference=None,
+    tool=None,
+) -> str:
     """The ``static_html()`` page of the robot at ``q``, with optional overlays.
 
     Parameters
@@ -305,16 +381,23 @@ def configuration_html(q, model=None, collision_model=None, visual_model=None, *
         add_markers(vis)
         place(vis, TARGET_NODE, target)
         place(vis, GOAL_NODE, goal_est)
-        for node, pts, colour in ((REFERENCE_NODE, reference, COLORS["reference"]),
-                                  (TOOL_NODE, tool, COLORS["tool"])):
+        for node, pts, colour in ((REFERENCE_NODE, reference, COLORS["reference"]), (TOOL_NODE, tool, COLORS["tool"])):
             if pts is not None and len(pts) >= 2:
                 vis[node].set_object(polyline(pts, colour))
     return vis.static_html()
 
 
-def render_configuration(q, model=None, collision_model=None, visual_model=None, *,
-                         renderer: Renderer | None = None, camera: Camera = DEFAULT_CAMERA,
-                         out: str | os.PathLike | None = None, **overlays) -> np.ndarray:
+def render_configuration(
+    q,
+    model=None,
+    collision_model=None,
+    visual_model=None,
+    *,
+    renderer: Renderer | None = None,
+    camera: Camera = DEFAULT_CAMERA,
+    out: str | os.PathLike | None = None,
+    **overlays,
+) -> np.ndarray:
     """Screenshot of the robot at ``q`` (white background, fixed camera).
 
     ``overlays`` are passed to :func:`configuration_html`. Without a ``renderer`` a browser is
@@ -324,16 +407,16 @@ def render_configuration(q, model=None, collision_model=None, visual_model=None,
     -------
     image : ndarray, shape (height, width, 3), uint8
     """
-    html = configuration_html(q, model, collision_model, visual_model, camera=camera,
-                              plain=True, **overlays)
+    html = configuration_html(q, model, collision_model, visual_model, camera=camera, plain=True, **overlays)
     if renderer is not None:
         return renderer.render_html(html, out=out)
     with Renderer() as r:
         return r.render_html(html, out=out)
 
 
-def render_replay_frames(replay, frames: Sequence[int], *, renderer: Renderer | None = None,
-                         plain: bool = True, hide: Sequence[str] = ()) -> list[np.ndarray]:
+def render_replay_frames(
+    replay, frames: Sequence[int], *, renderer: Renderer | None = None, plain: bool = True, hide: Sequence[str] = ()
+) -> list[np.ndarray]:
     """Screenshots of a replay written by :func:`~wbc_dmp.viz.replay.write_replay_html`.
 
     Parameters
@@ -371,8 +454,7 @@ class BBox:
     def touches_edge(self, shape: tuple[int, ...], margin: int = 1) -> bool:
         """Whether the box comes within ``margin`` pixels of the image border."""
         h, w = shape[:2]
-        return (self.top < margin or self.left < margin or self.bottom > h - 1 - margin
-                or self.right > w - 1 - margin)
+        return self.top < margin or self.left < margin or self.bottom > h - 1 - margin or self.right > w - 1 - margin
 
 
 @dataclass(frozen=True)

@@ -16,20 +16,36 @@ pieces, each a line node whose ``visible`` is animated: a piece appears when the
 passed its end, so the drawn path lags the tool by less than one piece
 (``ceil(n_frames / max_chunks)`` frames). ``progressive=False`` draws both paths whole.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import meshcat.transformations as tf
+import numpy as np
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
 from ._offline import offline_visualizer
-from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_FRAME_NODE, REFERENCE_NODE, TARGET_NODE,
-                     TOOL_FRAME_NODE, TOOL_NODE, add_triads, pose_matrix,
-                     Camera, add_markers, add_robot, apply_camera, apply_plain_style, polyline,
-                     resolve_models)
+from ._scene import (
+    COLORS,
+    DEFAULT_CAMERA,
+    GOAL_NODE,
+    REFERENCE_FRAME_NODE,
+    REFERENCE_NODE,
+    TARGET_NODE,
+    TOOL_FRAME_NODE,
+    TOOL_NODE,
+    Camera,
+    add_markers,
+    add_robot,
+    add_triads,
+    apply_camera,
+    apply_plain_style,
+    polyline,
+    pose_matrix,
+    resolve_models,
+)
 
 __all__ = ["Replay", "subsample_indices", "write_replay_html"]
 
@@ -103,12 +119,27 @@ def subsample_indices(t, fps: float) -> np.ndarray:
     return np.maximum.accumulate(index)
 
 
-def write_replay_html(path, model, collision_model, visual_model, t, q, target=None,
-                      goal_est=None, reference=None, tool=None, *, tool_q=None, reference_q=None,
-                      fps: float = 30.0,
-                      camera: Camera = DEFAULT_CAMERA, plain: bool = False,
-                      autoplay: bool = True, progressive: bool = True,
-                      max_chunks: int = 120) -> Replay:
+def write_replay_html(
+    path,
+    model,
+    collision_model,
+    visual_model,
+    t,
+    q,
+    target=None,
+    goal_est=None,
+    reference=None,
+    tool=None,
+    *,
+    tool_q=None,
+    reference_q=None,
+    fps: float = 30.0,
+    camera: Camera = DEFAULT_CAMERA,
+    plain: bool = False,
+    autoplay: bool = True,
+    progressive: bool = True,
+    max_chunks: int = 120,
+) -> Replay:
     """Write an offline HTML replay of a run.
 
     Parameters
@@ -155,8 +186,7 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
     if q.shape != (n, model.nq):
         raise ValueError(f"q must have shape ({n}, {model.nq}); got {q.shape}")
     series = {}
-    for name, arr in (("target", target), ("goal_est", goal_est), ("reference", reference),
-                      ("tool", tool)):
+    for name, arr in (("target", target), ("goal_est", goal_est), ("reference", reference), ("tool", tool)):
         if arr is not None:
             arr = np.asarray(arr, dtype=float)
             if arr.shape != (n, 3):
@@ -190,10 +220,13 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
     for j, obj in enumerate(objs):
         _continuous_quaternions(quat[j])
         node = vis[viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)]
-        anim.clips[node.path] = AnimationClip(tracks={
-            "position": AnimationTrack("position", "vector3", frames, pos[j].tolist()),
-            "quaternion": AnimationTrack("quaternion", "quaternion", frames, quat[j].tolist()),
-        }, fps=fps)
+        anim.clips[node.path] = AnimationClip(
+            tracks={
+                "position": AnimationTrack("position", "vector3", frames, pos[j].tolist()),
+                "quaternion": AnimationTrack("quaternion", "quaternion", frames, quat[j].tolist()),
+            },
+            fps=fps,
+        )
 
     # Target and goal estimate.
     if "target" in series or "goal_est" in series:
@@ -216,10 +249,13 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
         node = vis[node_name]
         node.set_transform(pose_matrix(pts[0], qs[0]))
         node.set_property("visible", True)
-        anim.clips[node.path] = AnimationClip(tracks={
-            "position": AnimationTrack("position", "vector3", frames, pts.tolist()),
-            "quaternion": AnimationTrack("quaternion", "quaternion", frames, xyzw.tolist()),
-        }, fps=fps)
+        anim.clips[node.path] = AnimationClip(
+            tracks={
+                "position": AnimationTrack("position", "vector3", frames, pts.tolist()),
+                "quaternion": AnimationTrack("quaternion", "quaternion", frames, xyzw.tolist()),
+            },
+            fps=fps,
+        )
 
     # Paths.
     chunk = 0
@@ -236,15 +272,16 @@ def write_replay_html(path, model, collision_model, visual_model, t, q, target=N
         chunk = max(1, int(np.ceil(n_frames / max_chunks)))
         for c, start in enumerate(range(0, n_frames - 1, chunk)):
             stop = min(start + chunk, n_frames - 1)
-            piece = pts[start:stop + 1]
+            piece = pts[start : stop + 1]
             piece = piece[np.all(np.isfinite(piece), axis=1)]
             if len(piece) < 2:
                 continue
             node = vis[f"{node_name}/p{c:04d}"]
             node.set_object(polyline(piece, colour))
             node.set_property("visible", False)
-            anim.clips[node.path] = AnimationClip(tracks={"visible": AnimationTrack(
-                "visible", "boolean", [0, stop], [False, True])}, fps=fps)
+            anim.clips[node.path] = AnimationClip(
+                tracks={"visible": AnimationTrack("visible", "boolean", [0, stop], [False, True])}, fps=fps
+            )
 
     vis.set_animation(anim, play=autoplay, repetitions=1)
     path = Path(path)
@@ -276,6 +313,5 @@ def _marker_clip(vis, anim, node_name, pts, frames, fps) -> None:
     node.set_property("visible", bool(finite[0]))
     tracks = {"position": AnimationTrack("position", "vector3", frames, filled.tolist())}
     if not finite.all():
-        tracks["visible"] = AnimationTrack("visible", "boolean", frames,
-                                           [bool(v) for v in finite])
+        tracks["visible"] = AnimationTrack("visible", "boolean", frames, [bool(v) for v in finite])
     anim.clips[node.path] = AnimationClip(tracks=tracks, fps=fps)

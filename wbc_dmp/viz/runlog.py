@@ -1,4 +1,5 @@
 """Glue between a closed-loop :class:`~wbc_dmp.sim.runner.RunLog` and the viewers."""
+
 from __future__ import annotations
 
 import math
@@ -18,14 +19,32 @@ def replay_from_log(path, robot, log, fps: float = 30.0) -> Path:
     the UR5 meshes of example-robot-data).
     """
     path = Path(path)
-    write_replay_html(path, None, None, None, log.t, log.q, target=log.target, goal_est=log.goal_used,
-                      reference=log.ref_x, tool=log.tool, tool_q=getattr(log, "tool_q", None),
-                      reference_q=getattr(log, "ref_q", None), fps=fps)
+    write_replay_html(
+        path,
+        None,
+        None,
+        None,
+        log.t,
+        log.q,
+        target=log.target,
+        goal_est=log.goal_used,
+        reference=log.ref_x,
+        tool=log.tool,
+        tool_q=getattr(log, "tool_q", None),
+        reference_q=getattr(log, "ref_q", None),
+        fps=fps,
+    )
     return path
 
 
-def live_run_callback(robot, rate_hz: float = 30.0, realtime_factor: float | None = 1.0,
-                      t_end: float | None = None, progress: bool = True, stream=None):
+def live_run_callback(
+    robot,
+    rate_hz: float = 30.0,
+    realtime_factor: float | None = 1.0,
+    t_end: float | None = None,
+    progress: bool = True,
+    stream=None,
+):
     """A LiveView on a fresh 127.0.0.1 server and the ``on_tick(k, log)`` that feeds it.
 
     With ``realtime_factor=1.0`` the run is slowed to wall-clock time so it can be watched.

@@ -21,6 +21,7 @@ Example
 ...     vis = meshcat.Visualizer(zmq_url=server.zmq_url)
 ...     print(server.web_url)
 """
+
 from __future__ import annotations
 
 import atexit
@@ -40,7 +41,7 @@ __all__ = ["MeshcatServer", "running_servers", "stop_all_servers"]
 HOST = "127.0.0.1"
 _LAUNCHER_MODULE = "wbc_dmp.viz._launcher"
 
-_live: dict[int, "MeshcatServer"] = {}
+_live: dict[int, MeshcatServer] = {}
 _live_lock = threading.RLock()  # re-entrant: the signal handler may run inside a holder
 _previous_handlers: dict[int, Any] = {}
 _atexit_registered = False
@@ -71,8 +72,7 @@ class MeshcatServer:
         The server's stderr (websocket open/close lines, errors); removed by :meth:`stop`.
     """
 
-    def __init__(self, startup_timeout: float = 30.0, stop_timeout: float = 3.0,
-                 handle_signals: bool = True) -> None:
+    def __init__(self, startup_timeout: float = 30.0, stop_timeout: float = 3.0, handle_signals: bool = True) -> None:
         self.startup_timeout = float(startup_timeout)
         self.stop_timeout = float(stop_timeout)
         self.handle_signals = bool(handle_signals)
@@ -83,7 +83,7 @@ class MeshcatServer:
         self._proc: subprocess.Popen | None = None
 
     # ------------------------------------------------------------------ life cycle
-    def start(self) -> "MeshcatServer":
+    def start(self) -> MeshcatServer:
         """Start the process and wait for its URLs; returns ``self``."""
         if self._proc is not None:
             raise RuntimeError("this MeshcatServer is already started")
@@ -96,8 +96,13 @@ class MeshcatServer:
         with os.fdopen(fd, "wb") as err:
             proc = subprocess.Popen(
                 [sys.executable, "-u", "-m", _LAUNCHER_MODULE, str(os.getpid()), log],
-                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err, env=env,
-                start_new_session=True, close_fds=True)
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=err,
+                env=env,
+                start_new_session=True,
+                close_fds=True,
+            )
         self._proc = proc
         self.pid = proc.pid
         with _live_lock:
@@ -149,7 +154,7 @@ class MeshcatServer:
         """Whether the server process is alive."""
         return self._proc is not None and self._proc.poll() is None
 
-    def __enter__(self) -> "MeshcatServer":
+    def __enter__(self) -> MeshcatServer:
         return self if self._proc is not None else self.start()
 
     def __exit__(self, *exc) -> None:
@@ -203,7 +208,7 @@ def _read_lines(proc: subprocess.Popen, n: int, timeout: float) -> list[str]:
     deadline = time.monotonic() + timeout
     buf = b""
     out = proc.stdout
-    assert out is not None   # started with stdout=PIPE
+    assert out is not None  # started with stdout=PIPE
     with selectors.DefaultSelector() as sel:
         sel.register(out, selectors.EVENT_READ)
         while buf.count(b"\n") < n:

@@ -13,23 +13,39 @@ drawn frame costs O(chunk_points), not O(length of the path).
 Every request to the server times out (``timeout_s``) instead of blocking forever as meshcat's
 own client does when the server is gone.
 """
+
 from __future__ import annotations
 
 import contextlib
 import io
 import time
 import webbrowser
-from typing import Callable
+from collections.abc import Callable
 
+import meshcat
 import numpy as np
 import zmq
-import meshcat
 from meshcat.visualizer import ViewerWindow
 
-from ._scene import (COLORS, DEFAULT_CAMERA, GOAL_NODE, REFERENCE_NODE, TARGET_NODE, TOOL_FRAME_NODE, TOOL_NODE,
-                     add_triads, place_pose,
-                     Camera, add_markers, add_robot, apply_camera, apply_plain_style, place,
-                     polyline, resolve_models)
+from ._scene import (
+    COLORS,
+    DEFAULT_CAMERA,
+    GOAL_NODE,
+    REFERENCE_NODE,
+    TARGET_NODE,
+    TOOL_FRAME_NODE,
+    TOOL_NODE,
+    Camera,
+    add_markers,
+    add_robot,
+    add_triads,
+    apply_camera,
+    apply_plain_style,
+    place,
+    place_pose,
+    polyline,
+    resolve_models,
+)
 from .server import MeshcatServer
 
 __all__ = ["LiveView", "RateLimiter"]
@@ -51,9 +67,13 @@ class RateLimiter:
         Injected for tests (default ``time.monotonic`` and ``time.sleep``).
     """
 
-    def __init__(self, rate_hz: float = 30.0, realtime_factor: float | None = None,
-                 clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        rate_hz: float = 30.0,
+        realtime_factor: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if rate_hz <= 0:
             raise ValueError("rate_hz must be positive")
         if realtime_factor is not None and realtime_factor <= 0:
@@ -115,7 +135,7 @@ class _TimeoutWindow(ViewerWindow):
             old.close(linger=0)
         super().connect_zmq()
         sock = self.zmq_socket
-        assert sock is not None   # connect_zmq made it
+        assert sock is not None  # connect_zmq made it
         for opt in (zmq.RCVTIMEO, zmq.SNDTIMEO):
             sock.setsockopt(opt, self._timeout_ms)
         sock.setsockopt(zmq.LINGER, 0)
@@ -141,8 +161,7 @@ class _TimeoutWindow(ViewerWindow):
 class _LivePath:
     """A polyline in the scene that grows piece by piece (see the module docstring)."""
 
-    def __init__(self, vis: meshcat.Visualizer, node: str, colour: int, min_step: float,
-                 chunk_points: int) -> None:
+    def __init__(self, vis: meshcat.Visualizer, node: str, colour: int, min_step: float, chunk_points: int) -> None:
         self.vis, self.node, self.colour = vis, node, colour
         self.min_step, self.chunk_points = float(min_step), max(2, int(chunk_points))
         self.clear(delete=False)
@@ -171,8 +190,7 @@ class _LivePath:
         if not self._dirty:
             return
         if len(self._piece) >= 2:
-            self.vis[f"{self.node}/c{self._n_pieces:05d}"].set_object(
-                polyline(np.array(self._piece), self.colour))
+            self.vis[f"{self.node}/c{self._n_pieces:05d}"].set_object(polyline(np.array(self._piece), self.colour))
         if len(self._piece) >= self.chunk_points:
             self._n_pieces += 1
             self._piece = [self._piece[-1]]
@@ -215,12 +233,24 @@ class LiveView:
     ...         view.display(q[k], target[k], goal[k], ref[k], tool[k], t=t[k])
     """
 
-    def __init__(self, model=None, collision_model=None, visual_model=None, *,
-                 server: MeshcatServer | None = None, zmq_url: str | None = None,
-                 rate_hz: float = 30.0, realtime_factor: float | None = None,
-                 camera: Camera = DEFAULT_CAMERA, plain: bool = False,
-                 open_browser: bool = False, print_url: bool = True, min_step: float = 1e-3,
-                 chunk_points: int = 200, timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        model=None,
+        collision_model=None,
+        visual_model=None,
+        *,
+        server: MeshcatServer | None = None,
+        zmq_url: str | None = None,
+        rate_hz: float = 30.0,
+        realtime_factor: float | None = None,
+        camera: Camera = DEFAULT_CAMERA,
+        plain: bool = False,
+        open_browser: bool = False,
+        print_url: bool = True,
+        min_step: float = 1e-3,
+        chunk_points: int = 200,
+        timeout_s: float = 10.0,
+    ) -> None:
         model, collision_model, visual_model = resolve_models(model, collision_model, visual_model)
         self._own_server: MeshcatServer | None = None
         if zmq_url is None:
@@ -229,7 +259,7 @@ class LiveView:
             elif not server.running:
                 raise ValueError(f"{server!r} is not running")
             zmq_url = server.zmq_url
-        assert zmq_url is not None   # a running server has its URLs
+        assert zmq_url is not None  # a running server has its URLs
         self.server = server
         try:
             self._window = _TimeoutWindow(zmq_url, timeout_s)
@@ -242,8 +272,7 @@ class LiveView:
             add_markers(self.vis)
             add_triads(self.vis, reference=False)
             self._paths = {
-                "reference": _LivePath(self.vis, REFERENCE_NODE, COLORS["reference"], min_step,
-                                       chunk_points),
+                "reference": _LivePath(self.vis, REFERENCE_NODE, COLORS["reference"], min_step, chunk_points),
                 "tool": _LivePath(self.vis, TOOL_NODE, COLORS["tool"], min_step, chunk_points),
             }
         except BaseException:
@@ -265,8 +294,18 @@ class LiveView:
     def zmq_url(self) -> str:
         return self._window.zmq_url
 
-    def display(self, q, target=None, goal_est=None, ref_point=None, tool_point=None, *,
-                t: float | None = None, force: bool = False, tool_q=None) -> bool:
+    def display(
+        self,
+        q,
+        target=None,
+        goal_est=None,
+        ref_point=None,
+        tool_point=None,
+        *,
+        t: float | None = None,
+        force: bool = False,
+        tool_q=None,
+    ) -> bool:
         """Show one instant; drawn only when the rate limiter lets it through.
 
         Parameters
@@ -321,7 +360,7 @@ class LiveView:
             self._own_server.stop()
             self._own_server = None
 
-    def __enter__(self) -> "LiveView":
+    def __enter__(self) -> LiveView:
         return self
 
     def __exit__(self, *exc) -> None:
