@@ -38,13 +38,13 @@ version="$(python -c 'import wbc_dmp; print(wbc_dmp.__version__)')"
 test "$(wbc-dmp --version)" = "wbc-dmp $version"
 
 step "wbc-dmp run E-3 --rate 125"
-wbc-dmp run E-3 --rate 125 | tee run.txt
-grep -q "limit_violations: 0" run.txt
+wbc-dmp run E-3 --rate 125 --csv run.csv | tee run.txt
+python -c 'import csv, sys; r = next(csv.DictReader(open("run.csv"))); sys.exit(r["limit_violations"] != "0")'
 
 step "wbc-dmp run E-3 --rate 125 --demo own.csv"
 python -c 'from wbc_dmp.sim.demos import load_demo, save_demo; t, Y = load_demo(); save_demo("own.csv", t, Y + [0, 0.05, 0])'
-wbc-dmp run E-3 --rate 125 --demo own.csv >run_own.txt
-grep -q "limit_violations: 0" run_own.txt
+wbc-dmp run E-3 --rate 125 --demo own.csv --csv run_own.csv >run_own.txt
+python -c 'import csv, sys; r = next(csv.DictReader(open("run_own.csv"))); sys.exit(r["limit_violations"] != "0")'
 status=0; wbc-dmp run E-3 --demo missing.csv 2>err.txt || status=$?
 test "$status" = 2 && grep -q "error: --demo: path: no demonstration file at missing.csv" err.txt
 
