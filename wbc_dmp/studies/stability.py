@@ -1075,6 +1075,26 @@ def run_pair(
     return run_ensemble(pair, DT, sc.final + 1.5, sc, goal, gv), m
 
 
+def _pair_row(case: str, tau_model: str, mc, run, **extra) -> dict:
+    """One row of contraction.csv (plus the result and the run, for the figure) from a measured pair."""
+    return dict(
+        case=case,
+        tau_model=tau_model,
+        predicted_rate=mc.predicted_rate,
+        measured_rate=mc.measured_rate,
+        contracting=mc.contracting,
+        certificate_rate=mc.certificate_rate,
+        agrees=mc.agrees,
+        quantity="e, w in P",
+        t_start=mc.t_start,
+        t_stop=mc.t_stop,
+        detail=_detail(mc),
+        result=mc,
+        run=run,
+        **extra,
+    )
+
+
 def _detail(mc) -> str:
     return mc.reason or (f"window [{mc.t_start:.2f}, {mc.t_stop:.2f}] s, {mc.n_samples} samples")
 
@@ -1090,24 +1110,7 @@ def contraction_rows(quick: bool = False) -> list[dict]:
         for tm in TAU_MODELS:
             run, m = run_pair(tm, pert, target, fb)
             mc = measure_contraction(run, K, D, t_from=PERTURB_AT)
-            rows.append(
-                dict(
-                    case=case,
-                    tau_model=tm,
-                    predicted_rate=mc.predicted_rate,
-                    measured_rate=mc.measured_rate,
-                    contracting=mc.contracting,
-                    certificate_rate=mc.certificate_rate,
-                    agrees=mc.agrees,
-                    quantity="e, w in P",
-                    t_start=mc.t_start,
-                    t_stop=mc.t_stop,
-                    detail=_detail(mc),
-                    result=mc,
-                    run=run,
-                    tau_pair=(float(run.tau[0, -1]), float(run.tau[1, -1])),
-                )
-            )
+            rows.append(_pair_row(case, tm, mc, run, tau_pair=(float(run.tau[0, -1]), float(run.tau[1, -1]))))
             if case == "phase":
                 pc = measure_phase_contraction(run, m.config.alpha, m.config.delta, tm, PERTURB_AT)
                 rows.append(
@@ -1135,23 +1138,7 @@ def contraction_rows(quick: bool = False) -> list[dict]:
         ]
         run = run_ensemble(pair, DT, 4.0 * tau, 1.0)
         mc = measure_contraction(run, K, D)  # the analysis assumes the shipped gains
-        rows.append(
-            dict(
-                case=case,
-                tau_model="held",
-                predicted_rate=mc.predicted_rate,
-                measured_rate=mc.measured_rate,
-                contracting=mc.contracting,
-                certificate_rate=mc.certificate_rate,
-                agrees=mc.agrees,
-                quantity="e, w in P",
-                t_start=mc.t_start,
-                t_stop=mc.t_stop,
-                detail=_detail(mc),
-                result=mc,
-                run=run,
-            )
-        )
+        rows.append(_pair_row(case, "held", mc, run))
     return rows
 
 
