@@ -229,7 +229,8 @@ def test_dmp_follows_a_governed_goal_within_the_stated_acceleration_bound():
         ex2.step(dt, 10.0, out=ref2)
         acc[k] = np.linalg.norm(ref.xdd - ref2.xdd)
     cfg = FrontEndConfig()
-    bound = goal_acceleration_gain(dmp.config.K) * cfg.goal_accel_max + cfg.push_accel
+    bound = fe.acceleration_bound
+    assert bound == pytest.approx(goal_acceleration_gain(dmp.config.K) * cfg.goal_accel_max + cfg.push_accel)
     assert 0.3 * bound < acc.max() <= bound
 
 
@@ -357,10 +358,8 @@ def test_a_late_first_sample_is_slewed_to_from_the_seeded_goal():
     dmp = Dmp.fit(t, Y, config=DmpConfig(K=800.0, alpha=20.0, goal_estimate="external"))
     fe = TrackerFrontEnd(3, FrontEndConfig(), dmp.config.K, dmp.config.damping)
     dt = 0.002
-    fe.sample(0.0, None)
-    fe.tick(0.0, dt, 10.0)
-    assert not fe.valid
-    fe.seed(dmp.goal_demo)
+    goal0 = fe.start((0.0, None), 10.0, dt, dmp.goal_demo)  # a missing first sample
+    assert not fe.valid and np.array_equal(goal0, dmp.goal_demo)
     ex, ex2 = dmp.start(10.0, goal=dmp.goal_demo), dmp.start(10.0, goal=dmp.goal_demo)
     ref, ref2 = Reference.zeros(3), Reference.zeros(3)
     acc = []
@@ -375,8 +374,7 @@ def test_a_late_first_sample_is_slewed_to_from_the_seeded_goal():
             ex.step(dt, 10.0, out=ref)
         ex2.step(dt, 10.0, out=ref2)
         acc.append(np.linalg.norm(ref.xdd - ref2.xdd))
-    cfg = FrontEndConfig()
-    assert max(acc) <= goal_acceleration_gain(dmp.config.K) * cfg.goal_accel_max + cfg.push_accel
+    assert max(acc) <= fe.acceleration_bound
     np.testing.assert_allclose(ex.goal, dmp.goal_demo + [0.3, 0.0, 0.0], atol=1e-3)
     with pytest.raises(ValueError, match="goal"):
         fe.seed([np.nan, 0.0, 0.0])

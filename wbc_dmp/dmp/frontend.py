@@ -307,6 +307,27 @@ class TrackerFrontEnd:
         self.position[:] = np.nan
         self.velocity[:] = 0.0
 
+    def start(self, first, deadline: float, dt: float, fallback) -> np.ndarray:
+        """The goal a run starts its DMP with (m, shape (d,)): from the tracker's sample at t = 0
+        (``first``: ``(t, x)`` or None), else ``fallback`` (the demonstration's goal), on which the
+        governor is then seeded (:meth:`seed`). A copy."""
+        if first is not None:
+            self.sample(*first)
+        self.tick(0.0, dt, deadline)
+        if self.valid:
+            return self.goal.copy()
+        self.seed(fallback)
+        return self.goal.copy()
+
+    @property
+    def acceleration_bound(self) -> float:
+        """The most the goal's motion adds to the DMP's ``|ẍ_ref|`` (m/s²):
+        ``goal_acceleration_gain(K, D) goal_accel_max + push_accel`` (inf without the governor)."""
+        c = self.config
+        if c.goal_accel_max is None:
+            return math.inf
+        return goal_acceleration_gain(self.K, self.D) * c.goal_accel_max + c.push_accel
+
     def seed(self, goal) -> None:
         """Start the governor on ``goal`` (m, shape (d,)): the goal the DMP starts with when no
         valid sample has arrived yet, so that the first estimate is slewed to, not jumped to."""
@@ -538,8 +559,8 @@ class TrackerFrontEnd:
 
     def _govern(self, t: float, dt: float):
         """One step (of length dt) of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``,
-        ``|g̈| <= a_max``, ``|ġ| <= v_max``, semi-implicit Euler (ω dt <= 0.11 at the sensor's
-        period); ĝ is extrapolated from its last evaluation at the estimate's velocity. Returns
+        ``|g̈| <= a_max``, ``|ġ| <= v_max``, semi-implicit Euler, every tick (ω dt <= 0.11 down
+        to a 60 Hz control rate); ĝ is extrapolated from its last evaluation at the estimate's velocity. Returns
         (g, ġ) as lists."""
         c = self.config
         g, gd = self._gc, self._gcd

@@ -441,13 +441,7 @@ def dmp_replay(
     fe = TrackerFrontEnd(3, frontend or FrontEndConfig(), run_dmp.config.K, run_dmp.config.damping, reach_shell(robot))
     dt = 1.0 / rate_hz
     x0 = robot.tool_position(robot.q0)
-    first = sensor.poll(0.0)
-    if first is not None:
-        fe.sample(*first)
-    fe.tick(0.0, dt, e.deadline(0.0))
-    goal0 = fe.goal.copy() if fe.valid else run_dmp.goal_demo.copy()
-    if not fe.valid:
-        fe.seed(goal0)
+    goal0 = fe.start(sensor.poll(0.0), e.deadline(0.0), dt, run_dmp.goal_demo)
     ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=goal0)
     ref = Reference.zeros(3)
     gv = fe.goal_velocity if fe.config.feedback != "none" else None

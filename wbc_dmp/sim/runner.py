@@ -274,13 +274,7 @@ class ClosedLoop:
         ref_w = np.zeros((n, 3))
         tool_w = np.empty((n, 3))
         # the goal before any sample: the first sample, taken at t = 0
-        first = sensor.poll(0.0)
-        if first is not None:
-            fe.sample(*first)
-        fe.tick(0.0, dt, deadline(0.0), 1.0)
-        goal0 = fe.goal.copy() if fe.valid else self.dmp.goal_demo.copy()
-        if not fe.valid:
-            fe.seed(goal0)  # the governor starts on the goal the DMP starts with
+        goal0 = fe.start(sensor.poll(0.0), deadline(0.0), dt, self.dmp.goal_demo)
         if full_pose:
             ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0, q0=q0_tool, goal_orientation=goal_q)
             assert ex.orientation_reference is not None

@@ -107,20 +107,17 @@ def _job(args):
 
 
 def _fault_job(case):
-    from ..dmp.frontend import FrontEndConfig, goal_acceleration_gain
     from ..robot import load_ur5
-    from ..robot.workspace import reach_shell
-    from ..sim.experiments import experiment_dmp, fault_cases, make_loop, velocity_reversals_per_s
+    from ..sim.experiments import fault_cases, make_loop, velocity_reversals_per_s
 
     robot = load_ur5()
     kw, deadline, t_end, desc = fault_cases()[case]
-    log = make_loop(PAPER_RATE, 0, robot=robot, **kw).run(deadline, t_end)
+    loop = make_loop(PAPER_RATE, 0, robot=robot, **kw)
+    log = loop.run(deadline, t_end)
     row = summary_row("E-3", log, robot, 0)
     ev = log.frontend
-    shell = reach_shell(robot)
+    shell = loop.frontend.workspace
     outside = max(math.dist(shell.project(list(g))[0], g) for g in log.goal_used)
-    cfg = FrontEndConfig()
-    dmp = experiment_dmp()
     last_seen = float("nan")
     if ev.log and ev.log[-1][1] == "lost":  # still lost at the end: where did the DMP stop?
         k = int(np.searchsorted(log.t, ev.log[-1][0]))
@@ -140,7 +137,7 @@ def _fault_job(case):
         max_ref_acc=float(np.max(acc)),
         acc_before=before,
         acc_after=after,
-        acc_bound=goal_acceleration_gain(dmp.config.K, dmp.config.damping) * cfg.goal_accel_max + cfg.push_accel,
+        acc_bound=loop.frontend.acceleration_bound,
         goal_outside_workspace_mm=1000 * outside,
         final_goal_to_last_seen_mm=last_seen,
         settled_reversals_per_s=rev,
