@@ -58,10 +58,11 @@ def activations(s: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.nd
 def features(s: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """Normalised, phase-gated features ``psi_i(s) s / sum_j psi_j(s)`` of eq. (3), shape (n, N)."""
     s = np.atleast_1d(np.asarray(s, dtype=float))
-    psi = activations(s, centres, widths)
-    total = psi.sum(axis=1, keepdims=True)
-    total[total == 0.0] = 1.0
-    return psi * (s[:, None] / total)
+    # each row shifted by its largest exponent (a common factor per phase, which the
+    # normalisation cancels): the raw kernels underflow far from every centre
+    expo = -widths[None, :] * (s[:, None] - centres[None, :]) ** 2
+    psi = np.exp(expo - expo.max(axis=1, keepdims=True))
+    return psi * (s[:, None] / psi.sum(axis=1, keepdims=True))
 
 
 def fit_weights(

@@ -273,7 +273,9 @@ class PositionSystem:
         return out
 
     def kernels(self, s: float, out: np.ndarray) -> np.ndarray:
-        """Kernel values ``psi_i = exp(-h_i (s - c_i)^2)`` at phase s into ``out`` (n_kernels,).
+        """Kernel values ``psi_i = exp(-h_i (s - c_i)^2)``, up to a common factor, at phase s into ``out`` (n_kernels,).
+
+        The factor makes ``max_i psi_i = 1`` (see the body); every user takes ratios of them.
 
         The orientation system shares these kernels (same phase, same centres): it reads
         :attr:`_psi` when ``_y_phase == s`` and calls this with its own buffer otherwise.
@@ -282,6 +284,11 @@ class PositionSystem:
         s3[0] = s * s
         s3[1] = s
         np.dot(s3, self._expo, out=out)  # -h (s - c)^2 expanded: one product
+        # shifted by the largest exponent, so the largest kernel is exactly 1: the forcing term
+        # uses psi only through ratios (W^T psi / sum psi), which the common factor leaves
+        # unchanged, and far from every centre (s -> 0 with many or narrow kernels) the raw
+        # values underflow to a subnormal or zero sum and their ratio to NaN
+        out -= out.max()
         return np.exp(out, out=out)
 
     def _add_feedback(self, tau, out):

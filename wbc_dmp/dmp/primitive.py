@@ -36,6 +36,10 @@ from .orientation import (
 from .phase import ExponentialPhase, make_phase
 from .position import PositionSystem, Reference, _as_vector, _usable, _vec  # noqa: F401 (re-exported)
 
+MAX_KERNELS = 1000
+"""Largest ``DmpConfig.n_kernels``: a step is O(n_kernels), and 1000 kernels already resolve a
+demonstration far finer than its samples usually justify."""
+
 
 @dataclass(frozen=True)
 class DmpConfig:
@@ -56,7 +60,7 @@ class DmpConfig:
     alpha, delta : float
         Phase decay constant and switching phase.
     n_kernels : int
-        N >= 2 Gaussian kernels.
+        2 <= N <= :data:`MAX_KERNELS` Gaussian kernels.
     k_tau : float
         Gain of (10), 1/s.
     mu : float
@@ -136,6 +140,11 @@ class DmpConfig:
             raise ValueError(f"delta must be < 1, got {self.delta!r}")
         if isinstance(self.n_kernels, bool) or not isinstance(self.n_kernels, (int, np.integer)) or self.n_kernels < 2:
             raise ValueError(f"n_kernels must be an integer >= 2, got {self.n_kernels!r}")
+        if self.n_kernels > MAX_KERNELS:
+            raise ValueError(
+                f"n_kernels must be <= {MAX_KERNELS} (a step costs O(n_kernels): ~17 us at 1000 here), "
+                f"got {self.n_kernels!r}"
+            )
         positive("k_tau", self.k_tau)
         positive("mu", self.mu)
         choice("regression", self.regression, {"lwr", "ridge"})
