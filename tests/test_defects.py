@@ -23,3 +23,45 @@ def test_exponential_output_stays_finite_after_convergence(n_kernels, alpha):
 def test_kernel_count_has_an_upper_bound_named_in_the_error():
     with pytest.raises(ValueError, match=rf"n_kernels must be <= {MAX_KERNELS}.*1000000"):
         DmpConfig(n_kernels=10**6)
+
+
+@pytest.mark.parametrize("accelerated", [False, True])
+@pytest.mark.parametrize(("row", "value"), [(0, 1e3), (1, 1e4), (2, 1e9), (2, 1e300), (0, -1e200)])
+def test_huge_reference_brakes_in_bounded_time(accelerated, row, value):
+    """A finite but absurd reference (1e9 m/s^2 used to cost 8-23 ms a tick, 1e300 up to 2 s) is a fault:
+    the controller brakes, within microseconds, on either path."""
+    import time
+
+    from wbc_dmp.control import TickStatus, TsidController
+    from wbc_dmp.control.pid import REF_BOUND
+    from wbc_dmp.robot import load_ur5
+    from wbc_dmp.sim.experiments import controller_config
+
+    if accelerated:
+        pytest.importorskip("wbc_dmp.control._glue")
+    assert value > REF_BOUND[row] or -value > REF_BOUND[row]
+    robot = load_ur5()
+    ctrl = TsidController(robot, controller_config(500.0), accelerated=accelerated)
+    q, v = robot.q0.copy(), np.zeros(6)
+    ref = np.zeros(9)
+    ref[:3] = robot.tool_position(q)
+    ctrl.compute_stacked(q, v, ref)  # the first tick (cold start) out of the timing
+    ref[3 * row] += value
+    t0 = time.perf_counter()
+    tau = ctrl.compute_stacked(q, v, ref)
+    wall = time.perf_counter() - t0
+    assert ctrl.status == TickStatus.BRAKE
+    assert np.isfinite(tau).all()
+    assert wall < 5e-3  # loose: the unbounded reference took 8 ms to 2 s; a braking tick takes ~20 us
+
+
+def test_reference_bound_is_the_same_on_both_paths():
+    import re
+    from pathlib import Path
+
+    from wbc_dmp.control import pid
+
+    src = (Path(pid.__file__).parent / "_glue.c").read_text()
+    m = re.search(r"REF_BOUND\[3\] = \{([^}]*)\}", src)
+    assert m is not None
+    assert tuple(float(x) for x in m.group(1).split(",")) == pid.REF_BOUND

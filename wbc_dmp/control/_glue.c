@@ -27,6 +27,10 @@
 #include <string.h>
 
 #define MAXN 32
+/* the reference bound: |x_ref - x| (m), |xd_ref - xd| (m/s), |xdd_ref| (m/s^2) beyond these is a
+ * fault (BRAKE), as a non-finite reference is; = wbc_dmp.control.pid.REF_BOUND (a test keeps them equal).
+ * Within them ProxQP solves in a few iterations; far beyond (1e6 and up) it spends its whole budget. */
+static const double REF_BOUND[3] = {10.0, 100.0, 1000.0};
 
 typedef struct {
     double *p;
@@ -275,10 +279,10 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     }
     for (int k = 0; k < 9; k++) {
         zz[k] = ref.p[k * ref.s0] - meas[k]; /* [e; e_dot; xdd_ref] */
-        finite &= isfinite(zz[k]);
+        finite &= fabs(zz[k]) <= REF_BOUND[k / 3]; /* false for NaN too */
     }
     if (!finite) {
-        a[0] = a[1] = a[2] = NAN; /* as the PID: NaN out, integral untouched */
+        a[0] = a[1] = a[2] = NAN; /* as the PID: NaN out, integral untouched (non-finite or out of bounds) */
         return PyLong_FromLong(3);
     }
     for (int i = 0; i < 3; i++) { /* S += e, clamped (anti-windup) */

@@ -8,6 +8,11 @@ import numpy as np
 
 from .config import PidConfig
 
+#: A reference farther than this from the measured state, ``|x_r - x|`` (m), ``|ẋ_r - ẋ|`` (m/s) and
+#: ``|ẍ_r|`` (m/s²) per axis, is a fault, treated like a non-finite one (NaN out; the controller brakes).
+#: No arm follows it, and beyond ~1e6 the QP spends its whole iteration budget (ms per tick).
+REF_BOUND = (10.0, 100.0, 1000.0)
+
 __all__ = ["CartesianPid"]
 
 
@@ -134,7 +139,7 @@ class CartesianPid:
         if dt != self._dt:
             self._set_dt(dt)
         eex = self._eex
-        if not _all_finite(eex.tolist()):
+        if not _within_bound(eex.tolist()):
             # checked before any product with the gain matrix: 0 * inf would warn
             out[:] = math.nan
             return out
@@ -150,6 +155,24 @@ def _all_finite(values: list) -> bool:
     """All of ``values`` (floats) finite. The sum is finite exactly when every term is, unless it
     overflows: only then are the terms looked at one by one."""
     return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
+_B0, _B1, _B2 = REF_BOUND
+
+
+def _within_bound(e: list) -> bool:
+    """``[e; ė; ẍ_r]`` (9 floats) finite and within :data:`REF_BOUND` (comparisons are false for NaN)."""
+    return (
+        abs(e[0]) <= _B0
+        and abs(e[1]) <= _B0
+        and abs(e[2]) <= _B0
+        and abs(e[3]) <= _B1
+        and abs(e[4]) <= _B1
+        and abs(e[5]) <= _B1
+        and abs(e[6]) <= _B2
+        and abs(e[7]) <= _B2
+        and abs(e[8]) <= _B2
+    )
 
 
 def _shape_error(**arrays) -> None:
