@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .sim.faults import fault_help
 
 #: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
 STUDIES = {
@@ -29,6 +30,7 @@ STUDIES = {
     "loop": "loop",
     "peers": "peers",
     "feasibility": "feasibility",
+    "robustness": "robustness",
 }
 
 #: ``wbc-dmp run`` experiments (the keys of :func:`wbc_dmp.sim.experiments.experiments`; a test keeps them equal)
@@ -111,6 +113,20 @@ def _int_at_least(lo: int, what: str):
         return v
 
     parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+def _positive_float(opt: str, what: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not (math.isfinite(v) and v > 0.0):
+            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: a number > 0, {what})")
+        return v
+
+    parse.__name__ = "number > 0"
     return parse
 
 
@@ -237,6 +253,51 @@ def build_parser() -> argparse.ArgumentParser:
         "0:20 takes ~5 min on 2 cores",
     )
 
+    ps.add_argument(
+        "--episodes",
+        type=_int_at_least(1, "an integer >= 1"),
+        default=None,
+        metavar="N",
+        help="robustness (or all) only: number of randomised closed-loop episodes (default: 100; --quick: 12); "
+        "10000 take ~1 h on 2 cores",
+    )
+    ps.add_argument(
+        "--seed",
+        type=_int_at_least(0, "an integer >= 0"),
+        default=None,
+        metavar="S",
+        help="robustness (or all) only: campaign seed; episode i has seed S*1000000+i (default: 0)",
+    )
+    ps.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="robustness (or all) only: run the episodes on the Dask cluster whose scheduler is at ADDRESS, "
+        "e.g. tcp://127.0.0.1:8786 (default: a LocalCluster on this machine)",
+    )
+    ps.add_argument(
+        "--workers",
+        type=_int_at_least(1, "an integer >= 1"),
+        default=None,
+        metavar="K",
+        help="robustness (or all) only: worker processes of the LocalCluster (default: the CPU count, at most 8)",
+    )
+    ps.add_argument(
+        "--hours",
+        type=_positive_float("--hours", "simulated hours"),
+        default=None,
+        metavar="H",
+        help="robustness (or all) only: also run the soak, H hours simulated at 500 Hz (1 h takes ~5 min) "
+        "(default: no soak)",
+    )
+    ps.add_argument(
+        "--episode",
+        type=_int_at_least(0, "an integer >= 0"),
+        default=None,
+        metavar="SEED",
+        help="robustness only: re-run the one episode of SEED here (no Dask) and print its row (default: none)",
+    )
+
     pb = sub.add_parser(
         "bench",
         prog="wbc-dmp bench",
@@ -282,7 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
         "of experiments/summary.csv).",
         epilog="experiments:\n  E-1  T_hat 35 -> 50 s over [5, 20] s      E-2  T_hat 50 -> 35 s over [5, 20] s\n"
         "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
-        "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)",
+        "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)\n\n"
+        "fault kinds (--fault KIND[:ARG][@T], default ARG in brackets):\n" + fault_help(),
     )
     pr.add_argument(
         "experiment", choices=EXPERIMENTS, metavar="EXPERIMENT", help=f"which experiment: {', '.join(EXPERIMENTS)}"
@@ -338,6 +400,14 @@ def build_parser() -> argparse.ArgumentParser:
         "strict: try anyway (both check and record); choices: feasible, strict (default: feasible)",
     )
     pr.add_argument(
+        "--fault",
+        action="append",
+        default=None,
+        metavar="KIND[:ARG][@T]",
+        help="inject a fault from T s (default T: half the first deadline); repeatable, e.g. --fault dropout:2@10 "
+        "--fault qp-fail:50; the kinds are listed below (default: none)",
+    )
+    pr.add_argument(
         "--csv",
         type=Path,
         default=None,
@@ -350,6 +420,21 @@ def build_parser() -> argparse.ArgumentParser:
 def _check_study(a) -> dict:
     """Validate ``study`` arguments before any work; return the experiments study's extra keywords."""
     check_out_dir("--out", a.out)
+    takes_rob = a.name in ("all", "robustness")
+    for opt in ("episodes", "seed", "scheduler", "workers", "hours", "episode"):
+        val = getattr(a, opt)
+        if val is not None and not takes_rob:
+            raise UsageError(
+                f"--{opt} {val}: only the robustness study takes it (valid with: study robustness, "
+                f"study all), not study {a.name}"
+            )
+    if a.episode is not None and a.name != "robustness":
+        raise UsageError(f"--episode {a.episode}: only with study robustness, not study {a.name}")
+    if a.scheduler is not None and a.workers is not None:
+        raise UsageError(
+            f"--workers {a.workers}: sets the LocalCluster's size; with --scheduler {a.scheduler} the cluster is "
+            "the scheduler's (give one of them)"
+        )
     takes_exp = a.name in ("all", "experiments")
     for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
         if val is not None and not takes_exp:
@@ -378,6 +463,15 @@ def _study(a) -> int:
     if missing:
         raise UsageError(f"NAME {missing[0]!r}: the study is not available in this install (have: {', '.join(have)})")
     extra = {"experiments": exp_kw} if exp_kw else {}
+    if a.episode is not None:
+        from .studies.robustness import replay
+
+        row = replay(a.episode)
+        print("\n".join(f"{k}: {v}" for k, v in row.items() if k != "traceback"))
+        return 0
+    rob = {k: getattr(a, k) for k in ("episodes", "seed", "scheduler", "workers", "hours") if getattr(a, k) is not None}
+    if rob and "robustness" in names:
+        extra["robustness"] = rob
     t0 = time.perf_counter()
     results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
     print(f"wrote {report} ({len(results)} studies run, {time.perf_counter() - t0:.1f} s)")
@@ -410,6 +504,13 @@ def _bench(a) -> int:
 def _run(a) -> int:
     if a.html is not None:
         check_out_file("--html", a.html, (".html", ".htm"))
+    if a.fault:
+        from .sim.faults import parse_fault
+
+        try:
+            a.fault = [parse_fault(f) for f in a.fault]
+        except ValueError as exc:
+            raise UsageError(f"--fault: {exc}") from exc
     from .sim import experiments
 
     if a.csv is not None:

@@ -48,7 +48,10 @@ import pinocchio as pin
 from .config import PlantConfig
 from .model import Robot
 
-__all__ = ["Plant", "PlantRecord"]
+__all__ = ["Plant", "PlantRecord", "MAX_STEPS_PER_CALL"]
+
+#: Physics steps one :meth:`Plant.step_to` call integrates at most (~3 h at 1 kHz; ~10 min of wall time)
+MAX_STEPS_PER_CALL = 10_000_000
 
 
 @dataclass
@@ -190,18 +193,24 @@ class Plant:
         self._brake_D = np.array(cfg.brake_damping)
         # state and workspaces
         # [q; v] in one buffer: the limit check is then four ufunc calls on 2n numbers
-        self._z = np.empty(2 * n)
+        # [q; v; tau_applied] in one buffer: an observer checks the step in a few ufunc calls
+        self._zt = np.zeros(3 * n)
+        self._z = self._zt[: 2 * n]
         self._q = self._z[:n]
         self._v = self._z[n:]
         self._z_mid = np.concatenate([0.5 * (self._q_max + self._q_min), np.zeros(n)])
         self._z_half = np.concatenate([0.5 * (self._q_max - self._q_min), self._v_max])
         self._z_tmp = np.empty(2 * n)
         self._tau_cmd = np.zeros(n)  # held (saturated) command
-        self._tau_applied = np.zeros(n)  # torque applied now: the held command or the braking one, excl. friction
+        self._tau_applied = self._zt[2 * n :]  # torque applied now: the held command or the braking one, excl. friction
         self._tau_total = np.zeros(n)
         self._tmp = np.empty(n)
         self._braking = False
         self.record = PlantRecord(n)
+        self.observer = None
+        """Called after every physics step as ``observer(t, zt)`` with ``zt = [q; v; tau]`` (3n,), the state
+        after the step and the torque it applied (excluding friction), a read-only view (e.g.
+        :class:`wbc_dmp.sim.checker.StepChecker`)."""
         self.reset(robot.q0 if q is None else q, np.zeros(n) if v is None else v)
 
     # ------------------------------------------------------------------ state
@@ -316,6 +325,11 @@ class Plant:
         if not math.isfinite(t_end):
             raise ValueError(f"t_end must be finite, got {t_end!r}")
         n = math.ceil((t_end - self.t) / self.dt - 1e-3)
+        if n > MAX_STEPS_PER_CALL:
+            raise ValueError(
+                f"t_end: {t_end!r} s is {n} physics steps of {self.dt:g} s ahead of t = {self.t:g} s; "
+                f"one call integrates at most {MAX_STEPS_PER_CALL} (call it in pieces)"
+            )
         for _ in range(max(n, 0)):
             self._step_once()
         return max(n, 0)
@@ -368,6 +382,8 @@ class Plant:
             q += self._tmp
         self._k += 1
         self._check_limits()
+        if self.observer is not None:
+            self.observer(self._t0 + self._k * dt, self._zt)
 
     def _check_limits(self) -> None:
         w = self._z_tmp

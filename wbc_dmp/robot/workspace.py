@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -128,8 +127,36 @@ def _orientation_family(robot, q_ref):
     return f
 
 
-@lru_cache(maxsize=8)
-def _shell(model_id, robot, elbow_margin: float, hold_orientation: bool, n_bins: int) -> ReachShell:
+_SHELLS: dict = {}
+
+
+def _shell_key(robot, *args) -> tuple:
+    """What the shell depends on: the model, the limits the sweep keeps to, the home pose, the tool frame
+    (not the Robot object: ``load_ur5()`` makes a new one per call on the same cached model)."""
+    lim = robot.limits
+    model = robot.model
+    return (
+        model.name,
+        tuple(np.concatenate([m.homogeneous.ravel() for m in model.jointPlacements]).tolist()),
+        tuple(np.asarray(lim.q_min, float).tolist()),
+        tuple(np.asarray(lim.q_max, float).tolist()),
+        tuple(np.asarray(robot.q0, float).tolist()),
+        robot.tool_frame_id,
+        *args,
+    )
+
+
+def _shell(robot, elbow_margin: float, hold_orientation: bool, n_bins: int) -> ReachShell:
+    key = _shell_key(robot, elbow_margin, hold_orientation, n_bins)
+    shell = _SHELLS.get(key)
+    if shell is None:
+        if len(_SHELLS) >= 8:
+            _SHELLS.pop(next(iter(_SHELLS)))
+        shell = _SHELLS[key] = _sweep(robot, elbow_margin, hold_orientation, n_bins)
+    return shell
+
+
+def _sweep(robot, elbow_margin: float, hold_orientation: bool, n_bins: int) -> ReachShell:
     model = robot.model
     data = model.createData()
     fid = robot.tool_frame_id
@@ -198,7 +225,7 @@ def reach_shell(robot, elbow_margin: float = 0.5, hold_orientation: bool = True,
         raise ValueError(f"elbow_margin must be < pi, got {elbow_margin!r}")
     if isinstance(n_bins, bool) or not isinstance(n_bins, (int, np.integer)) or not 2 <= n_bins <= 3600:
         raise ValueError(f"n_bins must be an integer in [2, 3600], got {n_bins!r}")
-    return _shell(id(robot.model), robot, elbow_margin, bool(hold_orientation), int(n_bins))
+    return _shell(robot, elbow_margin, bool(hold_orientation), int(n_bins))
 
 
 def tool_acceleration_capability(robot, q=None, effort_fraction: float = 1.0, n_directions: int = 20000) -> float:

@@ -127,6 +127,7 @@ def make_loop(
     frontend: FrontEndConfig | None = None,
     deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
     supervisor_config=None,
+    faults=None,
 ) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
@@ -138,12 +139,18 @@ def make_loop(
     ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
     ``demo``: a demonstration CSV to learn the DMP from instead of the shipped one (None);
     ``frontend`` configures the tracker front-end (default :class:`FrontEndConfig`;
-    ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22))."""
+    ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22));
+    ``faults``: a resolved :class:`~wbc_dmp.sim.faults.FaultPlan` whose sensor and target faults are built in
+    (pass it to :meth:`ClosedLoop.run` too, for the controller and DMP ones)."""
     robot = robot or load_ur5()
     dmp = experiment_dmp() if demo is None else experiment_dmp(str(demo))
     if target is None:
         target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
-    sensor = TrackerSensor(target, 60.0, 0.00025, seed=seed, **(sensor_kwargs or {}))
+    skw = dict(noise_std=0.00025, seed=seed, **(sensor_kwargs or {}))
+    if faults is not None:
+        target = faults.target(target)
+        skw = faults.sensor_kwargs(skw)
+    sensor = TrackerSensor(target, 60.0, **skw)
     cfg = controller_config(rate_hz)
     ctrl = TsidController(robot, cfg, profile=profile, accelerated=accelerated)
     plant_cfg = replace(robot.config.plant, dt=physics_step(cfg.dt, robot.config.plant.dt))
@@ -166,14 +173,24 @@ def run_experiment(
     deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
     deadline=None,
     supervisor_config=None,
+    faults=None,
+    checker=None,
 ) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy`` and
     ``supervisor_config`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
-    experiment's (e.g. :func:`parse_deadline_profile`)."""
+    experiment's (e.g. :func:`parse_deadline_profile`); ``faults``: :class:`~wbc_dmp.sim.faults.Fault` s or
+    ``"KIND[:ARG][@T]"`` strings (injected, start times defaulting to half the first deadline);
+    ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
+    profile = e.deadline if deadline is None else deadline
+    plan = None
+    if faults:
+        from .faults import FaultPlan
+
+        plan = FaultPlan(faults).resolve(profile(0.0))
     loop = make_loop(
         rate_hz,
         seed,
@@ -182,8 +199,9 @@ def run_experiment(
         frontend=frontend,
         deadline_policy=deadline_policy,
         supervisor_config=supervisor_config,
+        faults=plan,
     )
-    return loop.run(e.deadline if deadline is None else deadline, e.t_end, on_tick=on_tick)
+    return loop.run(profile, e.t_end, on_tick=on_tick, faults=plan, checker=checker)
 
 
 def parse_deadline_profile(text: str):
@@ -344,6 +362,12 @@ def cli_run(args) -> int:
         profile = getattr(args, "deadline", None)
         if isinstance(profile, str):
             profile = parse_deadline_profile(profile)
+        faults = getattr(args, "fault", None) or []
+        checker = None
+        if faults:
+            from .checker import StepChecker
+
+            checker = StepChecker(robot.model)
         log = run_experiment(
             args.experiment,
             args.rate,
@@ -352,6 +376,8 @@ def cli_run(args) -> int:
             demo=args.demo,
             deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
             deadline=profile,
+            faults=faults,
+            checker=checker,
         )
     finally:
         if view is not None:
@@ -359,6 +385,13 @@ def cli_run(args) -> int:
     dmp = experiment_dmp(str(args.demo)) if getattr(args, "demo", None) is not None else None
     row = summary_row(args.experiment, log, robot, args.seed, dmp)
     print(format_summary(row))
+    if checker is not None:
+        c = checker.summary()
+        print(
+            f"faults: {'; '.join(str(f) for f in faults)} | independent check: {c['limit_violations']} limit "
+            f"violations, {c['nonfinite']} non-finite over {c['steps']} physics steps; reference faults held: "
+            f"{log.reference_faults}; QP ticks braked: {int(np.count_nonzero(log.status >= 3))}"
+        )
     if getattr(args, "csv", None) is not None:
         print(f"summary: {write_summary_csv(args.csv, row)}")
     if args.html:

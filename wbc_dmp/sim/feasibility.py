@@ -71,6 +71,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -572,13 +573,13 @@ class DeadlineSupervisor:
 
     Attributes
     ----------
-    checks : list of FeasibilityCheck   every check of the run, in order
+    checks : deque of FeasibilityCheck  the checks of the run, in order (the last 10,000: a long run stays bounded)
     flag_time : float                   first time a requested deadline was found infeasible (nan: never)
     """
 
     robot: Any
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
-    checks: list = field(default_factory=list)
+    checks: deque = field(default_factory=lambda: deque(maxlen=10_000))
     flag_time: float = math.nan
 
     def __post_init__(self):
@@ -592,7 +593,7 @@ class DeadlineSupervisor:
     def reset(self, q0: np.ndarray) -> None:
         """A new run from ``q0`` (6,): the orientation held is the tool's there (as the controller's)."""
         self._R_ref = self.robot.tool_placement(q0).rotation.copy()
-        self.checks = []
+        self.checks = deque(maxlen=10_000)
         self.flag_time = math.nan
         self._requested = math.nan  # requested deadline last decided on
         self._adopted = math.nan  # deadline handed to the DMP for it

@@ -93,6 +93,13 @@ class RunLog:
     deadline_requested: np.ndarray | None = None
     """(n,) s: the deadline asked for at each tick (``deadline`` is the one the DMP was handed)."""
     feasibility: list = field(default_factory=list)
+    reference_faults: int = 0
+    """Ticks whose DMP reference was not finite (replaced by the last valid position, at rest)."""
+    deadline_faults: int = 0
+    """Ticks whose requested deadline was not a time > 0: NaN / inf (the last valid one held) or <= 0
+    (already past: handed on as ``MIN_DEADLINE``, which the DMP treats as any past deadline)."""
+    ticks: int = 0
+    """Ticks run (the rows of a full log; a ``record="last"`` log keeps one)."""
     """With a deadline supervisor: its :class:`~wbc_dmp.sim.feasibility.FeasibilityCheck` records."""
     deadline_feasible: bool | None = None
     earliest_feasible_time: float = math.nan
@@ -237,20 +244,50 @@ class ClosedLoop:
                 f"{controller.dt!r} s (see physics_step)"
             )
 
-    def run(self, deadline, t_end: float, on_tick=None, profile: bool = False) -> RunLog:
+    def run(
+        self,
+        deadline,
+        t_end: float,
+        on_tick=None,
+        profile: bool = False,
+        faults=None,
+        checker=None,
+        record: str = "full",
+    ) -> RunLog:
         """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
 
         ``on_tick(k, log)`` is called after each tick (for a live viewer); it is outside the
         timed section. ``profile`` records the time of each stage of each tick in
         ``log.stage_us`` (sense, DMP, then the controller's own stages when it was built with
         ``profile=True``).
+
+        ``faults``: a :class:`~wbc_dmp.sim.faults.FaultPlan` whose controller and DMP faults are injected
+        (its sensor and target faults belong to the sensor given to the loop). ``checker``: a
+        :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step and every tick.
+        ``record="last"`` keeps only the last tick's row in the log (memory independent of ``t_end``,
+        for long runs; ``on_tick`` still sees each row as row 0), ``"full"`` one row per tick.
+
+        A non-finite DMP reference never reaches the controller: the tick holds the last valid
+        reference position at rest instead (a safe command: the PID brakes the tool onto it) and
+        counts it in ``log.reference_faults``.
         """
         ctrl, plant, fe, sensor = self.ctrl, self.plant, self.frontend, self.sensor
         dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
+        if record not in ("full", "last"):
+            raise ValueError(f"record must be 'full' or 'last', got {record!r}")
+        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end >= 0.0):
+            raise ValueError(f"t_end must be a finite time >= 0 (s), got {t_end!r}")
         n = int(math.floor(t_end / dt + 1e-9)) + 1
-        log = RunLog.empty(n)
+        full = record == "full"
+        if full and n > MAX_LOGGED_TICKS:
+            raise ValueError(
+                f"t_end: {t_end!r} s is {n} ticks of {dt:g} s; a full log holds at most {MAX_LOGGED_TICKS} "
+                "(record='last' for longer runs)"
+            )
+        n_rows = n if full else 1
+        log = RunLog.empty(n_rows)
         log.control_rate_hz = round(1.0 / dt, 6)
-        tool_R = np.empty((n, 3, 3))
+        tool_R = np.empty((n_rows, 3, 3))
         # every run starts from the same state: robot at rest at its start pose, a fresh sensor
         plant.reset(self.q_start)
         sensor.reset()
@@ -270,9 +307,9 @@ class ClosedLoop:
             goal_q = q0_tool.copy()
         log.goal_orientation = goal_q
         log.q0_tool = q0_tool
-        ref_q = np.empty((n, 4))
-        ref_w = np.zeros((n, 3))
-        tool_w = np.empty((n, 3))
+        ref_q = np.empty((n_rows, 4))
+        ref_w = np.zeros((n_rows, 3))
+        tool_w = np.empty((n_rows, 3))
         # the goal before any sample: the first sample, taken at t = 0
         goal0 = fe.start(sensor.poll(0.0), deadline(0.0), dt, self.dmp.goal_demo)
         if full_pose:
@@ -285,7 +322,7 @@ class ClosedLoop:
         sup = self.supervisor
         if sup is not None:
             sup.reset(q0)
-            log.deadline_requested = np.full(n, np.nan)
+            log.deadline_requested = np.full(n_rows, np.nan)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
         ref_block = ref.block.reshape(9)  # type: ignore[union-attr]  # rows x, xd, xdd: the controller reads them in one piece
         tau = np.zeros(6)
@@ -293,20 +330,37 @@ class ClosedLoop:
         if profile:
             ctrl_stages = STAGES if ctrl.profile else ("controller",)
             log.stage_names = ("sense", "dmp", *ctrl_stages)
-            log.stage_us = np.zeros((n, len(log.stage_names)))
+            log.stage_us = np.zeros((n_rows, len(log.stage_names)))
         wall0 = time.perf_counter()
         perf = time.perf_counter
         samples: list = [None] * (int(math.ceil(dt / sensor.period)) + 2)
         # the true target is logged in one pass after the run when the model allows it,
         # unless a live viewer needs it tick by tick
-        batch_target = on_tick is None and hasattr(sensor.target, "positions")
+        batch_target = on_tick is None and full and hasattr(sensor.target, "positions")
+        if faults is not None:
+            faults.attach(ctrl)
+            faults.tick(0)
+        if checker is not None:
+            checker.reset()
+            plant.observer = checker.physics
+        ref_safe = ref_block.copy()
+        T_last = float(deadline(0.0))
+        n_deadline_faults = 0  # the last valid reference; at rest there: the fallback of a bad one
+        n_ref_faults = 0
+        r = 0  # the log row of tick k
         for k in range(n):
             t = k * dt
+            if full:
+                r = k
             q, v = plant.q, plant.v
             T_hat = deadline(t)
+            if not 0.0 < T_hat < math.inf:  # a run-time input: survived, not raised on
+                T_hat = _safe_deadline(T_hat, T_last)
+                n_deadline_faults += 1
+            T_last = T_hat
             if sup is not None:  # the feasibility check, at a deadline change (timed into this tick)
                 assert log.deadline_requested is not None
-                log.deadline_requested[k] = T_hat
+                log.deadline_requested[r] = T_hat
                 cs = perf()
                 T_hat = sup.deadline(t, T_hat, ex, q)
                 sup_us = (perf() - cs) * 1e6
@@ -319,14 +373,14 @@ class ClosedLoop:
                 samples[n_smp] = smp
                 n_smp += 1
             # the reference this tick tracks was made by the last one: log it before the clock starts
-            log.ref_x[k] = ref.x
-            log.ref_xd[k] = ref.xd
-            log.ref_xdd[k] = ref.xdd
-            log.s[k] = ex.s
-            log.tau_dmp[k] = ex.tau
+            log.ref_x[r] = ref.x
+            log.ref_xd[r] = ref.xd
+            log.ref_xdd[r] = ref.xdd
+            log.s[r] = ex.s
+            log.tau_dmp[r] = ex.tau
             if ori_block is not None:
-                ref_q[k] = ori_block[:4]
-                ref_w[k] = ori_block[4:7]
+                ref_q[r] = ori_block[:4]
+                ref_w[r] = ori_block[4:7]
             c0 = perf()
             # --- goal from the new samples: estimate, (22), workspace, governor
             for j in range(n_smp):
@@ -343,39 +397,55 @@ class ClosedLoop:
                 ex.step(dt, T_hat, fe.goal, gvel, out=ref)
             else:
                 ex.step(dt, T_hat, out=ref)
+            if faults is not None:
+                faults.tick(k + 1)
+                if faults.dmp_nan:
+                    ref_block[:] = math.nan
+            if math.isfinite(float(ref_block.dot(ref_block))):
+                ref_safe[:3] = ref_block[:3]
+            else:  # hold the last valid position, at rest
+                ref_block[:] = ref_safe
+                ref_block[3:] = 0.0
+                n_ref_faults += 1
             c1 = perf()
-            log.tick_us[k] = (c1 - c0) * 1e6
+            log.tick_us[r] = (c1 - c0) * 1e6
             if sup is not None:
-                log.tick_us[k] += sup_us
+                log.tick_us[r] += sup_us
             if profile:
-                row = log.stage_us[k]  # type: ignore[index]  # allocated when profile
+                row = log.stage_us[r]  # type: ignore[index]  # allocated when profile
                 row[0] = (ca - c0) * 1e6
                 row[1] = (c1 - cb) * 1e6
                 if ctrl.profile:
                     row[2:] = ctrl.stage_ns * 1e-3
                 else:
                     row[2] = (cb - ca) * 1e6
-            log.t[k] = t
-            log.q[k] = q
-            log.v[k] = v
-            log.tau[k] = tau
+            log.t[r] = t
+            log.q[r] = q
+            log.v[r] = v
+            log.tau[r] = tau
             oMf = ctrl.data.oMf[ctrl.fid]
-            log.tool[k] = oMf.translation
-            tool_R[k] = oMf.rotation
-            tool_w[k] = ctrl._twist[3:]
+            log.tool[r] = oMf.translation
+            tool_R[r] = oMf.rotation
+            tool_w[r] = ctrl._twist[3:]
             if not batch_target:
-                log.target[k] = sensor.target.position(t)
-            log.goal_meas[k] = fe.position
-            log.goal_used[k] = ex.goal
-            log.goal_vel[k] = fe.goal_velocity  # type: ignore[index]  # allocated by RunLog.empty
-            log.deadline[k] = T_hat
-            log.status[k] = int(ctrl.status)
+                log.target[r] = sensor.target.position(t)
+            log.goal_meas[r] = fe.position
+            log.goal_used[r] = ex.goal
+            log.goal_vel[r] = fe.goal_velocity  # type: ignore[index]  # allocated by RunLog.empty
+            log.deadline[r] = T_hat
+            log.status[r] = int(ctrl.status)
+            if checker is not None:
+                checker.tick(t, tau, ref_block)
             if on_tick is not None:
                 on_tick(k, log)
             plant.step_to(t + dt, tau)
         if batch_target:
             log.target[:] = sensor.target.positions(log.t)
         log.wall_s = time.perf_counter() - wall0
+        plant.observer = None
+        log.reference_faults = n_ref_faults
+        log.deadline_faults = n_deadline_faults
+        log.ticks = n
         log.dmp_final_time = ex.final_time
         log.deadline_missed = ex.deadline_missed
         log.plant_record = plant.record.summary()
@@ -406,8 +476,27 @@ class ClosedLoop:
         log.orientation_tracking_error_deg = np.degrees(2.0 * np.arccos(np.clip(dots, 0.0, 1.0)))
         log.ref_q, log.ref_w, log.tool_q = ref_q, ref_w, tool_q
         # the tool's angular velocity is the orientation task's twist (zeros when the task is off)
-        log.tool_w = tool_w if ctrl._use_ori else np.zeros((n, 3))
+        log.tool_w = tool_w if ctrl._use_ori else np.zeros((n_rows, 3))
         return log
+
+
+#: what a requested deadline <= 0 s (before the start: already past) is handed on as
+MIN_DEADLINE = 1e-6
+
+
+def _safe_deadline(T_hat, T_last) -> float:
+    """A deadline the DMP accepts for a requested one that is not a time > 0 (see ``RunLog.deadline_faults``)."""
+    try:
+        T = float(T_hat)
+    except (TypeError, ValueError):
+        T = math.nan
+    if math.isnan(T) or T == math.inf:
+        T = T_last if 0.0 < T_last < math.inf else MIN_DEADLINE
+    return max(T, MIN_DEADLINE)
+
+
+#: Ticks a ``record="full"`` run logs at most (~8 h at 60 Hz, 1 h at 500 Hz is 1.8e6: use record="last")
+MAX_LOGGED_TICKS = 2_000_000
 
 
 def physics_step(control_dt: float, nominal: float = 0.001) -> float:

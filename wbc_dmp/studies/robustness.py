@@ -1,0 +1,390 @@
+"""Robustness campaign: randomised, fault-injected closed-loop episodes on Dask, each checked independently.
+
+``wbc-dmp study robustness --episodes N --seed S [--scheduler ADDRESS] [--workers K] [--hours H]``
+
+Each episode (:mod:`wbc_dmp.sim.campaign`) draws a demonstration, a deadline profile, a target motion, a
+control rate and zero or more faults (:mod:`wbc_dmp.sim.faults`) from its seed and runs on the simulated
+UR5 under a :class:`~wbc_dmp.sim.checker.StepChecker`. The episodes run on **Dask distributed**: a
+``LocalCluster`` on this machine (K worker processes, one thread each, everything on 127.0.0.1), or the
+cluster whose scheduler is at ADDRESS. With ``--hours H`` the study also runs the soak: H hours simulated
+at 1 kHz physics / 500 Hz control with a continuously moving target and a deadline changed every 20 s
+(:func:`soak`), memory and tick time sampled each simulated minute.
+
+Writes ``DIR/robustness/episodes.csv``, ``summary.json``, ``robustness.png`` (and ``soak.csv``,
+``soak.png``), and its REPORT.md section.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from ..sim.campaign import EPISODE_COLUMNS, OUTCOMES, episode_seed, run_batch
+from ..sim.faults import FAULT_KINDS
+from ._common import Progress, StudyResult, study_dir, write_csv
+
+DEFAULT_EPISODES = 100
+QUICK_EPISODES = 12
+BATCH = 5  # episodes per Dask task
+
+
+def _client(scheduler: str | None, workers: int | None):
+    """``(client, cluster or None)``: a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    n = workers or max(1, min(os.cpu_count() or 1, 8))
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,
+    )
+    return Client(cluster), cluster
+
+
+def campaign(
+    n_episodes: int,
+    seed: int = 0,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> tuple[list[dict], dict]:
+    """Run ``n_episodes`` episodes of campaign ``seed`` on Dask; return ``(rows, info)`` with the rows in
+    episode order and ``info``: engine, n_workers, wall time, episodes per second."""
+    from distributed import as_completed
+
+    t0 = time.perf_counter()
+    client, cluster = _client(scheduler, workers)
+    try:
+        n_workers = len(client.scheduler_info()["workers"])
+        jobs = [(episode_seed(seed, i), i) for i in range(n_episodes)]
+        batches = [jobs[i : i + BATCH] for i in range(0, len(jobs), BATCH)]
+        t_start = time.perf_counter()
+        futures = client.map(run_batch, batches, pure=False)
+        bar = Progress(n_episodes, "robustness", progress)
+        rows: list[dict] = []
+        for fut in as_completed(futures):
+            got = fut.result()
+            rows.extend(got)
+            bar.update(len(got))
+        wall = time.perf_counter() - t_start
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    rows.sort(key=lambda r: r["episode"])
+    info = dict(
+        engine="dask.distributed",
+        scheduler=scheduler or "LocalCluster (127.0.0.1)",
+        n_workers=n_workers,
+        episodes=n_episodes,
+        campaign_seed=seed,
+        wall_s=wall,
+        setup_s=t_start - t0,
+        episodes_per_s=n_episodes / wall if wall > 0 else math.nan,
+        simulated_s=float(sum(r["t_end"] for r in rows if isinstance(r["t_end"], float))),
+    )
+    return rows, info
+
+
+def summarise(rows: list[dict], info: dict) -> dict:
+    """Counts per outcome and per fault kind (how often drawn, and the outcomes it ended in)."""
+    outcomes = Counter(r["outcome"] for r in rows)
+    per_fault: dict = {}
+    for k in FAULT_KINDS:
+        rr = [r for r in rows if any(f.split(":")[0].split("@")[0] == k for f in str(r["faults"]).split(";") if f)]
+        per_fault[k] = dict(drawn=len(rr), outcomes=dict(Counter(r["outcome"] for r in rr)))
+    n_rate = Counter(str(int(r["rate_hz"])) for r in rows if isinstance(r["rate_hz"], float))
+    finite = lambda key: [float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])]  # noqa: E731
+    vr, tr = finite("max_velocity_ratio"), finite("max_torque_ratio")
+    return dict(
+        info,
+        limit_violations=int(sum(int(r["limit_violations"]) for r in rows)),
+        nonfinite=int(sum(int(r["nonfinite"]) for r in rows)),
+        exceptions=int(sum(int(r["exception"]) for r in rows)),
+        episodes_violating=[int(r["seed"]) for r in rows if _violates(r)],
+        outcomes={o: outcomes.get(o, 0) for o in OUTCOMES},
+        faults=per_fault,
+        episodes_without_fault=sum(1 for r in rows if not r["faults"]),
+        rates=dict(n_rate),
+        max_velocity_ratio=max(vr, default=math.nan),
+        max_torque_ratio=max(tr, default=math.nan),
+        physics_steps=int(sum(int(r["physics_steps"]) for r in rows if isinstance(r["physics_steps"], int))),
+    )
+
+
+def _violates(r: dict) -> bool:
+    return bool(int(r["limit_violations"]) or int(r["nonfinite"]) or int(r["exception"]))
+
+
+# ---------------------------------------------------------------------------------------------- soak
+def _rss_mb() -> float:
+    """Resident set size of this process (MB), from /proc (nan where there is none)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
+def soak(hours: float, seed: int = 0, progress: bool = True, minute: float = 60.0) -> tuple[list[dict], dict]:
+    """One run of ``hours`` simulated hours at 500 Hz control / 1 kHz physics, logging nothing per tick
+    (``record="last"``): a hand-moved target that never stops and a deadline set anew every 20 s to
+    1-5 s ahead. Returns one row per simulated ``minute`` (tick-time median / p99 / max, RSS, the
+    checker's counts so far) and a summary."""
+    from .._resources import data_path  # noqa: F401  (the shipped data must resolve on a worker too)
+    from ..robot import load_ur5
+    from ..sim.checker import StepChecker
+    from ..sim.experiments import make_loop
+    from ..sim.target import HandTarget
+
+    robot = load_ur5()
+    t_end = float(hours) * 3600.0
+    rng = np.random.default_rng(seed)
+    changes = rng.uniform(1.0, 5.0, size=int(t_end / 20.0) + 2)
+
+    def deadline(t: float) -> float:
+        i = int(t // 20.0)
+        return 20.0 * i + changes[i] + (4.0 if i == 0 else 0.0)
+
+    base = make_loop(500.0, seed, robot=robot).dmp.goal_demo
+    target = HandTarget(base, extent=(0.3, 0.6, 0.3), seed=seed, speed_max=0.05, f_min=0.005, f_max=0.05)
+    loop = make_loop(500.0, seed, target=target, robot=robot)
+    checker = StepChecker(robot.model)
+    per_min = int(round(minute * 500.0))
+    buf = np.empty(per_min)
+    rows: list[dict] = []
+    state: dict = dict(i=0, wall=time.perf_counter())
+    bar = Progress(max(int(t_end / minute), 1), "soak", progress)
+
+    def on_tick(k: int, log) -> None:
+        i = state["i"]
+        buf[i] = log.tick_us[0]
+        i += 1
+        if i == per_min:
+            now = time.perf_counter()
+            rows.append(
+                dict(
+                    minute=len(rows) + 1,
+                    tick_us_p50=float(np.median(buf)),
+                    tick_us_p99=float(np.percentile(buf, 99)),
+                    tick_us_max=float(buf.max()),
+                    rss_mb=_rss_mb(),
+                    limit_violations=checker.limit_violations,
+                    nonfinite=checker.nonfinite,
+                    qp_status=int(log.status[0]),
+                    wall_s=now - state["wall"],
+                )
+            )
+            state["wall"] = now
+            bar.update()
+            i = 0
+        state["i"] = i
+
+    w0 = time.perf_counter()
+    log = loop.run(deadline, t_end, on_tick=on_tick, faults=None, checker=checker, record="last")
+    wall = time.perf_counter() - w0
+    p50 = np.array([r["tick_us_p50"] for r in rows])
+    rss = np.array([r["rss_mb"] for r in rows])
+    half = max(len(rows) // 2, 1)
+    summary = dict(
+        hours=hours,
+        simulated_s=t_end,
+        wall_s=wall,
+        real_time_factor=t_end / wall if wall > 0 else math.nan,
+        ticks=log.ticks,
+        physics_steps=checker.steps,
+        limit_violations=checker.limit_violations,
+        nonfinite=checker.nonfinite,
+        max_velocity_ratio=checker.max_velocity_ratio,
+        max_torque_ratio=checker.max_torque_ratio,
+        rss_first_mb=float(rss[0]) if rss.size else math.nan,
+        rss_last_mb=float(rss[-1]) if rss.size else math.nan,
+        rss_growth_mb=float(rss[-1] - rss[min(1, rss.size - 1)]) if rss.size else math.nan,
+        tick_p50_first_half_us=float(np.median(p50[:half])) if p50.size else math.nan,
+        tick_p50_second_half_us=float(np.median(p50[half:])) if p50.size > 1 else math.nan,
+        reference_faults=log.reference_faults,
+        deadline_changes=int(t_end // 20.0),
+    )
+    return rows, summary
+
+
+SOAK_COLUMNS = [
+    "minute",
+    "tick_us_p50",
+    "tick_us_p99",
+    "tick_us_max",
+    "rss_mb",
+    "limit_violations",
+    "nonfinite",
+    "qp_status",
+    "wall_s",
+]
+
+
+def _soak_figure(path: Path, rows: list[dict], s: dict) -> Path:
+    import matplotlib.pyplot as plt
+
+    m = np.array([r["minute"] for r in rows])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    a.plot(m, [r["tick_us_p50"] for r in rows], label="median")
+    a.plot(m, [r["tick_us_p99"] for r in rows], label="p99")
+    a.set(xlabel="simulated minute", ylabel="tick (µs)", title="tick time per simulated minute (500 Hz)")
+    a.legend()
+    b.plot(m, [r["rss_mb"] for r in rows], color="tab:green")
+    b.set(
+        xlabel="simulated minute",
+        ylabel="RSS (MB)",
+        title=f"memory: {s['rss_growth_mb']:+.1f} MB after minute 1",
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------- figure
+def _figure(path: Path, rows: list[dict], s: dict) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    a = axes[0]
+    kinds = ["(none)", *FAULT_KINDS]
+    bottom = np.zeros(len(kinds))
+    counts = {o: np.zeros(len(kinds)) for o in OUTCOMES}
+    for r in rows:
+        ks = {f.split(":")[0].split("@")[0] for f in str(r["faults"]).split(";") if f} or {"(none)"}
+        for k in ks:
+            counts[r["outcome"]][kinds.index(k)] += 1
+    for o in OUTCOMES:
+        if counts[o].any():
+            a.bar(range(len(kinds)), counts[o], bottom=bottom, label=o)
+            bottom += counts[o]
+    a.set_xticks(range(len(kinds)), kinds, rotation=60, ha="right", fontsize=8)
+    a.set(ylabel="episodes", title="outcome by fault drawn (an episode may draw several)")
+    a.legend(fontsize=7)
+    b = axes[1]
+    for key, lab in (("max_velocity_ratio", "|v| / v_max"), ("max_torque_ratio", "|τ| / τ_max")):
+        v = [float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])]
+        b.hist(v, bins=40, range=(0.0, 1.05), alpha=0.6, label=lab)
+    b.axvline(1.0, color="k", lw=0.8)
+    b.set(xlabel="largest fraction of the URDF limit in the episode", ylabel="episodes", title="limit used")
+    b.legend()
+    c = axes[2]
+    for rate in (60.0, 125.0, 500.0):
+        w = [r["wall_s"] / r["t_end"] for r in rows if r["rate_hz"] == rate and isinstance(r["t_end"], float)]
+        if w:
+            c.hist(w, bins=30, alpha=0.6, label=f"{rate:g} Hz")
+    c.set(xlabel="wall time / simulated time", ylabel="episodes", title="episode cost")
+    c.legend()
+    fig.suptitle(
+        f"{s['episodes']} episodes, {s['n_workers']} Dask workers: {s['limit_violations']} limit violations, "
+        f"{s['nonfinite']} non-finite, {s['exceptions']} exceptions"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def replay_command(seed: int) -> str:
+    """The command that re-runs the episode of ``seed`` alone."""
+    return f"wbc-dmp study robustness --episode {seed}"
+
+
+def run(
+    out: Path,
+    quick: bool = False,
+    progress: bool = True,
+    episodes: int | None = None,
+    seed: int = 0,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    hours: float | None = None,
+) -> StudyResult:
+    """The study (see the module docstring); ``episodes`` default :data:`DEFAULT_EPISODES` (quick: 12)."""
+    d = study_dir(out, "robustness")
+    n = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
+    rows, info = campaign(n, seed, scheduler, workers, progress)
+    s = summarise(rows, info)
+    files = [write_csv(d / "episodes.csv", EPISODE_COLUMNS, [[r.get(k, "") for k in EPISODE_COLUMNS] for r in rows])]
+    soak_rows: list[dict] = []
+    soak_s: dict | None = None
+    if hours:
+        soak_rows, soak_s = soak(hours, seed, progress)
+        s["soak"] = soak_s
+        files.append(write_csv(d / "soak.csv", SOAK_COLUMNS, [[r[k] for k in SOAK_COLUMNS] for r in soak_rows]))
+        files.append(_soak_figure(d / "soak.png", soak_rows, soak_s))
+    (d / "summary.json").write_text(json.dumps(s, indent=1, default=float) + "\n")
+    files.append(d / "summary.json")
+    files.append(_figure(d / "robustness.png", rows, s))
+
+    drawn = {k: v["drawn"] for k, v in s["faults"].items()}
+    bad = [r for r in rows if _violates(r)]
+    lines = [
+        "## Robustness campaign (fault-injected closed-loop episodes on Dask)",
+        "",
+        f"{n} episodes of campaign seed {seed} on {s['engine']} ({s['scheduler']}, {s['n_workers']} workers): "
+        f"{s['wall_s']:.0f} s, **{s['episodes_per_s']:.2f} episodes/s** ({s['simulated_s']:.0f} s simulated, "
+        f"{s['physics_steps']:,} physics steps each checked against the URDF's limits by an independent checker).",
+        "",
+        "| limit violations | non-finite values | exceptions | largest |v|/v_max | largest |τ|/τ_max |",
+        "|---|---|---|---|---|",
+        f"| {s['limit_violations']} | {s['nonfinite']} | {s['exceptions']} | {s['max_velocity_ratio']:.3f} | "
+        f"{s['max_torque_ratio']:.3f} |",
+        "",
+        "Outcomes: " + ", ".join(f"{o} {c}" for o, c in s["outcomes"].items() if c) + ".",
+        "",
+        "Fault kinds drawn (episodes): " + ", ".join(f"{k} {v}" for k, v in drawn.items()) + f"; "
+        f"{s['episodes_without_fault']} episodes without a fault.",
+        "",
+        "The controller keeps a 10 % reserve on the URDF's velocity and torque limits (its margins); the "
+        "ratios above are to the URDF values, so 0.9 is the reserve reached, not crossed.",
+        "",
+    ]
+    if bad:
+        lines += ["Episodes that violated something (reproduce each with its command):", ""]
+        lines += [f"- `{replay_command(int(r['seed']))}`: {r['outcome']} {r['error']}" for r in bad[:50]]
+    else:
+        lines.append(
+            "No episode violated anything; any row of episodes.csv re-runs with `" + replay_command(0) + "`"
+            " and its seed."
+        )
+    lines += ["", "![robustness](robustness/robustness.png)", ""]
+    if soak_s is not None:
+        lines += [
+            f"**Soak:** {hours:g} h simulated at 500 Hz control / 1 kHz physics in {soak_s['wall_s']:.0f} s "
+            f"({soak_s['real_time_factor']:.1f}x real time): {soak_s['limit_violations']} limit violations, "
+            f"{soak_s['nonfinite']} non-finite; RSS {soak_s['rss_first_mb']:.0f} -> {soak_s['rss_last_mb']:.0f} MB "
+            f"({soak_s['rss_growth_mb']:+.1f} MB after minute 1); tick median {soak_s['tick_p50_first_half_us']:.1f} µs "
+            f"(first half) vs {soak_s['tick_p50_second_half_us']:.1f} µs (second half).",
+            "",
+            "![soak](robustness/soak.png)",
+            "",
+        ]
+    claims = [
+        dict(claim=f"{what} over the campaign", paper="-", measured=s[key], holds=s[key] == 0, tolerance="= 0")
+        for key, what in (
+            ("limit_violations", "limit violations"),
+            ("nonfinite", "non-finite values"),
+            ("exceptions", "exceptions"),
+        )
+    ]
+    return StudyResult("robustness", "\n".join(lines), files, claims)
+
+
+def replay(seed: int) -> dict:
+    """Run the episode of ``seed`` here (no Dask) and return its row."""
+    from ..sim.campaign import run_episode
+
+    return run_episode(int(seed))
