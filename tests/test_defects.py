@@ -65,3 +65,115 @@ def test_reference_bound_is_the_same_on_both_paths():
     m = re.search(r"REF_BOUND\[3\] = \{([^}]*)\}", src)
     assert m is not None
     assert tuple(float(x) for x in m.group(1).split(",")) == pid.REF_BOUND
+
+
+# ------------------------------------------------------------------------------------ demonstrations
+def test_demonstration_returning_to_its_start_is_rejected_by_name():
+    t, Y = reach_demo()
+    Y = Y.copy()
+    Y[-1] = Y[0] + 2e-16  # back at the start within round-off: (8) would scale its shape by 1e15
+    with pytest.raises(ValueError, match=r"^Y: the demonstration ends .* from its start"):
+        Dmp.fit(t, Y)
+    Dmp.fit(t, Y, spatial="none")  # without roto-dilation nothing divides by the displacement
+
+
+@pytest.mark.parametrize(("arg", "scale"), [("Y", 1e200), ("Y", 1e7), ("t", 1e200)])
+def test_demonstration_values_that_overflow_the_fit_are_rejected_by_name(arg, scale):
+    t, Y = reach_demo()
+    kw = dict(t=t * scale if arg == "t" else t, Y=Y * scale if arg == "Y" else Y)
+    with pytest.raises(ValueError, match=rf"^{arg}: values up to .* exceed"):
+        Dmp.fit(kw["t"], kw["Y"])
+
+
+def test_complex_input_is_rejected_not_truncated():
+    import warnings
+
+    from wbc_dmp.control import TsidController
+    from wbc_dmp.robot import Plant, load_ur5
+    from wbc_dmp.sim.experiments import controller_config
+
+    t, Y = reach_demo()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not even a ComplexWarning: an error
+        with pytest.raises(ValueError, match="^Y must be a real numeric array, got complex"):
+            Dmp.fit(t, Y + 1j)
+        ex = Dmp.fit(t, Y).start(10.0)
+        with pytest.raises(ValueError, match="^goal must be a real numeric array of shape \\(3,\\), got complex"):
+            ex.step(0.01, 10.0, goal=np.array([0.3 + 1j, 0.0, 0.2]))
+        robot = load_ur5()
+        ctrl = TsidController(robot, controller_config(500.0))
+        q = np.asarray(robot.q0, float)
+        with pytest.raises(ValueError, match="^q must be a real numeric array of shape \\(6,\\), got complex"):
+            ctrl.compute_stacked(q + 0j, np.zeros(6), np.zeros(9))
+        plant = Plant(robot)
+        with pytest.raises(ValueError, match="^q must be a real"):
+            plant.reset(q + 1j)
+        with pytest.raises(ValueError, match="^tau must be a real"):
+            plant.set_torque(np.zeros(6) + 1j)
+
+
+# ------------------------------------------------------------------------------------ step arguments
+@pytest.fixture(scope="module")
+def execution():
+    t, Y = reach_demo()
+    return Dmp.fit(t, Y).start(10.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (
+            dict(deadline=np.array([10.0, 11.0])),
+            r"^deadline must be a finite real number > 0 \(a scalar, s\), got array",
+        ),
+        (dict(deadline=10.0 + 1j), r"^deadline must be a finite real number > 0"),
+        (dict(deadline="10"), r"^deadline must be a finite real number > 0"),
+        (dict(dt=np.array([0.01, 0.02])), r"^dt must be a finite real number > 0"),
+        (dict(out=np.zeros(9)), r"^out must be a Reference \(e.g. Reference.zeros\(3\)\), got ndarray"),
+        (dict(goal=np.array(["a", None, 3], dtype=object)), r"^goal must be a real numeric array of shape \(3,\)"),
+        (dict(goal_velocity=[1j, 0, 0]), r"^goal_velocity must be a real numeric array of shape \(3,\), got complex"),
+    ],
+)
+def test_bad_step_arguments_are_named(execution, kwargs, message):
+    args = dict(dt=0.01, deadline=10.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        execution.step(args.pop("dt"), args.pop("deadline"), **args)
+
+
+def test_reference_row_assignment_stays_in_the_block(execution):
+    from wbc_dmp.dmp import Reference
+
+    ref = Reference.zeros(3)
+    ref.x = np.ones(3)  # used to rebind the attribute: the step then wrote a block nobody read
+    assert ref.block is not None and np.all(ref.block[0] == 1.0)
+    execution.step(0.01, 10.0, out=ref)
+    assert np.array_equal(ref.x, ref.block[0]) and not np.all(ref.x == 1.0)
+    with pytest.raises(ValueError, match=r"^xd must have shape \(3,\), got \(2,\)"):
+        ref.xd = np.ones(2)
+
+
+def test_list_reference_is_accepted_by_the_controller():
+    from wbc_dmp.control import TsidController
+    from wbc_dmp.robot import load_ur5
+    from wbc_dmp.sim.experiments import controller_config
+
+    robot = load_ur5()
+    ctrl = TsidController(robot, controller_config(500.0))
+    q = np.asarray(robot.q0, float)
+    ref = [*robot.tool_position(q).tolist(), *[0.0] * 6]
+    tau = ctrl.compute_stacked(q, np.zeros(6), ref)
+    np.testing.assert_allclose(tau, ctrl.compute_stacked(q, np.zeros(6), np.array(ref)), atol=1e-6)
+    with pytest.raises(ValueError, match=r"^ref must be a real numeric array of shape \(3, 3\) or \(9,\)"):
+        ctrl.compute_stacked(q, np.zeros(6), [[0.0, 1.0], [2.0]])
+
+
+# ------------------------------------------------------------------------------------ size limits
+def test_rollout_and_plant_horizons_are_bounded_with_clear_errors():
+    from wbc_dmp.robot import Plant, load_ur5
+
+    t, Y = reach_demo()
+    with pytest.raises(ValueError, match=r"^dt: t_end / dt = .* steps; a rollout records at most"):
+        Dmp.fit(t, Y).rollout(dt=1e-9)  # was a MemoryError (115 GiB)
+    with pytest.raises(ValueError, match=r"^t_end: 1000000000.0 s is .* physics steps"):
+        Plant(load_ur5()).step_to(1e9)  # never returned

@@ -86,6 +86,7 @@ import numpy as np
 import pinocchio as pin
 import proxsuite
 
+from ..dmp._validate import real_array
 from ..robot.model import Robot
 from .config import TsidConfig
 from .limits import JointAccelerationBounds, _resolve
@@ -545,6 +546,8 @@ class TsidController:
 
         The other arguments and the result are those of :meth:`compute`.
         """
+        if type(ref) is not np.ndarray or ref.dtype.kind != "f":
+            ref = real_array("ref", ref, "(3, 3) or (9,)")
         if ref.shape != (9,):
             if np.shape(ref) != (3, 3):
                 raise ValueError(f"ref must have shape (3, 3) or (9,), got {np.shape(ref)}")
@@ -554,6 +557,10 @@ class TsidController:
         return self._tick(q, v, ref, dt, out)
 
     def _tick(self, q, v, ref, dt, out):
+        if type(q) is not np.ndarray or q.dtype.kind != "f":
+            q = real_array("q", q, f"({self.n},)")
+        if type(v) is not np.ndarray or v.dtype.kind != "f":
+            v = real_array("v", v, f"({self.n},)")
         if dt is None:
             dt = self.dt
         elif dt != self.dt:

@@ -25,12 +25,35 @@ def choice(name: str, value, options) -> str:
     return value
 
 
+def short_repr(value, n: int = 80) -> str:
+    """``repr(value)`` cut to ``n`` characters (an error message names a value, it does not dump it)."""
+    r = repr(value)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def real_array(name: str, value, shape: str = "") -> np.ndarray:
+    """``value`` as a float array; a ValueError naming ``name`` for a complex, non-numeric or ragged one
+    (numpy would drop an imaginary part with only a ComplexWarning). ``shape`` goes into the message."""
+    what = f"a real numeric array{f' of shape {shape}' if shape else ''}"
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {short_repr(value)}") from None
+    if a.dtype.kind == "c":
+        raise ValueError(f"{name} must be {what}, got complex values ({short_repr(value)})")
+    if a.dtype.kind not in "iuf":
+        try:
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be {what}, got {short_repr(value)} (dtype {a.dtype})") from None
+        if a.dtype.kind not in "f":  # pragma: no cover (astype(float) gives floats)
+            raise ValueError(f"{name} must be {what}, got dtype {a.dtype}")
+    return a.astype(float, copy=False)
+
+
 def finite_array(name: str, value, ndim: int | None = None) -> np.ndarray:
     """Return ``value`` as a float array with no NaN/inf (and ``ndim`` dims if given)."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    a = real_array(name, value)
     if ndim is not None and a.ndim != ndim:
         raise ValueError(f"{name} must have {ndim} dimension(s), got shape {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import finite_array
+from ._validate import finite_array, real_array
 from .goal import goal_estimate_gain
 from .spatial import rotodilation, rotodilation3_values, unit3
 from .transform import Discretisation
@@ -30,10 +30,11 @@ class Reference:
     """Cartesian reference handed to a tracking controller, shape (d,) each (SI units).
 
     ``block`` is an optional (3, d) array whose rows *are* ``x``, ``xd`` and ``xdd`` (as made
-    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. It is
-    dropped (set to None) when the three arrays are not its rows, e.g. after
-    ``dataclasses.replace(ref, x=...)``; copies and pickles keep the rows as views of their own
-    block.
+    by :meth:`zeros`): :meth:`Execution.step` then writes all three with one product. Assigning
+    ``ref.x = ...`` writes the values into the row (a wrong shape raises), so the row stays part of
+    the block. The block is dropped (set to None) when the three arrays are not its rows, e.g.
+    after ``dataclasses.replace(ref, x=...)``; copies and pickles keep the rows as views of their
+    own block.
     """
 
     x: np.ndarray
@@ -68,6 +69,18 @@ class Reference:
         b = np.zeros((3, d))
         return cls(b[0], b[1], b[2], b)
 
+    def __setattr__(self, name, value):
+        # a row of the block is written in place, not rebound: `ref.x = ...` must not detach it from
+        # the block the step writes (and the controller reads)
+        if name in _ROWS and self.__dict__.get("block") is not None:
+            row = self.__dict__[name]
+            a = real_array(name, value, str(row.shape))
+            if a.shape != row.shape:
+                raise ValueError(f"{name} must have shape {row.shape}, got {a.shape}")
+            row[:] = a
+            return
+        object.__setattr__(self, name, value)
+
     def __getstate__(self):
         # numpy pickles and deep-copies a view as an independent array: keep only the block
         if self.block is None:
@@ -79,7 +92,10 @@ class Reference:
             self.__dict__.update(state)
             return
         b = state["block"]
-        self.x, self.xd, self.xdd, self.block = b[0], b[1], b[2], b
+        self.__dict__.update(x=b[0], xd=b[1], xdd=b[2], block=b)
+
+
+_ROWS = ("x", "xd", "xdd")
 
 
 class PositionSystem:
@@ -404,7 +420,7 @@ class PositionSystem:
         cfg = self.cfg
         new_meas = False
         if goal is not None:
-            g = goal if type(goal) is np.ndarray else _as_vector("goal", goal, self.d)
+            g = goal if type(goal) is np.ndarray and goal.dtype.kind == "f" else _as_vector("goal", goal, self.d)
             gl = g.tolist()
             if gl != self._goal_list:  # an unchanged value was checked when it arrived
                 if g.shape != (self.d,):
@@ -417,7 +433,7 @@ class PositionSystem:
         if goal_velocity is not None:
             gv = (
                 goal_velocity
-                if type(goal_velocity) is np.ndarray
+                if type(goal_velocity) is np.ndarray and goal_velocity.dtype.kind == "f"
                 else _as_vector("goal_velocity", goal_velocity, self.d)
             )
             if gv.shape != (self.d,):
@@ -521,10 +537,7 @@ def _usable(values: list) -> bool:
 
 
 def _as_vector(name, value, d):
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a numeric array of shape ({d},), got {value!r}") from None
+    return real_array(name, value, f"({d},)")
 
 
 def _vec(name, value, d):

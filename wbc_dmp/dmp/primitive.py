@@ -204,6 +204,26 @@ def _check_orientation(Q, n):
     return continuous_hemisphere(Q / norms[:, None])
 
 
+def _bad_times(**times) -> None:
+    """Raise a ValueError naming the first of ``times`` that is not a finite real scalar > 0 (s)."""
+    for name, v in times.items():
+        try:
+            good = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and 0 < v < math.inf
+        except TypeError:
+            good = False
+        if not good:
+            raise ValueError(f"{name} must be a finite real number > 0 (a scalar, s), got {v!r}")
+
+
+#: largest |value| of a demonstration (its times and positions): its squares must not overflow the fit
+MAX_DEMO_VALUE = 1e6
+#: a demonstration whose start-to-goal displacement is below this fraction of its extent cannot be
+#: roto-dilated (8) to a new goal: its shape would be multiplied by |g - x0| / |g_d - x0_d|
+MIN_DISPLACEMENT_RATIO = 1e-3
+#: steps one rollout records at most (1e7 steps x ~20 floats is ~1.6 GB)
+MAX_ROLLOUT_STEPS = 10_000_000
+
+
 def _check_demo(t, Y):
     t = np.array(finite_array("t", t, 1))  # copies: the learned model owns (and freezes) its arrays
     Y = np.array(finite_array("Y", Y))
@@ -219,12 +239,34 @@ def _check_demo(t, Y):
     if np.any(dt <= 0.0):
         k = int(np.argmax(dt <= 0.0))
         raise ValueError(f"t must be strictly increasing; t[{k}]={t[k]!r} >= t[{k + 1}]={t[k + 1]!r}")
+    for name, a in (("t", t), ("Y", Y)):
+        big = float(np.max(np.abs(a)))
+        if big > MAX_DEMO_VALUE:
+            raise ValueError(
+                f"{name}: values up to {big:.3g} exceed {MAX_DEMO_VALUE:g} (s or m); the fit squares them "
+                "(overflow); rescale the demonstration"
+            )
     if np.all(Y[-1] == Y[0]):
         raise ValueError(
             f"the demonstration's start equals its goal on every axis ({Y[0].tolist()}): "
             "the fractions of eq. (12) divide by zero"
         )
     return t, Y
+
+
+def _check_displacement(Y, spatial: str) -> None:
+    """Roto-dilation (8) scales the shape by ``|g - x0| / |g_d - x0_d|``: reject a demonstration that
+    (nearly) returns to its start, whose displacement no goal can be scaled from."""
+    if spatial != "rotodilation" or Y.shape[1] < 2:
+        return
+    disp = float(np.linalg.norm(Y[-1] - Y[0]))
+    extent = float(np.max(np.linalg.norm(Y - Y[0], axis=1)))
+    if disp < MIN_DISPLACEMENT_RATIO * extent:
+        raise ValueError(
+            f"Y: the demonstration ends {disp:.3g} m from its start after moving up to {extent:.3g} m "
+            f"(< {MIN_DISPLACEMENT_RATIO:g} of it): roto-dilation (8) would scale its shape by "
+            f"|g - x0| / {disp:.3g} for a new goal; demonstrate a motion that goes somewhere, or use spatial='none'"
+        )
 
 
 class Dmp:
@@ -319,6 +361,7 @@ class Dmp:
                 orientation = Q
         config = replace(config or DmpConfig(), **overrides) if overrides else (config or DmpConfig())
         t, Y = _check_demo(t, Y)
+        _check_displacement(Y, config.spatial)
         Q = None if orientation is None else _check_orientation(orientation, t.shape[0])
         t = t - t[0]
         T = float(t[-1])
@@ -462,6 +505,11 @@ class Dmp:
         if t_end is None:
             t_end = 1.5 * max(float(T0), self.duration) + 0.5
         n = int(round(positive("t_end", t_end) / dt))
+        if n > MAX_ROLLOUT_STEPS:
+            raise ValueError(
+                f"dt: t_end / dt = {t_end!r} / {dt!r} is {n} steps; a rollout records at most {MAX_ROLLOUT_STEPS} "
+                "(a larger dt, or Execution.step in a loop of your own)"
+            )
         ex = self.start(T0, x0, _sample(goal, 0, 0.0, 2) if goal is not None else None, q0, goal_orientation)
         d = self.n_dims
         rec = Rollout.empty(n + 1, d, self.has_orientation)
@@ -714,10 +762,14 @@ class Execution:
             Position, velocity ``v / tau`` and acceleration ``(dv/dt) / tau - v taudot / tau^2``
             at the end of the step. The values are copies, never views of the state.
         """
-        if not (dt > 0.0 and dt < math.inf):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        if not (deadline > 0.0 and deadline < math.inf):
-            raise ValueError(f"deadline must be a finite number > 0, got {deadline!r}")
+        try:
+            ok = dt > 0.0 and dt < math.inf and deadline > 0.0 and deadline < math.inf
+        except (TypeError, ValueError):  # complex, array, object
+            ok = False
+        if not ok:
+            _bad_times(dt=dt, deadline=deadline)
+        if out is not None and type(out) is not Reference:
+            raise ValueError(f"out must be a Reference (e.g. Reference.zeros({self.d})), got {type(out).__name__}")
         pos = self.position
         if goal is not None or goal_velocity is not None or pos._has_gd:
             pos.take_goal(dt, deadline, goal, goal_velocity)

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ..dmp._validate import real_array
 from .config import PlantConfig
 from .model import Robot
 
@@ -231,8 +232,8 @@ class Plant:
         ValueError
             On a wrong shape or a non-finite value, naming ``q``, ``v`` or ``t``.
         """
-        q = np.asarray(q, dtype=float)
-        v = np.zeros(self.n) if v is None else np.asarray(v, dtype=float)
+        q = real_array("q", q, f"({self.n},)")
+        v = np.zeros(self.n) if v is None else real_array("v", v, f"({self.n},)")
         for name, a in (("q", q), ("v", v)):
             if a.shape != (self.n,) or not np.all(np.isfinite(a)):
                 raise ValueError(f"{name} must be a finite array of shape ({self.n},), got {a!r}")
@@ -281,7 +282,8 @@ class Plant:
         counted). A command with any non-finite element is replaced by the safe
         braking command (recorded). Never raises on the values.
         """
-        tau = np.asarray(tau, dtype=float)
+        if type(tau) is not np.ndarray or tau.dtype.kind != "f":
+            tau = real_array("tau", tau, f"({self.n},)")
         if tau.shape != (self.n,):
             raise ValueError(f"tau must have shape ({self.n},), got {tau.shape}")
         s = float(np.dot(tau, tau))
