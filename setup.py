@@ -1,8 +1,9 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue``, the one compiled module. It is optional: without a C compiler the
-  install still succeeds and the controller uses its numpy implementation
-  (``wbc_dmp.control.tsid.ACCELERATED`` says which one is in use).
+- ``wbc_dmp.control._glue`` and ``wbc_dmp.dmp._step``, the two compiled modules (the controller's
+  per-tick arithmetic, the DMP step). Both are optional: without a C compiler the install still
+  succeeds and the controller and the DMP use their numpy implementations
+  (``wbc_dmp.control.tsid.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
   robot, controller and demonstration files; ``build_py`` copies them into ``wbc_dmp/_data/`` of
   the *build* directory, so a wheel carries them and the source tree never holds a second copy.
@@ -36,4 +37,6 @@ class build_py_with_data(build_py):
 
 setup(cmdclass={"build_py": build_py_with_data},
       ext_modules=[Extension("wbc_dmp.control._glue", ["wbc_dmp/control/_glue.c"],
+                             extra_compile_args=["-O2", "-std=c99"], optional=True),
+                   Extension("wbc_dmp.dmp._step", ["wbc_dmp/dmp/_step.c"],
                              extra_compile_args=["-O2", "-std=c99"], optional=True)])

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import timing
+from . import compiled, timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
 from .clock import Clock
@@ -617,6 +617,16 @@ class Execution:
         else:
             self.orientation = QuaternionSystem(dmp, clock, pos, q0, goal_orientation)
             self.orientation_reference = self.orientation.out
+        self._core = compiled.bind(self)  # the compiled step (None: the numpy one below)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_core"] = None  # bound to this object's buffers: a copy binds its own
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._core = compiled.bind(self)
 
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)
@@ -724,10 +734,13 @@ class Execution:
         ori = self.orientation
         if goal_orientation is not None:
             self.set_goal_orientation(goal_orientation)
-        clock = self.clock
-        clock.advance(dt, deadline)
         if out is None:
             out = Reference.zeros(self.d)
+        if self._core is not None:  # the same step compiled (compiled.py); the numpy one below is its reference
+            self._core.step(dt, deadline, out, orientation_out)
+            return out
+        clock = self.clock
+        clock.advance(dt, deadline)
         done = pos.advance(out)
         if ori is not None:
             done = ori.advance() and done
