@@ -329,8 +329,10 @@ kernels(const Stepper *S, double s, double *out)
         if (v > mx)
             mx = v;
     }
-    for (int i = 0; i < nk; i++)
-        out[i] = exp(out[i] - mx);
+    for (int i = 0; i < nk; i++) {
+        double v = out[i] - mx;
+        out[i] = v < -746.0 ? 0.0 : exp(v); /* exp rounds to 0 there anyway; libm is slow near it */
+    }
 }
 
 /* rows x n_k matrix times psi -> out (rows) */

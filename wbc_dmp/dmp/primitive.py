@@ -621,12 +621,12 @@ class Execution:
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_core"] = None  # bound to this object's buffers: a copy binds its own
+        state["_core"] = self._core is not None  # bound to this object's buffers: a copy binds its own
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self._core = compiled.bind(self)
+        self._core = compiled.bind(self) if state["_core"] else None
 
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)

@@ -1,0 +1,251 @@
+"""The compiled DMP step (wbc_dmp.dmp._step) against the numpy reference step: the same states and
+outputs to 1e-12 (of each quantity's range over the run), step after step, over random demonstrations,
+deadline profiles, goal changes, sub-stepping, both phase systems, every law, position and full pose."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+
+from wbc_dmp.dmp import Dmp, Reference, compiled
+from wbc_dmp.dmp.orientation import OrientationReference, quat_exp
+from wbc_dmp.dmp.timing import LAWS
+from wbc_dmp.studies.cost import demo_pose
+
+needs_step = pytest.mark.skipif(compiled._step is None, reason="wbc_dmp.dmp._step is not built")
+TOL = 1e-12
+
+LAW_CONFIGS = [
+    dict(system="polynomial"),
+    dict(system="polynomial", tau_update="every_step"),
+    dict(system="polynomial", tau_reading="literal"),
+    dict(system="polynomial", law="constant"),
+    dict(system="exponential"),
+    dict(system="exponential", tau_response="direct", desired_phase="integrated"),
+    dict(system="exponential", law="exponential_exact"),
+    dict(system="exponential", law="constant"),
+    dict(system="exponential", law="forward_simulation"),
+]
+
+
+def test_ci_builds_the_compiled_step():
+    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
+    if not os.environ.get("CI") and compiled._step is None:
+        pytest.skip("wbc_dmp.dmp._step is not built here (no C compiler?); outside CI it is optional")
+    assert compiled._step is not None and compiled.ACCELERATED
+
+
+def test_every_law_is_covered():
+    assert {c.get("law", "auto") for c in LAW_CONFIGS} | {"adaptive", "polynomial"} >= LAWS
+
+
+def _random_demo(rng, d, n=120, duration=None):
+    duration = float(rng.uniform(0.8, 3.0)) if duration is None else duration
+    t = np.linspace(0.0, duration, n)
+    p = t / duration
+    start, goal = rng.normal(size=d), rng.normal(size=d)
+    wig = rng.normal(scale=0.2, size=(3, d))
+    Y = start + np.outer(p, goal - start) + sum(np.outer(np.sin((k + 1) * np.pi * p), wig[k]) for k in range(3))
+    return t, Y
+
+
+def _start(dmp, accelerated, monkeypatch, **kw):
+    monkeypatch.setattr(compiled, "ACCELERATED", accelerated)
+    ex = dmp.start(**kw)
+    return ex
+
+
+def _snapshot(ex, ref) -> dict:
+    c, p = ex.clock, ex.position
+    snap = {
+        "clock": np.array(
+            [c.t, c.s, c.tau, c.s_start, c.tau_start, c.taudot, c.n_sub, c.h, c._last_deadline, c._s_hat]
+            + [float(c.deadline_missed), float(c.converged), c.final_time or -1.0, c.substeps_taken]
+        ),
+        "s_sub": np.array(c.s_sub[: c.n_sub] + c.tau_sub[: c.n_sub]),
+        "zf": p._zf.copy(),
+        "x": p.x.copy(),
+        "goal": p.goal.copy(),
+        "ref": np.concatenate([ref.x, ref.xd, ref.xdd]),
+    }
+    o = ex.orientation
+    if o is not None:
+        snap["ori"] = np.array([*o._z, *o.zeta, *o._Fa, *o.goal])
+        snap["ori_out"] = o.out.block.copy()
+    return snap
+
+
+def _run(dmp, accelerated, monkeypatch, dt, n, deadline, goal=None, goal_velocity=None, events=None, start=None):
+    """n steps; deadline(k), goal(k), goal_velocity(k) per step; events[k](ex) before step k."""
+    ex = _start(dmp, accelerated, monkeypatch, deadline=deadline(0), **(start or {}))
+    assert (ex._core is not None) == (accelerated and ex.law != "forward_simulation")
+    ref = Reference.zeros(ex.d)
+    out = []
+    for k in range(n):
+        if events and k in events:
+            ex = events[k](ex) or ex
+        g = None if goal is None else goal(k)
+        gv = None if goal_velocity is None else goal_velocity(k)
+        ex.step(dt, deadline(k), g, gv, out=ref)
+        out.append(_snapshot(ex, ref))
+    return out
+
+
+def _assert_same(a: list, b: list):
+    assert len(a) == len(b)
+    for key in b[0]:
+        A = [s[key] for s in a]
+        B = [s[key] for s in b]
+        assert [x.shape for x in A] == [x.shape for x in B], key
+        A, B = np.concatenate([x.ravel() for x in A]), np.concatenate([x.ravel() for x in B])
+        assert np.all(np.isfinite(A)), key
+        scale = max(1.0, float(np.max(np.abs(B))))
+        err = float(np.max(np.abs(A - B))) if A.size else 0.0
+        assert err <= TOL * scale, f"{key}: compiled and numpy differ by {err:.3g} (scale {scale:.3g})"
+
+
+def _both(dmp, monkeypatch, *args, **kw):
+    a = _run(dmp, True, monkeypatch, *args, **kw)
+    b = _run(dmp, False, monkeypatch, *args, **kw)
+    _assert_same(a, b)
+    return a
+
+
+def _profile(kind, T, dt):
+    if kind == "static":
+        return lambda k: T
+    if kind == "ramp":  # a smoothly moving deadline: T -> 0.6 T, then back up
+        return lambda k: T * (1.0 - 0.4 * np.sin(min(k * dt / T, 1.0) * np.pi))
+    if kind == "jumps":  # a late cut, then a past deadline (missed), then a later one
+        return lambda k: T if k * dt < 0.3 * T else (0.45 * T if k * dt < 0.7 * T else 1.3 * T)
+    raise ValueError(kind)
+
+
+@needs_step
+@pytest.mark.parametrize("cfg", LAW_CONFIGS, ids=lambda c: "-".join(c.values()))
+@pytest.mark.parametrize("profile", ["static", "ramp", "jumps"])
+def test_random_demos_every_law_every_profile(cfg, profile, monkeypatch):
+    rng = np.random.default_rng(hash((tuple(cfg.values()), profile)) % 2**32)
+    d = int(rng.integers(1, 4))
+    t, Y = _random_demo(rng, d)
+    dmp = Dmp.fit(t, Y, n_kernels=int(rng.integers(20, 120)), **cfg)
+    T = float(t[-1])
+    dt = 0.01 if cfg.get("law") == "forward_simulation" else float(rng.choice([0.002, 0.01]))
+    n = int(1.4 * T / dt) if cfg.get("law") != "forward_simulation" else 40
+    _both(dmp, monkeypatch, dt, n, _profile(profile, T, dt))
+
+
+@needs_step
+@pytest.mark.parametrize("cfg", LAW_CONFIGS[:7], ids=lambda c: "-".join(c.values()))
+@pytest.mark.parametrize("estimate", ["eq22", "external"])
+def test_moving_goal_and_goal_velocity(cfg, estimate, monkeypatch):
+    rng = np.random.default_rng(7)
+    t, Y = _random_demo(rng, 3, duration=2.0)
+    dmp = Dmp.fit(t, Y, goal_estimate=estimate, **cfg)
+    g0, dt = Y[-1], 0.002
+    w = rng.normal(size=3)
+
+    def goal(k):
+        if k % 8:  # a 60 Hz-like sensor: most steps carry no measurement
+            return None
+        if k == 400:
+            return np.array([np.nan, 0.0, 0.0])  # a faulty one: held, counted
+        return g0 + 0.1 * np.sin(w * k * dt)
+
+    def gvel(k):
+        return None if k % 8 else 0.1 * w * np.cos(w * k * dt)
+
+    a = _both(dmp, monkeypatch, dt, 1400, _profile("jumps", 2.0, dt), goal, gvel)
+    assert a[-1]["clock"][0] > 2.7
+
+
+@needs_step
+@pytest.mark.parametrize("system", ["polynomial", "exponential"])
+def test_substeps_and_many_kernels(system, monkeypatch):
+    """A deadline cut to a fraction of one step (tau near tau_min: many sub-steps), 1000 kernels,
+    phases far below every centre: no NaN, the same on both paths."""
+    rng = np.random.default_rng(3)
+    t, Y = _random_demo(rng, 3, n=400, duration=2.0)
+    dmp = Dmp.fit(t, Y, system=system, n_kernels=1000, tau_min_ratio=0.001)
+    a = _both(dmp, monkeypatch, 0.01, 400, lambda k: 2.0 if k < 50 else 0.52)
+    assert max(s["clock"][6] for s in a) > 1  # sub-steps were taken
+    dmp2 = Dmp.fit(t, Y, system=system, substep_theta=1e-3)
+    _both(dmp2, monkeypatch, 0.01, 300, lambda k: 2.0)
+
+
+def _pose_dmp(**cfg):
+    t, Y, Q = demo_pose()
+    return Dmp.fit(t, Y, orientation=Q, **cfg), Y, Q
+
+
+@needs_step
+@pytest.mark.parametrize("cfg", LAW_CONFIGS[:7], ids=lambda c: "-".join(c.values()))
+def test_full_pose_with_goal_changes(cfg, monkeypatch):
+    dmp, Y, Q = _pose_dmp(**cfg)
+    dt = 0.002
+    turn = quat_exp((0.3, -0.2, 0.4))
+
+    def new_goal_orientation(ex):
+        ex.set_goal_orientation(turn)
+
+    _both(
+        dmp,
+        monkeypatch,
+        dt,
+        1400,
+        _profile("ramp", 2.0, dt),
+        goal=lambda k: Y[-1] + 0.05 * np.sin(0.002 * k) if k % 8 == 0 else None,
+        events={300: new_goal_orientation},
+    )
+
+
+@needs_step
+def test_copies_perturbations_and_switching_paths_mid_run(monkeypatch):
+    """A deep copy keeps its path; a written phase is seen; a run that switches from the compiled
+    step to the numpy one mid-run is the numpy run (the state is the same objects)."""
+    dmp, Y, Q = _pose_dmp(system="exponential")
+    dt = 0.01
+
+    def perturb(ex):
+        ex.s = ex.s * 0.9
+
+    def deep_copy(ex):
+        c = copy.deepcopy(ex)
+        assert (c._core is None) == (ex._core is None)
+        return c
+
+    def to_numpy(ex):
+        ex._core = None
+
+    events = {20: perturb, 40: deep_copy, 60: to_numpy}
+    a = _run(dmp, True, monkeypatch, dt, 200, _profile("ramp", 2.0, dt), events=events)
+    b = _run(dmp, False, monkeypatch, dt, 200, _profile("ramp", 2.0, dt), events=events)
+    _assert_same(a, b)
+
+
+@needs_step
+def test_outputs_without_a_block_and_orientation_out(monkeypatch):
+    dmp, Y, Q = _pose_dmp()
+    res = []
+    for acc in (True, False):
+        ex = _start(dmp, acc, monkeypatch, deadline=2.0)
+        ref = dataclasses.replace(Reference.zeros(3), x=np.zeros(3))  # rows no longer of one block
+        assert ref.block is None
+        oo = OrientationReference()
+        rows = []
+        for _ in range(150):
+            r = ex.step(0.01, 1.5, out=ref, orientation_out=oo)
+            assert r is ref
+            rows.append(np.concatenate([ref.x, ref.xd, ref.xdd, oo.block, ex.x]))
+        res.append(np.array(rows))
+    np.testing.assert_allclose(res[0], res[1], rtol=0, atol=TOL * max(1.0, float(np.max(np.abs(res[1])))))
+
+
+def test_forced_numpy_path(monkeypatch):
+    dmp, _, _ = _pose_dmp()
+    monkeypatch.setattr(compiled, "ACCELERATED", False)
+    assert dmp.start()._core is None
