@@ -28,6 +28,27 @@
 
 #define MAXN 32
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+/* Clears the upper halves of the AVX registers before this SSE code runs (see wbc_dmp/dmp/_step.c:
+   after Pinocchio's, ProxQP's or numpy's AVX code, SSE instructions pay a transition penalty). */
+__attribute__((target("avx"))) static void
+clear_upper(void)
+{
+    _mm256_zeroupper();
+}
+static int have_avx;
+#define CLEAR_UPPER()      \
+    do {                   \
+        if (have_avx)      \
+            clear_upper(); \
+    } while (0)
+#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
+#else
+#define CLEAR_UPPER() ((void)0)
+#define DETECT_AVX() ((void)0)
+#endif
+
 typedef struct {
     double *p;
     Py_ssize_t s0, s1; /* strides in elements */
@@ -196,6 +217,7 @@ dmax(double a, double b)
 static int
 ready(const Glue *self)
 {
+    CLEAR_UPPER();
     if (self->keep == NULL) {
         PyErr_SetString(PyExc_RuntimeError, "Glue is not bound to its buffers (__init__ did not complete)");
         return 0;
@@ -411,6 +433,7 @@ static struct PyModuleDef glue_module = {PyModuleDef_HEAD_INIT, "_glue",
 PyMODINIT_FUNC
 PyInit__glue(void)
 {
+    DETECT_AVX();
     if (PyType_Ready(&GlueType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&glue_module);

@@ -24,6 +24,29 @@
 #include <math.h>
 #include <string.h>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+/* Clears the upper halves of the AVX registers. Code compiled for SSE (this file) that runs right
+   after AVX code which left them dirty (BLAS, Eigen, numpy's SIMD loops do) pays a state-transition
+   penalty on every SSE instruction on many x86 cores: measured here, the step took 10x longer
+   inside the control loop than in a tight loop. Only called when the CPU has AVX. */
+__attribute__((target("avx"))) static void
+clear_upper(void)
+{
+    _mm256_zeroupper();
+}
+static int have_avx;
+#define CLEAR_UPPER()      \
+    do {                   \
+        if (have_avx)      \
+            clear_upper(); \
+    } while (0)
+#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
+#else
+#define CLEAR_UPPER() ((void)0)
+#define DETECT_AVX() ((void)0)
+#endif
+
 #define LAW_POLYNOMIAL 0
 #define LAW_CONSTANT 1
 #define LAW_EXPONENTIAL_EXACT 2
@@ -731,6 +754,7 @@ Stepper_step(Stepper *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_RuntimeError, "Stepper is not bound (__init__ did not complete)");
         return NULL;
     }
+    CLEAR_UPPER();
     Stepper *S = self;
     double dt = PyFloat_AsDouble(args[0]);
     double deadline = PyFloat_AsDouble(args[1]);
@@ -1117,6 +1141,7 @@ PyInit__step(void)
                  {&K_m_h, "_m_h"},
                  {&K_block, "block"},
                  {&K_update_axes, "_update_axes"}};
+    DETECT_AVX();
     for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++)
         if ((*names[i].key = PyUnicode_InternFromString(names[i].name)) == NULL)
             return NULL;

@@ -22,6 +22,8 @@ the switch the controller's ``_glue`` uses too) is read when an execution starts
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 try:
@@ -74,3 +76,16 @@ def bind(ex) -> Any:
         D=pos._D,
     )
     return _step.Stepper(clock, pos, ex.orientation, params)
+
+
+@contextmanager
+def numpy_step() -> Iterator[None]:
+    """Executions started inside the block step on the numpy reference path (a benchmark's
+    baseline; tests compare the two paths with it)."""
+    global ACCELERATED
+    prev = ACCELERATED
+    ACCELERATED = False
+    try:
+        yield
+    finally:
+        ACCELERATED = prev

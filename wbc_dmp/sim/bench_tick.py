@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control import tsid
+from ..dmp import compiled
 from .experiments import experiments, make_loop
 
 
@@ -48,13 +49,24 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict
         t_sim=t_end,
         tick=_stats(plain.tick_us),
         accelerated=tsid.ACCELERATED,
+        dmp_compiled=compiled.ACCELERATED,
         baseline=None,
         tick_us=plain.tick_us,
         fresh=_fresh(plain),
     )
-    if tsid.ACCELERATED:
-        base = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
-        res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
+    if tsid.ACCELERATED or compiled.ACCELERATED:
+        # the code before the compiled DMP step: the controller's glue compiled, the DMP step in numpy
+        with compiled.numpy_step():
+            base = make_loop(rate_hz, seed).run(e.deadline, t_end)
+            res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
+            # and everything in numpy (no compiled module at all)
+            flat = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
+            res["all_numpy"] = dict(tick=_stats(flat.tick_us), realtime=t_end / flat.wall_s)
+    # the library floors inside the tick (Pinocchio's kinematics, ProxQP's warm-started solve) and
+    # the ticks that receive a tracker sample against those that do not
+    res["floors"] = stages["kinematics"][0] + stages["solve"][0]
+    f = _fresh(plain)
+    res["fresh_split"] = dict(with_sample=_stats(plain.tick_us[f]), without=_stats(plain.tick_us[~f]))
     # the deadline feasibility check (default policy, one check at t = 0 here) against no check at all
     bare = make_loop(rate_hz, seed, deadline_policy=None).run(e.deadline, t_end)
     res["feasibility"] = dict(
@@ -126,6 +138,7 @@ def plot(res: dict, path) -> None:
 
 def format_table(res: dict) -> str:
     path = "compiled glue (wbc_dmp.control._glue)" if res["accelerated"] else "numpy glue (_glue not built)"
+    path += ", compiled DMP step (wbc_dmp.dmp._step)" if res.get("dmp_compiled") else ", numpy DMP step"
     lines = [
         f"Control tick at {res['rate_hz']:.0f} Hz, E-3 with a moving target, {res['n']} ticks, {path}:",
         "",
@@ -136,11 +149,28 @@ def format_table(res: dict) -> str:
         lines.append(f"| {'**whole tick** (stage timers on)' if n == 'tick' else n} | {m:.1f} | {p:.1f} |")
     m, p = res["tick"]
     lines.append(f"| **whole tick** (no stage timers) | {m:.1f} | {p:.1f} |")
+    fl = res.get("floors")
+    if fl:
+        lines.append(f"| library floors: kinematics + solve (stage medians) | {fl:.1f} | |")
+        lines.append(f"| **ratio whole tick / floors** (target <= 1.4) | {m / fl:.2f} | |")
+    fs = res.get("fresh_split")
+    if fs:
+        (wm, wp), (om, op) = fs["with_sample"], fs["without"]
+        lines.append(f"| ticks with a tracker sample ({100 * res['fresh'].mean():.0f} %) | {wm:.1f} | {wp:.1f} |")
+        lines.append(f"| ticks without | {om:.1f} | {op:.1f} |")
+        lines.append(f"| **ratio with / without** (target <= 1.3) | {wm / om:.2f} | {wp / op:.2f} |")
     b = res["baseline"]
     if b is not None:
         bm, bp = b["tick"]
-        lines.append(f"| baseline: the same tick, numpy glue | {bm:.1f} | {bp:.1f} |")
+        lines.append(
+            f"| baseline: the same tick, numpy DMP step (the code before it was compiled) | {bm:.1f} | {bp:.1f} |"
+        )
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
+        an = res.get("all_numpy")
+        if an is not None:
+            lines.append(
+                f"| the same tick, numpy DMP step and numpy glue | {an['tick'][0]:.1f} | {an['tick'][1]:.1f} |"
+            )
     f = res.get("feasibility")
     if f is not None:
         (m1, p1, x1), (m0, p0, x0) = f["with_check"], f["without"]
@@ -161,6 +191,11 @@ def format_table(res: dict) -> str:
         "",
         f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
         f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
-        + (f" (numpy glue: {b['realtime']:.1f}x)." if b is not None else "."),
+        + (
+            f"; with the numpy DMP step {b['realtime']:.1f}x (ratio {res['realtime'] / b['realtime']:.2f}), "
+            f"everything in numpy {res['all_numpy']['realtime']:.1f}x."
+            if b is not None
+            else "."
+        ),
     ]
     return "\n".join(lines)

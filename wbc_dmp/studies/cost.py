@@ -13,12 +13,13 @@ the host (this is a shared machine) slows them alike instead of moving one ratio
 from __future__ import annotations
 
 import copy
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ..dmp import Dmp, Reference
+from ..dmp import Dmp, Reference, compiled
 from ._common import StudyResult, study_dir, write_csv
 
 DT = 0.01
@@ -49,18 +50,24 @@ def demo_pose(duration: float = 2.0, dt: float = DT, turn_deg: float = 90.0):
     return t, Y, Q
 
 
-def _window(ex, out: np.ndarray, r: int, reps: int, deadline: float, window: int, dt: float, ref) -> int:
+def _window(
+    ex, out: np.ndarray, r: int, reps: int, deadline: float, window: int, dt: float, ref, ramp: float = 0.0
+) -> int:
     """Time one window of up to ``window`` consecutive steps into ``out[r:]``; return the new r.
 
     Each window runs from a fresh copy of ``ex`` after one untimed step (so it measures a running
     control loop, not a freshly copied object); every window starts at the same time of the run.
+    ``ramp`` (s/s): the deadline moves by ``ramp dt`` every step (the law recomputes tau each step).
     """
     c = copy.deepcopy(ex, memo={id(ex.dmp): ex.dmp})
     c.step(dt, deadline, out=ref)
+    n = min(window, reps - r)
+    deadlines = (deadline + ramp * dt * np.arange(1, n + 1)).tolist()
     perf = time.perf_counter
-    for _ in range(min(window, reps - r)):
+    for k in range(n):
+        T = deadlines[k]
         t0 = perf()
-        c.step(dt, deadline, out=ref)
+        c.step(dt, T, out=ref)
         out[r] = perf() - t0
         r += 1
     return r
@@ -72,13 +79,18 @@ def _time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
     together whatever their sizes."""
     outs = [np.empty(j["reps"]) for j in jobs]
     pos = [0] * len(jobs)
-    refs = [Reference.zeros(j["ex"].d) for j in jobs]
+    refs = [Reference.zeros(j["ex"].d) if "ex" in j else None for j in jobs]
     while True:
         i = min(range(len(jobs)), key=lambda k: pos[k] / jobs[k]["reps"])
         j = jobs[i]
         if pos[i] >= j["reps"]:
             return outs
-        pos[i] = _window(j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i])
+        if "peer" in j:  # a peer library: its own window of steps
+            pos[i] = j["peer"].window(outs[i], pos[i], min(j["window"], j["reps"] - pos[i]))
+            continue
+        pos[i] = _window(
+            j["ex"], outs[i], pos[i], j["reps"], deadline, j["window"], j["dt"], refs[i], j.get("ramp", 0.0)
+        )
 
 
 def _advance(dmp, t_at: float, deadline: float):
@@ -88,7 +100,9 @@ def _advance(dmp, t_at: float, deadline: float):
     return ex
 
 
-def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9), n_kernels: int = 100) -> list[dict]:
+def measure(
+    reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9), n_kernels: int = 100, with_targets=True
+) -> list[dict]:
     """Per-step cost of each method at each fraction of the run (µs).
 
     Returns
@@ -139,6 +153,8 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     for dt in (DT, 0.002):
         label = "polynomial, 6-D (position + quaternion)" + ("" if dt == DT else ", dt = 2 ms")
         jobs.append(dict(method=label, t=0.0, ex=pose.start(T), reps=reps, window=20, dt=dt))
+    if with_targets:
+        jobs += _target_jobs(t, Y, tq, Yq, Qq, T, reps, n_kernels)
     rows = []
     for j, ts in zip(jobs, _time_interleaved(jobs, T), strict=True):
         ts = ts * 1e6
@@ -155,6 +171,146 @@ def measure(reps: int = 5000, baseline_reps: int = 200, fractions=(0.0, 0.5, 0.9
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
     rows.append(_peer_cartesian(tq, Yq, Qq, reps, n_kernels))
     return rows
+
+
+#: the deadline's rate in the "deadline changing" rows (s/s): below ``max_deadline_rate``, so every
+#: step is a change that (16) follows with its tau-dot term, not a jump
+RAMP = 0.5
+FAST = 0.002  # the robot's control period of the target rows (500 Hz)
+
+
+def _start(dmp, deadline: float, accelerated: bool = True):
+    """``dmp.start(deadline)`` on the compiled step (when built) or on the numpy reference step."""
+    if accelerated:
+        return dmp.start(deadline)
+    with compiled.numpy_step():
+        return dmp.start(deadline)
+
+
+def _target_jobs(t, Y, tq, Yq, Qq, T, reps, n_kernels) -> list[dict]:
+    """The rows the targets of :func:`targets` compare, all at 500 Hz, timed interleaved with the rest:
+    the 3-D polynomial and the 6-D full-pose step with the deadline changing every step, on the
+    compiled step and on the numpy reference step, against Ruckig's ``update`` on 3 and 6 DOF and
+    pydmps' step."""
+    poly = Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels)
+    pose = Dmp.fit(tq, Yq, orientation=Qq, system="polynomial", n_kernels=n_kernels)
+    jobs = []
+    for acc in (True, False):
+        tag = "" if acc else " [numpy reference step]"
+        for name, dmp in ((POLY_RAMP, poly), (POSE_RAMP, pose)):
+            jobs.append(
+                dict(method=name + tag, t=0.0, ex=_start(dmp, T, acc), reps=reps, window=20, dt=FAST, ramp=RAMP)
+            )
+    from ..dmp.orientation import quat_error
+
+    rot = np.array([quat_error(q, Qq[0]) for q in Qq])  # the turn as a rotation vector (rad)
+    for label, P in ((RUCKIG_3, Y), (RUCKIG_6, np.hstack([Yq, rot]))):
+        peer = _RuckigPeer(t, P, FAST)
+        if peer.ok:  # a peer not installed has no row
+            jobs.append(dict(method=label, t=0.0, peer=peer, reps=reps, window=20, dt=FAST))
+    dp = _PydmpsPeer(t, Y, FAST, n_kernels)
+    if dp.ok:
+        jobs.append(dict(method=PYDMPS_3, t=0.0, peer=dp, reps=reps, window=20, dt=FAST))
+    return jobs
+
+
+POLY_RAMP = "polynomial, deadline changing, dt = 2 ms"
+POSE_RAMP = "polynomial, 6-D (position + quaternion), deadline changing, dt = 2 ms"
+RUCKIG_3 = "Ruckig update, 3 DOF, target moved every cycle, dt = 2 ms"
+RUCKIG_6 = "Ruckig update, 6 DOF, target moved every cycle, dt = 2 ms"
+PYDMPS_3 = "pydmps step, 3-D, 100 basis functions (no adaptation), dt = 2 ms"
+
+
+class _RuckigPeer:
+    """Ruckig's online ``update`` (community version) re-planning every cycle towards a target that
+    moves every cycle, with the demonstration's peak speed, acceleration and jerk as limits and the
+    remaining time as its minimum duration: what a practitioner would use instead of a DMP."""
+
+    def __init__(self, t, P, dt):
+        try:
+            import ruckig
+        except ImportError:  # pragma: no cover - ruckig is a bench extra
+            self.ok = False
+            return
+        self.ok = True
+        d = P.shape[1]
+        T = float(t[-1])
+        self.otg = ruckig.Ruckig(d, dt)
+        self.inp, self.out = ruckig.InputParameter(d), ruckig.OutputParameter(d)
+        V = np.gradient(P, t, axis=0)
+        A = np.gradient(V, t, axis=0)
+        J = np.gradient(A, t, axis=0)
+        self.inp.max_velocity = (np.abs(V).max(0) * 1.2 + 1e-3).tolist()
+        self.inp.max_acceleration = (np.abs(A).max(0) * 1.2 + 1e-3).tolist()
+        self.inp.max_jerk = (np.abs(J).max(0) * 1.2 + 1e-3).tolist()
+        self.x0, self.goal, self.dt, self.T = P[0].tolist(), P[-1], dt, T
+        # the target drifts by 0.1 mm (or mrad) per cycle, a tracked target's motion at 500 Hz
+        self.targets = [(P[-1] + 1e-4 * k).tolist() for k in range(64)]
+
+    def window(self, out: np.ndarray, r: int, n: int) -> int:
+        inp, otg, res = self.inp, self.otg, self.out
+        d = len(self.x0)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = self.x0, [0.0] * d, [0.0] * d
+        inp.target_position = self.targets[0]
+        inp.minimum_duration = self.T
+        otg.update(inp, res)
+        res.pass_to_input(inp)
+        perf, targets = time.perf_counter, self.targets
+        for k in range(n):
+            t0 = perf()
+            inp.target_position = targets[k % 64]
+            inp.minimum_duration = self.T - (k + 1) * self.dt
+            otg.update(inp, res)
+            res.pass_to_input(inp)
+            out[r] = perf() - t0
+            r += 1
+        return r
+
+
+class _PydmpsPeer:
+    """pydmps' ``DMPs_discrete.step`` (no temporal adaptation, no moving goal) on the same 3-D demo."""
+
+    def __init__(self, t, Y, dt, n_kernels):
+        try:
+            from pydmps.dmp_discrete import DMPs_discrete
+        except ImportError:  # pragma: no cover - pydmps is a bench extra
+            self.ok = False
+            return
+        self.ok = True
+        self.dmp = DMPs_discrete(n_dmps=Y.shape[1], n_bfs=n_kernels, dt=dt / float(t[-1]))
+        self.dmp.imitate_path(y_des=np.ascontiguousarray(Y.T))
+
+    def window(self, out: np.ndarray, r: int, n: int) -> int:
+        dmp = self.dmp
+        dmp.reset_state()
+        dmp.step()
+        perf = time.perf_counter
+        for _ in range(n):
+            t0 = perf()
+            dmp.step()
+            out[r] = perf() - t0
+            r += 1
+        return r
+
+
+def targets(rows) -> list[tuple[str, float, float]]:
+    """The per-step targets of #16 as ``(what, measured ratio of medians, bound)``, from one run."""
+    by = {r["method"]: r for r in rows if r["n"]}
+    poly2 = next((r for r in rows if r["method"] == "polynomial, dt = 2 ms"), None)
+    pairs = [
+        ("3-D polynomial, deadline changing / Ruckig 3 DOF", POLY_RAMP, RUCKIG_3, 1.0),
+        ("6-D full pose, deadline changing / Ruckig 6 DOF", POSE_RAMP, RUCKIG_6, 1.0),
+        ("exponential + adaptive / polynomial (3-D, static deadline)", "exponential+adaptive, dt = 2 ms", None, 1.2),
+        ("numpy reference step / compiled, 3-D polynomial", POLY_RAMP + " [numpy reference step]", POLY_RAMP, None),
+        ("numpy reference step / compiled, 6-D full pose", POSE_RAMP + " [numpy reference step]", POSE_RAMP, None),
+    ]
+    out = []
+    for label, a, b, bound in pairs:
+        ra, rb = by.get(a), (by.get(b) if b is not None else poly2)
+        if ra is None or rb is None or not rb["n"]:
+            continue
+        out.append((label, ra["median_us"] / rb["median_us"], math.nan if bound is None else bound))
+    return out
 
 
 def _time_peer(peer, y0, n_vel, period, reps) -> np.ndarray:
@@ -276,6 +432,15 @@ def format_table(rows) -> str:
     if pr:
         lines += ["", "| full pose, polynomial | 6-D / 3-D median | 6-D / 3-D p99 |", "|---|---|---|"]
         lines += [f"| {label} | {a:.2f}x | {b:.2f}x |" for label, a, b in pr]
+    tg = targets(rows)
+    if tg:
+        path = "compiled step (wbc_dmp.dmp._step)" if compiled.ACCELERATED else "numpy step (_step not built)"
+        lines += ["", f"| target (same run, 500 Hz, {path}) | ratio of medians | bound | holds |", "|---|---|---|---|"]
+        for label, ratio, bound in tg:
+            if math.isnan(bound):
+                lines.append(f"| {label} | {ratio:.2f}x | - | - |")
+            else:
+                lines.append(f"| {label} | {ratio:.2f}x | <= {bound:.1f}x | {'yes' if ratio <= bound else 'no'} |")
     return "\n".join(lines)
 
 
@@ -286,7 +451,7 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     d = study_dir(out, "cost")
     reps, breps = (500, 20) if quick else (5000, 200)
     rows = measure(reps, breps)
-    sweep = measure(reps // 5, max(breps // 4, 10), fractions=tuple(np.linspace(0.0, 0.95, 8)))
+    sweep = measure(reps // 5, max(breps // 4, 10), fractions=tuple(np.linspace(0.0, 0.95, 8)), with_targets=False)
     files = [
         write_csv(
             d / "results.csv",
