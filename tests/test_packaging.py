@@ -185,6 +185,7 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
         "MANIFEST.in",
         "README.md",
         "wbc_dmp/control/_glue.c",
+        "wbc_dmp/dmp/_step.c",
         "wbc_dmp/py.typed",
         "wbc_dmp/_resources.py",
     }
