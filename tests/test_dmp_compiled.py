@@ -59,11 +59,13 @@ def _start(dmp, accelerated, monkeypatch, **kw):
     return ex
 
 
-def _snapshot(ex, ref) -> dict:
+def _snapshot(ex, ref, dt) -> dict:
     c, p = ex.clock, ex.position
     snap = {
+        # taudot is a difference quotient of tau over the step: its round-off is eps tau / dt, so it is
+        # compared as taudot dt, the change of tau in the step (s), on tau's scale
         "clock": np.array(
-            [c.t, c.s, c.tau, c.s_start, c.tau_start, c.taudot, c.n_sub, c.h, c._last_deadline, c._s_hat]
+            [c.t, c.s, c.tau, c.s_start, c.tau_start, c.taudot * dt, c.n_sub, c.h, c._last_deadline, c._s_hat]
             + [float(c.deadline_missed), float(c.converged), c.final_time or -1.0, c.substeps_taken]
         ),
         "s_sub": np.array(c.s_sub[: c.n_sub] + c.tau_sub[: c.n_sub]),
@@ -91,7 +93,7 @@ def _run(dmp, accelerated, monkeypatch, dt, n, deadline, goal=None, goal_velocit
         g = None if goal is None else goal(k)
         gv = None if goal_velocity is None else goal_velocity(k)
         ex.step(dt, deadline(k), g, gv, out=ref)
-        out.append(_snapshot(ex, ref))
+        out.append(_snapshot(ex, ref, dt))
     return out
 
 
