@@ -66,6 +66,8 @@ def campaign(
     t0 = time.perf_counter()
     client, cluster = _client(scheduler, workers)
     try:
+        if scheduler:
+            client.wait_for_workers(1, timeout=120)  # an existing cluster: at least one worker to run on
         n_workers = len(client.scheduler_info()["workers"])
         jobs = [(episode_seed(seed, i), i) for i in range(n_episodes)]
         batches = [jobs[i : i + BATCH] for i in range(0, len(jobs), BATCH)]
@@ -78,6 +80,7 @@ def campaign(
             rows.extend(got)
             bar.update(len(got))
         wall = time.perf_counter() - t_start
+        n_workers = max(n_workers, len(client.scheduler_info()["workers"]))
     finally:
         client.close()
         if cluster is not None:
