@@ -311,10 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
         "what",
         nargs="?",
         default="dmp",
-        choices=["dmp", "tick", "all"],
+        choices=["dmp", "tick", "worst", "all"],
         metavar="WHAT",
         help="dmp: one DMP step against the baseline (9) and movement_primitives; tick: the whole "
-        "500 Hz control tick of E-3 by stage; all: both (default: dmp)",
+        "500 Hz control tick of E-3 by stage; worst: the longest a tick can take (adversarial inputs, "
+        "every solver at its iteration cap); all: all three (default: dmp)",
     )
     pb.add_argument(
         "--reps",
@@ -480,7 +481,7 @@ def _study(a) -> int:
 
 def _bench(a) -> int:
     if a.plot is not None:
-        if a.what == "dmp":
+        if a.what in ("dmp", "worst"):
             raise UsageError(
                 f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, bench all)"
             )
@@ -498,6 +499,10 @@ def _bench(a) -> int:
         if a.plot:
             bench_tick.plot(res, a.plot)
             print(f"wrote {a.plot}")
+    if a.what in ("worst", "all"):
+        from .sim import bench_worst
+
+        print(bench_worst.format_table(bench_worst.measure(n=min(a.reps, 5000))))
     return 0
 
 

@@ -156,12 +156,19 @@ class SolverConfig:
         Absolute duality-gap tolerance, > 0 (``check_duality_gap`` is always on: without
         it warm-started solves were seen stopping at feasible, suboptimal points).
     max_iter : int
-        Iteration cap per solve (>= 1); reaching it counts as a failure.
+        Iteration cap per solve (>= 1); reaching it counts as a failure. With ``max_iter_in`` it bounds
+        one tick's time: the worst tick runs the warm solve, the cold retry and the relaxed solve each to
+        its cap (``wbc-dmp bench worst``). Normal solves take <= 12 iterations (33,619 solves of 30
+        campaign episodes), the shipped files cap at 50.
+    max_iter_in : int
+        Inner-iteration cap per outer iteration (>= 1; ProxQP's own default is 1500: an ill-conditioned
+        QP then spent 0.5 s in one tick).
     """
 
     eps_abs: float = 1e-7
     eps_duality_gap_abs: float = 1e-6
-    max_iter: int = 200
+    max_iter: int = 50
+    max_iter_in: int = 50
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "eps_abs", check_float("SolverConfig.eps_abs", self.eps_abs, lo=0.0, lo_open=True))
@@ -171,6 +178,7 @@ class SolverConfig:
             check_float("SolverConfig.eps_duality_gap_abs", self.eps_duality_gap_abs, lo=0.0, lo_open=True),
         )
         object.__setattr__(self, "max_iter", check_int("SolverConfig.max_iter", self.max_iter, lo=1))
+        object.__setattr__(self, "max_iter_in", check_int("SolverConfig.max_iter_in", self.max_iter_in, lo=1))
 
 
 @dataclass(frozen=True)

@@ -341,6 +341,7 @@ class TsidController:
             st.eps_duality_gap_abs = s.eps_duality_gap_abs
             st.eps_duality_gap_rel = 0.0
             st.max_iter = s.max_iter
+            st.max_iter_in = s.max_iter_in
             st.initial_guess = guess
             st.verbose = False
             st.compute_timings = False
