@@ -31,6 +31,11 @@ import wbc_dmp
 from wbc_dmp.sim.demos import REACH_CSV
 assert wbc_dmp.__file__.startswith(sys.argv[1]), wbc_dmp.__file__
 assert "/wbc_dmp/_data/models/" in str(REACH_CSV), REACH_CSV
+# both compiled modules came with the wheel (the CI machine has a compiler) and are in use
+import wbc_dmp.control._glue, wbc_dmp.dmp._step  # noqa: E401
+from wbc_dmp.control import tsid
+from wbc_dmp.dmp import compiled
+assert tsid.ACCELERATED and compiled.ACCELERATED, (tsid.ACCELERATED, compiled.ACCELERATED)
 PY
 
 step "wbc-dmp --version"
@@ -47,6 +52,14 @@ wbc-dmp run E-3 --rate 125 --demo own.csv --csv run_own.csv >run_own.txt
 python -c 'import csv, sys; r = next(csv.DictReader(open("run_own.csv"))); sys.exit(r["limit_violations"] != "0")'
 status=0; wbc-dmp run E-3 --demo missing.csv 2>err.txt || status=$?
 test "$status" = 2 && grep -q "error: --demo: path: no demonstration file at missing.csv" err.txt
+
+step "wbc-dmp run E-3 --rate 125 --fault qp-fail:50 --fault dmp-nan:20"
+wbc-dmp run E-3 --rate 125 --fault qp-fail:50 --fault dmp-nan:20 >run_fault.txt
+grep -q "independent check: 0 limit violations, 0 non-finite" run_fault.txt
+
+step "wbc-dmp study robustness --episodes 4 --workers 1 (Dask LocalCluster)"
+wbc-dmp study robustness --episodes 4 --workers 1 --no-progress --out results
+python -c 'import json, sys; s = json.load(open("results/robustness/summary.json")); sys.exit(s["limit_violations"] + s["nonfinite"] + s["exceptions"] != 0 or s["episodes"] != 4)'
 
 step "wbc-dmp study canonical --quick"
 wbc-dmp study canonical --quick --no-progress --out results
