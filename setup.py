@@ -1,7 +1,8 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue`` and ``wbc_dmp.dmp._step``, the two compiled modules (the controller's
-  per-tick arithmetic, the DMP step). Both are optional: without a C compiler the install still
+- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``, the compiled modules
+  (the controller's per-tick arithmetic, the DMP step, the goal path: front-end kernels and the goal
+  frame). All are optional: without a C compiler the install still
   succeeds and the controller and the DMP use their numpy implementations
   (``wbc_dmp.control.tsid.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
@@ -39,4 +40,6 @@ setup(cmdclass={"build_py": build_py_with_data},
       ext_modules=[Extension("wbc_dmp.control._glue", ["wbc_dmp/control/_glue.c"],
                              extra_compile_args=["-O2", "-std=c99"], optional=True),
                    Extension("wbc_dmp.dmp._step", ["wbc_dmp/dmp/_step.c"],
+                             extra_compile_args=["-O2", "-std=c99"], optional=True),
+                   Extension("wbc_dmp.dmp._goal", ["wbc_dmp/dmp/_goal.c"],
                              extra_compile_args=["-O2", "-std=c99"], optional=True)])

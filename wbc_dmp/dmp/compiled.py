@@ -10,9 +10,12 @@ once and reads and writes their scalar state (``clock.s``, ``clock.tau``, ``posi
 reads is the same on either path, and the numpy step stays the readable statement of the
 equations (``tests/test_dmp_compiled.py`` holds the two equal to 1e-12).
 
-Not compiled: the goal measurement (:meth:`.PositionSystem.take_goal`, (22), the goal frame (8)),
-which runs at the goal sensor's rate in Python before the step, and the forward-simulation
-baseline (9), whose predictor is a numpy forward simulation ~100x the cost of a step.
+The goal path has its own compiled module, ``wbc_dmp.dmp._goal`` (``_goal.c``): the goal frame (8)
+of :meth:`.PositionSystem._set_goal_frame` (d = 3, roto-dilation) and the scalar kernels of the
+tracker front-end (:class:`.frontend.TrackerFrontEnd`: the Kalman update, the goal governor); the
+Python code stays their reference (``tests/test_goal_compiled.py``). :func:`goal_kernels` hands it
+out under the same switch. Not compiled: the rest of :meth:`.PositionSystem.take_goal` and the
+forward-simulation baseline (9), whose predictor is a numpy forward simulation ~100x the cost of a step.
 
 Selection: :data:`ACCELERATED` (the extension is built and ``WBC_DMP_PURE_PYTHON`` is not set,
 the switch the controller's ``_glue`` uses too) is read when an execution starts; set it to False
@@ -30,12 +33,22 @@ try:
     from . import _step  # type: ignore[attr-defined]  # the compiled extension, when built
 except ImportError:  # pragma: no cover - depends on the build
     _step = None
+try:
+    from . import _goal  # type: ignore[attr-defined]  # the goal path's kernels, when built
+except ImportError:  # pragma: no cover - depends on the build
+    _goal = None
 
 #: Laws the compiled step implements (:data:`.timing.LAWS` minus the forward-simulation baseline).
 LAW_CODES = {"polynomial": 0, "constant": 1, "exponential_exact": 2, "adaptive": 3}
 
 #: Whether new executions step in ``_step.c`` (False: the numpy reference path).
 ACCELERATED = _step is not None and os.environ.get("WBC_DMP_PURE_PYTHON", "0") in ("", "0")
+
+
+def goal_kernels() -> Any:
+    """The compiled goal-path kernels (``_goal``) when :data:`ACCELERATED` and built, else None
+    (the Python reference). Read when a position system is made and when a front-end is reset."""
+    return _goal if ACCELERATED else None
 
 
 def bind(ex) -> Any:

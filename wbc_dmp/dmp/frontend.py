@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from . import compiled
 from ._validate import choice, positive
 from .goal import GoalFaults, read_sample
 
@@ -284,7 +285,10 @@ class TrackerFrontEnd:
         self._p = [math.nan] * d
         self._v = [0.0] * d
         self._a = [0.0] * d
-        self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
+        # the Kalman update and the governor's arithmetic in _goal.c when built and selected
+        # (compiled.goal_kernels; read at each reset); the Python below is their reference
+        self._cc = d <= 16 and compiled.goal_kernels() is not None
+        self._kf = _SharedKalman(self.config, self._cc) if self.config.estimator != "lowpass" else None
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
         self._cand: list = []  # jump candidates: [(t, x)]
@@ -573,19 +577,24 @@ class TrackerFrontEnd:
         h = t - self._t_gh
         a_max: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
         v_max = c.goal_speed_max
-        if c.feedback != "none":
-            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
+        if self._cc:  # the same arithmetic in _goal.c
+            g, gd, limited, vn = compiled._goal.govern(
+                g, gd, self._gh, tgt_v, h, dt, w2, w1, a_max, v_max, c.feedback != "none"
+            )
         else:
-            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
-        an = math.hypot(*acc)
-        limited = an > a_max
-        r = dt * (a_max / an) if limited else dt
-        gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
-        vn = math.hypot(*gd)
-        if vn > v_max:
-            gd = [v * (v_max / vn) for v in gd]
-            limited = True
-        g = [x + dt * v for x, v in zip(g, gd, strict=True)]
+            if c.feedback != "none":
+                acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
+            else:
+                acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
+            an = math.hypot(*acc)
+            limited = an > a_max
+            r = dt * (a_max / an) if limited else dt
+            gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
+            vn = math.hypot(*gd)
+            if vn > v_max:
+                gd = [v * (v_max / vn) for v in gd]
+                limited = True
+            g = [x + dt * v for x, v in zip(g, gd, strict=True)]
         if self.workspace is not None:  # the filter may overshoot the boundary by a little
             g2, out = self.workspace.project(g)
             if out:
@@ -606,7 +615,8 @@ class _SharedKalman:
     3 x 3 arrays cost ~15 µs (this runs once per sensor sample, inside the tick).
     ``tests/test_frontend.py`` holds it equal to filterpy's ``KalmanFilter``."""
 
-    def __init__(self, cfg: FrontEndConfig):
+    def __init__(self, cfg: FrontEndConfig, accelerated: bool = False):
+        self.accelerated = accelerated  # update() in _goal.c (the body below is its reference)
         self.ca = cfg.estimator == "kalman_ca"
         self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
         self.R = cfg.noise_std**2
@@ -662,6 +672,10 @@ class _SharedKalman:
 
     def update(self, dt: float, x: list):
         """Predict over dt, correct with sample x; return (p, v, a) as lists."""
+        if self.accelerated:  # _step_cov and the loop below in _goal.c
+            self.P6, p, v, a = compiled._goal.kalman(self.P6, self._q(dt), self.R, dt, self._p, self._v, self._a, x)
+            self._p, self._v, self._a = p, v, a
+            return p, v, a
         self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
         h2 = 0.5 * dt * dt
         p, v, a = [], [], []

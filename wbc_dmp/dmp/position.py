@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import compiled
 from ._validate import finite_array, real_array
 from .goal import goal_estimate_gain
 from .spatial import rotodilation, rotodilation3_values, unit3
@@ -121,7 +122,8 @@ class PositionSystem:
     """
 
     # attributes that are views of other attributes: numpy's deepcopy/pickle would detach them
-    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u")
+    # (and _frame, the compiled goal frame bound to these arrays)
+    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u", "_frame")
 
     def _bind_views(self):
         d = self.d
@@ -135,6 +137,11 @@ class PositionSystem:
         self._S_aug_flat = self._S_aug.reshape(-1)
         self._SBT_top = self._SBT[:d]
         self._u = self._y[:d]
+        self._frame = None
+        if self._frame_c and compiled._goal is not None:
+            self._frame = compiled._goal.GoalFrame(
+                self._demo_unit, self.x, self._delta, self._S_aug_flat, self._BT, self._SBT_top, self._zf
+            )
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -191,6 +198,8 @@ class PositionSystem:
         self._expo = np.stack([-fc.widths, 2.0 * fc.widths * fc.centres, -fc.widths * fc.centres**2])
         self._s3 = np.ones(3)
         self._y = np.empty(d + 1)  # [u; total] of the last forcing evaluation
+        # the goal frame in _goal.c (compiled.goal_kernels), when built and selected: d = 3, (8)
+        self._frame_c = self._demo_unit is not None and compiled.goal_kernels() is not None
         self._bind_views()
         # one step: [e'; v'; F_a'] = M3 @ [e; v; F_a; F_b; g], M3 = [[P | G | 0]; [0 0 0 1 0]]
         # (the discretisation, plus F_b carried into the next step's F_a), refreshed when h changes
@@ -216,17 +225,24 @@ class PositionSystem:
 
         ``goal`` is ``self.goal.tolist()`` when the caller has it. Scalar arithmetic: for a
         handful of coordinates it is cheaper than numpy's calls (this runs at the goal
-        sensor's rate).
+        sensor's rate). For d = 3 and the roto-dilation, ``_goal.GoalFrame.set`` does the same
+        arithmetic in one call (S, ``[S | -delta]``, its product with the weights, ``zf``) when
+        built and selected (:func:`.compiled.goal_kernels`); this body is its reference.
         """
         cfg, d = self.cfg, self.d
         if goal is None:
             goal = self.goal.tolist()
         dl = [g - x for g, x in zip(goal, self._x0_list, strict=False)]
-        self._delta[:] = dl
         nd = math.hypot(*dl)
         self._delta_norm = nd
         m = cfg.mu * nd
         self._tol2 = m * m  # (a float ** raises on overflow; * gives inf)
+        if self._frame is not None and self._frame.set(dl, goal):
+            self._goal_used_list = goal
+            self._Fa_valid = False
+            self._axes_valid = False
+            return
+        self._delta[:] = dl
         # F = K (s / total) [S | -delta] [W^T psi; total]: a new goal only changes this d x (d+1),
         # folded into the forcing weights once here rather than at every evaluation
         vals = None

@@ -1,0 +1,441 @@
+/*
+ * The goal path of a control tick, compiled: the scalar kernels of the tracker front-end
+ * (frontend.py) and the goal frame (8) of the position system (position.py), which run in Python
+ * on every tick (the goal governor) or on every new goal (Kalman update, goal frame).
+ *
+ * The Python code is the reference of the equations: each function here computes the same
+ * quantities with the same formulas in the same order of operations (scalar code, no
+ * contraction into fused multiply-adds: -std=c99), so that on one input the two agree to
+ * round-off; tests/test_goal_compiled.py holds them against each other. The callers keep all
+ * state (lists, arrays) in their own attributes and decide everything that is not arithmetic
+ * (fault ladder, events, workspace projection); these are pure functions of their arguments.
+ *
+ *   GoalFrame(unit, x, delta, S_aug_flat, BT, SBT_top, zf)   binds a 3-D position system's arrays
+ *   .set(dl, goal) -> bool
+ *        PositionSystem._set_goal_frame for d = 3 and the roto-dilation: S (eq. 8) in closed
+ *        form (spatial.rotodilation3_values), S_aug = [S | -dl], SBT_top = S_aug BT, delta = dl,
+ *        zf[4] = goal, zf[0] = x - goal. False (nothing written) for an antiparallel pair, which
+ *        the generic numpy path handles.
+ *   kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a)
+ *        _SharedKalman._step_cov + update: predict over dt, correct with the position sample x.
+ *   govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)
+ *        the arithmetic of TrackerFrontEnd._govern before its workspace projection.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+/* Clears the upper halves of the AVX registers before this SSE code runs (see _step.c). */
+__attribute__((target("avx"))) static void
+clear_upper(void)
+{
+    _mm256_zeroupper();
+}
+static int have_avx;
+#define CLEAR_UPPER()      \
+    do {                   \
+        if (have_avx)      \
+            clear_upper(); \
+    } while (0)
+#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
+#else
+#define CLEAR_UPPER() ((void)0)
+#define DETECT_AVX() ((void)0)
+#endif
+
+#define MAXD 16
+
+/* A list or tuple of exactly n floats (n <= MAXD) into out; -1 with a ValueError otherwise. */
+static int
+read_vec(PyObject *o, Py_ssize_t n, double *out, const char *name)
+{
+    if (!(PyList_Check(o) || PyTuple_Check(o)) || PySequence_Fast_GET_SIZE(o) != n) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a list or tuple of %zd floats", name, n);
+        return -1;
+    }
+    PyObject **it = PySequence_Fast_ITEMS(o);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double x = PyFloat_AsDouble(it[i]);
+        if (x == -1.0 && PyErr_Occurred())
+            return -1;
+        out[i] = x;
+    }
+    return 0;
+}
+
+/* The length of a list or tuple, checked against 1..MAXD. */
+static Py_ssize_t
+vec_len(PyObject *o, const char *name)
+{
+    if (!(PyList_Check(o) || PyTuple_Check(o))) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a list or tuple of floats", name);
+        return -1;
+    }
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(o);
+    if (n < 1 || n > MAXD) {
+        PyErr_Format(PyExc_ValueError, "%s: expected 1 to %d floats, got %zd", name, MAXD, n);
+        return -1;
+    }
+    return n;
+}
+
+static PyObject *
+new_list(const double *x, Py_ssize_t n)
+{
+    PyObject *l = PyList_New(n);
+    if (l == NULL)
+        return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *f = PyFloat_FromDouble(x[i]);
+        if (f == NULL) {
+            Py_DECREF(l);
+            return NULL;
+        }
+        PyList_SET_ITEM(l, i, f);
+    }
+    return l;
+}
+
+static int
+get_double(PyObject *o, double *x)
+{
+    *x = PyFloat_AsDouble(o);
+    return (*x == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+/* A writable C-contiguous native float64 buffer of exactly n elements. */
+static double *
+buffer(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
+        return NULL;
+    const char *f = b->format;
+    if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
+        f++;
+    if (b->itemsize != 8 || f == NULL || strcmp(f, "d") != 0 || b->len != n * 8) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous native float64 array of %zd elements", name, n);
+        PyBuffer_Release(b);
+        return NULL;
+    }
+    return (double *)b->buf;
+}
+
+/* ------------------------------------------------------------------ goal frame (8) */
+typedef struct {
+    PyObject_HEAD
+    PyObject *keep; /* the bound arrays, kept alive (numpy buffers do not move) */
+    double un[4];   /* unit3(g_d - x_d0): u0, u1, u2, 1 / |a| */
+    double *x, *delta, *Sa, *BT, *SBT, *zf;
+    Py_ssize_t nk;
+} GoalFrame;
+
+static void
+GoalFrame_dealloc(GoalFrame *self)
+{
+    Py_XDECREF(self->keep);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* a writable C-contiguous native float64 array of n elements: its data pointer (the object is kept) */
+static double *
+bind_array(PyObject *o, Py_ssize_t n, const char *name)
+{
+    Py_buffer b;
+    double *p = buffer(o, n, &b, name);
+    if (p != NULL)
+        PyBuffer_Release(&b);
+    return p;
+}
+
+static int
+GoalFrame_init(GoalFrame *self, PyObject *args, PyObject *kwds)
+{
+    PyObject *unit, *x, *delta, *Sa, *BT, *SBT, *zf;
+    (void)kwds;
+    if (self->keep != NULL) {
+        PyErr_SetString(PyExc_TypeError, "GoalFrame is already bound to its arrays");
+        return -1;
+    }
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &unit, &x, &delta, &Sa, &BT, &SBT, &zf))
+        return -1;
+    if (read_vec(unit, 4, self->un, "unit") < 0)
+        return -1;
+    Py_buffer b;
+    if (PyObject_GetBuffer(BT, &b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
+        return -1;
+    int ok = b.itemsize == 8 && b.ndim == 2 && b.shape[0] == 4;
+    self->nk = ok ? b.shape[1] : 0;
+    PyBuffer_Release(&b);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "BT: expected a C-contiguous float64 array of shape (4, n_kernels)");
+        return -1;
+    }
+    if ((self->BT = bind_array(BT, 4 * self->nk, "BT")) == NULL || (self->x = bind_array(x, 3, "x")) == NULL ||
+        (self->delta = bind_array(delta, 3, "delta")) == NULL || (self->Sa = bind_array(Sa, 12, "S_aug")) == NULL ||
+        (self->SBT = bind_array(SBT, 3 * self->nk, "SBT_top")) == NULL || (self->zf = bind_array(zf, 15, "zf")) == NULL)
+        return -1;
+    self->keep = PyTuple_Pack(6, x, delta, Sa, BT, SBT, zf);
+    return self->keep == NULL ? -1 : 0;
+}
+
+/* GoalFrame.set(dl, goal) -> bool */
+static PyObject *
+GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (self->keep == NULL) {
+        PyErr_SetString(PyExc_TypeError, "GoalFrame is not bound");
+        return NULL;
+    }
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "set(dl, goal)");
+        return NULL;
+    }
+    double dl[3], goal[3];
+    if (read_vec(args[0], 3, dl, "dl") < 0 || read_vec(args[1], 3, goal, "goal") < 0)
+        return NULL;
+    CLEAR_UPPER();
+    /* spatial.rotodilation3_values(a, b=dl, a_unit=unit), same operations in the same order */
+    const double u0 = self->un[0], u1 = self->un[1], u2 = self->un[2], ia = self->un[3];
+    const double b0 = dl[0], b1 = dl[1], b2 = dl[2];
+    double nb = sqrt(b0 * b0 + b1 * b1 + b2 * b2);
+    double S[9];
+    if (nb == 0.0) {
+        for (int i = 0; i < 9; i++)
+            S[i] = 0.0;
+    } else {
+        double ib = 1.0 / nb;
+        double w0 = b0 * ib, w1 = b1 * ib, w2 = b2 * ib;
+        double c = u0 * w0 + u1 * w1 + u2 * w2;
+        double k0 = u1 * w2 - u2 * w1, k1 = u2 * w0 - u0 * w2, k2 = u0 * w1 - u1 * w0;
+        double sn2 = k0 * k0 + k1 * k1 + k2 * k2;
+        double sc = nb * ia;
+        if (sn2 < 1e-24) {
+            if (!(c > 0.0))
+                Py_RETURN_FALSE; /* antiparallel: the generic path, nothing written */
+            for (int i = 0; i < 9; i++)
+                S[i] = (i % 4 == 0) ? sc : 0.0;
+        } else {
+            double f = (1.0 - c) / sn2;
+            S[0] = sc * (c + f * k0 * k0);
+            S[1] = sc * (-k2 + f * k0 * k1);
+            S[2] = sc * (k1 + f * k0 * k2);
+            S[3] = sc * (k2 + f * k1 * k0);
+            S[4] = sc * (c + f * k1 * k1);
+            S[5] = sc * (-k0 + f * k1 * k2);
+            S[6] = sc * (-k1 + f * k2 * k0);
+            S[7] = sc * (k0 + f * k2 * k1);
+            S[8] = sc * (c + f * k2 * k2);
+        }
+    }
+    double *Sa = self->Sa, *zf = self->zf;
+    for (int i = 0; i < 3; i++) {
+        Sa[4 * i] = S[3 * i];
+        Sa[4 * i + 1] = S[3 * i + 1];
+        Sa[4 * i + 2] = S[3 * i + 2];
+        Sa[4 * i + 3] = -dl[i];
+        self->delta[i] = dl[i];
+    }
+    /* SBT_top = S_aug @ BT */
+    const Py_ssize_t nk = self->nk;
+    const double *r0 = self->BT, *r1 = r0 + nk, *r2 = r1 + nk, *r3 = r2 + nk;
+    for (int i = 0; i < 3; i++) {
+        const double s0 = Sa[4 * i], s1 = Sa[4 * i + 1], s2 = Sa[4 * i + 2], s3 = Sa[4 * i + 3];
+        double *row = self->SBT + i * nk;
+        for (Py_ssize_t j = 0; j < nk; j++)
+            row[j] = s0 * r0[j] + s1 * r1[j] + s2 * r2[j] + s3 * r3[j];
+    }
+    for (int i = 0; i < 3; i++) {
+        zf[12 + i] = goal[i];
+        zf[i] = self->x[i] - goal[i];
+    }
+    Py_RETURN_TRUE;
+}
+
+static PyMethodDef GoalFrame_methods[] = {
+    {"set", (PyCFunction)(void (*)(void))GoalFrame_set, METH_FASTCALL,
+     "set(dl, goal) -> bool: S (8), [S | -dl], its product with B^T, delta and zf; False (nothing "
+     "written) for an antiparallel pair"},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject GoalFrameType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "wbc_dmp.dmp._goal.GoalFrame",
+    .tp_basicsize = sizeof(GoalFrame),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "GoalFrame(unit, x, delta, S_aug_flat, BT, SBT_top, zf): the goal frame (8) of a 3-D position "
+              "system, bound to its arrays",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)GoalFrame_init,
+    .tp_dealloc = (destructor)GoalFrame_dealloc,
+    .tp_methods = GoalFrame_methods,
+};
+
+/* ------------------------------------------------------------------ Kalman filter */
+static PyObject *
+kalman(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 8) {
+        PyErr_SetString(PyExc_TypeError, "kalman(P6, Q, R, dt, p, v, a, x)");
+        return NULL;
+    }
+    double P[6], Q[6], R, h;
+    if (read_vec(args[0], 6, P, "P6") < 0 || read_vec(args[1], 6, Q, "Q") < 0 || get_double(args[2], &R) < 0 ||
+        get_double(args[3], &h) < 0)
+        return NULL;
+    Py_ssize_t d = vec_len(args[4], "p");
+    if (d < 0)
+        return NULL;
+    double p[MAXD], v[MAXD], a[MAXD], x[MAXD];
+    if (read_vec(args[4], d, p, "p") < 0 || read_vec(args[5], d, v, "v") < 0 || read_vec(args[6], d, a, "a") < 0 ||
+        read_vec(args[7], d, x, "x") < 0)
+        return NULL;
+    CLEAR_UPPER();
+    /* _SharedKalman._step_cov */
+    double p00 = P[0], p01 = P[1], p02 = P[2], p11 = P[3], p12 = P[4], p22 = P[5];
+    double h2 = 0.5 * h * h;
+    double a00 = p00 + h * p01 + h2 * p02, a01 = p01 + h * p11 + h2 * p12, a02 = p02 + h * p12 + h2 * p22;
+    double a11 = p11 + h * p12, a12 = p12 + h * p22;
+    double n00 = a00 + h * a01 + h2 * a02 + Q[0];
+    double n01 = a01 + h * a02 + Q[1];
+    double n02 = a02 + Q[2];
+    double n11 = a11 + h * a12 + Q[3];
+    double n12 = a12 + Q[4];
+    double n22 = p22 + Q[5];
+    double s = n00 + R;
+    double k0 = n00 / s, k1 = n01 / s, k2 = n02 / s;
+    double Pn[6] = {n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02};
+    /* _SharedKalman.update */
+    double hh = 0.5 * h * h;
+    for (Py_ssize_t i = 0; i < d; i++) {
+        double pp = p[i] + h * v[i] + hh * a[i];
+        double vp = v[i] + h * a[i];
+        double y = x[i] - pp;
+        p[i] = pp + k0 * y;
+        v[i] = vp + k1 * y;
+        a[i] = a[i] + k2 * y;
+    }
+    PyObject *r = PyTuple_New(4);
+    if (r == NULL)
+        return NULL;
+    PyObject *items[4] = {new_list(Pn, 6), new_list(p, d), new_list(v, d), new_list(a, d)};
+    for (int i = 0; i < 4; i++) {
+        if (items[i] == NULL) {
+            for (int j = 0; j < 4; j++)
+                Py_XDECREF(items[j]);
+            Py_DECREF(r);
+            return NULL;
+        }
+    }
+    for (int i = 0; i < 4; i++)
+        PyTuple_SET_ITEM(r, i, items[i]);
+    return r;
+}
+
+/* hypot of n values the way math.hypot(*x) scales them: by the largest magnitude. Agrees with
+   math.hypot to an ulp or two (CPython also compensates the sum; a test checks 1e-15). */
+static double
+norm(const double *x, Py_ssize_t n)
+{
+    double m = 0.0;
+    int nan = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double a = fabs(x[i]);
+        if (a > m)
+            m = a;
+        nan |= isnan(a);
+    }
+    if (isinf(m))
+        return m; /* as math.hypot: inf wins over NaN */
+    if (nan)
+        return NAN;
+    if (m == 0.0)
+        return m;
+    double s = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double y = x[i] / m;
+        s += y * y;
+    }
+    return m * sqrt(s);
+}
+
+/* ------------------------------------------------------------------ goal governor */
+static PyObject *
+govern(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 11) {
+        PyErr_SetString(PyExc_TypeError, "govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed)");
+        return NULL;
+    }
+    Py_ssize_t d = vec_len(args[0], "g");
+    if (d < 0)
+        return NULL;
+    double g[MAXD], gd[MAXD], gh[MAXD], tv[MAXD], acc[MAXD] = {0.0};
+    double h, dt, w2, w1, a_max, v_max;
+    if (read_vec(args[0], d, g, "g") < 0 || read_vec(args[1], d, gd, "gd") < 0 || read_vec(args[2], d, gh, "gh") < 0 ||
+        read_vec(args[3], d, tv, "tgt_v") < 0 || get_double(args[4], &h) < 0 || get_double(args[5], &dt) < 0 ||
+        get_double(args[6], &w2) < 0 || get_double(args[7], &w1) < 0 || get_double(args[8], &a_max) < 0 ||
+        get_double(args[9], &v_max) < 0)
+        return NULL;
+    int feed = PyObject_IsTrue(args[10]);
+    if (feed < 0)
+        return NULL;
+    CLEAR_UPPER();
+    for (Py_ssize_t i = 0; i < d; i++)
+        acc[i] = feed ? w2 * (gh[i] + h * tv[i] - g[i]) + w1 * (tv[i] - gd[i]) : w2 * (gh[i] - g[i]) - w1 * gd[i];
+    double an = norm(acc, d);
+    int limited = an > a_max;
+    double r = limited ? dt * (a_max / an) : dt;
+    for (Py_ssize_t i = 0; i < d; i++)
+        gd[i] = gd[i] + r * acc[i];
+    double vn = norm(gd, d);
+    if (vn > v_max) {
+        for (Py_ssize_t i = 0; i < d; i++)
+            gd[i] = gd[i] * (v_max / vn);
+        limited = 1;
+    }
+    for (Py_ssize_t i = 0; i < d; i++)
+        g[i] = g[i] + dt * gd[i];
+    PyObject *lg = new_list(g, d), *lgd = new_list(gd, d);
+    if (lg == NULL || lgd == NULL) {
+        Py_XDECREF(lg);
+        Py_XDECREF(lgd);
+        return NULL;
+    }
+    return Py_BuildValue("(NNOd)", lg, lgd, limited ? Py_True : Py_False, vn);
+}
+
+static PyMethodDef goal_methods[] = {
+    {"kalman", (PyCFunction)(void (*)(void))kalman, METH_FASTCALL,
+     "kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a): one predict + correct of the shared Kalman filter"},
+    {"govern", (PyCFunction)(void (*)(void))govern, METH_FASTCALL,
+     "govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef goal_module = {PyModuleDef_HEAD_INIT, "_goal", "Compiled goal path (front-end, goal frame).",
+                                         -1, goal_methods, NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC
+PyInit__goal(void)
+{
+    DETECT_AVX();
+    if (PyType_Ready(&GoalFrameType) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(&goal_module);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(&GoalFrameType);
+    if (PyModule_AddObject(m, "GoalFrame", (PyObject *)&GoalFrameType) < 0) {
+        Py_DECREF(&GoalFrameType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "MAXD", MAXD) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
