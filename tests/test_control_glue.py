@@ -3,13 +3,17 @@ same QP data, same torques, same fault handling, tick after tick."""
 
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import replace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from test_control_tsid import _config, _sample_states
 from wbc_dmp.control import TickStatus, TsidController, tsid
+from wbc_dmp.control.config import OrientationConfig
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.sim.experiments import experiments, make_loop
 
@@ -226,3 +230,71 @@ print("ok")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("ok")
+
+
+def _rot(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return pin.exp3(axis * angle)
+
+
+@needs_glue
+@pytest.mark.parametrize(
+    "angle", [0.0, 1e-12, 1e-8, 1e-5, 1e-3, 0.1, 1.0, 2.5, math.pi - 1e-2, math.pi - 1e-3, math.pi - 1e-6]
+)
+def test_orientation_task_matches_numpy_across_log3s_branches(robot, angle):
+    """The compiled orientation task (its log3 on Pinocchio's nominal branch) against the numpy
+    one with pin.log3, from a zero error through the series below prec to a half turn, where the
+    compiled path hands over to numpy (Pinocchio's singular branch)."""
+    ref_ctrl, fast = _pair(robot, 0.1)
+    rng = np.random.default_rng(int(angle * 1e6) % 1000)
+    for q, v, x, xd, xdd in _sample_states(robot, 8, seed=21):
+        R = robot.tool_placement(q).rotation
+        Rr = _rot(rng.normal(size=3), angle) @ R
+        for c in (ref_ctrl, fast):
+            c.set_orientation_reference(Rr)
+        a = ref_ctrl.build_problem(q, v, x, xd, xdd).a_task.copy()
+        b = fast.build_problem(q, v, x, xd, xdd).a_task.copy()
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))
+        np.testing.assert_allclose(fast._twist, ref_ctrl._twist, rtol=1e-12, atol=1e-14)
+
+
+@needs_glue
+def test_orientation_tracking_with_integral_matches_numpy(robot):
+    """Tracking a moving orientation reference (feedforward ω_r, ω̇_r) with an integral term and
+    its clamp: the same task accelerations and the same integral, tick after tick."""
+    o = replace(OrientationConfig(), ki=(20.0, 20.0, 20.0), integral_limit=(0.002, 0.003, 0.004))
+    cfg = replace(_config(0.1), orientation=o)
+    ref_ctrl = TsidController(robot, cfg, accelerated=False)
+    fast = TsidController(robot, cfg, accelerated=True)
+    rng = np.random.default_rng(5)
+    clamped = 0
+    for k, (q, v, x, xd, xdd) in enumerate(_sample_states(robot, 60, seed=22)):
+        if k % 3:
+            qr = pin.Quaternion(_rot(rng.normal(size=3), rng.uniform(0.0, 0.3)) @ robot.tool_placement(q).rotation)
+            ref = np.r_[qr.w, qr.x, qr.y, qr.z, rng.normal(0.0, 1.0, 3), rng.normal(0.0, 10.0, 3)]
+            for c in (ref_ctrl, fast):
+                c.set_orientation_target(ref)
+        elif k % 5 == 0:
+            for c in (ref_ctrl, fast):
+                c.set_orientation_reference(robot.tool_placement(q).rotation)
+        a = ref_ctrl.build_problem(q, v, x, xd, xdd).a_task.copy()
+        b = fast.build_problem(q, v, x, xd, xdd).a_task.copy()
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))
+        np.testing.assert_allclose(fast.orientation_integral, ref_ctrl.orientation_integral, rtol=1e-12, atol=1e-16)
+        clamped += int(np.any(np.abs(ref_ctrl.orientation_integral) == np.asarray(o.integral_limit)))
+    assert clamped > 0  # the clamp was exercised
+
+
+@needs_glue
+def test_orientation_before_binding_refuses(robot):
+    from wbc_dmp.control import _glue
+
+    ctrl = TsidController(robot, accelerated=True)
+    g = ctrl._glue
+    with pytest.raises(ValueError, match="R"):
+        g.orientation(np.zeros((6, 6)), np.zeros((3, 4)), 0.002, True, False)
+    with pytest.raises(ValueError, match="twist"):
+        g.bind_orientation(*([np.zeros(5)] + [np.zeros(3)] * 9))
+    fresh = _glue.Glue.__new__(_glue.Glue)
+    with pytest.raises(RuntimeError, match="not bound"):
+        fresh.orientation(np.zeros((6, 6)), np.eye(3), 0.002, True, False)

@@ -16,6 +16,12 @@
  *   .qp_data(J)              A = [W^1/2 J; w_q^1/2 I], H = A^T A, g = A^T r, l/u = -+tau_max - h
  *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
  *                            if not finite
+ *   .bind_orientation(...)   binds the orientation task's buffers (tsid.TsidController._orientation_task)
+ *   .orientation(J, R, dt, hold_only, tracking) -> int
+ *                            tool twist J v, R_err = R_ref R^T, e = log3(R_err) (Pinocchio's log3,
+ *                            nominal branch) and the orientation PID into a_task[3:]; 1 (nothing
+ *                            written but the twist and R_err) when R_err is within ~6e-6 of a
+ *                            half turn, where the caller's numpy path (Pinocchio's singular branch) runs
  *
  * Per-tick arguments may be strided (Pinocchio returns column-major matrices); the bound
  * buffers are the controller's own C-contiguous float64 arrays, except M, h (Pinocchio's
@@ -70,6 +76,9 @@ typedef struct {
     double *P_post, *SW, *sw, *A, *r, *a_task, *H, *g, *l, *u, *tau_max, *neg_tau_max;
     /* external workspaces, read through strides */
     View M, nle, x;
+    /* orientation task (bind_orientation): NULL until bound */
+    PyObject *keep_ori;
+    double *twist, *R_ref, *R_err, *kp_o, *kd_o, *ki_o, *lim_o, *neg_lim_o, *ori_ref, *I_o;
 } Glue;
 
 /* Whether a buffer holds native float64 ("d", "@d", "=d", or the native one of "<d" / ">d")
@@ -127,6 +136,7 @@ static void
 Glue_dealloc(Glue *self)
 {
     Py_XDECREF(self->keep);
+    Py_XDECREF(self->keep_ori);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -409,6 +419,151 @@ Glue_decode(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     return PyBool_FromLong(finite);
 }
 
+static PyObject *
+Glue_bind_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 10) {
+        PyErr_SetString(PyExc_TypeError, "bind_orientation(twist, R_ref, R_err, kp, kd, ki, lim, neg_lim, ori_ref, I)");
+        return NULL;
+    }
+    if (!ready(self))
+        return NULL;
+    static const Py_ssize_t rows[10] = {6, 3, 3, 3, 3, 3, 3, 3, 10, 3}, cols[10] = {0, 3, 3, 0, 0, 0, 0, 0, 0, 0};
+    static const char *names[10] = {"twist", "R_ref", "R_err", "kp", "kd", "ki", "lim", "neg_lim", "ori_ref", "I"};
+    double *p[10];
+    View v;
+    for (int i = 0; i < 10; i++) {
+        if (bind(args[i], rows[i], cols[i], 1, &v, names[i]) < 0)
+            return NULL;
+        p[i] = v.p;
+    }
+    PyObject *keep = PyTuple_New(10);
+    if (keep == NULL)
+        return NULL;
+    for (int i = 0; i < 10; i++) {
+        Py_INCREF(args[i]);
+        PyTuple_SET_ITEM(keep, i, args[i]);
+    }
+    Py_XSETREF(self->keep_ori, keep);
+    self->twist = p[0];
+    self->R_ref = p[1];
+    self->R_err = p[2];
+    self->kp_o = p[3];
+    self->kd_o = p[4];
+    self->ki_o = p[5];
+    self->lim_o = p[6];
+    self->neg_lim_o = p[7];
+    self->ori_ref = p[8];
+    self->I_o = p[9];
+    Py_RETURN_NONE;
+}
+
+/* Pinocchio's log3 (src/spatial/log.hxx, log3_impl) on its nominal branch, the same operations:
+   R renormalised (columns 0, 1 normalised, 2 = 0 x 1, 0 = 1 x 2), theta from the trace (acos, or
+   its expansion near 0), e = t unSkew(R), t = theta / sin(theta) (a series below prec). Returns 0,
+   or 1 without writing e when cos(theta) < -1 + prec (the singular branch near a half turn). */
+static int
+log3_nominal(const double *Rm, double *e)
+{
+    static double prec = 0.0;
+    const double eps = 2.220446049250313e-16;
+    if (prec == 0.0)
+        prec = pow(eps, 1.0 / 3.0); /* TaylorSeriesExpansion<double>::precision<2>() */
+#define RM(i, j) Rm[3 * (i) + (j)]
+    double c0[3] = {RM(0, 0), RM(1, 0), RM(2, 0)}, c1[3] = {RM(0, 1), RM(1, 1), RM(2, 1)}, c2[3];
+    double n0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
+    double n1 = sqrt(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]);
+    for (int i = 0; i < 3; i++) {
+        c0[i] /= n0;
+        c1[i] /= n1;
+    }
+    c2[0] = c0[1] * c1[2] - c0[2] * c1[1];
+    c2[1] = c0[2] * c1[0] - c0[0] * c1[2];
+    c2[2] = c0[0] * c1[1] - c0[1] * c1[0];
+    c0[0] = c1[1] * c2[2] - c1[2] * c2[1];
+    c0[1] = c1[2] * c2[0] - c1[0] * c2[2];
+    c0[2] = c1[0] * c2[1] - c1[1] * c2[0];
+#undef RM
+    /* Rn(i, j) = column j, row i */
+    const double tr = c0[0] + c1[1] + c2[2];
+    const double cos_value = (tr - 1.0) / 2.0;
+    if (!(cos_value >= -1.0 + prec))
+        return 1;
+    const double acos_expansion = sqrt(2.0 * (1.0 - cos_value) + eps * eps);
+    const double theta = tr <= 3.0 - prec ? acos(cos_value) : acos_expansion; /* tr >= -1 + prec here */
+    double a[3] = {0.5 * (c1[2] - c2[1]), 0.5 * (c2[0] - c0[2]), 0.5 * (c0[1] - c1[0])};
+    const double n2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+    const double t = theta >= prec ? theta / sin(theta) : 1.0 + n2 / 6.0 + n2 * n2 * 3.0 / 40.0;
+    for (int i = 0; i < 3; i++)
+        e[i] = t * a[i];
+    return 0;
+}
+
+static PyObject *
+Glue_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "orientation(J, R, dt, hold_only, tracking)");
+        return NULL;
+    }
+    if (!ready(self))
+        return NULL;
+    if (self->keep_ori == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "orientation: bind_orientation was not called");
+        return NULL;
+    }
+    const int n = self->n;
+    View J, R;
+    if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 3, 3, &R, "R") < 0)
+        return NULL;
+    double dt = PyFloat_AsDouble(args[2]);
+    if (dt == -1.0 && PyErr_Occurred())
+        return NULL;
+    int hold_only = PyObject_IsTrue(args[3]), tracking = PyObject_IsTrue(args[4]);
+    if (hold_only < 0 || tracking < 0)
+        return NULL;
+    const double *vel = self->z + n;
+    double *tw = self->twist;
+    for (int i = 0; i < 6; i++) {
+        double acc = 0.0;
+        for (int j = 0; j < n; j++)
+            acc += J.p[i * J.s0 + j * J.s1] * vel[j];
+        tw[i] = acc;
+    }
+    double *Re = self->R_err;
+    const double *Rr = self->R_ref;
+    for (int i = 0; i < 3; i++) /* R_err = R_ref R^T */
+        for (int j = 0; j < 3; j++) {
+            double acc = 0.0;
+            for (int k = 0; k < 3; k++)
+                acc += Rr[3 * i + k] * R.p[j * R.s0 + k * R.s1];
+            Re[3 * i + j] = acc;
+        }
+    double e[3];
+    if (log3_nominal(Re, e))
+        return PyLong_FromLong(1);
+    double *a = self->a_task + 3;
+    const double *om = tw + 3, *w_ref = self->ori_ref + 4, *wd_ref = self->ori_ref + 7;
+    if (hold_only && !tracking) {
+        for (int i = 0; i < 3; i++)
+            a[i] = e[i] * self->kp_o[i] - om[i] * self->kd_o[i];
+        return PyLong_FromLong(0);
+    }
+    for (int i = 0; i < 3; i++) {
+        double ai = e[i] * self->kp_o[i];
+        ai = ai + (w_ref[i] - om[i]) * self->kd_o[i];
+        ai = ai + wd_ref[i];
+        if (!hold_only) {
+            double I = self->I_o[i] + e[i] * dt;
+            I = dmin(dmax(I, self->neg_lim_o[i]), self->lim_o[i]);
+            self->I_o[i] = I;
+            ai = ai + I * self->ki_o[i];
+        }
+        a[i] = ai;
+    }
+    return PyLong_FromLong(0);
+}
+
 static PyMethodDef Glue_methods[] = {
     {"state", (PyCFunction)(void (*)(void))Glue_state, METH_FASTCALL,
      "state(q, v) -> 0, 1 (bounds crossed) or 4 (non-finite state)"},
@@ -417,6 +572,10 @@ static PyMethodDef Glue_methods[] = {
     {"qp_data", (PyCFunction)(void (*)(void))Glue_qp_data, METH_FASTCALL, "qp_data(J): H, g, l, u"},
     {"decode", (PyCFunction)(void (*)(void))Glue_decode, METH_FASTCALL,
      "decode(tau) -> finite: tau = clip(M x + h)"},
+    {"bind_orientation", (PyCFunction)(void (*)(void))Glue_bind_orientation, METH_FASTCALL,
+     "bind_orientation(twist, R_ref, R_err, kp, kd, ki, lim, neg_lim, ori_ref, I): the orientation task's buffers"},
+    {"orientation", (PyCFunction)(void (*)(void))Glue_orientation, METH_FASTCALL,
+     "orientation(J, R, dt, hold_only, tracking) -> 0, or 1 near a half turn (use the numpy path)"},
     {NULL, NULL, 0, NULL}};
 
 static PyTypeObject GlueType = {

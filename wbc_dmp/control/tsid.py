@@ -389,6 +389,18 @@ class TsidController:
                 self._neg_tau_max,
                 (self._M, self._h, self._x_main),
             )
+            self._glue.bind_orientation(
+                self._twist,
+                self._R_ref,
+                self._R_err,
+                self._kp_o,
+                self._kd_o,
+                self._ki_o,
+                self._lim_o,
+                self._neg_lim_o,
+                self._ori_ref,
+                self._I_o,
+            )
 
         self.status = TickStatus.SOLVED
         self._counts = [0] * len(TickStatus)
@@ -800,9 +812,13 @@ class TsidController:
         ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p e + k_i I``, ``e = log(R_r Rᵀ)``,
         ``I_k = clamp(I_{k−1} + dt e_k, ±integral_limit)`` (the position PID's structure).
         Holding a fixed R_r with no integral gain this is ``k_p e − k_d ω``, computed as such.
-        Computed here in numpy for both builds (the compiled ``_glue`` takes ``_a_ori`` as
-        data), so the two paths stay equal by construction.
+        The compiled ``_glue.orientation`` does the same arithmetic (and Pinocchio's ``log3`` on
+        its nominal branch) in one call; the numpy below is its reference, and runs for it within
+        ~6e-6 rad of a half turn (``log3``'s singular branch).
         """
+        glue = self._glue
+        if glue is not None and not glue.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
+            return
         J.dot(self._v, out=self._twist)
         self._R_ref.dot(oMf.rotation.T, out=self._R_err)
         e = pin.log3(self._R_err)

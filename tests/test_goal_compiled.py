@@ -1,0 +1,191 @@
+"""The compiled goal path (wbc_dmp.dmp._goal) against its Python reference: the goal frame (8) of
+the position system, the front-end's Kalman update and goal governor, on the same inputs."""
+
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from wbc_dmp.dmp import Dmp, DmpConfig, compiled
+from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd, _SharedKalman
+from wbc_dmp.robot import load_ur5
+from wbc_dmp.robot.workspace import reach_shell
+
+needs_goal = pytest.mark.skipif(
+    compiled._goal is None or not compiled.ACCELERATED, reason="wbc_dmp.dmp._goal not built or not selected"
+)
+
+
+def _demo(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, n)
+    s = 3 * t**2 - 2 * t**3
+    x = np.outer(s, [0.3, -0.2, 0.1]) + 0.01 * np.sin(np.outer(t, rng.uniform(2, 6, 3)) * np.pi)
+    return t, x
+
+
+def _close(a, b, scale=None):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    sc = max(1.0, float(np.max(np.abs(b)))) if scale is None else scale
+    assert np.max(np.abs(a - b), initial=0.0) <= 1e-12 * sc, (a, b)
+
+
+def test_the_switch_selects_the_kernels():
+    with compiled.numpy_step():
+        assert compiled.goal_kernels() is None
+    assert (compiled.goal_kernels() is not None) == (compiled._goal is not None and compiled.ACCELERATED)
+
+
+@needs_goal
+def test_goal_frame_matches_the_numpy_frame_on_random_goals():
+    t, x = _demo()
+    dmp = Dmp.fit(t, x, DmpConfig())
+    ex = dmp.start(1.0)
+    with compiled.numpy_step():
+        ref = dmp.start(1.0)
+    pc, pr = ex.position, ref.position
+    assert pc._frame is not None and pr._frame is None
+    rng = np.random.default_rng(4)
+    delta_demo = dmp.goal_demo - dmp.x0_demo
+    goals = [pc.x0 + rng.normal(0.0, s, 3) for s in (1e-6, 1e-3, 0.1, 1.0, 100.0) for _ in range(20)]
+    goals += [pc.x0 + 2.0 * delta_demo, pc.x0 + 1e-9 * delta_demo, pc.x0.copy()]  # parallel, tiny, zero
+    goals += [pc.x0 - 0.5 * delta_demo]  # antiparallel: the numpy path on both
+    for g in goals:
+        for p in (pc, pr):
+            p.goal[:] = g
+            p._set_goal_frame(g.tolist())
+        for name in ("_SBT", "_S_aug", "_delta", "_zf"):
+            _close(getattr(pc, name), getattr(pr, name))
+        assert pc._tol2 == pr._tol2 and pc._delta_norm == pr._delta_norm
+        assert pc._goal_used_list == pr._goal_used_list and not pc._Fa_valid and not pc._axes_valid
+
+
+@needs_goal
+def test_goal_frame_copies_are_bound_to_their_own_arrays():
+    t, x = _demo()
+    ex = Dmp.fit(t, x, DmpConfig()).start(1.0)
+    p = ex.position
+    for c in (copy.deepcopy(ex).position, pickle.loads(pickle.dumps(ex)).position):
+        assert c._frame is not None and c._frame is not p._frame
+        before = p._SBT.copy()
+        g = (c.goal + 0.05).tolist()
+        c.goal[:] = g
+        c._set_goal_frame(g)
+        np.testing.assert_array_equal(p._SBT, before)  # the original is untouched
+        assert not np.array_equal(c._SBT, before)
+
+
+@needs_goal
+def test_goal_frame_rejects_wrong_arrays():
+    from wbc_dmp.dmp import _goal
+
+    def frame(BT, zf):
+        return _goal.GoalFrame((1.0, 0.0, 0.0, 1.0), np.zeros(3), np.zeros(3), np.zeros(12), BT, np.zeros((3, 5)), zf)
+
+    with pytest.raises(ValueError, match="BT"):
+        frame(np.zeros((3, 5)), np.zeros(15))
+    with pytest.raises(ValueError, match="zf"):
+        frame(np.zeros((4, 5)), np.zeros(14))
+    f = _goal.GoalFrame.__new__(_goal.GoalFrame)
+    with pytest.raises(TypeError, match="not bound"):
+        f.set([1.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+
+
+@needs_goal
+@pytest.mark.parametrize("estimator", ["kalman_ca", "kalman_cv"])
+def test_kalman_update_matches_the_python_update(estimator):
+    cfg = FrontEndConfig(estimator=estimator)
+    a, b = _SharedKalman(cfg, False), _SharedKalman(cfg, True)
+    rng = np.random.default_rng(1)
+    x0 = rng.normal(0.0, 1.0, 3).tolist()
+    a.start(x0)
+    b.start(x0)
+    for k in range(500):
+        dt = float(rng.choice([1 / 60, 1 / 30, rng.uniform(1e-4, 0.15)]))
+        x = (np.asarray(x0) + 0.01 * k * dt + rng.normal(0.0, 0.001, 3)).tolist()
+        ra, rb = a.update(dt, x), b.update(dt, x)
+        for u, w in zip(ra, rb, strict=True):
+            _close(w, u)
+        _close(b.P6, a.P6, scale=max(abs(v) for v in a.P6))
+
+
+def _frontend_pair(cfg, workspace=None):
+    fe = TrackerFrontEnd(3, cfg, workspace=workspace)
+    with compiled.numpy_step():
+        ref = TrackerFrontEnd(3, cfg, workspace=workspace)
+    assert fe._cc and not ref._cc
+    return fe, ref
+
+
+def _samples(n, seed):
+    """A moving target with noise, dropouts, NaN samples, a jump and an unreachable stretch."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        t = k / 60.0
+        x = np.array([0.4 + 0.03 * math.sin(0.4 * t), 0.1 * math.cos(0.3 * t), 0.3]) + rng.normal(0.0, 2.5e-4, 3)
+        if 200 <= k < 260:
+            x += [0.5, 0.0, 0.0]  # a jump, re-acquired
+        if 400 <= k < 460:
+            x *= 3.0  # far outside the workspace
+        if k % 37 == 5:
+            x = np.array([math.nan, 0.0, 0.0])
+        if 600 <= k < 640 or k % 11 == 3:
+            x = None  # dropout (a lost tracker for the long one) and sample loss
+        out.append((t, x))
+    return out
+
+
+@needs_goal
+@pytest.mark.parametrize(
+    "cfg",
+    [FrontEndConfig(), FrontEndConfig(feedback="none"), FrontEndConfig(feedback="measured", goal_speed_max=0.05)],
+    ids=["default", "feedback-none", "measured-slow"],
+)
+def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
+    ws = reach_shell(load_ur5())
+    fe, ref = _frontend_pair(cfg, ws)
+    smp = _samples(900, seed=2)
+    dt = 0.002
+    j = 0
+    for k in range(int(900 / 60 / dt)):
+        t = k * dt
+        while j < len(smp) and smp[j][0] <= t:
+            ra, rb = fe.sample(*smp[j]), ref.sample(*smp[j])
+            assert ra == rb
+            j += 1
+        T = 8.0 + 2.0 * math.sin(0.2 * t)
+        assert fe.tick(t, dt, T, 2.0) == ref.tick(t, dt, T, 2.0), t
+        _close(fe.goal, ref.goal)
+        _close(fe.goal_velocity, ref.goal_velocity)
+        _close(fe.position, ref.position)
+        _close(fe.velocity, ref.velocity)
+        assert not np.any(np.isnan(fe.goal_velocity))
+    e, r = fe.events, ref.events
+    assert (e.governor_ticks, e.projected_samples, e.reacquisitions, e.lost_count) == (
+        r.governor_ticks,
+        r.projected_samples,
+        r.reacquisitions,
+        r.lost_count,
+    )
+    assert e.governor_ticks > 0 and e.reacquisitions > 0 and e.lost_count > 0
+
+
+@needs_goal
+def test_kernels_refuse_bad_arguments_instead_of_crashing():
+    from wbc_dmp.dmp import _goal
+
+    with pytest.raises(ValueError):
+        _goal.kalman([0.0] * 5, [0.0] * 6, 1.0, 0.1, [0.0], [0.0], [0.0], [0.0])
+    with pytest.raises(ValueError):
+        _goal.kalman([0.0] * 6, [0.0] * 6, 1.0, 0.1, [0.0] * 3, [0.0] * 2, [0.0] * 3, [0.0] * 3)
+    with pytest.raises(ValueError):
+        _goal.govern([0.0] * 17, [0.0] * 17, [0.0] * 17, [0.0] * 17, 0.0, 0.1, 1.0, 1.0, 1.0, 1.0, True)
+    with pytest.raises(TypeError):
+        _goal.govern([0.0], [0.0], [0.0], ["a"], 0.0, 0.1, 1.0, 1.0, 1.0, 1.0, True)
+    g, gd, limited, vn = _goal.govern([0.0] * 3, [0.0] * 3, [1.0] * 3, [0.0] * 3, 0.0, 0.1, 1.0, 2.0, 0.5, 0.2, True)
+    assert limited and math.isclose(math.hypot(*gd), vn if vn <= 0.2 else 0.2)
