@@ -360,6 +360,7 @@ class TsidController:
             )
         self.accelerated = bool(accelerated)
         self._glue = None
+        self._ori_glue = None
         if self.accelerated:
             b, pid = self.bounds, self.pid
             self._glue = _glue.Glue(
@@ -389,6 +390,8 @@ class TsidController:
                 self._neg_tau_max,
                 (self._M, self._h, self._x_main),
             )
+            # the orientation task's glue (None: its numpy path; bench_tick's "before #16" baseline)
+            self._ori_glue = self._glue
             self._glue.bind_orientation(
                 self._twist,
                 self._R_ref,
@@ -816,7 +819,7 @@ class TsidController:
         its nominal branch) in one call; the numpy below is its reference, and runs for it within
         ~6e-6 rad of a half turn (``log3``'s singular branch).
         """
-        glue = self._glue
+        glue = self._ori_glue
         if glue is not None and not glue.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
             return
         J.dot(self._v, out=self._twist)

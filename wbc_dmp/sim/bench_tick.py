@@ -1,8 +1,9 @@
 """Benchmark of the whole control tick (estimate -> DMP -> PID -> QP -> torque), split by stage,
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
-The baseline, measured in the same run on the same experiment, is the same controller with its
-per-tick arithmetic in numpy instead of the compiled ``wbc_dmp.control._glue``. The full-pose tick
+The baselines, measured in the same run on the same experiment: the code before #16 (the
+controller's glue compiled; the DMP step, the goal path and the orientation task in numpy / Python)
+and everything in numpy (no compiled module). The full-pose tick
 (the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
 measured in the same run too.
 """
@@ -20,53 +21,84 @@ def _stats(x) -> tuple[float, float]:
     return float(np.median(x)), float(np.percentile(x, 99))
 
 
-def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0) -> dict:
+def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds: int = 3) -> dict:
     """Run E-3 (moving target) in closed loop for at least ``n_ticks`` ticks.
 
     One run with per-stage timers gives the stage split; runs without them give the whole
     tick and the real-time factor of the whole loop (plant and logging included), for the
-    default controller and, as the baseline, for its pure-numpy variant.
+    default build and for the baselines (the code before #16; everything in numpy), in
+    ``rounds`` interleaved rounds (default, baseline, all-numpy, default, ...): the tick
+    statistics pool the rounds' ticks, the real-time factor is that of the median round.
 
     Returns
     -------
     dict
         ``stages``: name -> (median µs, p99 µs); ``tick``: (median, p99) without stage timers;
-        ``realtime``: simulated seconds per wall second; ``baseline``: the same for the numpy
-        path (None if the default already is the numpy path); ``accelerated``: bool.
+        ``realtime``: simulated seconds per wall second; ``baseline``: the same for the code
+        before #16 (None if the default already is the numpy path), ``all_numpy`` for no
+        compiled module; ``accelerated``: bool.
     """
     e = experiments()["E-3"]
     t_end = min(max(n_ticks / rate_hz, 1.0), e.t_end)
     log = make_loop(rate_hz, seed, profile=True).run(e.deadline, t_end, profile=True)
     stages = {n: _stats(log.stage_us[:, i]) for i, n in enumerate(log.stage_names)}  # type: ignore[index]
     stages["tick"] = _stats(log.tick_us)
-    plain = make_loop(rate_hz, seed).run(e.deadline, t_end)
+    runs: dict = {"plain": (make_loop(rate_hz, seed), False)}
+    if tsid.ACCELERATED or compiled.ACCELERATED:
+        # the code before #16: the controller's glue compiled, the DMP step, the goal path (front-end,
+        # goal frame) and the orientation task in numpy / Python; and everything in numpy
+        before = make_loop(rate_hz, seed)
+        before.ctrl._ori_glue = None
+        runs["baseline"] = (before, True)
+        runs["all_numpy"] = (make_loop(rate_hz, seed, accelerated=False), True)
+    walls: dict = {k: [] for k in runs}
+    ticks: dict = {k: [] for k in runs}
+    fresh: dict = {k: [] for k in runs}
+    for _ in range(max(1, int(rounds))):
+        for k, (loop, numpy_dmp) in runs.items():
+            if numpy_dmp:
+                with compiled.numpy_step():  # read when a run starts its execution and resets its front-end
+                    lg = loop.run(e.deadline, t_end)
+            else:
+                lg = loop.run(e.deadline, t_end)
+            walls[k].append(lg.wall_s)
+            ticks[k].append(lg.tick_us)
+            fresh[k].append(_fresh(lg))
+
+    def summary(k):
+        t, f = np.concatenate(ticks[k]), np.concatenate(fresh[k])
+        wall = float(np.median(walls[k]))
+        return dict(
+            tick=_stats(t),
+            realtime=t_end / wall,
+            wall_s=wall,
+            tick_us=t,
+            fresh=f,
+            fresh_split=dict(with_sample=_stats(t[f]), without=_stats(t[~f])),
+        )
+
+    pl = summary("plain")
     res = dict(
         stages=stages,
         n=len(log.t),
+        rounds=max(1, int(rounds)),
         rate_hz=rate_hz,
-        realtime=t_end / plain.wall_s,
-        wall_s=plain.wall_s,
+        realtime=pl["realtime"],
+        wall_s=pl["wall_s"],
         t_sim=t_end,
-        tick=_stats(plain.tick_us),
+        tick=pl["tick"],
         accelerated=tsid.ACCELERATED,
         dmp_compiled=compiled.ACCELERATED,
-        baseline=None,
-        tick_us=plain.tick_us,
-        fresh=_fresh(plain),
+        baseline=summary("baseline") if "baseline" in runs else None,
+        tick_us=pl["tick_us"],
+        fresh=pl["fresh"],
+        fresh_split=pl["fresh_split"],
     )
-    if tsid.ACCELERATED or compiled.ACCELERATED:
-        # the code before the compiled DMP step: the controller's glue compiled, the DMP step in numpy
-        with compiled.numpy_step():
-            base = make_loop(rate_hz, seed).run(e.deadline, t_end)
-            res["baseline"] = dict(tick=_stats(base.tick_us), realtime=t_end / base.wall_s, tick_us=base.tick_us)
-            # and everything in numpy (no compiled module at all)
-            flat = make_loop(rate_hz, seed, accelerated=False).run(e.deadline, t_end)
-            res["all_numpy"] = dict(tick=_stats(flat.tick_us), realtime=t_end / flat.wall_s)
-    # the library floors inside the tick (Pinocchio's kinematics, ProxQP's warm-started solve) and
-    # the ticks that receive a tracker sample against those that do not
+    if "all_numpy" in runs:
+        res["all_numpy"] = summary("all_numpy")
+    # the library floors inside the tick (Pinocchio's kinematics, ProxQP's warm-started solve)
     res["floors"] = stages["kinematics"][0] + stages["solve"][0]
-    f = _fresh(plain)
-    res["fresh_split"] = dict(with_sample=_stats(plain.tick_us[f]), without=_stats(plain.tick_us[~f]))
+    plain = runs["plain"][0].run(e.deadline, t_end)
     # the deadline feasibility check (default policy, one check at t = 0 here) against no check at all
     bare = make_loop(rate_hz, seed, deadline_policy=None).run(e.deadline, t_end)
     res["feasibility"] = dict(
@@ -163,9 +195,17 @@ def format_table(res: dict) -> str:
     if b is not None:
         bm, bp = b["tick"]
         lines.append(
-            f"| baseline: the same tick, numpy DMP step (the code before it was compiled) | {bm:.1f} | {bp:.1f} |"
+            f"| baseline: the same tick, the code before #16 (numpy DMP step, Python goal path, numpy "
+            f"orientation task) | {bm:.1f} | {bp:.1f} |"
         )
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
+        bfs = b.get("fresh_split")
+        if bfs:
+            (wm, wp), (om, op) = bfs["with_sample"], bfs["without"]
+            lines.append(
+                f"| baseline: ticks with a tracker sample / without | {wm:.1f} / {om:.1f} | {wp:.1f} / {op:.1f} |"
+            )
+            lines.append(f"| baseline ratio with / without | {wm / om:.2f} | {wp / op:.2f} |")
         an = res.get("all_numpy")
         if an is not None:
             lines.append(
@@ -192,7 +232,7 @@ def format_table(res: dict) -> str:
         f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
         f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
         + (
-            f"; with the numpy DMP step {b['realtime']:.1f}x (ratio {res['realtime'] / b['realtime']:.2f}), "
+            f"; the code before #16 {b['realtime']:.1f}x (ratio {res['realtime'] / b['realtime']:.2f}), "
             f"everything in numpy {res['all_numpy']['realtime']:.1f}x."
             if b is not None
             else "."
