@@ -1,8 +1,8 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``, the compiled modules
-  (the controller's per-tick arithmetic, the DMP step, the goal path: front-end kernels and the goal
-  frame). All are optional: without a C compiler the install still
+- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step``, ``wbc_dmp.dmp._goal`` and ``wbc_dmp.robot._plant``,
+  the compiled modules (the controller's per-tick arithmetic, the DMP step, the goal path: front-end
+  kernels and the goal frame, the plant's per-step arithmetic). All are optional: without a C compiler the install still
   succeeds and the controller and the DMP use their numpy implementations
   (``wbc_dmp.control.tsid.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
@@ -36,10 +36,13 @@ class build_py_with_data(build_py):
             shutil.copytree(src, target / folder, ignore=shutil.ignore_patterns("__pycache__", ".*"))
 
 
-setup(cmdclass={"build_py": build_py_with_data},
-      ext_modules=[Extension("wbc_dmp.control._glue", ["wbc_dmp/control/_glue.c"],
-                             extra_compile_args=["-O2", "-std=c99"], optional=True),
-                   Extension("wbc_dmp.dmp._step", ["wbc_dmp/dmp/_step.c"],
-                             extra_compile_args=["-O2", "-std=c99"], optional=True),
-                   Extension("wbc_dmp.dmp._goal", ["wbc_dmp/dmp/_goal.c"],
-                             extra_compile_args=["-O2", "-std=c99"], optional=True)])
+#: the compiled modules, each from its one C file (beside its numpy / Python reference), all optional
+COMPILED = ("wbc_dmp.control._glue", "wbc_dmp.dmp._step", "wbc_dmp.dmp._goal", "wbc_dmp.robot._plant")
+
+
+def compiled_module(name):
+    return Extension(name, [name.replace(".", "/") + ".c"], extra_compile_args=["-O2", "-std=c99"],
+                     depends=["wbc_dmp/_avx.h"], optional=True)
+
+
+setup(cmdclass={"build_py": build_py_with_data}, ext_modules=[compiled_module(n) for n in COMPILED])

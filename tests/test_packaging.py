@@ -186,6 +186,9 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
         "README.md",
         "wbc_dmp/control/_glue.c",
         "wbc_dmp/dmp/_step.c",
+        "wbc_dmp/dmp/_goal.c",
+        "wbc_dmp/robot/_plant.c",
+        "wbc_dmp/_avx.h",
         "wbc_dmp/py.typed",
         "wbc_dmp/_resources.py",
     }

@@ -38,26 +38,7 @@
  * Within them ProxQP solves in a few iterations; far beyond (1e6 and up) it spends its whole budget. */
 static const double REF_BOUND[3] = {10.0, 100.0, 1000.0};
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-/* Clears the upper halves of the AVX registers before this SSE code runs (see wbc_dmp/dmp/_step.c:
-   after Pinocchio's, ProxQP's or numpy's AVX code, SSE instructions pay a transition penalty). */
-__attribute__((target("avx"))) static void
-clear_upper(void)
-{
-    _mm256_zeroupper();
-}
-static int have_avx;
-#define CLEAR_UPPER()      \
-    do {                   \
-        if (have_avx)      \
-            clear_upper(); \
-    } while (0)
-#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
-#else
-#define CLEAR_UPPER() ((void)0)
-#define DETECT_AVX() ((void)0)
-#endif
+#include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
 
 typedef struct {
     double *p;

@@ -24,28 +24,7 @@
 #include <math.h>
 #include <string.h>
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-/* Clears the upper halves of the AVX registers. Code compiled for SSE (this file) that runs right
-   after AVX code which left them dirty (BLAS, Eigen, numpy's SIMD loops do) pays a state-transition
-   penalty on every SSE instruction on many x86 cores: measured here, the step took 10x longer
-   inside the control loop than in a tight loop. Only called when the CPU has AVX. */
-__attribute__((target("avx"))) static void
-clear_upper(void)
-{
-    _mm256_zeroupper();
-}
-static int have_avx;
-#define CLEAR_UPPER()      \
-    do {                   \
-        if (have_avx)      \
-            clear_upper(); \
-    } while (0)
-#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
-#else
-#define CLEAR_UPPER() ((void)0)
-#define DETECT_AVX() ((void)0)
-#endif
+#include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
 
 #define LAW_POLYNOMIAL 0
 #define LAW_CONSTANT 1

@@ -40,6 +40,7 @@ config.brake_damping``), recomputed every physics step, and the event is recorde
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +51,16 @@ from .config import PlantConfig
 from .model import Robot
 
 __all__ = ["Plant", "PlantRecord", "MAX_STEPS_PER_CALL"]
+
+try:
+    from . import _plant  # type: ignore[attr-defined]  # the compiled per-step arithmetic, when built
+except ImportError:  # pragma: no cover - depends on the build
+    _plant = None
+
+#: Whether new plants do their per-step arithmetic in ``_plant.c`` (the extension is built and
+#: ``WBC_DMP_PURE_PYTHON`` is not set, the switch of the controller's and the DMP's modules); the
+#: numpy code below is the reference (``tests/test_plant_compiled.py``).
+ACCELERATED = _plant is not None and os.environ.get("WBC_DMP_PURE_PYTHON", "0") in ("", "0")
 
 #: Physics steps one :meth:`Plant.step_to` call integrates at most (~3 h at 1 kHz; ~10 min of wall time)
 MAX_STEPS_PER_CALL = 10_000_000
@@ -207,6 +218,22 @@ class Plant:
         self._tau_total = np.zeros(n)
         self._tmp = np.empty(n)
         self._braking = False
+        # the saturation and the Euler step in _plant.c (same operations on these buffers), or None
+        self._kernel = None
+        if ACCELERATED and _plant is not None:
+            self._kernel = _plant.Kernel(
+                self._q,
+                self._v,
+                self._tmp,
+                self._z,
+                self._z_mid,
+                self._z_half,
+                self._z_tmp,
+                self._tau_max,
+                self._neg_tau_max,
+                self._tau_cmd,
+                self._tau_applied,
+            )
         self.record = PlantRecord(n)
         self.observer = None
         """Called after every physics step as ``observer(t, zt)`` with ``zt = [q; v; tau]`` (3n,), the state
@@ -286,7 +313,17 @@ class Plant:
             tau = real_array("tau", tau, f"({self.n},)")
         if tau.shape != (self.n,):
             raise ValueError(f"tau must have shape ({self.n},), got {tau.shape}")
-        s = float(np.dot(tau, tau))
+        kernel = self._kernel
+        if kernel is not None:  # the same arithmetic in _plant.c: 0 not finite, 1 held, 2 clipped
+            code = kernel.command(tau)
+            if code:
+                self._braking = False
+                if code == 2:
+                    self.record.saturated_commands += np.abs(tau) > self._tau_max
+                return
+            s = math.inf
+        else:
+            s = float(np.dot(tau, tau))
         if not math.isfinite(s):
             self._braking = True
             rec = self.record
@@ -362,6 +399,7 @@ class Plant:
     def _step_once(self) -> None:
         dt = self.dt
         q, v = self._q, self._v
+        within = None  # None: _check_limits tests the step's state
         if self._rk4:
             k1v = self._accel(q, v).copy()
             k1q = v.copy()
@@ -376,6 +414,8 @@ class Plant:
             k4v = self._accel(q4, v4)
             q += (dt / 6.0) * (k1q + 2.0 * v2 + 2.0 * v3 + v4)
             v += (dt / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        elif self._kernel is not None:  # the Euler step below and _check_limits' test, in _plant.c
+            within = self._kernel.euler(self._accel(q, v), dt)
         else:
             a = self._accel(q, v)  # pinocchio's data.ddq, overwritten next call
             a *= dt
@@ -383,7 +423,10 @@ class Plant:
             np.multiply(v, dt, out=self._tmp)
             q += self._tmp
         self._k += 1
-        self._check_limits()
+        if within is None:
+            self._check_limits()
+        elif not within:
+            self._violation()
         if self.observer is not None:
             self.observer(self._t0 + self._k * dt, self._zt)
 
@@ -393,8 +436,11 @@ class Plant:
         np.abs(w, out=w)
         w -= self._z_half
         if not w.max() <= 0.0:  # also true for NaN
-            q, v = self._q, self._v
-            self._record_violation((q > self._q_max) | (q < self._q_min), np.abs(v) > self._v_max)
+            self._violation()
+
+    def _violation(self) -> None:
+        q, v = self._q, self._v
+        self._record_violation((q > self._q_max) | (q < self._q_min), np.abs(v) > self._v_max)
 
     def _record_violation(self, pos: np.ndarray, fast: np.ndarray) -> None:
         rec, t = self.record, self.t

@@ -2,8 +2,8 @@
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
 The baselines, measured in the same run on the same experiment: the code before #16 (the
-controller's glue compiled; the DMP step, the goal path and the orientation task in numpy / Python)
-and everything in numpy (no compiled module). The full-pose tick
+controller's glue compiled; the DMP step, the goal path, the orientation task and the plant's step in
+numpy / Python) and everything in numpy (no compiled module). The full-pose tick
 (the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
 measured in the same run too.
 """
@@ -45,12 +45,15 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
     stages["tick"] = _stats(log.tick_us)
     runs: dict = {"plain": (make_loop(rate_hz, seed), False)}
     if tsid.ACCELERATED or compiled.ACCELERATED:
-        # the code before #16: the controller's glue compiled, the DMP step, the goal path (front-end,
-        # goal frame) and the orientation task in numpy / Python; and everything in numpy
+        # the code before #16: the controller's glue compiled; the DMP step, the goal path (front-end,
+        # goal frame), the orientation task and the plant's step in numpy / Python; and everything in numpy
         before = make_loop(rate_hz, seed)
         before.ctrl._ori_glue = None
+        before.plant._kernel = None
+        flat = make_loop(rate_hz, seed, accelerated=False)
+        flat.plant._kernel = None
         runs["baseline"] = (before, True)
-        runs["all_numpy"] = (make_loop(rate_hz, seed, accelerated=False), True)
+        runs["all_numpy"] = (flat, True)
     walls: dict = {k: [] for k in runs}
     ticks: dict = {k: [] for k in runs}
     fresh: dict = {k: [] for k in runs}
@@ -196,7 +199,7 @@ def format_table(res: dict) -> str:
         bm, bp = b["tick"]
         lines.append(
             f"| baseline: the same tick, the code before #16 (numpy DMP step, Python goal path, numpy "
-            f"orientation task) | {bm:.1f} | {bp:.1f} |"
+            f"orientation task; numpy plant step outside the tick) | {bm:.1f} | {bp:.1f} |"
         )
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
         bfs = b.get("fresh_split")
