@@ -143,8 +143,14 @@ def _samples(n, seed):
 @needs_goal
 @pytest.mark.parametrize(
     "cfg",
-    [FrontEndConfig(), FrontEndConfig(feedback="none"), FrontEndConfig(feedback="measured", goal_speed_max=0.05)],
-    ids=["default", "feedback-none", "measured-slow"],
+    [
+        FrontEndConfig(),
+        FrontEndConfig(feedback="none"),
+        FrontEndConfig(feedback="measured", goal_speed_max=0.05),
+        FrontEndConfig(estimator="lowpass", prediction="eq22"),
+        FrontEndConfig(estimator="kalman_cv", goal_accel_max=None),
+    ],
+    ids=["default", "feedback-none", "measured-slow", "lowpass-eq22", "cv-ungoverned"],
 )
 def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
     ws = reach_shell(load_ur5())
@@ -172,7 +178,7 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
         r.reacquisitions,
         r.lost_count,
     )
-    assert e.governor_ticks > 0 and e.reacquisitions > 0 and e.lost_count > 0
+    assert (e.governor_ticks > 0 or cfg.goal_accel_max is None) and e.reacquisitions > 0 and e.lost_count > 0
 
 
 @needs_goal

@@ -20,6 +20,12 @@
  *        _SharedKalman._step_cov + update: predict over dt, correct with the position sample x.
  *   govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)
  *        the arithmetic of TrackerFrontEnd._govern before its workspace projection.
+ *   gate(p, v, a, x, dt, bound) -> bool
+ *        TrackerFrontEnd.sample's jump test: the sample further than bound from the prediction.
+ *   estimate(p, v, a, h, k, kdot, mode, position, velocity) -> (p, gh, gd)
+ *        the arithmetic of TrackerFrontEnd._estimate_goal before its workspace projection: p brought
+ *        forward by h (> 0; 0: not), (22) gh = p + k v and its velocity (mode 1: (1 + kdot) v + k a,
+ *        2: v; mode 0: gh = p, gd = 0); position = p, velocity = v written.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -390,7 +396,90 @@ govern(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     return Py_BuildValue("(NNOd)", lg, lgd, limited ? Py_True : Py_False, vn);
 }
 
+/* ------------------------------------------------------------------ jump gate, (22) */
+static PyObject *
+gate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "gate(p, v, a, x, dt, bound)");
+        return NULL;
+    }
+    Py_ssize_t d = vec_len(args[0], "p");
+    if (d < 0)
+        return NULL;
+    double p[MAXD], v[MAXD], a[MAXD], x[MAXD], e[MAXD], dt, bound;
+    if (read_vec(args[0], d, p, "p") < 0 || read_vec(args[1], d, v, "v") < 0 || read_vec(args[2], d, a, "a") < 0 ||
+        read_vec(args[3], d, x, "x") < 0 || get_double(args[4], &dt) < 0 || get_double(args[5], &bound) < 0)
+        return NULL;
+    CLEAR_UPPER();
+    for (Py_ssize_t i = 0; i < d; i++)
+        e[i] = x[i] - (p[i] + (v[i] + 0.5 * a[i] * dt) * dt);
+    return PyBool_FromLong(norm(e, d) > bound);
+}
+
+static PyObject *
+estimate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 9) {
+        PyErr_SetString(PyExc_TypeError, "estimate(p, v, a, h, k, kdot, mode, position, velocity)");
+        return NULL;
+    }
+    Py_ssize_t d = vec_len(args[0], "p");
+    if (d < 0)
+        return NULL;
+    double p[MAXD], v[MAXD], a[MAXD], gh[MAXD], gd[MAXD], h, k, kdot;
+    if (read_vec(args[0], d, p, "p") < 0 || read_vec(args[1], d, v, "v") < 0 || read_vec(args[2], d, a, "a") < 0 ||
+        get_double(args[3], &h) < 0 || get_double(args[4], &k) < 0 || get_double(args[5], &kdot) < 0)
+        return NULL;
+    long mode = PyLong_AsLong(args[6]);
+    if (mode == -1 && PyErr_Occurred())
+        return NULL;
+    if (mode < 0 || mode > 2) {
+        PyErr_SetString(PyExc_ValueError, "mode: 0 (no feedback), 1 (goal used) or 2 (measured)");
+        return NULL;
+    }
+    Py_buffer bp, bv;
+    double *pos = buffer(args[7], d, &bp, "position");
+    if (pos == NULL)
+        return NULL;
+    double *vel = buffer(args[8], d, &bv, "velocity");
+    if (vel == NULL) {
+        PyBuffer_Release(&bp);
+        return NULL;
+    }
+    CLEAR_UPPER();
+    for (Py_ssize_t i = 0; i < d; i++) {
+        if (h > 0.0) /* brought to the tick's time */
+            p[i] = p[i] + h * (v[i] + 0.5 * h * a[i]);
+        if (mode == 0) {
+            gh[i] = p[i];
+            gd[i] = 0.0;
+        } else {
+            gh[i] = p[i] + k * v[i];
+            gd[i] = mode == 1 ? (1.0 + kdot) * v[i] + k * a[i] : v[i];
+        }
+        pos[i] = p[i];
+        vel[i] = v[i];
+    }
+    PyBuffer_Release(&bv);
+    PyBuffer_Release(&bp);
+    PyObject *lp = new_list(p, d), *lh = new_list(gh, d), *ld = new_list(gd, d);
+    if (lp == NULL || lh == NULL || ld == NULL) {
+        Py_XDECREF(lp);
+        Py_XDECREF(lh);
+        Py_XDECREF(ld);
+        return NULL;
+    }
+    return Py_BuildValue("(NNN)", lp, lh, ld);
+}
+
 static PyMethodDef goal_methods[] = {
+    {"gate", (PyCFunction)(void (*)(void))gate, METH_FASTCALL,
+     "gate(p, v, a, x, dt, bound) -> bool: |x - (p + (v + a dt / 2) dt)| > bound (a jump)"},
+    {"estimate", (PyCFunction)(void (*)(void))estimate, METH_FASTCALL,
+     "estimate(p, v, a, h, k, kdot, mode, position, velocity) -> (p, gh, gd): (22) and its velocity"},
     {"kalman", (PyCFunction)(void (*)(void))kalman, METH_FASTCALL,
      "kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a): one predict + correct of the shared Kalman filter"},
     {"govern", (PyCFunction)(void (*)(void))govern, METH_FASTCALL,

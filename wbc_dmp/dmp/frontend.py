@@ -70,6 +70,8 @@ __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_accelera
 _TWO_PI = 2.0 * math.pi
 #: deadline changes faster than this (s/s) re-evaluate (22) at once (as DmpConfig.max_deadline_rate)
 DEADLINE_JUMP_RATE = 2.0
+#: FrontEndConfig.feedback -> the mode of ``_goal.estimate``
+_FEEDBACK = {"none": 0, "goal_used": 1, "measured": 2}
 
 
 def goal_acceleration_gain(K: float, D: float | None = None) -> float:
@@ -411,8 +413,13 @@ class TrackerFrontEnd:
             # a gap longer than the lost timeout: nothing to predict over, a fresh track
             self._acquire(t, xs, "reacquired")
             return True
-        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
-        if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
+        bound = c.max_speed * dt + c.jump_floor
+        if self._cc:  # the test below in _goal.c
+            jump = compiled._goal.gate(self._p, self._v, self._a, xs, dt, bound)
+        else:
+            pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
+            jump = math.dist(xs, pred) > bound
+        if jump:
             f.jumps += 1
             f.events.append((t, "jump"))
             cand = self._cand
@@ -533,19 +540,29 @@ class TrackerFrontEnd:
         c = self.config
         p, v = self._p, self._v
         h = t - self._t_last
-        if self._kf is not None and not self._lost and 0.0 < h < c.lost_timeout and any(v):
-            p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
-        if c.feedback == "none":
-            gh = list(p)
-            gd = [0.0] * self.d
-        else:
+        forward = self._kf is not None and not self._lost and 0.0 < h < c.lost_timeout and any(v)
+        k = kdot = 0.0
+        if c.feedback != "none":
             k, k_t, k_T = self._gain(t, deadline)
             kdot = k_t + k_T * self._Tdot
-            gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
-            if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
-                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
+        if self._cc:  # the arithmetic below (and the writes of position, velocity) in _goal.c
+            p, gh, gd = compiled._goal.estimate(
+                p, v, self._a, h if forward else 0.0, k, kdot, _FEEDBACK[c.feedback], self.position, self.velocity
+            )
+        else:
+            if forward:
+                p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
+            if c.feedback == "none":
+                gh = list(p)
+                gd = [0.0] * self.d
             else:
-                gd = list(v)
+                gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
+                if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
+                    gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
+                else:
+                    gd = list(v)
+            self.position[:] = p
+            self.velocity[:] = v
         if self.workspace is not None:
             gp, projected = self.workspace.project(gh)
             if projected:
@@ -558,8 +575,6 @@ class TrackerFrontEnd:
                 gh = gp
         self._gh, self._gdh, self._t_gh = gh, gd, t
         self._settled = False
-        self.position[:] = p
-        self.velocity[:] = v
 
     def _govern(self, t: float, dt: float):
         """One step (of length dt) of the goal filter: ``g̈ = ω² (ĝ - g) + 2 ω (ġ_est - ġ)``,
