@@ -84,7 +84,8 @@ def test_goal_frame_rejects_wrong_arrays():
     from wbc_dmp.dmp import _goal
 
     def frame(BT, zf):
-        return _goal.GoalFrame((1.0, 0.0, 0.0, 1.0), np.zeros(3), np.zeros(3), np.zeros(12), BT, np.zeros((3, 5)), zf)
+        u, z3 = (1.0, 0.0, 0.0, 1.0), np.zeros(3)
+        return _goal.GoalFrame(u, [0.0] * 3, 0.01, z3, z3, np.zeros(12), BT, np.zeros((3, 5)), zf, z3, z3)
 
     with pytest.raises(ValueError, match="BT"):
         frame(np.zeros((3, 5)), np.zeros(15))
@@ -93,6 +94,8 @@ def test_goal_frame_rejects_wrong_arrays():
     f = _goal.GoalFrame.__new__(_goal.GoalFrame)
     with pytest.raises(TypeError, match="not bound"):
         f.set([1.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    with pytest.raises(TypeError, match="not bound"):
+        f.take(None, None, None)
 
 
 @needs_goal
@@ -195,3 +198,47 @@ def test_kernels_refuse_bad_arguments_instead_of_crashing():
         _goal.govern([0.0], [0.0], [0.0], ["a"], 0.0, 0.1, 1.0, 1.0, 1.0, 1.0, True)
     g, gd, limited, vn = _goal.govern([0.0] * 3, [0.0] * 3, [1.0] * 3, [0.0] * 3, 0.0, 0.1, 1.0, 2.0, 0.5, 0.2, True)
     assert limited and math.isclose(math.hypot(*gd), vn if vn <= 0.2 else 0.2)
+
+
+@needs_goal
+def test_goal_measurements_taken_in_c_match_the_python_take_goal():
+    """PositionSystem.take_goal's common case in _goal.c (GoalFrame.take) against the Python path,
+    measurement by measurement: new and repeated goals and velocities, a non-finite goal and a
+    non-finite velocity (handed to the Python path, counted), float32 and list inputs (Python path),
+    an antiparallel goal (the generic goal frame)."""
+    t, x = _demo()
+    dmp = Dmp.fit(t, x, DmpConfig(goal_estimate="external"))
+    ex = dmp.start(1.0)
+    with compiled.numpy_step():
+        ref = dmp.start(1.0)
+    pc, pr = ex.position, ref.position
+    assert pc._frame is not None and pr._frame is None
+    rng = np.random.default_rng(8)
+    g0, dd = pc.goal.copy(), dmp.goal_demo - dmp.x0_demo
+    seq = []
+    for k in range(120):
+        g = g0 + rng.normal(0.0, 0.02, 3) if k % 3 else None
+        v = rng.normal(0.0, 0.05, 3) if k % 4 else None
+        if k == 30:
+            g = np.array([np.nan, 0.0, 0.0])
+        if k == 31:
+            v = np.array([np.inf, 0.0, 0.0])
+        if k == 40:
+            g = (g0 + 0.01).astype(np.float32)
+        if k == 41:
+            g = (g0 - 0.01).tolist()
+        if k == 50:
+            g = pc.x0 - 0.7 * dd  # antiparallel to the demonstration
+        if k in (60, 61):
+            g, v = g0 + 0.03, np.zeros(3)  # the same twice
+        seq.append((g, v))
+    for g, v in seq:
+        for p in (pc, pr):
+            p.take_goal(0.002, 1.0, None if g is None else (g.copy() if hasattr(g, "copy") else list(g)), v)
+        for name in ("goal", "_gd", "_SBT", "_S_aug", "_delta", "_zf"):
+            _close(getattr(pc, name), getattr(pr, name))
+        for name in ("_goal_list", "_gd_list", "_goal_used_list", "_has_gd", "_Fa_valid", "_axes_valid", "goal_faults"):
+            assert getattr(pc, name) == getattr(pr, name), name
+        _close([pc._tol2, pc._delta_norm], [pr._tol2, pr._delta_norm])
+        assert math.isnan(pc._k_gd) == math.isnan(pr._k_gd)
+    assert pc.goal_faults == 2

@@ -10,7 +10,12 @@
  * state (lists, arrays) in their own attributes and decide everything that is not arithmetic
  * (fault ladder, events, workspace projection); these are pure functions of their arguments.
  *
- *   GoalFrame(unit, x, delta, S_aug_flat, BT, SBT_top, zf)   binds a 3-D position system's arrays
+ *   GoalFrame(unit, x0, mu, x, delta, S_aug_flat, BT, SBT_top, zf, goal, gd)
+ *        binds a 3-D position system's arrays
+ *   .take(pos, goal, goal_velocity) -> int
+ *        PositionSystem.take_goal without (22) (goal_estimate != "eq22"): the new measurements into
+ *        pos's attributes and arrays, and the goal frame of a new goal; -1 (nothing done) for anything
+ *        but float64 3-vectors and usable values, which the Python path then handles
  *   .set(dl, goal) -> bool
  *        PositionSystem._set_goal_frame for d = 3 and the roto-dilation: S (eq. 8) in closed
  *        form (spatial.rotodilation3_values), S_aug = [S | -dl], SBT_top = S_aug BT, delta = dl,
@@ -111,14 +116,46 @@ buffer(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
     return (double *)b->buf;
 }
 
+/* hypot of n values the way math.hypot(*x) scales them: by the largest magnitude. Agrees with
+   math.hypot to an ulp or two (CPython also compensates the sum; a test checks 1e-15). */
+static double
+norm(const double *x, Py_ssize_t n)
+{
+    double m = 0.0;
+    int nan = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double a = fabs(x[i]);
+        if (a > m)
+            m = a;
+        nan |= isnan(a);
+    }
+    if (isinf(m))
+        return m; /* as math.hypot: inf wins over NaN */
+    if (nan)
+        return NAN;
+    if (m == 0.0)
+        return m;
+    double s = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double y = x[i] / m;
+        s += y * y;
+    }
+    return m * sqrt(s);
+}
+
 /* ------------------------------------------------------------------ goal frame (8) */
 typedef struct {
     PyObject_HEAD
     PyObject *keep; /* the bound arrays, kept alive (numpy buffers do not move) */
     double un[4];   /* unit3(g_d - x_d0): u0, u1, u2, 1 / |a| */
-    double *x, *delta, *Sa, *BT, *SBT, *zf;
+    double x0[3], mu;
+    double *x, *delta, *Sa, *BT, *SBT, *zf, *goal, *gd;
     Py_ssize_t nk;
 } GoalFrame;
+
+/* interned attribute names of the position system (GoalFrame.take) */
+static PyObject *A_goal_list, *A_gd_list, *A_has_gd, *A_goal_used_list, *A_k_gd, *A_Fa_valid, *A_axes_valid,
+    *A_delta_norm, *A_tol2;
 
 static void
 GoalFrame_dealloc(GoalFrame *self)
@@ -141,15 +178,15 @@ bind_array(PyObject *o, Py_ssize_t n, const char *name)
 static int
 GoalFrame_init(GoalFrame *self, PyObject *args, PyObject *kwds)
 {
-    PyObject *unit, *x, *delta, *Sa, *BT, *SBT, *zf;
+    PyObject *unit, *x0, *x, *delta, *Sa, *BT, *SBT, *zf, *goal, *gd;
     (void)kwds;
     if (self->keep != NULL) {
         PyErr_SetString(PyExc_TypeError, "GoalFrame is already bound to its arrays");
         return -1;
     }
-    if (!PyArg_ParseTuple(args, "OOOOOOO", &unit, &x, &delta, &Sa, &BT, &SBT, &zf))
+    if (!PyArg_ParseTuple(args, "OOdOOOOOOOO", &unit, &x0, &self->mu, &x, &delta, &Sa, &BT, &SBT, &zf, &goal, &gd))
         return -1;
-    if (read_vec(unit, 4, self->un, "unit") < 0)
+    if (read_vec(unit, 4, self->un, "unit") < 0 || read_vec(x0, 3, self->x0, "x0") < 0)
         return -1;
     Py_buffer b;
     if (PyObject_GetBuffer(BT, &b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
@@ -163,28 +200,17 @@ GoalFrame_init(GoalFrame *self, PyObject *args, PyObject *kwds)
     }
     if ((self->BT = bind_array(BT, 4 * self->nk, "BT")) == NULL || (self->x = bind_array(x, 3, "x")) == NULL ||
         (self->delta = bind_array(delta, 3, "delta")) == NULL || (self->Sa = bind_array(Sa, 12, "S_aug")) == NULL ||
-        (self->SBT = bind_array(SBT, 3 * self->nk, "SBT_top")) == NULL || (self->zf = bind_array(zf, 15, "zf")) == NULL)
+        (self->SBT = bind_array(SBT, 3 * self->nk, "SBT_top")) == NULL || (self->zf = bind_array(zf, 15, "zf")) == NULL ||
+        (self->goal = bind_array(goal, 3, "goal")) == NULL || (self->gd = bind_array(gd, 3, "gd")) == NULL)
         return -1;
-    self->keep = PyTuple_Pack(6, x, delta, Sa, BT, SBT, zf);
+    self->keep = PyTuple_Pack(8, x, delta, Sa, BT, SBT, zf, goal, gd);
     return self->keep == NULL ? -1 : 0;
 }
 
-/* GoalFrame.set(dl, goal) -> bool */
-static PyObject *
-GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
+/* The goal frame for displacement dl and goal: 0 written, 1 antiparallel (nothing written). */
+static int
+frame_set(GoalFrame *self, const double *dl, const double *goal)
 {
-    if (self->keep == NULL) {
-        PyErr_SetString(PyExc_TypeError, "GoalFrame is not bound");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_SetString(PyExc_TypeError, "set(dl, goal)");
-        return NULL;
-    }
-    double dl[3], goal[3];
-    if (read_vec(args[0], 3, dl, "dl") < 0 || read_vec(args[1], 3, goal, "goal") < 0)
-        return NULL;
-    CLEAR_UPPER();
     /* spatial.rotodilation3_values(a, b=dl, a_unit=unit), same operations in the same order */
     const double u0 = self->un[0], u1 = self->un[1], u2 = self->un[2], ia = self->un[3];
     const double b0 = dl[0], b1 = dl[1], b2 = dl[2];
@@ -202,7 +228,7 @@ GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
         double sc = nb * ia;
         if (sn2 < 1e-24) {
             if (!(c > 0.0))
-                Py_RETURN_FALSE; /* antiparallel: the generic path, nothing written */
+                return 1; /* antiparallel: the generic path */
             for (int i = 0; i < 9; i++)
                 S[i] = (i % 4 == 0) ? sc : 0.0;
         } else {
@@ -239,13 +265,177 @@ GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
         zf[12 + i] = goal[i];
         zf[i] = self->x[i] - goal[i];
     }
-    Py_RETURN_TRUE;
+    return 0;
+}
+
+static int
+bound(const GoalFrame *self)
+{
+    CLEAR_UPPER();
+    if (self->keep == NULL) {
+        PyErr_SetString(PyExc_TypeError, "GoalFrame is not bound");
+        return 0;
+    }
+    return 1;
+}
+
+/* GoalFrame.set(dl, goal) -> bool */
+static PyObject *
+GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (!bound(self))
+        return NULL;
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "set(dl, goal)");
+        return NULL;
+    }
+    double dl[3], goal[3];
+    if (read_vec(args[0], 3, dl, "dl") < 0 || read_vec(args[1], 3, goal, "goal") < 0)
+        return NULL;
+    return PyBool_FromLong(frame_set(self, dl, goal) == 0);
+}
+
+/* A native float64 ndarray-like of exactly 3 elements (any whole-element stride) into out: 1, or
+   0 when it is anything else (the Python path then handles it, checks and errors included). */
+static int
+three(PyObject *o, double *out)
+{
+    Py_buffer b;
+    if (PyObject_GetBuffer(o, &b, PyBUF_FORMAT | PyBUF_STRIDES) < 0) {
+        PyErr_Clear();
+        return 0;
+    }
+    const char *f = b.format;
+    if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
+        f++;
+    int ok = b.itemsize == 8 && f != NULL && strcmp(f, "d") == 0 && b.ndim == 1 && b.shape[0] == 3 &&
+             b.strides[0] % 8 == 0;
+    if (ok)
+        for (int i = 0; i < 3; i++)
+            out[i] = *(const double *)((const char *)b.buf + i * b.strides[0]);
+    PyBuffer_Release(&b);
+    return ok;
+}
+
+/* position._usable: a squared norm that is finite */
+static int
+usable3(const double *x)
+{
+    double n = norm(x, 3);
+    return isfinite(n * n);
+}
+
+/* the attribute `name` of `pos`, a list of 3 floats, into out: 1, 0 if not such a list (-1: error) */
+static int
+list3_attr(PyObject *pos, PyObject *name, double *out, PyObject **obj)
+{
+    PyObject *l = PyObject_GetAttr(pos, name);
+    if (l == NULL)
+        return -1;
+    int ok = PyList_Check(l) && PyList_GET_SIZE(l) == 3;
+    for (int i = 0; ok && i < 3; i++) {
+        PyObject *f = PyList_GET_ITEM(l, i);
+        ok = PyFloat_CheckExact(f);
+        if (ok)
+            out[i] = PyFloat_AS_DOUBLE(f);
+    }
+    if (obj != NULL && ok)
+        *obj = l; /* a new reference */
+    else
+        Py_DECREF(l);
+    return ok;
+}
+
+static int
+same3(const double *a, const double *b)
+{
+    return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
+}
+
+/* GoalFrame.take(pos, goal, goal_velocity) -> int: PositionSystem.take_goal without (22) */
+static PyObject *
+GoalFrame_take(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (!bound(self))
+        return NULL;
+    if (nargs != 3) {
+        PyErr_SetString(PyExc_TypeError, "take(pos, goal, goal_velocity)");
+        return NULL;
+    }
+    PyObject *pos = args[0];
+    int has_g = args[1] != Py_None, has_v = args[2] != Py_None;
+    double g[3], v[3], gl[3], vl[3], ul[3];
+    if ((has_g && !three(args[1], g)) || (has_v && !three(args[2], v)))
+        return PyLong_FromLong(-1);
+    int r;
+    if ((r = list3_attr(pos, A_goal_list, gl, NULL)) <= 0 || (r = list3_attr(pos, A_gd_list, vl, NULL)) <= 0 ||
+        (r = list3_attr(pos, A_goal_used_list, ul, NULL)) <= 0)
+        return r < 0 ? NULL : PyLong_FromLong(-1);
+    PyObject *hg = PyObject_GetAttr(pos, A_has_gd);
+    if (hg == NULL)
+        return NULL;
+    int has_gd = PyObject_IsTrue(hg);
+    Py_DECREF(hg);
+    if (has_gd < 0)
+        return NULL;
+    int new_goal = has_g && !same3(g, gl), new_vel = has_v && (!same3(v, vl) || !has_gd);
+    if ((new_goal && !usable3(g)) || (has_v && !same3(v, vl) && !usable3(v)))
+        return PyLong_FromLong(-1); /* a faulty measurement: the Python path counts it */
+    /* from here on, the state changes: nothing below falls back */
+    PyObject *tmp;
+    if (new_goal) {
+        if ((tmp = new_list(g, 3)) == NULL || PyObject_SetAttr(pos, A_goal_list, tmp) < 0)
+            goto fail;
+        Py_DECREF(tmp);
+        memcpy(gl, g, sizeof gl);
+    }
+    if (new_vel) {
+        if ((tmp = new_list(v, 3)) == NULL || PyObject_SetAttr(pos, A_gd_list, tmp) < 0)
+            goto fail;
+        Py_DECREF(tmp);
+        memcpy(self->gd, v, 3 * sizeof(double));
+        if ((tmp = PyFloat_FromDouble(NAN)) == NULL || PyObject_SetAttr(pos, A_k_gd, tmp) < 0)
+            goto fail;
+        Py_DECREF(tmp);
+        if (PyObject_SetAttr(pos, A_has_gd, Py_True) < 0 || PyObject_SetAttr(pos, A_Fa_valid, Py_False) < 0)
+            return NULL;
+    }
+    if (!(new_goal || new_vel) || same3(gl, ul))
+        return PyLong_FromLong(0);
+    /* self.goal[:] = self._goal_list; self._set_goal_frame(self._goal_list) */
+    memcpy(self->goal, gl, sizeof gl);
+    double dl[3] = {gl[0] - self->x0[0], gl[1] - self->x0[1], gl[2] - self->x0[2]};
+    if (frame_set(self, dl, gl))
+        return PyLong_FromLong(1); /* antiparallel: the caller runs _set_goal_frame */
+    double nd = norm(dl, 3), m = self->mu * nd;
+    PyObject *lg = PyObject_GetAttr(pos, A_goal_list); /* _goal_used_list is _goal_list, as in Python */
+    if (lg == NULL)
+        return NULL;
+    int err = PyObject_SetAttr(pos, A_goal_used_list, lg);
+    Py_DECREF(lg);
+    if (err < 0)
+        return NULL;
+    if ((tmp = PyFloat_FromDouble(nd)) == NULL || PyObject_SetAttr(pos, A_delta_norm, tmp) < 0)
+        goto fail;
+    Py_DECREF(tmp);
+    if ((tmp = PyFloat_FromDouble(m * m)) == NULL || PyObject_SetAttr(pos, A_tol2, tmp) < 0)
+        goto fail;
+    Py_DECREF(tmp);
+    if (PyObject_SetAttr(pos, A_Fa_valid, Py_False) < 0 || PyObject_SetAttr(pos, A_axes_valid, Py_False) < 0)
+        return NULL;
+    return PyLong_FromLong(0);
+fail:
+    Py_XDECREF(tmp);
+    return NULL;
 }
 
 static PyMethodDef GoalFrame_methods[] = {
     {"set", (PyCFunction)(void (*)(void))GoalFrame_set, METH_FASTCALL,
      "set(dl, goal) -> bool: S (8), [S | -dl], its product with B^T, delta and zf; False (nothing "
      "written) for an antiparallel pair"},
+    {"take", (PyCFunction)(void (*)(void))GoalFrame_take, METH_FASTCALL,
+     "take(pos, goal, goal_velocity) -> int: PositionSystem.take_goal without (22); -1 (nothing done: "
+     "the Python path), 0 done, 1 done but for the goal frame of an antiparallel goal"},
     {NULL, NULL, 0, NULL}};
 
 static PyTypeObject GoalFrameType = {
@@ -320,33 +510,6 @@ kalman(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     for (int i = 0; i < 4; i++)
         PyTuple_SET_ITEM(r, i, items[i]);
     return r;
-}
-
-/* hypot of n values the way math.hypot(*x) scales them: by the largest magnitude. Agrees with
-   math.hypot to an ulp or two (CPython also compensates the sum; a test checks 1e-15). */
-static double
-norm(const double *x, Py_ssize_t n)
-{
-    double m = 0.0;
-    int nan = 0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double a = fabs(x[i]);
-        if (a > m)
-            m = a;
-        nan |= isnan(a);
-    }
-    if (isinf(m))
-        return m; /* as math.hypot: inf wins over NaN */
-    if (nan)
-        return NAN;
-    if (m == 0.0)
-        return m;
-    double s = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double y = x[i] / m;
-        s += y * y;
-    }
-    return m * sqrt(s);
 }
 
 /* ------------------------------------------------------------------ goal governor */
@@ -495,6 +658,15 @@ PyInit__goal(void)
     DETECT_AVX();
     if (PyType_Ready(&GoalFrameType) < 0)
         return NULL;
+    struct {
+        PyObject **p;
+        const char *s;
+    } names[] = {{&A_goal_list, "_goal_list"},     {&A_gd_list, "_gd_list"},     {&A_has_gd, "_has_gd"},
+                 {&A_goal_used_list, "_goal_used_list"}, {&A_k_gd, "_k_gd"},       {&A_Fa_valid, "_Fa_valid"},
+                 {&A_axes_valid, "_axes_valid"}, {&A_delta_norm, "_delta_norm"}, {&A_tol2, "_tol2"}};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+        if ((*names[i].p = PyUnicode_InternFromString(names[i].s)) == NULL)
+            return NULL;
     PyObject *m = PyModule_Create(&goal_module);
     if (m == NULL)
         return NULL;

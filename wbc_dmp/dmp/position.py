@@ -137,10 +137,24 @@ class PositionSystem:
         self._S_aug_flat = self._S_aug.reshape(-1)
         self._SBT_top = self._SBT[:d]
         self._u = self._y[:d]
+        if "_gd" in self.__dict__:  # (__init__ binds the frame once its arrays exist)
+            self._bind_frame()
+
+    def _bind_frame(self):
         self._frame = None
         if self._frame_c and compiled._goal is not None:
             self._frame = compiled._goal.GoalFrame(
-                self._demo_unit, self.x, self._delta, self._S_aug_flat, self._BT, self._SBT_top, self._zf
+                self._demo_unit,
+                self._x0_list,
+                self.cfg.mu,
+                self.x,
+                self._delta,
+                self._S_aug_flat,
+                self._BT,
+                self._SBT_top,
+                self._zf,
+                self.goal,
+                self._gd,
             )
 
     def __getstate__(self):
@@ -217,6 +231,7 @@ class PositionSystem:
         self._eq22 = cfg.goal_estimate == "eq22"
         self._inv_delta = np.zeros(d)
         self._Fa_valid = False
+        self._bind_frame()
         self._set_goal_frame()
 
     # -------------------------------------------------------------- helpers
@@ -434,6 +449,13 @@ class PositionSystem:
         deadline (s) jumps, and held in between.
         """
         cfg = self.cfg
+        if self._frame is not None and not self._eq22 and (goal is not None or goal_velocity is not None):
+            # the common case (float64 3-vectors, usable values) in _goal.c; -1: not handled there
+            done = self._frame.take(self, goal, goal_velocity)
+            if done >= 0:
+                if done == 1:  # an antiparallel goal: the generic goal frame
+                    self._set_goal_frame(self._goal_list)
+                return
         new_meas = False
         if goal is not None:
             g = goal if type(goal) is np.ndarray and goal.dtype.kind == "f" else _as_vector("goal", goal, self.d)
