@@ -168,7 +168,8 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
             assert ra == rb
             j += 1
         T = 8.0 + 2.0 * math.sin(0.2 * t)
-        assert fe.tick(t, dt, T, 2.0) == ref.tick(t, dt, T, 2.0), t
+        tau = None if k % 7 == 0 else 2.0 + math.sin(t)  # None: the hand-over's 1 ms floor
+        assert fe.tick(t, dt, T, tau) == ref.tick(t, dt, T, tau), t
         _close(fe.goal, ref.goal)
         _close(fe.goal_velocity, ref.goal_velocity)
         _close(fe.position, ref.position)

@@ -638,7 +638,337 @@ estimate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     return Py_BuildValue("(NNN)", lp, lh, ld);
 }
 
+/* ------------------------------------------------------------------ the governed tick */
+static PyObject *F_valid, *F_lost, *F_fresh, *F_t_seen, *F_T_prev, *F_settled, *F_gc, *F_gcd, *F_gh, *F_gdh, *F_t_gh,
+    *F_g, *F_gd, *F_t_push, *F_t_tick, *F_Tdot, *F_events, *F_governor_ticks, *F_goal, *F_goal_velocity, *F_t_last,
+    *F_p, *F_v, *F_a, *F_position, *F_velocity;
+
+/* TrackerFrontEnd._gain: (22)'s gain k and its partial derivatives (prediction 0: none, 1: eq22,
+   2: eq22_smooth with t_b = tb) */
+static void
+gain22(double t, double T, int prediction, double tb, double *k, double *k_t, double *k_T)
+{
+    const double r = T - t;
+    if (!(0.0 < T && T < INFINITY) || !(r > 0.0) || prediction == 0) {
+        *k = *k_t = *k_T = 0.0;
+        return;
+    }
+    const double w = t / T;
+    if (prediction == 1) {
+        *k = r * w;
+        *k_t = 1.0 - 2.0 * w;
+        *k_T = w * w;
+        return;
+    }
+    const double e = exp(-r / tb);
+    const double h = r * (1.0 - e);
+    const double dh = 1.0 - e + (r / tb) * e;
+    *k = h * w;
+    *k_t = h / T - dh * w;
+    *k_T = dh * w - h * w / T;
+}
+
+/* attribute of o as a double: 1, or 0 if it is not a float (-1: error) */
+static int
+fattr(PyObject *o, PyObject *name, double *x)
+{
+    PyObject *a = PyObject_GetAttr(o, name);
+    if (a == NULL)
+        return -1;
+    int ok = PyFloat_CheckExact(a);
+    if (ok)
+        *x = PyFloat_AS_DOUBLE(a);
+    Py_DECREF(a);
+    return ok;
+}
+
+/* attribute of o: 1 (True), 0 (False), -2 (anything else), -1 (error) */
+static int
+battr(PyObject *o, PyObject *name)
+{
+    PyObject *a = PyObject_GetAttr(o, name);
+    if (a == NULL)
+        return -1;
+    int r = a == Py_True ? 1 : (a == Py_False ? 0 : -2);
+    Py_DECREF(a);
+    return r;
+}
+
+/* attribute of o, a list of d floats, into x: 1, or 0 if it is not such a list (-1: error) */
+static int
+lattr(PyObject *o, PyObject *name, Py_ssize_t d, double *x)
+{
+    PyObject *l = PyObject_GetAttr(o, name);
+    if (l == NULL)
+        return -1;
+    int ok = PyList_Check(l) && PyList_GET_SIZE(l) == d;
+    for (Py_ssize_t i = 0; ok && i < d; i++) {
+        PyObject *f = PyList_GET_ITEM(l, i);
+        ok = PyFloat_CheckExact(f);
+        if (ok)
+            x[i] = PyFloat_AS_DOUBLE(f);
+    }
+    Py_DECREF(l);
+    return ok;
+}
+
+static int
+set_float(PyObject *o, PyObject *name, double x)
+{
+    PyObject *f = PyFloat_FromDouble(x);
+    if (f == NULL)
+        return -1;
+    int r = PyObject_SetAttr(o, name, f);
+    Py_DECREF(f);
+    return r;
+}
+
+static int
+set_list(PyObject *o, PyObject *name, const double *x, Py_ssize_t d, PyObject **keep)
+{
+    PyObject *l = new_list(x, d);
+    if (l == NULL)
+        return -1;
+    int r = PyObject_SetAttr(o, name, l);
+    if (keep != NULL && r == 0)
+        *keep = l;
+    else
+        Py_DECREF(l);
+    return r;
+}
+
+/* a writable float64 array attribute of o, of d elements: x written into it */
+static int
+write_array(PyObject *o, PyObject *name, const double *x, Py_ssize_t d)
+{
+    PyObject *a = PyObject_GetAttr(o, name);
+    if (a == NULL)
+        return -1;
+    Py_buffer b;
+    double *p = buffer(a, d, &b, "goal");
+    Py_DECREF(a);
+    if (p == NULL)
+        return -1;
+    memcpy(p, x, d * sizeof(double));
+    PyBuffer_Release(&b);
+    return 0;
+}
+
+static double
+dist(const double *a, const double *b, Py_ssize_t d)
+{
+    double e[MAXD];
+    for (Py_ssize_t i = 0; i < d; i++)
+        e[i] = a[i] - b[i];
+    return norm(e, d);
+}
+
+static int
+same(const double *a, const double *b, Py_ssize_t d)
+{
+    for (Py_ssize_t i = 0; i < d; i++)
+        if (!(a[i] == b[i]))
+            return 0;
+    return 1;
+}
+
+#define NCONST 20
+/* governed_tick(fe, consts, t, dt, deadline, tau) -> 1 or 0 (what TrackerFrontEnd.tick returns),
+   or -1 with nothing read into or written to fe beyond its attributes' values: the Python path. */
+static PyObject *
+governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "governed_tick(fe, consts, t, dt, deadline, tau)");
+        return NULL;
+    }
+    PyObject *fe = args[0];
+    double c[NCONST], t, dt, T;
+    if (read_vec(args[1], NCONST, c, "consts") < 0 || get_double(args[2], &t) < 0 || get_double(args[3], &dt) < 0 ||
+        get_double(args[4], &T) < 0)
+        return NULL;
+    const Py_ssize_t d = (Py_ssize_t)c[0];
+    const double lost_timeout = c[1], w2 = c[2], w1 = c[3], a_max = c[4], v_max = c[5], K = c[6], D = c[7],
+                 push_accel = c[8], push_period = c[9], jump_rate = c[11], inner2 = c[12];
+    const int feed = c[10] != 0.0;
+    const double *centre = c + 13;
+    const int feedback = (int)c[16], prediction = (int)c[17], has_kf = c[19] != 0.0; /* (modes of _goal.estimate) */
+    const double tb = c[18];
+    double tau_h = 1e-3;
+    if (args[5] != Py_None) {
+        double tau = PyFloat_AsDouble(args[5]);
+        if (tau == -1.0 && PyErr_Occurred())
+            return NULL;
+        if (tau > 0.0)
+            tau_h = tau;
+    }
+    if (d < 1 || d > MAXD || (inner2 >= 0.0 && d != 3))
+        return PyLong_FromLong(-1);
+    CLEAR_UPPER();
+    int r;
+#define NEED(expr)                                             \
+    do {                                                       \
+        if ((r = (expr)) <= 0)                                 \
+            return r == -1 ? NULL : PyLong_FromLong(-1);       \
+    } while (0)
+    /* the cases the Python path takes: a bad clock, no track, lost, a new estimate, a deadline jump */
+    if (!(dt > 0.0 && isfinite(dt) && isfinite(t) && T > 0.0 && isfinite(T)))
+        return PyLong_FromLong(-1);
+    if ((r = battr(fe, F_valid)) != 1 || (r = battr(fe, F_lost)) != 0)
+        return r == -1 ? NULL : PyLong_FromLong(-1);
+    const int fresh = battr(fe, F_fresh); /* a new estimate: (22) and the projection first */
+    if (fresh < 0)
+        return fresh == -1 ? NULL : PyLong_FromLong(-1);
+    double t_seen, T_prev, t_gh, t_push;
+    NEED(fattr(fe, F_t_seen, &t_seen));
+    if (fresh)
+        t_seen = t; /* silence is measured on the control clock */
+    if (t - t_seen > lost_timeout)
+        return PyLong_FromLong(-1); /* lost now */
+    NEED(fattr(fe, F_T_prev, &T_prev));
+    const double step = T - T_prev;
+    if (!(fabs(step) <= jump_rate * dt))
+        return PyLong_FromLong(-1); /* a deadline jump re-evaluates (22) */
+    const int settled = fresh ? 0 : battr(fe, F_settled);
+    if (settled < 0)
+        return settled == -1 ? NULL : PyLong_FromLong(-1);
+    if (settled) { /* nothing to integrate until the next estimate */
+        if (set_float(fe, F_t_tick, t) < 0 || set_float(fe, F_Tdot, step / dt) < 0 || set_float(fe, F_T_prev, T) < 0)
+            return NULL;
+        return PyLong_FromLong(0);
+    }
+    double g[MAXD], gd[MAXD], gh[MAXD], tv[MAXD], acc[MAXD] = {0.0}, gl[MAXD], gdl[MAXD];
+    double p[MAXD], v[MAXD], a[MAXD];
+    NEED(lattr(fe, F_gc, d, g));
+    NEED(lattr(fe, F_gcd, d, gd));
+    NEED(lattr(fe, F_g, d, gl));
+    NEED(lattr(fe, F_gd, d, gdl));
+    NEED(fattr(fe, F_t_push, &t_push));
+    if (fresh) { /* TrackerFrontEnd._estimate_goal: the same arithmetic as estimate() */
+        double t_last;
+        NEED(lattr(fe, F_p, d, p));
+        NEED(lattr(fe, F_v, d, v));
+        NEED(lattr(fe, F_a, d, a));
+        NEED(fattr(fe, F_t_last, &t_last));
+        const double hh = t - t_last;
+        int moving = 0;
+        for (Py_ssize_t i = 0; i < d; i++)
+            moving |= v[i] != 0.0;
+        const int forward = has_kf && 0.0 < hh && hh < lost_timeout && moving; /* (not lost here) */
+        double k = 0.0, kdot = 0.0;
+        if (feedback != 0) {
+            double k_t, k_T;
+            gain22(t, T, prediction, tb, &k, &k_t, &k_T);
+            kdot = k_t + k_T * (step / dt);
+        }
+        for (Py_ssize_t i = 0; i < d; i++) {
+            if (forward)
+                p[i] = p[i] + hh * (v[i] + 0.5 * hh * a[i]);
+            if (feedback == 0) {
+                gh[i] = p[i];
+                tv[i] = 0.0;
+            } else {
+                gh[i] = p[i] + k * v[i];
+                tv[i] = feedback == 1 ? (1.0 + kdot) * v[i] + k * a[i] : v[i];
+            }
+        }
+        if (inner2 >= 0.0) { /* the estimate inside the inner ball, else the Python path projects it */
+            const double e0 = gh[0] - centre[0], e1 = gh[1] - centre[1], e2 = gh[2] - centre[2];
+            if (!(e0 * e0 + e1 * e1 + e2 * e2 <= inner2))
+                return PyLong_FromLong(-1);
+        }
+        t_gh = t;
+    } else {
+        NEED(lattr(fe, F_gh, d, gh));
+        NEED(lattr(fe, F_gdh, d, tv));
+        NEED(fattr(fe, F_t_gh, &t_gh));
+    }
+#undef NEED
+    double gdh[MAXD]; /* the estimate's velocity, as stored (_gdh); the governor's target velocity: */
+    memcpy(gdh, tv, d * sizeof(double));
+    for (Py_ssize_t i = 0; i < d; i++) {
+        if (!isfinite(g[i]))
+            return PyLong_FromLong(-1); /* the first goal */
+        if (!feed)
+            tv[i] = 0.0;
+    }
+    /* TrackerFrontEnd._govern: the same arithmetic as govern() */
+    const double h = t - t_gh;
+    for (Py_ssize_t i = 0; i < d; i++)
+        acc[i] = feed ? w2 * (gh[i] + h * tv[i] - g[i]) + w1 * (tv[i] - gd[i]) : w2 * (gh[i] - g[i]) - w1 * gd[i];
+    const double an = norm(acc, d);
+    int limited = an > a_max;
+    const double rr = limited ? dt * (a_max / an) : dt;
+    for (Py_ssize_t i = 0; i < d; i++)
+        gd[i] = gd[i] + rr * acc[i];
+    const double vn = norm(gd, d);
+    if (vn > v_max) {
+        for (Py_ssize_t i = 0; i < d; i++)
+            gd[i] = gd[i] * (v_max / vn);
+        limited = 1;
+    }
+    for (Py_ssize_t i = 0; i < d; i++)
+        g[i] = g[i] + dt * gd[i];
+    if (inner2 >= 0.0) { /* ReachShell.project: inside its inner ball, else the Python path projects */
+        const double e0 = g[0] - centre[0], e1 = g[1] - centre[1], e2 = g[2] - centre[2];
+        if (!(e0 * e0 + e1 * e1 + e2 * e2 <= inner2))
+            return PyLong_FromLong(-1);
+    }
+    int still = 1;
+    for (Py_ssize_t i = 0; i < d; i++)
+        still &= tv[i] == 0.0;
+    const int settle = still && vn < 1e-9 && dist(g, gh, d) < 1e-9;
+    /* the hand-over: K |dg| / tau^2 + D |dgd| / tau (the DMP's response to a held goal), or the period */
+    const double hold = K * dist(g, gl, d) / (tau_h * tau_h) + D * dist(gd, gdl, d) / tau_h;
+    const int push = fresh || !(hold < push_accel &&
+                                (t - t_push < push_period - 1e-9 || (same(g, gl, d) && same(gd, gdl, d))));
+    /* write the state as the Python path leaves it */
+    PyObject *lg = NULL, *lgd = NULL;
+    if (fresh) {
+        if (PyObject_SetAttr(fe, F_fresh, Py_False) < 0 || set_float(fe, F_t_seen, t) < 0 ||
+            set_list(fe, F_gh, gh, d, NULL) < 0 || set_list(fe, F_gdh, gdh, d, NULL) < 0 ||
+            set_float(fe, F_t_gh, t) < 0 || write_array(fe, F_position, p, d) < 0 ||
+            write_array(fe, F_velocity, v, d) < 0)
+            return NULL;
+    }
+    if (set_float(fe, F_t_tick, t) < 0 || set_float(fe, F_Tdot, step / dt) < 0 || set_float(fe, F_T_prev, T) < 0 ||
+        set_list(fe, F_gc, g, d, &lg) < 0)
+        return NULL;
+    if (set_list(fe, F_gcd, gd, d, &lgd) < 0 || PyObject_SetAttr(fe, F_settled, settle ? Py_True : Py_False) < 0)
+        goto fail;
+    if (limited) {
+        PyObject *ev = PyObject_GetAttr(fe, F_events);
+        if (ev == NULL)
+            goto fail;
+        PyObject *n = PyObject_GetAttr(ev, F_governor_ticks), *one = PyLong_FromLong(1);
+        PyObject *n1 = n == NULL || one == NULL ? NULL : PyNumber_Add(n, one); /* events.governor_ticks += 1 */
+        int err = n1 == NULL || PyObject_SetAttr(ev, F_governor_ticks, n1) < 0;
+        Py_XDECREF(n);
+        Py_XDECREF(one);
+        Py_XDECREF(n1);
+        Py_DECREF(ev);
+        if (err)
+            goto fail;
+    }
+    if (push) { /* the same lists as the governor's state, as in Python */
+        if (set_float(fe, F_t_push, t) < 0 || PyObject_SetAttr(fe, F_g, lg) < 0 || PyObject_SetAttr(fe, F_gd, lgd) < 0 ||
+            write_array(fe, F_goal, g, d) < 0 || write_array(fe, F_goal_velocity, gd, d) < 0)
+            goto fail;
+    }
+    Py_DECREF(lg);
+    Py_DECREF(lgd);
+    return PyLong_FromLong(push);
+fail:
+    Py_XDECREF(lg);
+    Py_XDECREF(lgd);
+    return NULL;
+}
+
 static PyMethodDef goal_methods[] = {
+    {"governed_tick", (PyCFunction)(void (*)(void))governed_tick, METH_FASTCALL,
+     "governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 (TrackerFrontEnd.tick's common case) or -1 "
+     "(nothing done: the Python path)"},
     {"gate", (PyCFunction)(void (*)(void))gate, METH_FASTCALL,
      "gate(p, v, a, x, dt, bound) -> bool: |x - (p + (v + a dt / 2) dt)| > bound (a jump)"},
     {"estimate", (PyCFunction)(void (*)(void))estimate, METH_FASTCALL,
@@ -666,6 +996,21 @@ PyInit__goal(void)
                  {&A_axes_valid, "_axes_valid"}, {&A_delta_norm, "_delta_norm"}, {&A_tol2, "_tol2"}};
     for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
         if ((*names[i].p = PyUnicode_InternFromString(names[i].s)) == NULL)
+            return NULL;
+    struct {
+        PyObject **p;
+        const char *s;
+    } fnames[] = {{&F_valid, "_valid"},     {&F_lost, "_lost"},     {&F_fresh, "_fresh"},
+                  {&F_t_seen, "_t_seen"},   {&F_T_prev, "_T_prev"}, {&F_settled, "_settled"},
+                  {&F_gc, "_gc"},           {&F_gcd, "_gcd"},       {&F_gh, "_gh"},
+                  {&F_gdh, "_gdh"},         {&F_t_gh, "_t_gh"},     {&F_g, "_g"},
+                  {&F_gd, "_gd"},           {&F_t_push, "_t_push"}, {&F_t_tick, "_t_tick"},
+                  {&F_Tdot, "_Tdot"},       {&F_events, "events"},  {&F_governor_ticks, "governor_ticks"},
+                  {&F_goal, "goal"},        {&F_goal_velocity, "goal_velocity"},
+                  {&F_t_last, "_t_last"},   {&F_p, "_p"},           {&F_v, "_v"},
+                  {&F_a, "_a"},             {&F_position, "position"}, {&F_velocity, "velocity"}};
+    for (size_t i = 0; i < sizeof fnames / sizeof fnames[0]; i++)
+        if ((*fnames[i].p = PyUnicode_InternFromString(fnames[i].s)) == NULL)
             return NULL;
     PyObject *m = PyModule_Create(&goal_module);
     if (m == NULL)

@@ -72,6 +72,8 @@ _TWO_PI = 2.0 * math.pi
 DEADLINE_JUMP_RATE = 2.0
 #: FrontEndConfig.feedback -> the mode of ``_goal.estimate``
 _FEEDBACK = {"none": 0, "goal_used": 1, "measured": 2}
+#: FrontEndConfig.prediction -> its code in ``_goal.governed_tick``
+_PREDICTION = {"none": 0, "eq22": 1, "eq22_smooth": 2}
 
 
 def goal_acceleration_gain(K: float, D: float | None = None) -> float:
@@ -291,6 +293,7 @@ class TrackerFrontEnd:
         # (compiled.goal_kernels; read at each reset); the Python below is their reference
         self._cc = d <= 16 and compiled.goal_kernels() is not None
         self._kf = _SharedKalman(self.config, self._cc) if self.config.estimator != "lowpass" else None
+        self._gov_c = self._governed_tick_constants() if self._cc else None
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
         self._cand: list = []  # jump candidates: [(t, x)]
@@ -312,6 +315,45 @@ class TrackerFrontEnd:
         self.goal_velocity[:] = 0.0
         self.position[:] = np.nan
         self.velocity[:] = 0.0
+
+    def _governed_tick_constants(self) -> tuple | None:
+        """The constants of ``_goal.governed_tick``: the common case of :meth:`tick` compiled (a valid,
+        unlost track, no deadline jump, the governor on, the estimate (22) and the governed goal
+        inside the workspace's inner ball), the same arithmetic as :meth:`_estimate_goal`,
+        :meth:`_govern` and the hand-over below; every other case (and any input it does not
+        recognise) takes the Python path, which stays the reference. None when that path cannot
+        apply (no governor; a workspace without ``inner_ball``,
+        :meth:`wbc_dmp.robot.workspace.ReachShell.inner_ball`)."""
+        c, ws = self.config, self.workspace
+        if c.goal_accel_max is None:
+            return None
+        centre, inner2 = (0.0, 0.0, 0.0), -1.0  # no workspace
+        if ws is not None:
+            ball = getattr(ws, "inner_ball", None)
+            if ball is None or self.d != 3:
+                return None
+            centre, inner2 = ball()
+        w = self._omega
+        return (
+            float(self.d),
+            c.lost_timeout,
+            w * w,
+            2.0 * w,
+            c.goal_accel_max,
+            c.goal_speed_max,
+            self.K,
+            self.D,
+            c.push_accel,
+            c.push_period,
+            float(c.feedback != "none"),
+            DEADLINE_JUMP_RATE,
+            float(inner2),
+            *map(float, centre),
+            float(_FEEDBACK[c.feedback]),
+            float(_PREDICTION[c.prediction]),
+            c.smooth_time,
+            float(self._kf is not None),
+        )
 
     def start(self, first, deadline: float, dt: float, fallback) -> np.ndarray:
         """The goal a run starts its DMP with (m, shape (d,)): from the tracker's sample at t = 0
@@ -470,6 +512,10 @@ class TrackerFrontEnd:
         be handed to the DMP (on a fresh estimate; between estimates see ``push_accel``). ``tau``
         is the DMP's current tau (s), used by that hand-over criterion (None: every tick while
         the goal moves)."""
+        if self._gov_c is not None:  # the common case in _goal.c; -1: not that case, the path below
+            done = compiled._goal.governed_tick(self, self._gov_c, t, dt, deadline, tau)
+            if done >= 0:
+                return bool(done)
         if not self._valid:
             return False
         c = self.config

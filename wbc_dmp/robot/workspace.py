@@ -79,6 +79,11 @@ class ReachShell:
         _, n, el = self._polar(x)
         return n <= self.radius_at(el)
 
+    def inner_ball(self) -> tuple[tuple, float]:
+        """``(centre, r²)`` of the ball inside which :meth:`project` returns every point unchanged
+        (a compiled caller tests it itself and calls :meth:`project` only outside)."""
+        return tuple(self.centre), self._inner2
+
     def project(self, x: list) -> tuple[list, bool]:
         """``(x, False)`` when reachable, else (the point at the boundary on the ray from the
         centre through x, True)."""
