@@ -23,6 +23,14 @@
  *        the generic numpy path handles.
  *   kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a)
  *        _SharedKalman._step_cov + update: predict over dt, correct with the position sample x.
+ *   tracked_sample(fe, consts, t, x) -> 1 / -1
+ *        TrackerFrontEnd.sample's common case (a valid, unlost Kalman track, a finite float64 sample
+ *        in time, no jump): the gate and the Kalman update (the same arithmetic as gate(), kalman()
+ *        and _SharedKalman._q) written into fe and its filter; -1 (nothing written) otherwise.
+ *   governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 / -1
+ *        TrackerFrontEnd.tick's common case (a valid, unlost track, no deadline jump, the governor
+ *        on, inside the workspace's inner ball): (22) of a fresh estimate, the governor and the
+ *        hand-over (the same arithmetic as estimate() and govern()); -1 (nothing written) otherwise.
  *   govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)
  *        the arithmetic of TrackerFrontEnd._govern before its workspace projection.
  *   gate(p, v, a, x, dt, bound) -> bool
@@ -965,7 +973,160 @@ fail:
     return NULL;
 }
 
+/* ------------------------------------------------------------------ a tracked sample */
+static PyObject *S_cand, *S_kf, *S_P6, *S_dt, *S_Q, *S_raw;
+
+/* tracked_sample(fe, consts, t, x) -> 1 (accepted: TrackerFrontEnd.sample's common case done) or -1
+   (nothing written: the Python path). consts: d, lost_timeout, max_speed, jump_floor,
+   velocity_trust^2, constant-acceleration model (1/0), q, R. */
+static PyObject *
+tracked_sample(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "tracked_sample(fe, consts, t, x)");
+        return NULL;
+    }
+    PyObject *fe = args[0];
+    double c[8];
+    if (read_vec(args[1], 8, c, "consts") < 0)
+        return NULL;
+    const Py_ssize_t d = (Py_ssize_t)c[0];
+    const double lost_timeout = c[1], max_speed = c[2], jump_floor = c[3], trust2 = c[4], q = c[6], R = c[7];
+    const int ca = c[5] != 0.0;
+    if (d < 1 || d > MAXD || !PyFloat_Check(args[2]))
+        return PyLong_FromLong(-1);
+    const double t = PyFloat_AS_DOUBLE(args[2]);
+    double x[MAXD];
+    { /* read_sample: a float64 array of shape (d,), finite, with a finite squared norm */
+        Py_buffer b;
+        if (PyObject_GetBuffer(args[3], &b, PyBUF_FORMAT | PyBUF_STRIDES) < 0) {
+            PyErr_Clear();
+            return PyLong_FromLong(-1);
+        }
+        const char *f = b.format;
+        if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
+            f++;
+        int ok = b.itemsize == 8 && f != NULL && strcmp(f, "d") == 0 && b.ndim == 1 && b.shape[0] == d &&
+                 b.strides[0] % 8 == 0;
+        for (Py_ssize_t i = 0; ok && i < d; i++) {
+            x[i] = *(const double *)((const char *)b.buf + i * b.strides[0]);
+            ok = isfinite(x[i]);
+        }
+        PyBuffer_Release(&b);
+        if (!ok || !isfinite(t))
+            return PyLong_FromLong(-1);
+        double n = norm(x, d);
+        if (!isfinite(n * n)) /* (read_sample tests math.hypot(*x); its square is _usable's test) */
+            return PyLong_FromLong(-1);
+        if (!isfinite(n))
+            return PyLong_FromLong(-1);
+    }
+    CLEAR_UPPER();
+    int r;
+#define NEED(expr)                                       \
+    do {                                                 \
+        if ((r = (expr)) <= 0)                           \
+            return r == -1 ? NULL : PyLong_FromLong(-1); \
+    } while (0)
+    if ((r = battr(fe, F_valid)) != 1 || (r = battr(fe, F_lost)) != 0)
+        return r == -1 ? NULL : PyLong_FromLong(-1);
+    double t_tick, t_last;
+    NEED(fattr(fe, F_t_tick, &t_tick));
+    NEED(fattr(fe, F_t_last, &t_last));
+    const double dt = t - t_last;
+    if (t > t_tick + lost_timeout || !(dt > 0.0) || dt > lost_timeout)
+        return PyLong_FromLong(-1); /* a clock fault, or a fresh track */
+    double p[MAXD], v[MAXD], a[MAXD], e[MAXD];
+    NEED(lattr(fe, F_p, d, p));
+    NEED(lattr(fe, F_v, d, v));
+    NEED(lattr(fe, F_a, d, a));
+    for (Py_ssize_t i = 0; i < d; i++)
+        e[i] = x[i] - (p[i] + (v[i] + 0.5 * a[i] * dt) * dt);
+    if (norm(e, d) > max_speed * dt + jump_floor)
+        return PyLong_FromLong(-1); /* a jump */
+    PyObject *cand = PyObject_GetAttr(fe, S_cand);
+    if (cand == NULL)
+        return NULL;
+    int empty = PyList_Check(cand) && PyList_GET_SIZE(cand) == 0;
+    Py_DECREF(cand);
+    if (!empty)
+        return PyLong_FromLong(-1); /* candidates of a new track to clear */
+    PyObject *kf = PyObject_GetAttr(fe, S_kf);
+    if (kf == NULL)
+        return NULL;
+    double P[6], kp[MAXD], kv[MAXD], ka[MAXD], Q[6], kdt;
+    if (kf == Py_None || (r = lattr(kf, S_P6, 6, P)) <= 0 || (r = lattr(kf, F_p, d, kp)) <= 0 ||
+        (r = lattr(kf, F_v, d, kv)) <= 0 || (r = lattr(kf, F_a, d, ka)) <= 0 || (r = fattr(kf, S_dt, &kdt)) < 0) {
+        Py_DECREF(kf);
+        return (kf != Py_None && r == -1) ? NULL : PyLong_FromLong(-1);
+    }
+#undef NEED
+    const int cached = r == 1 && kdt == dt; /* _SharedKalman._q's cache */
+    if (cached) {
+        PyObject *qt = PyObject_GetAttr(kf, S_Q);
+        if (qt == NULL || read_vec(qt, 6, Q, "_Q") < 0) {
+            Py_XDECREF(qt);
+            Py_DECREF(kf);
+            return NULL;
+        }
+        Py_DECREF(qt);
+    } else if (ca) { /* the same operations as _q: h**n is pow(h, n) */
+        Q[0] = q * pow(dt, 5.0) / 20;
+        Q[1] = q * pow(dt, 4.0) / 8;
+        Q[2] = q * pow(dt, 3.0) / 6;
+        Q[3] = q * pow(dt, 3.0) / 3;
+        Q[4] = q * dt * dt / 2;
+        Q[5] = q * dt;
+    } else {
+        Q[0] = q * pow(dt, 3.0) / 3;
+        Q[1] = q * dt * dt / 2;
+        Q[2] = 0.0;
+        Q[3] = q * dt;
+        Q[4] = 0.0;
+        Q[5] = 0.0;
+    }
+    /* _SharedKalman._step_cov and update, as kalman() */
+    const double h = dt, h2 = 0.5 * h * h;
+    const double p00 = P[0], p01 = P[1], p02 = P[2], p11 = P[3], p12 = P[4], p22 = P[5];
+    const double a00 = p00 + h * p01 + h2 * p02, a01 = p01 + h * p11 + h2 * p12, a02 = p02 + h * p12 + h2 * p22;
+    const double a11 = p11 + h * p12, a12 = p12 + h * p22;
+    const double n00 = a00 + h * a01 + h2 * a02 + Q[0], n01 = a01 + h * a02 + Q[1], n02 = a02 + Q[2];
+    const double n11 = a11 + h * a12 + Q[3], n12 = a12 + Q[4], n22 = p22 + Q[5];
+    const double sv = n00 + R, k0 = n00 / sv, k1 = n01 / sv, k2 = n02 / sv;
+    const double Pn[6] = {n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02,
+                          n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02};
+    for (Py_ssize_t i = 0; i < d; i++) {
+        const double pp = kp[i] + h * kv[i] + h2 * ka[i], vp = kv[i] + h * ka[i], y = x[i] - pp;
+        kp[i] = pp + k0 * y;
+        kv[i] = vp + k1 * y;
+        ka[i] = ka[i] + k2 * y;
+    }
+    /* write: the filter's state, then the front-end's (the same lists, as in Python) */
+    PyObject *lp = NULL, *lv = NULL, *la = NULL;
+    int err = 0;
+    if (!cached) {
+        PyObject *qt = Py_BuildValue("(dddddd)", Q[0], Q[1], Q[2], Q[3], Q[4], Q[5]);
+        err = qt == NULL || PyObject_SetAttr(kf, S_Q, qt) < 0 || set_float(kf, S_dt, dt) < 0;
+        Py_XDECREF(qt);
+    }
+    err = err || set_list(kf, S_P6, Pn, 6, NULL) < 0 || set_list(kf, F_p, kp, d, &lp) < 0 ||
+          set_list(kf, F_v, kv, d, &lv) < 0 || set_list(kf, F_a, ka, d, &la) < 0;
+    Py_DECREF(kf);
+    err = err || PyObject_SetAttr(fe, F_p, lp) < 0;
+    if (!err && Pn[3] <= trust2) /* a fresh track's velocity, once the filter trusts it */
+        err = PyObject_SetAttr(fe, F_v, lv) < 0 || PyObject_SetAttr(fe, F_a, la) < 0;
+    err = err || set_list(fe, S_raw, x, d, NULL) < 0 || set_float(fe, F_t_last, t) < 0 ||
+          PyObject_SetAttr(fe, F_fresh, Py_True) < 0;
+    Py_XDECREF(lp);
+    Py_XDECREF(lv);
+    Py_XDECREF(la);
+    return err ? NULL : PyLong_FromLong(1);
+}
+
 static PyMethodDef goal_methods[] = {
+    {"tracked_sample", (PyCFunction)(void (*)(void))tracked_sample, METH_FASTCALL,
+     "tracked_sample(fe, consts, t, x) -> 1 (TrackerFrontEnd.sample's common case done) or -1 (the Python path)"},
     {"governed_tick", (PyCFunction)(void (*)(void))governed_tick, METH_FASTCALL,
      "governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 (TrackerFrontEnd.tick's common case) or -1 "
      "(nothing done: the Python path)"},
@@ -1012,6 +1173,10 @@ PyInit__goal(void)
     for (size_t i = 0; i < sizeof fnames / sizeof fnames[0]; i++)
         if ((*fnames[i].p = PyUnicode_InternFromString(fnames[i].s)) == NULL)
             return NULL;
+    if ((S_cand = PyUnicode_InternFromString("_cand")) == NULL || (S_kf = PyUnicode_InternFromString("_kf")) == NULL ||
+        (S_P6 = PyUnicode_InternFromString("P6")) == NULL || (S_dt = PyUnicode_InternFromString("_dt")) == NULL ||
+        (S_Q = PyUnicode_InternFromString("_Q")) == NULL || (S_raw = PyUnicode_InternFromString("_raw")) == NULL)
+        return NULL;
     PyObject *m = PyModule_Create(&goal_module);
     if (m == NULL)
         return NULL;

@@ -294,6 +294,22 @@ class TrackerFrontEnd:
         self._cc = d <= 16 and compiled.goal_kernels() is not None
         self._kf = _SharedKalman(self.config, self._cc) if self.config.estimator != "lowpass" else None
         self._gov_c = self._governed_tick_constants() if self._cc else None
+        kf = self._kf
+        # the constants of _goal.tracked_sample, sample()'s common case compiled (a Kalman track only)
+        self._smp_c = (
+            None
+            if not self._cc or kf is None
+            else (
+                float(d),
+                self.config.lost_timeout,
+                self.config.max_speed,
+                self.config.jump_floor,
+                self.config.velocity_trust**2,
+                float(kf.ca),
+                kf.q,
+                kf.R,
+            )
+        )
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
         self._cand: list = []  # jump candidates: [(t, x)]
@@ -429,6 +445,8 @@ class TrackerFrontEnd:
     # ------------------------------------------------------------------ samples
     def sample(self, t, x) -> bool:
         """Feed one tracker sample taken at time ``t`` (s); return whether it was accepted."""
+        if self._smp_c is not None and compiled._goal.tracked_sample(self, self._smp_c, t, x) > 0:
+            return True  # the common case (a Kalman track, no fault, no jump) in _goal.c; else below
         ev = self.events
         f = ev.faults
         t, xs, kind = read_sample(t, x, self.d)
