@@ -20,8 +20,9 @@
  *   .orientation(J, R, dt, hold_only, tracking) -> int
  *                            tool twist J v, R_err = R_ref R^T, e = log3(R_err) (Pinocchio's log3,
  *                            nominal branch) and the orientation PID into a_task[3:]; 1 (nothing
- *                            written but the twist and R_err) when R_err is within ~6e-6 of a
- *                            half turn, where the caller's numpy path (Pinocchio's singular branch) runs
+ *                            written but the twist and R_err) when cos of R_err's angle is within
+ *                            6e-6 of -1 (~3.5e-3 rad of a half turn), where the caller's numpy path
+ *                            (Pinocchio's singular branch) runs
  *
  * Per-tick arguments may be strided (Pinocchio returns column-major matrices); the bound
  * buffers are the controller's own C-contiguous float64 arrays, except M, h (Pinocchio's

@@ -777,7 +777,9 @@ class TsidController:
         if dt != pid._dt:
             pid._set_dt(dt)
         if self._use_ori:
-            self._orientation_task(J, oMf, dt)
+            og = self._ori_glue  # _orientation_task's arithmetic compiled; 1 (near a half turn): its numpy path
+            if og is None or og.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
+                self._orientation_task(J, oMf, dt)
         try:
             code = glue.task(J, jdv, oMf.translation, ref)
         except ValueError:  # a strided or byte-swapped reference from compute_stacked: copy it
@@ -815,13 +817,10 @@ class TsidController:
         ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p e + k_i I``, ``e = log(R_r Rᵀ)``,
         ``I_k = clamp(I_{k−1} + dt e_k, ±integral_limit)`` (the position PID's structure).
         Holding a fixed R_r with no integral gain this is ``k_p e − k_d ω``, computed as such.
-        The compiled ``_glue.orientation`` does the same arithmetic (and Pinocchio's ``log3`` on
-        its nominal branch) in one call; the numpy below is its reference, and runs for it within
-        ~6e-6 rad of a half turn (``log3``'s singular branch).
+        The compiled ``_glue.orientation`` (called instead of this by :meth:`_build_compiled`) does the
+        same arithmetic (and Pinocchio's ``log3`` on its nominal branch) in one call; this numpy is its
+        reference, and runs for it within ~3.5e-3 rad of a half turn (``log3``'s singular branch).
         """
-        glue = self._ori_glue
-        if glue is not None and not glue.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
-            return
         J.dot(self._v, out=self._twist)
         self._R_ref.dot(oMf.rotation.T, out=self._R_err)
         e = pin.log3(self._R_err)

@@ -781,8 +781,8 @@ class Execution:
         if out is not None and type(out) is not Reference:
             raise ValueError(f"out must be a Reference (e.g. Reference.zeros({self.d})), got {type(out).__name__}")
         pos = self.position
-        if goal is not None or goal_velocity is not None or pos._has_gd:
-            pos.take_goal(dt, deadline, goal, goal_velocity)
+        if goal is not None or goal_velocity is not None or (pos._has_gd and pos._eq22):
+            pos.take_goal(dt, deadline, goal, goal_velocity)  # (without new measurements only (22) moves)
         ori = self.orientation
         if goal_orientation is not None:
             self.set_goal_orientation(goal_orientation)

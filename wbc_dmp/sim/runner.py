@@ -344,6 +344,7 @@ class ClosedLoop:
             checker.reset()
             plant.observer = checker.physics
         ref_safe = ref_block.copy()
+        ref_pos, safe_pos = ref_block[:3], ref_safe[:3]
         T_last = float(deadline(0.0))
         n_deadline_faults = 0  # the last valid reference; at rest there: the fallback of a bad one
         n_ref_faults = 0
@@ -402,7 +403,7 @@ class ClosedLoop:
                 if faults.dmp_nan:
                     ref_block[:] = math.nan
             if math.isfinite(float(ref_block.dot(ref_block))):
-                ref_safe[:3] = ref_block[:3]
+                safe_pos[:] = ref_pos
             else:  # hold the last valid position, at rest
                 ref_block[:] = ref_safe
                 ref_block[3:] = 0.0
