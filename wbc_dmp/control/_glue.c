@@ -14,6 +14,7 @@
  *   .task(J, jdv, p, ref)    tool velocity, Cartesian PID (pid.CartesianPid.update_stacked) and the
  *                 -> int     stacked residual; 3 (BRAKE) if the reference or the residual is not finite
  *   .qp_data(J)              A = [W^1/2 J; w_q^1/2 I], H = A^T A, g = A^T r, l/u = -+tau_max - h
+ *   .task_qp(J, jdv, p, ref) task, then qp_data when it returned 0: one call (no stage timers)
  *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
  *                            if not finite
  *   .bind_orientation(...)   binds the orientation task's buffers (tsid.TsidController._orientation_task)
@@ -267,6 +268,9 @@ Glue_state(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     return PyLong_FromLong(crossed);
 }
 
+static int task(Glue *self, const View *J, const View *jdv, const View *p, const View *ref);
+static void qp_data(Glue *self, const View *J);
+
 static PyObject *
 Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -281,6 +285,52 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 6, 0, &jdv, "jdv") < 0 ||
         arg(args[2], 3, 0, &p, "p") < 0 || arg(args[3], 9, 0, &ref, "ref") < 0)
         return NULL;
+    return PyLong_FromLong(task(self, &J, &jdv, &p, &ref));
+}
+
+static PyObject *
+Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 1) {
+        PyErr_SetString(PyExc_TypeError, "qp_data(J)");
+        return NULL;
+    }
+    if (!ready(self))
+        return NULL;
+    View J;
+    if (arg(args[0], 6, self->n, &J, "J") < 0)
+        return NULL;
+    qp_data(self, &J);
+    Py_RETURN_NONE;
+}
+
+/* task(J, jdv, p, ref) and, when it returns 0, qp_data(J): one call */
+static PyObject *
+Glue_task_qp(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "task_qp(J, jdv, p, ref)");
+        return NULL;
+    }
+    if (!ready(self))
+        return NULL;
+    const int n = self->n;
+    View J, jdv, p, ref;
+    if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 6, 0, &jdv, "jdv") < 0 ||
+        arg(args[2], 3, 0, &p, "p") < 0 || arg(args[3], 9, 0, &ref, "ref") < 0)
+        return NULL;
+    int code = task(self, &J, &jdv, &p, &ref);
+    if (code == 0)
+        qp_data(self, &J);
+    return PyLong_FromLong(code);
+}
+
+/* the arithmetic of task(): 0, or 3 (BRAKE) */
+static int
+task(Glue *self, const View *Jv, const View *jdvv, const View *pv, const View *refv)
+{
+    const int n = self->n;
+    const View J = *Jv, jdv = *jdvv, p = *pv, ref = *refv;
     const double *vel = self->z + n;
     double *meas = self->meas, *zz = self->zz, *a = self->a_task;
     int finite = 1;
@@ -297,7 +347,7 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     }
     if (!finite) {
         a[0] = a[1] = a[2] = NAN; /* as the PID: NaN out, integral untouched (non-finite or out of bounds) */
-        return PyLong_FromLong(3);
+        return 3;
     }
     for (int i = 0; i < 3; i++) { /* S += e, clamped (anti-windup) */
         double S = zz[9 + i] + zz[i];
@@ -316,23 +366,16 @@ Glue_task(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         finite &= isfinite(r[i]);
     }
     if (!finite)
-        return PyLong_FromLong(3);
-    return PyLong_FromLong(0);
+        return 3;
+    return 0;
 }
 
-static PyObject *
-Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+/* the arithmetic of qp_data() */
+static void
+qp_data(Glue *self, const View *Jv)
 {
-    if (nargs != 1) {
-        PyErr_SetString(PyExc_TypeError, "qp_data(J)");
-        return NULL;
-    }
-    if (!ready(self))
-        return NULL;
     const int n = self->n, nz = 2 * n + 1, m = 6 + n;
-    View J;
-    if (arg(args[0], 6, n, &J, "J") < 0)
-        return NULL;
+    const View J = *Jv;
     double *r = self->r, *A = self->A, *H = self->H, *g = self->g;
     for (int i = 0; i < n; i++) { /* r_post = P_post [q; v; 1] */
         const double *row = self->P_post + (Py_ssize_t)i * nz;
@@ -361,7 +404,7 @@ Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         self->l[i] = self->neg_tau_max[i] - h;
         self->u[i] = self->tau_max[i] - h;
     }
-    Py_RETURN_NONE;
+    return;
 }
 
 static PyObject *
@@ -552,6 +595,8 @@ static PyMethodDef Glue_methods[] = {
     {"task", (PyCFunction)(void (*)(void))Glue_task, METH_FASTCALL,
      "task(J, jdv, p, ref) -> 0 or 3 (non-finite reference or residual)"},
     {"qp_data", (PyCFunction)(void (*)(void))Glue_qp_data, METH_FASTCALL, "qp_data(J): H, g, l, u"},
+    {"task_qp", (PyCFunction)(void (*)(void))Glue_task_qp, METH_FASTCALL,
+     "task_qp(J, jdv, p, ref) -> task(J, jdv, p, ref), then qp_data(J) when it returned 0 (one call)"},
     {"decode", (PyCFunction)(void (*)(void))Glue_decode, METH_FASTCALL,
      "decode(tau) -> finite: tau = clip(M x + h)"},
     {"bind_orientation", (PyCFunction)(void (*)(void))Glue_bind_orientation, METH_FASTCALL,

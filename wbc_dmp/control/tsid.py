@@ -780,19 +780,18 @@ class TsidController:
             og = self._ori_glue  # _orientation_task's arithmetic compiled; 1 (near a half turn): its numpy path
             if og is None or og.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
                 self._orientation_task(J, oMf, dt)
+        task = glue.task if prof else glue.task_qp  # task_qp: task, then qp_data, in one call
         try:
-            code = glue.task(J, jdv, oMf.translation, ref)
+            code = task(J, jdv, oMf.translation, ref)
         except ValueError:  # a strided or byte-swapped reference from compute_stacked: copy it
-            code = glue.task(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64))
+            code = task(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64))
         if code:
             return TickStatus.BRAKE
-        if prof:
+        if prof:  # the stages timed apart
             t1 = time.perf_counter_ns()
             self.stage_ns[2] = t1 - t0
-            t0 = t1
-        glue.qp_data(J)
-        if prof:
-            self.stage_ns[3] = time.perf_counter_ns() - t0
+            glue.qp_data(J)
+            self.stage_ns[3] = time.perf_counter_ns() - t1
         return TickStatus.SOLVED
 
     def _kinematics(self):
