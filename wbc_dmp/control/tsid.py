@@ -582,7 +582,7 @@ class TsidController:
         elif dt != self.dt:
             dt = self._set_dt(dt)
         prof = self.profile
-        code = self._build(q, v, ref, dt, prof)
+        code = self._build(q, v, ref, dt, prof) if self._glue is None else self._build_compiled(q, v, ref, dt, prof)
         if prof:
             t0 = time.perf_counter_ns()
         if code == 0:

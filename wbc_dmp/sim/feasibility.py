@@ -606,8 +606,17 @@ class DeadlineSupervisor:
 
     def deadline(self, t: float, requested: float, ex, q: np.ndarray) -> float:
         """The deadline (s) to hand the DMP this tick, for the requested one, execution ``ex``, joints ``q``."""
-        self._handed = self._decide(t, requested, ex, q)
-        return self._handed
+        if (
+            self._pending is None
+            and abs(requested - self._requested) <= self.config.tol
+            and not math.isnan(self._adopted)
+        ):
+            # rung 0 of _decide, the every-tick case, without the call: what was decided holds
+            h = self._adopted if self._adopted != self._requested else requested
+        else:
+            h = self._decide(t, requested, ex, q)
+        self._handed = h
+        return h
 
     def _decide(self, t, requested, ex, q):
         if self._pending is not None:  # a check beside the loop

@@ -384,8 +384,9 @@ class ClosedLoop:
                 ref_w[r] = ori_block[4:7]
             c0 = perf()
             # --- goal from the new samples: estimate, (22), workspace, governor
-            for j in range(n_smp):
-                fe.sample(*samples[j])
+            if n_smp:
+                for j in range(n_smp):
+                    fe.sample(*samples[j])
             fresh = fe.tick(t, dt, T_hat, ex.tau)
             ca = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
