@@ -14,6 +14,7 @@ import numpy as np
 
 from ..control import tsid
 from ..dmp import compiled
+from ..robot import plant as plant_mod
 from .experiments import experiments, make_loop
 
 
@@ -36,7 +37,8 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
         ``stages``: name -> (median µs, p99 µs); ``tick``: (median, p99) without stage timers;
         ``realtime``: simulated seconds per wall second; ``baseline``: the same for the code
         before #16 (None if the default already is the numpy path), ``all_numpy`` for no
-        compiled module; ``accelerated``: bool.
+        compiled module, ``numpy_plant`` for the default build with the plant's step in numpy;
+        ``accelerated``: bool.
     """
     e = experiments()["E-3"]
     t_end = min(max(n_ticks / rate_hz, 1.0), e.t_end)
@@ -54,6 +56,11 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
         flat.plant._kernel = None
         runs["baseline"] = (before, True)
         runs["all_numpy"] = (flat, True)
+    if plant_mod.ACCELERATED:
+        # the default build with the plant's step in numpy: what the compiled plant adds to the real-time factor
+        slow_plant = make_loop(rate_hz, seed)
+        slow_plant.plant._kernel = None
+        runs["numpy_plant"] = (slow_plant, False)
     walls: dict = {k: [] for k in runs}
     ticks: dict = {k: [] for k in runs}
     fresh: dict = {k: [] for k in runs}
@@ -97,8 +104,9 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
         fresh=pl["fresh"],
         fresh_split=pl["fresh_split"],
     )
-    if "all_numpy" in runs:
-        res["all_numpy"] = summary("all_numpy")
+    for k in ("all_numpy", "numpy_plant"):
+        if k in runs:
+            res[k] = summary(k)
     # the library floors inside the tick (Pinocchio's kinematics, ProxQP's warm-started solve)
     res["floors"] = stages["kinematics"][0] + stages["solve"][0]
     plain = runs["plain"][0].run(e.deadline, t_end)
@@ -236,8 +244,14 @@ def format_table(res: dict) -> str:
         f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
         + (
             f"; the code before #16 {b['realtime']:.1f}x (ratio {res['realtime'] / b['realtime']:.2f}), "
-            f"everything in numpy {res['all_numpy']['realtime']:.1f}x."
+            f"everything in numpy {res['all_numpy']['realtime']:.1f}x"
             if b is not None
+            else ""
+        )
+        + (
+            f"; the default build with the plant's step in numpy {res['numpy_plant']['realtime']:.1f}x "
+            f"(ratio {res['numpy_plant']['realtime'] / b['realtime']:.2f} to the code before #16)."
+            if b is not None and "numpy_plant" in res
             else "."
         ),
     ]
