@@ -343,8 +343,7 @@ class ClosedLoop:
         if checker is not None:
             checker.reset()
             plant.observer = checker.physics
-        ref_safe = ref_block.copy()
-        ref_pos, safe_pos = ref_block[:3], ref_safe[:3]
+        safe_pos = ref_block[:3].tolist()  # the last valid reference position
         T_last = float(deadline(0.0))
         n_deadline_faults = 0  # the last valid reference; at rest there: the fallback of a bad one
         n_ref_faults = 0
@@ -403,10 +402,12 @@ class ClosedLoop:
                 faults.tick(k + 1)
                 if faults.dmp_nan:
                     ref_block[:] = math.nan
-            if math.isfinite(float(ref_block.dot(ref_block))):
-                safe_pos[:] = ref_pos
+            vals = ref_block.tolist()
+            h = math.hypot(*vals)
+            if math.isfinite(h * h):  # finite, and so is its squared norm
+                safe_pos = vals[:3]
             else:  # hold the last valid position, at rest
-                ref_block[:] = ref_safe
+                ref_block[:3] = safe_pos
                 ref_block[3:] = 0.0
                 n_ref_faults += 1
             c1 = perf()
