@@ -299,4 +299,4 @@ def test_orientation_before_binding_refuses(robot):
     with pytest.raises(RuntimeError, match="not bound"):
         fresh.orientation(np.zeros((6, 6)), np.eye(3), 0.002, True, False)
     with pytest.raises(RuntimeError, match="not bound"):
-        fresh.task_qp(np.zeros((6, 6)), np.zeros(6), np.zeros(3), np.zeros(9))
+        fresh.task_qp(np.zeros((6, 6)), np.zeros(6), np.zeros(3), np.zeros(9), None, 0.002, -1)

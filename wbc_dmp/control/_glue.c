@@ -14,7 +14,8 @@
  *   .task(J, jdv, p, ref)    tool velocity, Cartesian PID (pid.CartesianPid.update_stacked) and the
  *                 -> int     stacked residual; 3 (BRAKE) if the reference or the residual is not finite
  *   .qp_data(J)              A = [W^1/2 J; w_q^1/2 I], H = A^T A, g = A^T r, l/u = -+tau_max - h
- *   .task_qp(J, jdv, p, ref) task, then qp_data when it returned 0: one call (no stage timers)
+ *   .task_qp(J, jdv, p, ref, R, dt, ori)   orientation (ori >= 0: hold_only + 2 tracking), task, then
+ *                            qp_data when it returned 0: one call (no stage timers); 5 near a half turn
  *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
  *                            if not finite
  *   .bind_orientation(...)   binds the orientation task's buffers (tsid.TsidController._orientation_task)
@@ -304,21 +305,40 @@ Glue_qp_data(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
 }
 
-/* task(J, jdv, p, ref) and, when it returns 0, qp_data(J): one call */
+/* [orientation(J, R, dt, ...),] task(J, jdv, p, ref) and, when it returns 0, qp_data(J): one call.
+   ori: -1 no orientation task, else hold_only + 2 tracking. 5: the orientation is near a half turn
+   (nothing done but the twist and R_err): the caller runs its numpy orientation task, then this
+   with ori = -1. */
+static int orientation(Glue *self, const View *J, const View *R, double dt, int hold_only, int tracking);
+
 static PyObject *
 Glue_task_qp(Glue *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (nargs != 4) {
-        PyErr_SetString(PyExc_TypeError, "task_qp(J, jdv, p, ref)");
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "task_qp(J, jdv, p, ref, R, dt, ori)");
         return NULL;
     }
     if (!ready(self))
         return NULL;
     const int n = self->n;
-    View J, jdv, p, ref;
+    View J, jdv, p, ref, R;
     if (arg(args[0], 6, n, &J, "J") < 0 || arg(args[1], 6, 0, &jdv, "jdv") < 0 ||
         arg(args[2], 3, 0, &p, "p") < 0 || arg(args[3], 9, 0, &ref, "ref") < 0)
         return NULL;
+    long ori = PyLong_AsLong(args[6]);
+    if (ori == -1 && PyErr_Occurred())
+        return NULL;
+    if (ori >= 0) {
+        if (self->keep_ori == NULL) {
+            PyErr_SetString(PyExc_RuntimeError, "task_qp: bind_orientation was not called");
+            return NULL;
+        }
+        double dt = PyFloat_AsDouble(args[5]);
+        if ((dt == -1.0 && PyErr_Occurred()) || arg(args[4], 3, 3, &R, "R") < 0)
+            return NULL;
+        if (orientation(self, &J, &R, dt, (int)(ori & 1), (int)((ori >> 1) & 1)))
+            return PyLong_FromLong(5);
+    }
     int code = task(self, &J, &jdv, &p, &ref);
     if (code == 0)
         qp_data(self, &J);
@@ -524,6 +544,8 @@ log3_nominal(const double *Rm, double *e)
     return 0;
 }
 
+static int orientation(Glue *self, const View *J, const View *R, double dt, int hold_only, int tracking);
+
 static PyObject *
 Glue_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -547,6 +569,15 @@ Glue_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     int hold_only = PyObject_IsTrue(args[3]), tracking = PyObject_IsTrue(args[4]);
     if (hold_only < 0 || tracking < 0)
         return NULL;
+    return PyLong_FromLong(orientation(self, &J, &R, dt, hold_only, tracking));
+}
+
+/* the arithmetic of orientation(): 0, or 1 near a half turn (nothing written but the twist and R_err) */
+static int
+orientation(Glue *self, const View *Jv, const View *Rv, double dt, int hold_only, int tracking)
+{
+    const int n = self->n;
+    const View J = *Jv, R = *Rv;
     const double *vel = self->z + n;
     double *tw = self->twist;
     for (int i = 0; i < 6; i++) {
@@ -566,13 +597,13 @@ Glue_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         }
     double e[3];
     if (log3_nominal(Re, e))
-        return PyLong_FromLong(1);
+        return 1;
     double *a = self->a_task + 3;
     const double *om = tw + 3, *w_ref = self->ori_ref + 4, *wd_ref = self->ori_ref + 7;
     if (hold_only && !tracking) {
         for (int i = 0; i < 3; i++)
             a[i] = e[i] * self->kp_o[i] - om[i] * self->kd_o[i];
-        return PyLong_FromLong(0);
+        return 0;
     }
     for (int i = 0; i < 3; i++) {
         double ai = e[i] * self->kp_o[i];
@@ -586,7 +617,7 @@ Glue_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
         }
         a[i] = ai;
     }
-    return PyLong_FromLong(0);
+    return 0;
 }
 
 static PyMethodDef Glue_methods[] = {
@@ -596,7 +627,8 @@ static PyMethodDef Glue_methods[] = {
      "task(J, jdv, p, ref) -> 0 or 3 (non-finite reference or residual)"},
     {"qp_data", (PyCFunction)(void (*)(void))Glue_qp_data, METH_FASTCALL, "qp_data(J): H, g, l, u"},
     {"task_qp", (PyCFunction)(void (*)(void))Glue_task_qp, METH_FASTCALL,
-     "task_qp(J, jdv, p, ref) -> task(J, jdv, p, ref), then qp_data(J) when it returned 0 (one call)"},
+     "task_qp(J, jdv, p, ref, R, dt, ori) -> [orientation,] task, then qp_data when it returned 0 (one call); "
+     "5: near a half turn, the caller's numpy orientation task then ori = -1"},
     {"decode", (PyCFunction)(void (*)(void))Glue_decode, METH_FASTCALL,
      "decode(tau) -> finite: tau = clip(M x + h)"},
     {"bind_orientation", (PyCFunction)(void (*)(void))Glue_bind_orientation, METH_FASTCALL,

@@ -776,23 +776,38 @@ class TsidController:
         pid = self.pid
         if dt != pid._dt:
             pid._set_dt(dt)
-        if self._use_ori:
-            og = self._ori_glue  # _orientation_task's arithmetic compiled; 1 (near a half turn): its numpy path
-            if og is None or og.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking):
+        og = self._ori_glue if self._use_ori else None  # _orientation_task's arithmetic compiled
+        if not prof and (og is not None or not self._use_ori):
+            # orientation, task and QP data in one call; 5: near a half turn, where the numpy
+            # orientation task runs and then the rest
+            ori = -1 if og is None else int(self._hold_only) + 2 * int(self._tracking)
+            code = self._glue_call(glue.task_qp, J, jdv, oMf, ref, oMf.rotation, dt, ori)
+            if code == 5:
                 self._orientation_task(J, oMf, dt)
-        task = glue.task if prof else glue.task_qp  # task_qp: task, then qp_data, in one call
-        try:
-            code = task(J, jdv, oMf.translation, ref)
-        except ValueError:  # a strided or byte-swapped reference from compute_stacked: copy it
-            code = task(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64))
-        if code:
+                code = self._glue_call(glue.task_qp, J, jdv, oMf, ref, None, dt, -1)
+            return TickStatus.BRAKE if code else TickStatus.SOLVED
+        # the same one stage at a time (timed apart), or with the numpy orientation task
+        if self._use_ori and (og is None or og.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking)):
+            self._orientation_task(J, oMf, dt)  # (1 from the glue: near a half turn)
+        if self._glue_call(glue.task, J, jdv, oMf, ref):
             return TickStatus.BRAKE
-        if prof:  # the stages timed apart
+        if prof:
             t1 = time.perf_counter_ns()
             self.stage_ns[2] = t1 - t0
             glue.qp_data(J)
             self.stage_ns[3] = time.perf_counter_ns() - t1
+        else:
+            glue.qp_data(J)
         return TickStatus.SOLVED
+
+    @staticmethod
+    def _glue_call(fn, J, jdv, oMf, ref, *extra):
+        """``fn(J, jdv, p, ref, *extra)`` of the glue (``task``, ``task_qp``), with a copy of a
+        reference it cannot read in place (a byte-swapped or odd layout from compute_stacked)."""
+        try:
+            return fn(J, jdv, oMf.translation, ref, *extra)
+        except ValueError:
+            return fn(J, jdv, oMf.translation, np.ascontiguousarray(ref, dtype=np.float64), *extra)
 
     def _kinematics(self):
         """Pinocchio on the state in ``z``: FK, J, M, h (``data.a`` = drift at q̈ = 0), the tool
