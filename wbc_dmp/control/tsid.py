@@ -37,10 +37,11 @@ does all three.
 
 Two implementations of the arithmetic around Pinocchio and ProxQP
 -------------------------------------------------------------------
-The bounds, the PID, the stacked residual, ``H``, ``g``, the torque bounds and the
-decoding run either in numpy (the reference, in this file, :mod:`.limits` and
-:mod:`.pid`) or in the compiled ``wbc_dmp.control._glue`` (``_glue.c``), which binds the
-same preallocated buffers once and does the same formulas in four calls per tick. The
+The bounds, the PID, the orientation task (``log3`` and its PID), the stacked residual,
+``H``, ``g``, the torque bounds and the decoding run either in numpy (the reference, in this
+file, :mod:`.limits` and :mod:`.pid`) or in the compiled ``wbc_dmp.control._glue``
+(``_glue.c``), which binds the same preallocated buffers once and does the same formulas in
+three calls per tick (``state``; ``task_qp``: orientation, task and QP data; ``decode``). The
 numpy path's ~30 small calls cost more than the QP solve; ``tests/test_control_glue.py``
 holds the two paths to the same QP data, torques, statuses and faults. Pinocchio and
 ProxQP are called from Python on either path.

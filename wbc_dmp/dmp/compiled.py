@@ -11,11 +11,13 @@ reads is the same on either path, and the numpy step stays the readable statemen
 equations (``tests/test_dmp_compiled.py`` holds the two equal to 1e-12).
 
 The goal path has its own compiled module, ``wbc_dmp.dmp._goal`` (``_goal.c``): the goal frame (8)
-of :meth:`.PositionSystem._set_goal_frame` (d = 3, roto-dilation) and the scalar kernels of the
-tracker front-end (:class:`.frontend.TrackerFrontEnd`: the Kalman update, the goal governor); the
-Python code stays their reference (``tests/test_goal_compiled.py``). :func:`goal_kernels` hands it
-out under the same switch. Not compiled: the rest of :meth:`.PositionSystem.take_goal` and the
-forward-simulation baseline (9), whose predictor is a numpy forward simulation ~100x the cost of a step.
+and the common case of :meth:`.PositionSystem.take_goal` (d = 3, roto-dilation, no (22) in the DMP:
+``GoalFrame``), and the common cases of the tracker front-end (:class:`.frontend.TrackerFrontEnd`:
+a tracked sample's gate and Kalman update, a tick's (22), governor and hand-over), each falling back
+to the Python code, which stays their reference (``tests/test_goal_compiled.py``), for everything
+else (faults, jumps, re-acquisition, a lost tracker, the workspace boundary, (22) inside the DMP).
+:func:`goal_kernels` hands it out under the same switch. Not compiled: the forward-simulation
+baseline (9), whose predictor is a numpy forward simulation ~100x the cost of a step.
 
 Selection: :data:`ACCELERATED` (the extension is built and ``WBC_DMP_PURE_PYTHON`` is not set,
 the switch the controller's ``_glue`` uses too) is read when an execution starts; set it to False
