@@ -50,6 +50,13 @@ The fault ladder (each a recorded outcome, never an exception):
   moves (22), alike, provided the governor starts on the DMP's own goal (:meth:`TrackerFrontEnd.seed`
   when the DMP starts before any valid sample). Not covered: the velocity's outward component
   dropped on the workspace boundary (a step of at most the goal's speed).
+
+Compiled path: the common cases of :meth:`TrackerFrontEnd.sample` (a tracked sample: gate and
+Kalman update) and :meth:`TrackerFrontEnd.tick` ((22), governor, hand-over inside the workspace's
+inner ball) run in ``wbc_dmp.dmp._goal`` when it is built and selected
+(:func:`wbc_dmp.dmp.compiled.goal_kernels`, read at :meth:`TrackerFrontEnd.reset`); every other case,
+the whole fault ladder included, runs the Python below, which is their reference
+(``tests/test_goal_compiled.py`` holds the two equal tick by tick).
 """
 
 from __future__ import annotations
