@@ -11,7 +11,9 @@ import pytest
 
 from wbc_dmp.robot import Plant, PlantConfig, load_ur5, plant as plant_mod
 
-needs_plant = pytest.mark.skipif(plant_mod._plant is None, reason="wbc_dmp.robot._plant is not built")
+needs_plant = pytest.mark.skipif(
+    plant_mod._plant is None or not plant_mod.ACCELERATED, reason="wbc_dmp.robot._plant not built or not selected"
+)
 
 
 @pytest.fixture(scope="module")
