@@ -243,3 +243,12 @@ def test_goal_measurements_taken_in_c_match_the_python_take_goal():
         _close([pc._tol2, pc._delta_norm], [pr._tol2, pr._delta_norm])
         assert math.isnan(pc._k_gd) == math.isnan(pr._k_gd)
     assert pc.goal_faults == 2
+
+
+def test_ci_builds_the_goal_module():
+    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
+    import os
+
+    if not os.environ.get("CI") and compiled._goal is None:
+        pytest.skip("wbc_dmp.dmp._goal is not built here; outside CI it is optional")
+    assert compiled._goal is not None, "wbc_dmp.dmp._goal was not built (no C compiler or Python headers?)"

@@ -106,3 +106,12 @@ def test_kernel_refuses_unbound_or_wrong_buffers(robot):
     z = np.zeros(12)
     with pytest.raises(ValueError, match="halves"):
         _plant.Kernel(np.zeros(6), np.zeros(6), *([np.zeros(6)] + [z] * 4 + [np.zeros(6)] * 4))
+
+
+def test_ci_builds_the_plant_module():
+    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
+    import os
+
+    if not os.environ.get("CI") and plant_mod._plant is None:
+        pytest.skip("wbc_dmp.robot._plant is not built here; outside CI it is optional")
+    assert plant_mod._plant is not None, "wbc_dmp.robot._plant was not built (no C compiler or Python headers?)"
