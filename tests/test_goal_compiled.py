@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from wbc_dmp.dmp import Dmp, DmpConfig, compiled
-from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd, _SharedKalman
+from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.robot.workspace import reach_shell
 
@@ -100,20 +100,31 @@ def test_goal_frame_rejects_wrong_arrays():
 
 @needs_goal
 @pytest.mark.parametrize("estimator", ["kalman_ca", "kalman_cv"])
-def test_kalman_update_matches_the_python_update(estimator):
-    cfg = FrontEndConfig(estimator=estimator)
-    a, b = _SharedKalman(cfg, False), _SharedKalman(cfg, True)
+def test_tracked_samples_at_irregular_times_match_the_python_kalman_update(estimator):
+    """A Kalman track fed at irregular intervals (every one a new _q), with ticks between: the
+    compiled sample path's filter state, covariance and noise cache against the Python path's."""
+    fe, ref = _frontend_pair(FrontEndConfig(estimator=estimator))
     rng = np.random.default_rng(1)
-    x0 = rng.normal(0.0, 1.0, 3).tolist()
-    a.start(x0)
-    b.start(x0)
-    for k in range(500):
-        dt = float(rng.choice([1 / 60, 1 / 30, rng.uniform(1e-4, 0.15)]))
-        x = (np.asarray(x0) + 0.01 * k * dt + rng.normal(0.0, 0.001, 3)).tolist()
-        ra, rb = a.update(dt, x), b.update(dt, x)
-        for u, w in zip(ra, rb, strict=True):
-            _close(w, u)
-        _close(b.P6, a.P6, scale=max(abs(v) for v in a.P6))
+    x0, t = rng.normal(0.0, 0.3, 3), 0.0
+    n_compiled = 0
+    for _ in range(400):
+        t += float(rng.choice([1 / 60, 1 / 30, rng.uniform(1e-3, 0.12)]))
+        x = x0 + 0.01 * t + rng.normal(0.0, 2.5e-4, 3)
+        ka, kb = fe._kf, ref._kf
+        n_compiled += fe._smp_c is not None and fe._valid and not fe._lost
+        assert fe.sample(t, x) == ref.sample(t, x)
+        for name in ("_p", "_v", "_a", "P6"):
+            _close(getattr(ka, name), getattr(kb, name), scale=max(1.0, *map(abs, getattr(kb, name))))
+        assert hasattr(ka, "_Q") == hasattr(kb, "_Q") and (ka._dt == kb._dt or math.isnan(kb._dt))
+        if hasattr(kb, "_Q"):  # (set by the first update)
+            _close(ka._Q, kb._Q, scale=max(map(abs, kb._Q)))
+        for name in ("_p", "_v", "_a", "_raw"):
+            _close(getattr(fe, name), getattr(ref, name))
+        assert fe._t_last == ref._t_last and fe._fresh == ref._fresh
+        assert fe.tick(t, 0.002, 10.0, 3.0) == ref.tick(t, 0.002, 10.0, 3.0)
+        _close(fe.goal, ref.goal)
+        _close(fe.goal_velocity, ref.goal_velocity)
+    assert n_compiled > 300
 
 
 def _frontend_pair(cfg, workspace=None):
@@ -186,19 +197,24 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
 
 
 @needs_goal
-def test_kernels_refuse_bad_arguments_instead_of_crashing():
+def test_fast_paths_refuse_bad_arguments_or_hand_over_instead_of_crashing():
     from wbc_dmp.dmp import _goal
 
-    with pytest.raises(ValueError):
-        _goal.kalman([0.0] * 5, [0.0] * 6, 1.0, 0.1, [0.0], [0.0], [0.0], [0.0])
-    with pytest.raises(ValueError):
-        _goal.kalman([0.0] * 6, [0.0] * 6, 1.0, 0.1, [0.0] * 3, [0.0] * 2, [0.0] * 3, [0.0] * 3)
-    with pytest.raises(ValueError):
-        _goal.govern([0.0] * 17, [0.0] * 17, [0.0] * 17, [0.0] * 17, 0.0, 0.1, 1.0, 1.0, 1.0, 1.0, True)
-    with pytest.raises(TypeError):
-        _goal.govern([0.0], [0.0], [0.0], ["a"], 0.0, 0.1, 1.0, 1.0, 1.0, 1.0, True)
-    g, gd, limited, vn = _goal.govern([0.0] * 3, [0.0] * 3, [1.0] * 3, [0.0] * 3, 0.0, 0.1, 1.0, 2.0, 0.5, 0.2, True)
-    assert limited and math.isclose(math.hypot(*gd), vn if vn <= 0.2 else 0.2)
+    fe = TrackerFrontEnd(3, FrontEndConfig())
+    with pytest.raises(ValueError, match="consts"):
+        _goal.tracked_sample(fe, (1.0, 2.0), 0.0, np.zeros(3))
+    with pytest.raises(ValueError, match="consts"):
+        _goal.governed_tick(fe, (1.0,) * 3, 0.0, 0.002, 1.0, None)
+    assert _goal.governed_tick(fe, fe._gov_c, 0.0, 0.002, 1.0, None) == -1  # no track yet
+    assert _goal.tracked_sample(fe, fe._smp_c, 0.0, np.zeros(3)) == -1  # no track yet: the Python path
+    fe.sample(0.0, np.zeros(3))
+    fe.tick(0.0, 0.002, 1.0)
+    for x in (np.zeros(3, dtype=np.float32), [0.0, 0.0, 0.0], np.zeros(4), np.array([np.nan, 0.0, 0.0]), None, "x"):
+        assert _goal.tracked_sample(fe, fe._smp_c, 0.01, x) == -1  # read_sample's cases: the Python path
+    for bad in ((math.nan, 0.002, 1.0), (0.01, 0.0, 1.0), (0.01, 0.002, math.inf), (0.01, 0.002, 50.0)):
+        assert _goal.governed_tick(fe, fe._gov_c, *bad, None) == -1  # bad clock or a deadline jump
+    fe._gc = ["a"] * 3
+    assert _goal.governed_tick(fe, fe._gov_c, 0.002, 0.002, 1.0, None) == -1  # not its state: nothing done
 
 
 @needs_goal

@@ -1,44 +1,36 @@
 /*
- * The goal path of a control tick, compiled: the scalar kernels of the tracker front-end
- * (frontend.py) and the goal frame (8) of the position system (position.py), which run in Python
- * on every tick (the goal governor) or on every new goal (Kalman update, goal frame).
+ * The goal path of a control tick, compiled: the common cases of the tracker front-end
+ * (frontend.py: a tracked sample, a governed tick) and the goal measurement and goal frame (8) of
+ * the position system (position.py), which run in Python on every tick (the governor) or on every
+ * new sample or goal (Kalman update, (22), goal frame).
  *
- * The Python code is the reference of the equations: each function here computes the same
- * quantities with the same formulas in the same order of operations (scalar code, no
- * contraction into fused multiply-adds: -std=c99), so that on one input the two agree to
- * round-off; tests/test_goal_compiled.py holds them against each other. The callers keep all
- * state (lists, arrays) in their own attributes and decide everything that is not arithmetic
- * (fault ladder, events, workspace projection); these are pure functions of their arguments.
+ * The Python code is the reference: each function here computes the same quantities with the same
+ * formulas in the same order of operations (scalar code, no contraction into fused multiply-adds:
+ * -std=c99) on the objects' own attributes and arrays, which it reads and writes as the Python path
+ * leaves them, so either path can take the next tick; tests/test_goal_compiled.py holds the two
+ * against each other, tick by tick. Each fast path handles one common case and returns -1, having
+ * written nothing, for everything else (the fault ladder, jumps, re-acquisition, a lost tracker, the
+ * workspace boundary, inputs of another type), which the Python path then runs.
  *
  *   GoalFrame(unit, x0, mu, x, delta, S_aug_flat, BT, SBT_top, zf, goal, gd)
  *        binds a 3-D position system's arrays
  *   .take(pos, goal, goal_velocity) -> int
  *        PositionSystem.take_goal without (22) (goal_estimate != "eq22"): the new measurements into
  *        pos's attributes and arrays, and the goal frame of a new goal; -1 (nothing done) for anything
- *        but float64 3-vectors and usable values, which the Python path then handles
+ *        but float64 3-vectors and usable values, 1 for an antiparallel goal (the caller's generic frame)
  *   .set(dl, goal) -> bool
  *        PositionSystem._set_goal_frame for d = 3 and the roto-dilation: S (eq. 8) in closed
  *        form (spatial.rotodilation3_values), S_aug = [S | -dl], SBT_top = S_aug BT, delta = dl,
  *        zf[4] = goal, zf[0] = x - goal. False (nothing written) for an antiparallel pair, which
  *        the generic numpy path handles.
- *   kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a)
- *        _SharedKalman._step_cov + update: predict over dt, correct with the position sample x.
  *   tracked_sample(fe, consts, t, x) -> 1 / -1
  *        TrackerFrontEnd.sample's common case (a valid, unlost Kalman track, a finite float64 sample
- *        in time, no jump): the gate and the Kalman update (the same arithmetic as gate(), kalman()
- *        and _SharedKalman._q) written into fe and its filter; -1 (nothing written) otherwise.
+ *        in time, no jump): the jump gate, _SharedKalman._q, _step_cov and update, written into fe and
+ *        its filter.
  *   governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 / -1
  *        TrackerFrontEnd.tick's common case (a valid, unlost track, no deadline jump, the governor
- *        on, inside the workspace's inner ball): (22) of a fresh estimate, the governor and the
- *        hand-over (the same arithmetic as estimate() and govern()); -1 (nothing written) otherwise.
- *   govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)
- *        the arithmetic of TrackerFrontEnd._govern before its workspace projection.
- *   gate(p, v, a, x, dt, bound) -> bool
- *        TrackerFrontEnd.sample's jump test: the sample further than bound from the prediction.
- *   estimate(p, v, a, h, k, kdot, mode, position, velocity) -> (p, gh, gd)
- *        the arithmetic of TrackerFrontEnd._estimate_goal before its workspace projection: p brought
- *        forward by h (> 0; 0: not), (22) gh = p + k v and its velocity (mode 1: (1 + kdot) v + k a,
- *        2: v; mode 0: gh = p, gd = 0); position = p, velocity = v written.
+ *        on, inside the workspace's inner ball): _estimate_goal and _gain for a fresh estimate,
+ *        _govern and the hand-over.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -65,22 +57,6 @@ read_vec(PyObject *o, Py_ssize_t n, double *out, const char *name)
         out[i] = x;
     }
     return 0;
-}
-
-/* The length of a list or tuple, checked against 1..MAXD. */
-static Py_ssize_t
-vec_len(PyObject *o, const char *name)
-{
-    if (!(PyList_Check(o) || PyTuple_Check(o))) {
-        PyErr_Format(PyExc_ValueError, "%s: expected a list or tuple of floats", name);
-        return -1;
-    }
-    Py_ssize_t n = PySequence_Fast_GET_SIZE(o);
-    if (n < 1 || n > MAXD) {
-        PyErr_Format(PyExc_ValueError, "%s: expected 1 to %d floats, got %zd", name, MAXD, n);
-        return -1;
-    }
-    return n;
 }
 
 static PyObject *
@@ -457,194 +433,6 @@ static PyTypeObject GoalFrameType = {
     .tp_dealloc = (destructor)GoalFrame_dealloc,
     .tp_methods = GoalFrame_methods,
 };
-
-/* ------------------------------------------------------------------ Kalman filter */
-static PyObject *
-kalman(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
-{
-    (void)mod;
-    if (nargs != 8) {
-        PyErr_SetString(PyExc_TypeError, "kalman(P6, Q, R, dt, p, v, a, x)");
-        return NULL;
-    }
-    double P[6], Q[6], R, h;
-    if (read_vec(args[0], 6, P, "P6") < 0 || read_vec(args[1], 6, Q, "Q") < 0 || get_double(args[2], &R) < 0 ||
-        get_double(args[3], &h) < 0)
-        return NULL;
-    Py_ssize_t d = vec_len(args[4], "p");
-    if (d < 0)
-        return NULL;
-    double p[MAXD], v[MAXD], a[MAXD], x[MAXD];
-    if (read_vec(args[4], d, p, "p") < 0 || read_vec(args[5], d, v, "v") < 0 || read_vec(args[6], d, a, "a") < 0 ||
-        read_vec(args[7], d, x, "x") < 0)
-        return NULL;
-    CLEAR_UPPER();
-    /* _SharedKalman._step_cov */
-    double p00 = P[0], p01 = P[1], p02 = P[2], p11 = P[3], p12 = P[4], p22 = P[5];
-    double h2 = 0.5 * h * h;
-    double a00 = p00 + h * p01 + h2 * p02, a01 = p01 + h * p11 + h2 * p12, a02 = p02 + h * p12 + h2 * p22;
-    double a11 = p11 + h * p12, a12 = p12 + h * p22;
-    double n00 = a00 + h * a01 + h2 * a02 + Q[0];
-    double n01 = a01 + h * a02 + Q[1];
-    double n02 = a02 + Q[2];
-    double n11 = a11 + h * a12 + Q[3];
-    double n12 = a12 + Q[4];
-    double n22 = p22 + Q[5];
-    double s = n00 + R;
-    double k0 = n00 / s, k1 = n01 / s, k2 = n02 / s;
-    double Pn[6] = {n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02};
-    /* _SharedKalman.update */
-    double hh = 0.5 * h * h;
-    for (Py_ssize_t i = 0; i < d; i++) {
-        double pp = p[i] + h * v[i] + hh * a[i];
-        double vp = v[i] + h * a[i];
-        double y = x[i] - pp;
-        p[i] = pp + k0 * y;
-        v[i] = vp + k1 * y;
-        a[i] = a[i] + k2 * y;
-    }
-    PyObject *r = PyTuple_New(4);
-    if (r == NULL)
-        return NULL;
-    PyObject *items[4] = {new_list(Pn, 6), new_list(p, d), new_list(v, d), new_list(a, d)};
-    for (int i = 0; i < 4; i++) {
-        if (items[i] == NULL) {
-            for (int j = 0; j < 4; j++)
-                Py_XDECREF(items[j]);
-            Py_DECREF(r);
-            return NULL;
-        }
-    }
-    for (int i = 0; i < 4; i++)
-        PyTuple_SET_ITEM(r, i, items[i]);
-    return r;
-}
-
-/* ------------------------------------------------------------------ goal governor */
-static PyObject *
-govern(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
-{
-    (void)mod;
-    if (nargs != 11) {
-        PyErr_SetString(PyExc_TypeError, "govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed)");
-        return NULL;
-    }
-    Py_ssize_t d = vec_len(args[0], "g");
-    if (d < 0)
-        return NULL;
-    double g[MAXD], gd[MAXD], gh[MAXD], tv[MAXD], acc[MAXD] = {0.0};
-    double h, dt, w2, w1, a_max, v_max;
-    if (read_vec(args[0], d, g, "g") < 0 || read_vec(args[1], d, gd, "gd") < 0 || read_vec(args[2], d, gh, "gh") < 0 ||
-        read_vec(args[3], d, tv, "tgt_v") < 0 || get_double(args[4], &h) < 0 || get_double(args[5], &dt) < 0 ||
-        get_double(args[6], &w2) < 0 || get_double(args[7], &w1) < 0 || get_double(args[8], &a_max) < 0 ||
-        get_double(args[9], &v_max) < 0)
-        return NULL;
-    int feed = PyObject_IsTrue(args[10]);
-    if (feed < 0)
-        return NULL;
-    CLEAR_UPPER();
-    for (Py_ssize_t i = 0; i < d; i++)
-        acc[i] = feed ? w2 * (gh[i] + h * tv[i] - g[i]) + w1 * (tv[i] - gd[i]) : w2 * (gh[i] - g[i]) - w1 * gd[i];
-    double an = norm(acc, d);
-    int limited = an > a_max;
-    double r = limited ? dt * (a_max / an) : dt;
-    for (Py_ssize_t i = 0; i < d; i++)
-        gd[i] = gd[i] + r * acc[i];
-    double vn = norm(gd, d);
-    if (vn > v_max) {
-        for (Py_ssize_t i = 0; i < d; i++)
-            gd[i] = gd[i] * (v_max / vn);
-        limited = 1;
-    }
-    for (Py_ssize_t i = 0; i < d; i++)
-        g[i] = g[i] + dt * gd[i];
-    PyObject *lg = new_list(g, d), *lgd = new_list(gd, d);
-    if (lg == NULL || lgd == NULL) {
-        Py_XDECREF(lg);
-        Py_XDECREF(lgd);
-        return NULL;
-    }
-    return Py_BuildValue("(NNOd)", lg, lgd, limited ? Py_True : Py_False, vn);
-}
-
-/* ------------------------------------------------------------------ jump gate, (22) */
-static PyObject *
-gate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
-{
-    (void)mod;
-    if (nargs != 6) {
-        PyErr_SetString(PyExc_TypeError, "gate(p, v, a, x, dt, bound)");
-        return NULL;
-    }
-    Py_ssize_t d = vec_len(args[0], "p");
-    if (d < 0)
-        return NULL;
-    double p[MAXD], v[MAXD], a[MAXD], x[MAXD], e[MAXD], dt, bound;
-    if (read_vec(args[0], d, p, "p") < 0 || read_vec(args[1], d, v, "v") < 0 || read_vec(args[2], d, a, "a") < 0 ||
-        read_vec(args[3], d, x, "x") < 0 || get_double(args[4], &dt) < 0 || get_double(args[5], &bound) < 0)
-        return NULL;
-    CLEAR_UPPER();
-    for (Py_ssize_t i = 0; i < d; i++)
-        e[i] = x[i] - (p[i] + (v[i] + 0.5 * a[i] * dt) * dt);
-    return PyBool_FromLong(norm(e, d) > bound);
-}
-
-static PyObject *
-estimate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
-{
-    (void)mod;
-    if (nargs != 9) {
-        PyErr_SetString(PyExc_TypeError, "estimate(p, v, a, h, k, kdot, mode, position, velocity)");
-        return NULL;
-    }
-    Py_ssize_t d = vec_len(args[0], "p");
-    if (d < 0)
-        return NULL;
-    double p[MAXD], v[MAXD], a[MAXD], gh[MAXD], gd[MAXD], h, k, kdot;
-    if (read_vec(args[0], d, p, "p") < 0 || read_vec(args[1], d, v, "v") < 0 || read_vec(args[2], d, a, "a") < 0 ||
-        get_double(args[3], &h) < 0 || get_double(args[4], &k) < 0 || get_double(args[5], &kdot) < 0)
-        return NULL;
-    long mode = PyLong_AsLong(args[6]);
-    if (mode == -1 && PyErr_Occurred())
-        return NULL;
-    if (mode < 0 || mode > 2) {
-        PyErr_SetString(PyExc_ValueError, "mode: 0 (no feedback), 1 (goal used) or 2 (measured)");
-        return NULL;
-    }
-    Py_buffer bp, bv;
-    double *pos = buffer(args[7], d, &bp, "position");
-    if (pos == NULL)
-        return NULL;
-    double *vel = buffer(args[8], d, &bv, "velocity");
-    if (vel == NULL) {
-        PyBuffer_Release(&bp);
-        return NULL;
-    }
-    CLEAR_UPPER();
-    for (Py_ssize_t i = 0; i < d; i++) {
-        if (h > 0.0) /* brought to the tick's time */
-            p[i] = p[i] + h * (v[i] + 0.5 * h * a[i]);
-        if (mode == 0) {
-            gh[i] = p[i];
-            gd[i] = 0.0;
-        } else {
-            gh[i] = p[i] + k * v[i];
-            gd[i] = mode == 1 ? (1.0 + kdot) * v[i] + k * a[i] : v[i];
-        }
-        pos[i] = p[i];
-        vel[i] = v[i];
-    }
-    PyBuffer_Release(&bv);
-    PyBuffer_Release(&bp);
-    PyObject *lp = new_list(p, d), *lh = new_list(gh, d), *ld = new_list(gd, d);
-    if (lp == NULL || lh == NULL || ld == NULL) {
-        Py_XDECREF(lp);
-        Py_XDECREF(lh);
-        Py_XDECREF(ld);
-        return NULL;
-    }
-    return Py_BuildValue("(NNN)", lp, lh, ld);
-}
 
 /* ------------------------------------------------------------------ the governed tick */
 static PyObject *F_valid, *F_lost, *F_fresh, *F_t_seen, *F_T_prev, *F_settled, *F_gc, *F_gcd, *F_gh, *F_gdh, *F_t_gh,
@@ -1130,14 +918,6 @@ static PyMethodDef goal_methods[] = {
     {"governed_tick", (PyCFunction)(void (*)(void))governed_tick, METH_FASTCALL,
      "governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 (TrackerFrontEnd.tick's common case) or -1 "
      "(nothing done: the Python path)"},
-    {"gate", (PyCFunction)(void (*)(void))gate, METH_FASTCALL,
-     "gate(p, v, a, x, dt, bound) -> bool: |x - (p + (v + a dt / 2) dt)| > bound (a jump)"},
-    {"estimate", (PyCFunction)(void (*)(void))estimate, METH_FASTCALL,
-     "estimate(p, v, a, h, k, kdot, mode, position, velocity) -> (p, gh, gd): (22) and its velocity"},
-    {"kalman", (PyCFunction)(void (*)(void))kalman, METH_FASTCALL,
-     "kalman(P6, Q, R, dt, p, v, a, x) -> (P6, p, v, a): one predict + correct of the shared Kalman filter"},
-    {"govern", (PyCFunction)(void (*)(void))govern, METH_FASTCALL,
-     "govern(g, gd, gh, tgt_v, h, dt, w2, w1, a_max, v_max, feed) -> (g, gd, limited, vn)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef goal_module = {PyModuleDef_HEAD_INIT, "_goal", "Compiled goal path (front-end, goal frame).",

@@ -77,7 +77,7 @@ __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_accelera
 _TWO_PI = 2.0 * math.pi
 #: deadline changes faster than this (s/s) re-evaluate (22) at once (as DmpConfig.max_deadline_rate)
 DEADLINE_JUMP_RATE = 2.0
-#: FrontEndConfig.feedback -> the mode of ``_goal.estimate``
+#: FrontEndConfig.feedback -> its code in ``_goal.governed_tick``
 _FEEDBACK = {"none": 0, "goal_used": 1, "measured": 2}
 #: FrontEndConfig.prediction -> its code in ``_goal.governed_tick``
 _PREDICTION = {"none": 0, "eq22": 1, "eq22_smooth": 2}
@@ -296,10 +296,10 @@ class TrackerFrontEnd:
         self._p = [math.nan] * d
         self._v = [0.0] * d
         self._a = [0.0] * d
-        # the Kalman update and the governor's arithmetic in _goal.c when built and selected
+        # sample() and tick() in _goal.c in their common cases when built and selected
         # (compiled.goal_kernels; read at each reset); the Python below is their reference
         self._cc = d <= 16 and compiled.goal_kernels() is not None
-        self._kf = _SharedKalman(self.config, self._cc) if self.config.estimator != "lowpass" else None
+        self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
         self._gov_c = self._governed_tick_constants() if self._cc else None
         kf = self._kf
         # the constants of _goal.tracked_sample, sample()'s common case compiled (a Kalman track only)
@@ -480,13 +480,8 @@ class TrackerFrontEnd:
             # a gap longer than the lost timeout: nothing to predict over, a fresh track
             self._acquire(t, xs, "reacquired")
             return True
-        bound = c.max_speed * dt + c.jump_floor
-        if self._cc:  # the test below in _goal.c
-            jump = compiled._goal.gate(self._p, self._v, self._a, xs, dt, bound)
-        else:
-            pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
-            jump = math.dist(xs, pred) > bound
-        if jump:
+        pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
+        if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
             f.jumps += 1
             f.events.append((t, "jump"))
             cand = self._cand
@@ -616,24 +611,19 @@ class TrackerFrontEnd:
         if c.feedback != "none":
             k, k_t, k_T = self._gain(t, deadline)
             kdot = k_t + k_T * self._Tdot
-        if self._cc:  # the arithmetic below (and the writes of position, velocity) in _goal.c
-            p, gh, gd = compiled._goal.estimate(
-                p, v, self._a, h if forward else 0.0, k, kdot, _FEEDBACK[c.feedback], self.position, self.velocity
-            )
+        if forward:
+            p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
+        if c.feedback == "none":
+            gh = list(p)
+            gd = [0.0] * self.d
         else:
-            if forward:
-                p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
-            if c.feedback == "none":
-                gh = list(p)
-                gd = [0.0] * self.d
+            gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
+            if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
+                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
             else:
-                gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
-                if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
-                    gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
-                else:
-                    gd = list(v)
-            self.position[:] = p
-            self.velocity[:] = v
+                gd = list(v)
+        self.position[:] = p
+        self.velocity[:] = v
         if self.workspace is not None:
             gp, projected = self.workspace.project(gh)
             if projected:
@@ -663,24 +653,19 @@ class TrackerFrontEnd:
         h = t - self._t_gh
         a_max: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
         v_max = c.goal_speed_max
-        if self._cc:  # the same arithmetic in _goal.c
-            g, gd, limited, vn = compiled._goal.govern(
-                g, gd, self._gh, tgt_v, h, dt, w2, w1, a_max, v_max, c.feedback != "none"
-            )
+        if c.feedback != "none":
+            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
         else:
-            if c.feedback != "none":
-                acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
-            else:
-                acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
-            an = math.hypot(*acc)
-            limited = an > a_max
-            r = dt * (a_max / an) if limited else dt
-            gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
-            vn = math.hypot(*gd)
-            if vn > v_max:
-                gd = [v * (v_max / vn) for v in gd]
-                limited = True
-            g = [x + dt * v for x, v in zip(g, gd, strict=True)]
+            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
+        an = math.hypot(*acc)
+        limited = an > a_max
+        r = dt * (a_max / an) if limited else dt
+        gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
+        vn = math.hypot(*gd)
+        if vn > v_max:
+            gd = [v * (v_max / vn) for v in gd]
+            limited = True
+        g = [x + dt * v for x, v in zip(g, gd, strict=True)]
         if self.workspace is not None:  # the filter may overshoot the boundary by a little
             g2, out = self.workspace.project(g)
             if out:
@@ -701,8 +686,7 @@ class _SharedKalman:
     3 x 3 arrays cost ~15 µs (this runs once per sensor sample, inside the tick).
     ``tests/test_frontend.py`` holds it equal to filterpy's ``KalmanFilter``."""
 
-    def __init__(self, cfg: FrontEndConfig, accelerated: bool = False):
-        self.accelerated = accelerated  # update() in _goal.c (the body below is its reference)
+    def __init__(self, cfg: FrontEndConfig):
         self.ca = cfg.estimator == "kalman_ca"
         self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
         self.R = cfg.noise_std**2
@@ -758,10 +742,6 @@ class _SharedKalman:
 
     def update(self, dt: float, x: list):
         """Predict over dt, correct with sample x; return (p, v, a) as lists."""
-        if self.accelerated:  # _step_cov and the loop below in _goal.c
-            self.P6, p, v, a = compiled._goal.kalman(self.P6, self._q(dt), self.R, dt, self._p, self._v, self._a, x)
-            self._p, self._v, self._a = p, v, a
-            return p, v, a
         self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
         h2 = 0.5 * dt * dt
         p, v, a = [], [], []
