@@ -28,6 +28,14 @@ def _demo(n=200, seed=0):
     return t, x
 
 
+def _cfg(**kw) -> FrontEndConfig:
+    """A front-end configuration the compiled tick handles: without the goal acceleration feedback,
+    where the configuration has it (main after issue 13; governed_tick does not compute it yet)."""
+    if "goal_accel_feedback" in FrontEndConfig.__dataclass_fields__:
+        kw.setdefault("goal_accel_feedback", False)
+    return FrontEndConfig(**kw)
+
+
 def _close(a, b, scale=None):
     a, b = np.asarray(a, float), np.asarray(b, float)
     sc = max(1.0, float(np.max(np.abs(b)))) if scale is None else scale
@@ -103,7 +111,7 @@ def test_goal_frame_rejects_wrong_arrays():
 def test_tracked_samples_at_irregular_times_match_the_python_kalman_update(estimator):
     """A Kalman track fed at irregular intervals (every one a new _q), with ticks between: the
     compiled sample path's filter state, covariance and noise cache against the Python path's."""
-    fe, ref = _frontend_pair(FrontEndConfig(estimator=estimator))
+    fe, ref = _frontend_pair(_cfg(estimator=estimator))
     rng = np.random.default_rng(1)
     x0, t = rng.normal(0.0, 0.3, 3), 0.0
     n_compiled = 0
@@ -158,11 +166,11 @@ def _samples(n, seed):
 @pytest.mark.parametrize(
     "cfg",
     [
-        FrontEndConfig(),
-        FrontEndConfig(feedback="none"),
-        FrontEndConfig(feedback="measured", goal_speed_max=0.05),
-        FrontEndConfig(estimator="lowpass", prediction="eq22"),
-        FrontEndConfig(estimator="kalman_cv", goal_accel_max=None),
+        _cfg(),
+        _cfg(feedback="none"),
+        _cfg(feedback="measured", goal_speed_max=0.05),
+        _cfg(estimator="lowpass", prediction="eq22"),
+        _cfg(estimator="kalman_cv", goal_accel_max=None),
     ],
     ids=["default", "feedback-none", "measured-slow", "lowpass-eq22", "cv-ungoverned"],
 )
@@ -183,6 +191,9 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
         assert fe.tick(t, dt, T, tau) == ref.tick(t, dt, T, tau), t
         _close(fe.goal, ref.goal)
         _close(fe.goal_velocity, ref.goal_velocity)
+        for name in ("feed_velocity", "_gacc"):  # (the goal acceleration feedback, where the front-end has it)
+            if hasattr(ref, name):
+                _close(getattr(fe, name), getattr(ref, name))
         _close(fe.position, ref.position)
         _close(fe.velocity, ref.velocity)
         assert not np.any(np.isnan(fe.goal_velocity))
@@ -200,7 +211,7 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
 def test_fast_paths_refuse_bad_arguments_or_hand_over_instead_of_crashing():
     from wbc_dmp.dmp import _goal
 
-    fe = TrackerFrontEnd(3, FrontEndConfig())
+    fe = TrackerFrontEnd(3, _cfg())
     with pytest.raises(ValueError, match="consts"):
         _goal.tracked_sample(fe, (1.0, 2.0), 0.0, np.zeros(3))
     with pytest.raises(ValueError, match="consts"):

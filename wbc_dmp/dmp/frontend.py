@@ -350,6 +350,10 @@ class TrackerFrontEnd:
         c, ws = self.config, self.workspace
         if c.goal_accel_max is None:
             return None
+        if getattr(c, "goal_accel_feedback", False):
+            # (a front-end that also feeds the goal's acceleration to (21), as on main after issue 13,
+            # writes state governed_tick does not: the Python path, until the C path learns it)
+            return None
         centre, inner2 = (0.0, 0.0, 0.0), -1.0  # no workspace
         if ws is not None:
             ball = getattr(ws, "inner_ball", None)
