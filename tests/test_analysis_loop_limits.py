@@ -93,7 +93,9 @@ def test_stress_run_leaves_the_linear_model_while_limited(stress):
     k = lim.k_eff[lim.active]
     assert np.nanmin(k) < lo  # ... and not while a limit is active
     assert lim.k_eff_active_min < 0.1 and lim.bandwidth_effective < lim.bandwidth_nominal
-    assert lim.err_sim_active > 0.05 and lim.err_model_active > 0.05
+    # the robot leaves the path while limited; the linear loop, fed the same reference (and the tick's mean
+    # acceleration as feedforward, wbc_dmp.sim.runner), stays far nearer it: measured 239 mm against 24 mm
+    assert lim.err_sim_active > 0.05 and lim.err_model_active < 0.5 * lim.err_sim_active
     k_rel = int(np.searchsorted(log.t, lim.t_release - 1e-9))
     assert lim.err_restart_diff_max < 0.1 * lim.err_sim[k_rel]  # recovery: linear again
     assert lim.err_plateau == pytest.approx(lim.plateau_predicted, rel=0.2)

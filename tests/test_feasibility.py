@@ -158,8 +158,9 @@ def test_infeasible_cut_is_flagged_at_the_change(stress_runs):
 @pytest.mark.slow
 def test_feasible_policy_keeps_the_tool_on_the_dmp_path(robot, stress_runs):
     strict, feas = stress_runs["strict"], stress_runs["feasible"]
-    # 125 Hz: measured 8.3 mm (strict: 244 mm, cutting corners at the torque and speed limits)
-    assert np.nanmax(feas.tracking_error()) < 0.015
+    # 125 Hz: measured 0.46 mm (8.3 mm with feedforward="sampled"; strict: 239 mm, cutting corners at the
+    # torque and speed limits)
+    assert np.nanmax(feas.tracking_error()) < 0.01
     assert np.nanmax(feas.tracking_error()) < 0.1 * np.nanmax(strict.tracking_error())
     assert abs(feas.robot_final_time() - feas.earliest_feasible_time) < 0.1
     # the DMP finishes at the adopted deadline (within its own lag of one or two ticks)
@@ -187,6 +188,57 @@ def test_feasible_policy_at_500_hz_arrives_when_predicted(robot):
 
 
 @pytest.mark.slow
+def test_feasible_policy_at_60_hz_stays_on_the_path_and_arrives_when_predicted(robot):
+    """The issue's acceptance point at the paper's rate: within 10 mm of the DMP's path, at the goal within
+    0.1 s of the predicted earliest arrival (measured: 2.3 mm, 16.667 s against 16.652 s)."""
+    log = run_experiment("stress", 60.0, deadline_policy="feasible")
+    assert log.feedforward == "tick"
+    assert np.nanmax(log.tracking_error()) < 0.01
+    assert abs(log.robot_final_time() - log.earliest_feasible_time) < 0.1
+    assert summary_row("stress", log, robot)["limit_violations"] == 0
+
+
+@pytest.mark.slow
+def test_the_60_hz_miss_was_the_sampled_feedforward_not_the_arm(robot):
+    """The diagnosis, kept as a test: with the DMP's instantaneous acceleration held for the tick
+    (feedforward="sampled", the loop before) the 60 Hz run leaves the path by > 20 mm with no torque or
+    speed limit active, and the linear loop model (exact inverse dynamics) on the logged reference gives
+    the same error: the loop, not the arm; fed the reference's mean acceleration over each tick, the same
+    linear loop stays within a tenth of it."""
+    from wbc_dmp.analysis.loop import PIDGains
+    from wbc_dmp.analysis.loop_limits import compare_under_limits, simulate_linear_loop
+    from wbc_dmp.sim.experiments import controller_config
+
+    log = run_experiment("stress", 60.0, deadline_policy="feasible", feedforward="sampled")
+    np.testing.assert_array_equal(log.ff_xdd, log.ref_xdd)
+    pid = controller_config(60.0).pid
+    cmp = compare_under_limits(log, robot, pid)
+    assert cmp.n_active == 0 and not cmp.clamped.any()
+    worst = float(np.nanmax(log.tracking_error()))
+    assert worst > 0.02
+    assert float(np.max(cmp.err_model)) == pytest.approx(worst, rel=0.02)
+    dt = 1.0 / 60.0
+    mean = np.vstack([np.diff(log.ref_xd, axis=0) / dt, log.ref_xdd[-1:]])
+    x, _ = simulate_linear_loop(
+        PIDGains(pid.kp[0], pid.kd[0], pid.ki[0]), dt, log.ref_x, log.ref_xd, mean, log.tool[0], np.zeros(3)
+    )
+    assert float(np.max(np.linalg.norm(log.ref_x - x, axis=1))) < 0.1 * worst
+
+
+def test_tick_feedforward_is_the_reference_velocity_difference(robot):
+    """feedforward="tick": what the controller was handed is (xd_r(t + dt) - xd_r(t)) / dt, and the DMP's
+    own acceleration is still what ref_xdd logs; an unknown feedforward is refused."""
+    from wbc_dmp.sim.experiments import make_loop
+
+    dt = 1.0 / 125.0
+    log = make_loop(125.0, robot=robot, deadline_policy=None).run(lambda t: 2.0, 1.0)
+    np.testing.assert_allclose(log.ff_xdd[:-1], np.diff(log.ref_xd, axis=0) / dt, rtol=1e-9, atol=1e-9)
+    assert not np.allclose(log.ff_xdd, log.ref_xdd)
+    with pytest.raises(ValueError, match="feedforward must be one of"):
+        make_loop(125.0, robot=robot, deadline_policy=None, feedforward="exact")
+
+
+@pytest.mark.slow
 def test_feasibility_study_writes_its_table(tmp_path):
     import csv
 
@@ -198,6 +250,12 @@ def test_feasibility_study_writes_its_table(tmp_path):
     assert list(rows[0]) == study.HEADER
     assert {r["policy"] for r in rows} == {"strict", "feasible"}
     assert (tmp_path / "feasibility" / "feasibility.png").exists()
+    # the stress run by rate (quick: 60 Hz only), the acceptance point as a claim that holds
+    rates = list(csv.DictReader((tmp_path / "feasibility" / "feasibility_rates.csv").open()))
+    assert list(rates[0]) == study.RATE_HEADER
+    assert {(r["policy"], r["feedforward"]) for r in rates} == set(study.RATE_RUNS)
+    at60 = [c for c in res.claims if "60 Hz" in c["claim"]]
+    assert at60 and all(c["holds"] for c in at60)
     assert all(p.is_relative_to(tmp_path / "feasibility") for p in res.files)
     assert all(c["holds"] for c in res.claims), res.claims
 

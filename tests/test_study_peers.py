@@ -92,17 +92,21 @@ def test_path_distance_and_rotodilated_demo():
     assert np.allclose(np.linalg.norm(p[1] - p[0]), 2 * np.linalg.norm(Y[1] - Y[0]))
 
 
-def test_closed_loop_matches_the_runner_for_wbc_dmp():
+@pytest.mark.parametrize("feedforward", ["tick", "sampled"])
+def test_closed_loop_matches_the_runner_for_wbc_dmp(feedforward):
     """The study's loop for a peer's reference is runner.py's loop: for wbc-dmp both give one run
-    (the study feeds every method the paper's goal pipeline: the runner's printed pairing)."""
+    (the study feeds every method the paper's goal pipeline: the runner's printed pairing), with either
+    feedforward."""
     from wbc_dmp.dmp.frontend import FrontEndConfig
     from wbc_dmp.sim.experiments import experiments, make_loop
 
     t_end = 0.6
     task = peers.e3_task(t_end=t_end)
     t, Y, dmps = peers.demos_and_dmps()["e3"]
-    ours = peers.closed_loop(task, make_methods(t, Y, dmps, only=("wbc-dmp-polynomial",)))["wbc-dmp-polynomial"]
-    log = make_loop(peers.CL_RATE, seed=0, frontend=FrontEndConfig.paper()).run(experiments()["E-3"].deadline, t_end)
+    methods = make_methods(t, Y, dmps, only=("wbc-dmp-polynomial",))
+    ours = peers.closed_loop(task, methods, feedforward=feedforward)["wbc-dmp-polynomial"]
+    loop = make_loop(peers.CL_RATE, seed=0, frontend=FrontEndConfig.paper(), feedforward=feedforward)
+    log = loop.run(experiments()["E-3"].deadline, t_end)
     assert ours["tool"].shape == log.tool.shape
     assert np.allclose(ours["tool"], log.tool, atol=1e-9)
     assert np.allclose(ours["ref"], log.ref_x, atol=1e-9)

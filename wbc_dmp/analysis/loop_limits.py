@@ -228,7 +228,8 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     Parameters
     ----------
     log : RunLog
-        A closed-loop run (fields t, q, v, tau, tool, ref_x, ref_xd, ref_xdd); uniform ticks.
+        A closed-loop run (fields t, q, v, tau, tool, ref_x, ref_xd, and ff_xdd, the feedforward the
+        controller was handed, or ref_xdd without it); uniform ticks.
     robot : Robot
         Its ``limits`` (the controller's margined limits) define "active".
     pid_config : PidConfig
@@ -247,7 +248,9 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     dt = float(np.median(np.diff(t)))
     gains = PIDGains(pid_config.kp[0], pid_config.kd[0], pid_config.ki[0])
     xd = task_velocity(robot, log.q, log.v)
-    a_star, integral = rebuild_command(pid_config, dt, log.ref_x, log.ref_xd, log.ref_xdd, log.tool, xd)
+    # the acceleration the controller was handed (the tick's mean, wbc_dmp.sim.runner), or the DMP's
+    ff = log.ff_xdd if getattr(log, "ff_xdd", None) is not None else log.ref_xdd
+    a_star, integral = rebuild_command(pid_config, dt, log.ref_x, log.ref_xd, ff, log.tool, xd)
     a_ach = np.full_like(a_star, np.nan)
     a_ach[:-1] = np.diff(xd, axis=0) / dt
     n2 = np.einsum("ij,ij->i", a_star, a_star)
@@ -260,7 +263,7 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
     I_lim = np.asarray(pid_config.integral_limit, dtype=float)
     clamped = np.any(np.abs(integral) >= I_lim * (1 - 1e-12), axis=1)
     lin = analyse_loop(gains, dt=dt, delay_steps=0)
-    x_m, _ = simulate_linear_loop(gains, dt, log.ref_x, log.ref_xd, log.ref_xdd, log.tool[0], xd[0])
+    x_m, _ = simulate_linear_loop(gains, dt, log.ref_x, log.ref_xd, ff, log.tool[0], xd[0])
     err_sim = np.linalg.norm(log.ref_x - log.tool, axis=1)
     err_model = np.linalg.norm(log.ref_x - x_m, axis=1)
     nan = float("nan")
@@ -305,7 +308,7 @@ def compare_under_limits(log, robot, pid_config, tol_tau: float = 0.999, tol_v: 
         t_rel = float(t[r])
         plateau = float(gains.Ki * np.linalg.norm(integral[r]) / gains.Kp)
         x_r, _ = simulate_linear_loop(
-            gains, dt, log.ref_x[r:], log.ref_xd[r:], log.ref_xdd[r:], log.tool[r], xd[r], integral[r - 1]
+            gains, dt, log.ref_x[r:], log.ref_xd[r:], ff[r:], log.tool[r], xd[r], integral[r - 1]
         )
         e_r = np.linalg.norm(log.ref_x[r:] - x_r, axis=1)
         diff = float(np.max(np.abs(err_sim[r:] - e_r)))

@@ -127,6 +127,7 @@ def make_loop(
     frontend: FrontEndConfig | None = None,
     deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
     supervisor_config=None,
+    feedforward: str = "tick",
 ) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
@@ -138,7 +139,9 @@ def make_loop(
     ``accelerated`` is passed to :class:`~wbc_dmp.control.TsidController` (None: its default);
     ``demo``: a demonstration CSV to learn the DMP from instead of the shipped one (None);
     ``frontend`` configures the tracker front-end (default :class:`FrontEndConfig`;
-    ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22))."""
+    ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22));
+    ``feedforward``: the acceleration handed to the controller, ``"tick"`` (the reference's mean over the
+    tick) or ``"sampled"`` (the DMP's at the tick; the loop before), see :mod:`wbc_dmp.sim.runner`."""
     robot = robot or load_ur5()
     dmp = experiment_dmp() if demo is None else experiment_dmp(str(demo))
     if target is None:
@@ -152,7 +155,16 @@ def make_loop(
         from .feasibility import DeadlineSupervisor, SupervisorConfig
 
         sup = DeadlineSupervisor(robot, replace(supervisor_config or SupervisorConfig(), policy=deadline_policy))
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig(), supervisor=sup)
+    return ClosedLoop(
+        robot,
+        dmp,
+        ctrl,
+        sensor,
+        Plant(robot, plant_cfg),
+        frontend or FrontEndConfig(),
+        supervisor=sup,
+        feedforward=feedforward,
+    )
 
 
 def run_experiment(
@@ -166,9 +178,10 @@ def run_experiment(
     deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
     deadline=None,
     supervisor_config=None,
+    feedforward: str = "tick",
 ) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy`` and
-    ``supervisor_config`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
+    ``supervisor_config`` and ``feedforward`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
     experiment's (e.g. :func:`parse_deadline_profile`)."""
     exps = experiments()
     if name not in exps:
@@ -182,6 +195,7 @@ def run_experiment(
         frontend=frontend,
         deadline_policy=deadline_policy,
         supervisor_config=supervisor_config,
+        feedforward=feedforward,
     )
     return loop.run(e.deadline if deadline is None else deadline, e.t_end, on_tick=on_tick)
 

@@ -4,6 +4,28 @@ Three clocks: the plant integrates at its own rate (default 1 kHz), the controll
 control rate (60 Hz as in the paper, 125 / 500 Hz as UR's CB3 / e-Series), and the target sensor
 samples at 60 Hz. Only this module composes the boxes of DESIGN.md; each knows nothing of the
 others.
+
+The feedforward the controller is handed (:data:`FEEDFORWARDS`)
+---------------------------------------------------------------
+The controller holds its command over the tick (zero-order hold) and the arm, after inverse
+dynamics, is a double integrator per Cartesian axis (:mod:`wbc_dmp.analysis.loop`). The acceleration
+that carries the reference's velocity from ``ẋ_r(t_k)`` to ``ẋ_r(t_k+1)`` under that hold is the
+reference's mean acceleration over the tick::
+
+    a_ff,k = (ẋ_r(t_k + dt) − ẋ_r(t_k)) / dt = (1/dt) ∫ ẍ_r dt   over [t_k, t_k + dt]
+
+(``"tick"``, the default). The DMP's instantaneous ``ẍ_r(t_k)`` held for the tick (``"sampled"``, the
+loop as it was) equals it only while ẍ_r barely changes within a tick; with the loop linear and
+exact, the difference ``d_k = ẍ_r(t_k) − a_ff,k`` enters the error dynamics like a disturbance
+acceleration and leaves a quasi-static error ``≈ d / Kp``. After a deadline cut the DMP's spring has
+the real-time bandwidth ``√K / τ`` (107 rad/s in the stress run, τ = 0.264 s; a 60 Hz tick is 1.8
+of its time constants), and the governed goal moves in per-tick steps that its spring answers within
+the tick: ``|d|`` reached 2.7 m/s² at 60 Hz (0.6 at 500 Hz) and the tool was 25 mm off the DMP's path
+(8.3 mm at 125 Hz) with no torque or speed limit active (the linear loop on the logged reference
+gives the same 25.2 mm). ``a_ff`` needs the next reference, so the tick steps the DMP before the
+controller (the same goal and deadline as before: the DMP's step never depended on the torque);
+``ẍ_r(t_k)`` is still logged as ``ref_xdd`` (the DMP's own acceleration), ``a_ff`` as ``ff_xdd``.
+The orientation reference's ``ω̇`` is formed the same way from ``ω``.
 """
 
 from __future__ import annotations
@@ -20,6 +42,10 @@ from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
 from ..robot import Plant, Robot
 
+#: the feedforward acceleration handed to the controller (module docstring): the reference's mean
+#: acceleration over the tick, or its instantaneous acceleration at the tick (the loop before)
+FEEDFORWARDS = ("tick", "sampled")
+
 
 @dataclass
 class RunLog:
@@ -31,7 +57,9 @@ class RunLog:
     q, v : (n, 6)          joint state at the tick (rad, rad/s)
     tau : (n, 6)           torque commanded (N·m)
     tool : (n, 3)          tool0 position at the tick (m)
-    ref_x, ref_xd, ref_xdd : (n, 3)   DMP reference
+    ref_x, ref_xd, ref_xdd : (n, 3)   DMP reference (m, m/s, m/s²) at the tick's time
+    ff_xdd : (n, 3)        feedforward acceleration handed to the controller (m/s²): the reference's
+                           mean acceleration over the tick (``feedforward="tick"``) or ``ref_xdd``
     target : (n, 3)        true target position
     goal_meas : (n, 3)     target position estimated from the sensor (before eq. 22)
     goal_used : (n, 3)     goal used by the DMP (eq. 22, projected, governed)
@@ -98,6 +126,10 @@ class RunLog:
     earliest_feasible_time: float = math.nan
     flag_time: float = math.nan
     """First tick time at which a requested deadline was found infeasible (s; nan: never or not checked)."""
+    ff_xdd: np.ndarray | None = None
+    """(n, 3) m/s²: the feedforward acceleration the controller was handed (module docstring)."""
+    feedforward: str = ""
+    """The run's feedforward, one of :data:`FEEDFORWARDS`."""
 
     @classmethod
     def empty(cls, n: int) -> RunLog:
@@ -121,6 +153,7 @@ class RunLog:
             a(),
             a(3),
             a(),
+            ff_xdd=a(3),
         )
 
     #: per-run arrays (not one row per tick), left alone by :meth:`truncate`
@@ -185,6 +218,9 @@ class ClosedLoop:
     supervisor : DeadlineSupervisor, optional
         Decides at each deadline change which deadline the DMP is handed
         (:mod:`wbc_dmp.sim.feasibility`); None: the requested one, unchecked.
+    feedforward : {"tick", "sampled"}
+        The acceleration handed to the controller with the reference (module docstring): the
+        reference's mean acceleration over the tick (default), or the DMP's at the tick.
     """
 
     def __init__(
@@ -197,9 +233,13 @@ class ClosedLoop:
         frontend: FrontEndConfig | TrackerFrontEnd | None = None,
         use_goal_velocity: bool = True,
         supervisor=None,
+        feedforward: str = "tick",
     ):
         if dmp.n_dims != 3:
             raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
+        if feedforward not in FEEDFORWARDS:
+            raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
+        self.feedforward = feedforward
         from ..robot.workspace import reach_shell
 
         self.robot = robot
@@ -287,7 +327,13 @@ class ClosedLoop:
             sup.reset(q0)
             log.deadline_requested = np.full(n, np.nan)
         ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
-        ref_block = ref.block.reshape(9)  # type: ignore[union-attr]  # rows x, xd, xdd: the controller reads them in one piece
+        nxt = ex.reference()  # the next tick's, stepped before the controller runs (module docstring)
+        # rows x, xd, a_ff: the controller reads them in one piece
+        cmd = ref.block.reshape(9).copy()  # type: ignore[union-attr]
+        tick_ff = self.feedforward == "tick"
+        inv_dt = 1.0 / dt
+        ori_cmd = None if ori_block is None else ori_block.copy()
+        log.feedforward = self.feedforward
         tau = np.zeros(6)
         gvel = fe.goal_velocity if fe.config.feedback != "none" else None
         if profile:
@@ -327,22 +373,31 @@ class ClosedLoop:
             if ori_block is not None:
                 ref_q[k] = ori_block[:4]
                 ref_w[k] = ori_block[4:7]
+                ori_cmd[:] = ori_block  # type: ignore[index]  # this tick's, before the step moves it on
             c0 = perf()
             # --- goal from the new samples: estimate, (22), workspace, governor
             for j in range(n_smp):
                 fe.sample(*samples[j])
             fresh = fe.tick(t, dt, T_hat, ex.tau)
             ca = perf()
-            # --- PID + QP -> torque, tracking the reference for this tick's time
-            if ori_block is not None:
-                ctrl.set_orientation_target(ori_block)
-            ctrl.compute_stacked(q, v, ref_block, dt, out=tau)
-            cb = perf()
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
-                ex.step(dt, T_hat, fe.goal, gvel, out=ref)
+                ex.step(dt, T_hat, fe.goal, gvel, out=nxt)
             else:
-                ex.step(dt, T_hat, out=ref)
+                ex.step(dt, T_hat, out=nxt)
+            cb = perf()
+            # --- PID + QP -> torque, tracking the reference for this tick's time
+            cmd[0:3] = ref.x
+            cmd[3:6] = ref.xd
+            if tick_ff:
+                tick_mean_acceleration(ref.xd, nxt.xd, inv_dt, cmd[6:9])
+            else:
+                cmd[6:9] = ref.xdd
+            if ori_cmd is not None:
+                if tick_ff:
+                    tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
+                ctrl.set_orientation_target(ori_cmd)
+            ctrl.compute_stacked(q, v, cmd, dt, out=tau)
             c1 = perf()
             log.tick_us[k] = (c1 - c0) * 1e6
             if sup is not None:
@@ -350,11 +405,12 @@ class ClosedLoop:
             if profile:
                 row = log.stage_us[k]  # type: ignore[index]  # allocated when profile
                 row[0] = (ca - c0) * 1e6
-                row[1] = (c1 - cb) * 1e6
+                row[1] = (cb - ca) * 1e6
                 if ctrl.profile:
                     row[2:] = ctrl.stage_ns * 1e-3
                 else:
-                    row[2] = (cb - ca) * 1e6
+                    row[2] = (c1 - cb) * 1e6
+            log.ff_xdd[k] = cmd[6:9]  # type: ignore[index]  # allocated by RunLog.empty
             log.t[k] = t
             log.q[k] = q
             log.v[k] = v
@@ -373,6 +429,7 @@ class ClosedLoop:
             if on_tick is not None:
                 on_tick(k, log)
             plant.step_to(t + dt, tau)
+            ref, nxt = nxt, ref
         if batch_target:
             log.target[:] = sensor.target.positions(log.t)
         log.wall_s = time.perf_counter() - wall0
@@ -408,6 +465,17 @@ class ClosedLoop:
         # the tool's angular velocity is the orientation task's twist (zeros when the task is off)
         log.tool_w = tool_w if ctrl._use_ori else np.zeros((n, 3))
         return log
+
+
+def tick_mean_acceleration(xd_now: np.ndarray, xd_next: np.ndarray, inv_dt: float, out: np.ndarray) -> np.ndarray:
+    """The reference's mean acceleration over the tick, ``(ẋ_r(t + dt) − ẋ_r(t)) / dt``, into ``out``.
+
+    ``xd_now``, ``xd_next``: (3,) velocities (m/s or rad/s) at the tick and at the next one; ``inv_dt``
+    = 1 / dt (1/s). The acceleration a zero-order hold must apply for the tick to carry the velocity
+    from one to the other exactly (module docstring)."""
+    np.subtract(xd_next, xd_now, out=out)
+    out *= inv_dt
+    return out
 
 
 def physics_step(control_dt: float, nominal: float = 0.001) -> float:

@@ -5,6 +5,10 @@ below to above the earliest feasible one (:mod:`wbc_dmp.sim.feasibility`); each 
 ``"strict"`` and the ``"feasible"`` policy, at 125 Hz, with TOPP-RA computed at each check. The earliest
 feasible deadline of the sweep's grid is found first by one probe run that requests "now".
 Times in the CSV are seconds since the start, like the deadlines.
+
+Beside the sweep, the stress run itself (40 -> 3 s at 15 s) at every control rate (:data:`RATES`), under
+both policies, and under the feasible policy with the feedforward the loop had before
+(``feedforward="sampled"``, :mod:`wbc_dmp.sim.runner`): ``feasibility_rates.csv`` (:data:`RATE_HEADER`).
 """
 
 from __future__ import annotations
@@ -35,9 +39,29 @@ RATE_HZ = 125.0
 FACTORS = (0.1, 0.5, 0.8, 1.0, 1.25, 2.0, 5.0)
 FACTORS_QUICK = (0.1, 1.0, 2.0)
 CASES = {"E-3": (25.0, 15.0), "stress": (40.0, 15.0)}  # case -> (deadline before, change time)
+#: control rates of the stress-run table (the quick study: the paper's 60 Hz only)
+RATES = (60.0, 125.0, 500.0)
+RATES_QUICK = (60.0,)
+#: (policy, feedforward) of each row of the stress-run table
+RATE_RUNS = (("strict", "tick"), ("feasible", "tick"), ("feasible", "sampled"))
+RATE_HEADER = [
+    "rate_hz",
+    "policy",
+    "feedforward",
+    "earliest_uniform",
+    "predicted_arrival",
+    "final_time",
+    "robot_final_time",
+    "arrival_minus_earliest",
+    "max_tracking_error_m",
+    "limit_violations",
+]
+#: the issue's acceptance point for the feasible policy on the stress run
+MAX_ERROR_M = 0.010
+MAX_LATE_S = 0.1
 
 
-def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ):
+def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ, feedforward: str = "tick"):
     from ..robot import load_ur5
     from ..sim.experiments import run_experiment
     from ..sim.feasibility import SupervisorConfig
@@ -50,6 +74,7 @@ def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ):
         deadline_policy=policy,
         deadline=step(before, requested, t_c),
         supervisor_config=SupervisorConfig(topp=True),
+        feedforward=feedforward,
     )
     robot = load_ur5()
     rec = log.plant_record
@@ -74,8 +99,31 @@ def _run(case: str, policy: str, requested: float, rate_hz: float = RATE_HZ):
         topp_ms=c.topp_ms if c else nan,
         max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(robot.hard_limits.tau_max))),
         max_velocity_ratio=float(np.max(np.abs(log.v) / np.asarray(robot.hard_limits.v_max))),
+        predicted_arrival=c.predicted_arrival if c else nan,
     )
     return row
+
+
+def rate_rows(quick: bool = False, progress: bool = False) -> list[dict]:
+    """Rows of ``feasibility_rates.csv``: the stress run at each rate of :data:`RATES` (quick:
+    :data:`RATES_QUICK`), each (policy, feedforward) of :data:`RATE_RUNS`."""
+    from ..sim.experiments import experiments
+
+    rates = RATES_QUICK if quick else RATES
+    requested = experiments()["stress"].deadline(CASES["stress"][1])
+    bar = Progress(len(rates) * len(RATE_RUNS), "feasibility rates", progress)
+    rows = []
+    for rate in rates:
+        for policy, ff in RATE_RUNS:
+            r = _run("stress", policy, requested, rate, ff)
+            r.update(
+                rate_hz=rate,
+                feedforward=ff,
+                arrival_minus_earliest=r["robot_final_time"] - r["earliest_uniform"],
+            )
+            rows.append(r)
+            bar.update()
+    return rows
 
 
 def sweep(quick: bool = False, progress: bool = False, cases=None) -> list[dict]:
@@ -109,6 +157,11 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
     d = study_dir(out, "feasibility")
     rows = sweep(quick, progress, cases)
     files = [write_csv(d / "feasibility.csv", HEADER, [[r[k] for k in HEADER] for r in rows])]
+    by_rate = rate_rows(quick, progress) if cases is None or "stress" in cases else []
+    if by_rate:
+        files.append(
+            write_csv(d / "feasibility_rates.csv", RATE_HEADER, [[r[k] for k in RATE_HEADER] for r in by_rate])
+        )
 
     shown = [c for c in CASES if any(r["case"] == c for r in rows)]
     fig, axes = plt.subplots(1, len(shown), figsize=(5.2 * len(shown), 4.0), squeeze=False)
@@ -180,6 +233,21 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
         if r["requested_deadline"] < r["earliest_uniform"] - 1e-6
     )
     feas = [r for r in rows if r["policy"] == "feasible" and r["flagged"]]
+    ok_rows = [r for r in by_rate if r["policy"] == "feasible" and r["feedforward"] == "tick"]
+    rate_claims = [
+        dict(
+            claim=f"feasible policy, stress run at {r['rate_hz']:g} Hz: tool within {1000 * MAX_ERROR_M:g} mm of "
+            f"the DMP's path, at the goal within {MAX_LATE_S:g} s of earliest_uniform",
+            paper="-",
+            measured=f"{1000 * r['max_tracking_error_m']:.1f} mm, {r['arrival_minus_earliest']:+.3f} s",
+            holds=bool(
+                r["max_tracking_error_m"] <= MAX_ERROR_M
+                and abs(r["arrival_minus_earliest"]) <= MAX_LATE_S
+                and r["limit_violations"] == 0
+            ),
+        )
+        for r in ok_rows
+    ]
     claims = [
         dict(
             claim="earliest_topp <= earliest_uniform at every check",
@@ -199,6 +267,7 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
             measured=f"{sum(r['limit_violations'] for r in rows)} violations",
             holds=sum(r["limit_violations"] for r in rows) == 0,
         ),
+        *rate_claims,
     ]
     md = [
         "## feasibility: can the arm make the new deadline?",
@@ -219,14 +288,42 @@ def run(out: Path, quick: bool = False, progress: bool = True, cases=None) -> St
         "",
         "![feasibility](feasibility/feasibility.png)",
         "",
+        *_rate_section(by_rate),
     ]
     if feas:
         worst = max(r["max_tracking_error_m"] for r in feas)
         md.insert(
-            -3,
+            md.index("![feasibility](feasibility/feasibility.png)") - 1,
             f"With the feasible policy, over the infeasible requests: max tracking error "
             f"{1000 * worst:.1f} mm, tool arrival − earliest_uniform "
             f"{min(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} .. "
             f"{max(r['robot_final_time'] - r['earliest_uniform'] for r in feas):+.2f} s.\n",
         )
     return StudyResult("feasibility", "\n".join(md), files, list(claims))  # type: ignore[arg-type]
+
+
+def _rate_section(rows: list[dict]) -> list[str]:
+    """The REPORT.md lines of the stress-run table by control rate (none without rows)."""
+    if not rows:
+        return []
+    lines = [
+        "The stress run itself (40 -> 3 s at 15 s, seed 0) at each control rate "
+        "(`feasibility/feasibility_rates.csv`). `feedforward`: the acceleration handed to the controller with the "
+        "reference, `tick` (the default: the reference's mean acceleration over the coming tick, "
+        "(xd_r(t + dt) - xd_r(t)) / dt, the one a zero-order hold must apply) or `sampled` (the DMP's acceleration "
+        "at the tick, held for it: the loop before). After the cut the DMP's spring runs at sqrt(K)/tau = 107 rad/s "
+        "and answers the governed goal's per-tick steps within a tick, so the sampled acceleration is not the "
+        "tick's: at 60 Hz it left the tool 25 mm off the path with no limit active (the linear loop with exact "
+        "inverse dynamics on the same reference gives the same error; `wbc_dmp/sim/runner.py`).",
+        "",
+        "| rate | policy | feedforward | earliest_uniform | tool final | tool final - earliest | max tracking error | "
+        "violations |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['rate_hz']:g} Hz | {r['policy']} | {r['feedforward']} | {_fmt(r['earliest_uniform'])} s | "
+            f"{_fmt(r['robot_final_time'], 3)} s | {r['arrival_minus_earliest']:+.3f} s | "
+            f"{1000 * r['max_tracking_error_m']:.1f} mm | {r['limit_violations']} |"
+        )
+    return [*lines, ""]

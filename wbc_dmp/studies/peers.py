@@ -470,12 +470,14 @@ def _variant_name(opt: dict) -> str:
 
 
 # ------------------------------------------------------------------------------ closed loop
-def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
+def closed_loop(task: Task, methods: dict, t_end: float | None = None, feedforward: str = "tick") -> dict:
     """Each method's reference on the UR5 through the TSID controller (the loop of runner.py).
 
     The reference the controller tracks at tick k is the one the method produced at tick k - 1
     (at k = 0: the method's ``initial()`` when it has one, else the tool position at rest), as in
-    :class:`~wbc_dmp.sim.runner.ClosedLoop`.
+    :class:`~wbc_dmp.sim.runner.ClosedLoop`; its feedforward acceleration is the one of the runner's
+    ``feedforward`` (``"tick"``: ``(xd_r(t + dt) - xd_r(t)) / dt``, the method stepped before the
+    controller; ``"sampled"``: the method's own acceleration at the tick).
 
     Returns
     -------
@@ -485,8 +487,10 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
     from ..control import TickStatus, TsidController
     from ..robot import Plant, load_ur5
     from ..sim.experiments import controller_config
-    from ..sim.runner import physics_step
+    from ..sim.runner import FEEDFORWARDS, physics_step, tick_mean_acceleration
 
+    if feedforward not in FEEDFORWARDS:
+        raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
     robot = load_ur5()
     cfg = controller_config(CL_RATE)
     dt = cfg.dt
@@ -512,6 +516,7 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
         if hasattr(m, "initial"):  # the first tick tracks the method's own reference at t = 0
             ref[:3], ref[3:6], ref[6:] = m.initial()
         tau = np.zeros(6)
+        nxt, cmd = ref.copy(), np.zeros(9)
         tool, refx = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         taus, vs = np.zeros((n, 6)), np.zeros((n, 6))
         fails, note = 0, ""
@@ -519,15 +524,24 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None) -> dict:
             t = k * dt
             q, v = plant.q, plant.v
             refx[k] = ref[:3]
-            ctrl.compute_stacked(q, v, ref, dt, out=tau)
-            fails += int(ctrl.status) != int(TickStatus.SOLVED)
+            # the method's reference for the next tick, from what is known now (before the controller:
+            # the tick's feedforward needs it; the method never depended on the torque)
             gv = None if task.goal_vel is None else task.goal_vel[k]
             try:
                 x, xd, xdd = m.step(dt, float(task.deadline(t)), task.goal[k], gv)
-                ref[:3], ref[3:6], ref[6:] = x, xd, xdd
+                nxt[:3], nxt[3:6], nxt[6:] = x, xd, xdd
             except Exception as exc:
                 note = note or f"{type(exc).__name__} at t = {t:.2f} s: {exc} (reference held)"
-                ref[3:] = 0.0
+                nxt[:3] = ref[:3]
+                nxt[3:] = 0.0
+            cmd[:6] = ref[:6]
+            if feedforward == "tick":
+                tick_mean_acceleration(ref[3:6], nxt[3:6], 1.0 / dt, cmd[6:])
+            else:
+                cmd[6:] = ref[6:]
+            ctrl.compute_stacked(q, v, cmd, dt, out=tau)
+            fails += int(ctrl.status) != int(TickStatus.SOLVED)
+            ref, nxt = nxt, ref
             tool[k] = ctrl.data.oMf[ctrl.fid].translation
             taus[k], vs[k] = tau, v
             plant.step_to(t + dt, tau)
