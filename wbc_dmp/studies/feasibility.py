@@ -316,14 +316,15 @@ def _rate_section(rows: list[dict]) -> list[str]:
         "tick's: at 60 Hz it left the tool 25 mm off the path with no limit active (the linear loop with exact "
         "inverse dynamics on the same reference gives the same error; `wbc_dmp/sim/runner.py`).",
         "",
-        "| rate | policy | feedforward | earliest_uniform | tool final | tool final - earliest | max tracking error | "
-        "violations |",
-        "|---|---|---|---|---|---|---|---|",
+        "| rate | policy | feedforward | earliest_uniform | DMP final | tool final | tool final - earliest | "
+        "max tracking error | torque / speed ratio | violations |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['rate_hz']:g} Hz | {r['policy']} | {r['feedforward']} | {_fmt(r['earliest_uniform'])} s | "
-            f"{_fmt(r['robot_final_time'], 3)} s | {r['arrival_minus_earliest']:+.3f} s | "
-            f"{1000 * r['max_tracking_error_m']:.1f} mm | {r['limit_violations']} |"
+            f"| {r['rate_hz']:g} Hz | {r['policy']} | {r['feedforward']} | {_fmt(r['earliest_uniform'], 3)} s | "
+            f"{_fmt(r['final_time'], 3)} s | {_fmt(r['robot_final_time'], 3)} s | {r['arrival_minus_earliest']:+.3f} s | "
+            f"{1000 * r['max_tracking_error_m']:.1f} mm | {r['max_torque_ratio']:.2f} / {r['max_velocity_ratio']:.2f} | "
+            f"{r['limit_violations']} |"
         )
     return [*lines, ""]
