@@ -18,7 +18,9 @@ Discrete time (control period ``Ts``): the plant is sampled with a zero-order ho
 samples at step k is applied at k + ``delay`` (one period of computation by default, ``z^-1``),
 the integral is a backward-rectangle sum.  The loop broken at the acceleration input is
 ``L_d = z^-d (C_x(z) P_x(z) + Kd P_v(z))`` with ``C_x = Kp + Ki Ts z/(z - 1)``.  For a reference
-that is itself a ZOH double integrator driven by ``xddot_r`` (what a DMP sampled at Ts gives),
+that is itself a ZOH double integrator driven by ``xddot_r`` (what the closed loop hands the
+controller: the reference's mean acceleration over each tick, ``wbc_dmp.sim.runner``; the DMP's
+instantaneous acceleration at the tick is not that when its spring is faster than the tick),
 the sampled ``xdot_r`` equals the Tustin derivative of ``x_r`` and::
 
     T_fb,d   = L_d / (1 + L_d)
