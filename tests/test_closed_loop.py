@@ -116,11 +116,12 @@ def test_jump_of_1m_is_reacquired_and_the_reference_stays_followable(robot):
     k = log.t > 19.0
     shell = reach_shell(robot)
     assert all(math.dist(shell.project(list(g))[0], g) < 1e-9 for g in log.goal_used)
-    # the bound: the goal's part of |xdd_ref| <= 1.27 goal_accel_max, the DMP's own part is
-    # 0.30 m/s^2 in E-3 (measured before the jump, at the start)
+    # the bound: the goal's part of |xdd_ref| <= 1.27 goal_accel_max; before the jump the peak is at E-3's
+    # deadline step (15 s), where the governed goal slews at up to goal_accel_max and, with its acceleration
+    # fed to (21) (goal_accel_feedback), the reference carries it 1:1 (measured 1.02 m/s^2; 0.30 without)
     bound = goal_acceleration_gain(800.0) * FrontEndConfig().goal_accel_max
     own = np.max(np.linalg.norm(log.ref_xdd[~k], axis=1))
-    assert own < 0.5
+    assert own <= bound
     assert np.max(np.linalg.norm(log.ref_xdd[k], axis=1)) <= bound + own
     assert np.nanmax(log.tracking_error()) < 0.002  # and the arm follows it
 

@@ -28,6 +28,17 @@ before the deadline, 0 after), so that ``D (v - τ ġ)`` vanishes when the DMP m
 (22)'s goal slows to zero while that term keeps the target's speed, and the DMP parks
 ``D τ |v| / K`` ahead of its goal.
 
+Goal acceleration (``goal_accel_feedback``, default on, with the governor): (21) feeds back the goal's
+velocity only, so for ``e = x − g`` (τ held) ``τ² ë = −K e − D τ ė + f − τ² g̈``: a goal whose speed
+changes drags the DMP ``τ² |g̈| / K`` behind it (the lag ``smooth_time`` was sized for). Fed
+``ġ + (τ / D) g̈`` instead of ``ġ`` (so that ``D τ ġ`` becomes ``D τ ġ + τ² g̈``, with the governed goal's
+own acceleration, and τ the DMP's at the tick), ``e`` obeys the unforced DMP exactly, whatever the
+goal does: the moving-frame form of (21), not tuned. It also removes the lag's growth with τ after
+E-3's 25 -> 40 s step (τ 6.25 s instead of 4): E-3's worst arrival error over seeds 0-9 at 60 Hz fell from
+0.117 to 0.083 s. The reference's acceleration then carries the goal's ``g̈`` itself (gain 1, within
+the 1.27 of :func:`goal_acceleration_gain`). :attr:`TrackerFrontEnd.feed_velocity` is what the DMP is
+given; :attr:`TrackerFrontEnd.goal_velocity` stays the goal's velocity.
+
 The fault ladder (each a recorded outcome, never an exception):
 
 - a sample that is missing, not finite or stamped with a bad time: ignored, counted;
@@ -148,6 +159,9 @@ class FrontEndConfig:
     prediction : {"eq22_smooth", "eq22", "none"}
         Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
         target's current position, its velocity still fed to (21)).
+    goal_accel_feedback : bool
+        Also feed the governed goal's acceleration to (21) (module docstring); off without the
+        governor (``goal_accel_max=None``) and in :meth:`paper`.
     smooth_time : float
         ``t_b`` of ``"eq22_smooth"`` (s). A DMP following a goal whose speed rises to v over t_b
         lags it by ``τ² v / (K t_b)``: 2 s keeps that below 1 mm for the fastest hand target of
@@ -175,11 +189,14 @@ class FrontEndConfig:
     push_period: float = 1.0 / 60.0
     prediction: str = "eq22_smooth"
     smooth_time: float = 2.0
+    goal_accel_feedback: bool = True
 
     def __post_init__(self):
         choice("estimator", self.estimator, {"kalman_ca", "kalman_cv", "lowpass"})
         choice("feedback", self.feedback, {"goal_used", "measured", "none"})
         choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
+        if not isinstance(self.goal_accel_feedback, bool):
+            raise ValueError(f"goal_accel_feedback must be True or False, got {self.goal_accel_feedback!r}")
         for name in (
             "noise_std",
             "jerk_psd",
@@ -209,7 +226,9 @@ class FrontEndConfig:
     def paper(cls, **overrides) -> FrontEndConfig:
         """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
         velocity estimate (the project's first implementation), no governor."""
-        base: dict[str, Any] = dict(estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22")
+        base: dict[str, Any] = dict(
+            estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22", goal_accel_feedback=False
+        )
         base.update(overrides)
         return cls(**base)
 
@@ -267,7 +286,11 @@ class TrackerFrontEnd:
         self.goal = np.full(self.d, np.nan)
         """Goal handed to the DMP (m), shape (d,); NaN until the first valid sample."""
         self.goal_velocity = np.zeros(self.d)
-        """Velocity fed to (21) (m/s), shape (d,)."""
+        """The goal's velocity (m/s), shape (d,)."""
+        self.feed_velocity = np.zeros(self.d)
+        """Velocity fed to (21) (m/s), shape (d,): :attr:`goal_velocity`, plus ``(τ / D) g̈`` with
+        ``goal_accel_feedback`` (module docstring)."""
+        self._gacc = [0.0] * self.d
         self.position = np.full(self.d, np.nan)
         """Estimated target position (m), shape (d,) (before (22))."""
         self.velocity = np.zeros(self.d)
@@ -304,6 +327,8 @@ class TrackerFrontEnd:
         self._t_seen = -math.inf  # control time at which the last accepted sample was used
         self.goal[:] = np.nan
         self.goal_velocity[:] = 0.0
+        self.feed_velocity[:] = 0.0
+        self._gacc = [0.0] * self.d
         self.position[:] = np.nan
         self.velocity[:] = 0.0
 
@@ -338,6 +363,8 @@ class TrackerFrontEnd:
         self._g, self._gd = list(g), [0.0] * self.d
         self.goal[:] = g
         self.goal_velocity[:] = 0.0
+        self.feed_velocity[:] = 0.0
+        self._gacc = [0.0] * self.d
 
     @property
     def valid(self) -> bool:
@@ -520,6 +547,11 @@ class TrackerFrontEnd:
         self._gd = gd
         self.goal[:] = gh
         self.goal_velocity[:] = gd
+        if governed and c.goal_accel_feedback and c.feedback != "none" and tau is not None and tau > 0.0:
+            kf = tau / self.D
+            self.feed_velocity[:] = [v + kf * a for v, a in zip(gd, self._gacc, strict=True)]
+        else:
+            self.feed_velocity[:] = gd
         return True
 
     def _estimate_goal(self, t: float, deadline: float) -> None:
@@ -567,7 +599,9 @@ class TrackerFrontEnd:
         tgt_v = self._gdh if c.feedback != "none" else [0.0] * self.d
         if not all(map(math.isfinite, g)):  # first goal: start on it, at its velocity
             self._gc, self._gcd = list(self._gh), list(tgt_v)
+            self._gacc = [0.0] * self.d
             return self._gc, self._gcd
+        gd0 = gd
         w = self._omega
         w2, w1 = w * w, 2.0 * w
         h = t - self._t_gh
@@ -592,6 +626,8 @@ class TrackerFrontEnd:
                 g, gd = g2, self.workspace.tangential(g2, gd)
         if limited:
             self.events.governor_ticks += 1
+        # the acceleration the goal actually had over the tick (bound, speed clamp and boundary included)
+        self._gacc = [(b - a) / dt for a, b in zip(gd0, gd, strict=True)]
         self._gc, self._gcd = g, gd
         # at rest on a still target: nothing left to integrate until the next estimate
         self._settled = not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9

@@ -458,7 +458,7 @@ def dmp_replay(
     goal0 = fe.start(sensor.poll(0.0), e.deadline(0.0), dt, run_dmp.goal_demo)
     ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=goal0)
     ref = Reference.zeros(3)
-    gv = fe.goal_velocity if fe.config.feedback != "none" else None
+    gv = fe.feed_velocity if fe.config.feedback != "none" else None
     for k in range(int(math.floor(e.t_end / dt + 1e-9)) + 1):
         t = k * dt
         T = e.deadline(t)

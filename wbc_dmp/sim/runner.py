@@ -335,7 +335,7 @@ class ClosedLoop:
         ori_cmd = None if ori_block is None else ori_block.copy()
         log.feedforward = self.feedforward
         tau = np.zeros(6)
-        gvel = fe.goal_velocity if fe.config.feedback != "none" else None
+        gvel = fe.feed_velocity if fe.config.feedback != "none" else None
         if profile:
             ctrl_stages = STAGES if ctrl.profile else ("controller",)
             log.stage_names = ("sense", "dmp", *ctrl_stages)
