@@ -190,7 +190,8 @@ def test_feasible_policy_at_500_hz_arrives_when_predicted(robot):
 @pytest.mark.slow
 def test_feasible_policy_at_60_hz_stays_on_the_path_and_arrives_when_predicted(robot):
     """The issue's acceptance point at the paper's rate: within 10 mm of the DMP's path, at the goal within
-    0.1 s of the predicted earliest arrival (measured: 2.3 mm, 16.667 s against 16.652 s)."""
+    0.1 s of the predicted earliest arrival (measured: 6.6 mm, 16.733 s against 16.715 s; 2.3 mm, 16.667 against
+    16.652 s with goal_accel_feedback=False)."""
     log = run_experiment("stress", 60.0, deadline_policy="feasible")
     assert log.feedforward == "tick"
     assert np.nanmax(log.tracking_error()) < 0.01
@@ -207,9 +208,17 @@ def test_the_60_hz_miss_was_the_sampled_feedforward_not_the_arm(robot):
     linear loop stays within a tenth of it."""
     from wbc_dmp.analysis.loop import PIDGains
     from wbc_dmp.analysis.loop_limits import compare_under_limits, simulate_linear_loop
+    from wbc_dmp.dmp.frontend import FrontEndConfig
     from wbc_dmp.sim.experiments import controller_config
 
-    log = run_experiment("stress", 60.0, deadline_policy="feasible", feedforward="sampled")
+    # the loop of the diagnosis: the sampled feedforward, (21) fed the goal's velocity only
+    log = run_experiment(
+        "stress",
+        60.0,
+        deadline_policy="feasible",
+        feedforward="sampled",
+        frontend=FrontEndConfig(goal_accel_feedback=False),
+    )
     np.testing.assert_array_equal(log.ff_xdd, log.ref_xdd)
     pid = controller_config(60.0).pid
     cmp = compare_under_limits(log, robot, pid)
