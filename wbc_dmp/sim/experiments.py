@@ -128,6 +128,7 @@ def make_loop(
     deadline_policy: str | None = DEFAULT_DEADLINE_POLICY,
     supervisor_config=None,
     faults=None,
+    feedforward: str = "tick",
 ) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
@@ -141,7 +142,9 @@ def make_loop(
     ``frontend`` configures the tracker front-end (default :class:`FrontEndConfig`;
     ``FrontEndConfig.paper()`` is the printed pairing of (21) with (22));
     ``faults``: a resolved :class:`~wbc_dmp.sim.faults.FaultPlan` whose sensor and target faults are built in
-    (pass it to :meth:`ClosedLoop.run` too, for the controller and DMP ones)."""
+    (pass it to :meth:`ClosedLoop.run` too, for the controller and DMP ones);
+    ``feedforward``: the acceleration handed to the controller, ``"tick"`` (the reference's mean over the
+    tick) or ``"sampled"`` (the DMP's at the tick; the loop before), see :mod:`wbc_dmp.sim.runner`."""
     robot = robot or load_ur5()
     dmp = experiment_dmp() if demo is None else experiment_dmp(str(demo))
     if target is None:
@@ -159,7 +162,16 @@ def make_loop(
         from .feasibility import DeadlineSupervisor, SupervisorConfig
 
         sup = DeadlineSupervisor(robot, replace(supervisor_config or SupervisorConfig(), policy=deadline_policy))
-    return ClosedLoop(robot, dmp, ctrl, sensor, Plant(robot, plant_cfg), frontend or FrontEndConfig(), supervisor=sup)
+    return ClosedLoop(
+        robot,
+        dmp,
+        ctrl,
+        sensor,
+        Plant(robot, plant_cfg),
+        frontend or FrontEndConfig(),
+        supervisor=sup,
+        feedforward=feedforward,
+    )
 
 
 def run_experiment(
@@ -175,11 +187,12 @@ def run_experiment(
     supervisor_config=None,
     faults=None,
     checker=None,
+    feedforward: str = "tick",
 ) -> RunLog:
-    """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy`` and
-    ``supervisor_config`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s) overriding the
-    experiment's (e.g. :func:`parse_deadline_profile`); ``faults``: :class:`~wbc_dmp.sim.faults.Fault` s or
-    ``"KIND[:ARG][@T]"`` strings (injected, start times defaulting to half the first deadline);
+    """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy``,
+    ``supervisor_config`` and ``feedforward`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s)
+    overriding the experiment's (e.g. :func:`parse_deadline_profile`); ``faults``: :class:`~wbc_dmp.sim.faults.Fault` s
+    or ``"KIND[:ARG][@T]"`` strings (injected, start times defaulting to half the first deadline);
     ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step."""
     exps = experiments()
     if name not in exps:
@@ -200,6 +213,7 @@ def run_experiment(
         deadline_policy=deadline_policy,
         supervisor_config=supervisor_config,
         faults=plan,
+        feedforward=feedforward,
     )
     return loop.run(profile, e.t_end, on_tick=on_tick, faults=plan, checker=checker)
 
@@ -477,7 +491,7 @@ def dmp_replay(
     goal0 = fe.start(sensor.poll(0.0), e.deadline(0.0), dt, run_dmp.goal_demo)
     ex = run_dmp.start(e.deadline(0.0), x0=x0, goal=goal0)
     ref = Reference.zeros(3)
-    gv = fe.goal_velocity if fe.config.feedback != "none" else None
+    gv = fe.feed_velocity if fe.config.feedback != "none" else None
     for k in range(int(math.floor(e.t_end / dt + 1e-9)) + 1):
         t = k * dt
         T = e.deadline(t)
