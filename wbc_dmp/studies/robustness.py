@@ -32,6 +32,8 @@ from ._common import Progress, StudyResult, study_dir, write_csv
 DEFAULT_EPISODES = 100
 QUICK_EPISODES = 12
 BATCH = 5  # episodes per Dask task
+#: the controller's velocity and torque limits are this fraction of the URDF's (controllers/*.toml margins)
+CONTROLLER_FRACTION = 0.9
 
 
 def _client(scheduler: str | None, workers: int | None):
@@ -110,6 +112,20 @@ def summarise(rows: list[dict], info: dict) -> dict:
     n_rate = Counter(str(int(r["rate_hz"])) for r in rows if isinstance(r["rate_hz"], float))
     finite = lambda key: [float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])]  # noqa: E731
     vr, tr = finite("max_velocity_ratio"), finite("max_torque_ratio")
+    by_rate = {}
+    for rate in sorted({r["rate_hz"] for r in rows if isinstance(r["rate_hz"], float)}):
+        rr = [r for r in rows if r["rate_hz"] == rate]
+        v = [float(r["max_velocity_ratio"]) for r in rr if math.isfinite(float(r["max_velocity_ratio"]))]
+        t = [float(r["max_torque_ratio"]) for r in rr if math.isfinite(float(r["max_torque_ratio"]))]
+        by_rate[f"{rate:g}"] = dict(
+            episodes=len(rr),
+            max_velocity_ratio=max(v, default=math.nan),
+            max_torque_ratio=max(t, default=math.nan),
+            # the controller keeps 10 % of the URDF limits in reserve: how much of it the worst episode used
+            velocity_reserve_used=(max(v, default=math.nan) - CONTROLLER_FRACTION) / (1.0 - CONTROLLER_FRACTION),
+            tick_us_max=max((float(r["tick_us_max"]) for r in rr if math.isfinite(float(r["tick_us_max"]))),
+                            default=math.nan),
+        )  # fmt: skip
     return dict(
         info,
         limit_violations=int(sum(int(r["limit_violations"]) for r in rows)),
@@ -120,6 +136,7 @@ def summarise(rows: list[dict], info: dict) -> dict:
         faults=per_fault,
         episodes_without_fault=sum(1 for r in rows if not r["faults"]),
         rates=dict(n_rate),
+        by_rate=by_rate,
         max_velocity_ratio=max(vr, default=math.nan),
         max_torque_ratio=max(tr, default=math.nan),
         physics_steps=int(sum(int(r["physics_steps"]) for r in rows if isinstance(r["physics_steps"], int))),
@@ -341,7 +358,7 @@ def run(
         f"{s['wall_s']:.0f} s, **{s['episodes_per_s']:.2f} episodes/s** ({s['simulated_s']:.0f} s simulated, "
         f"{s['physics_steps']:,} physics steps each checked against the URDF's limits by an independent checker).",
         "",
-        "| limit violations | non-finite values | exceptions | largest |v|/v_max | largest |τ|/τ_max |",
+        "| limit violations | non-finite values | exceptions | largest speed / URDF limit | largest torque / URDF limit |",
         "|---|---|---|---|---|",
         f"| {s['limit_violations']} | {s['nonfinite']} | {s['exceptions']} | {s['max_velocity_ratio']:.3f} | "
         f"{s['max_torque_ratio']:.3f} |",
@@ -352,7 +369,18 @@ def run(
         f"{s['episodes_without_fault']} episodes without a fault.",
         "",
         "The controller keeps a 10 % reserve on the URDF's velocity and torque limits (its margins); the "
-        "ratios above are to the URDF values, so 0.9 is the reserve reached, not crossed.",
+        "ratios above are to the URDF values, so 0.9 is the reserve reached, not crossed. By rate:",
+        "",
+        "| rate | episodes | largest speed / URDF limit | velocity reserve used | largest torque / URDF limit | longest tick |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {k} Hz | {b['episodes']} | {b['max_velocity_ratio']:.3f} | {100 * max(b['velocity_reserve_used'], 0):.0f} % "
+            f"| {b['max_torque_ratio']:.3f} | {b['tick_us_max'] / 1000:.0f} ms |"
+            for k, b in s["by_rate"].items()
+        ),
+        "",
+        "(The longest ticks are those that run a synchronous deadline-feasibility check, at the start and at a "
+        "shortened deadline: see the feasibility study.)",
         "",
     ]
     if bad:
@@ -360,8 +388,8 @@ def run(
         lines += [f"- `{replay_command(int(r['seed']))}`: {r['outcome']} {r['error']}" for r in bad[:50]]
     else:
         lines.append(
-            "No episode violated anything; any row of episodes.csv re-runs with `" + replay_command(0) + "`"
-            " and its seed."
+            "No episode violated anything; any row of episodes.csv re-runs alone with `" + replay_command(0) + "`"
+            " (its seed in place of 0)."
         )
     lines += ["", "![robustness](robustness/robustness.png)", ""]
     if soak_s is not None:
