@@ -30,7 +30,8 @@
  *   governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 / -1
  *        TrackerFrontEnd.tick's common case (a valid, unlost track, no deadline jump, the governor
  *        on, inside the workspace's inner ball): _estimate_goal and _gain for a fresh estimate,
- *        _govern and the hand-over.
+ *        _govern (the goal's acceleration over the tick included) and the hand-over (goal, goal
+ *        velocity and the velocity fed to (21)).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -437,7 +438,7 @@ static PyTypeObject GoalFrameType = {
 /* ------------------------------------------------------------------ the governed tick */
 static PyObject *F_valid, *F_lost, *F_fresh, *F_t_seen, *F_T_prev, *F_settled, *F_gc, *F_gcd, *F_gh, *F_gdh, *F_t_gh,
     *F_g, *F_gd, *F_t_push, *F_t_tick, *F_Tdot, *F_events, *F_governor_ticks, *F_goal, *F_goal_velocity, *F_t_last,
-    *F_p, *F_v, *F_a, *F_position, *F_velocity;
+    *F_p, *F_v, *F_a, *F_position, *F_velocity, *F_gacc, *F_feed_velocity;
 
 /* TrackerFrontEnd._gain: (22)'s gain k and its partial derivatives (prediction 0: none, 1: eq22,
    2: eq22_smooth with t_b = tb) */
@@ -568,7 +569,7 @@ same(const double *a, const double *b, Py_ssize_t d)
     return 1;
 }
 
-#define NCONST 20
+#define NCONST 21
 /* governed_tick(fe, consts, t, dt, deadline, tau) -> 1 or 0 (what TrackerFrontEnd.tick returns),
    or -1 with nothing read into or written to fe beyond its attributes' values: the Python path. */
 static PyObject *
@@ -591,9 +592,10 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     const double *centre = c + 13;
     const int feedback = (int)c[16], prediction = (int)c[17], has_kf = c[19] != 0.0; /* (modes of _goal.estimate) */
     const double tb = c[18];
-    double tau_h = 1e-3;
+    const int accel_fb = c[20] != 0.0; /* goal_accel_feedback: (21) fed the goal's acceleration too */
+    double tau_h = 1e-3, tau = NAN; /* (NaN: no tau given) */
     if (args[5] != Py_None) {
-        double tau = PyFloat_AsDouble(args[5]);
+        tau = PyFloat_AsDouble(args[5]);
         if (tau == -1.0 && PyErr_Occurred())
             return NULL;
         if (tau > 0.0)
@@ -689,7 +691,9 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
         if (!feed)
             tv[i] = 0.0;
     }
-    /* TrackerFrontEnd._govern: the same arithmetic as govern() */
+    /* TrackerFrontEnd._govern */
+    double gd0[MAXD], gacc[MAXD];
+    memcpy(gd0, gd, d * sizeof(double));
     const double h = t - t_gh;
     for (Py_ssize_t i = 0; i < d; i++)
         acc[i] = feed ? w2 * (gh[i] + h * tv[i] - g[i]) + w1 * (tv[i] - gd[i]) : w2 * (gh[i] - g[i]) - w1 * gd[i];
@@ -704,8 +708,10 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
             gd[i] = gd[i] * (v_max / vn);
         limited = 1;
     }
-    for (Py_ssize_t i = 0; i < d; i++)
+    for (Py_ssize_t i = 0; i < d; i++) {
         g[i] = g[i] + dt * gd[i];
+        gacc[i] = (gd[i] - gd0[i]) / dt; /* the acceleration the goal had over the tick */
+    }
     if (inner2 >= 0.0) { /* ReachShell.project: inside its inner ball, else the Python path projects */
         const double e0 = g[0] - centre[0], e1 = g[1] - centre[1], e2 = g[2] - centre[2];
         if (!(e0 * e0 + e1 * e1 + e2 * e2 <= inner2))
@@ -731,7 +737,8 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     if (set_float(fe, F_t_tick, t) < 0 || set_float(fe, F_Tdot, step / dt) < 0 || set_float(fe, F_T_prev, T) < 0 ||
         set_list(fe, F_gc, g, d, &lg) < 0)
         return NULL;
-    if (set_list(fe, F_gcd, gd, d, &lgd) < 0 || PyObject_SetAttr(fe, F_settled, settle ? Py_True : Py_False) < 0)
+    if (set_list(fe, F_gcd, gd, d, &lgd) < 0 || PyObject_SetAttr(fe, F_settled, settle ? Py_True : Py_False) < 0 ||
+        set_list(fe, F_gacc, gacc, d, NULL) < 0)
         goto fail;
     if (limited) {
         PyObject *ev = PyObject_GetAttr(fe, F_events);
@@ -750,6 +757,13 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     if (push) { /* the same lists as the governor's state, as in Python */
         if (set_float(fe, F_t_push, t) < 0 || PyObject_SetAttr(fe, F_g, lg) < 0 || PyObject_SetAttr(fe, F_gd, lgd) < 0 ||
             write_array(fe, F_goal, g, d) < 0 || write_array(fe, F_goal_velocity, gd, d) < 0)
+            goto fail;
+        double feedv[MAXD]; /* the velocity fed to (21): + (tau / D) g'' with the acceleration feedback */
+        const int with_acc = accel_fb && feedback != 0 && tau > 0.0;
+        const double kf = with_acc ? tau / D : 0.0;
+        for (Py_ssize_t i = 0; i < d; i++)
+            feedv[i] = with_acc ? gd[i] + kf * gacc[i] : gd[i];
+        if (write_array(fe, F_feed_velocity, feedv, d) < 0)
             goto fail;
     }
     Py_DECREF(lg);
@@ -949,7 +963,8 @@ PyInit__goal(void)
                   {&F_Tdot, "_Tdot"},       {&F_events, "events"},  {&F_governor_ticks, "governor_ticks"},
                   {&F_goal, "goal"},        {&F_goal_velocity, "goal_velocity"},
                   {&F_t_last, "_t_last"},   {&F_p, "_p"},           {&F_v, "_v"},
-                  {&F_a, "_a"},             {&F_position, "position"}, {&F_velocity, "velocity"}};
+                  {&F_a, "_a"},             {&F_position, "position"}, {&F_velocity, "velocity"},
+                  {&F_gacc, "_gacc"},       {&F_feed_velocity, "feed_velocity"}};
     for (size_t i = 0; i < sizeof fnames / sizeof fnames[0]; i++)
         if ((*fnames[i].p = PyUnicode_InternFromString(fnames[i].s)) == NULL)
             return NULL;

@@ -216,8 +216,13 @@ class FaultPlan:
                 self._windows.append((f.kind, k0, k0 + int(f.arg)))
         self.injected_ticks = 0
 
+    def spoils_reference(self, k: int) -> bool:
+        """Whether the DMP's reference for tick ``k`` is to be made NaN (a ``dmp-nan`` window holds ``k``)."""
+        return any(kind == "dmp-nan" and a <= k < b for kind, a, b in self._windows)
+
     def tick(self, k: int) -> None:
-        """Arm the faults whose window holds tick ``k``; :attr:`dmp_nan` says whether to spoil the reference."""
+        """Arm the controller faults whose window holds tick ``k`` (before its controller runs); :attr:`dmp_nan`
+        says whether a ``dmp-nan`` window holds it."""
         if not self._windows:
             return
         active = {kind for kind, a, b in self._windows if a <= k < b}
