@@ -388,7 +388,8 @@ class ClosedLoop:
         if checker is not None:
             checker.reset()
             plant.observer = checker.physics
-        ref_safe = ref.x.copy()  # the last valid reference position; at rest there: the fallback of a bad one
+        ref_safe = ref.x.tolist()  # the last valid reference position; at rest there: the fallback of a bad one
+        ref_vals = cmd.tolist()  # this tick's reference [x; xd; xdd] as floats (the controller's command is made of it)
         T_last = float(deadline(0.0))
         n_deadline_faults = 0
         n_ref_faults = 0
@@ -444,20 +445,22 @@ class ClosedLoop:
             if faults is not None and faults.spoils_reference(k + 1):
                 nxt.block[:] = math.nan  # type: ignore[index]
             nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
-            if math.isfinite(float(np.vdot(nb, nb))):
-                ref_safe[:] = nb[0]
+            nxt_vals = nb.ravel().tolist()  # (one list: a BLAS dot of 9 numbers costs 0.6 µs in the loop)
+            h = math.hypot(*nxt_vals)
+            if math.isfinite(h * h):  # finite, and so is its squared norm
+                ref_safe = nxt_vals[:3]
             else:  # a non-finite reference never reaches the controller: the last valid position, at rest
                 nb[0] = ref_safe
                 nb[1:] = 0.0
+                nxt_vals = ref_safe + [0.0] * 6
                 n_ref_faults += 1
             cb = perf()
-            # --- PID + QP -> torque, tracking the reference for this tick's time
-            cmd[0:3] = ref.x
-            cmd[3:6] = ref.xd
+            # --- PID + QP -> torque, tracking the reference for this tick's time: [x; xd; a_ff],
+            # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
             if tick_ff:
-                tick_mean_acceleration(ref.xd, nxt.xd, inv_dt, cmd[6:9])
+                cmd[:] = ref_vals[:6] + [(b - a) * inv_dt for a, b in zip(ref_vals[3:6], nxt_vals[3:6], strict=True)]
             else:
-                cmd[6:9] = ref.xdd
+                cmd[:] = ref_vals
             if ori_cmd is not None:
                 if tick_ff:
                     tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
@@ -497,6 +500,7 @@ class ClosedLoop:
                 on_tick(k, log)
             plant.step_to(t + dt, tau)
             ref, nxt = nxt, ref
+            ref_vals = nxt_vals
         if batch_target:
             log.target[:] = sensor.target.positions(log.t)
         log.wall_s = time.perf_counter() - wall0
