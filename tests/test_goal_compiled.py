@@ -28,6 +28,17 @@ def _demo(n=200, seed=0):
     return t, x
 
 
+def _position_pair(cfg):
+    """(dmp, compiled position system, numpy position system) of one execution each."""
+    t, x = _demo()
+    dmp = Dmp.fit(t, x, cfg)
+    ex = dmp.start(1.0)
+    with compiled.numpy_step():
+        ref = dmp.start(1.0)
+    assert ex.position._frame is not None and ref.position._frame is None
+    return dmp, ex.position, ref.position
+
+
 def _close(a, b, scale=None):
     a, b = np.asarray(a, float), np.asarray(b, float)
     sc = max(1.0, float(np.max(np.abs(b)))) if scale is None else scale
@@ -42,13 +53,7 @@ def test_the_switch_selects_the_kernels():
 
 @needs_goal
 def test_goal_frame_matches_the_numpy_frame_on_random_goals():
-    t, x = _demo()
-    dmp = Dmp.fit(t, x, DmpConfig())
-    ex = dmp.start(1.0)
-    with compiled.numpy_step():
-        ref = dmp.start(1.0)
-    pc, pr = ex.position, ref.position
-    assert pc._frame is not None and pr._frame is None
+    dmp, pc, pr = _position_pair(DmpConfig())
     rng = np.random.default_rng(4)
     delta_demo = dmp.goal_demo - dmp.x0_demo
     goals = [pc.x0 + rng.normal(0.0, s, 3) for s in (1e-6, 1e-3, 0.1, 1.0, 100.0) for _ in range(20)]
@@ -226,13 +231,7 @@ def test_goal_measurements_taken_in_c_match_the_python_take_goal():
     measurement by measurement: new and repeated goals and velocities, a non-finite goal and a
     non-finite velocity (handed to the Python path, counted), float32 and list inputs (Python path),
     an antiparallel goal (the generic goal frame)."""
-    t, x = _demo()
-    dmp = Dmp.fit(t, x, DmpConfig(goal_estimate="external"))
-    ex = dmp.start(1.0)
-    with compiled.numpy_step():
-        ref = dmp.start(1.0)
-    pc, pr = ex.position, ref.position
-    assert pc._frame is not None and pr._frame is None
+    dmp, pc, pr = _position_pair(DmpConfig(goal_estimate="external"))
     rng = np.random.default_rng(8)
     g0, dd = pc.goal.copy(), dmp.goal_demo - dmp.x0_demo
     seq = []
