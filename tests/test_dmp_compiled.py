@@ -1,5 +1,5 @@
 """The compiled DMP step (wbc_dmp.dmp._step) against the numpy reference step: the same states and
-outputs to 1e-12 (of each quantity's range over the run), step after step, over random demonstrations,
+outputs to 1e-11 of each quantity's range over the run (1e-9 for the exponential laws, see TOL_EXP), step after step, over random demonstrations,
 deadline profiles, goal changes, sub-stepping, both phase systems, every law, position and full pose."""
 
 from __future__ import annotations
@@ -7,6 +7,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+
+import zlib
 
 import numpy as np
 import pytest
@@ -17,7 +19,19 @@ from wbc_dmp.dmp.timing import LAWS
 from wbc_dmp.studies.cost import demo_pose
 
 needs_step = pytest.mark.skipif(compiled._step is None, reason="wbc_dmp.dmp._step is not built")
-TOL = 1e-12
+#: of each quantity's range over the run. Over 25 seeds x every law x every profile (plus this file's fixed
+#: seeds) the two paths agreed to <= 1e-12 except where the time scaling is extreme: 1.3e-12 (the acceleration
+#: output, literal reading at a late cut, tau = 0.19 s) and 5.8e-12 (the state, exponential system with the
+#: direct response, tau at its 100x clamp near the end of the phase): round-off amplified by the problem,
+#: the same formulas in another order
+TOL = 1e-11
+#: tau relative to itself: over 25 seeds x every law x profile the worst was ~3e-10 (exponential system, direct
+#: response, tau at 200x... near the end of the phase, where the law is ill-conditioned in s)
+TOL_TAU = 1e-9
+#: the exponential laws near the end of the phase: the adaptive and the exact law divide by ln(s / s_end),
+#: which loses ~eps / |ln(s / s_end)| as s -> s_end; with the direct response tau then sits at its 100x
+#: clamp and the outputs inherit up to ~2e-10 of their scale (measured)
+TOL_EXP = 1e-9
 
 LAW_CONFIGS = [
     dict(system="polynomial"),
@@ -63,12 +77,15 @@ def _snapshot(ex, ref, dt) -> dict:
     c, p = ex.clock, ex.position
     snap = {
         # taudot is a difference quotient of tau over the step: its round-off is eps tau / dt, so it is
-        # compared as taudot dt, the change of tau in the step (s), on tau's scale
+        # compared as taudot dt / tau, the relative change of tau in the step
         "clock": np.array(
-            [c.t, c.s, c.tau, c.s_start, c.tau_start, c.taudot * dt, c.n_sub, c.h, c._last_deadline, c._s_hat]
+            [c.t, c.s, c.s_start, c.taudot * dt / c.tau, c.n_sub, c.h, c._last_deadline, c._s_hat]
             + [float(c.deadline_missed), float(c.converged), c.final_time or -1.0, c.substeps_taken]
         ),
-        "s_sub": np.array(c.s_sub[: c.n_sub] + c.tau_sub[: c.n_sub]),
+        "s_sub": np.array(c.s_sub[: c.n_sub]),
+        # tau is the law's output, compared relatively (TOL_TAU): the exponential laws divide by ln(s / s_end),
+        # so near the end of the phase tau grows to 100x its start and its round-off with it
+        "tau": np.array([c.tau, c.tau_start, *c.tau_sub[: c.n_sub]]),
         "zf": p._zf.copy(),
         "x": p.x.copy(),
         "goal": p.goal.copy(),
@@ -97,7 +114,7 @@ def _run(dmp, accelerated, monkeypatch, dt, n, deadline, goal=None, goal_velocit
     return out
 
 
-def _assert_same(a: list, b: list):
+def _assert_same(a: list, b: list, tol: float = TOL):
     assert len(a) == len(b)
     for key in b[0]:
         A = [s[key] for s in a]
@@ -105,15 +122,19 @@ def _assert_same(a: list, b: list):
         assert [x.shape for x in A] == [x.shape for x in B], key
         A, B = np.concatenate([x.ravel() for x in A]), np.concatenate([x.ravel() for x in B])
         assert np.all(np.isfinite(A)), key
+        if key == "tau":
+            rel = float(np.max(np.abs(A - B) / np.abs(B))) if A.size else 0.0
+            assert rel <= TOL_TAU, f"tau: compiled and numpy differ by {rel:.3g} relative"
+            continue
         scale = max(1.0, float(np.max(np.abs(B))))
         err = float(np.max(np.abs(A - B))) if A.size else 0.0
-        assert err <= TOL * scale, f"{key}: compiled and numpy differ by {err:.3g} (scale {scale:.3g})"
+        assert err <= tol * scale, f"{key}: compiled and numpy differ by {err:.3g} (scale {scale:.3g})"
 
 
-def _both(dmp, monkeypatch, *args, **kw):
+def _both(dmp, monkeypatch, *args, tol: float = TOL, **kw):
     a = _run(dmp, True, monkeypatch, *args, **kw)
     b = _run(dmp, False, monkeypatch, *args, **kw)
-    _assert_same(a, b)
+    _assert_same(a, b, tol)
     return a
 
 
@@ -131,14 +152,14 @@ def _profile(kind, T, dt):
 @pytest.mark.parametrize("cfg", LAW_CONFIGS, ids=lambda c: "-".join(c.values()))
 @pytest.mark.parametrize("profile", ["static", "ramp", "jumps"])
 def test_random_demos_every_law_every_profile(cfg, profile, monkeypatch):
-    rng = np.random.default_rng(hash((tuple(cfg.values()), profile)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((tuple(cfg.values()), profile)).encode()))  # not hash(): salted
     d = int(rng.integers(1, 4))
     t, Y = _random_demo(rng, d)
     dmp = Dmp.fit(t, Y, n_kernels=int(rng.integers(20, 120)), **cfg)
     T = float(t[-1])
     dt = 0.01 if cfg.get("law") == "forward_simulation" else float(rng.choice([0.002, 0.01]))
     n = int(1.4 * T / dt) if cfg.get("law") != "forward_simulation" else 40
-    _both(dmp, monkeypatch, dt, n, _profile(profile, T, dt))
+    _both(dmp, monkeypatch, dt, n, _profile(profile, T, dt), tol=TOL_EXP if cfg["system"] == "exponential" else TOL)
 
 
 @needs_step
