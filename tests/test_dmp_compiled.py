@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
-
 import zlib
 
 import numpy as np
