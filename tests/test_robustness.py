@@ -101,6 +101,8 @@ def test_bad_deadlines_at_run_time_are_survived_and_counted(robot):
             return math.nan
         if t < 0.3:
             return -1.0  # before the start: already past
+        if t < 0.35:
+            return np.array([1.0, 2.0])  # not a scalar
         return math.inf
 
     loop = make_loop(125.0, 0, robot=robot, deadline_policy=None)

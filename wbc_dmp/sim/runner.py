@@ -402,7 +402,11 @@ class ClosedLoop:
                 faults.tick(k)  # arms this tick's controller faults
             q, v = plant.q, plant.v
             T_hat = deadline(t)
-            if not 0.0 < T_hat < math.inf:  # a run-time input: survived, not raised on
+            try:
+                ok = 0.0 < T_hat < math.inf
+            except (TypeError, ValueError):  # complex, an array, None: a fault too
+                ok = False
+            if not ok:  # a run-time input: survived, not raised on
                 T_hat = _safe_deadline(T_hat, T_last)
                 n_deadline_faults += 1
             T_last = T_hat
@@ -550,7 +554,7 @@ def _safe_deadline(T_hat, T_last) -> float:
     """A deadline the DMP accepts for a requested one that is not a time > 0 (see ``RunLog.deadline_faults``)."""
     try:
         T = float(T_hat)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError):  # not a real scalar: held like a NaN
         T = math.nan
     if math.isnan(T) or T == math.inf:
         T = T_last if 0.0 < T_last < math.inf else MIN_DEADLINE
