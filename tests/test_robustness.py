@@ -303,3 +303,30 @@ def test_soak_keeps_memory_flat_and_limits_held():
     assert s["limit_violations"] == 0 and s["nonfinite"] == 0
     assert s["ticks"] == round(0.1 * 3600 * 500) + 1
     assert abs(s["rss_growth_mb"]) < 20.0
+
+
+def test_a_feasibility_check_rollout_is_bounded(monkeypatch):
+    """Episode 1043 (a deadline ramp, hand-like target, 500 Hz) asked the check's rollout for ~40,000 steps (its
+    finest step, a quarter of tau / sqrt(K), with tau small): one tick took 3.2 s in the campaign. The rollout is
+    capped at MAX_ROLL_STEPS (the step coarsened to fit); the episode still crosses no limit."""
+    from wbc_dmp.sim import feasibility as F
+    from wbc_dmp.sim.campaign import run_spec
+
+    lengths = []
+    real = F.remaining_path
+
+    def recording(*a, **k):
+        out = real(*a, **k)
+        lengths.append(len(out[0]))
+        return out
+
+    monkeypatch.setattr(F, "remaining_path", recording)
+    cap = F.MAX_ROLL_STEPS
+    monkeypatch.setattr(F, "MAX_ROLL_STEPS", 10**9)
+    run_spec(draw_episode(1043))
+    assert max(lengths) > cap  # uncapped, the rollout ran past it
+    lengths.clear()
+    monkeypatch.setattr(F, "MAX_ROLL_STEPS", cap)
+    row = run_spec(draw_episode(1043))
+    assert max(lengths) <= cap + 1
+    assert row["exception"] == 0 and row["limit_violations"] == 0 and row["nonfinite"] == 0

@@ -239,6 +239,11 @@ class FeasibilityCheck:
 
 
 # ------------------------------------------------------------------ the remaining path
+#: steps one rollout of a check takes at most: bounds a check's time (~2 µs a compiled step). The finest step
+#: (a quarter of tau / sqrt(K)) asked for 40,000 in the campaign (tau small, the deadline far), 3 s in one tick
+MAX_ROLL_STEPS = 6000
+
+
 def remaining_path(ex, deadline: float, n_roll: int = 400, min_remaining: float = 0.2):
     """Roll a copy of the execution ``ex`` out to convergence; the execution itself is not touched.
 
@@ -249,7 +254,7 @@ def remaining_path(ex, deadline: float, n_roll: int = 400, min_remaining: float 
         Requested deadline (s since the start). When it is less than ``min_remaining`` ahead, the
         deadline the DMP was on is used (or ``t + 1 s`` if that is past too): the phase-time path is the same.
     n_roll : int
-        Steps to the deadline.
+        Steps to the deadline (and at most :data:`MAX_ROLL_STEPS` in all: the step is coarsened to fit).
 
     Returns
     -------
@@ -270,7 +275,8 @@ def remaining_path(ex, deadline: float, n_roll: int = 400, min_remaining: float 
     probe = copy.deepcopy(c, memo={id(ex.dmp): ex.dmp})
     probe.step((T - t0) / n_roll, T)
     dt = min((T - t0) / n_roll, probe.tau / math.sqrt(ex.cfg.K) / 4.0)
-    n_max = 3 * int(math.ceil((T - t0) / dt))
+    dt = max(dt, 3.0 * (T - t0) / MAX_ROLL_STEPS)  # the exact spring step stays exact, only coarser
+    n_max = min(3 * int(math.ceil((T - t0) / dt)), MAX_ROLL_STEPS)
     sig = np.empty(n_max + 1)
     X = np.empty((n_max + 1, ex.d))
     sig[0] = 0.0
