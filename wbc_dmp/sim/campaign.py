@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .faults import FAULT_KINDS, Fault, FaultPlan
+from .faults import FAULT_KINDS, TICK_KINDS, Fault, FaultPlan
 
 #: columns of episodes.csv: the issue's contract first, then what helps reading a row
 EPISODE_COLUMNS = [
@@ -192,14 +192,15 @@ def draw_episode(seed: int) -> EpisodeSpec:
         arg: float | None
         if k == "dropout":
             arg = float(rng.uniform(1.0, 3.0))
-        elif k in ("qp-fail", "qp-fail-relaxed", "qp-nan", "dmp-nan"):
+        elif k in TICK_KINDS:
             arg = int(rng.choice([1, 50, 2000]))
         elif k == "lost":
             arg = None
         else:
             arg = FAULT_KINDS[k][1]
         faults.append(Fault(k, arg, round(t_f, 4)))
-    t_end = min(max(T0, dargs[1] if kind == "step" else T0, dargs[1] if kind == "ramp" else T0) + 1.5, 8.0)
+    last = dargs[1] if kind in ("step", "ramp") else T0  # the deadline the profile ends on
+    t_end = min(max(T0, last) + 1.5, 8.0)
     return EpisodeSpec(
         int(seed),
         rate,
@@ -217,27 +218,9 @@ def draw_episode(seed: int) -> EpisodeSpec:
     )
 
 
-class AcceleratingTarget:
-    """A target starting at rest at ``start`` and accelerating at the constant ``accel`` (m/s²)."""
-
-    def __init__(self, start, accel):
-        self.start = np.array(start, float)
-        self.accel = np.array(accel, float)
-
-    def position(self, t: float) -> np.ndarray:
-        return self.start + 0.5 * t * t * self.accel
-
-    def velocity(self, t: float) -> np.ndarray:
-        return t * self.accel
-
-    def positions(self, t: np.ndarray) -> np.ndarray:
-        t = np.asarray(t, float)
-        return self.start[None, :] + 0.5 * (t * t)[:, None] * self.accel[None, :]
-
-
 def make_target(spec: EpisodeSpec):
     """The target motion of ``spec``."""
-    from .target import HandTarget, JumpTarget, StaticTarget
+    from .target import AcceleratingTarget, HandTarget, JumpTarget, StaticTarget
 
     p = spec.target_point
     a = spec.target_args

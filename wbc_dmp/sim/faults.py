@@ -43,7 +43,8 @@ FAULT_KINDS: dict[str, tuple[str, float | None, float, float, str]] = {
     "qp-nan": ("ticks", 50, 1, 10**9, "a NaN QP solution reported as solved, ARG ticks"),
     "dmp-nan": ("ticks", 50, 1, 10**9, "the DMP's reference is NaN for ARG ticks"),
 }
-_TICK_KINDS = ("qp-fail", "qp-fail-relaxed", "qp-nan", "dmp-nan")
+_QP_KINDS = frozenset({"qp-fail", "qp-fail-relaxed", "qp-nan"})
+TICK_KINDS = (*sorted(_QP_KINDS), "dmp-nan")
 
 
 def fault_help() -> str:
@@ -77,7 +78,7 @@ class Fault:
             a = self.arg
             if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or not lo <= a <= hi:
                 raise ValueError(f"fault {self.kind!r}: ARG ({what}) must be in [{lo:g}, {hi:g}], got {a!r}")
-            if self.kind in _TICK_KINDS:
+            if self.kind in TICK_KINDS:
                 if a != int(a):
                     raise ValueError(f"fault {self.kind!r}: ARG (ticks) must be an integer, got {a!r}")
                 object.__setattr__(self, "arg", int(a))
@@ -154,7 +155,6 @@ class FaultPlan:
         self._windows: list = []
         self._qp_main: _QpFault | None = None
         self._qp_relaxed: _QpFault | None = None
-        self.dmp_nan = False
         self.injected_ticks = 0
 
     def __bool__(self) -> bool:
@@ -203,15 +203,14 @@ class FaultPlan:
     # ---------------------------------------------------------------- controller and DMP
     def attach(self, ctrl) -> None:
         """Put the QP faults in front of the controller's solvers (idempotent)."""
-        kinds = {f.kind for f in self.faults}
-        if kinds & {"qp-fail", "qp-fail-relaxed", "qp-nan"} and self._qp_main is None:
-            mode = "nan" if "qp-nan" in kinds and not kinds & {"qp-fail", "qp-fail-relaxed"} else "fail"
-            self._qp_main = ctrl._qp = _QpFault(ctrl._qp, mode)
+        if any(f.kind in _QP_KINDS for f in self.faults) and self._qp_main is None:
+            # unarmed until tick() arms them (and sets the main solver's mode for the tick)
+            self._qp_main = ctrl._qp = _QpFault(ctrl._qp, "fail")
             self._qp_relaxed = ctrl._qp_relaxed = _QpFault(ctrl._qp_relaxed, "fail")
         dt = ctrl.dt
         self._windows = []
         for f in self.faults:
-            if f.kind in _TICK_KINDS:
+            if f.kind in TICK_KINDS:
                 k0 = math.ceil((f.t_start or 0.0) / dt - 1e-9)
                 self._windows.append((f.kind, k0, k0 + int(f.arg)))
         self.injected_ticks = 0
@@ -221,8 +220,8 @@ class FaultPlan:
         return any(kind == "dmp-nan" and a <= k < b for kind, a, b in self._windows)
 
     def tick(self, k: int) -> None:
-        """Arm the controller faults whose window holds tick ``k`` (before its controller runs); :attr:`dmp_nan`
-        says whether a ``dmp-nan`` window holds it."""
+        """Arm the controller faults whose window holds tick ``k`` (before its controller runs); the DMP's
+        are asked for with :meth:`spoils_reference`."""
         if not self._windows:
             return
         active = {kind for kind, a, b in self._windows if a <= k < b}
@@ -230,8 +229,7 @@ class FaultPlan:
         if main is not None and relaxed is not None:
             nan_now = "qp-nan" in active and not active & {"qp-fail", "qp-fail-relaxed"}
             main.mode = "nan" if nan_now else "fail"
-            main.armed = bool(active & {"qp-fail", "qp-fail-relaxed", "qp-nan"})
+            main.armed = bool(active & _QP_KINDS)
             relaxed.armed = "qp-fail-relaxed" in active
-        self.dmp_nan = "dmp-nan" in active
         if active:
             self.injected_ticks += 1

@@ -109,6 +109,24 @@ class StaticTarget:
         return np.tile(self.p, (len(t), 1))
 
 
+class AcceleratingTarget:
+    """A target starting at rest at ``start`` and accelerating at the constant ``accel`` (m/s²)."""
+
+    def __init__(self, start, accel):
+        self.start = np.array(start, float)
+        self.accel = np.array(accel, float)
+
+    def position(self, t: float) -> np.ndarray:
+        return self.start + 0.5 * t * t * self.accel
+
+    def velocity(self, t: float) -> np.ndarray:
+        return t * self.accel
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        return self.start[None, :] + 0.5 * (t * t)[:, None] * self.accel[None, :]
+
+
 class JumpTarget:
     """Another target displaced by ``offset`` (m) from time ``t_jump`` on: a teleport, or the
     object put down elsewhere (combine with a sensor ``blackout`` for "reappears elsewhere")."""

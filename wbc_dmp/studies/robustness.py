@@ -102,30 +102,36 @@ def campaign(
     return rows, info
 
 
+def fault_kinds(row: dict) -> set[str]:
+    """The fault kinds of an episode row (its ``faults`` cell: ``KIND[:ARG]@T`` joined by ``;``)."""
+    return {f.split("@")[0].split(":")[0] for f in str(row["faults"]).split(";") if f}
+
+
+def _largest(rows: list[dict], key: str) -> float:
+    """The largest finite value of column ``key`` (nan: none)."""
+    return max((float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])), default=math.nan)
+
+
 def summarise(rows: list[dict], info: dict) -> dict:
     """Counts per outcome and per fault kind (how often drawn, and the outcomes it ended in)."""
     outcomes = Counter(r["outcome"] for r in rows)
     per_fault: dict = {}
     for k in FAULT_KINDS:
-        rr = [r for r in rows if any(f.split(":")[0].split("@")[0] == k for f in str(r["faults"]).split(";") if f)]
+        rr = [r for r in rows if k in fault_kinds(r)]
         per_fault[k] = dict(drawn=len(rr), outcomes=dict(Counter(r["outcome"] for r in rr)))
     n_rate = Counter(str(int(r["rate_hz"])) for r in rows if isinstance(r["rate_hz"], float))
-    finite = lambda key: [float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])]  # noqa: E731
-    vr, tr = finite("max_velocity_ratio"), finite("max_torque_ratio")
     by_rate = {}
     for rate in sorted({r["rate_hz"] for r in rows if isinstance(r["rate_hz"], float)}):
         rr = [r for r in rows if r["rate_hz"] == rate]
-        v = [float(r["max_velocity_ratio"]) for r in rr if math.isfinite(float(r["max_velocity_ratio"]))]
-        t = [float(r["max_torque_ratio"]) for r in rr if math.isfinite(float(r["max_torque_ratio"]))]
+        v = _largest(rr, "max_velocity_ratio")
         by_rate[f"{rate:g}"] = dict(
             episodes=len(rr),
-            max_velocity_ratio=max(v, default=math.nan),
-            max_torque_ratio=max(t, default=math.nan),
+            max_velocity_ratio=v,
+            max_torque_ratio=_largest(rr, "max_torque_ratio"),
             # the controller keeps 10 % of the URDF limits in reserve: how much of it the worst episode used
-            velocity_reserve_used=(max(v, default=math.nan) - CONTROLLER_FRACTION) / (1.0 - CONTROLLER_FRACTION),
-            tick_us_max=max((float(r["tick_us_max"]) for r in rr if math.isfinite(float(r["tick_us_max"]))),
-                            default=math.nan),
-        )  # fmt: skip
+            velocity_reserve_used=(v - CONTROLLER_FRACTION) / (1.0 - CONTROLLER_FRACTION),
+            tick_us_max=_largest(rr, "tick_us_max"),
+        )
     return dict(
         info,
         limit_violations=int(sum(int(r["limit_violations"]) for r in rows)),
@@ -137,8 +143,8 @@ def summarise(rows: list[dict], info: dict) -> dict:
         episodes_without_fault=sum(1 for r in rows if not r["faults"]),
         rates=dict(n_rate),
         by_rate=by_rate,
-        max_velocity_ratio=max(vr, default=math.nan),
-        max_torque_ratio=max(tr, default=math.nan),
+        max_velocity_ratio=_largest(rows, "max_velocity_ratio"),
+        max_torque_ratio=_largest(rows, "max_torque_ratio"),
         physics_steps=int(sum(int(r["physics_steps"]) for r in rows if isinstance(r["physics_steps"], int))),
     )
 
@@ -162,10 +168,9 @@ def soak(hours: float, seed: int = 0, progress: bool = True, minute: float = 60.
     (``record="last"``): a hand-moved target that never stops and a deadline set anew every 20 s to
     1-5 s ahead. Returns one row per simulated ``minute`` (tick-time median / p99 / max, RSS, the
     checker's counts so far) and a summary."""
-    from .._resources import data_path  # noqa: F401  (the shipped data must resolve on a worker too)
     from ..robot import load_ur5
     from ..sim.checker import StepChecker
-    from ..sim.experiments import make_loop
+    from ..sim.experiments import experiment_dmp, make_loop
     from ..sim.target import HandTarget
 
     robot = load_ur5()
@@ -177,7 +182,7 @@ def soak(hours: float, seed: int = 0, progress: bool = True, minute: float = 60.
         i = int(t // 20.0)
         return 20.0 * i + changes[i] + (4.0 if i == 0 else 0.0)
 
-    base = make_loop(500.0, seed, robot=robot).dmp.goal_demo
+    base = experiment_dmp().goal_demo
     target = HandTarget(base, extent=(0.3, 0.6, 0.3), seed=seed, speed_max=0.05, f_min=0.005, f_max=0.05)
     loop = make_loop(500.0, seed, target=target, robot=robot)
     checker = StepChecker(robot.model)
@@ -283,7 +288,7 @@ def _figure(path: Path, rows: list[dict], s: dict) -> Path:
     bottom = np.zeros(len(kinds))
     counts = {o: np.zeros(len(kinds)) for o in OUTCOMES}
     for r in rows:
-        ks = {f.split(":")[0].split("@")[0] for f in str(r["faults"]).split(";") if f} or {"(none)"}
+        ks = fault_kinds(r) or {"(none)"}
         for k in ks:
             counts[r["outcome"]][kinds.index(k)] += 1
     for o in OUTCOMES:
