@@ -300,3 +300,75 @@ def test_orientation_before_binding_refuses(robot):
         fresh.orientation(np.zeros((6, 6)), np.eye(3), 0.002, True, False)
     with pytest.raises(RuntimeError, match="not bound"):
         fresh.task_qp(np.zeros((6, 6)), np.zeros(6), np.zeros(3), np.zeros(9), None, 0.002, -1)
+
+
+def _python_command(ref, nxt, inv_dt, safe, tick_ff):
+    """The runner's Python lines (sim/runner.py) on copies: (finite, nxt, cmd, safe)."""
+    nxt = nxt.copy()
+    vals = nxt.ravel().tolist()
+    h = math.hypot(*vals)
+    if math.isfinite(h * h):
+        safe = vals[:3]
+    else:
+        nxt[0] = safe
+        nxt[1:] = 0.0
+        vals = list(safe) + [0.0] * 6
+    r = ref.ravel().tolist()
+    cmd = r[:6] + [(b - a) * inv_dt for a, b in zip(r[3:6], vals[3:6], strict=True)] if tick_ff else r
+    return math.isfinite(h * h), nxt, np.array(cmd), np.array(safe, dtype=float)
+
+
+@needs_glue
+@pytest.mark.parametrize("tick_ff", [True, False])
+def test_loop_command_matches_the_python_lines(tick_ff):
+    """_glue.command: the same command bit for bit, the same fallback for a non-finite or
+    overflowing next reference (NaN, inf, 1e200 whose square overflows), the same safe position."""
+    rng = np.random.default_rng(5)
+    inv_dt = 500.0
+    safe = np.array([0.1, -0.2, 0.3])
+    for k in range(300):
+        ref = rng.normal(size=(3, 3)) * 10.0 ** rng.integers(-3, 3)
+        nxt = rng.normal(size=(3, 3))
+        if k % 5 == 1:
+            nxt.flat[rng.integers(9)] = (math.nan, math.inf, -math.inf, 1e200, 1e-310)[k // 5 % 5]
+        if k % 17 == 0:
+            nxt[:] = 0.0
+        ok, want_nxt, want_cmd, want_safe = _python_command(ref, nxt, inv_dt, safe.tolist(), tick_ff)
+        cmd = np.full(9, np.nan)
+        got = tsid._glue.command(ref, nxt, inv_dt, cmd, safe, tick_ff)
+        assert bool(got) == ok, (k, nxt)
+        np.testing.assert_array_equal(nxt, want_nxt)
+        np.testing.assert_array_equal(cmd, want_cmd)
+        np.testing.assert_array_equal(safe, want_safe)
+
+
+@needs_glue
+def test_loop_command_refuses_bad_buffers_by_name():
+    ref, nxt, cmd, safe = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(9), np.zeros(3)
+    with pytest.raises(ValueError, match="safe"):
+        tsid._glue.command(ref, nxt, 500.0, cmd, np.zeros(4), True)
+    with pytest.raises(ValueError, match="nxt"):
+        tsid._glue.command(ref, nxt.astype(np.float32), 500.0, cmd, safe, True)
+    with pytest.raises(ValueError, match="cmd"):
+        tsid._glue.command(ref, nxt, 500.0, np.zeros(18)[::2], safe, True)
+    with pytest.raises(TypeError):
+        tsid._glue.command(ref, nxt, 500.0, cmd, safe)
+
+
+@needs_glue
+def test_closed_loop_command_paths_match(robot):
+    """One second of E-3 with a reference fault injected: the compiled command and the runner's
+    Python lines give the same run, bit for bit, and count the same faults."""
+    from wbc_dmp.sim.faults import FaultPlan
+
+    e = experiments()["E-3"]
+    logs = []
+    for compiled in (True, False):
+        loop = make_loop(500.0, 0, robot=robot)
+        if not compiled:
+            loop.command = None
+        logs.append(loop.run(e.deadline, 1.0, faults=FaultPlan(["dmp-nan:20@0.4"])))
+    a, b = logs
+    assert a.reference_faults == b.reference_faults > 0
+    for name in ("tau", "ref_x", "ref_xd", "ff_xdd", "q"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

@@ -19,6 +19,8 @@
  *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
  *                            if not finite
  *   .bind_orientation(...)   binds the orientation task's buffers (tsid.TsidController._orientation_task)
+ *   command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> int    (module function)
+ *                            the closed loop's command from two DMP references (sim/runner.py)
  *   .orientation(J, R, dt, hold_only, tracking) -> int
  *                            tool twist J v, R_err = R_ref R^T, e = log3(R_err) (Pinocchio's log3,
  *                            nominal branch) and the orientation PID into a_task[3:]; 1 (nothing
@@ -637,6 +639,94 @@ static PyMethodDef Glue_methods[] = {
      "orientation(J, R, dt, hold_only, tracking) -> 0, or 1 near a half turn (use the numpy path)"},
     {NULL, NULL, 0, NULL}};
 
+/* ------------------------------------------------------------------ the loop's command */
+/* A writable C-contiguous native float64 buffer of exactly n elements (released by the caller). */
+static double *
+flat(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
+{
+    int got = PyObject_GetBuffer(o, b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) == 0;
+    if (!got || !native_float64(b) || b->len != n * 8) {
+        if (got)
+            PyBuffer_Release(b);
+        PyErr_Clear(); /* (numpy's message names no argument) */
+        PyErr_Format(PyExc_ValueError, "%s: expected a writable C-contiguous native float64 array of %zd elements", name,
+                     n);
+        return NULL;
+    }
+    return (double *)b->buf;
+}
+
+/* command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> 1, or 0 when nxt was not finite.
+
+   The closed loop's glue between the DMP and this controller (sim.runner.ClosedLoop.run, whose
+   Python lines are the reference): ref and nxt (9 values each: x, xd, xdd) are this tick's and the
+   next tick's DMP references, cmd (9) the command [x; xd; a_ff] handed to compute_stacked, safe (3)
+   the last valid reference position. nxt finite (and its squared norm, as math.hypot(*nxt)**2):
+   safe = nxt's x, return 1; else nxt = [safe; 0; 0] (at rest there) and return 0. Then cmd = ref with
+   a_ff = (xd_next - xd) * inv_dt (the tick-mean acceleration) when tick_ff, ref's xdd otherwise. */
+static PyObject *
+glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "command(ref, nxt, inv_dt, cmd, safe, tick_ff)");
+        return NULL;
+    }
+    CLEAR_UPPER();
+    const double inv_dt = PyFloat_AsDouble(args[2]);
+    if (inv_dt == -1.0 && PyErr_Occurred())
+        return NULL;
+    const int tick_ff = PyObject_IsTrue(args[5]);
+    if (tick_ff < 0)
+        return NULL;
+    Py_buffer b[4];
+    const char *names[4] = {"ref", "nxt", "cmd", "safe"};
+    const Py_ssize_t sizes[4] = {9, 9, 9, 3};
+    PyObject *objs[4] = {args[0], args[1], args[3], args[4]};
+    double *p[4];
+    for (int i = 0; i < 4; i++) {
+        p[i] = flat(objs[i], sizes[i], &b[i], names[i]);
+        if (p[i] == NULL) {
+            while (i--)
+                PyBuffer_Release(&b[i]);
+            return NULL;
+        }
+    }
+    double *ref = p[0], *nxt = p[1], *cmd = p[2], *safe = p[3];
+    /* hypot scaled by the largest magnitude (inf wins over NaN), then its square */
+    double m = 0.0, s = 0.0;
+    int nan = 0;
+    for (int i = 0; i < 9; i++) {
+        double a = fabs(nxt[i]);
+        m = a > m ? a : m;
+        nan |= isnan(a);
+    }
+    if (!nan && isfinite(m) && m > 0.0)
+        for (int i = 0; i < 9; i++)
+            s += (nxt[i] / m) * (nxt[i] / m);
+    const double h = m * sqrt(s);
+    const int finite = !nan && isfinite(h * h);
+    if (finite)
+        memcpy(safe, nxt, 3 * sizeof(double));
+    else {
+        memcpy(nxt, safe, 3 * sizeof(double));
+        memset(nxt + 3, 0, 6 * sizeof(double));
+    }
+    memcpy(cmd, ref, (tick_ff ? 6 : 9) * sizeof(double));
+    if (tick_ff)
+        for (int i = 3; i < 6; i++)
+            cmd[i + 3] = (nxt[i] - ref[i]) * inv_dt;
+    for (int i = 0; i < 4; i++)
+        PyBuffer_Release(&b[i]);
+    return PyLong_FromLong(finite);
+}
+
+static PyMethodDef glue_functions[] = {
+    {"command", (PyCFunction)(void (*)(void))glue_command, METH_FASTCALL,
+     "command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> 1, or 0 (nxt not finite: replaced by safe at rest); "
+     "cmd = [x; xd; a_ff] of ref, a_ff = (xd_next - xd) * inv_dt when tick_ff"},
+    {NULL, NULL, 0, NULL}};
+
 static PyTypeObject GlueType = {
     PyVarObject_HEAD_INIT(NULL, 0).tp_name = "wbc_dmp.control._glue.Glue",
     .tp_basicsize = sizeof(Glue),
@@ -649,7 +739,7 @@ static PyTypeObject GlueType = {
 };
 
 static struct PyModuleDef glue_module = {PyModuleDef_HEAD_INIT, "_glue",
-                                         "Compiled per-tick arithmetic of the TSID controller.", -1, NULL,
+                                         "Compiled per-tick arithmetic of the TSID controller.", -1, glue_functions,
                                          NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC

@@ -123,6 +123,10 @@ class TickStatus(IntEnum):
     HOLD = 4
 
 
+# the members as module constants (an enum's class attribute costs a lookup per tick)
+_T_SOLVED, _T_BRAKE, _T_HOLD = TickStatus.SOLVED, TickStatus.BRAKE, TickStatus.HOLD
+
+
 @dataclass(eq=False)
 class QpProblem:
     """One tick's QP as data (ProxQP's form), plus what decoding needs.
@@ -304,6 +308,9 @@ class TsidController:
         self._R_err = np.zeros((3, 3))
         self._M = self.data.M  # views of pinocchio's workspace, refreshed by computeAllTerms
         self._h = self.data.nle
+        # the tool placement's views, refreshed by updateFramePlacement (data.oMf does not move)
+        self._tool_p = self.data.oMf[self.fid].translation
+        self._tool_R = self.data.oMf[self.fid].rotation
         self._J = np.zeros((6, n))
         self._jdv = np.zeros(6)
         self._R_ref = np.eye(3)
@@ -755,9 +762,9 @@ class TsidController:
         except (TypeError, ValueError, BufferError):
             q, v = self._as_state(q, v)
             crossed = glue.state(q, v)
-        if crossed == 4:
-            return TickStatus.HOLD
         if crossed:
+            if crossed == 4:
+                return _T_HOLD
             _resolve(self._lo, self._hi, self._v)
             self.bounds.crossings += 1
         if prof:
@@ -767,7 +774,7 @@ class TsidController:
 
         kin = self._kinematics()
         if kin is None:
-            return TickStatus.BRAKE
+            return _T_BRAKE
         J, jdv, oMf = kin
         if prof:
             t1 = time.perf_counter_ns()
@@ -777,16 +784,21 @@ class TsidController:
         pid = self.pid
         if dt != pid._dt:
             pid._set_dt(dt)
-        og = self._ori_glue if self._use_ori else None  # _orientation_task's arithmetic compiled
-        if not prof and (og is not None or not self._use_ori):
+        use_ori = self._use_ori
+        og = self._ori_glue if use_ori else None  # _orientation_task's arithmetic compiled
+        if not prof and (og is not None or not use_ori):
             # orientation, task and QP data in one call; 5: near a half turn, where the numpy
             # orientation task runs and then the rest
-            ori = -1 if og is None else int(self._hold_only) + 2 * int(self._tracking)
-            code = self._glue_call(glue.task_qp, J, jdv, oMf, ref, oMf.rotation, dt, ori)
+            ori = self._hold_only + 2 * self._tracking if use_ori else -1  # (bools: 0..3)
+            try:
+                code = glue.task_qp(J, jdv, self._tool_p, ref, self._tool_R, dt, ori)
+            except ValueError:  # a reference it cannot read in place: a copy (see _glue_call)
+                ref = np.ascontiguousarray(ref, dtype=np.float64)
+                code = glue.task_qp(J, jdv, self._tool_p, ref, self._tool_R, dt, ori)
             if code == 5:
                 self._orientation_task(J, oMf, dt)
-                code = self._glue_call(glue.task_qp, J, jdv, oMf, ref, None, dt, -1)
-            return TickStatus.BRAKE if code else TickStatus.SOLVED
+                code = glue.task_qp(J, jdv, self._tool_p, ref, None, dt, -1)
+            return _T_BRAKE if code else _T_SOLVED
         # the same one stage at a time (timed apart), or with the numpy orientation task
         if self._use_ori and (og is None or og.orientation(J, oMf.rotation, dt, self._hold_only, self._tracking)):
             self._orientation_task(J, oMf, dt)  # (1 from the glue: near a half turn)

@@ -52,6 +52,7 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
         before = make_loop(rate_hz, seed)
         before.ctrl._ori_glue = None
         before.plant._kernel = None
+        before.command = None
         flat = make_loop(rate_hz, seed, accelerated=False)
         flat.plant._kernel = None
         runs["baseline"] = (before, True)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..control import STAGES, TickStatus, TsidController
+from ..control.tsid import _glue
 from ..dmp import Dmp
 from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
@@ -277,6 +278,9 @@ class ClosedLoop:
         self.frontend = frontend
         self.use_goal_velocity = use_goal_velocity
         self.supervisor = supervisor
+        #: the tick's command from the two DMP references compiled (``control._glue.command``), or None:
+        #: the Python lines of :meth:`run`, its reference (set None to run them)
+        self.command = _glue.command if controller.accelerated else None
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
             raise ValueError(
@@ -389,6 +393,8 @@ class ClosedLoop:
             checker.reset()
             plant.observer = checker.physics
         ref_safe = ref.x.tolist()  # the last valid reference position; at rest there: the fallback of a bad one
+        command = self.command
+        safe = ref.x.copy()  # ref_safe of the compiled command
         ref_vals = cmd.tolist()  # this tick's reference [x; xd; xdd] as floats (the controller's command is made of it)
         T_last = float(deadline(0.0))
         n_deadline_faults = 0
@@ -449,22 +455,31 @@ class ClosedLoop:
             if faults is not None and faults.spoils_reference(k + 1):
                 nxt.block[:] = math.nan  # type: ignore[index]
             nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
-            nxt_vals = nb.ravel().tolist()  # (one list: a BLAS dot of 9 numbers costs 0.6 µs in the loop)
-            h = math.hypot(*nxt_vals)
-            if math.isfinite(h * h):  # finite, and so is its squared norm
-                ref_safe = nxt_vals[:3]
-            else:  # a non-finite reference never reaches the controller: the last valid position, at rest
-                nb[0] = ref_safe
-                nb[1:] = 0.0
-                nxt_vals = ref_safe + [0.0] * 6
-                n_ref_faults += 1
-            cb = perf()
-            # --- PID + QP -> torque, tracking the reference for this tick's time: [x; xd; a_ff],
-            # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
-            if tick_ff:
-                cmd[:] = ref_vals[:6] + [(b - a) * inv_dt for a, b in zip(ref_vals[3:6], nxt_vals[3:6], strict=True)]
+            if command is not None:  # the lines below in one compiled call
+                if not command(ref.block, nb, inv_dt, cmd, safe, tick_ff):
+                    n_ref_faults += 1
+                cb = perf()
             else:
-                cmd[:] = ref_vals
+                nxt_vals = nb.ravel().tolist()  # (one list: a BLAS dot of 9 numbers costs 0.6 µs in the loop)
+                h = math.hypot(*nxt_vals)
+                if math.isfinite(h * h):  # finite, and so is its squared norm
+                    ref_safe = nxt_vals[:3]
+                else:  # a non-finite reference never reaches the controller: the last valid position, at rest
+                    nb[0] = ref_safe
+                    nb[1:] = 0.0
+                    nxt_vals = ref_safe + [0.0] * 6
+                    n_ref_faults += 1
+                cb = perf()
+                # --- the command for this tick's time: [x; xd; a_ff],
+                # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
+                if tick_ff:
+                    cmd[:] = ref_vals[:6] + [
+                        (b - a) * inv_dt for a, b in zip(ref_vals[3:6], nxt_vals[3:6], strict=True)
+                    ]
+                else:
+                    cmd[:] = ref_vals
+                ref_vals = nxt_vals
+            # --- PID + QP -> torque, tracking the reference for this tick's time
             if ori_cmd is not None:
                 if tick_ff:
                     tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
@@ -504,7 +519,6 @@ class ClosedLoop:
                 on_tick(k, log)
             plant.step_to(t + dt, tau)
             ref, nxt = nxt, ref
-            ref_vals = nxt_vals
         if batch_target:
             log.target[:] = sensor.target.positions(log.t)
         log.wall_s = time.perf_counter() - wall0
