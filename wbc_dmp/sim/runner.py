@@ -117,7 +117,9 @@ class RunLog:
     control_rate_hz: float = 0.0
     wall_s: float = 0.0
     stage_us: np.ndarray | None = None
-    """With ``profile=True``: (n, len(stage_names)) µs per stage of each tick."""
+    """With ``profile=True``: (n, len(stage_names)) µs per stage of each tick: ``sense`` (the
+    deadline supervisor, the goal from the tracker's new samples), ``dmp`` (the DMP's step and the
+    command made of it), then the controller's stages (:data:`wbc_dmp.control.STAGES`)."""
     stage_names: tuple = ()
     deadline_requested: np.ndarray | None = None
     """(n,) s: the deadline asked for at each tick (``deadline`` is the one the DMP was handed)."""
@@ -416,12 +418,9 @@ class ClosedLoop:
                 T_hat = _safe_deadline(T_hat, T_last)
                 n_deadline_faults += 1
             T_last = T_hat
-            if sup is not None:  # the feasibility check, at a deadline change (timed into this tick)
+            if sup is not None:
                 assert log.deadline_requested is not None
                 log.deadline_requested[r] = T_hat
-                cs = perf()
-                T_hat = sup.deadline(t, T_hat, ex, q)
-                sup_us = (perf() - cs) * 1e6
             # the tracker's samples due since the last tick (simulated hardware: not timed)
             n_smp = 0
             while True:
@@ -441,6 +440,8 @@ class ClosedLoop:
                 ref_w[r] = ori_block[4:7]
                 ori_cmd[:] = ori_block  # type: ignore[index]  # this tick's, before the step moves it on
             c0 = perf()
+            if sup is not None:  # the feasibility check, at a deadline change (a long tick then)
+                T_hat = sup.deadline(t, T_hat, ex, q)
             # --- goal from the new samples: estimate, (22), workspace, governor
             if n_smp:
                 for j in range(n_smp):
@@ -487,8 +488,6 @@ class ClosedLoop:
             ctrl.compute_stacked(q, v, cmd, dt, out=tau)
             c1 = perf()
             log.tick_us[r] = (c1 - c0) * 1e6
-            if sup is not None:
-                log.tick_us[r] += sup_us
             if profile:
                 row = log.stage_us[r]  # type: ignore[index]  # allocated when profile
                 row[0] = (ca - c0) * 1e6
