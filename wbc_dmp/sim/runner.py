@@ -470,7 +470,6 @@ class ClosedLoop:
                     nb[1:] = 0.0
                     nxt_vals = ref_safe + [0.0] * 6
                     n_ref_faults += 1
-                cb = perf()
                 # --- the command for this tick's time: [x; xd; a_ff],
                 # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
                 if tick_ff:
@@ -480,6 +479,7 @@ class ClosedLoop:
                 else:
                     cmd[:] = ref_vals
                 ref_vals = nxt_vals
+                cb = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
             if ori_cmd is not None:
                 if tick_ff:
