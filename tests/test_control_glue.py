@@ -372,3 +372,74 @@ def test_closed_loop_command_paths_match(robot):
     assert a.reference_faults == b.reference_faults > 0
     for name in ("tau", "ref_x", "ref_xd", "ff_xdd", "q"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@needs_glue
+def test_orientation_target_matches_the_python_path(robot):
+    """set_orientation_target through the glue and through its Python: the same R_ref, the same
+    stored reference, the same tracking flag, for unit, unnormalised, zero and non-finite
+    quaternions, huge values whose sum overflows, and strided or float32 input (the Python path)."""
+    cfg = _config(0.1)
+    ref_ctrl = TsidController(robot, cfg, accelerated=False)
+    fast = TsidController(robot, cfg, accelerated=True)
+    rng = np.random.default_rng(9)
+    refs = [np.r_[rng.normal(size=4) * 10.0 ** rng.integers(-3, 3), rng.normal(size=6)] for _ in range(200)]
+    refs[3][:4] = 0.0
+    refs[5][2] = math.nan
+    refs[7][8] = math.inf
+    refs[9][4:6] = 1.7e308  # finite values, an infinite sum: kept out on both paths
+    refs.append(np.r_[refs[0], refs[1]][::2].copy())
+    refs.append(np.r_[refs[2], refs[2]][::2])  # strided
+    refs.append(refs[4].astype(np.float32))
+    for k, ref in enumerate(refs):
+        for c in (ref_ctrl, fast):
+            if k % 50 == 0:
+                c.reset()
+            c.set_orientation_target(ref)
+        np.testing.assert_array_equal(fast._R_ref, ref_ctrl._R_ref, err_msg=str(k))
+        np.testing.assert_array_equal(fast._ori_ref, ref_ctrl._ori_ref, err_msg=str(k))
+        assert fast._tracking == ref_ctrl._tracking, k
+
+
+@needs_glue
+def test_loop_command_orientation_feedforward_matches_numpy():
+    """_glue.command with the orientation pair: the angular tick-mean acceleration of
+    runner.tick_mean_acceleration, bit for bit; the rest of the orientation command untouched."""
+    from wbc_dmp.sim.runner import tick_mean_acceleration
+
+    rng = np.random.default_rng(4)
+    for tick_ff in (True, False):
+        for _ in range(50):
+            ref, nxt = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+            ori_cmd, ori_nxt = rng.normal(size=10), rng.normal(size=10)
+            want = ori_cmd.copy()
+            if tick_ff:
+                tick_mean_acceleration(want[4:7], ori_nxt[4:7], 125.0, want[7:10])
+            nxt_before = ori_nxt.copy()
+            tsid._glue.command(ref, nxt, 125.0, np.zeros(9), np.zeros(3), tick_ff, ori_cmd, ori_nxt)
+            np.testing.assert_array_equal(ori_cmd, want)
+            np.testing.assert_array_equal(ori_nxt, nxt_before)
+    with pytest.raises(ValueError, match="ori_nxt"):
+        tsid._glue.command(ref, nxt, 125.0, np.zeros(9), np.zeros(3), True, ori_cmd, np.zeros(9))
+
+
+@needs_glue
+def test_full_pose_loop_paths_match(robot):
+    """One second of E-3 with the shipped full-pose demonstration: the compiled command and orientation
+    target against the runner's and the controller's Python, the same run bit for bit."""
+    from wbc_dmp.sim.demos import REACH_POSE_CSV
+
+    e = experiments()["E-3"]
+    logs = []
+    for compiled in (True, False):
+        loop = make_loop(500.0, 0, robot=robot, demo=REACH_POSE_CSV)
+        if not compiled:
+            loop.command = None
+            python_target = loop.ctrl.set_orientation_target
+            # a list takes set_orientation_target's Python path (the orientation task stays compiled)
+            loop.ctrl.set_orientation_target = lambda ref, f=python_target: f(ref.tolist())  # type: ignore[method-assign]
+        logs.append(loop.run(e.deadline, 1.0))
+    a, b = logs
+    assert np.ptp(a.ref_w, axis=0).max() > 0.01  # the orientation reference turns: its feedforward is exercised
+    for name in ("tau", "q", "ff_xdd", "tool_q"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

@@ -19,8 +19,9 @@
  *   .decode(tau) -> bool     tau = M x + h, clipped to +-tau_max; False (tau untouched by the clip)
  *                            if not finite
  *   .bind_orientation(...)   binds the orientation task's buffers (tsid.TsidController._orientation_task)
- *   command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> int    (module function)
+ *   command(ref, nxt, inv_dt, cmd, safe, tick_ff[, ori_cmd, ori_nxt]) -> int    (module function)
  *                            the closed loop's command from two DMP references (sim/runner.py)
+ *   .orientation_target(ref) -> int   TsidController.set_orientation_target's arithmetic
  *   .orientation(J, R, dt, hold_only, tracking) -> int
  *                            tool twist J v, R_err = R_ref R^T, e = log3(R_err) (Pinocchio's log3,
  *                            nominal branch) and the orientation PID into a_task[3:]; 1 (nothing
@@ -505,6 +506,52 @@ Glue_bind_orientation(Glue *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
 }
 
+/* orientation_target(ref) -> 1 (taken), 0 (kept out: not finite, or a zero quaternion).
+   TsidController.set_orientation_target's arithmetic (the Python there is the reference, the same
+   operations in the same order): ref = [q_r (w, x, y, z); w_r; wd_r] (10), R_ref from q_r normalised,
+   ori_ref = ref. The caller sets _tracking when 1. */
+static PyObject *
+Glue_orientation_target(Glue *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 1) {
+        PyErr_SetString(PyExc_TypeError, "orientation_target(ref)");
+        return NULL;
+    }
+    if (!ready(self))
+        return NULL;
+    if (self->keep_ori == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "orientation_target: bind_orientation was not called");
+        return NULL;
+    }
+    View r;
+    if (arg(args[0], 10, 0, &r, "ref") < 0)
+        return NULL;
+    double v[10], sum = 0.0;
+    for (int i = 0; i < 10; i++) {
+        v[i] = r.p[i * r.s0];
+        sum += v[i]; /* math.isfinite(sum(vals)): the builtin's left-to-right double sum */
+    }
+    if (!isfinite(sum))
+        return PyLong_FromLong(0);
+    const double w = v[0], x = v[1], y = v[2], z = v[3];
+    const double n2 = w * w + x * x + y * y + z * z;
+    if (!(n2 > 0.0))
+        return PyLong_FromLong(0);
+    const double k = 2.0 / n2;
+    double *R = self->R_ref;
+    R[0] = 1.0 - k * (y * y + z * z);
+    R[1] = k * (x * y - z * w);
+    R[2] = k * (x * z + y * w);
+    R[3] = k * (x * y + z * w);
+    R[4] = 1.0 - k * (x * x + z * z);
+    R[5] = k * (y * z - x * w);
+    R[6] = k * (x * z - y * w);
+    R[7] = k * (y * z + x * w);
+    R[8] = 1.0 - k * (x * x + y * y);
+    memcpy(self->ori_ref, v, sizeof v);
+    return PyLong_FromLong(1);
+}
+
 /* Pinocchio's log3 (src/spatial/log.hxx, log3_impl) on its nominal branch, the same operations:
    R renormalised (columns 0, 1 normalised, 2 = 0 x 1, 0 = 1 x 2), theta from the trace (acos, or
    its expansion near 0), e = t unSkew(R), t = theta / sin(theta) (a series below prec). Returns 0,
@@ -635,6 +682,8 @@ static PyMethodDef Glue_methods[] = {
      "decode(tau) -> finite: tau = clip(M x + h)"},
     {"bind_orientation", (PyCFunction)(void (*)(void))Glue_bind_orientation, METH_FASTCALL,
      "bind_orientation(twist, R_ref, R_err, kp, kd, ki, lim, neg_lim, ori_ref, I): the orientation task's buffers"},
+    {"orientation_target", (PyCFunction)(void (*)(void))Glue_orientation_target, METH_FASTCALL,
+     "orientation_target(ref) -> 1 (R_ref, ori_ref set from [q; w; wd]) or 0 (kept out: not finite, zero q)"},
     {"orientation", (PyCFunction)(void (*)(void))Glue_orientation, METH_FASTCALL,
      "orientation(J, R, dt, hold_only, tracking) -> 0, or 1 near a half turn (use the numpy path)"},
     {NULL, NULL, 0, NULL}};
@@ -656,20 +705,22 @@ flat(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
     return (double *)b->buf;
 }
 
-/* command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> 1, or 0 when nxt was not finite.
+/* command(ref, nxt, inv_dt, cmd, safe, tick_ff[, ori_cmd, ori_nxt]) -> 1, or 0 when nxt was not finite.
 
    The closed loop's glue between the DMP and this controller (sim.runner.ClosedLoop.run, whose
    Python lines are the reference): ref and nxt (9 values each: x, xd, xdd) are this tick's and the
    next tick's DMP references, cmd (9) the command [x; xd; a_ff] handed to compute_stacked, safe (3)
    the last valid reference position. nxt finite (and its squared norm, as math.hypot(*nxt)**2):
    safe = nxt's x, return 1; else nxt = [safe; 0; 0] (at rest there) and return 0. Then cmd = ref with
-   a_ff = (xd_next - xd) * inv_dt (the tick-mean acceleration) when tick_ff, ref's xdd otherwise. */
+   a_ff = (xd_next - xd) * inv_dt (the tick-mean acceleration) when tick_ff, ref's xdd otherwise.
+   With the orientation pair (10 values each, [q; w; wd]: this tick's orientation command and the
+   next reference) and tick_ff, also ori_cmd's wd = (w_next - w) * inv_dt (runner.tick_mean_acceleration). */
 static PyObject *
 glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)mod;
-    if (nargs != 6) {
-        PyErr_SetString(PyExc_TypeError, "command(ref, nxt, inv_dt, cmd, safe, tick_ff)");
+    if (nargs != 6 && nargs != 8) {
+        PyErr_SetString(PyExc_TypeError, "command(ref, nxt, inv_dt, cmd, safe, tick_ff[, ori_cmd, ori_nxt])");
         return NULL;
     }
     CLEAR_UPPER();
@@ -679,12 +730,13 @@ glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     const int tick_ff = PyObject_IsTrue(args[5]);
     if (tick_ff < 0)
         return NULL;
-    Py_buffer b[4];
-    const char *names[4] = {"ref", "nxt", "cmd", "safe"};
-    const Py_ssize_t sizes[4] = {9, 9, 9, 3};
-    PyObject *objs[4] = {args[0], args[1], args[3], args[4]};
-    double *p[4];
-    for (int i = 0; i < 4; i++) {
+    Py_buffer b[6];
+    const char *names[6] = {"ref", "nxt", "cmd", "safe", "ori_cmd", "ori_nxt"};
+    const Py_ssize_t sizes[6] = {9, 9, 9, 3, 10, 10};
+    PyObject *objs[6] = {args[0], args[1], args[3], args[4], nargs == 8 ? args[6] : NULL, nargs == 8 ? args[7] : NULL};
+    double *p[6];
+    const int nb = nargs == 8 ? 6 : 4;
+    for (int i = 0; i < nb; i++) {
         p[i] = flat(objs[i], sizes[i], &b[i], names[i]);
         if (p[i] == NULL) {
             while (i--)
@@ -716,15 +768,19 @@ glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     if (tick_ff)
         for (int i = 3; i < 6; i++)
             cmd[i + 3] = (nxt[i] - ref[i]) * inv_dt;
-    for (int i = 0; i < 4; i++)
+    if (nb == 6 && tick_ff) /* the orientation's: w_dot_ff = (w_next - w) * inv_dt, into ori_cmd[7:10] */
+        for (int i = 4; i < 7; i++)
+            p[4][i + 3] = (p[5][i] - p[4][i]) * inv_dt;
+    for (int i = 0; i < nb; i++)
         PyBuffer_Release(&b[i]);
     return PyLong_FromLong(finite);
 }
 
 static PyMethodDef glue_functions[] = {
     {"command", (PyCFunction)(void (*)(void))glue_command, METH_FASTCALL,
-     "command(ref, nxt, inv_dt, cmd, safe, tick_ff) -> 1, or 0 (nxt not finite: replaced by safe at rest); "
-     "cmd = [x; xd; a_ff] of ref, a_ff = (xd_next - xd) * inv_dt when tick_ff"},
+     "command(ref, nxt, inv_dt, cmd, safe, tick_ff[, ori_cmd, ori_nxt]) -> 1, or 0 (nxt not finite: replaced by "
+     "safe at rest); cmd = [x; xd; a_ff] of ref, a_ff = (xd_next - xd) * inv_dt when tick_ff (and ori_cmd's "
+     "angular one)"},
     {NULL, NULL, 0, NULL}};
 
 static PyTypeObject GlueType = {

@@ -471,7 +471,18 @@ class TsidController:
         ``ref = [q_r (w, x, y, z); ω_r (rad/s); ω̇_r (rad/s²)]``, shape (10,), world frame (e.g.
         the ``block`` of a :class:`wbc_dmp.dmp.OrientationReference`). ``q_r`` is normalised;
         a non-finite reference is kept out (the last one is held), as the position reference's
-        faults are handled by the tick. Per tick: scalar arithmetic, no allocation."""
+        faults are handled by the tick. Per tick: scalar arithmetic, no allocation (one call into the
+        compiled glue when it is built and ``ref`` is a float64 array; this Python is its reference)."""
+        og = self._ori_glue
+        if og is not None and type(ref) is np.ndarray:
+            try:
+                taken = og.orientation_target(ref)
+            except ValueError:  # not a float64 (10,) array: the checks below
+                taken = -1
+            if taken >= 0:
+                if taken:
+                    self._tracking = True
+                return
         vals = ref.tolist() if type(ref) is np.ndarray else list(ref)
         if len(vals) != 10:
             raise ValueError(f"ref must have shape (10,) ([q; w; wd]), got {np.shape(ref)}")

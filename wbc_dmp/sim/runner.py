@@ -456,8 +456,12 @@ class ClosedLoop:
             if faults is not None and faults.spoils_reference(k + 1):
                 nxt.block[:] = math.nan  # type: ignore[index]
             nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
-            if command is not None:  # the lines below in one compiled call
-                if not command(ref.block, nb, inv_dt, cmd, safe, tick_ff):
+            if command is not None:  # the lines below in one compiled call (the orientation's feedforward too)
+                if not (
+                    command(ref.block, nb, inv_dt, cmd, safe, tick_ff)
+                    if ori_cmd is None
+                    else command(ref.block, nb, inv_dt, cmd, safe, tick_ff, ori_cmd, ori_block)
+                ):
                     n_ref_faults += 1
                 cb = perf()
             else:
@@ -482,7 +486,7 @@ class ClosedLoop:
                 cb = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
             if ori_cmd is not None:
-                if tick_ff:
+                if tick_ff and command is None:
                     tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
                 ctrl.set_orientation_target(ori_cmd)
             ctrl.compute_stacked(q, v, cmd, dt, out=tau)
