@@ -2,8 +2,8 @@
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
 The baselines, measured in the same run on the same experiment: the code before #16 (the
-controller's glue compiled; the DMP step, the goal path, the orientation task and the plant's step in
-numpy / Python) and everything in numpy (no compiled module). The full-pose tick
+controller's glue compiled; the DMP step, the goal path, the orientation task and target, the loop's
+command and the plant's step in numpy / Python) and everything in numpy (no compiled module). The full-pose tick
 (the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
 measured in the same run too.
 """
@@ -48,7 +48,8 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
     runs: dict = {"plain": (make_loop(rate_hz, seed), False)}
     if tsid.ACCELERATED or compiled.ACCELERATED:
         # the code before #16: the controller's glue compiled; the DMP step, the goal path (front-end,
-        # goal frame), the orientation task and the plant's step in numpy / Python; and everything in numpy
+        # goal frame), the orientation task and target, the loop's command and the plant's step in numpy /
+        # Python; and everything in numpy
         before = make_loop(rate_hz, seed)
         before.ctrl._ori_glue = None
         before.plant._kernel = None
@@ -207,8 +208,8 @@ def format_table(res: dict) -> str:
     if b is not None:
         bm, bp = b["tick"]
         lines.append(
-            f"| baseline: the same tick, the code before #16 (numpy DMP step, Python goal path, numpy "
-            f"orientation task; numpy plant step outside the tick) | {bm:.1f} | {bp:.1f} |"
+            f"| baseline: the same tick, the code before #16 (numpy DMP step, Python goal path and command, "
+            f"numpy orientation task and target; numpy plant step outside the tick) | {bm:.1f} | {bp:.1f} |"
         )
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
         bfs = b.get("fresh_split")
