@@ -72,6 +72,7 @@ the whole fault ladder included, runs the Python below, which is their reference
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -340,6 +341,10 @@ class TrackerFrontEnd:
                 kf.R,
             )
         )
+        # _goal.tracked_sample bound to this front-end and its constants (a C-level partial: one call)
+        self._sample_c = (
+            None if self._smp_c is None else functools.partial(compiled._goal.tracked_sample, self, self._smp_c)
+        )
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
         self._cand: list = []  # jump candidates: [(t, x)]
@@ -480,7 +485,8 @@ class TrackerFrontEnd:
     # ------------------------------------------------------------------ samples
     def sample(self, t, x) -> bool:
         """Feed one tracker sample taken at time ``t`` (s); return whether it was accepted."""
-        if self._smp_c is not None and compiled._goal.tracked_sample(self, self._smp_c, t, x) > 0:
+        fast = self._sample_c
+        if fast is not None and fast(t, x) > 0:
             return True  # the common case (a Kalman track, no fault, no jump) in _goal.c; else below
         ev = self.events
         f = ev.faults

@@ -122,8 +122,8 @@ class PositionSystem:
     """
 
     # attributes that are views of other attributes: numpy's deepcopy/pickle would detach them
-    # (and _frame, the compiled goal frame bound to these arrays)
-    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u", "_frame")
+    # (and _frame, the compiled goal frame bound to these arrays, and its bound take)
+    _VIEWS = ("_z", "v", "_FF", "_Fa", "_Fb", "_S", "_S_aug_flat", "_SBT_top", "_u", "_frame", "_frame_take")
 
     def _bind_views(self):
         d = self.d
@@ -142,6 +142,7 @@ class PositionSystem:
 
     def _bind_frame(self):
         self._frame = None
+        self._frame_take = None  # _frame.take when take_goal's common case is compiled (no (22) in the DMP)
         if self._frame_c and compiled._goal is not None:
             self._frame = compiled._goal.GoalFrame(
                 self._demo_unit,
@@ -156,6 +157,8 @@ class PositionSystem:
                 self.goal,
                 self._gd,
             )
+            if not self._eq22:
+                self._frame_take = self._frame.take
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -448,14 +451,15 @@ class PositionSystem:
         estimate (22) is evaluated at the clock's current ``t`` when a measurement arrives or the
         deadline (s) jumps, and held in between.
         """
-        cfg = self.cfg
-        if self._frame is not None and not self._eq22 and (goal is not None or goal_velocity is not None):
+        take = self._frame_take
+        if take is not None and (goal is not None or goal_velocity is not None):
             # the common case (float64 3-vectors, usable values) in _goal.c; -1: not handled there
-            done = self._frame.take(self, goal, goal_velocity)
+            done = take(self, goal, goal_velocity)
             if done >= 0:
                 if done == 1:  # an antiparallel goal: the generic goal frame
                     self._set_goal_frame(self._goal_list)
                 return
+        cfg = self.cfg
         new_meas = False
         if goal is not None:
             g = goal if type(goal) is np.ndarray and goal.dtype.kind == "f" else _as_vector("goal", goal, self.d)

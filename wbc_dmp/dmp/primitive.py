@@ -773,24 +773,25 @@ class Execution:
             at the end of the step. The values are copies, never views of the state.
         """
         try:
-            ok = dt > 0.0 and dt < math.inf and deadline > 0.0 and deadline < math.inf
+            ok = 0.0 < dt < math.inf and 0.0 < deadline < math.inf
         except (TypeError, ValueError):  # complex, array, object
             ok = False
         if not ok:
             _bad_times(dt=dt, deadline=deadline)
-        if out is not None and type(out) is not Reference:
-            raise ValueError(f"out must be a Reference (e.g. Reference.zeros({self.d})), got {type(out).__name__}")
+        if type(out) is not Reference:
+            if out is not None:
+                raise ValueError(f"out must be a Reference (e.g. Reference.zeros({self.d})), got {type(out).__name__}")
+            out = Reference.zeros(self.d)
         pos = self.position
         if goal is not None or goal_velocity is not None or (pos._has_gd and pos._eq22):
             pos.take_goal(dt, deadline, goal, goal_velocity)  # (without new measurements only (22) moves)
-        ori = self.orientation
         if goal_orientation is not None:
             self.set_goal_orientation(goal_orientation)
-        if out is None:
-            out = Reference.zeros(self.d)
-        if self._core is not None:  # the same step compiled (compiled.py); the numpy one below is its reference
-            self._core.step(dt, deadline, out, orientation_out)
+        core = self._core
+        if core is not None:  # the same step compiled (compiled.py); the numpy one below is its reference
+            core.step(dt, deadline, out, orientation_out)
             return out
+        ori = self.orientation
         clock = self.clock
         clock.advance(dt, deadline)
         done = pos.advance(out)

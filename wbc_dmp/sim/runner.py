@@ -396,6 +396,8 @@ class ClosedLoop:
             plant.observer = checker.physics
         ref_safe = ref.x.tolist()  # the last valid reference position; at rest there: the fallback of a bad one
         command = self.command
+        # bound once: the methods the tick calls, the front-end's goal buffer (written in place)
+        fe_sample, fe_tick, ex_step, fe_goal = fe.sample, fe.tick, ex.step, fe.goal
         safe = ref.x.copy()  # ref_safe of the compiled command
         ref_vals = cmd.tolist()  # this tick's reference [x; xd; xdd] as floats (the controller's command is made of it)
         T_last = float(deadline(0.0))
@@ -443,16 +445,16 @@ class ClosedLoop:
             if sup is not None:  # the feasibility check, at a deadline change (a long tick then)
                 T_hat = sup.deadline(t, T_hat, ex, q)
             # --- goal from the new samples: estimate, (22), workspace, governor
-            if n_smp:
-                for j in range(n_smp):
-                    fe.sample(*samples[j])
-            fresh = fe.tick(t, dt, T_hat, ex.tau)
+            for j in range(n_smp):
+                t_smp, x_smp = samples[j]
+                fe_sample(t_smp, x_smp)
+            fresh = fe_tick(t, dt, T_hat, ex.tau)
             ca = perf()
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
-                ex.step(dt, T_hat, fe.goal, gvel, out=nxt)
+                ex_step(dt, T_hat, fe_goal, gvel, nxt)
             else:
-                ex.step(dt, T_hat, out=nxt)
+                ex_step(dt, T_hat, None, None, nxt)
             if faults is not None and faults.spoils_reference(k + 1):
                 nxt.block[:] = math.nan  # type: ignore[index]
             nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
