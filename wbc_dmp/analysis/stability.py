@@ -651,6 +651,12 @@ class DecayCheck:
     V_final_ratio: float
     reason: str = ""
 
+    @classmethod
+    def failed(cls, V: np.ndarray, reason: str) -> DecayCheck:
+        """The check could not run: ``holds`` False, ``V`` as far as computed, no bound, NaN figures."""
+        nan = np.nan
+        return cls(False, V, np.full(V.shape, nan), None, nan, nan, nan, nan, nan, reason)
+
 
 def check_lyapunov_decay(
     t,
@@ -707,11 +713,10 @@ def check_lyapunov_decay(
     x = _as_2d("x", x, n)
     v = _as_2d("v", v, n)
     goal = _as_2d("goal", goal, n)
-    nanv = np.full(n, np.nan)
     try:
         Pm = paper_P(K, D) if P is None else np.asarray(P, dtype=float)
     except ValueError as exc:
-        return DecayCheck(False, nanv, nanv, None, np.nan, np.nan, np.nan, np.nan, np.nan, str(exc))
+        return DecayCheck.failed(np.full(n, np.nan), str(exc))
     P_pd, P_eigs = _is_pos_def(Pm)
     e = x - goal
     w = v.copy()
@@ -719,33 +724,14 @@ def check_lyapunov_decay(
         w = w - tau[:, None] * _as_2d("goal_dot", goal_dot, n)
     V = (Pm[0, 0] * e**2 + 2 * Pm[0, 1] * e * w + Pm[1, 1] * w**2).sum(axis=1)
     if not P_pd:
-        return DecayCheck(
-            False,
+        return DecayCheck.failed(
             V,
-            nanv,
-            None,
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
             f"P is not positive definite (eigenvalues {P_eigs}): V is no Lyapunov function "
             f"(gains K = {K:g}, D = {D:g})",
         )
     k0 = _start_index(s, s_eps)
     if k0 is None:
-        return DecayCheck(
-            False,
-            V,
-            nanv,
-            None,
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
-            f"s never reaches s_eps = {s_eps:g} (min s = {np.nanmin(s):.4g})",
-        )
+        return DecayCheck.failed(V, f"s never reaches s_eps = {s_eps:g} (min s = {np.nanmin(s):.4g})")
     reasons = []
     tt = t[k0:]
     ta = tau[k0:]
