@@ -42,7 +42,7 @@ COMPILED = ("wbc_dmp.control._glue", "wbc_dmp.dmp._step", "wbc_dmp.dmp._goal", "
 
 def compiled_module(name):
     return Extension(name, [name.replace(".", "/") + ".c"], extra_compile_args=["-O2", "-std=c99"],
-                     depends=["wbc_dmp/_avx.h"], optional=True)
+                     depends=["wbc_dmp/_avx.h", "wbc_dmp/_float64.h"], optional=True)
 
 
 setup(cmdclass={"build_py": build_py_with_data}, ext_modules=[compiled_module(n) for n in COMPILED])

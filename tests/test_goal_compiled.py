@@ -116,7 +116,7 @@ def test_tracked_samples_at_irregular_times_match_the_python_kalman_update(estim
         t += float(rng.choice([1 / 60, 1 / 30, rng.uniform(1e-3, 0.12)]))
         x = x0 + 0.01 * t + rng.normal(0.0, 2.5e-4, 3)
         ka, kb = fe._kf, ref._kf
-        n_compiled += fe._smp_c is not None and fe._valid and not fe._lost
+        n_compiled += fe._sample_c is not None and fe._valid and not fe._lost
         assert fe.sample(t, x) == ref.sample(t, x)
         for name in ("_p", "_v", "_a", "P6"):
             _close(getattr(ka, name), getattr(kb, name), scale=max(1.0, *map(abs, getattr(kb, name))))
@@ -213,16 +213,16 @@ def test_fast_paths_refuse_bad_arguments_or_hand_over_instead_of_crashing():
         _goal.tracked_sample(fe, (1.0, 2.0), 0.0, np.zeros(3))
     with pytest.raises(ValueError, match="consts"):
         _goal.governed_tick(fe, (1.0,) * 3, 0.0, 0.002, 1.0, None)
-    assert _goal.governed_tick(fe, fe._gov_c, 0.0, 0.002, 1.0, None) == -1  # no track yet
-    assert _goal.tracked_sample(fe, fe._smp_c, 0.0, np.zeros(3)) == -1  # no track yet: the Python path
+    assert fe._tick_c(0.0, 0.002, 1.0, None) == -1  # no track yet
+    assert fe._sample_c(0.0, np.zeros(3)) == -1  # no track yet: the Python path
     fe.sample(0.0, np.zeros(3))
     fe.tick(0.0, 0.002, 1.0)
     for x in (np.zeros(3, dtype=np.float32), [0.0, 0.0, 0.0], np.zeros(4), np.array([np.nan, 0.0, 0.0]), None, "x"):
-        assert _goal.tracked_sample(fe, fe._smp_c, 0.01, x) == -1  # read_sample's cases: the Python path
+        assert fe._sample_c(0.01, x) == -1  # read_sample's cases: the Python path
     for bad in ((math.nan, 0.002, 1.0), (0.01, 0.0, 1.0), (0.01, 0.002, math.inf), (0.01, 0.002, 50.0)):
-        assert _goal.governed_tick(fe, fe._gov_c, *bad, None) == -1  # bad clock or a deadline jump
+        assert fe._tick_c(*bad, None) == -1  # bad clock or a deadline jump
     fe._gc = ["a"] * 3
-    assert _goal.governed_tick(fe, fe._gov_c, 0.002, 0.002, 1.0, None) == -1  # not its state: nothing done
+    assert fe._tick_c(0.002, 0.002, 1.0, None) == -1  # not its state: nothing done
 
 
 @needs_goal

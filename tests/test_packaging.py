@@ -189,6 +189,7 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
         "wbc_dmp/dmp/_goal.c",
         "wbc_dmp/robot/_plant.c",
         "wbc_dmp/_avx.h",
+        "wbc_dmp/_float64.h",
         "wbc_dmp/py.typed",
         "wbc_dmp/_resources.py",
     }

@@ -45,6 +45,7 @@
 static const double REF_BOUND[3] = {10.0, 100.0, 1000.0};
 
 #include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
+#include "../_float64.h" /* float64 buffers, dmin / dmax, scaled_hypot: see there */
 
 typedef struct {
     double *p;
@@ -67,26 +68,6 @@ typedef struct {
     PyObject *keep_ori;
     double *twist, *R_ref, *R_err, *kp_o, *kd_o, *ki_o, *lim_o, *neg_lim_o, *ori_ref, *I_o;
 } Glue;
-
-/* Whether a buffer holds native float64 ("d", "@d", "=d", or the native one of "<d" / ">d")
-   at strides that are whole elements. */
-static int
-native_float64(const Py_buffer *b)
-{
-    const int one = 1;
-    const char native = *(const char *)&one ? '<' : '>';
-    const char *f = b->format;
-    if (b->itemsize != 8 || f == NULL)
-        return 0;
-    if (*f == '@' || *f == '=' || *f == native)
-        f++;
-    if (strcmp(f, "d") != 0)
-        return 0;
-    for (int i = 0; i < b->ndim; i++)
-        if (b->strides[i] % 8 != 0)
-            return 0;
-    return 1;
-}
 
 /* A float64 buffer of `rows` elements (ndim 1) or `rows` x `cols` (ndim 2): pointer and strides. */
 static int
@@ -199,19 +180,6 @@ static int
 arg(PyObject *obj, Py_ssize_t rows, Py_ssize_t cols, View *out, const char *name)
 {
     return bind(obj, rows, cols, 0, out, name);
-}
-
-/* np.minimum / np.maximum: NaN propagates from either operand */
-static inline double
-dmin(double a, double b)
-{
-    return (b < a || isnan(b)) ? b : a;
-}
-
-static inline double
-dmax(double a, double b)
-{
-    return (b > a || isnan(b)) ? b : a;
 }
 
 /* Methods refuse an object whose __init__ did not complete (its pointers are not all bound). */
@@ -689,22 +657,6 @@ static PyMethodDef Glue_methods[] = {
     {NULL, NULL, 0, NULL}};
 
 /* ------------------------------------------------------------------ the loop's command */
-/* A writable C-contiguous native float64 buffer of exactly n elements (released by the caller). */
-static double *
-flat(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
-{
-    int got = PyObject_GetBuffer(o, b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) == 0;
-    if (!got || !native_float64(b) || b->len != n * 8) {
-        if (got)
-            PyBuffer_Release(b);
-        PyErr_Clear(); /* (numpy's message names no argument) */
-        PyErr_Format(PyExc_ValueError, "%s: expected a writable C-contiguous native float64 array of %zd elements", name,
-                     n);
-        return NULL;
-    }
-    return (double *)b->buf;
-}
-
 /* command(ref, nxt, inv_dt, cmd, safe, tick_ff[, ori_cmd, ori_nxt]) -> 1, or 0 when nxt was not finite.
 
    The closed loop's glue between the DMP and this controller (sim.runner.ClosedLoop.run, whose
@@ -737,7 +689,7 @@ glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     double *p[6];
     const int nb = nargs == 8 ? 6 : 4;
     for (int i = 0; i < nb; i++) {
-        p[i] = flat(objs[i], sizes[i], &b[i], names[i]);
+        p[i] = float64_buffer(objs[i], sizes[i], &b[i], names[i]);
         if (p[i] == NULL) {
             while (i--)
                 PyBuffer_Release(&b[i]);
@@ -745,19 +697,8 @@ glue_command(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
         }
     }
     double *ref = p[0], *nxt = p[1], *cmd = p[2], *safe = p[3];
-    /* hypot scaled by the largest magnitude (inf wins over NaN), then its square */
-    double m = 0.0, s = 0.0;
-    int nan = 0;
-    for (int i = 0; i < 9; i++) {
-        double a = fabs(nxt[i]);
-        m = a > m ? a : m;
-        nan |= isnan(a);
-    }
-    if (!nan && isfinite(m) && m > 0.0)
-        for (int i = 0; i < 9; i++)
-            s += (nxt[i] / m) * (nxt[i] / m);
-    const double h = m * sqrt(s);
-    const int finite = !nan && isfinite(h * h);
+    const double h = scaled_hypot(nxt, 9); /* math.hypot(*nxt): NaN or inf when not finite */
+    const int finite = isfinite(h * h);
     if (finite)
         memcpy(safe, nxt, 3 * sizeof(double));
     else {

@@ -39,6 +39,7 @@
 #include <string.h>
 
 #include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
+#include "../_float64.h" /* float64 buffers, scaled_hypot: see there */
 
 #define MAXD 16
 
@@ -84,50 +85,6 @@ get_double(PyObject *o, double *x)
     return (*x == -1.0 && PyErr_Occurred()) ? -1 : 0;
 }
 
-/* A writable C-contiguous native float64 buffer of exactly n elements. */
-static double *
-buffer(PyObject *o, Py_ssize_t n, Py_buffer *b, const char *name)
-{
-    if (PyObject_GetBuffer(o, b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
-        return NULL;
-    const char *f = b->format;
-    if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
-        f++;
-    if (b->itemsize != 8 || f == NULL || strcmp(f, "d") != 0 || b->len != n * 8) {
-        PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous native float64 array of %zd elements", name, n);
-        PyBuffer_Release(b);
-        return NULL;
-    }
-    return (double *)b->buf;
-}
-
-/* hypot of n values the way math.hypot(*x) scales them: by the largest magnitude. Agrees with
-   math.hypot to an ulp or two (CPython also compensates the sum; a test checks 1e-15). */
-static double
-norm(const double *x, Py_ssize_t n)
-{
-    double m = 0.0;
-    int nan = 0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double a = fabs(x[i]);
-        if (a > m)
-            m = a;
-        nan |= isnan(a);
-    }
-    if (isinf(m))
-        return m; /* as math.hypot: inf wins over NaN */
-    if (nan)
-        return NAN;
-    if (m == 0.0)
-        return m;
-    double s = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double y = x[i] / m;
-        s += y * y;
-    }
-    return m * sqrt(s);
-}
-
 /* ------------------------------------------------------------------ goal frame (8) */
 typedef struct {
     PyObject_HEAD
@@ -147,17 +104,6 @@ GoalFrame_dealloc(GoalFrame *self)
 {
     Py_XDECREF(self->keep);
     Py_TYPE(self)->tp_free((PyObject *)self);
-}
-
-/* a writable C-contiguous native float64 array of n elements: its data pointer (the object is kept) */
-static double *
-bind_array(PyObject *o, Py_ssize_t n, const char *name)
-{
-    Py_buffer b;
-    double *p = buffer(o, n, &b, name);
-    if (p != NULL)
-        PyBuffer_Release(&b);
-    return p;
 }
 
 static int
@@ -290,11 +236,7 @@ three(PyObject *o, double *out)
         PyErr_Clear();
         return 0;
     }
-    const char *f = b.format;
-    if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
-        f++;
-    int ok = b.itemsize == 8 && f != NULL && strcmp(f, "d") == 0 && b.ndim == 1 && b.shape[0] == 3 &&
-             b.strides[0] % 8 == 0;
+    int ok = native_float64(&b) && b.ndim == 1 && b.shape[0] == 3;
     if (ok)
         for (int i = 0; i < 3; i++)
             out[i] = *(const double *)((const char *)b.buf + i * b.strides[0]);
@@ -306,7 +248,7 @@ three(PyObject *o, double *out)
 static int
 usable3(const double *x)
 {
-    double n = norm(x, 3);
+    double n = scaled_hypot(x, 3);
     return isfinite(n * n);
 }
 
@@ -392,7 +334,7 @@ GoalFrame_take(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
     double dl[3] = {gl[0] - self->x0[0], gl[1] - self->x0[1], gl[2] - self->x0[2]};
     if (frame_set(self, dl, gl))
         return PyLong_FromLong(1); /* antiparallel: the caller runs _set_goal_frame */
-    double nd = norm(dl, 3), m = self->mu * nd;
+    double nd = scaled_hypot(dl, 3), m = self->mu * nd;
     PyObject *lg = PyObject_GetAttr(pos, A_goal_list); /* _goal_used_list is _goal_list, as in Python */
     if (lg == NULL)
         return NULL;
@@ -542,7 +484,7 @@ write_array(PyObject *o, PyObject *name, const double *x, Py_ssize_t d)
     if (a == NULL)
         return -1;
     Py_buffer b;
-    double *p = buffer(a, d, &b, "goal");
+    double *p = float64_buffer(a, d, &b, "goal");
     Py_DECREF(a);
     if (p == NULL)
         return -1;
@@ -557,7 +499,7 @@ dist(const double *a, const double *b, Py_ssize_t d)
     double e[MAXD];
     for (Py_ssize_t i = 0; i < d; i++)
         e[i] = a[i] - b[i];
-    return norm(e, d);
+    return scaled_hypot(e, d);
 }
 
 static int
@@ -697,12 +639,12 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     const double h = t - t_gh;
     for (Py_ssize_t i = 0; i < d; i++)
         acc[i] = feed ? w2 * (gh[i] + h * tv[i] - g[i]) + w1 * (tv[i] - gd[i]) : w2 * (gh[i] - g[i]) - w1 * gd[i];
-    const double an = norm(acc, d);
+    const double an = scaled_hypot(acc, d);
     int limited = an > a_max;
     const double rr = limited ? dt * (a_max / an) : dt;
     for (Py_ssize_t i = 0; i < d; i++)
         gd[i] = gd[i] + rr * acc[i];
-    const double vn = norm(gd, d);
+    const double vn = scaled_hypot(gd, d);
     if (vn > v_max) {
         for (Py_ssize_t i = 0; i < d; i++)
             gd[i] = gd[i] * (v_max / vn);
@@ -806,11 +748,7 @@ tracked_sample(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
             PyErr_Clear();
             return PyLong_FromLong(-1);
         }
-        const char *f = b.format;
-        if (f != NULL && (*f == '@' || *f == '=' || *f == '<'))
-            f++;
-        int ok = b.itemsize == 8 && f != NULL && strcmp(f, "d") == 0 && b.ndim == 1 && b.shape[0] == d &&
-                 b.strides[0] % 8 == 0;
+        int ok = native_float64(&b) && b.ndim == 1 && b.shape[0] == d;
         for (Py_ssize_t i = 0; ok && i < d; i++) {
             x[i] = *(const double *)((const char *)b.buf + i * b.strides[0]);
             ok = isfinite(x[i]);
@@ -818,7 +756,7 @@ tracked_sample(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
         PyBuffer_Release(&b);
         if (!ok || !isfinite(t))
             return PyLong_FromLong(-1);
-        double n = norm(x, d);
+        double n = scaled_hypot(x, d);
         if (!isfinite(n * n)) /* (read_sample tests math.hypot(*x); its square is _usable's test) */
             return PyLong_FromLong(-1);
         if (!isfinite(n))
@@ -845,7 +783,7 @@ tracked_sample(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     NEED(lattr(fe, F_a, d, a));
     for (Py_ssize_t i = 0; i < d; i++)
         e[i] = x[i] - (p[i] + (v[i] + 0.5 * a[i] * dt) * dt);
-    if (norm(e, d) > max_speed * dt + jump_floor)
+    if (scaled_hypot(e, d) > max_speed * dt + jump_floor)
         return PyLong_FromLong(-1); /* a jump */
     PyObject *cand = PyObject_GetAttr(fe, S_cand);
     if (cand == NULL)

@@ -25,6 +25,7 @@
 #include <string.h>
 
 #include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
+#include "../_float64.h" /* float64 buffers: see there */
 
 #define LAW_POLYNOMIAL 0
 #define LAW_CONSTANT 1
@@ -59,36 +60,6 @@ typedef struct {
 } Stepper;
 
 /* ------------------------------------------------------------------ buffers and attributes */
-static int
-native_float64(const Py_buffer *b)
-{
-    const int one = 1;
-    const char native = *(const char *)&one ? '<' : '>';
-    const char *f = b->format;
-    if (b->itemsize != 8 || f == NULL)
-        return 0;
-    if (*f == '@' || *f == '=' || *f == native)
-        f++;
-    return strcmp(f, "d") == 0;
-}
-
-/* A C-contiguous writable float64 array of exactly `n` elements: its data pointer. */
-static double *
-bind_array(PyObject *obj, Py_ssize_t n, const char *name)
-{
-    Py_buffer b;
-    if (PyObject_GetBuffer(obj, &b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
-        return NULL;
-    int ok = native_float64(&b) && b.len == n * 8;
-    double *p = (double *)b.buf;
-    PyBuffer_Release(&b); /* kept alive by Stepper.keep; numpy buffers do not move */
-    if (!ok) {
-        PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous float64 array of %zd elements", name, n);
-        return NULL;
-    }
-    return p;
-}
-
 static double *
 bind_attr(Stepper *self, PyObject *owner, const char *attr, Py_ssize_t n)
 {

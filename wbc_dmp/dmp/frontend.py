@@ -324,26 +324,29 @@ class TrackerFrontEnd:
         # (compiled.goal_kernels; read at each reset); the Python below is their reference
         self._cc = d <= 16 and compiled.goal_kernels() is not None
         self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
-        self._gov_c = self._governed_tick_constants() if self._cc else None
+        # tick()'s common case compiled: _goal.governed_tick bound to this front-end and its constants
+        consts = self._governed_tick_constants() if self._cc else None
+        self._tick_c = None if consts is None else functools.partial(compiled._goal.governed_tick, self, consts)
         kf = self._kf
-        # the constants of _goal.tracked_sample, sample()'s common case compiled (a Kalman track only)
-        self._smp_c = (
+        # sample()'s common case compiled (a Kalman track only): _goal.tracked_sample bound to this
+        # front-end and its constants, a C-level partial (one call)
+        self._sample_c = (
             None
             if not self._cc or kf is None
-            else (
-                float(d),
-                self.config.lost_timeout,
-                self.config.max_speed,
-                self.config.jump_floor,
-                self.config.velocity_trust**2,
-                float(kf.ca),
-                kf.q,
-                kf.R,
+            else functools.partial(
+                compiled._goal.tracked_sample,
+                self,
+                (
+                    float(d),
+                    self.config.lost_timeout,
+                    self.config.max_speed,
+                    self.config.jump_floor,
+                    self.config.velocity_trust**2,
+                    float(kf.ca),
+                    kf.q,
+                    kf.R,
+                ),
             )
-        )
-        # _goal.tracked_sample bound to this front-end and its constants (a C-level partial: one call)
-        self._sample_c = (
-            None if self._smp_c is None else functools.partial(compiled._goal.tracked_sample, self, self._smp_c)
         )
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
@@ -566,8 +569,9 @@ class TrackerFrontEnd:
         be handed to the DMP (on a fresh estimate; between estimates see ``push_accel``). ``tau``
         is the DMP's current tau (s), used by that hand-over criterion (None: every tick while
         the goal moves)."""
-        if self._gov_c is not None:  # the common case in _goal.c; -1: not that case, the path below
-            done = compiled._goal.governed_tick(self, self._gov_c, t, dt, deadline, tau)
+        fast = self._tick_c
+        if fast is not None:  # the common case in _goal.c; -1: not that case, the path below
+            done = fast(t, dt, deadline, tau)
             if done >= 0:
                 return bool(done)
         if not self._valid:

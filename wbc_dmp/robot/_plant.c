@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "../_avx.h" /* CLEAR_UPPER(), DETECT_AVX(): see there */
+#include "../_float64.h" /* native_float64, dmin / dmax: see there */
 
 #define MAXN 64
 
@@ -39,13 +40,7 @@ get(PyObject *o, Py_ssize_t n, int bound, double **p, Py_ssize_t *stride, const 
     int flags = PyBUF_FORMAT | PyBUF_STRIDES | (bound ? (PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) : 0);
     if (PyObject_GetBuffer(o, &b, flags) < 0)
         return -1;
-    const int one = 1;
-    const char native = *(const char *)&one ? '<' : '>';
-    const char *f = b.format;
-    if (f != NULL && (*f == '@' || *f == '=' || *f == native))
-        f++;
-    int ok = b.itemsize == 8 && f != NULL && strcmp(f, "d") == 0 && b.ndim == 1 && b.shape[0] == n &&
-             b.strides[0] % 8 == 0;
+    int ok = native_float64(&b) && b.ndim == 1 && b.shape[0] == n;
     if (!ok) {
         PyErr_Format(PyExc_ValueError, "%s: expected a native float64 array of shape (%zd,)", name, n);
         PyBuffer_Release(&b);
@@ -124,19 +119,6 @@ ready(const Kernel *self)
         return 0;
     }
     return 1;
-}
-
-/* np.minimum / np.maximum: NaN propagates from either operand */
-static inline double
-dmin(double a, double b)
-{
-    return (b < a || isnan(b)) ? b : a;
-}
-
-static inline double
-dmax(double a, double b)
-{
-    return (b > a || isnan(b)) ? b : a;
 }
 
 static PyObject *
