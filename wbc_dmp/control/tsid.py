@@ -513,6 +513,17 @@ class TsidController:
         return np.array(self._counts, dtype=np.int64)
 
     @property
+    def tool_position(self) -> np.ndarray:
+        """Tool position (m, world frame) at the last tick's state, shape (3,): a view of Pinocchio's
+        ``data.oMf``, overwritten by the next tick (copy to keep)."""
+        return self._tool_p
+
+    @property
+    def tool_rotation(self) -> np.ndarray:
+        """Tool orientation at the last tick's state, shape (3, 3): a view like :attr:`tool_position`."""
+        return self._tool_R
+
+    @property
     def qdd(self) -> np.ndarray:
         """Joint acceleration (rad/s²) the last torque was decoded from, shape (6,), a copy."""
         return np.array(self._qdd_src)

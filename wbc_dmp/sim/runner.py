@@ -507,9 +507,8 @@ class ClosedLoop:
             log.q[r] = q
             log.v[r] = v
             log.tau[r] = tau
-            oMf = ctrl.data.oMf[ctrl.fid]
-            log.tool[r] = oMf.translation
-            tool_R[r] = oMf.rotation
+            log.tool[r] = ctrl.tool_position
+            tool_R[r] = ctrl.tool_rotation
             tool_w[r] = ctrl._twist[3:]
             if not batch_target:
                 log.target[r] = sensor.target.position(t)

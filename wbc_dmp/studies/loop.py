@@ -56,7 +56,7 @@ def measure_step(rate_hz: float, step: float = STEP, settle: float = 0.5, durati
         ctrl.compute(q, v, x_ref, zero, zero, dt, out=tau)
         if k >= n_settle:
             ts.append((k - n_settle) * dt)
-            ys.append(ctrl.data.oMf[ctrl.fid].translation[axis])
+            ys.append(ctrl.tool_position[axis])
         plant.step_to((k + 1) * dt, tau)
     return np.array(ts), np.array(ys)
 

@@ -542,7 +542,7 @@ def closed_loop(task: Task, methods: dict, t_end: float | None = None, feedforwa
             ctrl.compute_stacked(q, v, cmd, dt, out=tau)
             fails += int(ctrl.status) != int(TickStatus.SOLVED)
             ref, nxt = nxt, ref
-            tool[k] = ctrl.data.oMf[ctrl.fid].translation
+            tool[k] = ctrl.tool_position
             taus[k], vs[k] = tau, v
             plant.step_to(t + dt, tau)
         tt = np.arange(n) * dt
