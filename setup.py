@@ -10,6 +10,7 @@
   the *build* directory, so a wheel carries them and the source tree never holds a second copy.
   An editable install skips the copy: ``wbc_dmp._resources`` then reads the checkout's folders.
 """
+import os
 import shutil
 from pathlib import Path
 
@@ -45,4 +46,31 @@ def compiled_module(name):
                      depends=["wbc_dmp/_avx.h", "wbc_dmp/_float64.h"], optional=True)
 
 
-setup(cmdclass={"build_py": build_py_with_data}, ext_modules=[compiled_module(n) for n in COMPILED])
+#: modules written once, in Cython's pure-Python mode: the ``.py`` is the only statement of its equations; it is
+#: compiled when Cython and a C compiler are there (and WBC_DMP_NO_COMPILE is unset), and runs as plain Python
+#: otherwise (or under WBC_DMP_PURE_PYTHON=1: ``wbc_dmp._compiled.load``)
+PURE_MODE = ()
+
+#: Cython directives for PURE_MODE: the modules check their own indices and divisors where it matters
+CYTHON_DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True,
+                     "initializedcheck": False, "nonecheck": False, "embedsignature": True}
+
+
+def pure_mode_modules():
+    if not PURE_MODE or os.environ.get("WBC_DMP_NO_COMPILE", "0") not in ("", "0"):
+        return []
+    try:
+        from Cython.Build import cythonize
+    except ImportError:  # no Cython: the modules run as Python
+        return []
+    exts = [Extension(n, [n.replace(".", "/") + ".py"], extra_compile_args=["-O2"], optional=True) for n in PURE_MODE]
+    return cythonize(exts, compiler_directives=CYTHON_DIRECTIVES, quiet=True)
+
+
+def ext_modules():
+    if os.environ.get("WBC_DMP_NO_COMPILE", "0") not in ("", "0"):
+        return []
+    return [compiled_module(n) for n in COMPILED] + pure_mode_modules()
+
+
+setup(cmdclass={"build_py": build_py_with_data}, ext_modules=ext_modules())
