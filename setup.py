@@ -1,6 +1,6 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step``, ``wbc_dmp.dmp._goal`` and ``wbc_dmp.robot._plant``,
+- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``,
   the compiled modules (the controller's per-tick arithmetic, the DMP step, the goal path: front-end
   kernels and the goal frame, the plant's per-step arithmetic). All are optional: without a C compiler the install still
   succeeds and the controller and the DMP use their numpy implementations
@@ -38,7 +38,11 @@ class build_py_with_data(build_py):
 
 
 #: the compiled modules, each from its one C file (beside its numpy / Python reference), all optional
-COMPILED = ("wbc_dmp.control._glue", "wbc_dmp.dmp._step", "wbc_dmp.dmp._goal", "wbc_dmp.robot._plant")
+COMPILED = (
+    "wbc_dmp.control._glue",
+    "wbc_dmp.dmp._step",
+    "wbc_dmp.dmp._goal",
+)
 
 
 def compiled_module(name):
@@ -49,7 +53,9 @@ def compiled_module(name):
 #: modules written once, in Cython's pure-Python mode: the ``.py`` is the only statement of its equations; it is
 #: compiled when Cython and a C compiler are there (and WBC_DMP_NO_COMPILE is unset), and runs as plain Python
 #: otherwise (or under WBC_DMP_PURE_PYTHON=1: ``wbc_dmp._compiled.load``)
-PURE_MODE = ()
+PURE_MODE = (
+    "wbc_dmp.robot.plant_step",
+)
 
 #: Cython directives for PURE_MODE: the modules check their own indices and divisors where it matters
 CYTHON_DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True,

@@ -187,7 +187,7 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
         "wbc_dmp/control/_glue.c",
         "wbc_dmp/dmp/_step.c",
         "wbc_dmp/dmp/_goal.c",
-        "wbc_dmp/robot/_plant.c",
+        "wbc_dmp/robot/plant_step.py",
         "wbc_dmp/_avx.h",
         "wbc_dmp/_float64.h",
         "wbc_dmp/py.typed",

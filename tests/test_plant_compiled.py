@@ -1,19 +1,20 @@
-"""The plant's compiled per-step arithmetic (wbc_dmp.robot._plant) against its numpy reference:
-the same states, the same applied torques and the same record, step after step."""
+"""The plant's per-step arithmetic (wbc_dmp.robot.plant_step, one implementation) against an oracle:
+the numpy statement of the drive saturation, the semi-implicit Euler step and the limit check that the
+plant used before, kept here. Step after step: the same states, applied torques and record; and the
+compiled module and its ``.py`` run as Python give the same numbers bit for bit."""
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import fields
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from wbc_dmp._compiled import PURE_PYTHON
 from wbc_dmp.robot import Plant, PlantConfig, load_ur5, plant as plant_mod
-
-needs_plant = pytest.mark.skipif(
-    plant_mod._plant is None or not plant_mod.ACCELERATED, reason="wbc_dmp.robot._plant not built or not selected"
-)
 
 
 @pytest.fixture(scope="module")
@@ -21,97 +22,159 @@ def robot():
     return load_ur5()
 
 
-def _pair(robot, cfg=None):
-    fast = Plant(robot, cfg)
-    ref = Plant(robot, cfg)
-    ref._kernel = None  # the numpy reference path
-    assert fast._kernel is not None
-    return fast, ref
+class OraclePlant:
+    """The numpy plant step (frictionless, semi-implicit Euler), as written before the single source."""
+
+    def __init__(self, robot):
+        lim = robot.hard_limits
+        self.model, self.data = robot.model, robot.model.createData()
+        self.q_min, self.q_max = np.array(lim.q_min), np.array(lim.q_max)
+        self.v_max, self.tau_max = np.array(lim.v_max), np.array(lim.tau_max)
+        self.brake_D = np.array(PlantConfig().brake_damping)
+        n = 6
+        self.q, self.v = np.array(robot.q0, dtype=float), np.zeros(n)
+        self.tau_applied = np.zeros(n)
+        self.braking = False
+        self.saturated = np.zeros(n, dtype=np.int64)
+        self.nonfinite = 0
+        self.violations = 0
+
+    def set_torque(self, tau):
+        s = float(np.dot(tau, tau))
+        if not math.isfinite(s):
+            self.braking = True
+            self.nonfinite += 1
+            return
+        self.braking = False
+        cmd = np.maximum(np.minimum(tau, self.tau_max), -self.tau_max)
+        if float(np.dot(cmd, cmd)) != s:
+            self.saturated += np.abs(tau) > self.tau_max
+        self.tau_applied = cmd
+
+    def step(self, dt):
+        if self.braking:
+            g = pin.computeGeneralizedGravity(self.model, self.data, self.q)
+            self.tau_applied = np.maximum(np.minimum(g - self.brake_D * self.v, self.tau_max), -self.tau_max)
+        a = pin.aba(self.model, self.data, self.q, self.v, self.tau_applied).copy()
+        a *= dt
+        self.v += a
+        self.q += self.v * dt
+        z = np.concatenate([self.q, self.v])
+        mid = np.concatenate([0.5 * (self.q_max + self.q_min), np.zeros(6)])
+        half = np.concatenate([0.5 * (self.q_max - self.q_min), self.v_max])
+        if not (np.abs(z - mid) - half).max() <= 0.0:
+            self.violations += 1
+
+
+def _commands(robot, n, seed=3):
+    """Random commands, about a third of the joints clipped, with non-finite ones (NaN, a square
+    that overflows) and a stretch driving every joint into its limits."""
+    rng = np.random.default_rng(seed)
+    tau_max = np.asarray(robot.hard_limits.tau_max)
+    out = []
+    for k in range(n):
+        tau = rng.normal(0.0, 0.8, 6) * tau_max
+        if k % 50 == 7:
+            tau[rng.integers(6)] = math.nan
+        if k % 50 == 9:
+            tau[:] = 1e200
+        if 300 <= k < 360:
+            tau = tau_max * 2.0
+        out.append(tau)
+    return out
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the oracle's dot of 1e200
+def test_plant_matches_the_numpy_oracle_through_saturation_braking_and_limit_crossings(robot):
+    plant, oracle = Plant(robot), OraclePlant(robot)
+    crossed = 0
+    for k, tau in enumerate(_commands(robot, 600)):
+        plant.set_torque(tau)
+        oracle.set_torque(tau)
+        for _ in range(2):
+            before = plant.record.position_violations.sum() + plant.record.velocity_violations.sum()
+            plant.step()
+            oracle.step(plant.dt)
+            crossed += plant.record.position_violations.sum() + plant.record.velocity_violations.sum() > before
+            np.testing.assert_array_equal(plant.q, oracle.q, err_msg=str(k))
+            np.testing.assert_array_equal(plant.v, oracle.v, err_msg=str(k))
+            np.testing.assert_array_equal(plant.tau, oracle.tau_applied, err_msg=str(k))
+        assert plant.braking == oracle.braking
+    assert crossed == oracle.violations > 0
+    np.testing.assert_array_equal(plant.record.saturated_commands, oracle.saturated)
+    assert plant.record.nonfinite_commands == oracle.nonfinite > 0 and plant.record.saturated_commands.any()
 
 
 def _same_record(a, b):
     for f in fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=f.name)
+        np.testing.assert_array_equal(np.asarray(getattr(a, f.name)), np.asarray(getattr(b, f.name)), err_msg=f.name)
 
 
-def _close(a, b):
-    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
-
-
-@needs_plant
-@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the numpy path's dot of 1e200
-@pytest.mark.parametrize("friction", [False, True])
-def test_compiled_plant_matches_numpy_through_saturation_braking_and_limit_crossings(robot, friction):
-    cfg = PlantConfig(viscous=(0.5,) * 6, coulomb=(0.3,) * 6) if friction else PlantConfig()
-    fast, ref = _pair(robot, cfg)
-    seen = []
-    for p in (fast, ref):
-        p.observer = lambda t, zt, s=seen, p=p: s.append((id(p), t, zt.copy()))
-    rng = np.random.default_rng(3)
-    tau_max = np.asarray(robot.hard_limits.tau_max)
+@pytest.mark.skipif(not plant_mod.ACCELERATED, reason="wbc_dmp.robot.plant_step not compiled (or pure Python asked)")
+@pytest.mark.parametrize(
+    "cfg", [PlantConfig(), PlantConfig(viscous=(0.5,) * 6, coulomb=(0.3,) * 6), PlantConfig(integrator="rk4")]
+)
+def test_compiled_and_python_runs_of_the_one_source_agree_bit_for_bit(robot, cfg):
+    fast, slow = Plant(robot, cfg, accelerated=True), Plant(robot, cfg, accelerated=False)
+    seen: list = []
+    for p in (fast, slow):
+        p.observer = lambda t, zt, p=p: seen.append((id(p), t, zt.copy()))
     t = 0.0
-    for k in range(600):
-        tau = rng.normal(0.0, 0.8, 6) * tau_max  # about a third of the joints clipped
-        if k % 50 == 7:
-            tau[rng.integers(6)] = math.nan  # a non-finite command: the braking one is held
-        if k % 50 == 9:
-            tau[:] = 1e200  # finite, but its square overflows: non-finite too
-        if 300 <= k < 360:
-            tau = np.sign(tau_max) * tau_max * 2.0  # drive every joint into its limits
+    for tau in _commands(robot, 200):
         t += 0.002
-        assert fast.step_to(t, tau) == ref.step_to(t, tau)
-        _close(fast._zt, ref._zt)
-        assert fast.braking == ref.braking
-    _same_record(fast.record, ref.record)
-    assert fast.record.any_violation and fast.record.nonfinite_commands > 0 and fast.record.saturated_commands.any()
+        assert fast.step_to(t, tau) == slow.step_to(t, tau)
+        np.testing.assert_array_equal(fast.q, slow.q)
+        np.testing.assert_array_equal(fast.v, slow.v)
+        assert fast.braking == slow.braking
+    _same_record(fast.record, slow.record)
     a = [(t, z) for i, t, z in seen if i == id(fast)]
-    b = [(t, z) for i, t, z in seen if i == id(ref)]
-    assert len(a) == len(b) == 1200
+    b = [(t, z) for i, t, z in seen if i == id(slow)]
+    assert len(a) == len(b) == 400
     for (ta, za), (tb, zb) in zip(a, b, strict=True):
         assert ta == tb
-        _close(za, zb)
+        np.testing.assert_array_equal(za, zb)
 
 
-@needs_plant
-def test_rk4_and_strided_commands_take_the_reference_path_or_the_same_numbers(robot):
-    fast, ref = _pair(robot, PlantConfig(integrator="rk4"))
-    tau = np.zeros(12)[::2]  # strided
-    tau[:] = 5.0
-    for p in (fast, ref):
-        p.step_to(0.01, tau)
-    _close(fast._zt, ref._zt)
-    fast, ref = _pair(robot)
+def test_strided_swapped_and_float32_commands_are_read_as_their_values(robot):
+    ref = Plant(robot)
+    ref.step_to(0.01, np.full(6, 5.0))
+    for tau in (np.full(12, 5.0)[::2], np.full(6, 5.0).astype(">f8"), np.full(6, 5.0, dtype=np.float32), [5.0] * 6):
+        p = Plant(robot)
+        p.step_to(0.01, tau)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(p.q, ref.q)
     big = np.full(6, 1e4)[::-1]  # reversed strides, all clipped
-    for p in (fast, ref):
-        p.step_to(0.01, big)
-    _close(fast._zt, ref._zt)
-    _same_record(fast.record, ref.record)
-
-
-@needs_plant
-def test_kernel_refuses_unbound_or_wrong_buffers(robot):
-    from wbc_dmp.robot import _plant
-
-    k = _plant.Kernel.__new__(_plant.Kernel)
-    with pytest.raises(RuntimeError, match="not bound"):
-        k.euler(np.zeros(6), 0.001)
     p = Plant(robot)
-    with pytest.raises(ValueError, match="a:"):
-        p._kernel.euler(np.zeros(5), 0.001)
-    with pytest.raises(ValueError, match="tau"):
-        p._kernel.command(np.zeros(6, dtype=np.float32))
-    with pytest.raises(TypeError, match="already bound"):
-        p._kernel.__init__()
-    z = np.zeros(12)
-    with pytest.raises(ValueError, match="halves"):
-        _plant.Kernel(np.zeros(6), np.zeros(6), *([np.zeros(6)] + [z] * 4 + [np.zeros(6)] * 4))
+    p.step_to(0.01, big)
+    np.testing.assert_array_equal(p.tau, np.asarray(robot.hard_limits.tau_max))
+    assert np.all(p.record.saturated_commands == 1)
+
+
+def test_a_reused_command_buffer_is_read_afresh(robot):
+    """The step keeps the buffer of the last command array it was given: writing into that array
+    and handing it over again must give the new values."""
+    p, ref = Plant(robot), Plant(robot)
+    tau = np.zeros(6)
+    for k in range(20):
+        tau[:] = 3.0 * math.sin(k)
+        p.step_to((k + 1) * 0.002, tau)
+        ref.step_to((k + 1) * 0.002, tau.copy())
+        np.testing.assert_array_equal(p.q, ref.q)
+
+
+def test_accelerated_needs_the_compiled_module(robot):
+    if plant_mod.ACCELERATED:
+        assert Plant(robot).accelerated
+    else:
+        with pytest.raises(ValueError, match="accelerated"):
+            Plant(robot, accelerated=True)
+    assert not Plant(robot, accelerated=False).accelerated
 
 
 def test_ci_builds_the_plant_module():
-    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
-    import os
-
-    if not os.environ.get("CI") and plant_mod._plant is None:
-        pytest.skip("wbc_dmp.robot._plant is not built here; outside CI it is optional")
-    assert plant_mod._plant is not None, "wbc_dmp.robot._plant was not built (no C compiler or Python headers?)"
+    """In CI the module must have been compiled: a silent fallback would hide a missing compiler."""
+    if PURE_PYTHON:
+        assert not plant_mod.ACCELERATED
+        return
+    if not os.environ.get("CI") and not plant_mod.ACCELERATED:
+        pytest.skip("wbc_dmp.robot.plant_step is not compiled here; outside CI it is optional")
+    assert plant_mod.ACCELERATED, "wbc_dmp.robot.plant_step was not compiled (no Cython or C compiler?)"

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-__all__ = ["PURE_PYTHON", "is_compiled", "load"]
+__all__ = ["PURE_PYTHON", "is_compiled", "load", "load_python"]
 
 #: Whether ``WBC_DMP_PURE_PYTHON`` asks for the plain-Python path (read once, at import).
 PURE_PYTHON = os.environ.get("WBC_DMP_PURE_PYTHON", "0") not in ("", "0")
@@ -29,16 +29,25 @@ def is_compiled(module: ModuleType) -> bool:
 
 def load(name: str) -> ModuleType:
     """Module ``name`` (dotted): the compiled extension when built and :data:`PURE_PYTHON` is off,
-    else its ``.py`` source run as Python (registered as ``name + "__py"``, loaded once)."""
+    else its ``.py`` source run as Python (:func:`load_python`)."""
     module = importlib.import_module(name)
     if not PURE_PYTHON or not is_compiled(module):
+        return module
+    return load_python(name)
+
+
+def load_python(name: str) -> ModuleType:
+    """Module ``name``'s ``.py`` source run as Python, even where its extension is built (registered
+    as ``name + "__py"``, loaded once); the module itself when it is not compiled."""
+    module = importlib.import_module(name)
+    if not is_compiled(module):
         return module
     alias = name + "__py"
     if alias in sys.modules:
         return sys.modules[alias]
     source = Path(str(module.__file__)).parent / (name.rsplit(".", 1)[-1] + ".py")
     if not source.is_file():
-        raise ImportError(f"WBC_DMP_PURE_PYTHON=1 but {name}'s source {source} is not installed")
+        raise ImportError(f"{name}'s source {source} is not installed (needed to run it as Python)")
     spec = importlib.util.spec_from_file_location(alias, source)
     assert spec is not None and spec.loader is not None
     pure = importlib.util.module_from_spec(spec)

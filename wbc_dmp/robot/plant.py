@@ -40,27 +40,24 @@ config.brake_damping``), recomputed every physics step, and the event is recorde
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
+from .._compiled import is_compiled, load, load_python
 from ..dmp._validate import real_array
 from .config import PlantConfig
 from .model import Robot
 
 __all__ = ["Plant", "PlantRecord", "MAX_STEPS_PER_CALL"]
 
-try:
-    from . import _plant  # type: ignore[attr-defined]  # the compiled per-step arithmetic, when built
-except ImportError:  # pragma: no cover - depends on the build
-    _plant = None
+#: The per-step arithmetic (:mod:`wbc_dmp.robot.plant_step`): compiled where it was built, else its ``.py``
+#: run as Python (and under ``WBC_DMP_PURE_PYTHON=1``).
+STEP = load("wbc_dmp.robot.plant_step")
 
-#: Whether new plants do their per-step arithmetic in ``_plant.c`` (the extension is built and
-#: ``WBC_DMP_PURE_PYTHON`` is not set, the switch of the controller's and the DMP's modules); the
-#: numpy code below is the reference (``tests/test_plant_compiled.py``).
-ACCELERATED = _plant is not None and os.environ.get("WBC_DMP_PURE_PYTHON", "0") in ("", "0")
+#: Whether new plants run the compiled per-step arithmetic (``accelerated=None``).
+ACCELERATED = is_compiled(STEP)
 
 #: Physics steps one :meth:`Plant.step_to` call integrates at most (~3 h at 1 kHz; ~10 min of wall time)
 MAX_STEPS_PER_CALL = 10_000_000
@@ -154,6 +151,9 @@ class Plant:
     gravity : bool
         Simulate gravity (default). ``False`` uses a copy of the model with zero
         gravity (energy tests).
+    accelerated : bool, optional
+        Run the compiled per-step arithmetic (:mod:`wbc_dmp.robot.plant_step`), or (False) its
+        ``.py`` as Python. Default: :data:`ACCELERATED`. ``True`` where it is not compiled is an error.
 
     Attributes
     ----------
@@ -174,6 +174,7 @@ class Plant:
         q: np.ndarray | None = None,
         v: np.ndarray | None = None,
         gravity: bool = True,
+        accelerated: bool | None = None,
     ) -> None:
         cfg = robot.config.plant if config is None else config
         if not isinstance(cfg, PlantConfig):
@@ -203,37 +204,28 @@ class Plant:
         self._friction = bool(self._viscous.any() or self._coulomb.any())
         self._inv_smooth = 1.0 / cfg.coulomb_smoothing
         self._brake_D = np.array(cfg.brake_damping)
-        # state and workspaces
-        # [q; v] in one buffer: the limit check is then four ufunc calls on 2n numbers
-        # [q; v; tau_applied] in one buffer: an observer checks the step in a few ufunc calls
-        self._zt = np.zeros(3 * n)
+        # the state and workspaces: the per-step arithmetic's model and data (plant_step), the
+        # plant's numpy views of the same buffers
+        if accelerated is None:
+            accelerated = ACCELERATED
+        if accelerated and not ACCELERATED:
+            raise ValueError(
+                "accelerated=True, but wbc_dmp.robot.plant_step is not compiled (or WBC_DMP_PURE_PYTHON=1)"
+            )
+        self.accelerated = bool(accelerated)
+        step = STEP if accelerated else load_python("wbc_dmp.robot.plant_step")
+        self._step_model = step.PlantModel(lim.q_min, lim.q_max, lim.v_max, lim.tau_max)
+        d = self._step_data = step.PlantData(n, self.data.ddq)
+        self._command, self._euler, self._within = step.command, step.euler, step.within_limits
+        self._zt = np.asarray(d.zt)
         self._z = self._zt[: 2 * n]
         self._q = self._z[:n]
         self._v = self._z[n:]
-        self._z_mid = np.concatenate([0.5 * (self._q_max + self._q_min), np.zeros(n)])
-        self._z_half = np.concatenate([0.5 * (self._q_max - self._q_min), self._v_max])
-        self._z_tmp = np.empty(2 * n)
-        self._tau_cmd = np.zeros(n)  # held (saturated) command
+        self._tau_cmd = np.asarray(d.tau_cmd)  # held (saturated) command
         self._tau_applied = self._zt[2 * n :]  # torque applied now: the held command or the braking one, excl. friction
         self._tau_total = np.zeros(n)
         self._tmp = np.empty(n)
         self._braking = False
-        # the saturation and the Euler step in _plant.c (same operations on these buffers), or None
-        self._kernel = None
-        if ACCELERATED and _plant is not None:
-            self._kernel = _plant.Kernel(
-                self._q,
-                self._v,
-                self._tmp,
-                self._z,
-                self._z_mid,
-                self._z_half,
-                self._z_tmp,
-                self._tau_max,
-                self._neg_tau_max,
-                self._tau_cmd,
-                self._tau_applied,
-            )
         self.record = PlantRecord(n)
         self.observer = None
         """Called after every physics step as ``observer(t, zt)`` with ``zt = [q; v; tau]`` (3n,), the state
@@ -313,31 +305,19 @@ class Plant:
             tau = real_array("tau", tau, f"({self.n},)")
         if tau.shape != (self.n,):
             raise ValueError(f"tau must have shape ({self.n},), got {tau.shape}")
-        kernel = self._kernel
-        if kernel is not None:  # the same arithmetic in _plant.c: 0 not finite, 1 held, 2 clipped
-            code = kernel.command(tau)
-            if code:
-                self._braking = False
-                if code == 2:
-                    self.record.saturated_commands += np.abs(tau) > self._tau_max
-                return
-            s = math.inf
-        else:
-            s = float(np.dot(tau, tau))
-        if not math.isfinite(s):
-            self._braking = True
-            rec = self.record
-            rec.nonfinite_commands += 1
-            if rec.nonfinite_commands == 1:
-                rec.first_nonfinite_command = self.t
+        if tau.dtype != np.float64:
+            tau = tau.astype(np.float64)
+        code = self._command(self._step_model, self._step_data, tau)  # 0 not finite, 1 held, 2 clipped
+        if code:
+            self._braking = False
+            if code == 2:
+                self.record.saturated_commands += np.abs(tau) > self._tau_max
             return
-        self._braking = False
-        cmd = self._tau_cmd
-        np.minimum(tau, self._tau_max, out=cmd)
-        np.maximum(cmd, self._neg_tau_max, out=cmd)
-        if float(np.dot(cmd, cmd)) != s:  # something was clipped: count which
-            self.record.saturated_commands += np.abs(tau) > self._tau_max
-        self._tau_applied[:] = cmd
+        self._braking = True
+        rec = self.record
+        rec.nonfinite_commands += 1
+        if rec.nonfinite_commands == 1:
+            rec.first_nonfinite_command = self.t
 
     def step(self, n_steps: int = 1) -> None:
         """Integrate ``n_steps`` physics steps with the held command."""
@@ -399,7 +379,6 @@ class Plant:
     def _step_once(self) -> None:
         dt = self.dt
         q, v = self._q, self._v
-        within = None  # None: _check_limits tests the step's state
         if self._rk4:
             k1v = self._accel(q, v).copy()
             k1q = v.copy()
@@ -414,29 +393,15 @@ class Plant:
             k4v = self._accel(q4, v4)
             q += (dt / 6.0) * (k1q + 2.0 * v2 + 2.0 * v3 + v4)
             v += (dt / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        elif self._kernel is not None:  # the Euler step below and _check_limits' test, in _plant.c
-            within = self._kernel.euler(self._accel(q, v), dt)
+            within = self._within(self._step_model, self._step_data)
         else:
-            a = self._accel(q, v)  # pinocchio's data.ddq, overwritten next call
-            a *= dt
-            v += a
-            np.multiply(v, dt, out=self._tmp)
-            q += self._tmp
+            self._accel(q, v)  # q̈ into data.ddq, where the Euler step reads it
+            within = self._euler(self._step_model, self._step_data, dt)
         self._k += 1
-        if within is None:
-            self._check_limits()
-        elif not within:
+        if not within:
             self._violation()
         if self.observer is not None:
             self.observer(self._t0 + self._k * dt, self._zt)
-
-    def _check_limits(self) -> None:
-        w = self._z_tmp
-        np.subtract(self._z, self._z_mid, out=w)
-        np.abs(w, out=w)
-        w -= self._z_half
-        if not w.max() <= 0.0:  # also true for NaN
-            self._violation()
 
     def _violation(self) -> None:
         q, v = self._q, self._v
