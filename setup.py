@@ -1,10 +1,10 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``,
-  the compiled modules (the controller's per-tick arithmetic, the DMP step, the goal path: front-end
-  kernels and the goal frame, the plant's per-step arithmetic). All are optional: without a C compiler the install still
-  succeeds and the controller and the DMP use their numpy implementations
-  (``wbc_dmp.control.tsid.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
+- ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``, the hand-written compiled modules (the DMP step, the
+  goal path: front-end kernels and the goal frame), and the single-source modules of ``PURE_MODE`` (the
+  controller's per-tick arithmetic, the plant's per-step arithmetic, the loop's command). All are optional:
+  without a C compiler the install still succeeds and the Python runs (``wbc_dmp.control.tsid.ACCELERATED``,
+  ``wbc_dmp.robot.plant.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
   robot, controller and demonstration files; ``build_py`` copies them into ``wbc_dmp/_data/`` of
   the *build* directory, so a wheel carries them and the source tree never holds a second copy.
@@ -39,7 +39,6 @@ class build_py_with_data(build_py):
 
 #: the compiled modules, each from its one C file (beside its numpy / Python reference), all optional
 COMPILED = (
-    "wbc_dmp.control._glue",
     "wbc_dmp.dmp._step",
     "wbc_dmp.dmp._goal",
 )
@@ -55,6 +54,8 @@ def compiled_module(name):
 #: otherwise (or under WBC_DMP_PURE_PYTHON=1: ``wbc_dmp._compiled.load``)
 PURE_MODE = (
     "wbc_dmp.robot.plant_step",
+    "wbc_dmp.control.tick_step",
+    "wbc_dmp.sim.loop_command",
 )
 
 #: Cython directives for PURE_MODE: the modules check their own indices and divisors where it matters

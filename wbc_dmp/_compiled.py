@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-__all__ = ["PURE_PYTHON", "is_compiled", "load", "load_python"]
+__all__ = ["PURE_PYTHON", "is_compiled", "load", "load_python", "select"]
 
 #: Whether ``WBC_DMP_PURE_PYTHON`` asks for the plain-Python path (read once, at import).
 PURE_PYTHON = os.environ.get("WBC_DMP_PURE_PYTHON", "0") not in ("", "0")
@@ -54,3 +54,20 @@ def load_python(name: str) -> ModuleType:
     sys.modules[alias] = pure
     spec.loader.exec_module(pure)
     return pure
+
+
+def select(name: str, compiled: bool | None = None) -> ModuleType:
+    """Module ``name`` as a component's ``accelerated`` argument asks: None, :func:`load`'s choice; True, the
+    compiled extension (a ``ValueError`` where it is not built or :data:`PURE_PYTHON` is set); False, its
+    ``.py`` run as Python (:func:`load_python`)."""
+    if compiled is None:
+        return load(name)
+    if not compiled:
+        return load_python(name)
+    module = load(name)
+    if not is_compiled(module):
+        raise ValueError(
+            f"accelerated=True, but {name} is not compiled here (no Cython or C compiler at install, "
+            "or WBC_DMP_PURE_PYTHON=1)"
+        )
+    return module

@@ -1,5 +1,10 @@
 """Limits -> acceleration bounds, the task-space PID, and the ProxQP TSID QP.
 
+One concept per module: :mod:`.limits` (joint acceleration bounds), :mod:`.pid` (the Cartesian PID),
+:mod:`.tasks` (the QP's tasks), :mod:`.problem` (the QP as data), :mod:`.ladder` (the fallback ladder),
+:mod:`.controller` (a tick), :mod:`.tick_step` (their per-tick arithmetic, written once: compiled
+where built, else run as Python), :mod:`.tsid` (the problem as math; the public names).
+
 Public API
 ----------
 ::
@@ -27,7 +32,8 @@ Signatures
 ``TsidController.build_problem(q, v, x_ref, xd_ref, xdd_ref, dt=None) -> QpProblem``  (the QP as data)
 ``TsidController.solve() -> TickStatus``,  ``TsidController.decode(out=None) -> tau``
 ``TsidController.reset(q=None, *, posture=None)``, ``.set_orientation_reference(R)``
-``TsidController.status``, ``.counts`` (5,), ``.qdd`` (6,), ``.dt``, ``.stage_ns`` (profile=True),
+``TsidController.status``, ``.counts`` (5,), ``.qdd`` (6,), ``.dt``, ``.stage_ns`` (profile=True), ``.twist`` (6,),
+``.uses_orientation``, ``.ladder.qp`` / ``.ladder.qp_relaxed`` (the ProxQP solvers),
 ``.data.oMf[.fid]`` (tool placement of the last tick), ``.bounds.lo / .bounds.hi`` (last bounds)
 ``QpProblem``: ``H, g, C, l, u, l_box, u_box, M, h, J, Jdot_v, a_task``, ``.copy()``,
     ``.qpsolvers_kwargs()``, ``.torque(qdd)``
@@ -55,12 +61,15 @@ from .config import (
 )
 from .limits import JointAccelerationBounds, acceleration_bounds, is_viable
 from .pid import CartesianPid
-from .tsid import STAGES, QpProblem, TickStatus, TsidController
+from .controller import STAGES, TsidController
+from .ladder import FallbackLadder, TickStatus
+from .problem import QpProblem
 
 __all__ = [
     "TsidController",
     "TickStatus",
     "QpProblem",
+    "FallbackLadder",
     "STAGES",
     "CartesianPid",
     "JointAccelerationBounds",

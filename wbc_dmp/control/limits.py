@@ -1,5 +1,8 @@
 """Joint position and velocity limits -> joint acceleration bounds for one control period.
 
+The arithmetic is written once, in :func:`wbc_dmp.control.tick_step.joint_bounds` (compiled, or run as
+Python); this module gives it its public face.
+
 Formulation
 -----------
 The command is held for one control period ``dt``; over it the joint acceleration
@@ -28,8 +31,7 @@ For the upper limits of one joint (the lower ones are the mirror image
        x² + (2v + b dt) x + v² - 2b (q_max - q - dt v) <= 0
        a <= ( sqrt(Δ) - v - ½ b dt ) / dt,   Δ = 2b (q_max - q) - b dt v + ¼ b² dt².
 
-   Note that ``Δ`` is *affine* in ``(q, v)`` (the ``v²`` terms cancel): the fast
-   implementation below evaluates all bounds with one matrix-vector product.
+   Note that ``Δ`` is *affine* in ``(q, v)`` (the ``v²`` terms cancel).
 
 The upper bound is ``hi = min(1, 2, 3)``. Properties (for the double integrator above;
 checked in ``tests/test_control_limits.py``):
@@ -66,27 +68,13 @@ about 1e-6 rad at 2 ms). The controller's margined limits absorb this.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from .._compiled import is_compiled, select
+
 __all__ = ["acceleration_bounds", "JointAccelerationBounds", "is_viable"]
-
-
-def _resolve(lo: np.ndarray, hi: np.ndarray, v: np.ndarray) -> None:
-    """In place: where ``lo > hi`` set both to the bound that decelerates ``v``."""
-    cross = lo > hi
-    if cross.any():
-        brake = np.where(v > 0.0, hi, np.where(v < 0.0, lo, 0.5 * (lo + hi)))
-        lo[cross] = brake[cross]
-        hi[cross] = brake[cross]
-
-
-def _upper(q, v, q_max, v_max, b, dt):
-    """Upper acceleration bound of the module docstring, before resolution."""
-    a_vel = (v_max - v) / dt
-    a_pos = 2.0 * (q_max - q - dt * v) / dt**2
-    disc = 2.0 * b * (q_max - q) - b * dt * v + 0.25 * (b * dt) ** 2
-    a_via = (np.sqrt(np.maximum(disc, 0.0)) - v - 0.5 * b * dt) / dt
-    return np.maximum(np.minimum(np.minimum(a_vel, a_pos), a_via), -b)
 
 
 def acceleration_bounds(
@@ -98,15 +86,13 @@ def acceleration_bounds(
     v_max: np.ndarray,
     brake_accel: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Joint acceleration bounds for one control period (reference implementation).
-
-    Plain, allocating numpy; :class:`JointAccelerationBounds` computes the same thing
-    without allocating, for the control loop.
+    """Joint acceleration bounds for one control period (one call; :class:`JointAccelerationBounds`
+    keeps its workspace for the control loop).
 
     Parameters
     ----------
     q, v : array, shape (n,)
-        Joint positions (rad) and velocities (rad/s).
+        Joint positions (rad) and velocities (rad/s), finite.
     dt : float
         Control period (s), > 0.
     q_min, q_max : array, shape (n,)
@@ -121,13 +107,7 @@ def acceleration_bounds(
     lo, hi : array, shape (n,)
         Bounds (rad/s²) with ``lo <= hi``, ``lo <= b``, ``hi >= -b``.
     """
-    q = np.asarray(q, float)
-    v = np.asarray(v, float)
-    b = np.asarray(brake_accel, float)
-    hi = _upper(q, v, np.asarray(q_max, float), np.asarray(v_max, float), b, dt)
-    lo = -_upper(-q, -v, -np.asarray(q_min, float), np.asarray(v_max, float), b, dt)
-    _resolve(lo, hi, v)
-    return lo, hi
+    return JointAccelerationBounds(q_min, q_max, v_max, brake_accel, dt).compute(q, v)
 
 
 def is_viable(q, v, q_min, q_max, v_max, brake_accel, tol: float = 0.0) -> np.ndarray:
@@ -159,14 +139,8 @@ def is_viable(q, v, q_min, q_max, v_max, brake_accel, tol: float = 0.0) -> np.nd
 
 
 class JointAccelerationBounds:
-    """Preallocated evaluator of :func:`acceleration_bounds` for the control loop.
-
-    All bounds of both sides are affine in ``z = [q; v]`` except for one square
-    root, so a tick is one ``(4·2n) x (2n+1)`` matrix-vector product (on ``[q; v; 1]``) and a handful of
-    in-place ufuncs on ``2n`` numbers (about 3-5 µs for the UR5, no allocation unless
-    bounds cross). :class:`~wbc_dmp.control.TsidController` with the compiled glue
-    evaluates the same map on this object's buffers (``_A`` is rebuilt in place by
-    :meth:`set_dt` for that reason).
+    """The bounds of the module docstring for the control loop: a model (the limits) and a data
+    workspace (the last bounds) of :mod:`wbc_dmp.control.tick_step`, reused every call.
 
     Parameters
     ----------
@@ -178,13 +152,15 @@ class JointAccelerationBounds:
         Braking acceleration (rad/s²), > 0.
     dt : float
         Control period (s), > 0.
+    accelerated : bool, optional
+        The compiled arithmetic (True), its ``.py`` run as Python (False); default: compiled where built.
 
     Attributes
     ----------
     lo, hi : array, shape (n,)
-        Bounds of the last :meth:`compute_stacked` (buffers, overwritten each call).
-    crossings : int
-        Ticks on which ``lo > hi`` had to be resolved (diagnostic).
+        Bounds of the last call (the data's buffers, overwritten each call).
+    model, data : BoundsModel, BoundsData
+        The limits and the workspace (:mod:`wbc_dmp.control.tick_step`).
 
     Raises
     ------
@@ -192,7 +168,7 @@ class JointAccelerationBounds:
         On a bad limit or ``dt``, naming it.
     """
 
-    def __init__(self, q_min, q_max, v_max, brake_accel, dt: float) -> None:
+    def __init__(self, q_min, q_max, v_max, brake_accel, dt: float, *, accelerated: bool | None = None) -> None:
         self.q_min = np.array(q_min, dtype=float)
         self.q_max = np.array(q_max, dtype=float)
         self.v_max = np.array(v_max, dtype=float)
@@ -208,58 +184,25 @@ class JointAccelerationBounds:
         if not (np.all(self.brake_accel > 0) and np.all(np.isfinite(self.brake_accel))):
             raise ValueError(f"brake_accel must be finite and > 0, got {self.brake_accel!r}")
         self.n = n
-        self._z = np.empty(2 * n + 1)
-        self._z[2 * n] = 1.0
-        self._Y = np.empty(8 * n)
-        self._Yv = self._Y.reshape(4, 2 * n)
-        self._h = np.empty(2 * n)
-        # views made once (creating a view costs about as much as a small ufunc)
-        self._Y0, self._Y1, self._Y2, self._Y3 = self._Yv
-        self._h_up, self._h_dn = self._h[:n], self._h[n:]
-        self._zeros = np.zeros(2 * n)
-        self.lo = np.zeros(n)  # lower bound buffer (rad/s²)
-        self.hi = self._h_up  # upper bound buffer (rad/s²), a view
-        self._neg_b2 = -np.concatenate([self.brake_accel, self.brake_accel])
-        self.crossings = 0
+        step = self.step = select("wbc_dmp.control.tick_step", accelerated)
+        self.accelerated = is_compiled(step)
+        self.model = step.BoundsModel(self.q_min, self.q_max, self.v_max, self.brake_accel)
+        self.data = step.BoundsData(n)
+        self.lo = np.asarray(self.data.lo)
+        self.hi = np.asarray(self.data.hi)
         self.dt = -1.0
-        self._A: np.ndarray = None  # type: ignore[assignment]  # built by set_dt below
         self.set_dt(dt)
 
+    @property
+    def crossings(self) -> int:
+        """Calls on which ``lo > hi`` had to be resolved (diagnostic)."""
+        return int(self.data.crossings)
+
     def set_dt(self, dt: float) -> None:
-        """Rebuild the affine maps for control period ``dt`` (s), > 0."""
+        """The control period ``dt`` (s), > 0, of the next calls."""
         dt = float(dt)
-        if not (dt > 0.0 and np.isfinite(dt)):
+        if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-        if dt == self.dt:
-            return
-        n = self.n
-        S = np.vstack([np.eye(n), -np.eye(n)])  # side k: s_k = S q, w_k = S v
-        P = np.concatenate([self.q_max, -self.q_min])  # mirrored upper limits
-        b = np.concatenate([self.brake_accel, self.brake_accel])
-        vmax = np.concatenate([self.v_max, self.v_max])
-        Z = np.zeros((2 * n, n))
-        bS = b[:, None] * S
-        A = np.block(
-            [
-                [Z, -S / dt],  # velocity bound
-                [-2.0 * S / dt**2, -2.0 * S / dt],  # one-step position bound
-                [-2.0 * bS / dt**2, -bS / dt],  # Δ / dt²
-                [Z, -S / dt],  # -v/dt (then - b/2)
-            ]
-        )
-        c = np.concatenate(
-            [
-                vmax / dt,
-                2.0 * P / dt**2,
-                (2.0 * b * P) / dt**2 + 0.25 * b**2,
-                -0.5 * b,
-            ]
-        )
-        Ac = np.hstack([A, c[:, None]])  # acts on [q; v; 1]
-        if self._A is None:
-            self._A = np.ascontiguousarray(Ac)
-        else:
-            self._A[:] = Ac  # in place: the compiled controller path holds this buffer
         self.dt = dt
 
     def compute(self, q, v, lo: np.ndarray | None = None, hi: np.ndarray | None = None):
@@ -277,52 +220,21 @@ class JointAccelerationBounds:
         lo, hi : array, shape (n,)
             Acceleration bounds (rad/s²), as :func:`acceleration_bounds`.
         """
-        n = self.n
-        z = self._z
-        z[:n] = q
-        z[n : 2 * n] = v
-        self.compute_stacked(z)
-        if lo is None:
-            lo = np.empty(n)
-        if hi is None:
-            hi = np.empty(n)
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        for name, a in (("q", q), ("v", v)):
+            if a.shape != (self.n,):
+                raise ValueError(f"{name} must have shape ({self.n},), got {a.shape}")
+        self.step.joint_bounds(self.model, self.data, q, v, self.dt)
+        lo = np.empty(self.n) if lo is None else lo
+        hi = np.empty(self.n) if hi is None else hi
         lo[:] = self.lo
         hi[:] = self.hi
         return lo, hi
 
     def compute_stacked(self, z: np.ndarray) -> bool:
-        """Hot-path variant: bounds into :attr:`lo`, :attr:`hi` for ``z = [q; v; 1]``.
-
-        Parameters
-        ----------
-        z : array, shape (2n + 1,)
-            Stacked state with a trailing 1.
-
-        Returns
-        -------
-        crossed : bool
-            True if ``lo > hi`` had to be resolved on some joint.
-
-        Notes
-        -----
-        ``lo`` and ``hi`` are this object's buffers, overwritten by the next call.
-        """
-        self._A.dot(z, out=self._Y)
-        d = self._Y2
-        np.maximum(d, self._zeros, out=d)  # (array operands: a scalar costs ~0.2 µs more)
-        np.sqrt(d, out=d)
-        d += self._Y3  # viability bound
-        h = self._h
-        np.minimum(self._Y0, self._Y1, out=h)
-        np.minimum(h, d, out=h)
-        np.maximum(h, self._neg_b2, out=h)  # never ask for more than b
-        lo = self.lo
-        np.negative(self._h_dn, out=lo)
-        hl = h.tolist()  # hi − lo = h_up + h_dn, in scalars
+        """Bounds into :attr:`lo`, :attr:`hi` for ``z = [q; v; 1]`` (2n + 1,); returns whether ``lo > hi``
+        had to be resolved on some joint."""
         n = self.n
-        for i in range(n):
-            if hl[i] + hl[i + n] < 0.0:
-                _resolve(lo, self.hi, z[n : 2 * n])
-                self.crossings += 1
-                return True
-        return False
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        return bool(self.step.joint_bounds(self.model, self.data, z[:n], z[n : 2 * n], self.dt))

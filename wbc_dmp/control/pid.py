@@ -1,4 +1,8 @@
-"""Cartesian PID tracking law on the tool position (3-D, world frame)."""
+"""Cartesian PID tracking law on the tool position (3-D, world frame).
+
+The law is written once, in :func:`wbc_dmp.control.tick_step.pid_law` (compiled, or run as Python);
+:class:`CartesianPid` owns its model (gains) and data (integral, last error, measured state).
+"""
 
 from __future__ import annotations
 
@@ -6,14 +10,14 @@ import math
 
 import numpy as np
 
+from .._compiled import is_compiled, load, select
 from .config import PidConfig
 
 #: A reference farther than this from the measured state, ``|x_r - x|`` (m), ``|ẋ_r - ẋ|`` (m/s) and
 #: ``|ẍ_r|`` (m/s²) per axis, is a fault, treated like a non-finite one (NaN out; the controller brakes).
-#: No arm follows it, and beyond ~1e6 the QP spends its whole iteration budget (ms per tick).
-REF_BOUND = (10.0, 100.0, 1000.0)
+REF_BOUND: tuple[float, float, float] = load("wbc_dmp.control.tick_step").REF_BOUND
 
-__all__ = ["CartesianPid"]
+__all__ = ["CartesianPid", "REF_BOUND"]
 
 
 class CartesianPid:
@@ -22,68 +26,47 @@ class CartesianPid:
     ``a* = ẍ_r + Kd (ẋ_r − ẋ) + Kp (x_r − x) + Ki I``, with
     ``I_k = clamp(I_{k−1} + dt_k (x_r − x)_k, ±integral_limit)`` (rectangle rule
     with the current error; the clamp is the anti-windup). ``Kp, Kd, Ki`` are
-    diagonal, per world axis.
-
-    Implementation: the state is one vector ``z = [e; ė; ẍ_r; S]`` with ``S = I / dt``
-    (so the integral update is a single add, and ``Ki dt`` sits in the matrix) and the law
-    is one product with the ``(3, 12)`` matrix ``[Kp Kd 1 Ki·dt]``; when ``dt`` changes,
-    ``S`` is rescaled so that ``I`` is unchanged. With the reference and the measurement
-    stacked (:meth:`update_stacked`), ``[e; ė; ẍ_r]`` is a single subtraction.
+    diagonal, per world axis. A reference beyond :data:`REF_BOUND` or not finite gives NaN
+    and leaves the integral unchanged.
 
     Parameters
     ----------
     config : PidConfig
         Gains (1/s², 1/s, 1/s³) and the clamp (m·s).
+    accelerated : bool, optional
+        The compiled law (True) or its ``.py`` run as Python (False); default: compiled where built.
 
     Attributes
     ----------
     measured : array, shape (9,)
         ``[x; ẋ; 0]``, the measured tool state read by :meth:`update_stacked` (write the
         first six entries in place; the last three stay zero).
+    model, data : PidModel, PidData
+        The gains and the state (:mod:`wbc_dmp.control.tick_step`).
     """
 
-    def __init__(self, config: PidConfig | None = None) -> None:
+    def __init__(self, config: PidConfig | None = None, *, accelerated: bool | None = None) -> None:
         cfg = PidConfig() if config is None else config
         if not isinstance(cfg, PidConfig):
             raise ValueError(f"config must be a PidConfig, got {cfg!r}")
         self.config = cfg
-        self._kp = np.array(cfg.kp)
-        self._kd = np.array(cfg.kd)
-        self._ki = np.array(cfg.ki)
-        self._lim = np.array(cfg.integral_limit)
-        self._z = np.zeros(12)
-        self._e = self._z[0:3]
-        self._ed = self._z[3:6]
-        self._xdd = self._z[6:9]
-        self._eex = self._z[0:9]
-        self._S = self._z[9:12]
-        self.measured = np.zeros(9)
-        self._G = np.zeros((3, 12))
-        self._lim_s = np.zeros(3)
-        self._neg_lim_s = np.zeros(3)
-        self._dt = math.nan
-        self._set_dt(1.0)
-
-    def _set_dt(self, dt: float) -> None:
-        dt = float(dt)
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-        if math.isfinite(self._dt):
-            scale = self._dt / dt
-            self._S *= scale
-        self._G[:] = np.hstack([np.diag(self._kp), np.diag(self._kd), np.eye(3), np.diag(self._ki * dt)])
-        self._lim_s[:] = self._lim / dt
-        self._neg_lim_s[:] = -self._lim_s
-        self._dt = dt
+        step = self._step = select("wbc_dmp.control.tick_step", accelerated)
+        self.accelerated = is_compiled(step)
+        self.model = step.PidModel(cfg.kp, cfg.kd, cfg.ki, cfg.integral_limit)
+        self.data = step.PidData()
+        self.measured = np.asarray(self.data.measured)
+        self._I = np.asarray(self.data.I)
+        self._e = np.asarray(self.data.e)
+        self._ref = np.zeros(9)
 
     def reset(self) -> None:
         """Zero the integral state."""
-        self._S[:] = 0.0
+        self._I[:] = 0.0
 
     @property
     def integral(self) -> np.ndarray:
         """``I``, the clamped integral of the position error (m·s), shape (3,), a copy."""
-        return self._S * self._dt
+        return self._I.copy()
 
     @property
     def error(self) -> np.ndarray:
@@ -111,14 +94,16 @@ class CartesianPid:
             all-NaN output and leaves the integral unchanged. No floating-point warning is
             raised.
         """
-        try:
-            np.subtract(x_ref, x, out=self._e)
-            np.subtract(xd_ref, xd, out=self._ed)
-            self._xdd[:] = xdd_ref
-        except ValueError:
-            _shape_error(x=x, xd=xd, x_ref=x_ref, xd_ref=xd_ref, xdd_ref=xdd_ref)
-            raise
-        return self._law(dt, np.empty(3) if out is None else out)
+        for name, a in (("x", x), ("xd", xd), ("x_ref", x_ref), ("xd_ref", xd_ref), ("xdd_ref", xdd_ref)):
+            if np.shape(a) != (3,):
+                raise ValueError(f"{name} must have shape (3,), got {np.shape(a)}")
+        self.measured[:3] = x
+        self.measured[3:6] = xd
+        ref = self._ref
+        ref[:3] = x_ref
+        ref[3:6] = xd_ref
+        ref[6:] = xdd_ref
+        return self.update_stacked(ref, dt, np.empty(3) if out is None else out)
 
     def update_stacked(self, ref: np.ndarray, dt: float, out: np.ndarray) -> np.ndarray:
         """:meth:`update` with the reference stacked and the measurement in :attr:`measured`.
@@ -132,52 +117,8 @@ class CartesianPid:
         out : array, shape (3,)
             Output buffer (desired tool acceleration, m/s²).
         """
-        np.subtract(ref, self.measured, out=self._eex)
-        return self._law(dt, out)
-
-    def _law(self, dt: float, out: np.ndarray) -> np.ndarray:
-        if dt != self._dt:
-            self._set_dt(dt)
-        eex = self._eex
-        if not _within_bound(eex.tolist()):
-            # checked before any product with the gain matrix: 0 * inf would warn
-            out[:] = math.nan
-            return out
-        S = self._S
-        S += self._e
-        # two public ufuncs (0.5 µs): np.clip's wrapper costs ~1 µs more; numpy._core.umath.clip is private
-        np.minimum(np.maximum(S, self._neg_lim_s, out=S), self._lim_s, out=S)
-        self._G.dot(self._z, out=out)
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        self._step.pid_law(self.model, self.data, np.ascontiguousarray(ref, dtype=np.float64), dt, out)
         return out
-
-
-def _all_finite(values: list) -> bool:
-    """All of ``values`` (floats) finite. The sum is finite exactly when every term is, unless it
-    overflows: only then are the terms looked at one by one."""
-    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
-
-
-_B0, _B1, _B2 = REF_BOUND
-
-
-def _within_bound(e: list) -> bool:
-    """``[e; ė; ẍ_r]`` (9 floats) finite and within :data:`REF_BOUND` (comparisons are false for NaN)."""
-    return (
-        abs(e[0]) <= _B0
-        and abs(e[1]) <= _B0
-        and abs(e[2]) <= _B0
-        and abs(e[3]) <= _B1
-        and abs(e[4]) <= _B1
-        and abs(e[5]) <= _B1
-        and abs(e[6]) <= _B2
-        and abs(e[7]) <= _B2
-        and abs(e[8]) <= _B2
-    )
-
-
-def _shape_error(**arrays) -> None:
-    """Raise a ValueError naming the first argument that is not a 3-vector."""
-    for name, a in arrays.items():
-        shape = np.shape(a)
-        if shape != (3,):
-            raise ValueError(f"{name} must have shape (3,), got {shape}")

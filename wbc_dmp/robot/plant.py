@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .._compiled import is_compiled, load, load_python
+from .._compiled import is_compiled, load, select
 from ..dmp._validate import real_array
 from .config import PlantConfig
 from .model import Robot

@@ -205,8 +205,9 @@ class FaultPlan:
         """Put the QP faults in front of the controller's solvers (idempotent)."""
         if any(f.kind in _QP_KINDS for f in self.faults) and self._qp_main is None:
             # unarmed until tick() arms them (and sets the main solver's mode for the tick)
-            self._qp_main = ctrl._qp = _QpFault(ctrl._qp, "fail")
-            self._qp_relaxed = ctrl._qp_relaxed = _QpFault(ctrl._qp_relaxed, "fail")
+            lad = ctrl.ladder
+            self._qp_main = lad.qp = _QpFault(lad.qp, "fail")
+            self._qp_relaxed = lad.qp_relaxed = _QpFault(lad.qp_relaxed, "fail")
         dt = ctrl.dt
         self._windows = []
         for f in self.faults:

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..control import STAGES, TickStatus, TsidController
-from ..control.tsid import _glue
+from .._compiled import select
 from ..dmp import Dmp
 from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
@@ -280,9 +280,9 @@ class ClosedLoop:
         self.frontend = frontend
         self.use_goal_velocity = use_goal_velocity
         self.supervisor = supervisor
-        #: the tick's command from the two DMP references compiled (``control._glue.command``), or None:
-        #: the Python lines of :meth:`run`, its reference (set None to run them)
-        self.command = _glue.command if controller.accelerated else None
+        #: the tick's command from the two DMP references (:mod:`wbc_dmp.sim.loop_command`, compiled as the
+        #: controller's arithmetic is)
+        self.command = select("wbc_dmp.sim.loop_command", controller.accelerated).LoopCommand().step
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
             raise ValueError(
@@ -394,12 +394,10 @@ class ClosedLoop:
         if checker is not None:
             checker.reset()
             plant.observer = checker.physics
-        ref_safe = ref.x.tolist()  # the last valid reference position; at rest there: the fallback of a bad one
         command = self.command
         # bound once: the methods the tick calls, the front-end's goal buffer (written in place)
         fe_sample, fe_tick, ex_step, fe_goal = fe.sample, fe.tick, ex.step, fe.goal
-        safe = ref.x.copy()  # ref_safe of the compiled command
-        ref_vals = cmd.tolist()  # this tick's reference [x; xd; xdd] as floats (the controller's command is made of it)
+        safe = ref.x.copy()  # the last valid reference position; at rest there: the fallback of a bad one
         T_last = float(deadline(0.0))
         n_deadline_faults = 0
         n_ref_faults = 0
@@ -458,38 +456,17 @@ class ClosedLoop:
             if faults is not None and faults.spoils_reference(k + 1):
                 nxt.block[:] = math.nan  # type: ignore[index]
             nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
-            if command is not None:  # the lines below in one compiled call (the orientation's feedforward too)
-                if not (
-                    command(ref.block, nb, inv_dt, cmd, safe, tick_ff)
-                    if ori_cmd is None
-                    else command(ref.block, nb, inv_dt, cmd, safe, tick_ff, ori_cmd, ori_block)
-                ):
-                    n_ref_faults += 1
-                cb = perf()
-            else:
-                nxt_vals = nb.ravel().tolist()  # (one list: a BLAS dot of 9 numbers costs 0.6 µs in the loop)
-                h = math.hypot(*nxt_vals)
-                if math.isfinite(h * h):  # finite, and so is its squared norm
-                    ref_safe = nxt_vals[:3]
-                else:  # a non-finite reference never reaches the controller: the last valid position, at rest
-                    nb[0] = ref_safe
-                    nb[1:] = 0.0
-                    nxt_vals = ref_safe + [0.0] * 6
-                    n_ref_faults += 1
-                # --- the command for this tick's time: [x; xd; a_ff],
-                # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
-                if tick_ff:
-                    cmd[:] = ref_vals[:6] + [
-                        (b - a) * inv_dt for a, b in zip(ref_vals[3:6], nxt_vals[3:6], strict=True)
-                    ]
-                else:
-                    cmd[:] = ref_vals
-                ref_vals = nxt_vals
-                cb = perf()
+            # --- the command for this tick's time: [x; xd; a_ff] (a non-finite next reference replaced by the
+            # last valid position at rest), and the orientation's feedforward
+            if not (
+                command(ref.block, nb, inv_dt, cmd, safe, tick_ff)
+                if ori_cmd is None
+                else command(ref.block, nb, inv_dt, cmd, safe, tick_ff, ori_cmd, ori_block)
+            ):
+                n_ref_faults += 1
+            cb = perf()
             # --- PID + QP -> torque, tracking the reference for this tick's time
             if ori_cmd is not None:
-                if tick_ff and command is None:
-                    tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
                 ctrl.set_orientation_target(ori_cmd)
             ctrl.compute_stacked(q, v, cmd, dt, out=tau)
             c1 = perf()
@@ -509,7 +486,7 @@ class ClosedLoop:
             log.tau[r] = tau
             log.tool[r] = ctrl.tool_position
             tool_R[r] = ctrl.tool_rotation
-            tool_w[r] = ctrl._twist[3:]
+            tool_w[r] = ctrl.twist[3:]
             if not batch_target:
                 log.target[r] = sensor.target.position(t)
             log.goal_meas[r] = fe.position
@@ -560,7 +537,7 @@ class ClosedLoop:
         log.orientation_tracking_error_deg = np.degrees(2.0 * np.arccos(np.clip(dots, 0.0, 1.0)))
         log.ref_q, log.ref_w, log.tool_q = ref_q, ref_w, tool_q
         # the tool's angular velocity is the orientation task's twist (zeros when the task is off)
-        log.tool_w = tool_w if ctrl._use_ori else np.zeros((n_rows, 3))
+        log.tool_w = tool_w if ctrl.uses_orientation else np.zeros((n_rows, 3))
         return log
 
 
