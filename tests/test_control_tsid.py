@@ -251,7 +251,7 @@ def test_solver_failure_chain(robot, monkeypatch):
     ctrl.compute(*args)
     assert ctrl.status == TickStatus.SOLVED
 
-    real_info = ctrl._info_main
+    real_info = ctrl.ladder.info_main
     calls = {"n": 0}
 
     class FailOnce:
@@ -260,13 +260,13 @@ def test_solver_failure_chain(robot, monkeypatch):
             calls["n"] += 1
             return infeasible if calls["n"] == 1 else real_info.status
 
-    ctrl._info_main = FailOnce()
+    ctrl.ladder.info_main = FailOnce()
     tau = ctrl.compute(*args)
     assert ctrl.status == TickStatus.COLD_RETRY and np.all(np.isfinite(tau))
-    ctrl._info_main = _FakeInfo(infeasible)
+    ctrl.ladder.info_main = _FakeInfo(infeasible)
     tau = ctrl.compute(*args)
     assert ctrl.status == TickStatus.RELAXED and np.all(np.isfinite(tau))
-    ctrl._info_relaxed = _FakeInfo(infeasible)
+    ctrl.ladder.info_relaxed = _FakeInfo(infeasible)
     tau = ctrl.compute(*args)
     assert ctrl.status == TickStatus.BRAKE
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= robot.limits.tau_max)

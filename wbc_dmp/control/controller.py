@@ -205,11 +205,12 @@ class TsidController:
         the ``block`` of a :class:`wbc_dmp.dmp.OrientationReference`). ``q_r`` is normalised;
         a non-finite reference is kept out (the last one is held), as the position reference's
         faults are handled by the tick. Per tick: one call of ``tick_step.orientation_target``."""
-        try:
-            self.step.orientation_target(self.tick_model, self.tick_data, ref)
-            return
-        except _BAD_INPUT:
-            pass
+        if type(ref) is np.ndarray and ref.dtype == np.float64:
+            try:
+                self.step.orientation_target(self.tick_model, self.tick_data, ref)
+                return
+            except _BAD_INPUT:
+                pass
         vals = np.array(ref.tolist() if type(ref) is np.ndarray else list(ref), dtype=np.float64)
         if vals.shape != (10,):
             raise ValueError(f"ref must have shape (10,) ([q; w; wd]), got {np.shape(ref)}")

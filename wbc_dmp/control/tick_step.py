@@ -134,13 +134,15 @@ def joint_bounds(m: BoundsModel, d: BoundsData, q: cython.double[:], v: cython.d
     crossed: cython.bint = False
     i: cython.Py_ssize_t
     for i in range(m.n):
-        hi = _upper(q[i], v[i], m.q_max[i], m.v_max[i], m.b[i], dt)
-        lo = -_upper(-q[i], -v[i], -m.q_min[i], m.v_max[i], m.b[i], dt)
+        qi: cython.double = float(q[i])  # (as Python: floats, which overflow to inf without a warning)
+        vi: cython.double = float(v[i])
+        hi = _upper(qi, vi, m.q_max[i], m.v_max[i], m.b[i], dt)
+        lo = -_upper(-qi, -vi, -m.q_min[i], m.v_max[i], m.b[i], dt)
         if lo > hi:
             crossed = True
-            if v[i] > 0.0:
+            if vi > 0.0:
                 lo = hi
-            elif v[i] < 0.0:
+            elif vi < 0.0:
                 hi = lo
             else:
                 lo = hi = 0.5 * (lo + hi)
@@ -624,7 +626,7 @@ def orientation_target(m: ControllerModel, d: ControllerData, ref: cython.double
     total: cython.double = 0.0
     i: cython.Py_ssize_t
     for i in range(10):
-        total += ref[i]
+        total += float(ref[i])  # (as Python: floats, whose sum overflows to inf without a warning)
     if not isfinite(total):
         return False
     w, x, y, z = ref[0], ref[1], ref[2], ref[3]

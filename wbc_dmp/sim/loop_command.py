@@ -39,6 +39,7 @@ class LoopCommand:
     _on1_obj: object
 
     def __init__(self) -> None:
+        self._blk0 = self._blk1 = self._cmd = self._safe = self._oc = self._on0 = self._on1 = None
         self._blk0_obj = self._blk1_obj = self._cmd_obj = self._safe_obj = None
         self._oc_obj = self._on0_obj = self._on1_obj = None
 
@@ -87,9 +88,11 @@ class LoopCommand:
         total: cython.double = 0.0
         i: cython.Py_ssize_t
         j: cython.Py_ssize_t
+        x: cython.double
         for i in range(3):
             for j in range(3):
-                total += n[i, j] * n[i, j]
+                x = float(n[i, j])  # (as Python: a float, whose square overflows to inf without a warning)
+                total += x * x
         finite: cython.bint = isfinite(total)
         for j in range(3):
             if finite:
