@@ -176,7 +176,7 @@ def main(argv=None) -> int:
         return ns
 
     qdd_qp = np.empty((N, 6))
-    s_ctrl = ctrl._qp.settings
+    s_ctrl = ctrl.ladder.qp.settings
     bad = [0]
 
     def p_qp():

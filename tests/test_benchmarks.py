@@ -25,7 +25,7 @@ def test_tick_benchmark_reports_stages_baseline_and_realtime(tmp_path):
         assert res["baseline"]["tick"][0] > med
         assert "ratio baseline / compiled" in table
     else:
-        assert res["baseline"] is None and "numpy glue" in table
+        assert res["baseline"] is None and "run as Python" in table
     assert 0.05 < res["fresh"].mean() < 0.2  # 60 Hz samples at 500 Hz ticks: ~12 %
     bench_tick.plot(res, tmp_path / "hist.png")
     assert (tmp_path / "hist.png").stat().st_size > 10_000

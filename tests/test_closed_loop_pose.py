@@ -84,9 +84,9 @@ def test_run_csv_writes_the_summary_row(tmp_path, capsys):
     assert 0.0 <= float(row["max_orientation_tracking_error_deg"]) < 1.0
 
 
-@pytest.mark.skipif(tsid._glue is None, reason="wbc_dmp.control._glue is not built")
+@pytest.mark.skipif(not tsid.ACCELERATED, reason="wbc_dmp.control.tick_step is not compiled")
 def test_orientation_tracking_is_the_same_in_both_builds(robot):
-    """The orientation PID runs in numpy for both builds; the QP data it feeds stays equal."""
+    """The orientation PID compiled and run as Python: the QP data it feeds stays equal."""
     dmp = experiment_dmp(str(REACH_POSE_CSV))
     ex = dmp.start(10.0, x0=robot.tool_position(robot.q0))
     ctrls = [TsidController(robot, accelerated=a) for a in (False, True)]

@@ -123,7 +123,9 @@ def test_problem_data_match_the_numpy_oracle(robot, accelerated, orientation):
     for k, (q, v, x, xd, xdd) in enumerate(_sample_states(robot, 40, seed=11)):
         if k % 3 and orientation:
             qr = pin.Quaternion(_rot(rng.normal(size=3), rng.uniform(0.0, 0.3)) @ robot.tool_placement(q).rotation)
-            ctrl.set_orientation_target(np.r_[qr.w, qr.x, qr.y, qr.z, rng.normal(0.0, 1.0, 3), rng.normal(0.0, 10.0, 3)])
+            ctrl.set_orientation_target(
+                np.r_[qr.w, qr.x, qr.y, qr.z, rng.normal(0.0, 1.0, 3), rng.normal(0.0, 10.0, 3)]
+            )
         R_ref, ori_ref, tracking = ctrl.orientation_reference, ctrl.orientation_target, ctrl.tracking_orientation
         p = ctrl.build_problem(q, v, x, xd, xdd).copy()
         a, H, g, l, u, I_pos, I_ori2 = oracle_task(ctrl, p, x, xd, xdd, ctrl.dt, I_pos, I_ori, R_ref, ori_ref, tracking)
@@ -207,7 +209,11 @@ def test_orientation_target_is_the_quaternion_formula(robot, accelerated):
         np.testing.assert_array_equal(ctrl.orientation_target, np.asarray(given, dtype=float))
         assert ctrl.tracking_orientation
     before = ctrl.orientation_reference
-    for bad in (np.r_[np.zeros(4), np.ones(6)], np.r_[1.0, math.nan, np.zeros(8)], np.r_[1.0, np.zeros(3), [1.7e308] * 2, np.zeros(4)]):
+    for bad in (
+        np.r_[np.zeros(4), np.ones(6)],
+        np.r_[1.0, math.nan, np.zeros(8)],
+        np.r_[1.0, np.zeros(3), [1.7e308] * 2, np.zeros(4)],
+    ):
         ctrl.set_orientation_target(bad)
         np.testing.assert_array_equal(ctrl.orientation_reference, before)
     with pytest.raises(ValueError, match="ref must have shape"):
@@ -230,7 +236,9 @@ def oracle_command(ref, nxt, inv_dt, safe, tick_ff):
     return math.isfinite(h * h), nxt, np.array(cmd), np.array(safe, dtype=float)
 
 
-COMMANDS = [load_python("wbc_dmp.sim.loop_command")] + ([select("wbc_dmp.sim.loop_command")] if tsid.ACCELERATED else [])
+COMMANDS = [load_python("wbc_dmp.sim.loop_command")] + (
+    [select("wbc_dmp.sim.loop_command")] if tsid.ACCELERATED else []
+)
 
 
 @pytest.mark.parametrize("mod", COMMANDS, ids=lambda m: m.__name__)

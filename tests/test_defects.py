@@ -38,7 +38,10 @@ def test_huge_reference_brakes_in_bounded_time(accelerated, row, value):
     from wbc_dmp.sim.experiments import controller_config
 
     if accelerated:
-        pytest.importorskip("wbc_dmp.control._glue")
+        from wbc_dmp.control import tsid
+
+        if not tsid.ACCELERATED:
+            pytest.skip("wbc_dmp.control.tick_step is not compiled")
     assert value > REF_BOUND[row] or -value > REF_BOUND[row]
     robot = load_ur5()
     ctrl = TsidController(robot, controller_config(500.0), accelerated=accelerated)
@@ -55,16 +58,31 @@ def test_huge_reference_brakes_in_bounded_time(accelerated, row, value):
     assert wall < 5e-3  # loose: the unbounded reference took 8 ms to 2 s; a braking tick takes ~20 us
 
 
-def test_reference_bound_is_the_same_on_both_paths():
-    import re
-    from pathlib import Path
+@pytest.mark.parametrize("accelerated", [False, True])
+def test_reference_bound_is_where_the_controller_brakes(accelerated):
+    """A reference just inside pid.REF_BOUND is tracked, one just beyond it brakes (each of x, xd, xdd),
+    with the compiled arithmetic and with its Python."""
+    import numpy as np
 
-    from wbc_dmp.control import pid
+    from wbc_dmp.control import TickStatus, TsidController, pid, tsid
+    from wbc_dmp.robot import load_ur5
 
-    src = (Path(pid.__file__).parent / "_glue.c").read_text()
-    m = re.search(r"REF_BOUND\[3\] = \{([^}]*)\}", src)
-    assert m is not None
-    assert tuple(float(x) for x in m.group(1).split(",")) == pid.REF_BOUND
+    if accelerated and not tsid.ACCELERATED:
+        pytest.skip("wbc_dmp.control.tick_step is not compiled")
+    robot = load_ur5()
+    ctrl = TsidController(robot, accelerated=accelerated)
+    x = robot.tool_position(robot.q0)
+    q, v = robot.q0, np.zeros(6)
+    for row, bound in enumerate(pid.REF_BOUND):
+        for scale, want in ((0.999, TickStatus.SOLVED), (1.001, TickStatus.BRAKE)):
+            ref = np.stack([x, np.zeros(3), np.zeros(3)])
+            ref[row, 1] += scale * bound
+            ctrl.reset(robot.q0)
+            ctrl.compute_stacked(q, v, ref)
+            assert ctrl.status in ((want, TickStatus.COLD_RETRY) if want == TickStatus.SOLVED else (want,)), (
+                row,
+                scale,
+            )
 
 
 # ------------------------------------------------------------------------------------ demonstrations

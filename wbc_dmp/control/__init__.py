@@ -59,10 +59,10 @@ from .config import (
     TsidConfig,
     load_tsid_config,
 )
-from .limits import JointAccelerationBounds, acceleration_bounds, is_viable
-from .pid import CartesianPid
 from .controller import STAGES, TsidController
 from .ladder import FallbackLadder, TickStatus
+from .limits import JointAccelerationBounds, acceleration_bounds, is_viable
+from .pid import CartesianPid
 from .problem import QpProblem
 
 __all__ = [

@@ -333,6 +333,10 @@ class TsidController:
         return self._tick(q, v, ref, dt, out)
 
     def _tick(self, q, v, ref, dt, out):
+        if type(q) is not np.ndarray or q.dtype.kind != "f":
+            q = real_array("q", q, f"({self.n},)")
+        if type(v) is not np.ndarray or v.dtype.kind != "f":
+            v = real_array("v", v, f"({self.n},)")
         if dt is None:
             dt = self.dt
         elif dt != self.dt:

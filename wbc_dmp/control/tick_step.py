@@ -123,7 +123,9 @@ def _upper(
 
 
 @cython.ccall
-def joint_bounds(m: BoundsModel, d: BoundsData, q: cython.double[:], v: cython.double[:], dt: cython.double) -> cython.bint:
+def joint_bounds(
+    m: BoundsModel, d: BoundsData, q: cython.double[:], v: cython.double[:], dt: cython.double
+) -> cython.bint:
     """Acceleration bounds ``lo ≤ q̈ ≤ hi`` for one control period ``dt`` (s) at the finite state
     ``(q, v)`` (rad, rad/s, shape (n,)), into ``d.lo``, ``d.hi``. The lower bound is the mirror image
     of the upper one (``q → −q, v → −v, q_max → −q_min``). Where ``lo > hi`` both become the bound that
@@ -351,7 +353,9 @@ class ControllerData:
 
 
 @cython.ccall
-def state(m: ControllerModel, d: ControllerData, q: cython.double[:], v: cython.double[:], dt: cython.double) -> cython.int:
+def state(
+    m: ControllerModel, d: ControllerData, q: cython.double[:], v: cython.double[:], dt: cython.double
+) -> cython.int:
     """The measured state ``q``, ``v`` (rad, rad/s, shape (n,)) into ``d.q``, ``d.v``, and the joint
     bounds for the period ``dt``. Returns 4 (HOLD: not finite, nothing else done), 1 (bounds crossed and
     resolved) or 0."""
@@ -429,7 +433,9 @@ def log3(R: cython.double[:, :], e: cython.double[::1]) -> cython.double:
 
 
 @cython.cfunc
-def _orientation_task(m: ControllerModel, d: ControllerData, J: cython.double[:, :], R: cython.double[:, :], dt: cython.double) -> cython.void:
+def _orientation_task(
+    m: ControllerModel, d: ControllerData, J: cython.double[:, :], R: cython.double[:, :], dt: cython.double
+) -> cython.void:
     """The tool twist ``J v`` into ``d.twist``, ``R_err = R_r Rᵀ``, ``e = log(R_err)`` and the orientation
     PID into ``d.a_task[3:]`` (world frame): ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p e + k_i I``,
     ``I ← clamp(I + dt e, ±I_max)``; holding a fixed ``R_r`` without integral gain, ``k_p e − k_d ω``."""
@@ -466,7 +472,9 @@ def _orientation_task(m: ControllerModel, d: ControllerData, J: cython.double[:,
 
 
 @cython.ccall
-def task(m: ControllerModel, d: ControllerData, J: cython.double[:, :], jdv: cython.double[:], ref, dt: cython.double) -> cython.int:
+def task(
+    m: ControllerModel, d: ControllerData, J: cython.double[:, :], jdv: cython.double[:], ref, dt: cython.double
+) -> cython.int:
     """The task accelerations and the stacked residual for this tick: the orientation task (when on),
     the measured tool state ``[p; J_p v]`` and the position PID on ``ref = [x_r; ẋ_r; ẍ_r]`` (9,), then
     ``r[:6] = W½ (J̇q̇ − a_task)``. ``J`` (6, n) is the tool Jacobian (LOCAL_WORLD_ALIGNED), ``jdv`` (6,)
@@ -533,7 +541,9 @@ def qp_data(m: ControllerModel, d: ControllerData, J: cython.double[:, :]) -> cy
 
 
 @cython.ccall
-def task_qp(m: ControllerModel, d: ControllerData, J: cython.double[:, :], jdv: cython.double[:], ref, dt: cython.double) -> cython.int:
+def task_qp(
+    m: ControllerModel, d: ControllerData, J: cython.double[:, :], jdv: cython.double[:], ref, dt: cython.double
+) -> cython.int:
     """:func:`task`, then :func:`qp_data` when it returned 0: one call per tick."""
     code: cython.int = task(m, d, J, jdv, ref, dt)
     if code == 0:

@@ -206,14 +206,8 @@ class Plant:
         self._brake_D = np.array(cfg.brake_damping)
         # the state and workspaces: the per-step arithmetic's model and data (plant_step), the
         # plant's numpy views of the same buffers
-        if accelerated is None:
-            accelerated = ACCELERATED
-        if accelerated and not ACCELERATED:
-            raise ValueError(
-                "accelerated=True, but wbc_dmp.robot.plant_step is not compiled (or WBC_DMP_PURE_PYTHON=1)"
-            )
-        self.accelerated = bool(accelerated)
-        step = STEP if accelerated else load_python("wbc_dmp.robot.plant_step")
+        step = select("wbc_dmp.robot.plant_step", accelerated)
+        self.accelerated = is_compiled(step)
         self._step_model = step.PlantModel(lim.q_min, lim.q_max, lim.v_max, lim.tau_max)
         d = self._step_data = step.PlantData(n, self.data.ddq)
         self._command, self._euler, self._within = step.command, step.euler, step.within_limits

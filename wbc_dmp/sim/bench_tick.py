@@ -1,9 +1,9 @@
 """Benchmark of the whole control tick (estimate -> DMP -> PID -> QP -> torque), split by stage,
 and the speed of the closed-loop simulation against real time (500 Hz control, 1 kHz physics).
 
-The baselines, measured in the same run on the same experiment: the code before #16 (the
-controller's glue compiled; the DMP step, the goal path, the orientation task and target, the loop's
-command and the plant's step in numpy / Python) and everything in numpy (no compiled module). The full-pose tick
+The baselines, measured in the same run on the same experiment: the single-source modules of the
+controller, the loop's command and the plant run as Python (their ``.py``, uncompiled; the DMP compiled),
+and everything as Python / numpy (no compiled module). The full-pose tick
 (the shipped full-pose demonstration: quaternion DMP step, orientation target, orientation PID) is
 measured in the same run too.
 """
@@ -27,7 +27,7 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
 
     One run with per-stage timers gives the stage split; runs without them give the whole
     tick and the real-time factor of the whole loop (plant and logging included), for the
-    default build and for the baselines (the code before #16; everything in numpy), in
+    default build and for the baselines (the controller, command and plant as Python; everything as Python), in
     ``rounds`` interleaved rounds (default, baseline, all-numpy, default, ...): the tick
     statistics pool the rounds' ticks, the real-time factor is that of the median round.
 
@@ -35,9 +35,10 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
     -------
     dict
         ``stages``: name -> (median µs, p99 µs); ``tick``: (median, p99) without stage timers;
-        ``realtime``: simulated seconds per wall second; ``baseline``: the same for the code
-        before #16 (None if the default already is the numpy path), ``all_numpy`` for no
-        compiled module, ``numpy_plant`` for the default build with the plant's step in numpy;
+        ``realtime``: simulated seconds per wall second; ``baseline``: the same with the controller,
+        command and plant modules run as Python (None if the default already is that path),
+        ``all_numpy`` for no compiled module, ``numpy_plant`` for the default build with the plant's
+        step run as Python;
         ``accelerated``: bool.
     """
     e = experiments()["E-3"]
@@ -47,21 +48,18 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
     stages["tick"] = _stats(log.tick_us)
     runs: dict = {"plain": (make_loop(rate_hz, seed), False)}
     if tsid.ACCELERATED or compiled.ACCELERATED:
-        # the code before #16: the controller's glue compiled; the DMP step, the goal path (front-end,
-        # goal frame), the orientation task and target, the loop's command and the plant's step in numpy /
-        # Python; and everything in numpy
-        before = make_loop(rate_hz, seed)
-        before.ctrl._ori_glue = None
-        before.plant._kernel = None
-        before.command = None
+        # the controller's arithmetic, the loop's command and the plant's step run as Python (their single
+        # source uncompiled), the DMP compiled; and everything as Python / numpy
+        before = make_loop(rate_hz, seed, accelerated=False)
+        before.plant = plant_mod.Plant(before.robot, accelerated=False)
         flat = make_loop(rate_hz, seed, accelerated=False)
-        flat.plant._kernel = None
-        runs["baseline"] = (before, True)
+        flat.plant = plant_mod.Plant(flat.robot, accelerated=False)
+        runs["baseline"] = (before, False)
         runs["all_numpy"] = (flat, True)
     if plant_mod.ACCELERATED:
-        # the default build with the plant's step in numpy: what the compiled plant adds to the real-time factor
+        # the default build with the plant's step run as Python: what the compiled plant adds to the real-time factor
         slow_plant = make_loop(rate_hz, seed)
-        slow_plant.plant._kernel = None
+        slow_plant.plant = plant_mod.Plant(slow_plant.robot, accelerated=False)
         runs["numpy_plant"] = (slow_plant, False)
     walls: dict = {k: [] for k in runs}
     ticks: dict = {k: [] for k in runs}
@@ -134,7 +132,7 @@ def _fresh(log) -> np.ndarray:
 
 
 def plot(res: dict, path) -> None:
-    """Histogram of the tick durations: compiled and numpy glue, ticks with and without a new
+    """Histogram of the tick durations: compiled controller and as Python, ticks with and without a new
     tracker sample, the targets marked. Writes a PNG to ``path``."""
     import matplotlib.pyplot as plt
 
@@ -149,7 +147,7 @@ def plot(res: dict, path) -> None:
             histtype="step",
             color="gray",
             lw=1.2,
-            label=f"numpy glue (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)",
+            label=f"controller as Python (median {res['baseline']['tick'][0]:.0f}, p99 {res['baseline']['tick'][1]:.0f} µs)",
         )
     ax.hist(
         [t[~fresh], t[fresh]],
@@ -157,7 +155,7 @@ def plot(res: dict, path) -> None:
         stacked=True,
         color=["tab:blue", "tab:orange"],
         label=[
-            f"{'compiled' if res['accelerated'] else 'numpy'} glue, no new sample",
+            f"{'compiled' if res['accelerated'] else 'Python'} controller, no new sample",
             f"... with a new tracker sample ({100 * fresh.mean():.0f} %)",
         ],
     )
@@ -182,7 +180,7 @@ def plot(res: dict, path) -> None:
 
 
 def format_table(res: dict) -> str:
-    path = "compiled glue (wbc_dmp.control._glue)" if res["accelerated"] else "numpy glue (_glue not built)"
+    path = "compiled controller (wbc_dmp.control.tick_step)" if res["accelerated"] else "controller run as Python"
     path += ", compiled DMP step (wbc_dmp.dmp._step)" if res.get("dmp_compiled") else ", numpy DMP step"
     lines = [
         f"Control tick at {res['rate_hz']:.0f} Hz, E-3 with a moving target, {res['n']} ticks, {path}:",
@@ -208,8 +206,8 @@ def format_table(res: dict) -> str:
     if b is not None:
         bm, bp = b["tick"]
         lines.append(
-            f"| baseline: the same tick, the code before #16 (numpy DMP step, Python goal path and command, "
-            f"numpy orientation task and target; numpy plant step outside the tick) | {bm:.1f} | {bp:.1f} |"
+            f"| baseline: the same tick, the controller's arithmetic and the loop's command run as Python "
+            f"(their single source uncompiled; the plant's step too, outside the tick) | {bm:.1f} | {bp:.1f} |"
         )
         lines.append(f"| ratio baseline / compiled | {bm / m:.2f} | {bp / p:.2f} |")
         bfs = b.get("fresh_split")
@@ -222,7 +220,7 @@ def format_table(res: dict) -> str:
         an = res.get("all_numpy")
         if an is not None:
             lines.append(
-                f"| the same tick, numpy DMP step and numpy glue | {an['tick'][0]:.1f} | {an['tick'][1]:.1f} |"
+                f"| the same tick, everything as Python / numpy (no compiled module) | {an['tick'][0]:.1f} | {an['tick'][1]:.1f} |"
             )
     f = res.get("feasibility")
     if f is not None:
@@ -245,14 +243,14 @@ def format_table(res: dict) -> str:
         f"Closed loop (1 kHz physics, logging included): {res['t_sim']:.0f} s simulated in "
         f"{res['wall_s']:.2f} s = **{res['realtime']:.1f}x real time**"
         + (
-            f"; the code before #16 {b['realtime']:.1f}x (ratio {res['realtime'] / b['realtime']:.2f}), "
-            f"everything in numpy {res['all_numpy']['realtime']:.1f}x"
+            f"; the controller, command and plant run as Python {b['realtime']:.1f}x (ratio "
+            f"{res['realtime'] / b['realtime']:.2f}), everything as Python / numpy {res['all_numpy']['realtime']:.1f}x"
             if b is not None
             else ""
         )
         + (
-            f"; the default build with the plant's step in numpy {res['numpy_plant']['realtime']:.1f}x "
-            f"(ratio {res['numpy_plant']['realtime'] / b['realtime']:.2f} to the code before #16)."
+            f"; the default build with the plant's step run as Python {res['numpy_plant']['realtime']:.1f}x "
+            f"(ratio {res['realtime'] / res['numpy_plant']['realtime']:.2f} of the default to it)."
             if b is not None and "numpy_plant" in res
             else "."
         ),

@@ -58,7 +58,7 @@ def measure(n: int = 2000, rate_hz: float = 500.0, seed: int = 0) -> dict:
         adv.append(timed(ctrl, q, v, ref))
         statuses[ctrl.status.name] = statuses.get(ctrl.status.name, 0) + 1
     stuck = TsidController(robot, cfg)
-    for qp in (stuck._qp, stuck._qp_relaxed):
+    for qp in (stuck.ladder.qp, stuck.ladder.qp_relaxed):
         qp.settings.eps_abs = 0.0  # never converges: every solve runs to its cap
     ref1 = ref0.copy()
     ref1[:3] += 0.01

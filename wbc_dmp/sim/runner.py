@@ -36,8 +36,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control import STAGES, TickStatus, TsidController
 from .._compiled import select
+from ..control import STAGES, TickStatus, TsidController
 from ..dmp import Dmp
 from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
