@@ -32,12 +32,14 @@ from wbc_dmp.sim.demos import REACH_CSV
 assert wbc_dmp.__file__.startswith(sys.argv[1]), wbc_dmp.__file__
 assert "/wbc_dmp/_data/models/" in str(REACH_CSV), REACH_CSV
 # the compiled modules came with the wheel (the CI machine has a compiler) and are in use
-import wbc_dmp.control._glue, wbc_dmp.dmp._step, wbc_dmp.dmp._goal  # noqa: E401
+import wbc_dmp.dmp._step, wbc_dmp.dmp._goal  # noqa: E401
 from wbc_dmp.control import tsid
 from wbc_dmp.dmp import compiled
 from wbc_dmp.robot import plant
 assert tsid.ACCELERATED and compiled.ACCELERATED and plant.ACCELERATED, (tsid.ACCELERATED, compiled.ACCELERATED)
 assert compiled.goal_kernels() is not None
+from wbc_dmp._compiled import is_compiled, load
+assert is_compiled(load("wbc_dmp.sim.loop_command"))
 PY
 
 step "wbc-dmp --version"

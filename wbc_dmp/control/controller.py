@@ -19,7 +19,7 @@ from .._compiled import is_compiled, select
 from ..dmp._validate import real_array
 from ..robot.model import Robot
 from .config import TsidConfig
-from .ladder import BRAKING, MAIN, RELAXED_X, FallbackLadder, TickStatus
+from .ladder import BRAKING, MAIN, RELAXED_X, SOLVED_STATUS, FallbackLadder, TickStatus
 from .limits import JointAccelerationBounds
 from .pid import CartesianPid
 from .problem import QpProblem
@@ -350,10 +350,18 @@ class TsidController:
         if code == _SOLVED:
             if lad.needs_init:
                 code = self._solve_chain(dt)
-            elif lad.warm(self._H, self._g, self._M, self._l, self._u, self._lo, self._hi):
-                self._source = MAIN
-            else:
-                code = self._solve_chain(dt, warm_failed=True)
+            else:  # rung 0 inline (FallbackLadder.warm): the warm-started update and solve
+                qp = lad.qp
+                try:
+                    qp.update(H=self._H, g=self._g, C=self._M, l=self._l, u=self._u, l_box=self._lo, u_box=self._hi)
+                    qp.solve()
+                    ok = lad.info_main.status == SOLVED_STATUS
+                except Exception:
+                    ok = False
+                if ok:
+                    self._source = MAIN
+                else:
+                    code = self._solve_chain(dt, warm_failed=True)
         if prof:
             t1 = time.perf_counter_ns()
             self.stage_ns[4] = t1 - t0

@@ -316,9 +316,11 @@ class ControllerData:
     tool_R = cython.declare(cython.double[:, :], visibility="readonly")
     x_main = cython.declare(cython.double[:], visibility="readonly")
     x_relaxed = cython.declare(cython.double[:], visibility="readonly")
-    # the last reference array seen and its buffer (a caller reusing one array converts it once)
+    # the last reference and torque arrays seen and their buffers (a caller reusing one array converts it once)
     _ref_obj: object
     _ref: cython.double[:]
+    _tau_obj: object
+    _tau: cython.double[:]
 
     def __init__(
         self, n: cython.Py_ssize_t, bounds: BoundsData, pid: PidData, M, nle, tool_p, tool_R, x_main, x_relaxed
@@ -350,6 +352,7 @@ class ControllerData:
         self.x_main = x_main
         self.x_relaxed = x_relaxed
         self._ref_obj = None
+        self._tau_obj = None
 
 
 @cython.ccall
@@ -563,10 +566,14 @@ def brake(m: ControllerModel, d: ControllerData, dt: cython.double) -> cython.vo
 
 
 @cython.ccall
-def decode(m: ControllerModel, d: ControllerData, source: cython.int, tau: cython.double[:]) -> cython.bint:
-    """``τ = M q̈ + h`` (N·m) into ``tau`` (n,) from the main QP's solution (``source`` 0), the relaxed
-    one's (1) or ``d.qdd`` (2), clipped to ``±τ_max``; returns False (``tau`` holds the unclipped value)
+def decode(m: ControllerModel, d: ControllerData, source: cython.int, out) -> cython.bint:
+    """``τ = M q̈ + h`` (N·m) into ``out`` (n,) from the main QP's solution (``source`` 0), the relaxed
+    one's (1) or ``d.qdd`` (2), clipped to ``±τ_max``; returns False (``out`` holds the unclipped value)
     when it is not finite."""
+    if out is not d._tau_obj:
+        d._tau = out
+        d._tau_obj = out
+    tau: cython.double[:] = d._tau
     n: cython.Py_ssize_t = m.n
     if tau.shape[0] != n:
         raise ValueError(f"tau must have shape ({n},), got ({tau.shape[0]},)")
