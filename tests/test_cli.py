@@ -266,8 +266,8 @@ def test_every_study_has_a_top_level_script(tmp_path):
     assert all(
         len(p.read_text().splitlines()) <= 15 for p in (ROOT / "studies").glob("*.py")
     )  # the package keeps the logic
-    readme = (ROOT / "README.md").read_text()
-    assert all(f"studies/{name}" in readme for name in scripts)
+    docs = "".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
+    assert all(f"studies/{name}" in docs for name in scripts)  # the README or a page of docs/ lists each
     out = subprocess.run(
         [
             sys.executable,
