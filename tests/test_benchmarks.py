@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
+from wbc_dmp.bench import tick as bench_tick
 from wbc_dmp.cli import main
 from wbc_dmp.control import tsid
-from wbc_dmp.sim import bench_tick
 
 
 @pytest.mark.slow

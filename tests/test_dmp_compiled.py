@@ -12,10 +12,10 @@ import zlib
 import numpy as np
 import pytest
 
+from wbc_dmp.bench.dmp_step import demo_pose
 from wbc_dmp.dmp import Dmp, Reference, compiled
 from wbc_dmp.dmp.orientation import OrientationReference, quat_exp
 from wbc_dmp.dmp.timing import LAWS
-from wbc_dmp.studies.cost import demo_pose
 
 needs_step = pytest.mark.skipif(compiled._step is None, reason="wbc_dmp.dmp._step is not built")
 #: of each quantity's range over the run. Over 25 seeds x every law x every profile (plus this file's fixed

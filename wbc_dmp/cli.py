@@ -486,23 +486,23 @@ def _bench(a) -> int:
                 f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, bench all)"
             )
         check_out_file("--plot", a.plot, _figure_suffixes())
-    from .studies import cost
-
     if a.what in ("dmp", "all"):
-        rows = cost.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
-        print(cost.format_table(rows))
-    if a.what in ("tick", "all"):
-        from .sim import bench_tick
+        from .bench import dmp_step
 
-        res = bench_tick.measure(n_ticks=a.reps)
-        print(bench_tick.format_table(res))
+        rows = dmp_step.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
+        print(dmp_step.format_table(rows))
+    if a.what in ("tick", "all"):
+        from .bench import tick
+
+        res = tick.measure(n_ticks=a.reps)
+        print(tick.format_table(res))
         if a.plot:
-            bench_tick.plot(res, a.plot)
+            tick.plot(res, a.plot)
             print(f"wrote {a.plot}")
     if a.what in ("worst", "all"):
-        from .sim import bench_worst
+        from .bench import worst
 
-        print(bench_worst.format_table(bench_worst.measure(n=min(a.reps, 5000))))
+        print(worst.format_table(worst.measure(n=min(a.reps, 5000))))
     return 0
 
 

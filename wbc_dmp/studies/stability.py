@@ -1178,10 +1178,10 @@ def rejection_rows() -> list[dict]:
 def step_cost(quick: bool = False) -> dict:
     """Per-step cost [µs] of the polynomial law under each tau model, 3-D demo, 100 kernels.
 
-    Timed interleaved (windows of each in turn, :func:`.cost._time_interleaved`) at t = 0.5 s of a
+    Timed interleaved (windows of each in turn, :func:`wbc_dmp.bench.dmp_step._time_interleaved`) at t = 0.5 s of a
     2 s run with a constant deadline, so both see the same host noise.
     """
-    from .cost import _time_interleaved, demo_3d
+    from ..bench.dmp_step import _time_interleaved, demo_3d
 
     t, Y = demo_3d()
     reps = 2000 if quick else 20000

@@ -15,7 +15,7 @@ import numpy as np
 from ..control import tsid
 from ..dmp import compiled
 from ..robot import plant as plant_mod
-from .experiments import experiments, make_loop
+from ..sim.experiments import experiments, make_loop
 
 
 def _stats(x) -> tuple[float, float]:
@@ -120,7 +120,7 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
         checks=[c.wall_ms for c in plain.feasibility],
     )
     # the full pose: the shipped full-pose demonstration, its orientation tracked by the QP
-    from .demos import REACH_POSE_CSV
+    from ..sim.demos import REACH_POSE_CSV
 
     pose = make_loop(rate_hz, seed, demo=REACH_POSE_CSV).run(e.deadline, t_end)
     res["full_pose"] = dict(tick=_stats(pose.tick_us), realtime=t_end / pose.wall_s)

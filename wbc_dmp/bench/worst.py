@@ -26,7 +26,7 @@ def measure(n: int = 2000, rate_hz: float = 500.0, seed: int = 0) -> dict:
     from ..control import TsidController
     from ..control.pid import REF_BOUND
     from ..robot import load_ur5
-    from .experiments import controller_config
+    from ..sim.experiments import controller_config
 
     robot = load_ur5()
     m = robot.model
