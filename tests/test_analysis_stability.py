@@ -262,7 +262,7 @@ def test_goal_faster_than_limit_fails_the_checkers():
 
 
 def test_simulated_error_is_linear_in_speed():
-    from wbc_dmp.analysis.stability import _sim_constant_speed
+    from wbc_dmp.analysis.stability.moving_goal import _sim_constant_speed
 
     K, D, tau = K_SIM, D_of(K_SIM), 2.0
     _, e1 = _sim_constant_speed(K, D, tau, 1.0, "printed", 5.0, 1e-3)
