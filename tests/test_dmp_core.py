@@ -366,7 +366,7 @@ def test_bad_start_raises(demo):
 
 def test_every_reading_gives_a_bounded_path(demo):
     """The printed readings may miss the deadline, but none may blow up."""
-    from wbc_dmp.studies.setup import READINGS, dmp
+    from wbc_dmp.studies.paper_setup import READINGS, dmp
 
     for key in READINGS:
         run = dmp(*key).rollout(DT, deadline=step(2.0, 1.0, 0.75), t_end=4.0)
@@ -375,7 +375,7 @@ def test_every_reading_gives_a_bounded_path(demo):
 
 
 def test_printed_16_stalls_short_of_the_goal(demo):
-    from wbc_dmp.studies.setup import dmp
+    from wbc_dmp.studies.paper_setup import dmp
 
     run = dmp("polynomial", "literal").rollout(DT, deadline=2.0, t_end=4.0)
     assert run.s[int(1.9 / DT)] > 0.9  # eq. (17) with alpha = 4: s ~ 1 until the deadline

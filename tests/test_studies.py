@@ -7,7 +7,7 @@ import pytest
 
 from wbc_dmp.cli import main
 from wbc_dmp.studies import canonical, scenarios, step_sweep
-from wbc_dmp.studies.setup import DT
+from wbc_dmp.studies.paper_setup import DT
 
 
 def read_csv(path):

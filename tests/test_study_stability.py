@@ -20,7 +20,7 @@ from wbc_dmp.analysis.stability import (
 from wbc_dmp.cli import available_studies, run_studies
 from wbc_dmp.sim.scenarios import paper_scenarios
 from wbc_dmp.studies import stability as st
-from wbc_dmp.studies.setup import DT
+from wbc_dmp.studies.paper_setup import DT
 
 STATIONARY_CLAIMS = (
     "s_monotone",

@@ -31,7 +31,7 @@ from wbc_dmp.viz import (
     count_commands,
     foreground_mask,
     image_difference,
-    load_ur5,
+    load_ur5_models,
     pixel_count,
     render_replay_frames,
     running_servers,
@@ -103,7 +103,7 @@ def assert_same(request, a, b, what: str, **more) -> None:
 # ---------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def ur5():
-    return load_ur5()
+    return load_ur5_models()
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from wbc_dmp.viz import (
     MeshcatServer,
     RateLimiter,
     count_commands,
-    load_ur5,
+    load_ur5_models,
     subsample_indices,
     write_replay_html,
 )
@@ -30,7 +30,7 @@ from wbc_dmp.viz._offline import OfflineWindow
 
 @pytest.fixture(scope="module")
 def ur5():
-    return load_ur5()
+    return load_ur5_models()
 
 
 # ------------------------------------------------------------------ subsampling

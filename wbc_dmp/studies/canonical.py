@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ._common import StudyResult, study_dir, write_csv
-from .setup import DT, demo, dmp, fmt
+from .paper_setup import DT, demo, dmp, fmt
 
 
 def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:

@@ -60,7 +60,7 @@ from ..dmp.spatial import rotodilation
 from ..sim.scenarios import paper_scenarios, random_velocity_target, step
 from ._common import Progress, StudyResult, study_dir, write_csv
 from ._peers_methods import METHODS, make_methods
-from .setup import DT, MU, demo, dmp as sim_dmp, fmt
+from .paper_setup import DT, MU, demo, dmp as sim_dmp, fmt
 
 HEADER = [
     "method",

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import DT, demo, dmp, final_time_to_target, fmt
+from .paper_setup import DT, demo, dmp, final_time_to_target, fmt
 
 HEADER = ["scenario", "target", "seed", "system", "reading", "desired_time", "final_time"]
 SYSTEMS = [("exponential", "literal"), ("exponential", "direct-tau"), ("polynomial", "consistent")]

@@ -7,7 +7,7 @@ Six parts (``wbc-dmp study stability``):
    D = 2 sqrt(K), several tau_s: entries, residual of ``P A + A^T P + I/tau_s``, eigenvalues and the
    decay rate the certificate guarantees for ``V = z^T P z`` (``lambda_min(Q)/lambda_max(P)``).
 2. **Every claim of III-C on real rollouts.** The DMPs of the section IV-A setup
-   (:func:`.setup.dmp`, exponential and polynomial systems with their default readings), scenarios
+   (:func:`.paper_setup.dmp`, exponential and polynomial systems with their default readings), scenarios
    S-1..S-4, three targets: stationary; ``moving`` = the paper's target whose velocity is redrawn in
    [0, 0.5] m/s per DOF at every 10 ms step (seeded, :func:`~wbc_dmp.sim.scenarios.random_velocity_target`);
    ``moving-const`` = a target moving at one seeded constant velocity in [0, 0.5]^2 m/s (zero
@@ -73,7 +73,7 @@ from ..analysis.stability import (
 from ..dmp import Dmp
 from ..sim.scenarios import paper_scenarios, random_velocity_target
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import BASE, DEFAULT_READING, DT, MU, READINGS, demo, dmp
+from .paper_setup import BASE, DEFAULT_READING, DT, MU, READINGS, demo, dmp
 
 if TYPE_CHECKING:
     from ..analysis.loop import LoopAnalysis
@@ -182,7 +182,7 @@ def check_rollout(
     Parameters
     ----------
     system : {"exponential", "polynomial"}
-        With its default reading (:data:`.setup.DEFAULT_READING`).
+        With its default reading (:data:`.paper_setup.DEFAULT_READING`).
     scen : DeadlineProfile
         S-1..S-4.
     target : {"stationary", "moving", "moving-const"}

@@ -2,7 +2,7 @@
 
 2 -> 1 s at t in {0, 0.05, ..., 0.95} and 2 -> 3 s at t in {1.0, ..., 1.95}, stationary goal
 (1, 1), for the exponential system (adaptive law), the polynomial system and the baseline (9),
-each under every reading of :data:`.setup.READINGS`.
+each under every reading of :data:`.paper_setup.READINGS`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 
 from ..sim.scenarios import step
 from ._common import Progress, StudyResult, study_dir, write_csv
-from .setup import DEFAULT_READING, DT, READING_NOTES, READINGS, dmp, fmt
+from .paper_setup import DEFAULT_READING, DT, READING_NOTES, READINGS, dmp, fmt
 
 HEADER = ["t_step", "deadline_before", "deadline_after", "system", "reading", "final_time"]
 

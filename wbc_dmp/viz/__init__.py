@@ -13,8 +13,9 @@ Renderer, render_configuration, render_replay_frames, configuration_html, count_
     Deterministic screenshots in headless Chromium (Playwright, ``/usr/bin/chromium``).
 foreground_mask, colour_mask, pixel_count, bounding_box, image_difference, save_png, load_png
     Pixel helpers on (H, W, 3) uint8 images.
-Camera, DEFAULT_CAMERA, COLORS, load_ur5
-    The fixed camera, overlay colours, and the UR5 loader used when no model is given.
+Camera, DEFAULT_CAMERA, COLORS, load_ur5_models
+    The fixed camera, overlay colours, and the UR5 geometry loader used when no model is given
+    (pinocchio model, collision and visual models; :func:`wbc_dmp.robot.load_ur5` is the controlled Robot).
 replay_from_log, live_run_callback
     A closed-loop RunLog to an offline replay, or streamed live (``wbc-dmp run --view``).
 
@@ -22,7 +23,7 @@ The robot is given as pinocchio ``model``, ``collision_model``, ``visual_model``
 them, the UR5 of ``example_robot_data`` is loaded (once per process).
 """
 
-from ._scene import COLORS, DEFAULT_CAMERA, Camera, load_ur5
+from ._scene import COLORS, DEFAULT_CAMERA, Camera, load_ur5_models
 from .render import (
     BBox,
     ImageDiff,
@@ -72,7 +73,7 @@ __all__ = [
     "Camera",
     "DEFAULT_CAMERA",
     "COLORS",
-    "load_ur5",
+    "load_ur5_models",
     "replay_from_log",
     "live_run_callback",
 ]

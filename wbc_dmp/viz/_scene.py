@@ -41,7 +41,7 @@ __all__ = [
     "REFERENCE_FRAME_NODE",
     "add_triads",
     "pose_matrix",
-    "load_ur5",
+    "load_ur5_models",
     "resolve_models",
     "add_robot",
     "add_markers",
@@ -108,8 +108,9 @@ class Camera:
 DEFAULT_CAMERA = Camera()
 
 
-def load_ur5():
-    """Load the UR5 of ``example_robot_data``.
+def load_ur5_models():
+    """Load the UR5 of ``example_robot_data`` as the pinocchio models a scene draws (not the
+    :class:`~wbc_dmp.robot.Robot` the controller uses: that is :func:`wbc_dmp.robot.load_ur5`).
 
     Returns
     -------
@@ -133,7 +134,7 @@ def resolve_models(model=None, collision_model=None, visual_model=None):
     global _ur5
     if model is None and collision_model is None and visual_model is None:
         if _ur5 is None:
-            _ur5 = load_ur5()
+            _ur5 = load_ur5_models()
         return _ur5
     if model is None or visual_model is None:
         raise ValueError("give model and visual_model (and optionally collision_model), or none")

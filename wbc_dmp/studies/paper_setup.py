@@ -1,4 +1,4 @@
-"""The simulation setup of section IV-A, shared by the studies, and the readings compared."""
+"""The simulation setup of the paper's section IV-A, shared by the studies, and the readings compared."""
 
 from __future__ import annotations
 
