@@ -9,7 +9,7 @@ import pytest
 from test_studies import read_csv  # the CSV reader the study tests share
 from wbc_dmp.cli import available_studies
 from wbc_dmp.studies import peers
-from wbc_dmp.studies._peers_methods import METHODS, Unsupported, make_methods
+from wbc_dmp.studies.peers.methods import METHODS, Unsupported, make_methods
 
 NUMERIC = [
     "shape_error_mm",
@@ -130,6 +130,50 @@ def test_study_without_any_peer_package(tmp_path, monkeypatch):
     assert "unsupported" in res.report_md and all(c["holds"] is not None for c in res.claims)
 
 
+def test_missing_peers_are_named_in_one_line(tmp_path, monkeypatch, capsys):
+    """Peers switched off by the study's own switch (WBC_DMP_SKIP_PEERS, as on a machine without them): one
+    line names exactly the missing ones and how to add them, on the console and in the REPORT section; the rest run."""
+    from wbc_dmp.studies.peers import methods as pm
+
+    monkeypatch.delenv(pm.SKIP_ENV, raising=False)
+    absent = set(peers.missing_peers())  # not installed here for real (none with the test extra)
+    monkeypatch.setenv(pm.SKIP_ENV, "ruckig, pydmps")
+    missing = [m for m in pm.PEERS if m in absent | {"ruckig", "pydmps"}]
+    assert peers.missing_peers() == missing
+    monkeypatch.setattr(peers, "sim_tasks", lambda quick=False, _f=peers.sim_tasks: _f(quick)[:1])
+    monkeypatch.setattr(peers, "QUICK_E3_S", 1.0)
+    res = peers.run(tmp_path, quick=True, progress=False)
+    line = (
+        f"peers not installed: {', '.join(missing)} (their rows are marked unsupported); "
+        'add them with: pip install "wbc-dmp[bench]"'
+    )
+    err = capsys.readouterr().err.splitlines()
+    assert err.count(line) == 1 and sum("not installed" in e for e in err) == 1, err
+    assert res.report_md.count(line) == 1 and res.report_md.count("not installed: ") == 1
+    for r in read_csv(tmp_path / "peers" / "peers.csv"):
+        if r["method"] in missing:
+            assert r["converged"] == "unsupported" and "not installed" in r["note"], r
+        else:
+            assert r["converged"] in ("True", "False"), r
+
+
+def test_no_line_when_every_peer_is_there_and_a_bad_switch_is_named(monkeypatch):
+    from wbc_dmp.studies.peers import methods as pm
+
+    monkeypatch.delenv(pm.SKIP_ENV, raising=False)
+    installed = []
+    for name, (module, _) in pm.PEERS.items():
+        try:
+            __import__(module)
+            installed.append(name)
+        except ImportError:
+            pass
+    assert peers.missing_peers() == [m for m in pm.PEERS if m not in installed]
+    monkeypatch.setenv(pm.SKIP_ENV, "ruckig,rukig")
+    with pytest.raises(ValueError, match=f"{pm.SKIP_ENV}.*'ruckig,rukig'"):
+        peers.missing_peers()
+
+
 @pytest.mark.parametrize(
     "cls, kw",
     [
@@ -139,7 +183,7 @@ def test_study_without_any_peer_package(tmp_path, monkeypatch):
     ],
 )
 def test_adapters_reject_unknown_options(cls, kw):
-    from wbc_dmp.studies import _peers_methods as pm
+    from wbc_dmp.studies.peers import methods as pm
 
     t, Y, _ = peers.demos_and_dmps()["sim"]
     with pytest.raises(ValueError, match=next(iter(kw))):

@@ -12,9 +12,12 @@ at rest (wbc-dmp's has the forcing term's acceleration).
 or ``None`` when the task gives no velocity (stationary target). The returned arrays may be the
 adapter's own buffers: the caller copies what it keeps.
 
-The peers are imported lazily (they are test extras): building an adapter whose package is
-missing raises :class:`Unsupported` with the reason, and the study writes an ``unsupported`` row
-instead of a silent gap.
+The peers are imported lazily (they are the ``bench`` extra, ``pip install "wbc-dmp[bench]"``): building
+an adapter whose package is missing raises :class:`Unsupported` with the reason, the study writes an
+``unsupported`` row instead of a silent gap, and says in one line which peers are missing and how to add
+them (:func:`missing_peers`, :func:`missing_line`). The environment variable ``WBC_DMP_SKIP_PEERS``
+(:data:`SKIP_ENV`, comma-separated method names) makes the study treat installed peers as missing: the run a
+machine without them gets.
 
 Choices that could be disputed (each is also stated in the REPORT section):
 
@@ -59,13 +62,15 @@ Choices that could be disputed (each is also stated in the REPORT section):
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
 from typing import Any
 
 import numpy as np
 
-from ..dmp import Dmp, Reference
-from ..dmp._validate import choice
+from ...dmp import Dmp, Reference
+from ...dmp._validate import choice
 
 #: learned weights of the DMP peers, by (class, demonstration bytes, settings): a fit is
 #: deterministic, and movement_primitives' (a pseudo-inverse) costs ~0.5 s for the E-3 demonstration
@@ -81,6 +86,58 @@ def _cached_weights(key, fit):
 
 class Unsupported(RuntimeError):
     """The method cannot run here (its package is missing, or its API cannot express the task)."""
+
+
+#: the peers' packages: method -> (the module its adapter imports, what ``pip install`` needs for it alone)
+PEERS = {
+    "ruckig": ("ruckig", "ruckig"),
+    "movement_primitives": ("movement_primitives.dmp", "movement-primitives pytransform3d"),
+    "pydmps": ("pydmps.dmp_discrete", "pydmps"),
+}
+#: the study's availability switch: peers (comma-separated method names of :data:`PEERS`) treated as not
+#: installed even when they are
+SKIP_ENV = "WBC_DMP_SKIP_PEERS"
+#: what brings every peer
+INSTALL_ALL = 'pip install "wbc-dmp[bench]"'
+
+
+def skipped_peers() -> set[str]:
+    """The peers :data:`SKIP_ENV` switches off (empty when it is unset)."""
+    raw = os.environ.get(SKIP_ENV, "")
+    names = {s.strip() for s in raw.split(",") if s.strip()}
+    if names - set(PEERS):
+        raise ValueError(f"{SKIP_ENV} must list peers among {', '.join(PEERS)}, got {raw!r}")
+    return names
+
+
+def import_peer(method: str):
+    """The module ``method``'s adapter uses (:data:`PEERS`); :class:`Unsupported` when it is not installed
+    (or switched off by :data:`SKIP_ENV`)."""
+    module, pip = PEERS[method]
+    if method in skipped_peers():
+        raise Unsupported(f"{method} is not installed here ({SKIP_ENV}); pip install {pip}")
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        raise Unsupported(f"{method} is not installed ({exc.name}); pip install {pip}") from None
+
+
+def missing_peers() -> list[str]:
+    """The peers of :data:`PEERS` that cannot be imported here, in table order."""
+    missing = []
+    for method in PEERS:
+        try:
+            import_peer(method)
+        except Unsupported:
+            missing.append(method)
+    return missing
+
+
+def missing_line(missing: list[str]) -> str:
+    """The one line the study prints (and writes in its report) when peers are missing."""
+    return (
+        f"peers not installed: {', '.join(missing)} (their rows are marked unsupported); add them with: {INSTALL_ALL}"
+    )
 
 
 def _predicted_goal(goal_meas, goal_vel, t, deadline, out):
@@ -154,11 +211,7 @@ class RuckigMethod:
         choice("goal_mode", goal_mode, {"predicted", "measured"})
         choice("target_velocity", target_velocity, {"measured", "zero"})
         self.limit_mode, self.goal_mode, self.target_velocity = limits, goal_mode, target_velocity
-        try:
-            import ruckig
-        except ModuleNotFoundError as exc:
-            raise Unsupported(f"ruckig is not installed ({exc.name}); pip install ruckig") from None
-        self._rk = ruckig
+        ruckig = self._rk = import_peer("ruckig")
         self.d = Y_demo.shape[1]
         self.T_d = float(t_demo[-1] - t_demo[0])
         self.L_d = float(np.linalg.norm(Y_demo[-1] - Y_demo[0]))
@@ -264,12 +317,7 @@ class MovementPrimitivesMethod:
         final_velocity: bool = False,
         n_weights: int = 100,
     ):
-        try:
-            from movement_primitives import dmp as mp_dmp
-        except ModuleNotFoundError as exc:
-            raise Unsupported(
-                f"movement_primitives is not installed ({exc.name}); pip install movement-primitives pytransform3d"
-            ) from None
+        mp_dmp = import_peer("movement_primitives")
         choice("mode", mode, {"execution_time", "restart"})
         choice("goal_mode", goal_mode, {"predicted", "measured"})
         choice("dmp", dmp, {"DMP", "DMPWithFinalVelocity"})
@@ -362,10 +410,7 @@ class PydmpsMethod:
     def __init__(
         self, t_demo, Y_demo, mode: str = "remaining", goal_mode: str = "predicted", n_bfs: int = 100, ax: float = 1.0
     ):
-        try:
-            from pydmps.dmp_discrete import DMPs_discrete
-        except ModuleNotFoundError as exc:
-            raise Unsupported(f"pydmps is not installed ({exc.name}); pip install pydmps") from None
+        DMPs_discrete = import_peer("pydmps").DMPs_discrete
         choice("mode", mode, {"remaining", "nominal"})
         choice("goal_mode", goal_mode, {"predicted", "measured"})
         self.mode, self.goal_mode = mode, goal_mode
