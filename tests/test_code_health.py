@@ -1,5 +1,7 @@
-"""Code health that a linter does not see: no private numpy module is imported; no module over the line limit."""
+"""Code health that a linter does not see: no private numpy module is imported, no private module is shared
+across packages, no module over the line limit."""
 
+import ast
 import re
 from pathlib import Path
 
@@ -37,3 +39,40 @@ def test_no_module_over_the_line_limit():
     assert not too_long, f"over {MAX_LINES} lines (or past their OVER_LIMIT entry): {too_long}"
     stale = {f: lines.get(f) for f in OVER_LIMIT if lines.get(f, 0) <= MAX_LINES}
     assert not stale, f"remove from OVER_LIMIT (now within {MAX_LINES} lines, or gone): {stale}"
+
+
+def _is_module(dotted: str) -> bool:
+    f = PKG.parent.joinpath(*dotted.split("."))
+    return f.with_suffix(".py").exists() or f.with_suffix(".c").exists() or (f / "__init__.py").exists()
+
+
+def _private_imports(path: Path):
+    """(dotted module, line) of every private module (a ``_name`` component) that ``path`` imports."""
+    pkg = ".".join(path.relative_to(PKG.parent).with_suffix("").parts[:-1])
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1] if node.level else []
+            mod = ".".join(base + ([node.module] if node.module else []))
+            # ``from pkg import _mod`` imports a module when pkg/_mod.py (or its C source) exists
+            subs = [f"{mod}.{a.name}" for a in node.names if a.name.startswith("_") and _is_module(f"{mod}.{a.name}")]
+            for dotted in [mod, *subs]:
+                if any(part.startswith("_") and part != "__future__" for part in dotted.split(".")):
+                    yield dotted, node.lineno
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("wbc_dmp.") and any(p.startswith("_") for p in a.name.split(".")):
+                    yield a.name, node.lineno
+
+
+def test_no_private_module_shared_across_packages():
+    """A private module (``_x.py``) is imported only from its own package or the packages below it."""
+    hits = []
+    for p in sorted(PKG.rglob("*.py")):
+        pkg = ".".join(p.relative_to(PKG.parent).with_suffix("").parts[:-1])
+        for dotted, line in _private_imports(p):
+            parts = dotted.split(".")
+            k = next(i for i, part in enumerate(parts) if part.startswith("_"))
+            owner = ".".join(parts[:k])  # the package the private module belongs to
+            if not (pkg == owner or pkg.startswith(owner + ".")):
+                hits.append(f"{p.relative_to(PKG.parent)}:{line}: {dotted}")
+    assert not hits, hits

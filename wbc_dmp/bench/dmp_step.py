@@ -71,7 +71,7 @@ def _window(
     return r
 
 
-def _time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
+def time_interleaved(jobs: list[dict], deadline: float) -> list[np.ndarray]:
     """Step times (s) of each job (keys ex, reps, window, dt), interleaved by progress: the next
     window is always the one of the job least far along, so all jobs advance together and finish
     together whatever their sizes."""
@@ -154,7 +154,7 @@ def measure(
     if with_targets:
         jobs += _target_jobs(t, Y, tq, Yq, Qq, T, reps, n_kernels)
     rows = []
-    for j, ts in zip(jobs, _time_interleaved(jobs, T), strict=True):
+    for j, ts in zip(jobs, time_interleaved(jobs, T), strict=True):
         ts = ts * 1e6
         rows.append(
             dict(

@@ -87,8 +87,8 @@ import numpy as np
 import pinocchio as pin
 import proxsuite
 
-from ..dmp._validate import real_array
 from ..robot.model import Robot
+from ..validation import real_array
 from .config import TsidConfig
 from .limits import JointAccelerationBounds, _resolve
 from .pid import CartesianPid, _all_finite

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import choice, finite_array, positive
+from ..validation import choice, finite_array, positive
 
 
 def kernel_widths(centres: np.ndarray) -> np.ndarray:

@@ -80,8 +80,8 @@ from typing import Any
 
 import numpy as np
 
+from ..validation import choice, positive
 from . import compiled
-from ._validate import choice, positive
 from .goal import GoalFaults, read_sample
 
 __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]

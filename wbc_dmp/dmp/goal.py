@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import positive
+from ..validation import positive
 
 _TWO_PI = 2.0 * math.pi
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ._validate import choice, positive
+from ..validation import choice, positive
 
 
 class ExponentialPhase:

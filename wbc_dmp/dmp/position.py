@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..validation import finite_array, real_array
 from . import compiled
-from ._validate import finite_array, real_array
 from .goal import goal_estimate_gain
 from .spatial import rotodilation, rotodilation3_values, unit3
 from .transform import Discretisation

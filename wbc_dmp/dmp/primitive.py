@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..validation import choice, finite_array, positive
 from . import compiled, timing
-from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
 from .clock import Clock
 from .orientation import (

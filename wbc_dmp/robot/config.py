@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._resources import data_path
-from ._toml import check_choice, check_float, check_int, check_vector, load_toml
+from ..config_toml import check_choice, check_float, check_int, check_vector, load_toml
 
 __all__ = [
     "N_JOINTS",

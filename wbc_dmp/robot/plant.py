@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..dmp._validate import real_array
+from ..validation import real_array
 from .config import PlantConfig
 from .model import Robot
 

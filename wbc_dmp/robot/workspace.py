@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..dmp._validate import positive
+from ..validation import positive
 
 __all__ = ["ReachShell", "reach_shell", "tool_acceleration_capability"]
 

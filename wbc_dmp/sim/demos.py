@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from .._resources import data_path
-from ..dmp._validate import positive
 from ..dmp.demo_file import read_demo, write_demo
+from ..validation import positive
 
 REACH_CSV = data_path("models", "demo_reach_10s.csv")
 

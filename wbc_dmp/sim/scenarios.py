@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dmp._validate import positive
+from ..validation import positive
 
 
 def rotated_sinusoid(

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..dmp._validate import positive
+from ..validation import positive
 
 
 class HandTarget:

@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 
 from ...dmp import Dmp, Reference
-from ...dmp._validate import choice
+from ...validation import choice
 
 #: learned weights of the DMP peers, by (class, demonstration bytes, settings): a fit is
 #: deterministic, and movement_primitives' (a pseudo-inverse) costs ~0.5 s for the E-3 demonstration

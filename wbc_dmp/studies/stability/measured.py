@@ -182,10 +182,10 @@ def rejection_rows() -> list[dict]:
 def step_cost(quick: bool = False) -> dict:
     """Per-step cost [µs] of the polynomial law under each tau model, 3-D demo, 100 kernels.
 
-    Timed interleaved (windows of each in turn, :func:`wbc_dmp.bench.dmp_step._time_interleaved`) at t = 0.5 s of a
+    Timed interleaved (windows of each in turn, :func:`wbc_dmp.bench.dmp_step.time_interleaved`) at t = 0.5 s of a
     2 s run with a constant deadline, so both see the same host noise.
     """
-    from ...bench.dmp_step import _time_interleaved, demo_3d
+    from ...bench.dmp_step import demo_3d, time_interleaved
 
     t, Y = demo_3d()
     reps = 2000 if quick else 20000
@@ -197,7 +197,7 @@ def step_cost(quick: bool = False) -> dict:
             ex.step(DT, 2.0)
         jobs.append(dict(ex=ex, reps=reps, window=500, dt=DT))
         names.append(tm)
-    times = _time_interleaved(jobs, 2.0)
+    times = time_interleaved(jobs, 2.0)
     return {
         n: dict(median_us=float(np.median(ts) * 1e6), p99_us=float(np.percentile(ts, 99) * 1e6), reps=reps)
         for n, ts in zip(names, times, strict=True)

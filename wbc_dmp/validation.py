@@ -1,4 +1,5 @@
-"""Argument checks shared by the DMP modules; each raises a ValueError naming the argument."""
+"""Argument checks shared by the package (the DMP, the robot, the controller, the scenarios); each raises a
+ValueError naming the argument and the value."""
 
 from __future__ import annotations
 
