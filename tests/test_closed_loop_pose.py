@@ -111,7 +111,7 @@ def test_replay_turns_the_tool_frame_triad(tmp_path):
     """The offline replay carries a triad at the tool point whose quaternion track is the tool's."""
     from test_viz_scene import _commands
     from wbc_dmp.dmp.orientation import quat_exp
-    from wbc_dmp.viz import load_ur5 as viz_ur5, write_replay_html
+    from wbc_dmp.viz import load_ur5_models as viz_ur5, write_replay_html
 
     t = np.linspace(0, 1, 101)
     q = np.zeros((101, 6))
