@@ -14,9 +14,8 @@ from ...dmp import Dmp
 from ...sim.scenarios import paper_scenarios, random_velocity_target, step
 from ..paper_setup import DT, demo, dmp as sim_dmp
 
+#: control rate of E-3's task and of the closed loop (Hz)
 CL_RATE = 125.0
-
-
 #: quick mode: E-3's horizon (s) for the reference-level runs, and for the closed loop
 QUICK_E3_S, QUICK_CL_S = 4.0, 0.5
 
