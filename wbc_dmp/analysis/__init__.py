@@ -2,8 +2,8 @@
 
 * :mod:`wbc_dmp.analysis.stability` (a package, one concept per module): the paper's Lyapunov matrix,
   trajectory checkers (phase, tau, contraction, Lyapunov decay), the moving-goal system (21) and its goal
-  speed limit, and contraction measured on real executions (displaced copies stepped side by side, against (20) and the certificate;
-  the polynomial phase under both tau models).
+  speed limit, and contraction measured on real executions (displaced copies stepped side by side, against
+  (20) and the certificate; the polynomial phase under both tau models).
 * :mod:`wbc_dmp.analysis.loop`: per-axis Cartesian PID + feedforward loop after inverse dynamics
   (python-control), continuous and sampled with a one-period delay.
 * :mod:`wbc_dmp.analysis.loop_limits`: the closed loop against the linear loop model while QP limits
