@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._compiled import is_compiled, select
-from ..dmp._validate import real_array
+from ..validation import real_array
 from ..robot.model import Robot
 from .config import TsidConfig
 from .ladder import BRAKING, MAIN, RELAXED_X, SOLVED_STATUS, FallbackLadder, TickStatus

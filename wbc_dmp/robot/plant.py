@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._compiled import is_compiled, load, select
-from ..dmp._validate import real_array
+from ..validation import real_array
 from .config import PlantConfig
 from .model import Robot
 
