@@ -16,8 +16,8 @@ import numpy as np
 import pinocchio as pin
 
 from .._compiled import is_compiled, select
-from ..validation import real_array
 from ..robot.model import Robot
+from ..validation import real_array
 from .config import TsidConfig
 from .ladder import BRAKING, MAIN, RELAXED_X, SOLVED_STATUS, FallbackLadder, TickStatus
 from .limits import JointAccelerationBounds
