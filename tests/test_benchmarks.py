@@ -21,7 +21,7 @@ def test_tick_benchmark_reports_stages_baseline_and_realtime(tmp_path):
     table = bench_tick.format_table(res)
     assert "whole tick" in table and "real time" in table
     if tsid.ACCELERATED:
-        # the compiled glue must not be slower than the numpy path it replaces (loose: ~1.4x measured)
+        # the compiled single source must not be slower than its Python (loose: ~10x measured)
         assert res["baseline"]["tick"][0] > med
         assert "ratio baseline / compiled" in table
     else:

@@ -24,12 +24,10 @@ MAX_LINES = 600
 #: over the limit; cli.py, 573 lines, is within it). The list only shrinks: a file may not grow past its
 #: entry, and an entry whose file is back within the limit (or gone) must be removed.
 OVER_LIMIT = {
-    "control/tsid.py": 999,
     "dmp/frontend.py": 827,
     "dmp/primitive.py": 805,
     "analysis/loop.py": 734,
     "studies/experiments.py": 689,
-    "sim/runner.py": 606,
 }
 
 

@@ -12,13 +12,13 @@ Usage::
    ``perf_counter_ns`` (garbage collector off; best of ``--passes`` passes, i.e. the pass
    with the lowest median, to reject passes slowed down by neighbours on a shared machine):
 
-   ``limits``      joint acceleration bounds (JointAccelerationBounds.compute_stacked, the numpy path)
+   ``limits``      joint acceleration bounds (JointAccelerationBounds.compute_stacked)
    ``kinematics``  computeAllTerms (FK, J, M, h) + frame Jacobian + J̇q̇ + frame placement
    ``qp``          proxsuite dense QP update + warm-started solve (built once)
    ``decode``      τ = M q̈ + h, finiteness check, clip (numpy)
    ``controller``  the whole TsidController.compute (limits + kinematics + PID + QP data + QP + decode),
                    with the compiled per-tick arithmetic when it is built
-   ``controller, numpy glue``  the same with ``accelerated=False``
+   ``controller, as Python``  the same with ``accelerated=False``
    ``aba``         one Plant physics step (pinocchio.aba + semi-implicit Euler + limit check),
                    timed in the closed-loop run
    ``closed-loop tick``  controller + the plant steps of one control period, in the closed loop
@@ -271,7 +271,7 @@ def main(argv=None) -> int:
         ("qp", p_qp),
         ("decode", p_decode),
         ("controller", p_controller),
-        ("controller, numpy glue", lambda: p_controller(False)),
+        ("controller, as Python", lambda: p_controller(False)),
         ("baseline", p_baseline),
     ):
         res[name] = best(fn)
@@ -319,7 +319,7 @@ def main(argv=None) -> int:
         "qp",
         "decode",
         "controller",
-        "controller, numpy glue",
+        "controller, as Python",
         "aba",
         "closed-loop tick",
         "baseline",
@@ -335,9 +335,9 @@ def main(argv=None) -> int:
     ratio = res["baseline"][0] / res["qp"][0]
     print(
         f"baseline / qp (median): {ratio:.1f}x; baseline / whole controller: "
-        f"{res['baseline'][0] / res['controller'][0]:.2f}x; numpy glue / compiled glue (controller): "
-        f"{res['controller, numpy glue'][0] / res['controller'][0]:.2f}x (compiled glue "
-        f"{'built' if ACCELERATED else 'NOT built: both rows are the numpy path'})"
+        f"{res['baseline'][0] / res['controller'][0]:.2f}x; as Python / compiled (controller): "
+        f"{res['controller, as Python'][0] / res['controller'][0]:.2f}x (controller arithmetic "
+        f"{'compiled' if ACCELERATED else 'NOT compiled: both rows run it as Python'})"
     )
     print(f"max |q̈ ours − q̈ qpsolvers| = {dq_max:.2e} rad/s²")
     ok = res["controller"][0] <= TARGET_US

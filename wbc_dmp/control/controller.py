@@ -132,7 +132,8 @@ class TsidController:
         self._H, self._g, self._l, self._u = (np.asarray(a) for a in (d.H, d.g, d.l, d.u))
         self._lo, self._hi = self.bounds.lo, self.bounds.hi
         self._qdd = np.asarray(d.qdd)
-        self._g_relaxed = np.asarray(d.g_relaxed)
+        self._g_relaxed = np.zeros(n)  # the relaxed problem's linear term, −M q̈_b
+        self._tau_max = np.asarray(self.tick_model.tau_max)
         self._R_ref = np.asarray(d.R_ref)
         self._ori_ref = np.asarray(d.ori_ref)
         self._I_o = np.asarray(d.I_o)
@@ -506,7 +507,7 @@ class TsidController:
         # closest feasible problem: task dropped, torque limits kept, joint bounds folded into the target
         step, m, d = self.step, self.tick_model, self.tick_data
         step.brake(m, d, dt)
-        step.relaxed_target(m, d)
+        np.negative(self._M.dot(self._qdd), out=self._g_relaxed)  # (a rare rung: numpy)
         if lad.relaxed(self._M, self._g_relaxed, self._l, self._u):
             self._source = RELAXED_X
             return _RELAXED
@@ -532,7 +533,10 @@ class TsidController:
             code = _HOLD
             self._qdd[:] = 0.0
             self._source = BRAKING
-            step.hold(m, d, tau)
+            tau[:] = self._h
+            if not np.all(np.isfinite(tau)):
+                tau[:] = 0.0
+            np.minimum(np.maximum(tau, -self._tau_max, out=tau), self._tau_max, out=tau)
         if code >= _RELAXED:
             self.ladder.needs_init = True  # the main QP's warm start is stale
         return code

@@ -17,7 +17,7 @@ Model / data, as Pinocchio does: the constants in a *model* (:class:`BoundsModel
   the orientation task ``ω̇* = ω̇_r + k_d (ω_r − ω) + k_p log(R_r Rᵀ) + k_i ∫log(R_r Rᵀ)`` with Pinocchio's
   ``log3``, the position PID and the stacked residual; :func:`qp_data` -- ``H``, ``g`` and the torque rows;
   :func:`task_qp` both (:mod:`wbc_dmp.control.tasks`, :mod:`wbc_dmp.control.problem`);
-* :func:`brake`, :func:`decode`, :func:`hold`, :func:`relaxed_target` -- the fallback ladder's arithmetic
+* :func:`brake`, :func:`decode` -- the braking acceleration and ``τ = M q̈ + h`` of the fallback ladder
   (:mod:`wbc_dmp.control.ladder`); :func:`orientation_target` -- a quaternion reference into ``R_r``.
 
 The controller's own buffers are C-contiguous; Pinocchio's (``data.M``, ``data.nle``, the tool placement)
@@ -32,28 +32,6 @@ import math
 import cython
 import numpy as np
 from cython.cimports.libc.math import acos, atan2, isfinite, sin, sqrt
-
-__all__ = [
-    "REF_BOUND",
-    "BoundsModel",
-    "BoundsData",
-    "PidModel",
-    "PidData",
-    "ControllerModel",
-    "ControllerData",
-    "joint_bounds",
-    "pid_law",
-    "state",
-    "task",
-    "qp_data",
-    "task_qp",
-    "brake",
-    "decode",
-    "hold",
-    "relaxed_target",
-    "orientation_target",
-    "log3",
-]
 
 #: A reference farther than this from the measured state, ``|x_r − x|`` (m), ``|ẋ_r − ẋ|`` (m/s) and
 #: ``|ẍ_r|`` (m/s²) per axis, is a fault, treated like a non-finite one (NaN out; the controller brakes).
@@ -217,26 +195,11 @@ def pid_law(m: PidModel, d: PidData, ref: cython.double[:], dt: cython.double, o
 # ------------------------------------------------------------------------------------ the controller
 @cython.cclass
 class ControllerModel:
-    """The controller's constants.
-
-    Parameters
-    ----------
-    bounds : BoundsModel
-    pid : PidModel
-        The position task's PID.
-    orientation : PidModel
-        The orientation task's PID (rad, rad/s).
-    tau_max : array, shape (n,)
-        Effort limit (N·m, margined).
-    sw : array, shape (6,)
-        Square roots of the task weights, normalised by the position weight: ``[1, 1, 1, √w_o, √w_o, √w_o]``.
-    sq_wq : float
-        ``√(w_q / w_p)``, the posture term's.
-    posture_kp, posture_kd : float
-        The posture PD (1/s², 1/s).
-    use_orientation : bool
-        The orientation task is on (weight > 0).
-    """
+    """The controller's constants: the joint limits (``bounds``), the position and orientation PIDs
+    (``pid``, ``orientation``), the effort limit ``tau_max`` (n,) (N·m, margined), ``sw`` (6,) the square
+    roots of the task weights normalised by the position weight (``[1, 1, 1, √w_o, √w_o, √w_o]``),
+    ``sq_wq = √(w_q / w_p)``, the posture PD ``posture_kp``, ``posture_kd`` (1/s², 1/s), and whether the
+    orientation task is on (``use_orientation``: weight > 0)."""
 
     n = cython.declare(cython.Py_ssize_t, visibility="readonly")
     bounds = cython.declare(BoundsModel, visibility="readonly")
@@ -250,18 +213,7 @@ class ControllerModel:
     use_orientation = cython.declare(cython.bint, visibility="readonly")
     hold_only = cython.declare(cython.bint, visibility="readonly")
 
-    def __init__(
-        self,
-        bounds: BoundsModel,
-        pid: PidModel,
-        orientation: PidModel,
-        tau_max,
-        sw,
-        sq_wq: cython.double,
-        posture_kp: cython.double,
-        posture_kd: cython.double,
-        use_orientation: cython.bint,
-    ) -> None:
+    def __init__(self, bounds, pid, orientation, tau_max, sw, sq_wq, posture_kp, posture_kd, use_orientation) -> None:
         self.n = bounds.n
         self.bounds = bounds
         self.pid = pid
@@ -283,8 +235,7 @@ class ControllerData:
     Own buffers: ``q``, ``v`` (n,) the measured state; ``twist`` (6,) the tool ``[linear; angular]``
     velocity; ``a_task`` (6,) ``[a*; ω̇*]``; ``r`` (6 + n,) the stacked residual
     ``[W½ (J̇q̇ − a_task); −w_q½ q̈_post]``; ``A`` (6, n) ``W½ J``; ``H`` (n, n), ``g``, ``l``, ``u`` (n,)
-    the QP data; ``qdd`` (n,) the braking acceleration; ``g_relaxed`` (n,) the relaxed problem's linear
-    term; ``q_post`` (n,) the posture reference; ``R_ref``, ``R_err`` (3, 3); ``ori_ref`` (10,)
+    the QP data; ``qdd`` (n,) the braking acceleration; ``q_post`` (n,) the posture reference; ``R_ref``, ``R_err`` (3, 3); ``ori_ref`` (10,)
     ``[q_r; ω_r; ω̇_r]``; ``I_o`` (3,) the orientation integral (rad·s); ``tracking`` (ω_r, ω̇_r set).
     Bound once (external, read through their strides): ``M`` (n, n), ``nle`` (n,) of Pinocchio's data,
     ``tool_p`` (3,), ``tool_R`` (3, 3) the tool placement, ``x_main``, ``x_relaxed`` (n,) the solutions.
@@ -303,7 +254,6 @@ class ControllerData:
     l = cython.declare(cython.double[::1], visibility="readonly")  # noqa: E741
     u = cython.declare(cython.double[::1], visibility="readonly")
     qdd = cython.declare(cython.double[::1], visibility="readonly")
-    g_relaxed = cython.declare(cython.double[::1], visibility="readonly")
     q_post = cython.declare(cython.double[::1], visibility="readonly")
     R_ref = cython.declare(cython.double[:, ::1], visibility="readonly")
     R_err = cython.declare(cython.double[:, ::1], visibility="readonly")
@@ -338,7 +288,6 @@ class ControllerData:
         self.l = np.zeros(n)
         self.u = np.zeros(n)
         self.qdd = np.zeros(n)
-        self.g_relaxed = np.zeros(n)
         self.q_post = np.zeros(n)
         self.R_ref = np.eye(3)
         self.R_err = np.zeros((3, 3))
@@ -603,34 +552,6 @@ def _clip_torque(m: ControllerModel, tau: cython.double[:]) -> cython.void:
     i: cython.Py_ssize_t
     for i in range(m.n):
         tau[i] = min(max(tau[i], -m.tau_max[i]), m.tau_max[i])
-
-
-@cython.ccall
-def hold(m: ControllerModel, d: ControllerData, tau: cython.double[:]) -> cython.bint:
-    """The HOLD torque: the bias ``h`` of the last valid state (gravity and Coriolis), clipped; zero
-    torque (and False) if even that is not finite."""
-    finite: cython.bint = True
-    i: cython.Py_ssize_t
-    for i in range(m.n):
-        tau[i] = d.nle[i]
-        finite &= isfinite(tau[i])
-    if not finite:
-        for i in range(m.n):
-            tau[i] = 0.0
-    _clip_torque(m, tau)
-    return finite
-
-
-@cython.ccall
-def relaxed_target(m: ControllerModel, d: ControllerData) -> cython.void:
-    """``g_relaxed = −M q̈_b``: the linear term of ``min ½‖q̈ − q̈_b‖²_M`` (after :func:`brake`)."""
-    i: cython.Py_ssize_t
-    j: cython.Py_ssize_t
-    for i in range(m.n):
-        acc: cython.double = 0.0
-        for j in range(m.n):
-            acc += d.M[i, j] * d.qdd[j]
-        d.g_relaxed[i] = -acc
 
 
 @cython.ccall
