@@ -168,6 +168,17 @@ class FaultPlan:
         t = 0.5 * float(first_deadline)
         return FaultPlan([f if f.t_start is not None else Fault(f.kind, f.arg, t) for f in self.faults])
 
+    def check_start_times(self, t_end: float) -> None:
+        """Raise a ValueError naming the first fault that starts after ``t_end`` (s): it would never fire
+        (an unset start time counts as 0 here; :meth:`resolve` sets it)."""
+        for f in self.faults:
+            t0 = f.t_start or 0.0
+            if t0 > t_end + 1e-9:
+                raise ValueError(
+                    f"fault {str(f)!r}: starts at {t0:g} s, after the run's end at {t_end:g} s, so it would never "
+                    f"fire (give T <= {t_end:g} with KIND[:ARG]@T)"
+                )
+
     # ---------------------------------------------------------------- sensor and target
     def sensor_kwargs(self, base: dict) -> dict:
         """:class:`~wbc_dmp.sim.target.TrackerSensor` keyword arguments with the sensor faults added."""

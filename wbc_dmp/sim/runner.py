@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -212,12 +213,16 @@ class ClosedLoop:
         ``g = (q_d(T) ⊗ q̄_d(0)) ⊗ q_tool(0)`` (positions: the start is the tool's, the goal
         is the target's, the path between them the demonstration's by (8)). The controller
         then tracks its orientation reference (q, ω, ω̇) with the orientation PID.
+        The loop uses the demonstration's own coordinates in one place only: its end point is the
+        goal handed to the DMP until the tracker's first valid sample (the DMP itself is invariant
+        to the demonstration's scale and position, by (8)).
     controller : TsidController
         Its ``dt`` is the control period.
+    sensor : TrackerSensor
+        Target sensor: ``poll(t) -> (t_sample, x) | None``, ``reset()``, ``period`` (s) and
+        ``target`` (``position(t)``, the true target, logged).
     plant : Plant, optional
         Default: a new plant at ``robot.q0``.
-    sensor : TrackerSensor
-        Target sensor (``poll(t) -> (t_sample, x) | None``).
     frontend : FrontEndConfig or TrackerFrontEnd, optional
         The tracker front-end (estimate, (22), workspace, governor); default
         ``FrontEndConfig()`` with the robot's reachable ball (:func:`~wbc_dmp.robot.workspace.reach_shell`).
@@ -231,6 +236,14 @@ class ClosedLoop:
     feedforward : {"tick", "sampled"}
         The acceleration handed to the controller with the reference (module docstring): the
         reference's mean acceleration over the tick (default), or the DMP's at the tick.
+
+    Raises
+    ------
+    TypeError
+        An argument of the wrong kind (named, with what was given), e.g. an array as ``sensor``.
+    ValueError
+        A value out of range (a DMP that is not 3-D, an unknown feedforward, a plant step that does not
+        divide the control period).
     """
 
     def __init__(
@@ -245,6 +258,21 @@ class ClosedLoop:
         supervisor=None,
         feedforward: str = "tick",
     ):
+        _check_type("robot", robot, Robot, "a wbc_dmp.robot.Robot (e.g. load_ur5())")
+        _check_type("dmp", dmp, Dmp, "a wbc_dmp.dmp.Dmp (e.g. Dmp.fit(t, Y))")
+        _check_type("controller", controller, TsidController, "a wbc_dmp.control.TsidController")
+        _check_sensor(sensor)
+        if plant is not None:
+            _check_type("plant", plant, Plant, "a wbc_dmp.robot.Plant or None")
+        if supervisor is not None:
+            for m in ("reset", "deadline"):
+                if not callable(getattr(supervisor, m, None)):
+                    raise TypeError(
+                        f"supervisor must be a DeadlineSupervisor (reset(q), deadline(t, T_hat, execution, q)) "
+                        f"or None, got {type(supervisor).__name__} without {m}()"
+                    )
+        if not isinstance(use_goal_velocity, (bool, np.bool_)):
+            raise TypeError(f"use_goal_velocity must be True or False, got {use_goal_velocity!r}")
         if dmp.n_dims != 3:
             raise ValueError(f"dmp must be 3-D (tool position), got n_dims={dmp.n_dims}")
         if feedforward not in FEEDFORWARDS:
@@ -273,15 +301,17 @@ class ClosedLoop:
         else:
             cfg = frontend or FrontEndConfig()
             if not isinstance(cfg, FrontEndConfig):
-                raise ValueError(f"frontend must be a FrontEndConfig or a TrackerFrontEnd, got {frontend!r}")
+                raise TypeError(
+                    f"frontend must be a FrontEndConfig, a TrackerFrontEnd or None, got {type(frontend).__name__}"
+                )
             if not use_goal_velocity:
                 cfg = replace(cfg, feedback="none")
             frontend = TrackerFrontEnd(3, cfg, dmp.config.K, dmp.config.damping, reach_shell(robot))
         self.frontend = frontend
-        self.use_goal_velocity = use_goal_velocity
+        self.use_goal_velocity = bool(use_goal_velocity)
         self.supervisor = supervisor
         #: the tick's command from the two DMP references compiled (``control._glue.command``), or None:
-        #: the Python lines of :meth:`run`, its reference (set None to run them)
+        #: the Python lines of the command stage of :meth:`run`, its reference (set None to run them)
         self.command = _glue.command if controller.accelerated else None
         self.q_start = self.plant.q
         if abs(round(controller.dt / self.plant.dt) * self.plant.dt - controller.dt) > 1e-9:
@@ -300,7 +330,8 @@ class ClosedLoop:
         checker=None,
         record: str = "full",
     ) -> RunLog:
-        """Run until ``t_end`` (s); ``deadline`` is a callable ``t -> T_hat`` (s).
+        """Run until ``t_end`` (s); ``deadline``: the desired execution time T̂ (s), a number (constant, as
+        :meth:`Dmp.rollout <wbc_dmp.dmp.Dmp.rollout>` takes it) or a callable ``t -> T_hat``.
 
         ``on_tick(k, log)`` is called after each tick (for a live viewer); it is outside the
         timed section. ``profile`` records the time of each stage of each tick in
@@ -308,21 +339,40 @@ class ClosedLoop:
         ``profile=True``).
 
         ``faults``: a :class:`~wbc_dmp.sim.faults.FaultPlan` whose controller and DMP faults are injected
-        (its sensor and target faults belong to the sensor given to the loop). ``checker``: a
+        (its sensor and target faults belong to the sensor given to the loop); a fault starting after
+        ``t_end`` is a ValueError (it would never fire). ``checker``: a
         :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step and every tick.
         ``record="last"`` keeps only the last tick's row in the log (memory independent of ``t_end``,
         for long runs; ``on_tick`` still sees each row as row 0), ``"full"`` one row per tick.
 
-        A non-finite DMP reference never reaches the controller: the tick holds the last valid
-        reference position at rest instead (a safe command: the PID brakes the tool onto it) and
-        counts it in ``log.reference_faults``.
+        Each tick runs the stages, in this order (the timed section is *goal* to *control*):
+
+        ========  =====================================================================================
+        sense     the deadline asked for (a bad one held, counted), the joint state, the tracker's new
+                  samples (simulated hardware, not timed)
+        goal      the deadline supervisor (at a change), the front-end: estimate, (22), workspace, governor
+        DMP       the DMP's step to the next tick's reference, from the goal known now (module docstring)
+        command   this tick's command ``[x; ẋ; a_ff]`` from the two references; a non-finite reference is
+                  replaced by the last valid position at rest (``log.reference_faults``)
+        control   PID + QP -> torque (:meth:`TsidController.compute_stacked`)
+        log       the tick's row of the :class:`RunLog`, the step checker, ``on_tick``
+        plant     the plant integrated over the control period under the held torque
+        ========  =====================================================================================
+
+        The stages are delimited blocks of one loop rather than methods: the tick's whole budget is a
+        few tens of µs, and a call per stage would add measurably to it (``wbc-dmp bench tick``).
         """
+        profile_fn = _deadline_profile(deadline)
         ctrl, plant, fe, sensor = self.ctrl, self.plant, self.frontend, self.sensor
         dt = ctrl.config.dt if ctrl.dt is None else ctrl.dt
         if record not in ("full", "last"):
             raise ValueError(f"record must be 'full' or 'last', got {record!r}")
-        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end >= 0.0):
+        if isinstance(t_end, bool) or not (
+            isinstance(t_end, (int, float, np.integer, np.floating)) and math.isfinite(t_end) and t_end >= 0.0
+        ):
             raise ValueError(f"t_end must be a finite time >= 0 (s), got {t_end!r}")
+        if faults is not None:
+            faults.check_start_times(float(t_end))
         n = int(math.floor(t_end / dt + 1e-9)) + 1
         full = record == "full"
         if full and n > MAX_LOGGED_TICKS:
@@ -330,60 +380,11 @@ class ClosedLoop:
                 f"t_end: {t_end!r} s is {n} ticks of {dt:g} s; a full log holds at most {MAX_LOGGED_TICKS} "
                 "(record='last' for longer runs)"
             )
-        n_rows = n if full else 1
-        log = RunLog.empty(n_rows)
-        log.control_rate_hz = round(1.0 / dt, 6)
-        tool_R = np.empty((n_rows, 3, 3))
-        # every run starts from the same state: robot at rest at its start pose, a fresh sensor
-        plant.reset(self.q_start)
-        sensor.reset()
-        fe.reset()
-        q0 = plant.q
-        ctrl.reset(q0)
-        x0 = self.robot.tool_position(q0)
-        log.x0 = x0.copy()
-        R0 = self.robot.tool_placement(q0).rotation.copy()
-        q0_tool = matrix_to_quat(R0)
-        full_pose = self.dmp.has_orientation
-        if full_pose:
-            om = self.dmp.orientation
-            assert om is not None
-            goal_q = np.array(quat_mul(quat_mul(om.goal_demo, quat_conj(om.q0_demo)), q0_tool))
-        else:
-            goal_q = q0_tool.copy()
-        log.goal_orientation = goal_q
-        log.q0_tool = q0_tool
-        ref_q = np.empty((n_rows, 4))
-        ref_w = np.zeros((n_rows, 3))
-        tool_w = np.empty((n_rows, 3))
-        # the goal before any sample: the first sample, taken at t = 0
-        goal0 = fe.start(sensor.poll(0.0), deadline(0.0), dt, self.dmp.goal_demo)
-        if full_pose:
-            ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0, q0=q0_tool, goal_orientation=goal_q)
-            assert ex.orientation_reference is not None
-            ori_block = ex.orientation_reference.block  # written in place by every step
-        else:
-            ex = self.dmp.start(deadline(0.0), x0=x0, goal=goal0)
-            ori_block = None
-        sup = self.supervisor
-        if sup is not None:
-            sup.reset(q0)
-            log.deadline_requested = np.full(n_rows, np.nan)
-        ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
-        nxt = ex.reference()  # the next tick's, stepped before the controller runs (module docstring)
-        # rows x, xd, a_ff: the controller reads them in one piece
-        cmd = ref.block.reshape(9).copy()  # type: ignore[union-attr]
-        tick_ff = self.feedforward == "tick"
-        inv_dt = 1.0 / dt
-        ori_cmd = None if ori_block is None else ori_block.copy()
-        log.feedforward = self.feedforward
-        tau = np.zeros(6)
-        gvel = fe.feed_velocity if fe.config.feedback != "none" else None
-        if profile:
-            ctrl_stages = STAGES if ctrl.profile else ("controller",)
-            log.stage_names = ("sense", "dmp", *ctrl_stages)
-            log.stage_us = np.zeros((n_rows, len(log.stage_names)))
-        wall0 = time.perf_counter()
+        st = self._begin(profile_fn, dt, n if full else 1, profile)
+        log, ex, ref, nxt, cmd = st.log, st.ex, st.ref, st.nxt, st.cmd
+        tool_R, ref_q, ref_w, tool_w = st.tool_R, st.ref_q, st.ref_w, st.tool_w
+        ori_block, ori_cmd, sup = st.ori_block, st.ori_cmd, st.sup
+        tick_ff, inv_dt, gvel, tau = st.tick_ff, 1.0 / dt, st.gvel, st.tau
         perf = time.perf_counter
         samples: list = [None] * (int(math.ceil(dt / sensor.period)) + 2)
         # the true target is logged in one pass after the run when the model allows it,
@@ -400,18 +401,20 @@ class ClosedLoop:
         fe_sample, fe_tick, ex_step, fe_goal = fe.sample, fe.tick, ex.step, fe.goal
         safe = ref.x.copy()  # ref_safe of the compiled command
         ref_vals = cmd.tolist()  # this tick's reference [x; xd; xdd] as floats (the controller's command is made of it)
-        T_last = float(deadline(0.0))
+        T_last = st.T0
         n_deadline_faults = 0
         n_ref_faults = 0
         r = 0  # the log row of tick k
+        wall0 = perf()
         for k in range(n):
             t = k * dt
             if full:
                 r = k
+            # ------------------------------------------------------------------ sense (not timed)
             if faults is not None:
                 faults.tick(k)  # arms this tick's controller faults
             q, v = plant.q, plant.v
-            T_hat = deadline(t)
+            T_hat = profile_fn(t)
             try:
                 ok = 0.0 < T_hat < math.inf
             except (TypeError, ValueError):  # complex, an array, None: a fault too
@@ -421,10 +424,8 @@ class ClosedLoop:
                 n_deadline_faults += 1
             T_last = T_hat
             if sup is not None:
-                assert log.deadline_requested is not None
-                log.deadline_requested[r] = T_hat
-            # the tracker's samples due since the last tick (simulated hardware: not timed)
-            n_smp = 0
+                log.deadline_requested[r] = T_hat  # type: ignore[index]  # allocated with a supervisor
+            n_smp = 0  # the tracker's samples due since the last tick (simulated hardware)
             while True:
                 smp = sensor.poll(t)
                 if smp is None:
@@ -442,22 +443,23 @@ class ClosedLoop:
                 ref_w[r] = ori_block[4:7]
                 ori_cmd[:] = ori_block  # type: ignore[index]  # this tick's, before the step moves it on
             c0 = perf()
+            # ------------------------------------------------------------------ goal
             if sup is not None:  # the feasibility check, at a deadline change (a long tick then)
                 T_hat = sup.deadline(t, T_hat, ex, q)
-            # --- goal from the new samples: estimate, (22), workspace, governor
-            for j in range(n_smp):
+            for j in range(n_smp):  # estimate, (22), workspace, governor
                 t_smp, x_smp = samples[j]
                 fe_sample(t_smp, x_smp)
             fresh = fe_tick(t, dt, T_hat, ex.tau)
             ca = perf()
-            # --- DMP: the reference for the next tick, from the goal known now
+            # ------------------------------------------------------------------ DMP: the next tick's reference
             if fresh:
                 ex_step(dt, T_hat, fe_goal, gvel, nxt)
             else:
                 ex_step(dt, T_hat, None, None, nxt)
             if faults is not None and faults.spoils_reference(k + 1):
-                nxt.block[:] = math.nan  # type: ignore[index]
-            nb: np.ndarray = nxt.block  # type: ignore[assignment]  # Reference.zeros: always a block
+                nxt.block[:] = math.nan
+            nb: np.ndarray = nxt.block  # Reference.zeros: always a block
+            # ------------------------------------------------------------------ command: [x; xd; a_ff] now
             if command is not None:  # the lines below in one compiled call (the orientation's feedforward too)
                 if not (
                     command(ref.block, nb, inv_dt, cmd, safe, tick_ff)
@@ -476,7 +478,6 @@ class ClosedLoop:
                     nb[1:] = 0.0
                     nxt_vals = ref_safe + [0.0] * 6
                     n_ref_faults += 1
-                # --- the command for this tick's time: [x; xd; a_ff],
                 # a_ff = tick_mean_acceleration(xd, xd_next) (the same operations, on the floats)
                 if tick_ff:
                     cmd[:] = ref_vals[:6] + [
@@ -486,13 +487,14 @@ class ClosedLoop:
                     cmd[:] = ref_vals
                 ref_vals = nxt_vals
                 cb = perf()
-            # --- PID + QP -> torque, tracking the reference for this tick's time
+            # ------------------------------------------------------------------ control: PID + QP -> torque
             if ori_cmd is not None:
                 if tick_ff and command is None:
-                    tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])
+                    tick_mean_acceleration(ori_cmd[4:7], ori_block[4:7], inv_dt, ori_cmd[7:10])  # type: ignore[index]
                 ctrl.set_orientation_target(ori_cmd)
             ctrl.compute_stacked(q, v, cmd, dt, out=tau)
             c1 = perf()
+            # ------------------------------------------------------------------ log (not timed)
             log.tick_us[r] = (c1 - c0) * 1e6
             if profile:
                 row = log.stage_us[r]  # type: ignore[index]  # allocated when profile
@@ -521,18 +523,96 @@ class ClosedLoop:
                 checker.tick(t, tau, cmd)
             if on_tick is not None:
                 on_tick(k, log)
+            # ------------------------------------------------------------------ plant
             plant.step_to(t + dt, tau)
             ref, nxt = nxt, ref
         if batch_target:
             log.target[:] = sensor.target.positions(log.t)
-        log.wall_s = time.perf_counter() - wall0
+        log.wall_s = perf() - wall0
         plant.observer = None
         log.reference_faults = n_ref_faults
         log.deadline_faults = n_deadline_faults
         log.ticks = n
+        self._finish(st)
+        return log
+
+    def _begin(self, deadline, dt: float, n_rows: int, profile: bool) -> _RunStart:
+        """Everything a run sets up before its first tick: the plant, sensor, front-end and controller
+        reset to the start state, the log allocated, the DMP started at the tool's pose towards the
+        first sample's goal, the references and the command buffers."""
+        ctrl, plant, fe, sensor = self.ctrl, self.plant, self.frontend, self.sensor
+        log = RunLog.empty(n_rows)
+        log.control_rate_hz = round(1.0 / dt, 6)
+        # every run starts from the same state: robot at rest at its start pose, a fresh sensor
+        plant.reset(self.q_start)
+        sensor.reset()
+        fe.reset()
+        q0 = plant.q
+        ctrl.reset(q0)
+        x0 = self.robot.tool_position(q0)
+        log.x0 = x0.copy()
+        R0 = self.robot.tool_placement(q0).rotation.copy()
+        q0_tool = matrix_to_quat(R0)
+        full_pose = self.dmp.has_orientation
+        if full_pose:
+            om = self.dmp.orientation
+            assert om is not None
+            goal_q = np.array(quat_mul(quat_mul(om.goal_demo, quat_conj(om.q0_demo)), q0_tool))
+        else:
+            goal_q = q0_tool.copy()
+        log.goal_orientation = goal_q
+        log.q0_tool = q0_tool
+        # the goal before any sample: the first sample, taken at t = 0 (the demonstration's end without one)
+        T0 = deadline(0.0)
+        goal0 = fe.start(sensor.poll(0.0), T0, dt, self.dmp.goal_demo)
+        if full_pose:
+            ex = self.dmp.start(T0, x0=x0, goal=goal0, q0=q0_tool, goal_orientation=goal_q)
+            assert ex.orientation_reference is not None
+            ori_block = ex.orientation_reference.block  # written in place by every step
+        else:
+            ex = self.dmp.start(T0, x0=x0, goal=goal0)
+            ori_block = None
+        sup = self.supervisor
+        if sup is not None:
+            sup.reset(q0)
+            log.deadline_requested = np.full(n_rows, np.nan)
+        ref = ex.reference()  # the reference at t = 0; each tick then uses the one for its own time
+        nxt = ex.reference()  # the next tick's, stepped before the controller runs (module docstring)
+        log.feedforward = self.feedforward
+        if profile:
+            ctrl_stages = STAGES if ctrl.profile else ("controller",)
+            log.stage_names = ("sense", "dmp", *ctrl_stages)
+            log.stage_us = np.zeros((n_rows, len(log.stage_names)))
+        return _RunStart(
+            log=log,
+            ex=ex,
+            ref=ref,
+            nxt=nxt,
+            # rows x, xd, a_ff: the controller reads them in one piece
+            cmd=ref.block.reshape(9).copy(),  # type: ignore[union-attr]
+            ori_block=ori_block,
+            ori_cmd=None if ori_block is None else ori_block.copy(),
+            sup=sup,
+            tick_ff=self.feedforward == "tick",
+            gvel=fe.feed_velocity if fe.config.feedback != "none" else None,
+            tau=np.zeros(6),
+            tool_R=np.empty((n_rows, 3, 3)),
+            ref_q=np.empty((n_rows, 4)),
+            ref_w=np.zeros((n_rows, 3)),
+            tool_w=np.empty((n_rows, 3)),
+            R0=R0,
+            q0_tool=q0_tool,
+            full_pose=full_pose,
+            T0=float(T0),
+        )
+
+    def _finish(self, st: _RunStart) -> None:
+        """After the last tick: the DMP's, plant's, front-end's and supervisor's records into the log, and
+        the orientation columns computed from the logged tool rotations in one pass."""
+        log, ex, ctrl, fe, sup = st.log, st.ex, self.ctrl, self.frontend, st.sup
         log.dmp_final_time = ex.final_time
         log.deadline_missed = ex.deadline_missed
-        log.plant_record = plant.record.summary()
+        log.plant_record = self.plant.record.summary()
         ev = fe.events
         f = ev.faults
         log.sensor_faults = dict(
@@ -550,18 +630,80 @@ class ClosedLoop:
             log.earliest_feasible_time = sup.earliest_feasible_time
             log.flag_time = sup.flag_time
         # angle of R0^T R: acos((trace - 1) / 2), clipped against round-off
-        tr = np.einsum("ij,nij->n", R0, tool_R)
+        tool_R, ref_q = st.tool_R, st.ref_q
+        tr = np.einsum("ij,nij->n", st.R0, tool_R)
         log.orientation_error_deg = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
-        if not full_pose:
-            ref_q[:] = q0_tool
+        if not st.full_pose:
+            ref_q[:] = st.q0_tool
         tool_q = matrices_to_quats(tool_R)
         tool_q *= np.where(np.einsum("ij,ij->i", tool_q, ref_q) < 0.0, -1.0, 1.0)[:, None]
         dots = np.abs(np.einsum("ij,ij->i", tool_q, ref_q)) / np.linalg.norm(ref_q, axis=1)
         log.orientation_tracking_error_deg = np.degrees(2.0 * np.arccos(np.clip(dots, 0.0, 1.0)))
-        log.ref_q, log.ref_w, log.tool_q = ref_q, ref_w, tool_q
+        log.ref_q, log.ref_w, log.tool_q = ref_q, st.ref_w, tool_q
         # the tool's angular velocity is the orientation task's twist (zeros when the task is off)
-        log.tool_w = tool_w if ctrl._use_ori else np.zeros((n_rows, 3))
-        return log
+        log.tool_w = st.tool_w if ctrl._use_ori else np.zeros((len(tool_R), 3))
+
+
+@dataclass
+class _RunStart:
+    """What :meth:`ClosedLoop._begin` sets up for one run (the loop reads it into locals)."""
+
+    log: RunLog
+    ex: Any  # the DMP's Execution
+    ref: Any  # this tick's Reference
+    nxt: Any  # the next tick's Reference
+    cmd: np.ndarray  # (9,) [x; xd; a_ff], what the controller reads
+    ori_block: np.ndarray | None  # (10,) the orientation reference, written in place by each DMP step
+    ori_cmd: np.ndarray | None  # (10,) this tick's orientation command
+    sup: Any
+    tick_ff: bool
+    gvel: np.ndarray | None  # the velocity fed to (21), the front-end's buffer
+    tau: np.ndarray  # (6,) N·m, written by the controller
+    tool_R: np.ndarray  # (n, 3, 3) logged tool rotations
+    ref_q: np.ndarray  # (n, 4)
+    ref_w: np.ndarray  # (n, 3)
+    tool_w: np.ndarray  # (n, 3)
+    R0: np.ndarray  # (3, 3) tool rotation at t = 0
+    q0_tool: np.ndarray  # (4,)
+    full_pose: bool
+    T0: float  # the deadline asked for at t = 0 (s)
+
+
+def _check_type(name: str, value, cls, what: str) -> None:
+    if not isinstance(value, cls):
+        raise TypeError(f"{name} must be {what}, got {type(value).__name__}")
+
+
+def _check_sensor(sensor) -> None:
+    """A target sensor has ``poll(t)``, ``reset()``, a sample ``period`` > 0 (s) and a ``target`` with
+    ``position(t)`` (:class:`~wbc_dmp.sim.target.TrackerSensor` has them all)."""
+    missing = [m for m in ("poll", "reset") if not callable(getattr(sensor, m, None))]
+    if not callable(getattr(getattr(sensor, "target", None), "position", None)):
+        missing.append("target.position")
+    if missing:
+        raise TypeError(
+            f"sensor must be a TrackerSensor (poll(t), reset(), period, target.position(t)), got "
+            f"{type(sensor).__name__} without {', '.join(missing)}"
+        )
+    p = getattr(sensor, "period", None)
+    if isinstance(p, bool) or not isinstance(p, (int, float, np.integer, np.floating)) or not 0.0 < p < math.inf:
+        raise ValueError(f"sensor: its period must be a time > 0 (s), got {p!r}")
+
+
+def _deadline_profile(deadline):
+    """``deadline`` as a callable ``t -> T_hat``: a number is a constant deadline (s, finite and > 0)."""
+    if isinstance(deadline, (int, float, np.integer, np.floating)) and not isinstance(deadline, bool):
+        T = float(deadline)
+        if not (math.isfinite(T) and T > 0.0):
+            raise ValueError(f"deadline must be a time > 0 (s) or a callable t -> T_hat, got {deadline!r}")
+
+        def constant(t: float) -> float:
+            return T
+
+        return constant
+    if not callable(deadline):
+        raise TypeError(f"deadline must be a time > 0 (s) or a callable t -> T_hat (s), got {type(deadline).__name__}")
+    return deadline
 
 
 #: what a requested deadline <= 0 s (before the start: already past) is handed on as

@@ -94,10 +94,16 @@ class HandTarget:
 
 
 class StaticTarget:
-    """A target that does not move."""
+    """A target that does not move: ``position`` (3,) m, robot base frame."""
 
     def __init__(self, position):
-        self.p = np.array(position, float)
+        try:
+            p = np.array(position, float)
+        except (TypeError, ValueError):
+            p = np.full(0, math.nan)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"position must be a finite 3-vector (m), got {position!r}")
+        self.p = p
 
     def position(self, t):
         return self.p.copy()
@@ -107,6 +113,43 @@ class StaticTarget:
 
     def positions(self, t):
         return np.tile(self.p, (len(t), 1))
+
+
+class RecordedTarget:
+    """A recorded target path: positions ``X`` (n, 3) m at times ``t`` (n,) s, replayed from the run's start.
+
+    ``t`` is shifted so that its first sample is at t = 0 of the run; between samples the position is
+    interpolated linearly (the velocity is that segment's slope); before the first sample and after the
+    last one the end positions hold (velocity 0). ``t`` must be finite and strictly increasing, ``X``
+    finite (:func:`wbc_dmp.dmp.demo_file.read_target` reads and checks a file of them).
+    """
+
+    def __init__(self, t, X):
+        t = np.asarray(t, float)
+        X = np.asarray(X, float)
+        if t.ndim != 1 or t.size < 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+            raise ValueError(f"t must be finite, strictly increasing times (s), shape (n,), got shape {t.shape}")
+        if X.shape != (t.size, 3) or not np.all(np.isfinite(X)):
+            raise ValueError(f"X must be finite positions (m) of shape ({t.size}, 3), got shape {X.shape}")
+        self.t = t - t[0]
+        self.X = np.ascontiguousarray(X)
+
+    def position(self, t: float) -> np.ndarray:
+        """Target position at time t (m), shape (3,)."""
+        return self.positions(np.array([t]))[0]
+
+    def velocity(self, t: float) -> np.ndarray:
+        """Target velocity at time t (m/s), shape (3,): the slope of the segment holding t."""
+        tt = self.t
+        if tt.size < 2 or t < tt[0] or t >= tt[-1]:
+            return np.zeros(3)
+        i = int(np.searchsorted(tt, t, side="right")) - 1
+        return (self.X[i + 1] - self.X[i]) / (tt[i + 1] - tt[i])
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """Target positions at many times at once (m), shape (n, 3) for ``t`` of shape (n,)."""
+        t = np.asarray(t, float)
+        return np.stack([np.interp(t, self.t, self.X[:, i]) for i in range(3)], axis=1)
 
 
 class AcceleratingTarget:
