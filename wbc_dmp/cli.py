@@ -415,6 +415,47 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="write the one-row summary (the columns of summary.csv) to FILE (.csv) (default: none)",
     )
+    tg = pr.add_mutually_exclusive_group()
+    tg.add_argument(
+        "--target",
+        default=None,
+        metavar="X,Y,Z",
+        help="a target standing still at X,Y,Z (m, robot base frame) instead of the simulated hand, "
+        "e.g. 0.35,-0.1,0.15; sensed by the simulated 60 Hz tracker (default: the simulated hand)",
+    )
+    tg.add_argument(
+        "--target-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a recorded target path instead of the simulated hand: a CSV with header t,x,y,z (s, m, robot "
+        "base frame), replayed from the run's start (its first time is t = 0; interpolated linearly; the end "
+        "positions hold outside it); checked like a demonstration (default: the simulated hand)",
+    )
+    pr.add_argument(
+        "--t-end",
+        type=_positive_float("--t-end", "simulated seconds"),
+        default=None,
+        metavar="S",
+        help="simulated time of the run, s (default: the experiment's end; with --deadline, 3 s after its "
+        "desired time when that is later)",
+    )
+    pr.add_argument(
+        "--log",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the per-tick log (t, q, v, tau, tool, reference, target, goal, deadline, phase, tracking "
+        "error; units in the header) to FILE: .csv, or .npz for NumPy (default: none)",
+    )
+    pr.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="draw the run (paths, deadline, phase, tracking error, distance to the target) to a figure "
+        "FILE such as .png (default: none)",
+    )
     return p
 
 
@@ -506,6 +547,25 @@ def _bench(a) -> int:
     return 0
 
 
+def parse_point(text: str):
+    """``--target X,Y,Z``: three finite numbers (m)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        xyz = [float(p) for p in parts]
+    except ValueError:
+        xyz = []
+    if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
+        raise UsageError(f"--target {text}: expected three finite numbers X,Y,Z in metres, e.g. 0.35,-0.1,0.15")
+    from .dmp.demo_file import metre_problems
+
+    bad = metre_problems([xyz])
+    if bad:
+        raise UsageError(f"--target {text}: {bad[0].replace('the file', 'the point')}")
+    from .sim.target import StaticTarget
+
+    return StaticTarget(xyz)
+
+
 def _run(a) -> int:
     if a.html is not None:
         check_out_file("--html", a.html, (".html", ".htm"))
@@ -520,6 +580,12 @@ def _run(a) -> int:
 
     if a.csv is not None:
         check_out_file("--csv", a.csv, (".csv",))
+    if a.log is not None:
+        from .sim.logfile import LOG_SUFFIXES
+
+        check_out_file("--log", a.log, LOG_SUFFIXES)
+    if a.plot is not None:
+        check_out_file("--plot", a.plot, _figure_suffixes())
     if a.demo is not None:
         try:
             experiments.experiment_dmp(str(a.demo))
@@ -530,7 +596,21 @@ def _run(a) -> int:
             a.deadline = experiments.parse_deadline_profile(a.deadline)
         except ValueError as exc:
             raise UsageError(f"--deadline {a.deadline}: {exc}") from exc
-    return experiments.cli_run(a)
+    if a.target is not None:
+        a.target = parse_point(a.target)
+    elif a.target_file is not None:
+        from .dmp.demo_file import read_target
+        from .sim.target import RecordedTarget
+
+        try:
+            a.target = RecordedTarget(*read_target(a.target_file))
+        except (ValueError, OSError) as exc:
+            raise UsageError(f"--target-file: {str(exc).replace('no demonstration file', 'no target file')}") from exc
+    try:
+        plan = experiments.plan_cli_run(a)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    return experiments.cli_run(a, plan)
 
 
 def _debug(a) -> bool:

@@ -14,6 +14,17 @@ start and end closer than :data:`MIN_DISPLACEMENT` (the roto-dilation (8) that p
 between a new start and goal divides by that distance). Sign flips between consecutive
 quaternions (q and -q are the same rotation) are undone silently; norms within the tolerance are
 normalised.
+
+Units: positions are metres in the robot's base frame. A file whose movement spans more than
+:data:`MAX_EXTENT` along an axis, or whose start or end lies farther than :data:`MAX_DISTANCE` from
+the base, is refused as implausible for an arm in metres (the likely cause named: millimetres). The
+DMP itself is invariant to the demonstration's scale and position (the roto-dilation (8) places it
+between the run's start and goal); a closed loop uses the raw coordinates of its end point only (the
+object's position when it was recorded: the simulated hand moves about it, and it is the goal until
+the tracker's first sample), which is why the units matter.
+
+:func:`read_target` reads a recorded target path (``t,x,y,z``) with the same checks, save the
+start-to-end distance (a target may stand still).
 """
 
 from __future__ import annotations
@@ -25,7 +36,17 @@ import numpy as np
 
 from .orientation import UNIT_NORM_TOL, continuous_hemisphere
 
-__all__ = ["POSITION_COLUMNS", "POSE_COLUMNS", "MIN_SAMPLES", "MIN_DISPLACEMENT", "read_demo", "write_demo"]
+__all__ = [
+    "POSITION_COLUMNS",
+    "POSE_COLUMNS",
+    "MIN_SAMPLES",
+    "MIN_DISPLACEMENT",
+    "MAX_EXTENT",
+    "MAX_DISTANCE",
+    "read_demo",
+    "read_target",
+    "write_demo",
+]
 
 POSITION_COLUMNS = ("t", "x", "y", "z")
 POSE_COLUMNS = POSITION_COLUMNS + ("qw", "qx", "qy", "qz")
@@ -33,6 +54,10 @@ POSE_COLUMNS = POSITION_COLUMNS + ("qw", "qx", "qy", "qz")
 MIN_SAMPLES = 5
 #: Smallest start-to-end distance (m) of a demonstration.
 MIN_DISPLACEMENT = 1e-3
+#: Largest span (m) of a demonstration or target path along any axis: more is no arm's movement in metres.
+MAX_EXTENT = 2.0
+#: Farthest a demonstration's start or end, or a target path's point, may lie from the base origin (m).
+MAX_DISTANCE = 3.0
 _SHOW = 3  # problems of one kind listed before "and N more"
 
 
@@ -61,12 +86,18 @@ def _listed(items: list[str]) -> str:
     return ", ".join(items[:_SHOW]) + (f" and {more} more" if more > 0 else "")
 
 
-def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def read_demo(
+    path, min_displacement: float = MIN_DISPLACEMENT, pose: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Read and validate a demonstration file.
 
     Parameters
     ----------
     path : str or Path
+    min_displacement : float
+        Smallest start-to-end distance (m); 0 for a path that may stand still (:func:`read_target`).
+    pose : bool
+        Whether the full-pose columns are allowed (False: ``t,x,y,z`` only).
 
     Returns
     -------
@@ -100,6 +131,8 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         )
     cols = [c.strip() for c in lines[0][1].split(",")]
     problems = _header_problems(cols)
+    if not problems and not pose and len(cols) != len(POSITION_COLUMNS):
+        problems.append(f"the header must be {','.join(POSITION_COLUMNS)} (no orientation), got {','.join(cols)}")
     if problems:
         raise ValueError(f"{name}: " + "; ".join(problems))
     nc = len(cols)
@@ -160,16 +193,54 @@ def read_demo(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
             problems.append(f"quaternions must have unit norm (within {UNIT_NORM_TOL}): {_listed(far)}")
     if np.all(np.isfinite(Y[[0, -1]])):
         dist = float(np.linalg.norm(Y[-1] - Y[0]))
-        if dist < MIN_DISPLACEMENT:
+        if dist < min_displacement:
             problems.append(
-                f"start and end are {dist:.3g} m apart; at least {MIN_DISPLACEMENT} m is needed to "
+                f"start and end are {dist:.3g} m apart; at least {min_displacement} m is needed to "
                 "scale the movement to a new start and goal (eq. 8)"
             )
+    problems += metre_problems(Y)
     if problems:
         raise ValueError(f"{name}: " + "; ".join(problems))
     if Q is not None:
         Q = continuous_hemisphere(Q / np.linalg.norm(Q, axis=1)[:, None])
     return t, np.ascontiguousarray(Y), Q
+
+
+def metre_problems(Y) -> list[str]:
+    """Why positions ``Y`` (n, 3) are implausible for an arm in metres (:data:`MAX_EXTENT`,
+    :data:`MAX_DISTANCE`), one clause each naming millimetres as the likely cause; [] when plausible.
+    Non-finite rows are left to the other checks."""
+    Y = np.asarray(Y, float)
+    fin = Y[np.all(np.isfinite(Y), axis=1)]
+    if not len(fin):
+        return []
+    out = []
+    span = np.ptp(fin, axis=0)
+    axis = int(np.argmax(span))
+    hint = "is the file in millimetres? positions must be in metres (divide by 1000)"
+    if span[axis] > MAX_EXTENT:
+        out.append(
+            f"the movement spans {span[axis]:.4g} m along {'xyz'[axis]}, more than the {MAX_EXTENT:g} m any arm "
+            f"reaches: {hint}"
+        )
+    far = [(k, float(np.linalg.norm(fin[k]))) for k in (0, len(fin) - 1)]
+    far = [(k, d) for k, d in far if d > MAX_DISTANCE]
+    if far and not out:
+        k, d = far[0]
+        where = "start" if k == 0 else "end"
+        out.append(
+            f"its {where} ({', '.join(f'{v:.4g}' for v in fin[k])}) is {d:.4g} m from the robot's base, more than "
+            f"{MAX_DISTANCE:g} m: {hint}"
+        )
+    return out
+
+
+def read_target(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read and validate a recorded target path: a ``t,x,y,z`` file (s, m, robot base frame) with the checks
+    of :func:`read_demo` (finite numbers, strictly increasing times, at least :data:`MIN_SAMPLES` rows,
+    positions plausible in metres), a path that stands still allowed. Returns ``t (n,)``, ``X (n, 3)``."""
+    t, X, _ = read_demo(path, min_displacement=0.0, pose=False)
+    return t, X
 
 
 def write_demo(path, t, Y, Q=None) -> Path:

@@ -28,7 +28,7 @@ from ..dmp import Dmp, DmpConfig
 from ..dmp.frontend import FrontEndConfig
 from ..robot import Plant, load_ur5
 from .demos import REACH_CSV, load_demo, load_pose_demo
-from .runner import ClosedLoop, RunLog, physics_step, qp_failures
+from .runner import MAX_LOGGED_TICKS, ClosedLoop, RunLog, _deadline_profile, physics_step, qp_failures
 from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
 
@@ -61,7 +61,20 @@ SUMMARY_HEADER = [
     # tool vs the orientation reference over the run (the start orientation without one)
     "final_orientation_error_deg",
     "max_orientation_tracking_error_deg",
+    # added with the user's own data: the turn the goal orientation asks for and the tool's largest turn from its
+    # start (max_orientation_error_deg is the latter under a misleading name: kept one release, then dropped),
+    # the run's end and the deadline profile the row refers to ("" for the experiment's own)
+    "goal_turn_deg",
+    "max_tool_turn_deg",
+    "t_end_s",
+    "deadline_profile",
 ]
+#: columns that are kept one release for old readers, each with the column that replaces it
+DEPRECATED_COLUMNS = {"max_orientation_error_deg": "max_tool_turn_deg"}
+#: the widest line the console summary of ``wbc-dmp run`` prints (the full row is the CSV's)
+CONSOLE_WIDTH = 100
+#: time the run goes on after the desired time of a user's deadline profile (s), as E-1..E-4 do
+T_END_MARGIN = 3.0
 
 #: the deadline policy of :func:`make_loop` / :func:`run_experiment` (README: "Deadline feasibility")
 DEFAULT_DEADLINE_POLICY = "feasible"
@@ -188,22 +201,26 @@ def run_experiment(
     faults=None,
     checker=None,
     feedforward: str = "tick",
+    t_end: float | None = None,
 ) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy``,
     ``supervisor_config`` and ``feedforward`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s)
     overriding the experiment's (e.g. :func:`parse_deadline_profile`); ``faults``: :class:`~wbc_dmp.sim.faults.Fault` s
     or ``"KIND[:ARG][@T]"`` strings (injected, start times defaulting to half the first deadline);
-    ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step."""
+    ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step; ``t_end``: the run's end (s;
+    default: the experiment's). ``deadline`` may also be a number (a constant deadline, s)."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    profile = e.deadline if deadline is None else deadline
+    profile = e.deadline if deadline is None else _deadline_profile(deadline)
+    t_end = e.t_end if t_end is None else float(t_end)
     plan = None
     if faults:
         from .faults import FaultPlan
 
         plan = FaultPlan(faults).resolve(profile(0.0))
+        plan.check_start_times(t_end)
     loop = make_loop(
         rate_hz,
         seed,
@@ -215,7 +232,7 @@ def run_experiment(
         faults=plan,
         feedforward=feedforward,
     )
-    return loop.run(profile, e.t_end, on_tick=on_tick, faults=plan, checker=checker)
+    return loop.run(profile, t_end, on_tick=on_tick, faults=plan, checker=checker)
 
 
 def parse_deadline_profile(text: str):
@@ -284,41 +301,85 @@ def phase_end_time(log: RunLog, delta: float = 0.01) -> float:
     return float(log.t[k[0]]) if k.size else math.nan
 
 
-def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
+def desired_time(deadline, t_end: float, dt: float) -> float:
+    """The desired time of a deadline profile ``t -> T_hat`` over a run of ``t_end`` s sampled every ``dt`` s:
+    the deadline the profile ends on, or, when that deadline was already past when it was asked for (the
+    stress run: 3 s asked at t = 15 s), the time it was asked for (s). For E-1..E-4 and the stress run it is
+    their :attr:`Experiment.desired` (a test keeps them equal)."""
+    t = np.arange(int(math.floor(t_end / dt + 1e-9)) + 1) * dt
+    T = np.array([float(deadline(float(tk))) for tk in t])
+    final = T[-1]
+    changed = np.nonzero(np.abs(T - final) > 1e-9 * max(1.0, abs(final)))[0]
+    t_asked = float(t[changed[-1] + 1]) if changed.size else 0.0
+    return float(max(final, t_asked))
+
+
+def ideal_final_time(
+    name: str, log: RunLog, dmp: Dmp | None = None, desired: float | None = None, t_end: float | None = None
+) -> float:
     """When the *ideal DMP profile* enters the mu ball (s): the paper's dashed lines of Figs. 3-4,
     the same DMP run from the same start with the final deadline and the target's true position
-    at that deadline known at t = 0, no velocity feedback, at the run's control period."""
+    at that deadline known at t = 0, no velocity feedback, at the run's control period.
+
+    ``desired``, ``t_end`` (s): the desired time and the run's end when the run followed a deadline profile
+    other than the experiment's (:func:`desired_time`); default: the experiment's."""
     e = experiments()[name]
     dmp = dmp or experiment_dmp()
+    desired = e.desired if desired is None else float(desired)
+    t_end = e.t_end if t_end is None else float(t_end)
     dt = 1.0 / log.control_rate_hz
-    k = min(int(round(e.desired / dt)), len(log.t) - 1)
+    k = min(int(round(desired / dt)), len(log.t) - 1)
     goal = log.target[k]
     # the desired time is the final deadline of E-1..E-4; for the stress run (a deadline already
     # past) it is when the DMP is asked to be done
     kw = dict(q0=log.q0_tool, goal_orientation=log.goal_orientation) if dmp.has_orientation else {}
     run = dmp.rollout(
-        dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True, **kw
+        dt, deadline=float(desired), goal=goal, x0=log.x0, t_end=max(t_end, dt), stop_on_convergence=True, **kw
     )
     return math.nan if run.final_time is None else float(run.final_time)
 
 
-def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp | None = None) -> dict:
+def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp | None = None, deadline=None) -> dict:
     """One row of experiments/summary.csv (columns :data:`SUMMARY_HEADER`); ``dmp``: the DMP the
-    run used, for its ideal profile (default: the shipped demonstration's)."""
+    run used, for its ideal profile (default: the shipped demonstration's); ``deadline``: the deadline
+    profile ``t -> T_hat`` the run followed when it was not the experiment's (e.g. ``wbc-dmp run
+    --deadline``): ``desired_time``, ``ideal_final_time`` and ``arrival_error`` then refer to it
+    (:func:`desired_time`), and ``deadline_profile`` names it.
+
+    Columns with units in their names are in those units (``_m``, ``_deg``, ``_us``, ``_s``, ``_hz``); the
+    times ``desired_time``, ``final_time``, ``phase_end_time``, ``ideal_final_time``, ``arrival_error``
+    (final − ideal), ``earliest_feasible_time`` and ``flag_time`` are in s; the ratios are of the URDF limits.
+    ``goal_turn_deg`` is the angle from the tool's start orientation to the goal orientation (0 for a
+    position-only DMP), ``max_tool_turn_deg`` the tool's largest angle from its start orientation over the run.
+    ``max_orientation_error_deg`` is deprecated: the same value as ``max_tool_turn_deg`` under a name that
+    calls a turn an error; it is kept one release for old readers (:data:`DEPRECATED_COLUMNS`)."""
     e = experiments()[name]
+    t_end = float(log.t[-1]) if len(log.t) else e.t_end
+    if deadline is None:
+        desired = e.desired
+        profile_text = ""
+    else:
+        desired = desired_time(deadline, t_end, 1.0 / log.control_rate_hz)
+        pairs = getattr(deadline, "pairs", None)
+        profile_text = ",".join(f"{a:g}:{b:g}" for a, b in pairs) if pairs else "custom"
     hard = robot.hard_limits
     rec = log.plant_record
     viol = int(sum(rec["position_violations"]) + sum(rec["velocity_violations"]) + rec["nonfinite_commands"])
     te = log.tracking_error()
     final = log.dmp_final_time if log.dmp_final_time is not None else math.nan
-    ideal = ideal_final_time(name, log, dmp)
+    ideal = ideal_final_time(name, log, dmp, desired=desired, t_end=None if deadline is None else t_end)
     ev = log.frontend
+    tool_turn = float(np.max(log.orientation_error_deg))  # type: ignore[arg-type]
+    goal_turn = math.nan
+    if log.goal_orientation is not None and log.q0_tool is not None:
+        d = abs(float(np.dot(log.goal_orientation, log.q0_tool)))
+        goal_turn = math.degrees(2.0 * math.acos(min(d, 1.0)))
     lost = ev.tracker_lost if ev is not None else None
     unreach = ev.target_unreachable if ev is not None else None
     return dict(
         experiment=name,
         control_rate_hz=log.control_rate_hz,
-        desired_time=e.desired,
+        desired_time=desired,
         final_time=final,
         max_tracking_error_m=float(np.nanmax(te)),
         max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
@@ -331,7 +392,7 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
         phase_end_time=phase_end_time(log),
         ideal_final_time=ideal,
         arrival_error=final - ideal,
-        max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
+        max_orientation_error_deg=tool_turn,  # deprecated: max_tool_turn_deg
         tracker_lost=math.nan if lost is None else float(lost),
         target_unreachable=math.nan if unreach is None else float(unreach),
         deadline_feasible="" if log.deadline_feasible is None else bool(log.deadline_feasible),
@@ -339,7 +400,20 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
         flag_time=float(log.flag_time),
         final_orientation_error_deg=log.final_orientation_error_deg(),
         max_orientation_tracking_error_deg=float(np.max(np.asarray(log.orientation_tracking_error_deg))),
+        goal_turn_deg=goal_turn,
+        max_tool_turn_deg=tool_turn,
+        t_end_s=t_end,
+        deadline_profile=profile_text,
     )
+
+
+def _cell(v) -> str:
+    """A summary value as printed: floats to 4 significant digits (whole numbers from 1e4 on), NaN as ``nan``."""
+    if isinstance(v, bool) or not isinstance(v, float):
+        return str(v)
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else str(v)
+    return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
 
 
 def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
@@ -348,71 +422,222 @@ def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
     ``nan``, integers as they are."""
     rows = [row] if isinstance(row, dict) else list(row)
 
-    def cell(v) -> str:
-        if isinstance(v, bool) or not isinstance(v, float):
-            return str(v)
-        if not math.isfinite(v):
-            return "nan" if math.isnan(v) else str(v)
-        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
-
-    cells = [[cell(r[k]) for k in header] for r in rows]
+    cells = [[_cell(r[k]) for k in header] for r in rows]
     width = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(header)]
     lines = ["  ".join(k.rjust(w) for k, w in zip(header, width, strict=True))]
     lines += ["  ".join(v.rjust(w) for v, w in zip(c, width, strict=True)) for c in cells]
     return "\n".join(lines)
 
 
-def cli_run(args) -> int:
+def format_console_summary(row: dict, width: int = CONSOLE_WIDTH) -> str:
+    """The console summary of ``wbc-dmp run``: the row's ``name value`` pairs in as many aligned columns as
+    fit in ``width`` characters (filled down, then across), every column but the deprecated ones
+    (:data:`DEPRECATED_COLUMNS`; the full row, those included, is the CSV's). Numbers as in
+    :func:`format_summary`; an empty text as ``-``."""
+    keys = [k for k in SUMMARY_HEADER if k not in DEPRECATED_COLUMNS and k in row]
+    cells = [(k, _cell(row[k]) or "-") for k in keys]
+    sep = "   "
+    for n_cols in range(max(1, len(cells)), 0, -1):
+        n_rows = -(-len(cells) // n_cols)
+        cols = [cells[i * n_rows : (i + 1) * n_rows] for i in range(n_cols)]
+        cols = [c for c in cols if c]
+        widths = [(max(len(k) for k, _ in c), max(len(v) for _, v in c)) for c in cols]
+        if sum(a + 1 + b for a, b in widths) + len(sep) * (len(cols) - 1) <= width or n_cols == 1:
+            break
+    lines = []
+    for i in range(n_rows):
+        parts = [f"{c[i][0]:<{a}} {c[i][1]:>{b}}" for c, (a, b) in zip(cols, widths, strict=True) if i < len(c)]
+        lines.append(sep.join(parts).rstrip())
+    return "\n".join(lines)
+
+
+def profile_desired_time(name: str, deadline, rate_hz: float) -> float:
+    """The desired time (s) of ``deadline`` run as experiment ``name``: from its pairs when it has them
+    (:func:`parse_deadline_profile`), else sampled over the experiment's run (:func:`desired_time`)."""
+    pairs = getattr(deadline, "pairs", None)
+    if pairs:
+        t_last, T_last = pairs[-1]
+        return float(max(T_last, t_last))
+    return desired_time(deadline, experiments()[name].t_end, 1.0 / rate_hz)
+
+
+def run_end(name: str, deadline=None, rate_hz: float = 125.0) -> float:
+    """The run's end (s) for experiment ``name``: the experiment's, or, with a deadline profile of one's own,
+    :data:`T_END_MARGIN` after its desired time when that is later (so that the run can arrive)."""
+    e = experiments()[name]
+    if deadline is None:
+        return e.t_end
+    return max(e.t_end, profile_desired_time(name, deadline, rate_hz) + T_END_MARGIN)
+
+
+def max_run_time(rate_hz: float) -> float:
+    """The longest run (s) whose per-tick log ``wbc-dmp run`` keeps at ``rate_hz`` (:data:`MAX_LOGGED_TICKS`)."""
+    return (MAX_LOGGED_TICKS - 1) / rate_hz
+
+
+def demo_reaches_rest(t: np.ndarray, Y: np.ndarray, mu: float = 0.01) -> tuple[bool, float, float]:
+    """Whether a demonstration ``(t (n,) s, Y (n, 3) m)`` ends at rest, and when it enters its own ``mu`` ball.
+
+    Returns ``(at_rest, end_speed, fraction)``: ``end_speed`` (m/s) over its last 2 % of samples (at least
+    two), at rest when below 5 % of its mean speed; ``fraction`` of its duration at which
+    ``|Y - Y_end| < mu |Y_end - Y_0|`` first holds (the DMP reproduces the demonstration's timing, so a run
+    enters its ball at about that fraction of the deadline)."""
+    t, Y = np.asarray(t, float), np.asarray(Y, float)
+    T = float(t[-1] - t[0])
+    m = max(2, int(round(0.02 * len(t))))
+    end_speed = float(np.linalg.norm(Y[-1] - Y[-m]) / max(t[-1] - t[-m], 1e-12))
+    mean_speed = float(np.sum(np.linalg.norm(np.diff(Y, axis=0), axis=1)) / max(T, 1e-12))
+    inside = np.linalg.norm(Y - Y[-1], axis=1) < mu * np.linalg.norm(Y[-1] - Y[0])
+    k = int(np.argmax(inside))
+    return end_speed < 0.05 * mean_speed, end_speed, float((t[k] - t[0]) / max(T, 1e-12))
+
+
+def early_arrival_note(row: dict, demo_t, demo_Y, mu: float = 0.01, tolerance: float = 0.1) -> str | None:
+    """One line explaining an arrival more than ``tolerance`` s (the paper's ±0.1 s) before the desired
+    time by a demonstration that ends at rest (:func:`demo_reaches_rest`), or None."""
+    final, desired = row.get("final_time", math.nan), row.get("desired_time", math.nan)
+    if not (math.isfinite(final) and math.isfinite(desired)) or final >= desired - tolerance:
+        return None
+    at_rest, speed, frac = demo_reaches_rest(demo_t, demo_Y, mu)
+    if not at_rest:
+        return None
+    return (
+        f"note: arrived {desired - final:.1f} s before the desired time {desired:g} s: the demonstration ends at "
+        f"rest ({1000.0 * speed:.1f} mm/s) and enters its own {100 * mu:g} % ball at {100 * frac:.0f} % of its "
+        f"duration, which the DMP reproduces; its phase ends at the deadline (phase_end_time "
+        f"{row.get('phase_end_time', math.nan):.4g} s). A demonstration still moving at its end arrives then."
+    )
+
+
+@dataclass
+class RunPlan:
+    """A ``wbc-dmp run`` checked and set up before any work: the experiment, rate, seed, the deadline profile
+    (None: the experiment's), the run's end (s), the target (None: the simulated hand), the faults, the
+    demonstration file (None: the shipped one) and the loop built from them."""
+
+    experiment: str
+    rate_hz: float
+    seed: int
+    deadline: Callable[[float], float] | None
+    t_end: float
+    target: object | None
+    faults: list
+    demo: Path | None
+    loop: ClosedLoop
+    plan: object | None
+
+
+def plan_cli_run(args, robot=None) -> RunPlan:
+    """Check a ``wbc-dmp run``'s inputs against each other and build its loop (no simulation yet); a
+    ValueError names the option and the value (the CLI prints it as one line, status 2).
+
+    ``args``: ``experiment``, ``rate``, ``seed``, and optionally ``deadline`` (a profile or None), ``t_end``
+    (s or None), ``target`` (a target object or None), ``fault`` (a list of Fault), ``demo`` (a path),
+    ``deadline_policy``."""
+    name, rate = args.experiment, float(args.rate)
+    profile = getattr(args, "deadline", None)
+    if isinstance(profile, str):
+        profile = parse_deadline_profile(profile)
+    t_end = getattr(args, "t_end", None)
+    limit = max_run_time(rate)
+    if t_end is None:
+        t_end = run_end(name, profile, rate)
+        if t_end > limit:
+            raise ValueError(
+                f"--deadline: a desired time of {profile_desired_time(name, profile, rate):g} s makes a run of "
+                f"{t_end:g} s, longer than the {limit:.0f} s a run logs at {rate:g} Hz (give --t-end S <= {limit:.0f})"
+            )
+    elif t_end > limit:
+        raise ValueError(f"--t-end {t_end:g}: at most {limit:.0f} s at {rate:g} Hz (the per-tick log's size)")
+    faults = list(getattr(args, "fault", None) or [])
+    plan = None
+    if faults:
+        from .faults import FaultPlan
+
+        first = (profile or experiments()[name].deadline)(0.0)
+        plan = FaultPlan(faults).resolve(first)
+        try:
+            plan.check_start_times(t_end)
+        except ValueError as exc:
+            raise ValueError(f"--fault: {exc}") from None
+    demo = getattr(args, "demo", None)
+    robot = robot or load_ur5()
+    try:
+        loop = make_loop(
+            rate,
+            args.seed,
+            getattr(args, "target", None),
+            robot=robot,
+            demo=demo,
+            deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
+            faults=plan,
+        )
+    except ValueError as exc:
+        raise ValueError(f"--demo {demo}: {exc}" if demo is not None else str(exc)) from None
+    return RunPlan(
+        name, rate, args.seed, profile, float(t_end), getattr(args, "target", None), faults, demo, loop, plan
+    )
+
+
+def cli_run(args, run_plan: RunPlan | None = None) -> int:
     """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE] [--deadline PAIRS]
-    [--deadline-policy P] [--csv FILE]``."""
-    robot = load_ur5()
+    [--deadline-policy P] [--target X,Y,Z | --target-file FILE] [--t-end S] [--fault F] [--csv FILE]
+    [--log FILE] [--plot FILE]``: ``run_plan`` from :func:`plan_cli_run` (made here when not given)."""
+    rp = run_plan or plan_cli_run(args)
+    loop = rp.loop
+    robot = loop.robot
     on_tick, view = None, None
     if args.view:
         from ..viz import live_run_callback
 
-        view, on_tick = live_run_callback(robot, t_end=experiments()[args.experiment].t_end)
+        view, on_tick = live_run_callback(robot, t_end=rp.t_end)
         print(f"viewer: {view.url}", flush=True)
     try:
-        profile = getattr(args, "deadline", None)
-        if isinstance(profile, str):
-            profile = parse_deadline_profile(profile)
-        faults = getattr(args, "fault", None) or []
         checker = None
-        if faults:
+        if rp.faults:
             from .checker import StepChecker
 
             checker = StepChecker(robot.model)
-        log = run_experiment(
-            args.experiment,
-            args.rate,
-            args.seed,
-            on_tick=on_tick,
-            demo=args.demo,
-            deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
-            deadline=profile,
-            faults=faults,
-            checker=checker,
-        )
+        profile = rp.deadline or experiments()[rp.experiment].deadline
+        log = loop.run(profile, rp.t_end, on_tick=on_tick, faults=rp.plan, checker=checker)
     finally:
         if view is not None:
             view.close()
-    dmp = experiment_dmp(str(args.demo)) if getattr(args, "demo", None) is not None else None
-    row = summary_row(args.experiment, log, robot, args.seed, dmp)
-    print(format_summary(row))
+    dmp = experiment_dmp(str(rp.demo)) if rp.demo is not None else None
+    row = summary_row(rp.experiment, log, robot, rp.seed, dmp, deadline=rp.deadline)
+    print(format_console_summary(row))
+    t_d, Y_d = load_demo(Path(rp.demo) if rp.demo is not None else REACH_CSV)
+    note = early_arrival_note(row, t_d, Y_d)
+    if note:
+        print(note)
     if checker is not None:
         c = checker.summary()
         print(
-            f"faults: {'; '.join(str(f) for f in faults)} | independent check: {c['limit_violations']} limit "
+            f"faults: {'; '.join(str(f) for f in rp.faults)} | independent check: {c['limit_violations']} limit "
             f"violations, {c['nonfinite']} non-finite over {c['steps']} physics steps; reference faults held: "
             f"{log.reference_faults}; QP ticks braked: {int(np.count_nonzero(log.status >= 3))}"
         )
     if getattr(args, "csv", None) is not None:
         print(f"summary: {write_summary_csv(args.csv, row)}")
+    if getattr(args, "log", None) is not None:
+        from .logfile import write_run_log
+
+        print(f"log: {write_run_log(args.log, log)}")
+    if getattr(args, "plot", None) is not None:
+        from ..viz.runlog import plot_run
+
+        print(f"plot: {plot_run(args.plot, log, title=_plot_title(rp, row))}")
     if args.html:
         from ..viz import replay_from_log
 
         print(f"replay: {replay_from_log(args.html, robot, log)}")
     return 0
+
+
+def _plot_title(rp: RunPlan, row: dict) -> str:
+    prof = row.get("deadline_profile") or "the experiment's deadline profile"
+    tgt = "simulated hand" if rp.target is None else type(rp.target).__name__
+    return f"{rp.experiment} at {rp.rate_hz:g} Hz, seed {rp.seed}: deadline {prof}, target: {tgt}"
 
 
 # ---------------------------------------------------------------- metrics of the goal front-end

@@ -215,7 +215,10 @@ class ClosedLoop:
         then tracks its orientation reference (q, ω, ω̇) with the orientation PID.
         The loop uses the demonstration's own coordinates in one place only: its end point is the
         goal handed to the DMP until the tracker's first valid sample (the DMP itself is invariant
-        to the demonstration's scale and position, by (8)).
+        to the demonstration's scale and position, by (8); :func:`~wbc_dmp.sim.experiments.make_loop`'s
+        simulated hand moves about that end point too). A demonstration whose start or end lies farther
+        than :data:`PLAUSIBLE_REACH` times the arm's reach from its shoulder is refused (a ValueError:
+        likely millimetres).
     controller : TsidController
         Its ``dt`` is the control period.
     sensor : TrackerSensor
@@ -280,6 +283,8 @@ class ClosedLoop:
         self.feedforward = feedforward
         from ..robot.workspace import reach_shell
 
+        shell = reach_shell(robot)
+        _check_demo_placement(dmp, shell)
         self.robot = robot
         if dmp.config.goal_estimate != "external":
             dmp = dmp.with_config(goal_estimate="external")
@@ -306,7 +311,7 @@ class ClosedLoop:
                 )
             if not use_goal_velocity:
                 cfg = replace(cfg, feedback="none")
-            frontend = TrackerFrontEnd(3, cfg, dmp.config.K, dmp.config.damping, reach_shell(robot))
+            frontend = TrackerFrontEnd(3, cfg, dmp.config.K, dmp.config.damping, shell)
         self.frontend = frontend
         self.use_goal_velocity = bool(use_goal_velocity)
         self.supervisor = supervisor
@@ -667,6 +672,24 @@ class _RunStart:
     q0_tool: np.ndarray  # (4,)
     full_pose: bool
     T0: float  # the deadline asked for at t = 0 (s)
+
+
+#: how many times the arm's reach a demonstration's start or end may lie from the shoulder (ClosedLoop)
+PLAUSIBLE_REACH = 2.0
+
+
+def _check_demo_placement(dmp: Dmp, shell) -> None:
+    """A ValueError when the demonstration's start or end (its raw coordinates, m) lies farther than
+    :data:`PLAUSIBLE_REACH` times the arm's reach from its shoulder: implausible in metres."""
+    centre, radius = np.asarray(shell.centre, float), float(shell.radius)
+    for what, x in (("start", dmp.x0_demo), ("end", dmp.goal_demo)):
+        d = float(np.linalg.norm(np.asarray(x, float) - centre))
+        if not d <= PLAUSIBLE_REACH * radius:
+            raise ValueError(
+                f"dmp: its demonstration's {what} ({', '.join(f'{v:.4g}' for v in x)}) is {d:.4g} m from the arm's "
+                f"shoulder, more than {PLAUSIBLE_REACH:g} x its reach ({radius:.3g} m): implausible in metres (a "
+                "demonstration in millimetres? positions must be in metres, robot base frame)"
+            )
 
 
 def _check_type(name: str, value, cls, what: str) -> None:

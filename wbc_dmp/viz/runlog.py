@@ -83,3 +83,93 @@ def live_run_callback(
             report(t, 1.0 / log.control_rate_hz)
 
     return view, on_tick
+
+
+def plot_run(path, log, title: str | None = None, delta: float = 0.01) -> Path:
+    """Draw a logged run (:func:`run_figure`) to a figure file at ``path`` (any matplotlib format, e.g.
+    ``.png``). Returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig = run_figure(log, title, delta)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_figure(log, title: str | None = None, delta: float = 0.01):
+    """The figure of a logged run (a matplotlib Figure, 2 x 3 panels): the paths from above and from the side
+    (target, the DMP's goal, its reference and the tool, m), the deadline the DMP was handed (and the one
+    asked for, when a supervisor changed it) with the final time, the phase ``s`` with its end ``delta``, the
+    tracking error ``|reference − tool|`` and the tool's distance to the target with the 1 % ball (mm), each
+    against time (s). Every axis is named with its unit."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = log.t
+    fig, axs = plt.subplots(2, 3, figsize=(14, 7.5))
+    paths = (
+        ("target", log.target, "tab:red", "-", "true target (wide line)"),
+        ("goal", log.goal_used, "tab:orange", "--", "goal used by the DMP (estimated, (22), projected)"),
+        ("reference", log.ref_x, "tab:blue", "-", "DMP reference"),
+        ("tool", log.tool, "k", ":", "tool0 (executed)"),
+    )
+    for ax, (i, j, view) in zip(axs[0, :2], ((0, 1, "from above"), (0, 2, "from the side")), strict=True):
+        for name, xyz, c, ls, lab in paths:
+            wide = name == "target"  # under the others, which follow it once arrived
+            ax.plot(
+                xyz[:, i], xyz[:, j], color=c, ls=ls, lw=4.0 if wide else 1.4, alpha=0.45 if wide else 1.0, label=lab
+            )
+        ax.plot(*log.tool[0, [i, j]], "o", color="k", ms=6, label="tool at t = 0")
+        ax.plot(*log.tool[-1, [i, j]], "s", color="k", ms=6, label=f"tool at t = {t[-1]:.4g} s (end)")
+        ax.set_xlabel(f"{'xyz'[i]} [m] (robot base frame)")
+        ax.set_ylabel(f"{'xyz'[j]} [m]")
+        ax.set_title(f"paths, {view}")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axs[0, 0].legend(fontsize=7, loc="best")
+    final = log.dmp_final_time
+    ax = axs[0, 2]
+    req = getattr(log, "deadline_requested", None)
+    if req is not None and np.any(np.abs(req - log.deadline) > 1e-9):
+        ax.plot(t, req, color="0.6", lw=1.2, label="deadline asked for")
+    ax.plot(t, log.deadline, color="tab:blue", lw=1.4, label="deadline handed to the DMP")
+    ax.plot(t, t, color="0.7", ls=":", lw=1, label="T = t (a deadline below is past)")
+    if final is not None:
+        ax.axvline(final, color="tab:green", ls="--", lw=1.2, label=f"final time {final:.4g} s (in the 1 % ball)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("deadline T̂ [s]")
+    ax.set_title("deadline")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+    ax = axs[1, 0]
+    ax.plot(t, log.s, color="tab:purple", lw=1.4, label="phase s")
+    ax.axhline(delta, color="0.5", ls="--", lw=1, label=f"δ = {delta:g} (phase end)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("phase s [1]")
+    ax.set_title("phase")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+    ax = axs[1, 1]
+    ax.plot(t, 1000.0 * log.tracking_error(), color="tab:blue", lw=1.2, label="|reference − tool|")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tracking error [mm]")
+    ax.set_title("tracking error")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+    ax = axs[1, 2]
+    dist = 1000.0 * np.linalg.norm(log.target - log.tool, axis=1)
+    ax.semilogy(t, np.maximum(dist, 1e-3), color="tab:red", lw=1.2, label="|target − tool|")
+    ball = 1000.0 * 0.01 * np.linalg.norm(log.target - log.tool[0], axis=1)
+    ax.semilogy(t, ball, color="0.5", ls="--", lw=1, label="1 % ball (μ |target − tool(0)|)")
+    if final is not None:
+        ax.axvline(final, color="tab:green", ls="--", lw=1.2, label="final time")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance to the target [mm]")
+    ax.set_title("arrival")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return fig
