@@ -42,6 +42,12 @@ def files(tmp_path_factory):
     (d / "a_file").write_text("not a folder\n")
     (d / "a_dir").mkdir()
     (d / "two_cols.csv").write_text("t,x,y\n0,1,2\n1,2,3\n")
+    from wbc_dmp.dmp.demo_file import write_demo
+    from wbc_dmp.sim.demos import REACH_CSV, load_demo
+
+    t, Y = load_demo(REACH_CSV)
+    write_demo(d / "mm.csv", t, 1000.0 * Y)  # the shipped demonstration in millimetres
+    (d / "target_back.csv").write_text("t,x,y,z\n0,0.3,0,0.2\n1,0.3,0,0.2\n0.5,0.3,0,0.2\n2,0.3,0,0.2\n3,0.3,0,0.2\n")
     return d
 
 
@@ -61,6 +67,21 @@ BAD = [
     (["run", "E-3", "--html", "{d}/a_dir"], "run", ["--html", "a_dir", "is a folder"]),
     (["run", "E-3", "--demo", "{d}/missing.csv"], "run", ["--demo", "missing.csv", "no demonstration file"]),
     (["run", "E-3", "--demo", "{d}/two_cols.csv"], "run", ["--demo", "two_cols.csv", "missing column", "t,x,y,z"]),
+    (["run", "E-3", "--fault", "dropout:2@1e9"], "run", ["--fault", "dropout:2@1e+09", "after the run's end at 43 s"]),
+    (["run", "E-3", "--demo", "{d}/mm.csv"], "run", ["--demo", "mm.csv", "millimetres"]),
+    (["run", "E-3", "--target", "1,2"], "run", ["--target 1,2", "X,Y,Z", "metres"]),
+    (["run", "E-3", "--target", "0.3,nan,0.2"], "run", ["--target 0.3,nan,0.2", "finite"]),
+    (["run", "E-3", "--target", "300,100,150"], "run", ["--target 300,100,150", "millimetres"]),
+    (["run", "E-3", "--target-file", "{d}/missing.csv"], "run", ["--target-file", "missing.csv", "no target file"]),
+    (["run", "E-3", "--target-file", "{d}/target_back.csv"], "run", ["--target-file", "times must increase"]),
+    (["run", "E-3", "--target-file", "{d}/mm.csv"], "run", ["--target-file", "mm.csv", "millimetres"]),
+    (["run", "E-3", "--target", "0.3,0,0.2", "--target-file", "{d}/mm.csv"], "run", ["--target", "not allowed"]),
+    (["run", "E-3", "--log", "{d}/log.txt"], "run", ["--log", "log.txt", "'.txt'", ".csv, .npz"]),
+    (["run", "E-3", "--log", "{d}/a_dir"], "run", ["--log", "a_dir", "is a folder"]),
+    (["run", "E-3", "--plot", "{d}/run.xyz"], "run", ["--plot", "run.xyz", "'.xyz'", ".png"]),
+    (["run", "E-3", "--deadline", "0:1e9"], "run", ["--deadline", "1e+09 s", "--t-end"]),
+    (["run", "E-3", "--t-end", "-1"], "run", ["argument --t-end", "'-1'", "a number > 0"]),
+    (["run", "E-3", "--t-end", "1e9"], "run", ["--t-end 1e+09", "at most"]),
     (["bench", "--reps", "-5"], "bench", ["argument --reps", "'-5'", "an integer >= 1"]),
     (["bench", "--reps", "0"], "bench", ["argument --reps", "'0'", "an integer >= 1"]),
     (["bench", "nope"], "bench", ["argument WHAT", "'nope'", "'dmp'", "'tick'"]),

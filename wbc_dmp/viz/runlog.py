@@ -127,7 +127,8 @@ def run_figure(log, title: str | None = None, delta: float = 0.01):
         ax.set_title(f"paths, {view}")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-    axs[0, 0].legend(fontsize=7, loc="best")
+    for ax in axs[0, :2]:
+        ax.legend(fontsize=6.5, loc="best")
     final = log.dmp_final_time
     ax = axs[0, 2]
     req = getattr(log, "deadline_requested", None)
