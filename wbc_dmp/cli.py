@@ -341,7 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
         usage="%(prog)s EXPERIMENT [--rate HZ] [options]",
         help="one closed-loop UR5 experiment; prints its summary row",
         description="Run one closed-loop experiment on the simulated UR5 and print its summary row (the columns "
-        "of experiments/summary.csv).",
+        "of experiments/summary.csv, as name-value pairs within 100 columns; --csv writes the full row). "
+        "Your own deadline profile, demonstration and target replace the experiment's; docs/cli.md has an "
+        "example of each option.",
         epilog="experiments:\n  E-1  T_hat 35 -> 50 s over [5, 20] s      E-2  T_hat 50 -> 35 s over [5, 20] s\n"
         "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
         "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)\n\n"
@@ -383,7 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="FILE",
         help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
-        "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose "
+        "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose; positions in "
+        "metres, robot base frame (one spanning more than 2 m or starting 3 m away is refused: millimetres?) "
         "(default: models/demo_reach_10s.csv)",
     )
     pr.add_argument(
@@ -391,7 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="T:D,...",
         help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
-        "e.g. 0:40,12:13; overrides the experiment's (default: the experiment's profile)",
+        "e.g. 0:40,12:13; overrides the experiment's, and the summary's desired_time, ideal_final_time and "
+        "arrival_error refer to it (default: the experiment's profile)",
     )
     pr.add_argument(
         "--deadline-policy",

@@ -145,6 +145,12 @@ def make_loop(
 ) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
+    ``target``: the target (e.g. a :class:`~wbc_dmp.sim.target.StaticTarget` or
+    :class:`~wbc_dmp.sim.target.RecordedTarget`); default: the simulated hand, moving about the
+    demonstration's end point in the robot base frame (a demonstration is taken as recorded where the
+    object was: this, and the goal before the tracker's first sample, are the only places the loop uses
+    the demonstration's raw coordinates; the DMP is invariant to its scale and position by (8)).
+
     ``deadline_policy``: ``"feasible"`` or ``"strict"`` (:mod:`wbc_dmp.sim.feasibility`; both check each
     deadline change and record it), or None: no check at all (the loop as it was before the check);
     ``supervisor_config`` (a :class:`~wbc_dmp.sim.feasibility.SupervisorConfig`) overrides the check's settings
@@ -480,8 +486,8 @@ def demo_reaches_rest(t: np.ndarray, Y: np.ndarray, mu: float = 0.01) -> tuple[b
 
     Returns ``(at_rest, end_speed, fraction)``: ``end_speed`` (m/s) over its last 2 % of samples (at least
     two), at rest when below 5 % of its mean speed; ``fraction`` of its duration at which
-    ``|Y - Y_end| < mu |Y_end - Y_0|`` first holds (the DMP reproduces the demonstration's timing, so a run
-    enters its ball at about that fraction of the deadline)."""
+    ``|Y - Y_end| < mu |Y_end - Y_0|`` first holds (the DMP follows the demonstration's timing, so a run
+    enters its ball before the deadline too: E-3 with :func:`rest_demo`, 91 % here, arrives at 34.4 s of 40)."""
     t, Y = np.asarray(t, float), np.asarray(Y, float)
     T = float(t[-1] - t[0])
     m = max(2, int(round(0.02 * len(t))))
@@ -504,8 +510,8 @@ def early_arrival_note(row: dict, demo_t, demo_Y, mu: float = 0.01, tolerance: f
     return (
         f"note: arrived {desired - final:.1f} s before the desired time {desired:g} s: the demonstration ends at "
         f"rest ({1000.0 * speed:.1f} mm/s) and enters its own {100 * mu:g} % ball at {100 * frac:.0f} % of its "
-        f"duration, which the DMP reproduces; its phase ends at the deadline (phase_end_time "
-        f"{row.get('phase_end_time', math.nan):.4g} s). A demonstration still moving at its end arrives then."
+        f"duration: the DMP, following it, enters its ball before its phase ends at the deadline (phase_end_time "
+        f"{row.get('phase_end_time', math.nan):.4g} s); a demonstration still moving at its end arrives then"
     )
 
 
