@@ -564,7 +564,8 @@ def parse_point(text: str):
 
     bad = metre_problems([xyz])
     if bad:
-        raise UsageError(f"--target {text}: {bad[0].replace('the file', 'the point')}")
+        msg = bad[0].replace("the file", "the point").replace("its start", "the point")
+        raise UsageError(f"--target {text}: {msg}")
     from .sim.target import StaticTarget
 
     return StaticTarget(xyz)

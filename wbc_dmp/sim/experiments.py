@@ -76,7 +76,7 @@ CONSOLE_WIDTH = 100
 #: time the run goes on after the desired time of a user's deadline profile (s), as E-1..E-4 do
 T_END_MARGIN = 3.0
 
-#: the deadline policy of :func:`make_loop` / :func:`run_experiment` (README: "Deadline feasibility")
+#: the deadline policy of :func:`make_loop` / :func:`run_experiment` (:mod:`wbc_dmp.sim.feasibility`)
 DEFAULT_DEADLINE_POLICY = "feasible"
 
 

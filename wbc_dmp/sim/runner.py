@@ -2,8 +2,8 @@
 
 Three clocks: the plant integrates at its own rate (default 1 kHz), the controller ticks at the
 control rate (60 Hz as in the paper, 125 / 500 Hz as UR's CB3 / e-Series), and the target sensor
-samples at 60 Hz. Only this module composes the boxes of DESIGN.md; each knows nothing of the
-others.
+samples at 60 Hz. Only this module composes the boxes of the tick (sensor, front-end, DMP,
+controller, plant); each knows nothing of the others. :meth:`ClosedLoop.run` lists its stages.
 
 The feedforward the controller is handed (:data:`FEEDFORWARDS`)
 ---------------------------------------------------------------
