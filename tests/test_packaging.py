@@ -92,8 +92,8 @@ def test_run_with_own_demo(tmp_path, capsys):
     np.testing.assert_allclose(loop.dmp.goal_demo, Y[-1] + [0.0, 0.05, -0.02])
     assert experiment_dmp(str(own)).forcing is loop.dmp.forcing  # the same learned DMP (run-time options aside)
     assert main(["run", "E-3", "--rate", "60", "--demo", str(own)]) == 0
-    head, values = capsys.readouterr().out.splitlines()[-2:]  # the rounded one-row summary table
-    assert dict(zip(head.split(), values.split(), strict=True))["limit_violations"] == "0"
+    words = capsys.readouterr().out.split()  # the rounded summary: name value pairs in columns
+    assert dict(zip(words[::2], words[1::2], strict=True))["limit_violations"] == "0"
 
 
 @pytest.mark.parametrize(

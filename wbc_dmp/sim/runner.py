@@ -364,8 +364,10 @@ class ClosedLoop:
         plant     the plant integrated over the control period under the held torque
         ========  =====================================================================================
 
-        The stages are delimited blocks of one loop rather than methods: the tick's whole budget is a
-        few tens of µs, and a call per stage would add measurably to it (``wbc-dmp bench tick``).
+        The stages are delimited blocks of one loop rather than methods: the timed tick is a few tens of µs
+        (``wbc-dmp bench tick``: at most 1.4x its library floors, Pinocchio's kinematics and ProxQP's solve),
+        and a Python call per timed stage, with its arguments and results, costs about 0.2 µs each, a few per
+        cent of it. The set-up and the wrap-up of a run are :meth:`_begin` and :meth:`_finish`.
         """
         profile_fn = _deadline_profile(deadline)
         ctrl, plant, fe, sensor = self.ctrl, self.plant, self.frontend, self.sensor
