@@ -11,15 +11,8 @@ import numpy as np
 import pytest
 
 from wbc_dmp import cli
-from wbc_dmp.sim.experiments import (
-    CONSOLE_WIDTH,
-    DEPRECATED_COLUMNS,
-    SUMMARY_HEADER,
-    early_arrival_note,
-    experiments,
-    format_console_summary,
-    rest_demo,
-)
+from wbc_dmp.sim.cli_run import CONSOLE_WIDTH, early_arrival_note, format_console_summary
+from wbc_dmp.sim.experiments import DEPRECATED_COLUMNS, SUMMARY_HEADER, experiments, rest_demo
 
 RATE = 125.0
 
@@ -39,14 +32,16 @@ def _main(args, capsys) -> list[str]:
 def test_desired_time_of_each_experiment_is_its_profile_s():
     """The desired time read off a profile (:func:`desired_time`) is each experiment's stated one, so a user
     profile is measured the same way the built-in ones are."""
-    from wbc_dmp.sim.experiments import desired_time, profile_desired_time
+    from wbc_dmp.sim.cli_run import profile_desired_time
+    from wbc_dmp.sim.experiments import desired_time
 
     for name, e in experiments().items():
         assert desired_time(e.deadline, e.t_end, 1.0 / RATE) == pytest.approx(e.desired, abs=1e-9), name
         assert profile_desired_time(name, e.deadline, RATE) == pytest.approx(e.desired, abs=1e-9), name
     prof = cli.build_parser()  # the parser's profile is experiments.parse_deadline_profile
     assert prof is not None
-    from wbc_dmp.sim.experiments import parse_deadline_profile, run_end
+    from wbc_dmp.sim.cli_run import run_end
+    from wbc_dmp.sim.experiments import parse_deadline_profile
 
     p = parse_deadline_profile("0:40,12:13")
     assert profile_desired_time("E-3", p, RATE) == 13.0 and run_end("E-3", p, RATE) == 43.0

@@ -611,11 +611,13 @@ def _run(a) -> int:
             a.target = RecordedTarget(*read_target(a.target_file))
         except (ValueError, OSError) as exc:
             raise UsageError(f"--target-file: {str(exc).replace('no demonstration file', 'no target file')}") from exc
+    from .sim import cli_run
+
     try:
-        plan = experiments.plan_cli_run(a)
+        plan = cli_run.plan_cli_run(a)
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    return experiments.cli_run(a, plan)
+    return cli_run.cli_run(a, plan)
 
 
 def _debug(a) -> bool:
