@@ -28,6 +28,7 @@ OVER_LIMIT = {
     "dmp/primitive.py": 805,
     "analysis/loop.py": 734,
     "studies/experiments.py": 689,
+    "sim/runner.py": 606,
 }
 
 

@@ -28,7 +28,7 @@ from ..dmp import Dmp, DmpConfig
 from ..dmp.frontend import FrontEndConfig
 from ..robot import Plant, load_ur5
 from .demos import REACH_CSV, load_demo, load_pose_demo
-from .runner import ClosedLoop, RunLog, physics_step, qp_failures
+from .runner import ClosedLoop, RunLog, _deadline_profile, physics_step, qp_failures
 from .scenarios import ramp, step
 from .target import HandTarget, StaticTarget, TrackerSensor
 
@@ -61,9 +61,18 @@ SUMMARY_HEADER = [
     # tool vs the orientation reference over the run (the start orientation without one)
     "final_orientation_error_deg",
     "max_orientation_tracking_error_deg",
+    # added with the user's own data: the turn the goal orientation asks for and the tool's largest turn from its
+    # start (max_orientation_error_deg is the latter under a misleading name: kept one release, then dropped),
+    # the run's end and the deadline profile the row refers to ("" for the experiment's own)
+    "goal_turn_deg",
+    "max_tool_turn_deg",
+    "t_end_s",
+    "deadline_profile",
 ]
+#: columns that are kept one release for old readers, each with the column that replaces it
+DEPRECATED_COLUMNS = {"max_orientation_error_deg": "max_tool_turn_deg"}
 
-#: the deadline policy of :func:`make_loop` / :func:`run_experiment` (README: "Deadline feasibility")
+#: the deadline policy of :func:`make_loop` / :func:`run_experiment` (:mod:`wbc_dmp.sim.feasibility`)
 DEFAULT_DEADLINE_POLICY = "feasible"
 
 
@@ -132,6 +141,12 @@ def make_loop(
 ) -> ClosedLoop:
     """A closed loop with the experiments' DMP, a hand-moved target and the controller for the rate.
 
+    ``target``: the target (e.g. a :class:`~wbc_dmp.sim.target.StaticTarget` or
+    :class:`~wbc_dmp.sim.target.RecordedTarget`); default: the simulated hand, moving about the
+    demonstration's end point in the robot base frame (a demonstration is taken as recorded where the
+    object was: this, and the goal before the tracker's first sample, are the only places the loop uses
+    the demonstration's raw coordinates; the DMP is invariant to its scale and position by (8)).
+
     ``deadline_policy``: ``"feasible"`` or ``"strict"`` (:mod:`wbc_dmp.sim.feasibility`; both check each
     deadline change and record it), or None: no check at all (the loop as it was before the check);
     ``supervisor_config`` (a :class:`~wbc_dmp.sim.feasibility.SupervisorConfig`) overrides the check's settings
@@ -188,22 +203,26 @@ def run_experiment(
     faults=None,
     checker=None,
     feedforward: str = "tick",
+    t_end: float | None = None,
 ) -> RunLog:
     """Run one experiment; ``name`` in :func:`experiments`; ``demo``, ``frontend``, ``deadline_policy``,
     ``supervisor_config`` and ``feedforward`` as in :func:`make_loop`; ``deadline``: a profile ``t -> T_hat`` (s)
     overriding the experiment's (e.g. :func:`parse_deadline_profile`); ``faults``: :class:`~wbc_dmp.sim.faults.Fault` s
     or ``"KIND[:ARG][@T]"`` strings (injected, start times defaulting to half the first deadline);
-    ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step."""
+    ``checker``: a :class:`~wbc_dmp.sim.checker.StepChecker` fed every physics step; ``t_end``: the run's end (s;
+    default: the experiment's). ``deadline`` may also be a number (a constant deadline, s)."""
     exps = experiments()
     if name not in exps:
         raise ValueError(f"experiment must be one of {sorted(exps)}, got {name!r}")
     e = exps[name]
-    profile = e.deadline if deadline is None else deadline
+    profile = e.deadline if deadline is None else _deadline_profile(deadline)
+    t_end = e.t_end if t_end is None else float(t_end)
     plan = None
     if faults:
         from .faults import FaultPlan
 
         plan = FaultPlan(faults).resolve(profile(0.0))
+        plan.check_start_times(t_end)
     loop = make_loop(
         rate_hz,
         seed,
@@ -215,7 +234,7 @@ def run_experiment(
         faults=plan,
         feedforward=feedforward,
     )
-    return loop.run(profile, e.t_end, on_tick=on_tick, faults=plan, checker=checker)
+    return loop.run(profile, t_end, on_tick=on_tick, faults=plan, checker=checker)
 
 
 def parse_deadline_profile(text: str):
@@ -284,41 +303,85 @@ def phase_end_time(log: RunLog, delta: float = 0.01) -> float:
     return float(log.t[k[0]]) if k.size else math.nan
 
 
-def ideal_final_time(name: str, log: RunLog, dmp: Dmp | None = None) -> float:
+def desired_time(deadline, t_end: float, dt: float) -> float:
+    """The desired time of a deadline profile ``t -> T_hat`` over a run of ``t_end`` s sampled every ``dt`` s:
+    the deadline the profile ends on, or, when that deadline was already past when it was asked for (the
+    stress run: 3 s asked at t = 15 s), the time it was asked for (s). For E-1..E-4 and the stress run it is
+    their :attr:`Experiment.desired` (a test keeps them equal)."""
+    t = np.arange(int(math.floor(t_end / dt + 1e-9)) + 1) * dt
+    T = np.array([float(deadline(float(tk))) for tk in t])
+    final = T[-1]
+    changed = np.nonzero(np.abs(T - final) > 1e-9 * max(1.0, abs(final)))[0]
+    t_asked = float(t[changed[-1] + 1]) if changed.size else 0.0
+    return float(max(final, t_asked))
+
+
+def ideal_final_time(
+    name: str, log: RunLog, dmp: Dmp | None = None, desired: float | None = None, t_end: float | None = None
+) -> float:
     """When the *ideal DMP profile* enters the mu ball (s): the paper's dashed lines of Figs. 3-4,
     the same DMP run from the same start with the final deadline and the target's true position
-    at that deadline known at t = 0, no velocity feedback, at the run's control period."""
+    at that deadline known at t = 0, no velocity feedback, at the run's control period.
+
+    ``desired``, ``t_end`` (s): the desired time and the run's end when the run followed a deadline profile
+    other than the experiment's (:func:`desired_time`); default: the experiment's."""
     e = experiments()[name]
     dmp = dmp or experiment_dmp()
+    desired = e.desired if desired is None else float(desired)
+    t_end = e.t_end if t_end is None else float(t_end)
     dt = 1.0 / log.control_rate_hz
-    k = min(int(round(e.desired / dt)), len(log.t) - 1)
+    k = min(int(round(desired / dt)), len(log.t) - 1)
     goal = log.target[k]
     # the desired time is the final deadline of E-1..E-4; for the stress run (a deadline already
     # past) it is when the DMP is asked to be done
     kw = dict(q0=log.q0_tool, goal_orientation=log.goal_orientation) if dmp.has_orientation else {}
     run = dmp.rollout(
-        dt, deadline=float(e.desired), goal=goal, x0=log.x0, t_end=e.t_end, stop_on_convergence=True, **kw
+        dt, deadline=float(desired), goal=goal, x0=log.x0, t_end=max(t_end, dt), stop_on_convergence=True, **kw
     )
     return math.nan if run.final_time is None else float(run.final_time)
 
 
-def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp | None = None) -> dict:
+def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp | None = None, deadline=None) -> dict:
     """One row of experiments/summary.csv (columns :data:`SUMMARY_HEADER`); ``dmp``: the DMP the
-    run used, for its ideal profile (default: the shipped demonstration's)."""
+    run used, for its ideal profile (default: the shipped demonstration's); ``deadline``: the deadline
+    profile ``t -> T_hat`` the run followed when it was not the experiment's (e.g. ``wbc-dmp run
+    --deadline``): ``desired_time``, ``ideal_final_time`` and ``arrival_error`` then refer to it
+    (:func:`desired_time`), and ``deadline_profile`` names it.
+
+    Columns with units in their names are in those units (``_m``, ``_deg``, ``_us``, ``_s``, ``_hz``); the
+    times ``desired_time``, ``final_time``, ``phase_end_time``, ``ideal_final_time``, ``arrival_error``
+    (final − ideal), ``earliest_feasible_time`` and ``flag_time`` are in s; the ratios are of the URDF limits.
+    ``goal_turn_deg`` is the angle from the tool's start orientation to the goal orientation (0 for a
+    position-only DMP), ``max_tool_turn_deg`` the tool's largest angle from its start orientation over the run.
+    ``max_orientation_error_deg`` is deprecated: the same value as ``max_tool_turn_deg`` under a name that
+    calls a turn an error; it is kept one release for old readers (:data:`DEPRECATED_COLUMNS`)."""
     e = experiments()[name]
+    t_end = float(log.t[-1]) if len(log.t) else e.t_end
+    if deadline is None:
+        desired = e.desired
+        profile_text = ""
+    else:
+        desired = desired_time(deadline, t_end, 1.0 / log.control_rate_hz)
+        pairs = getattr(deadline, "pairs", None)
+        profile_text = ",".join(f"{a:g}:{b:g}" for a, b in pairs) if pairs else "custom"
     hard = robot.hard_limits
     rec = log.plant_record
     viol = int(sum(rec["position_violations"]) + sum(rec["velocity_violations"]) + rec["nonfinite_commands"])
     te = log.tracking_error()
     final = log.dmp_final_time if log.dmp_final_time is not None else math.nan
-    ideal = ideal_final_time(name, log, dmp)
+    ideal = ideal_final_time(name, log, dmp, desired=desired, t_end=None if deadline is None else t_end)
     ev = log.frontend
+    tool_turn = float(np.max(log.orientation_error_deg))  # type: ignore[arg-type]
+    goal_turn = math.nan
+    if log.goal_orientation is not None and log.q0_tool is not None:
+        d = abs(float(np.dot(log.goal_orientation, log.q0_tool)))
+        goal_turn = math.degrees(2.0 * math.acos(min(d, 1.0)))
     lost = ev.tracker_lost if ev is not None else None
     unreach = ev.target_unreachable if ev is not None else None
     return dict(
         experiment=name,
         control_rate_hz=log.control_rate_hz,
-        desired_time=e.desired,
+        desired_time=desired,
         final_time=final,
         max_tracking_error_m=float(np.nanmax(te)),
         max_torque_ratio=float(np.max(np.abs(log.tau) / np.asarray(hard.tau_max))),
@@ -331,7 +394,7 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
         phase_end_time=phase_end_time(log),
         ideal_final_time=ideal,
         arrival_error=final - ideal,
-        max_orientation_error_deg=float(np.max(log.orientation_error_deg)),  # type: ignore[arg-type]
+        max_orientation_error_deg=tool_turn,  # deprecated: max_tool_turn_deg
         tracker_lost=math.nan if lost is None else float(lost),
         target_unreachable=math.nan if unreach is None else float(unreach),
         deadline_feasible="" if log.deadline_feasible is None else bool(log.deadline_feasible),
@@ -339,7 +402,20 @@ def summary_row(name: str, log: RunLog, robot, seed: int | None = None, dmp: Dmp
         flag_time=float(log.flag_time),
         final_orientation_error_deg=log.final_orientation_error_deg(),
         max_orientation_tracking_error_deg=float(np.max(np.asarray(log.orientation_tracking_error_deg))),
+        goal_turn_deg=goal_turn,
+        max_tool_turn_deg=tool_turn,
+        t_end_s=t_end,
+        deadline_profile=profile_text,
     )
+
+
+def _cell(v) -> str:
+    """A summary value as printed: floats to 4 significant digits (whole numbers from 1e4 on), NaN as ``nan``."""
+    if isinstance(v, bool) or not isinstance(v, float):
+        return str(v)
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else str(v)
+    return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
 
 
 def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
@@ -348,71 +424,11 @@ def format_summary(row: dict, header=SUMMARY_HEADER) -> str:
     ``nan``, integers as they are."""
     rows = [row] if isinstance(row, dict) else list(row)
 
-    def cell(v) -> str:
-        if isinstance(v, bool) or not isinstance(v, float):
-            return str(v)
-        if not math.isfinite(v):
-            return "nan" if math.isnan(v) else str(v)
-        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
-
-    cells = [[cell(r[k]) for k in header] for r in rows]
+    cells = [[_cell(r[k]) for k in header] for r in rows]
     width = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(header)]
     lines = ["  ".join(k.rjust(w) for k, w in zip(header, width, strict=True))]
     lines += ["  ".join(v.rjust(w) for v, w in zip(c, width, strict=True)) for c in cells]
     return "\n".join(lines)
-
-
-def cli_run(args) -> int:
-    """``wbc-dmp run EXPERIMENT [--rate HZ] [--view] [--html FILE] [--demo FILE] [--deadline PAIRS]
-    [--deadline-policy P] [--csv FILE]``."""
-    robot = load_ur5()
-    on_tick, view = None, None
-    if args.view:
-        from ..viz import live_run_callback
-
-        view, on_tick = live_run_callback(robot, t_end=experiments()[args.experiment].t_end)
-        print(f"viewer: {view.url}", flush=True)
-    try:
-        profile = getattr(args, "deadline", None)
-        if isinstance(profile, str):
-            profile = parse_deadline_profile(profile)
-        faults = getattr(args, "fault", None) or []
-        checker = None
-        if faults:
-            from .checker import StepChecker
-
-            checker = StepChecker(robot.model)
-        log = run_experiment(
-            args.experiment,
-            args.rate,
-            args.seed,
-            on_tick=on_tick,
-            demo=args.demo,
-            deadline_policy=getattr(args, "deadline_policy", DEFAULT_DEADLINE_POLICY),
-            deadline=profile,
-            faults=faults,
-            checker=checker,
-        )
-    finally:
-        if view is not None:
-            view.close()
-    dmp = experiment_dmp(str(args.demo)) if getattr(args, "demo", None) is not None else None
-    row = summary_row(args.experiment, log, robot, args.seed, dmp)
-    print(format_summary(row))
-    if checker is not None:
-        c = checker.summary()
-        print(
-            f"faults: {'; '.join(str(f) for f in faults)} | independent check: {c['limit_violations']} limit "
-            f"violations, {c['nonfinite']} non-finite over {c['steps']} physics steps; reference faults held: "
-            f"{log.reference_faults}; QP ticks braked: {int(np.count_nonzero(log.status >= 3))}"
-        )
-    if getattr(args, "csv", None) is not None:
-        print(f"summary: {write_summary_csv(args.csv, row)}")
-    if args.html:
-        from ..viz import replay_from_log
-
-        print(f"replay: {replay_from_log(args.html, robot, log)}")
-    return 0
 
 
 # ---------------------------------------------------------------- metrics of the goal front-end
