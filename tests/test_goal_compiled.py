@@ -172,7 +172,8 @@ def _samples(n, seed):
     ],
     ids=["default", "feedback-none", "measured-slow", "lowpass-eq22", "cv-ungoverned", "no-accel-feedback"],
 )
-def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
+@pytest.mark.parametrize("T0", [8.0, 300.0], ids=["short", "long"])  # long: (22)'s horizon bound at work
+def test_front_end_matches_the_python_front_end_tick_by_tick(cfg, T0):
     ws = reach_shell(load_ur5())
     fe, ref = _frontend_pair(cfg, ws)
     smp = _samples(900, seed=2)
@@ -184,9 +185,10 @@ def test_front_end_matches_the_python_front_end_tick_by_tick(cfg):
             ra, rb = fe.sample(*smp[j]), ref.sample(*smp[j])
             assert ra == rb
             j += 1
-        T = 8.0 + 2.0 * math.sin(0.2 * t)
+        T = T0 * (1.0 + 0.25 * math.sin(0.2 * t))
         tau = None if k % 7 == 0 else 2.0 + math.sin(t)  # None: the hand-over's 1 ms floor
-        assert fe.tick(t, dt, T, tau) == ref.tick(t, dt, T, tau), t
+        taudot = math.cos(t)
+        assert fe.tick(t, dt, T, tau, taudot) == ref.tick(t, dt, T, tau, taudot), t
         _close(fe.goal, ref.goal)
         _close(fe.goal_velocity, ref.goal_velocity)
         _close(fe.feed_velocity, ref.feed_velocity)  # (with the goal acceleration feedback)
@@ -212,17 +214,17 @@ def test_fast_paths_refuse_bad_arguments_or_hand_over_instead_of_crashing():
     with pytest.raises(ValueError, match="consts"):
         _goal.tracked_sample(fe, (1.0, 2.0), 0.0, np.zeros(3))
     with pytest.raises(ValueError, match="consts"):
-        _goal.governed_tick(fe, (1.0,) * 3, 0.0, 0.002, 1.0, None)
-    assert fe._tick_c(0.0, 0.002, 1.0, None) == -1  # no track yet
+        _goal.governed_tick(fe, (1.0,) * 3, 0.0, 0.002, 1.0, None, 0.0)
+    assert fe._tick_c(0.0, 0.002, 1.0, None, 0.0) == -1  # no track yet
     assert fe._sample_c(0.0, np.zeros(3)) == -1  # no track yet: the Python path
     fe.sample(0.0, np.zeros(3))
     fe.tick(0.0, 0.002, 1.0)
     for x in (np.zeros(3, dtype=np.float32), [0.0, 0.0, 0.0], np.zeros(4), np.array([np.nan, 0.0, 0.0]), None, "x"):
         assert fe._sample_c(0.01, x) == -1  # read_sample's cases: the Python path
     for bad in ((math.nan, 0.002, 1.0), (0.01, 0.0, 1.0), (0.01, 0.002, math.inf), (0.01, 0.002, 50.0)):
-        assert fe._tick_c(*bad, None) == -1  # bad clock or a deadline jump
+        assert fe._tick_c(*bad, None, 0.0) == -1  # bad clock or a deadline jump
     fe._gc = ["a"] * 3
-    assert fe._tick_c(0.002, 0.002, 1.0, None) == -1  # not its state: nothing done
+    assert fe._tick_c(0.002, 0.002, 1.0, None, 0.0) == -1  # not its state: nothing done
 
 
 @needs_goal

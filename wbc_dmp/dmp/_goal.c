@@ -27,7 +27,7 @@
  *        TrackerFrontEnd.sample's common case (a valid, unlost Kalman track, a finite float64 sample
  *        in time, no jump): the jump gate, _SharedKalman._q, _step_cov and update, written into fe and
  *        its filter.
- *   governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 / -1
+ *   governed_tick(fe, consts, t, dt, deadline, tau, taudot) -> 1 / 0 / -1
  *        TrackerFrontEnd.tick's common case (a valid, unlost track, no deadline jump, the governor
  *        on, inside the workspace's inner ball): _estimate_goal and _gain for a fresh estimate,
  *        _govern (the goal's acceleration over the tick included) and the hand-over (goal, goal
@@ -382,10 +382,27 @@ static PyObject *F_valid, *F_lost, *F_fresh, *F_t_seen, *F_T_prev, *F_settled, *
     *F_g, *F_gd, *F_t_push, *F_t_tick, *F_Tdot, *F_events, *F_governor_ticks, *F_goal, *F_goal_velocity, *F_t_last,
     *F_p, *F_v, *F_a, *F_position, *F_velocity, *F_gacc, *F_feed_velocity;
 
-/* TrackerFrontEnd._gain: (22)'s gain k and its partial derivatives (prediction 0: none, 1: eq22,
-   2: eq22_smooth with t_b = tb) */
+/* wbc_dmp.dmp.goal._bend: y = x up to c, then c + b (1 - exp(-(x - c) / b)); b = 0: min(x, c) */
+static double
+bend(double x, double c, double b, double *dy)
+{
+    if (!(x > c)) {
+        *dy = 1.0;
+        return x;
+    }
+    if (!(b > 0.0)) {
+        *dy = 0.0;
+        return c;
+    }
+    const double e = exp(-(x - c) / b);
+    *dy = e;
+    return c + b * (1.0 - e);
+}
+
+/* wbc_dmp.dmp.goal.prediction_gain: (22)'s gain k and its partial derivatives (prediction 0: none,
+   1: eq22, 2: eq22_smooth with t_b = tb), the horizon bounded by H (inf: as printed) */
 static void
-gain22(double t, double T, int prediction, double tb, double *k, double *k_t, double *k_T)
+gain22(double t, double T, int prediction, double tb, double H, double *k, double *k_t, double *k_T)
 {
     const double r = T - t;
     if (!(0.0 < T && T < INFINITY) || !(r > 0.0) || prediction == 0) {
@@ -393,18 +410,27 @@ gain22(double t, double T, int prediction, double tb, double *k, double *k_t, do
         return;
     }
     const double w = t / T;
+    double h, dh, b;
     if (prediction == 1) {
-        *k = r * w;
-        *k_t = 1.0 - 2.0 * w;
-        *k_T = w * w;
-        return;
+        if (!(r > 4.0 * H || r * w > H)) { /* as printed */
+            *k = r * w;
+            *k_t = 1.0 - 2.0 * w;
+            *k_T = w * w;
+            return;
+        }
+        h = r, dh = 1.0, b = 0.0;
+    } else {
+        const double e = exp(-r / tb);
+        h = r * (1.0 - e);
+        dh = 1.0 - e + (r / tb) * e;
+        b = tb;
     }
-    const double e = exp(-r / tb);
-    const double h = r * (1.0 - e);
-    const double dh = 1.0 - e + (r / tb) * e;
-    *k = h * w;
-    *k_t = h / T - dh * w;
-    *k_T = dh * w - h * w / T;
+    double d_rho, dk;
+    const double rho = bend(h, 4.0 * H, b, &d_rho);
+    d_rho *= dh;
+    *k = bend(rho * w, H, b, &dk);
+    *k_t = dk * (rho / T - d_rho * w);
+    *k_T = dk * (d_rho * w - rho * w / T);
 }
 
 /* attribute of o as a double: 1, or 0 if it is not a float (-1: error) */
@@ -511,15 +537,15 @@ same(const double *a, const double *b, Py_ssize_t d)
     return 1;
 }
 
-#define NCONST 21
-/* governed_tick(fe, consts, t, dt, deadline, tau) -> 1 or 0 (what TrackerFrontEnd.tick returns),
+#define NCONST 22
+/* governed_tick(fe, consts, t, dt, deadline, tau, taudot) -> 1 or 0 (what TrackerFrontEnd.tick returns),
    or -1 with nothing read into or written to fe beyond its attributes' values: the Python path. */
 static PyObject *
 governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)mod;
-    if (nargs != 6) {
-        PyErr_SetString(PyExc_TypeError, "governed_tick(fe, consts, t, dt, deadline, tau)");
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "governed_tick(fe, consts, t, dt, deadline, tau, taudot)");
         return NULL;
     }
     PyObject *fe = args[0];
@@ -533,9 +559,11 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     const int feed = c[10] != 0.0;
     const double *centre = c + 13;
     const int feedback = (int)c[16], prediction = (int)c[17], has_kf = c[19] != 0.0; /* (modes of _goal.estimate) */
-    const double tb = c[18];
+    const double tb = c[18], horizon = c[21];
     const int accel_fb = c[20] != 0.0; /* goal_accel_feedback: (21) fed the goal's acceleration too */
-    double tau_h = 1e-3, tau = NAN; /* (NaN: no tau given) */
+    double tau_h = 1e-3, tau = NAN, taudot; /* (NaN: no tau given) */
+    if (get_double(args[6], &taudot) < 0)
+        return NULL;
     if (args[5] != Py_None) {
         tau = PyFloat_AsDouble(args[5]);
         if (tau == -1.0 && PyErr_Occurred())
@@ -599,7 +627,7 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
         double k = 0.0, kdot = 0.0;
         if (feedback != 0) {
             double k_t, k_T;
-            gain22(t, T, prediction, tb, &k, &k_t, &k_T);
+            gain22(t, T, prediction, tb, horizon, &k, &k_t, &k_T);
             kdot = k_t + k_T * (step / dt);
         }
         for (Py_ssize_t i = 0; i < d; i++) {
@@ -702,9 +730,9 @@ governed_tick(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
             goto fail;
         double feedv[MAXD]; /* the velocity fed to (21): + (tau / D) g'' with the acceleration feedback */
         const int with_acc = accel_fb && feedback != 0 && tau > 0.0;
-        const double kf = with_acc ? tau / D : 0.0;
+        const double kf = with_acc ? tau / D : 0.0, kv = 1.0 + taudot / D;
         for (Py_ssize_t i = 0; i < d; i++)
-            feedv[i] = with_acc ? gd[i] + kf * gacc[i] : gd[i];
+            feedv[i] = with_acc ? kv * gd[i] + kf * gacc[i] : gd[i];
         if (write_array(fe, F_feed_velocity, feedv, d) < 0)
             goto fail;
     }
@@ -868,7 +896,7 @@ static PyMethodDef goal_methods[] = {
     {"tracked_sample", (PyCFunction)(void (*)(void))tracked_sample, METH_FASTCALL,
      "tracked_sample(fe, consts, t, x) -> 1 (TrackerFrontEnd.sample's common case done) or -1 (the Python path)"},
     {"governed_tick", (PyCFunction)(void (*)(void))governed_tick, METH_FASTCALL,
-     "governed_tick(fe, consts, t, dt, deadline, tau) -> 1 / 0 (TrackerFrontEnd.tick's common case) or -1 "
+     "governed_tick(fe, consts, t, dt, deadline, tau, taudot) -> 1 / 0 (TrackerFrontEnd.tick's common case) or -1 "
      "(nothing done: the Python path)"},
     {NULL, NULL, 0, NULL}};
 

@@ -16,7 +16,7 @@ acceleration ``accel_psd``, m²/s³). All axes share one covariance (a sample up
 once), so the gain is computed once per sample. The noise gain is stated by
 :meth:`TrackerFrontEnd.velocity_noise_std`: the steady-state standard deviation of the velocity
 estimate that sensor noise alone leaves. It matters twice: (22) multiplies the velocity by
-``k(t, T̂) <= T̂ / 4``, and (21)'s feedback turns a velocity error δv into a position offset
+``k(t, T̂) <= min(T̂ / 4, prediction_horizon)`` (the bound: :func:`wbc_dmp.dmp.goal.prediction_gain`), and (21)'s feedback turns a velocity error δv into a position offset
 ``D τ δv / K`` (0.44 s × δv at τ = 6.25 s, K = 800). ``estimator="lowpass"`` is the filter
 the project used before (first-order filtered finite difference, cut-off
 ``velocity_cutoff_hz``), kept to reproduce the printed pairing.
@@ -29,11 +29,13 @@ before the deadline, 0 after), so that ``D (v - τ ġ)`` vanishes when the DMP m
 ``D τ |v| / K`` ahead of its goal.
 
 Goal acceleration (``goal_accel_feedback``, default on, with the governor): (21) feeds back the goal's
-velocity only, so for ``e = x − g`` (τ held) ``τ² ë = −K e − D τ ė + f − τ² g̈``: a goal whose speed
-changes drags the DMP ``τ² |g̈| / K`` behind it (the lag ``smooth_time`` was sized for). Fed
-``ġ + (τ / D) g̈`` instead of ``ġ`` (so that ``D τ ġ`` becomes ``D τ ġ + τ² g̈``, with the governed goal's
-own acceleration, and τ the DMP's at the tick), ``e`` obeys the unforced DMP exactly, whatever the
-goal does: the moving-frame form of (21), not tuned. It also removes the lag's growth with τ after
+velocity only, so for ``e = x − g`` and ``u = τ ė`` ``τ u̇ = −K e − D u + f − τ² g̈ − τ τ̇ ġ``: a goal whose
+speed changes drags the DMP ``τ² |g̈| / K`` behind it (the lag ``smooth_time`` was sized for). Fed
+``(1 + τ̇ / D) ġ + (τ / D) g̈`` instead of ``ġ`` (so that ``D τ ġ`` becomes ``D τ ġ + τ² g̈ + τ τ̇ ġ``, with the
+governed goal's own acceleration, and τ, τ̇ the DMP's at the tick), ``e`` obeys the unforced DMP exactly,
+whatever the goal does: the moving-frame form of (21), not tuned. (Without the ``τ̇`` term a τ falling from
+3000 s to the 1000 s of its clamp, as the adaptive law (10) does at a 3000 s deadline, left the DMP's
+scaled velocity at the old τ's: the reference ran at 2.5 times its goal's speed, out of reach.) It also removes the lag's growth with τ after
 E-3's 25 -> 40 s step (τ 6.25 s instead of 4): E-3's worst arrival error over seeds 0-9 at 60 Hz fell from
 0.117 to 0.083 s. The reference's acceleration then carries the goal's ``g̈`` itself (gain 1, within
 the 1.27 of :func:`goal_acceleration_gain`). :attr:`TrackerFrontEnd.feed_velocity` is what the DMP is
@@ -82,7 +84,7 @@ import numpy as np
 
 from . import compiled
 from ._validate import choice, positive
-from .goal import GoalFaults, read_sample
+from .goal import PREDICTION_HORIZON, GoalFaults, prediction_gain, read_sample
 
 __all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]
 
@@ -175,6 +177,12 @@ class FrontEndConfig:
     goal_accel_feedback : bool
         Also feed the governed goal's acceleration to (21) (module docstring); off without the
         governor (``goal_accel_max=None``) and in :meth:`paper`.
+    prediction_horizon : float
+        The largest horizon (s) over which (22) extrapolates the velocity estimate; ``math.inf``: (22)
+        as printed, whose horizon grows with the deadline (for a deadline much longer than the run it
+        is the elapsed time) and, at a long deadline, drove the reference out of reach. The default,
+        12.5 s, leaves (22) exactly as printed for every deadline up to 50 s (the paper's longest);
+        see :func:`wbc_dmp.dmp.goal.prediction_gain`.
     smooth_time : float
         ``t_b`` of ``"eq22_smooth"`` (s). A DMP following a goal whose speed rises to v over t_b
         lags it by ``τ² v / (K t_b)``: 2 s keeps that below 1 mm for the fastest hand target of
@@ -201,6 +209,7 @@ class FrontEndConfig:
     push_accel: float = 0.05
     push_period: float = 1.0 / 60.0
     prediction: str = "eq22_smooth"
+    prediction_horizon: float = PREDICTION_HORIZON
     smooth_time: float = 2.0
     goal_accel_feedback: bool = True
 
@@ -234,11 +243,16 @@ class FrontEndConfig:
             raise ValueError(f"reacquire_samples must be an integer >= 1, got {r!r}")
         if self.goal_accel_max is not None:
             positive("goal_accel_max", self.goal_accel_max)
+        h = self.prediction_horizon
+        if isinstance(h, bool) or not isinstance(h, (int, float, np.floating)) or not h > 0.0:
+            raise ValueError(f"prediction_horizon must be a number > 0 (math.inf: as printed), got {h!r}")
 
     @classmethod
     def paper(cls, **overrides) -> FrontEndConfig:
         """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
-        velocity estimate (the project's first implementation), no governor."""
+        velocity estimate (the project's first implementation), no governor. (22)'s horizon keeps its
+        bound (``prediction_horizon``; the same as printed for deadlines up to 50 s): pass
+        ``prediction_horizon=math.inf`` for (22) exactly as printed at every deadline."""
         base: dict[str, Any] = dict(
             estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22", goal_accel_feedback=False
         )
@@ -410,6 +424,7 @@ class TrackerFrontEnd:
             c.smooth_time,
             float(self._kf is not None),
             float(c.goal_accel_feedback),
+            float(c.prediction_horizon),
         )
 
     def start(self, first, deadline: float, dt: float, fallback) -> np.ndarray:
@@ -463,27 +478,11 @@ class TrackerFrontEnd:
         return self._kf.steady_velocity_std(dt)
 
     def _gain(self, t: float, deadline: float) -> tuple[float, float, float]:
-        """(22)'s gain ``k`` and its partial derivatives: ``x̂ = p + k v``,
-        ``dx̂/dt = (1 + ∂k/∂t + ∂k/∂T̂ dT̂/dt) v + k a``. Returns ``(k, ∂k/∂t, ∂k/∂T̂)``.
-
-        ``"eq22"``: ``k = r t / T̂`` with ``r = max(T̂ - t, 0)``, as printed; the goal's velocity
-        ``(1 + k̇) v = 2 r v / T̂`` falls to zero at T̂ and jumps back to ``v`` after it.
-        ``"eq22_smooth"``: ``r`` replaced by ``h(r) = r (1 - exp(-r / t_b))``, equal to r far from
-        the deadline, with ``h(0) = h'(0) = 0``: the goal reaches the target at T̂ already moving
-        with it, so the DMP has no velocity step to catch up with after the deadline. Zero for a
-        deadline that is past, not finite or not positive.
-        """
-        r = deadline - t
-        if not (0.0 < deadline < math.inf) or not r > 0.0 or self.config.prediction == "none":
-            return 0.0, 0.0, 0.0
-        w = t / deadline
-        if self.config.prediction == "eq22":
-            return r * w, 1.0 - 2.0 * w, w * w
-        tb = self.config.smooth_time
-        e = math.exp(-r / tb)
-        h = r * (1.0 - e)
-        dh = 1.0 - e + (r / tb) * e  # dh/dr
-        return h * w, h / deadline - dh * w, dh * w - h * w / deadline
+        """(22)'s gain ``k`` and its partial derivatives ``(k, ∂k/∂t, ∂k/∂T̂)`` for this front-end's
+        ``prediction`` reading, ``prediction_horizon`` and ``smooth_time``
+        (:func:`wbc_dmp.dmp.goal.prediction_gain` states the readings and the horizon bound)."""
+        c = self.config
+        return prediction_gain(t, deadline, c.prediction, c.prediction_horizon, c.smooth_time)
 
     # ------------------------------------------------------------------ samples
     def sample(self, t, x) -> bool:
@@ -563,15 +562,18 @@ class TrackerFrontEnd:
             self.events.log.append((t, kind))
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, t: float, dt: float, deadline: float, tau: float | None = None) -> bool:
+    def tick(self, t: float, dt: float, deadline: float, tau: float | None = None, taudot: float = 0.0) -> bool:
         """Advance to control time ``t`` (s) with tick length ``dt`` (s) and desired time
         ``deadline`` (s); return True when :attr:`goal` / :attr:`goal_velocity` moved enough to
         be handed to the DMP (on a fresh estimate; between estimates see ``push_accel``). ``tau``
         is the DMP's current tau (s), used by that hand-over criterion (None: every tick while
-        the goal moves)."""
+        the goal moves) and, with ``taudot`` (its rate, 1, jumps excluded: the DMP's
+        ``Execution.taudot``), by the goal-acceleration feedback (module docstring)."""
+        if not (taudot == taudot and abs(taudot) < math.inf):
+            taudot = 0.0  # (a bad rate from the caller: the feedback without it)
         fast = self._tick_c
         if fast is not None:  # the common case in _goal.c; -1: not that case, the path below
-            done = fast(t, dt, deadline, tau)
+            done = fast(t, dt, deadline, tau, taudot)
             if done >= 0:
                 return bool(done)
         if not self._valid:
@@ -636,8 +638,8 @@ class TrackerFrontEnd:
         self.goal[:] = gh
         self.goal_velocity[:] = gd
         if governed and c.goal_accel_feedback and c.feedback != "none" and tau is not None and tau > 0.0:
-            kf = tau / self.D
-            self.feed_velocity[:] = [v + kf * a for v, a in zip(gd, self._gacc, strict=True)]
+            kf, kv = tau / self.D, 1.0 + taudot / self.D
+            self.feed_velocity[:] = [kv * v + kf * a for v, a in zip(gd, self._gacc, strict=True)]
         else:
             self.feed_velocity[:] = gd
         return True

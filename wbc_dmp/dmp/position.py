@@ -499,7 +499,7 @@ class PositionSystem:
             clock = self.clock
             if new_meas or abs(deadline - clock._last_deadline) > cfg.max_deadline_rate * dt:
                 # goal_estimate(goal_meas, gd, t, deadline), in scalars
-                k = goal_estimate_gain(clock.t, deadline)
+                k = goal_estimate_gain(clock.t, deadline, cfg.prediction_horizon)
                 ghat = [k * v + g for g, v in zip(self._goal_list, self._gd_list, strict=False)]
                 if ghat != self._goal_used_list:
                     self.goal[:] = ghat

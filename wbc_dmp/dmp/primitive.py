@@ -25,6 +25,7 @@ from . import compiled, timing
 from ._validate import choice, finite_array, positive
 from .basis import Forcing, fit_weights, kernel_widths
 from .clock import Clock
+from .goal import PREDICTION_HORIZON
 from .orientation import (
     UNIT_NORM_TOL,
     OrientationModel,
@@ -86,6 +87,10 @@ class DmpConfig:
         into the final-goal estimate (22) inside the step. ``"external"``: the goal to use as it
         is (a front-end such as :class:`~wbc_dmp.dmp.frontend.TrackerFrontEnd` has already
         estimated, projected and rate-limited it); the velocity then only feeds (21).
+    prediction_horizon : float
+        Largest horizon (s) of the DMP's own (22) (``goal_estimate="eq22"``); ``math.inf``: (22) as
+        printed, whose horizon grows with the deadline (up to T_hat / 4). The default leaves (22) as
+        printed for deadlines up to 50 s; see :func:`wbc_dmp.dmp.goal.prediction_gain`.
     spatial : {"rotodilation", "none"}
         Generalisation of the forcing term to new goals: eq. (8), or the demonstrated forcing as is.
     baseline_kp, baseline_kd : float or None
@@ -119,6 +124,7 @@ class DmpConfig:
     baseline_sign: str = "corrected"
     goal_feedback: str = "scaled"
     goal_estimate: str = "eq22"
+    prediction_horizon: float = PREDICTION_HORIZON
     spatial: str = "rotodilation"
     baseline_kp: float | None = None
     baseline_kd: float = 0.0
@@ -157,6 +163,9 @@ class DmpConfig:
         choice("goal_feedback", self.goal_feedback, {"scaled", "printed"})
         choice("goal_estimate", self.goal_estimate, {"eq22", "external"})
         choice("spatial", self.spatial, {"rotodilation", "none"})
+        h = self.prediction_horizon
+        if isinstance(h, bool) or not isinstance(h, (int, float, np.floating)) or not h > 0.0:
+            raise ValueError(f"prediction_horizon must be a number > 0 (math.inf: as printed), got {h!r}")
         if self.baseline_kp is not None:
             positive("baseline_kp", self.baseline_kp)
         if not (self.baseline_kd >= 0.0 and math.isfinite(self.baseline_kd)):
@@ -399,6 +408,7 @@ class Dmp:
         {
             "goal_feedback",
             "goal_estimate",
+            "prediction_horizon",
             "tau_update",
             "mu",
             "max_deadline_rate",
@@ -679,6 +689,8 @@ class Execution:
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)
     tau = property(lambda self: self.clock.tau)
+    taudot = property(lambda self: self.clock.taudot)
+    """d tau / dt (1) at the end of the last step, a jump's impulse excluded."""
     tau0 = property(lambda self: self.clock.tau0)
     deadline_missed = property(lambda self: self.clock.deadline_missed)
     converged = property(lambda self: self.clock.converged)

@@ -497,7 +497,7 @@ def dmp_replay(
         T = e.deadline(t)
         while (smp := sensor.poll(t)) is not None:
             fe.sample(*smp)
-        if fe.tick(t, dt, T, ex.tau):
+        if fe.tick(t, dt, T, ex.tau, ex.taudot):
             ex.step(dt, T, fe.goal, gv, out=ref)
         else:
             ex.step(dt, T, out=ref)

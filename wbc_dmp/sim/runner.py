@@ -448,7 +448,7 @@ class ClosedLoop:
             for j in range(n_smp):
                 t_smp, x_smp = samples[j]
                 fe_sample(t_smp, x_smp)
-            fresh = fe_tick(t, dt, T_hat, ex.tau)
+            fresh = fe_tick(t, dt, T_hat, ex.tau, ex.taudot)
             ca = perf()
             # --- DMP: the reference for the next tick, from the goal known now
             if fresh:
