@@ -85,7 +85,7 @@ def test_experiments_meet_the_deadline(robot, name):
 
 def test_printed_pairing_parks_ahead_of_its_goal(robot):
     """The printed (21)/(22) pairing, kept as an option: measurably worse on E-1 (seed 0)."""
-    from wbc_dmp.dmp.frontend import FrontEndConfig
+    from wbc_dmp.tracking import FrontEndConfig
 
     old = summary_row("E-1", run_experiment("E-1", 125.0, frontend=FrontEndConfig.paper()), robot, 0)
     new = summary_row("E-1", run_experiment("E-1", 125.0), robot, 0)
@@ -103,8 +103,8 @@ def _fault_run(robot, case):
 
 
 def test_jump_of_1m_is_reacquired_and_the_reference_stays_followable(robot):
-    from wbc_dmp.dmp.frontend import FrontEndConfig, goal_acceleration_gain
     from wbc_dmp.robot.workspace import reach_shell
+    from wbc_dmp.tracking import FrontEndConfig, goal_acceleration_gain
 
     log = _fault_run(robot, "jump-1m")
     ev = log.frontend

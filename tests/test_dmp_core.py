@@ -10,7 +10,6 @@ from wbc_dmp.dmp import (
     Dmp,
     DmpConfig,
     ExponentialPhase,
-    GoalEstimator,
     PolynomialPhase,
     Reference,
     goal_estimate,
@@ -266,28 +265,6 @@ def test_goal_faults_are_survived(demo):
     assert ex.goal_faults > 0 and ex.converged
 
 
-def test_goal_estimator_rejects_bad_samples():
-    est = GoalEstimator(3, max_speed=2.0, hold_timeout=0.2)
-    dt = 1 / 60
-    accepted = []
-    for k in range(120):
-        x = np.array([0.3 * k * dt, 0.0, 0.0])
-        if k == 30:
-            x = x * np.nan
-        if k == 40:
-            x = x + 1.0  # a 1 m jump in one sample
-        if 60 <= k < 80:
-            x = None  # dropout
-        accepted.append(est.update(k * dt, x))
-        if x is None:
-            est.check_timeout(k * dt)
-        assert np.all(np.isfinite(est.position)) and np.all(np.isfinite(est.velocity))
-    assert est.faults.nonfinite == 1 and est.faults.missing == 20
-    assert est.faults.jumps == 1 and est.faults.dropouts == 1
-    assert est.velocity[0] == pytest.approx(0.3, abs=0.05)
-    assert not accepted[30] and not accepted[40]
-
-
 def test_forward_simulation_baseline_meets_deadline_and_literal_sign_does_not(demo):
     t, Y = demo
     dmp = Dmp.fit(t, Y, system="exponential", law="forward_simulation")
@@ -424,17 +401,6 @@ def test_learned_model_is_read_only(demo):
             a[0] = 0.0
 
 
-def test_goal_estimator_survives_bad_timestamps_and_malformed_samples():
-    est = GoalEstimator(3)
-    assert est.update(0.0, [0.0, 0.0, 0.0])
-    assert not est.update(float("nan"), [0.1, 0.0, 0.0])
-    assert not est.update(0.1, "garbage")
-    assert not est.update(0.1, [1.0, 2.0])
-    assert est.update(0.2, [0.01, 0.0, 0.0])
-    assert np.all(np.isfinite(est.velocity)) and np.all(np.isfinite(est.position))
-    assert est.faults.bad_time == 1 and est.faults.nonfinite == 2
-
-
 def test_fit_leaves_the_callers_arrays_alone(demo):
     t, Y = (a.copy() for a in demo)
     dmp = Dmp.fit(t, Y)
@@ -488,18 +454,6 @@ def test_reference_rows_stay_views_of_their_block_or_the_block_is_dropped():
         ex_a.step(0.01, 1.0, out=ra)
         ex_b.step(0.01, 1.0, out=rb)
     np.testing.assert_array_equal(ex_b.x, ex_a.x)
-
-
-def test_goal_estimator_never_raises_on_odd_dtypes():
-    est = GoalEstimator(3)
-    assert not est.update(0.0, np.array([1.0, None, 2.0], dtype=object))
-    assert est.faults.nonfinite == 1
-    assert est.update(0.1, np.array(["1", "2", "3"]))  # numeric strings convert, as before
-    np.testing.assert_array_equal(est.position, [1.0, 2.0, 3.0])
-    assert est.update(0.2, np.array([1, 2, 3], dtype=np.int64))
-    est.velocity_cutoff_hz = math.inf  # attributes are read at each update
-    assert est.update(0.3, np.array([1.0, 2.0, 3.03]))
-    assert est.velocity[2] == pytest.approx(0.3)
 
 
 def test_goal_whose_squared_norm_overflows_is_a_fault():

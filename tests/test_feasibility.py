@@ -208,8 +208,8 @@ def test_the_60_hz_miss_was_the_sampled_feedforward_not_the_arm(robot):
     linear loop stays within a tenth of it."""
     from wbc_dmp.analysis.loop import PIDGains
     from wbc_dmp.analysis.loop_limits import compare_under_limits, simulate_linear_loop
-    from wbc_dmp.dmp.frontend import FrontEndConfig
     from wbc_dmp.sim.experiments import controller_config
+    from wbc_dmp.tracking import FrontEndConfig
 
     # the loop of the diagnosis: the sampled feedforward, (21) fed the goal's velocity only
     log = run_experiment(

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from wbc_dmp.dmp import Dmp, DmpConfig, Reference
-from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd, goal_acceleration_gain
 from wbc_dmp.dmp.goal import goal_estimate_gain
+from wbc_dmp.tracking import FrontEndConfig, TrackerFrontEnd, goal_acceleration_gain
 
 DT = 1 / 60
 
@@ -378,3 +378,31 @@ def test_a_late_first_sample_is_slewed_to_from_the_seeded_goal():
     np.testing.assert_allclose(ex.goal, dmp.goal_demo + [0.3, 0.0, 0.0], atol=1e-3)
     with pytest.raises(ValueError, match="goal"):
         fe.seed([np.nan, 0.0, 0.0])
+
+
+def test_read_sample_never_raises_on_odd_times_or_dtypes():
+    """The gate's reader (what the removed GoalEstimator's tests held): one outcome per input, no exception."""
+    from wbc_dmp.tracking import read_sample
+
+    assert read_sample(0.0, [0.0, 0.0, 0.0], 3) == (0.0, [0.0, 0.0, 0.0], None)
+    assert read_sample(float("nan"), [0.1, 0.0, 0.0], 3)[2] == "bad_time"
+    assert read_sample("x", [0.1, 0.0, 0.0], 3)[2] == "bad_time"
+    assert read_sample(0.1, None, 3)[2] == "missing"
+    for bad in ("garbage", [1.0, 2.0], np.array([1.0, None, 2.0], dtype=object), [1.5e308] * 3, [np.inf, 0, 0]):
+        assert read_sample(0.1, bad, 3)[1:] == (None, "nonfinite"), bad
+    assert read_sample(0.2, np.array(["1", "2", "3"]), 3) == (0.2, [1.0, 2.0, 3.0], None)  # numeric strings convert
+    assert read_sample(np.float32(0.5), np.array([1, 2, 3], dtype=np.int64), 3) == (0.5, [1.0, 2.0, 3.0], None)
+
+
+def test_the_dmp_never_imports_the_tracker():
+    """(22)'s gain lives in wbc_dmp.dmp.goal so that the DMP's own goal_estimate="eq22" needs no tracker."""
+    import re
+    from pathlib import Path
+
+    import wbc_dmp.dmp
+
+    up = re.compile(
+        r"^\s*(from\s+(wbc_dmp\.tracking|\.\.tracking|\.\.\s+import\s+tracking)|import\s+wbc_dmp\.tracking)", re.M
+    )
+    bad = [p.name for p in Path(wbc_dmp.dmp.__file__).parent.glob("*.py") if up.search(p.read_text(encoding="utf-8"))]
+    assert bad == []

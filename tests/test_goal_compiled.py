@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from wbc_dmp.dmp import Dmp, DmpConfig, compiled
-from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.robot.workspace import reach_shell
+from wbc_dmp.tracking import FrontEndConfig, TrackerFrontEnd
 
 needs_goal = pytest.mark.skipif(
     compiled._goal is None or not compiled.ACCELERATED, reason="wbc_dmp.dmp._goal not built or not selected"

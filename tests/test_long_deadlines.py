@@ -9,12 +9,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from wbc_dmp.dmp import Dmp, Reference
-from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd
 from wbc_dmp.dmp.goal import PREDICTION_HORIZON, goal_estimate_gain, prediction_gain
 from wbc_dmp.robot import load_ur5
 from wbc_dmp.sim.experiments import experiment_dmp, make_loop, parse_deadline_profile, run_experiment
 from wbc_dmp.sim.runner import ClosedLoop
 from wbc_dmp.sim.target import HandTarget, TrackerSensor
+from wbc_dmp.tracking import FrontEndConfig, TrackerFrontEnd
 
 H = PREDICTION_HORIZON
 TB = FrontEndConfig().smooth_time

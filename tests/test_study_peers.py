@@ -97,8 +97,8 @@ def test_closed_loop_matches_the_runner_for_wbc_dmp(feedforward):
     """The study's loop for a peer's reference is runner.py's loop: for wbc-dmp both give one run
     (the study feeds every method the paper's goal pipeline: the runner's printed pairing), with either
     feedforward."""
-    from wbc_dmp.dmp.frontend import FrontEndConfig
     from wbc_dmp.sim.experiments import experiments, make_loop
+    from wbc_dmp.tracking import FrontEndConfig
 
     t_end = 0.6
     task = peers.e3_task(t_end=t_end)

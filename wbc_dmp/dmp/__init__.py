@@ -16,7 +16,7 @@ transformation systems the clock drives), ``primitive`` (Dmp, DmpConfig, Executi
 
 from .basis import Forcing, activations, features, fit_weights, kernel_widths
 from .clock import Clock
-from .goal import GoalEstimator, goal_estimate
+from .goal import goal_estimate, goal_estimate_gain, prediction_gain
 from .orientation import OrientationReference, QuaternionSystem
 from .phase import ExponentialPhase, PolynomialPhase, make_phase
 from .position import PositionSystem
@@ -42,8 +42,9 @@ __all__ = [
     "features",
     "fit_weights",
     "kernel_widths",
-    "GoalEstimator",
     "goal_estimate",
+    "goal_estimate_gain",
+    "prediction_gain",
     "rotodilation",
     "Discretisation",
 ]

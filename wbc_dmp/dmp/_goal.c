@@ -1,6 +1,6 @@
 /*
  * The goal path of a control tick, compiled: the common cases of the tracker front-end
- * (frontend.py: a tracked sample, a governed tick) and the goal measurement and goal frame (8) of
+ * (wbc_dmp/tracking/frontend.py: a tracked sample, a governed tick) and the goal measurement and goal frame (8) of
  * the position system (position.py), which run in Python on every tick (the governor) or on every
  * new sample or goal (Kalman update, (22), goal frame).
  *

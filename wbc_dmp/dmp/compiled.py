@@ -12,7 +12,7 @@ equations (``tests/test_dmp_compiled.py`` holds the two equal to 1e-12).
 
 The goal path has its own compiled module, ``wbc_dmp.dmp._goal`` (``_goal.c``): the goal frame (8)
 and the common case of :meth:`.PositionSystem.take_goal` (d = 3, roto-dilation, no (22) in the DMP:
-``GoalFrame``), and the common cases of the tracker front-end (:class:`.frontend.TrackerFrontEnd`:
+``GoalFrame``), and the common cases of the tracker front-end (:class:`wbc_dmp.tracking.TrackerFrontEnd`:
 a tracked sample's gate and Kalman update, a tick's (22), governor and hand-over), each falling back
 to the Python code, which stays their reference (``tests/test_goal_compiled.py``), for everything
 else (faults, jumps, re-acquisition, a lost tracker, the workspace boundary, (22) inside the DMP).

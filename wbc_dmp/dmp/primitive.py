@@ -85,7 +85,7 @@ class DmpConfig:
     goal_estimate : {"eq22", "external"}
         What a goal passed together with a goal velocity is. ``"eq22"``: a measurement, turned
         into the final-goal estimate (22) inside the step. ``"external"``: the goal to use as it
-        is (a front-end such as :class:`~wbc_dmp.dmp.frontend.TrackerFrontEnd` has already
+        is (a front-end such as :class:`~wbc_dmp.tracking.TrackerFrontEnd` has already
         estimated, projected and rate-limited it); the velocity then only feeds (21).
     prediction_horizon : float
         Largest horizon (s) of the DMP's own (22) (``goal_estimate="eq22"``); ``math.inf``: (22) as

@@ -258,8 +258,8 @@ def build_loop(spec: EpisodeSpec, accelerated: bool | None = None):
 
     from ..control import TsidController
     from ..dmp import Dmp, DmpConfig
-    from ..dmp.frontend import FrontEndConfig
     from ..robot import Plant, load_ur5
+    from ..tracking import FrontEndConfig
     from .experiments import controller_config
     from .feasibility import DeadlineSupervisor, SupervisorConfig
     from .runner import ClosedLoop, physics_step

@@ -25,8 +25,8 @@ import numpy as np
 from .._resources import data_path
 from ..control import TsidController, load_tsid_config
 from ..dmp import Dmp, DmpConfig
-from ..dmp.frontend import FrontEndConfig
 from ..robot import Plant, load_ur5
+from ..tracking import FrontEndConfig
 from .demos import REACH_CSV, load_demo, load_pose_demo
 from .runner import ClosedLoop, RunLog, physics_step, qp_failures
 from .scenarios import ramp, step
@@ -472,8 +472,8 @@ def dmp_replay(
     time): the same sensor, front-end and DMP step at ``rate_hz``. ``still``: the target held at
     its position at the desired time. Returns ``(final_time, ideal_final_time)`` (s, NaN if never)."""
     from ..dmp import Reference
-    from ..dmp.frontend import TrackerFrontEnd
     from ..robot.workspace import reach_shell
+    from ..tracking import TrackerFrontEnd
 
     e = experiments()[name]
     robot = robot or load_ur5()

@@ -39,9 +39,9 @@ import numpy as np
 from ..control import STAGES, TickStatus, TsidController
 from ..control.tsid import _glue
 from ..dmp import Dmp
-from ..dmp.frontend import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
 from ..robot import Plant, Robot
+from ..tracking import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
 
 #: the feedforward acceleration handed to the controller (module docstring): the reference's mean
 #: acceleration over the tick, or its instantaneous acceleration at the tick (the loop before)

@@ -69,7 +69,7 @@ def parse_seeds(text: str) -> range:
 
 
 def _frontend(label):
-    from ..dmp.frontend import FrontEndConfig
+    from ..tracking import FrontEndConfig
 
     return FrontEndConfig.paper() if label == "paper" else FrontEndConfig()
 
@@ -580,7 +580,7 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
         "",
     ]
     if paper_rows:
-        from ..dmp.frontend import FrontEndConfig, TrackerFrontEnd
+        from ..tracking import FrontEndConfig, TrackerFrontEnd
 
         fe_new = TrackerFrontEnd(3, FrontEndConfig())
         lines += [
@@ -650,7 +650,7 @@ def _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows=(
         lines += [
             "",
             "The bound on the goal's part of the reference acceleration is 1.27 `goal_accel_max` + "
-            "`push_accel` (see `wbc_dmp.dmp.frontend`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
+            "`push_accel` (see `wbc_dmp.tracking`); the rest of |xdd_ref| is the DMP's own motion (at most 0.25 m/s² in "
             "E-3 without faults; 2.2 m/s² at t = 0 in the 6 s unreachable run). Reversals: joint-velocity sign "
             "changes beyond 1 % of the speed limit per second over the last 3 s.",
             "",

@@ -15,7 +15,7 @@ Tasks
 ``E-3``
     Section IV-B's E-3 (T_hat 25 -> 40 s at 15 s) with the stored 3-D demonstration, the hand-moved
     target of :func:`~wbc_dmp.sim.experiments.make_loop` (seed 0), sensed at 60 Hz with 0.25 mm
-    noise and filtered by the same :class:`~wbc_dmp.dmp.GoalEstimator`; steps at 125 Hz.
+    noise and filtered by the tracker front-end's printed pairing (:class:`~wbc_dmp.tracking.TrackerFrontEnd`); steps at 125 Hz.
 
 Metrics (``DIR/peers/peers.csv``, one row per method and task)
 --------------------------------------------------------------
@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dmp import Dmp, GoalEstimator
+from ..dmp import Dmp
 from ..dmp.spatial import rotodilation
 from ..sim.scenarios import paper_scenarios, random_velocity_target, step
 from ._common import Progress, StudyResult, study_dir, write_csv
@@ -236,26 +236,29 @@ def sim_tasks(quick: bool = False) -> list[Task]:
 
 
 def e3_task(t_end: float | None = None, rate_hz: float = CL_RATE) -> Task:
-    """E-3 with the sensor pipeline of the closed loop: samples at 60 Hz, GoalEstimator, held between."""
+    """E-3 as the closed loop senses it: samples at 60 Hz, estimated by the tracker front-end's printed pairing
+    (:meth:`FrontEndConfig.paper() <wbc_dmp.tracking.FrontEndConfig.paper>`: 1 Hz low-pass velocity, no
+    governor), its position and velocity estimate (before (22)) held between samples."""
     from ..sim.experiments import experiment_dmp, experiments
     from ..sim.target import HandTarget, TrackerSensor
+    from ..tracking import FrontEndConfig, TrackerFrontEnd
 
     e = experiments()["E-3"]
     t_end = e.t_end if t_end is None else t_end
     dmp = experiment_dmp()
     target = HandTarget(dmp.goal_demo, extent=(0.3, 1.0, 0.3), seed=0, speed_max=0.02)
     sensor = TrackerSensor(target, 60.0, 0.00025, seed=0)
-    est = GoalEstimator(3, velocity_cutoff_hz=1.0)
+    fe = TrackerFrontEnd(3, FrontEndConfig.paper(), dmp.config.K, dmp.config.damping)
     dt = 1.0 / rate_hz
     n = int(math.floor(t_end / dt + 1e-9)) + 1
     goal, vel = np.empty((n, 3)), np.empty((n, 3))
     for k in range(n):
         t = k * dt
         while (smp := sensor.poll(t)) is not None:
-            est.update(*smp)
-        est.check_timeout(t)
-        goal[k] = est.position if est.valid else dmp.goal_demo
-        vel[k] = est.velocity
+            fe.sample(*smp)
+        fe.tick(t, dt, float(e.deadline(t)))
+        goal[k] = fe.position if fe.valid else dmp.goal_demo
+        vel[k] = fe.velocity
     return Task("E-3", "E-3", dt, e.deadline, e.desired, "e3", goal, vel, target.positions(np.arange(n) * dt))
 
 

@@ -78,15 +78,19 @@ import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from . import compiled
-from ._validate import choice, positive
-from .goal import PREDICTION_HORIZON, GoalFaults, prediction_gain, read_sample
+from ..dmp import compiled
+from ..dmp._validate import positive
+from .config import FrontEndConfig
+from .estimator import SharedKalman, lowpass_velocity
+from .gate import CandidateTrack, GoalFaults, is_jump, read_sample
+from .governor import goal_acceleration_gain, govern
+from .prediction import predict, prediction_gain
+from .workspace import project_goal
 
-__all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd", "goal_acceleration_gain"]
+__all__ = ["FrontEndConfig", "FrontEndEvents", "TrackerFrontEnd"]
 
 _TWO_PI = 2.0 * math.pi
 #: deadline changes faster than this (s/s) re-evaluate (22) at once (as DmpConfig.max_deadline_rate)
@@ -95,169 +99,6 @@ DEADLINE_JUMP_RATE = 2.0
 _FEEDBACK = {"none": 0, "goal_used": 1, "measured": 2}
 #: FrontEndConfig.prediction -> its code in ``_goal.governed_tick``
 _PREDICTION = {"none": 0, "eq22": 1, "eq22_smooth": 2}
-
-
-def goal_acceleration_gain(K: float, D: float | None = None) -> float:
-    """L1 norm of the impulse response of ``(D s + K) / (s² + D s + K)``: the largest factor by
-    which a goal acceleration bounded by a can show in the DMP's reference acceleration (the
-    L-infinity gain of the map). ``1 + 2 e⁻²`` for ``D = 2 sqrt(K)``; numerically otherwise."""
-    K = positive("K", K)
-    D = 2.0 * math.sqrt(K) if D is None else positive("D", D)
-    if abs(D - 2.0 * math.sqrt(K)) <= 1e-12 * D:
-        return 1.0 + 2.0 * math.exp(-2.0)
-    from scipy import signal
-
-    t = np.linspace(0.0, 40.0 / min(D / 2.0, K / D), 400001)
-    _, h = signal.impulse(([D, K], [1.0, D, K]), T=t)
-    return float(np.trapezoid(np.abs(h), t))
-
-
-@dataclass(frozen=True)
-class FrontEndConfig:
-    """Parameters of :class:`TrackerFrontEnd` (SI units; defaults: a 60 Hz optical tracker on a
-    hand-moved object).
-
-    Attributes
-    ----------
-    estimator : {"kalman_ca", "kalman_cv", "lowpass"}
-    feedback : {"goal_used", "measured", "none"}
-        Velocity fed to (21); ``"none"`` also turns (22) off (the goal is the position estimate).
-    noise_std : float
-        Tracker position noise (m, 1 sigma); the Kalman filter's R = noise_std².
-    jerk_psd : float
-        Process noise of ``"kalman_ca"``: white jerk of this spectral density (m²/s⁵). The
-        default, 1e-6, is a hand moving an object slowly (0.01-0.06 Hz, <= 0.05 m/s: jerks of a
-        few mm/s³) with an order of magnitude to spare.
-    accel_psd : float
-        Process noise of ``"kalman_cv"``: white acceleration (m²/s³).
-    speed_prior, accel_prior : float
-        Standard deviations of the target's speed (m/s) and acceleration (m/s²) assumed at
-        (re-)acquisition: the velocity comes from fresh samples, shrunk towards zero.
-    velocity_trust : float
-        The Kalman velocity (and acceleration) of a fresh track is used -- by (22), (21) and
-        the jump gate -- once its standard deviation has fallen below this (m/s); until then
-        they count as zero (the first few samples' differences are noise, tens of mm/s).
-    velocity_cutoff_hz : float
-        Cut-off of the ``"lowpass"`` velocity filter (Hz).
-    max_speed, jump_floor : float
-        A sample further than ``max_speed dt + jump_floor`` (m) from the prediction is a jump.
-    reacquire_samples : int
-        Consecutive, mutually consistent jump candidates that start a new track.
-    lost_timeout : float
-        Silence (s) after which the tracker is lost: 9 periods at 60 Hz. A sensor losing 20 % of
-        its samples at random stays silent that long with probability 0.2^9 ~ 5e-7 per sample.
-    velocity_decay : float
-        Time constant (s) of the velocity's decay to zero once lost.
-    goal_accel_max : float or None
-        The governor's bound on the goal's acceleration (m/s²); None switches it off (the goal
-        estimate is handed to the DMP as it is, at the sensor's rate). For (21) with
-        ``D = 2 sqrt(K)`` the map from the goal's acceleration to the reference's is
-        ``(D s + K) / (s² + D s + K)`` (phase time; time scaling leaves an acceleration-to-
-        acceleration map unchanged), whose impulse response has L1 norm ``1 + 2 e⁻² = 1.27``: the
-        goal's motion adds at most 1.27 ``goal_accel_max`` to ``|ẍ_ref|``, whatever the target
-        does (:func:`goal_acceleration_gain`). 1 m/s² -> 1.27 m/s², 4 % of the 34 m/s² that the
-        UR5's margined torques guarantee at the tool in every direction at its home pose
-        (:func:`wbc_dmp.robot.workspace.tool_acceleration_capability`).
-    goal_speed_max : float
-        The governor's bound on the goal's speed (m/s).
-    goal_filter_hz : float
-        Bandwidth of the governor's critically damped goal filter (Hz); with the estimate's
-        velocity fed forward it lags a target accelerating at a by ``a / ω²`` only.
-    push_accel, push_period : float
-        Between estimates the governor's goal is handed to the DMP when holding the last one
-        would change the reference's acceleration by more than ``push_accel`` (m/s²:
-        ``K |Δg| / τ² + D |Δġ| / τ``), else at most every ``push_period`` (s, the sensor's
-        period). A goal update costs the DMP a new forcing evaluation (~10 µs with its goal
-        frame); with a hand-moved target and tau ~ 4 s it happens at the sensor's rate, as without
-        the governor, and at every tick while the goal slews or tau is small. The bound on the
-        goal's part of ``|ẍ_ref|`` becomes ``1.27 goal_accel_max + push_accel``.
-    prediction : {"eq22_smooth", "eq22", "none"}
-        Gain of (22), see :meth:`TrackerFrontEnd._gain`; ``"none"``: k = 0 (the goal is the
-        target's current position, its velocity still fed to (21)).
-    goal_accel_feedback : bool
-        Also feed the governed goal's acceleration to (21) (module docstring); off without the
-        governor (``goal_accel_max=None``) and in :meth:`paper`.
-    prediction_horizon : float
-        The largest horizon (s) over which (22) extrapolates the velocity estimate; ``math.inf``: (22)
-        as printed, whose horizon grows with the deadline (for a deadline much longer than the run it
-        is the elapsed time) and, at a long deadline, drove the reference out of reach. The default,
-        12.5 s, leaves (22) exactly as printed for every deadline up to 50 s (the paper's longest);
-        see :func:`wbc_dmp.dmp.goal.prediction_gain`.
-    smooth_time : float
-        ``t_b`` of ``"eq22_smooth"`` (s). A DMP following a goal whose speed rises to v over t_b
-        lags it by ``τ² v / (K t_b)``: 2 s keeps that below 1 mm for the fastest hand target of
-        the experiments (0.035 m/s) at their largest tau (6.25 s).
-    """
-
-    estimator: str = "kalman_ca"
-    feedback: str = "goal_used"
-    noise_std: float = 0.00025
-    jerk_psd: float = 1e-6
-    accel_psd: float = 1e-5
-    speed_prior: float = 0.1
-    accel_prior: float = 0.05
-    velocity_trust: float = 0.005
-    velocity_cutoff_hz: float = 1.0
-    max_speed: float = 3.0
-    jump_floor: float = 1e-3
-    reacquire_samples: int = 3
-    lost_timeout: float = 0.15
-    velocity_decay: float = 0.2
-    goal_accel_max: float | None = 1.0
-    goal_speed_max: float = 0.25
-    goal_filter_hz: float = 1.0
-    push_accel: float = 0.05
-    push_period: float = 1.0 / 60.0
-    prediction: str = "eq22_smooth"
-    prediction_horizon: float = PREDICTION_HORIZON
-    smooth_time: float = 2.0
-    goal_accel_feedback: bool = True
-
-    def __post_init__(self):
-        choice("estimator", self.estimator, {"kalman_ca", "kalman_cv", "lowpass"})
-        choice("feedback", self.feedback, {"goal_used", "measured", "none"})
-        choice("prediction", self.prediction, {"eq22", "eq22_smooth", "none"})
-        if not isinstance(self.goal_accel_feedback, bool):
-            raise ValueError(f"goal_accel_feedback must be True or False, got {self.goal_accel_feedback!r}")
-        for name in (
-            "noise_std",
-            "jerk_psd",
-            "accel_psd",
-            "speed_prior",
-            "accel_prior",
-            "velocity_trust",
-            "velocity_cutoff_hz",
-            "max_speed",
-            "jump_floor",
-            "lost_timeout",
-            "velocity_decay",
-            "smooth_time",
-            "goal_speed_max",
-            "goal_filter_hz",
-            "push_accel",
-            "push_period",
-        ):
-            positive(name, getattr(self, name))
-        r = self.reacquire_samples
-        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
-            raise ValueError(f"reacquire_samples must be an integer >= 1, got {r!r}")
-        if self.goal_accel_max is not None:
-            positive("goal_accel_max", self.goal_accel_max)
-        h = self.prediction_horizon
-        if isinstance(h, bool) or not isinstance(h, (int, float, np.floating)) or not h > 0.0:
-            raise ValueError(f"prediction_horizon must be a number > 0 (math.inf: as printed), got {h!r}")
-
-    @classmethod
-    def paper(cls, **overrides) -> FrontEndConfig:
-        """The printed pairing of (21) with (22): measured velocity fed back, 1 Hz low-pass
-        velocity estimate (the project's first implementation), no governor. (22)'s horizon keeps its
-        bound (``prediction_horizon``; the same as printed for deadlines up to 50 s): pass
-        ``prediction_horizon=math.inf`` for (22) exactly as printed at every deadline."""
-        base: dict[str, Any] = dict(
-            estimator="lowpass", feedback="measured", goal_accel_max=None, prediction="eq22", goal_accel_feedback=False
-        )
-        base.update(overrides)
-        return cls(**base)
 
 
 @dataclass
@@ -337,7 +178,18 @@ class TrackerFrontEnd:
         # sample() and tick() in _goal.c in their common cases when built and selected
         # (compiled.goal_kernels; read at each reset); the Python below is their reference
         self._cc = d <= 16 and compiled.goal_kernels() is not None
-        self._kf = _SharedKalman(self.config) if self.config.estimator != "lowpass" else None
+        c = self.config
+        self._kf = (
+            None
+            if c.estimator == "lowpass"
+            else SharedKalman(
+                c.estimator == "kalman_ca",
+                c.jerk_psd if c.estimator == "kalman_ca" else c.accel_psd,
+                c.noise_std,
+                c.speed_prior,
+                c.accel_prior,
+            )
+        )
         # tick()'s common case compiled: _goal.governed_tick bound to this front-end and its constants
         consts = self._governed_tick_constants() if self._cc else None
         self._tick_c = None if consts is None else functools.partial(compiled._goal.governed_tick, self, consts)
@@ -364,7 +216,8 @@ class TrackerFrontEnd:
         )
         self._raw = [math.nan] * d  # last accepted raw sample (low-pass)
         self._t_last = -math.inf  # time of the last accepted sample
-        self._cand: list = []  # jump candidates: [(t, x)]
+        self._candidates = CandidateTrack()  # jump candidates
+        self._cand = self._candidates.samples  # (the same list: [(t, x)])
         self._fresh = False  # a new estimate since the last tick
         self._g = [math.nan] * d  # goal handed to the DMP
         self._gd = [0.0] * d
@@ -517,16 +370,11 @@ class TrackerFrontEnd:
             self._acquire(t, xs, "reacquired")
             return True
         pred = [p + (v + 0.5 * a * dt) * dt for p, v, a in zip(self._p, self._v, self._a, strict=True)]
-        if math.dist(xs, pred) > c.max_speed * dt + c.jump_floor:
+        if is_jump(xs, pred, dt, c.max_speed, c.jump_floor):
             f.jumps += 1
             f.events.append((t, "jump"))
-            cand = self._cand
-            if cand and t <= cand[-1][0]:
-                return False  # the same frame again: no evidence of a new track
-            if cand and math.dist(xs, cand[-1][1]) > c.max_speed * (t - cand[-1][0]) + c.jump_floor:
-                cand.clear()  # not the same new track
-            cand.append((t, xs))
-            if len(cand) >= c.reacquire_samples:
+            # (0: the same frame again, no evidence of a new track)
+            if self._candidates.add(t, xs, c.max_speed, c.jump_floor) >= c.reacquire_samples:
                 self._acquire(t, xs, "reacquired")
             return False
         self._cand.clear()
@@ -536,8 +384,7 @@ class TrackerFrontEnd:
             if self._kf.P6[3] <= c.velocity_trust**2:
                 self._v, self._a = v, a
         else:
-            a_v = 1.0 - math.exp(-_TWO_PI * c.velocity_cutoff_hz * dt)
-            self._v = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(xs, self._raw, self._v, strict=True)]
+            self._v = lowpass_velocity(self._v, xs, self._raw, dt, c.velocity_cutoff_hz)
             self._p = xs
         self._raw = xs
         self._t_last = t
@@ -658,27 +505,16 @@ class TrackerFrontEnd:
             kdot = k_t + k_T * self._Tdot
         if forward:
             p = [pi + h * (vi + 0.5 * h * ai) for pi, vi, ai in zip(p, v, self._a, strict=True)]
-        if c.feedback == "none":
-            gh = list(p)
-            gd = [0.0] * self.d
-        else:
-            gh = [pi + k * vi for pi, vi in zip(p, v, strict=True)]
-            if c.feedback == "goal_used":  # d/dt (p + k v) = (1 + k') v + k a
-                gd = [(1.0 + kdot) * vi + k * ai for vi, ai in zip(v, self._a, strict=True)]
-            else:
-                gd = list(v)
+        gh, gd = predict(p, v, self._a, k, kdot, c.feedback)
         self.position[:] = p
         self.velocity[:] = v
-        if self.workspace is not None:
-            gp, projected = self.workspace.project(gh)
-            if projected:
-                ev = self.events
-                ev.projected_samples += 1
-                if ev.target_unreachable is None:
-                    ev.target_unreachable = t
-                    ev.log.append((t, "unreachable"))
-                gd = self.workspace.tangential(gp, gd)
-                gh = gp
+        gh, gd, projected = project_goal(self.workspace, gh, gd)
+        if projected:
+            ev = self.events
+            ev.projected_samples += 1
+            if ev.target_unreachable is None:
+                ev.target_unreachable = t
+                ev.log.append((t, "unreachable"))
         self._gh, self._gdh, self._t_gh = gh, gd, t
         self._settled = False
 
@@ -694,136 +530,23 @@ class TrackerFrontEnd:
             self._gc, self._gcd = list(self._gh), list(tgt_v)
             self._gacc = [0.0] * self.d
             return self._gc, self._gcd
-        gd0 = gd
-        w = self._omega
-        w2, w1 = w * w, 2.0 * w
-        h = t - self._t_gh
         a_max: float = c.goal_accel_max  # type: ignore[assignment]  # the governor runs only with a bound
-        v_max = c.goal_speed_max
-        if c.feedback != "none":
-            acc = [w2 * (a + h * b - x) + w1 * (b - v) for a, b, x, v in zip(self._gh, tgt_v, g, gd, strict=True)]
-        else:
-            acc = [w2 * (a - x) - w1 * v for a, x, v in zip(self._gh, g, gd, strict=True)]
-        an = math.hypot(*acc)
-        limited = an > a_max
-        r = dt * (a_max / an) if limited else dt
-        gd = [v + r * a for v, a in zip(gd, acc, strict=True)]
-        vn = math.hypot(*gd)
-        if vn > v_max:
-            gd = [v * (v_max / vn) for v in gd]
-            limited = True
-        g = [x + dt * v for x, v in zip(g, gd, strict=True)]
-        if self.workspace is not None:  # the filter may overshoot the boundary by a little
-            g2, out = self.workspace.project(g)
-            if out:
-                g, gd = g2, self.workspace.tangential(g2, gd)
+        g, gd, self._gacc, limited, vn = govern(
+            g,
+            gd,
+            self._gh,
+            tgt_v,
+            t - self._t_gh,
+            dt,
+            self._omega,
+            a_max,
+            c.goal_speed_max,
+            c.feedback != "none",
+            self.workspace,
+        )
         if limited:
             self.events.governor_ticks += 1
-        # the acceleration the goal actually had over the tick (bound, speed clamp and boundary included)
-        self._gacc = [(b - a) / dt for a, b in zip(gd0, gd, strict=True)]
         self._gc, self._gcd = g, gd
         # at rest on a still target: nothing left to integrate until the next estimate
         self._settled = not any(tgt_v) and vn < 1e-9 and math.dist(g, self._gh) < 1e-9
         return g, gd
-
-
-class _SharedKalman:
-    """Kalman filter of d independent axes with one covariance: constant velocity (white
-    acceleration) or constant acceleration (white jerk), both written as the 3-state (p, v, a)
-    model (the velocity model keeps a = 0 and no noise on it). Scalar arithmetic on the six
-    entries of the symmetric covariance: for three axes it costs a few µs where numpy's calls on
-    3 x 3 arrays cost ~15 µs (this runs once per sensor sample, inside the tick).
-    ``tests/test_frontend.py`` holds it equal to filterpy's ``KalmanFilter``."""
-
-    def __init__(self, cfg: FrontEndConfig):
-        self.ca = cfg.estimator == "kalman_ca"
-        self.q = cfg.jerk_psd if self.ca else cfg.accel_psd
-        self.R = cfg.noise_std**2
-        self.P0 = [self.R, 0.0, 0.0, cfg.speed_prior**2, 0.0, cfg.accel_prior**2 if self.ca else 0.0]
-        self._dt = math.nan
-        self._p: list[float] = []  # the state per axis: position, velocity, acceleration (set by start)
-        self._v: list[float] = []
-        self._a: list[float] = []
-        self.P6 = list(self.P0)  # p00 p01 p02 p11 p12 p22
-
-    @property
-    def P(self) -> np.ndarray:
-        """The shared covariance, shape (3, 3) (the acceleration row is 0 for the velocity model)."""
-        a, b, c, d, e, f = self.P6
-        return np.array([[a, b, c], [b, d, e], [c, e, f]])
-
-    def _q(self, h):
-        if h != self._dt:
-            q = self.q
-            if self.ca:
-                self._Q = (q * h**5 / 20, q * h**4 / 8, q * h**3 / 6, q * h**3 / 3, q * h * h / 2, q * h)
-            else:
-                self._Q = (q * h**3 / 3, q * h * h / 2, 0.0, q * h, 0.0, 0.0)
-            self._dt = h
-        return self._Q
-
-    def start(self, x: list) -> None:
-        d = len(x)
-        self._p, self._v, self._a = list(x), [0.0] * d, [0.0] * d
-        self.P6 = list(self.P0)
-
-    def _step_cov(self, P6, h):
-        """Predict over h and correct with one position sample: (P6 after, gain (k0, k1, k2))."""
-        p00, p01, p02, p11, p12, p22 = P6
-        h2 = 0.5 * h * h
-        # A = F P (rows), then F P F^T
-        a00, a01, a02 = p00 + h * p01 + h2 * p02, p01 + h * p11 + h2 * p12, p02 + h * p12 + h2 * p22
-        a11, a12 = p11 + h * p12, p12 + h * p22  # (row 1, column 0 of F P is not needed)
-        q00, q01, q02, q11, q12, q22 = self._q(h)
-        n00 = a00 + h * a01 + h2 * a02 + q00
-        n01 = a01 + h * a02 + q01
-        n02 = a02 + q02
-        n11 = a11 + h * a12 + q11
-        n12 = a12 + q12
-        n22 = p22 + q22
-        s = n00 + self.R
-        k0, k1, k2 = n00 / s, n01 / s, n02 / s
-        return [n00 - k0 * n00, n01 - k0 * n01, n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02], (
-            k0,
-            k1,
-            k2,
-        )
-
-    def update(self, dt: float, x: list):
-        """Predict over dt, correct with sample x; return (p, v, a) as lists."""
-        self.P6, (k0, k1, k2) = self._step_cov(self.P6, dt)
-        h2 = 0.5 * dt * dt
-        p, v, a = [], [], []
-        for pi, vi, ai, xi in zip(self._p, self._v, self._a, x, strict=True):
-            pp = pi + dt * vi + h2 * ai
-            vp = vi + dt * ai
-            y = xi - pp
-            p.append(pp + k0 * y)
-            v.append(vp + k1 * y)
-            a.append(ai + k2 * y)
-        self._p, self._v, self._a = p, v, a
-        return p, v, a
-
-    def steady_velocity_std(self, dt: float) -> float:
-        """Std of the velocity error (m/s) that sensor noise alone leaves once the gain has
-        converged: ``Σ = A Σ Aᵀ + k R kᵀ`` with ``A = (I - k H) F`` (a target moving exactly as
-        the model says; process noise only shapes the gain)."""
-        P6 = list(self.P0)
-        for _ in range(100000):
-            new, k = self._step_cov(P6, dt)
-            done = all(abs(a - b) <= 1e-13 * max(abs(a), 1e-300) for a, b in zip(new, P6, strict=True))
-            P6 = new
-            if done:
-                break
-        F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        kv = np.array(k)
-        A = (np.eye(3) - np.outer(kv, [1.0, 0.0, 0.0])) @ F
-        S = np.zeros((3, 3))
-        kk = self.R * np.outer(kv, kv)
-        for _ in range(100000):
-            S_new = A @ S @ A.T + kk
-            if np.allclose(S_new, S, rtol=1e-13, atol=0.0):
-                S = S_new
-                break
-            S = S_new
-        return math.sqrt(S[1, 1])
