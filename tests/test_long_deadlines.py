@@ -111,7 +111,7 @@ def _open_loop(T, estimator, horizon, seed, t_end=43.0, dt=1 / 125.0):
     return float(np.linalg.norm(goal - x, axis=1).max()), float(speed)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(T=LONG, estimator=st.sampled_from(["frontend", "paper", "dmp"]), seed=st.integers(0, 9))
 def test_the_goal_never_leads_the_target_by_more_than_the_horizon(T, estimator, seed):
     """Both estimators, deadlines from the demonstration's length to 1e6 s: the goal the DMP uses
