@@ -25,7 +25,6 @@ MAX_LINES = 600
 #: entry, and an entry whose file is back within the limit (or gone) must be removed.
 OVER_LIMIT = {
     "control/tsid.py": 999,
-    "dmp/frontend.py": 827,
     "dmp/primitive.py": 805,
     "analysis/loop.py": 734,
     "studies/experiments.py": 689,

@@ -107,11 +107,11 @@ def sim_tasks(quick: bool = False) -> list[Task]:
 
 def e3_task(t_end: float | None = None, rate_hz: float = CL_RATE) -> Task:
     """E-3 as the closed loop senses it: samples at 60 Hz, estimated by the tracker front-end's printed pairing
-    (:meth:`FrontEndConfig.paper() <wbc_dmp.dmp.frontend.FrontEndConfig.paper>`: 1 Hz low-pass velocity, no
+    (:meth:`FrontEndConfig.paper() <wbc_dmp.tracking.FrontEndConfig.paper>`: 1 Hz low-pass velocity, no
     governor), its position and velocity estimate (before (22)) held between samples."""
-    from ...dmp.frontend import FrontEndConfig, TrackerFrontEnd
     from ...sim.experiments import experiment_dmp, experiments
     from ...sim.target import HandTarget, TrackerSensor
+    from ...tracking import FrontEndConfig, TrackerFrontEnd
 
     e = experiments()["E-3"]
     t_end = e.t_end if t_end is None else t_end
