@@ -49,7 +49,7 @@ def compiled_module(name):
 #: modules written once, in Cython's pure-Python mode: the ``.py`` is the only statement of its equations; it is
 #: compiled when Cython and a C compiler are there (and WBC_DMP_NO_COMPILE is unset), and runs as plain Python
 #: otherwise (or under WBC_DMP_PURE_PYTHON=1: ``wbc_dmp._compiled.load``)
-PURE_MODE = ()
+PURE_MODE = ("wbc_dmp.dmp.core",)
 
 #: Cython directives for PURE_MODE: the modules check their own indices and divisors where it matters
 CYTHON_DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True,

@@ -27,11 +27,12 @@ def is_compiled(module: ModuleType) -> bool:
     return not str(getattr(module, "__file__", "") or "").endswith((".py", ".pyc"))
 
 
-def load(name: str) -> ModuleType:
+def load(name: str, python: bool = False) -> ModuleType:
     """Module ``name`` (dotted): the compiled extension when built and :data:`PURE_PYTHON` is off,
-    else its ``.py`` source run as Python (registered as ``name + "__py"``, loaded once)."""
+    else its ``.py`` source run as Python (registered as ``name + "__py"``, loaded once).
+    ``python=True`` returns the source run as Python even then (a benchmark's baseline)."""
     module = importlib.import_module(name)
-    if not PURE_PYTHON or not is_compiled(module):
+    if not (PURE_PYTHON or python) or not is_compiled(module):
         return module
     alias = name + "__py"
     if alias in sys.modules:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .basis import fit_weights
 from .spatial import rotodilation3_values, unit3
 
@@ -134,15 +135,10 @@ def _jr_coeffs(e0: float, e1: float, e2: float):
 
 def _jr_output_coeffs(th2: float):
     """``(c2, c3, c2'/theta, c3'/theta)`` at ``theta^2 = th2``: :func:`_jr_coeffs`' c2, c3 and their
-    derivatives by theta over theta, for ``(dJ_r/dtheta) v`` along a moving rotation vector (one
-    sqrt, sin and cos; series below 1e-4 rad)."""
-    if th2 < 1e-8:
-        return (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0, -1.0 / 12.0 + th2 / 180.0, -1.0 / 60.0 + th2 / 1260.0)
-    th = math.sqrt(th2)
-    sn, cs = math.sin(th), math.cos(th)
-    c2 = (1.0 - cs) / th2
-    c3 = (th - sn) / (th2 * th)
-    return c2, c3, (sn / th - 2.0 * c2) / th2, (c2 - 3.0 * c3) / th2
+    derivatives by theta over theta (:func:`.core.jr_output_coeffs`)."""
+    out = np.empty(4)
+    compiled.core.jr_output_coeffs(float(th2), out)
+    return tuple(out.tolist())
 
 
 def _cross_terms(e0, e1, e2, a, b, v0, v1, v2):
@@ -346,7 +342,8 @@ class QuaternionSystem:
     dmp : Dmp
         A DMP with an orientation part (``dmp.orientation``).
     clock : Clock
-        The run's temporal core (shared with the position system).
+        The run's temporal core (shared with the position system): its model and data hold this
+        system's constants and state too.
     shared : PositionSystem
         The run's position system, whose kernels this system shares (same phase, same centres):
         its kernel values are reused when they are current, saving one evaluation per step.
@@ -359,7 +356,8 @@ class QuaternionSystem:
         Current orientation; ``zeta`` (3 floats): tau-scaled velocity in the goal's chart (rad).
     goal : tuple of 4 float
     out : OrientationReference
-        q, omega (rad/s), omega' (rad/s^2) at the end of the last step (written in place).
+        q, omega (rad/s), omega' (rad/s^2) at the end of the last step (written in place; its block
+        is the execution's data).
     """
 
     def __init__(self, dmp, clock, shared, q0=None, goal=None):
@@ -367,28 +365,50 @@ class QuaternionSystem:
         cfg = dmp.config
         self.clock = clock
         self.shared = shared
-        self._K = cfg.K
-        self._D = cfg.damping
         self._mu = cfg.mu
         self._spatial = cfg.spatial == "rotodilation"
-        n_k = dmp.forcing.centres.shape[0]
-        self._psi = np.empty(n_k)
         self._WT = np.ascontiguousarray(om.weights.T)  # (3, n_k), demonstration frame
-        self._B = np.empty((4, n_k))  # [S_o W^T; 1]: psi -> [u; total]
-        self._B[3] = 1.0
-        self._y = np.empty(4)
         e0d = om.e0_demo.tolist()
         self._e0_demo = e0d
         self._demo_unit = unit3(e0d) if math.hypot(*e0d) > 1e-9 else None
         self.q0 = _unit("q0", om.q0_demo if q0 is None else q0)
-        self.zeta = (0.0, 0.0, 0.0)
-        self._Fa = (0.0, 0.0, 0.0)
-        self._Fa_valid = False
-        self._m, self._m_h = None, math.nan
-        self.out = OrientationReference()
+        self._started = False
+        self._bind()
         self.out.block[:4] = self.q0
         self.set_goal(om.goal_demo if goal is None else goal)
+        self._started = True
         self.reference()
+
+    def _bind(self):
+        data = self.clock.data
+        self.out = OrientationReference(np.asarray(data.oblock))
+        self._B = np.asarray(data.oB)
+        self._zv = np.asarray(data.oz)
+        self._zetav = np.asarray(data.zeta)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for k in ("out", "_B", "_zv", "_zetav"):
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind()
+
+    # -------------------------------------------------------------- the state, read from data
+    zeta = property(lambda self: tuple(self._zetav.tolist()), doc="tau-scaled chart velocity (3 floats, rad).")
+    _z = property(lambda self: tuple(self._zv.tolist()), doc="The chart coordinate z = -e (3 floats, rad).")
+    _Fa = property(lambda self: tuple(np.asarray(self.clock.data.oFa).tolist()))
+    goal = property(lambda self: tuple(np.asarray(self.clock.data.ogoal).tolist()), doc="Goal (w, x, y, z).")
+
+    @property
+    def _Fa_valid(self) -> bool:
+        return bool(self.clock.data.oFa_valid)
+
+    @_Fa_valid.setter
+    def _Fa_valid(self, value: bool) -> None:
+        self.clock.data.oFa_valid = bool(value)
 
     # -------------------------------------------------------------- goal
     def set_goal(self, goal) -> None:
@@ -396,33 +416,35 @@ class QuaternionSystem:
         jump): z is re-read the shortest way, zeta = J_r^-1(e) tau omega; e0, S_o and the forcing
         input follow the new goal."""
         g = _unit("goal", goal)
-        cur = self.__dict__.get("goal")
-        if cur is not None and (g == cur or g == (-cur[0], -cur[1], -cur[2], -cur[3])):
-            return  # the same goal handed again (e.g. every tick): nothing to recompute
+        data = self.clock.data
+        if self._started:
+            cur = self.goal
+            if g == cur or g == (-cur[0], -cur[1], -cur[2], -cur[3]):
+                return  # the same goal handed again (e.g. every tick): nothing to recompute
         q = self.q
         z = tuple(-c for c in quat_error(g, q))
         # the sign of g that gives back q itself (not -q): exp(z/2) (x) g = +q
         qz = quat_mul(quat_exp((0.5 * z[0], 0.5 * z[1], 0.5 * z[2])), g)
         if qz[0] * q[0] + qz[1] * q[1] + qz[2] * q[2] + qz[3] * q[3] < 0.0:
             g = (-g[0], -g[1], -g[2], -g[3])
-        if "_z" in self.__dict__:  # a change mid-run: carry omega over
+        if self._started:  # a change mid-run: carry omega over
             tw = self._tau_omega()
             c_inv = _jr_coeffs(*z)[0]
             # J_r^-1(-z) v = v - z x v / 2 + c z x (z x v)
-            self.zeta = _cross_terms(z[0], z[1], z[2], -0.5, c_inv, tw[0], tw[1], tw[2])
-        self.goal = g
-        self._z = z
+            self._zetav[:] = _cross_terms(z[0], z[1], z[2], -0.5, c_inv, tw[0], tw[1], tw[2])
+        np.asarray(data.ogoal)[:] = g
+        self._zv[:] = z
         e0 = quat_error(g, self.q0)
-        self._e0 = e0
+        np.asarray(data.e0)[:] = e0
         n0 = math.sqrt(e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2])
         tol = max(self._mu * min(n0, math.pi), ORIENTATION_TOL_FLOOR)
-        self._tol2 = tol * tol
+        data.otol2 = tol * tol
         vals = None
         if self._spatial and self._demo_unit is not None and n0 > 1e-9:
             vals = rotodilation3_values(self._e0_demo, list(e0), self._demo_unit)
         S = np.eye(3) if vals is None else np.array(vals).reshape(3, 3)
         np.dot(S, self._WT, out=self._B[:3])
-        self._Fa_valid = False
+        data.oFa_valid = False
 
     def _tau_omega(self):
         """``tau omega = J_r(e) zeta`` (3 floats)."""
@@ -430,129 +452,27 @@ class QuaternionSystem:
         c2, c3 = _jr_output_coeffs(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])[:2]
         return _cross_terms(*z, c2, c3, *self.zeta)
 
-    # -------------------------------------------------------------- forcing
-    def _input(self, s: float) -> list:
-        """F of the orientation system at phase s: ``K s (S_o W^T psi / sum psi - e0)`` (3 floats)."""
-        sh = self.shared
-        psi = sh._psi if sh._y_phase == s else sh.kernels(s, self._psi)
-        y0, y1, y2, total = np.dot(self._B, psi, out=self._y).tolist()
-        e0 = self._e0
-        Ks = self._K * s
-        if total > 0.0:
-            c = Ks / total
-            return [c * y0 - Ks * e0[0], c * y1 - Ks * e0[1], c * y2 - Ks * e0[2]]
-        return [-Ks * e0[0], -Ks * e0[1], -Ks * e0[2]]
-
     # -------------------------------------------------------------- the step
     def advance(self) -> bool:
-        """Walk the clock's sub-step grid of this step; write ``q``, ``omega``, ``omega'`` into
-        :attr:`out`; return whether the angle to the goal is below the tolerance now.
+        """Walk the clock's sub-step grid of this step (after :meth:`.PositionSystem.advance`, whose
+        discretisation it shares); write ``q``, ``omega``, ``omega'`` into :attr:`out`; return whether
+        the angle to the goal is below the tolerance now (:func:`.core.orientation_advance`)::
 
-        Per sub-step of phase time h, with ``M`` the position system's exact (2, 4) map
-        (coordinates unrolled: scalars cost less than numpy calls for three numbers)::
-
-            [z'; zeta'] = M [z; zeta; F_a; F_b]
+            [z'; zeta'] = [P | G] [z; zeta; F_a; F_b]
         """
-        clock = self.clock
-        # the linear part is the position system's (same K, D, h): its discretisation, already
-        # brought to this step's h by PositionSystem.advance, which runs first
-        disc = self.shared._disc
-        if disc.h != self._m_h:
-            self._m = disc.M.tolist()
-            self._m_h = disc.h
-        (p00, p01, ga0, gb0), (p10, p11, ga1, gb1) = self._m
-        if not self._Fa_valid:
-            self._Fa = self._input(clock.s_start)
-        fa0, fa1, fa2 = self._Fa
-        z0, z1, z2 = self._z
-        n0, n1, n2 = self.zeta
-        s_sub = clock.s_sub
-        for j in range(clock.n_sub):
-            fb0, fb1, fb2 = self._input(s_sub[j])
-            z0, z1, z2, n0, n1, n2 = (
-                p00 * z0 + p01 * n0 + ga0 * fa0 + gb0 * fb0,
-                p00 * z1 + p01 * n1 + ga0 * fa1 + gb0 * fb1,
-                p00 * z2 + p01 * n2 + ga0 * fa2 + gb0 * fb2,
-                p10 * z0 + p11 * n0 + ga1 * fa0 + gb1 * fb0,
-                p10 * z1 + p11 * n1 + ga1 * fa1 + gb1 * fb1,
-                p10 * z2 + p11 * n2 + ga1 * fa2 + gb1 * fb2,
-            )
-            fa0, fa1, fa2 = fb0, fb1, fb2
-        self._z = (z0, z1, z2)
-        self.zeta = (n0, n1, n2)
-        self._Fa = (fa0, fa1, fa2)
-        self._Fa_valid = True
-        K = self._K
-        self._write(
-            clock.tau,
-            clock.taudot,
-            (-K * z0 - self._D * n0 + fa0, -K * z1 - self._D * n1 + fa1, -K * z2 - self._D * n2 + fa2),
-        )
-        return z0 * z0 + z1 * z1 + z2 * z2 < self._tol2
-
-    def _write(self, tau: float, taudot: float, zdd) -> None:
-        """q, omega, omega' from (z, zeta) and ``zdd = dzeta/dtheta`` into :attr:`out` (one assignment).
-
-        ``q = exp(z/2) (x) g``, ``omega = J_r(e) zeta / tau``,
-        ``omega' = [J_r(e) (zdd - zeta tau') + (dJ_r/dtheta) zeta] / tau^2``, e = -z, with
-        ``J_r(e) v = v + c2 z x v + c3 z x (z x v)`` and, along dz/dtheta = zeta,
-        ``(dJ_r/dtheta) zeta = (z . zeta) (c2'/theta z x zeta + c3'/theta z x (z x zeta)) + c3 zeta x (z x zeta)``.
-        """
-        z0, z1, z2 = self._z
-        n0, n1, n2 = self.zeta
-        th2 = z0 * z0 + z1 * z1 + z2 * z2
-        # q = exp(z/2) (x) g  (quat_exp and quat_mul written out: this runs every tick)
-        hth = 0.5 * math.sqrt(th2)
-        ew = math.cos(hth)
-        k = 0.5 * math.sin(hth) / hth if hth > 1e-8 else 0.5 - th2 / 48.0
-        ex, ey, ez = k * z0, k * z1, k * z2
-        gw, gx, gy, gz = self.goal
-        w = ew * gw - ex * gx - ey * gy - ez * gz
-        x = ew * gx + ex * gw + ey * gz - ez * gy
-        y = ew * gy - ex * gz + ey * gw + ez * gx
-        zz = ew * gz + ex * gy - ey * gx + ez * gw
-        r = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)  # round-off only
-        c2, c3, k2, k3 = _jr_output_coeffs(th2)
-        b0, b1, b2 = z1 * n2 - z2 * n1, z2 * n0 - z0 * n2, z0 * n1 - z1 * n0  # z x zeta
-        d0, d1, d2 = z1 * b2 - z2 * b1, z2 * b0 - z0 * b2, z0 * b1 - z1 * b0  # z x (z x zeta)
-        f0, f1, f2 = n1 * b2 - n2 * b1, n2 * b0 - n0 * b2, n0 * b1 - n1 * b0  # zeta x (z x zeta)
-        a0, a1, a2 = zdd[0] - n0 * taudot, zdd[1] - n1 * taudot, zdd[2] - n2 * taudot
-        g0, g1, g2 = z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0  # z x a
-        h0, h1, h2 = z1 * g2 - z2 * g1, z2 * g0 - z0 * g2, z0 * g1 - z1 * g0  # z x (z x a)
-        dot = z0 * n0 + z1 * n1 + z2 * n2
-        it = 1.0 / tau
-        it2 = it * it
-        self.out.block[:] = (
-            w * r,
-            x * r,
-            y * r,
-            zz * r,
-            (n0 + c2 * b0 + c3 * d0) * it,
-            (n1 + c2 * b1 + c3 * d1) * it,
-            (n2 + c2 * b2 + c3 * d2) * it,
-            (a0 + c2 * g0 + c3 * h0 + dot * (k2 * b0 + k3 * d0) + c3 * f0) * it2,
-            (a1 + c2 * g1 + c3 * h1 + dot * (k2 * b1 + k3 * d1) + c3 * f1) * it2,
-            (a2 + c2 * g2 + c3 * h2 + dot * (k2 * b2 + k3 * d2) + c3 * f2) * it2,
-        )
+        c = self.clock
+        return bool(c.core.orientation_advance(c.model, c.data))
 
     def reference(self) -> OrientationReference:
         """The reference at the current time without advancing (tau held), into :attr:`out`."""
-        clock = self.clock
-        F = self._input(clock.s)
-        z, n = self._z, self.zeta
-        K, D = self._K, self._D
-        self._write(clock.tau, 0.0, tuple(-K * z[i] - D * n[i] + F[i] for i in range(3)))
+        c = self.clock
+        c.core.orientation_reference(c.model, c.data)
         return self.out
 
     @property
     def q(self) -> tuple:
         """Current orientation (w, x, y, z), 4 floats (the last one written to :attr:`out`)."""
         return tuple(self.out.block[:4].tolist())
-
-    @property
-    def angle_to_goal(self) -> float:
-        """Angle (rad) between the current orientation and the goal."""
-        return min(math.sqrt(sum(c * c for c in self._z)), 2.0 * math.pi - math.sqrt(sum(c * c for c in self._z)))
 
 
 def _unit(name, q) -> tuple:

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from . import compiled
 from ._validate import choice, positive
 
 
@@ -53,8 +54,8 @@ class ExponentialPhase:
         return s0 * np.exp(-self.alpha * np.asarray(t, dtype=float) / tau)
 
     def integrate_step(self, s: float, dtheta: float) -> float:
-        """Advance ``s`` by the phase-time increment ``dtheta`` (exact)."""
-        return s * math.exp(-self.alpha * dtheta)
+        """Advance ``s`` by the phase-time increment ``dtheta`` (exact, :func:`.core.integrate_phase`)."""
+        return compiled.core.integrate_phase(False, self.alpha, self.delta, 0.0, s, dtheta)
 
     def theta_to(self, s: float, s_end: float) -> float:
         """Phase time needed to go from ``s`` down to ``s_end`` (inf if unreachable)."""
@@ -110,10 +111,8 @@ class PolynomialPhase:
         self.tau_reading = choice("tau_reading", tau_reading, {"consistent", "literal"})
 
     def tau_for_deadline(self, s: float, remaining: float) -> float:
-        """tau of eq. (16) for phase ``s`` and ``remaining`` = T_hat - t (s)."""
-        if self.tau_reading == "consistent":
-            return 2.0 * remaining / (self.alpha * s * s)
-        return 2.0 * self.alpha * remaining / (s * s)
+        """tau of eq. (16) for phase ``s`` and ``remaining`` = T_hat - t (s) (:func:`.core.tau_eq16`)."""
+        return compiled.core.tau_eq16(self.tau_reading == "literal", self.alpha, s, remaining)
 
     def tau_for_duration(self, duration: float) -> float:
         """tau at t = 0 (s = 1) for an execution time ``duration`` (eq. 16)."""
@@ -124,11 +123,9 @@ class PolynomialPhase:
 
         Consistent reading: ``2 T_hat' / (alpha s^2)`` (the -1 of ``d(T - t)/dt`` and the
         phase's own decay cancel). Printed reading, recomputed every step:
-        ``2 alpha (T_hat' - 1) / s^2 + 2 / (alpha s^2)``.
+        ``2 alpha (T_hat' - 1) / s^2 + 2 / (alpha s^2)`` (:func:`.core.tau_rate_eq16`).
         """
-        if self.tau_reading == "consistent":
-            return 2.0 * deadline_rate / (self.alpha * s * s)
-        return (2.0 * self.alpha * (deadline_rate - 1.0) + 2.0 / self.alpha) / (s * s)
+        return compiled.core.tau_rate_eq16(self.tau_reading == "literal", self.alpha, s, deadline_rate)
 
     def differential_equation(self, s, tau):
         """``ds/dt`` of (15) for phase ``s`` (scalar or array) and ``tau``."""
@@ -150,15 +147,9 @@ class PolynomialPhase:
         return r ** (1.0 / (2.0 * self.alpha**2))
 
     def integrate_step(self, s: float, dtheta: float) -> float:
-        """Advance ``s`` by the phase-time increment ``dtheta`` (exact, across the switch)."""
-        d = self.delta
-        if s > d:
-            s2 = s * s - 2.0 * dtheta / self.alpha
-            if s2 >= d * d:
-                return math.sqrt(s2)
-            dtheta -= self.alpha * (s * s - d * d) / 2.0
-            s = d
-        return s * math.exp(-self.alpha_prime * dtheta)
+        """Advance ``s`` by the phase-time increment ``dtheta`` (exact, across the switch:
+        :func:`.core.integrate_phase`)."""
+        return compiled.core.integrate_phase(True, self.alpha, self.delta, self.alpha_prime, s, dtheta)
 
     def theta_to(self, s: float, s_end: float) -> float:
         """Phase time needed to go from ``s`` down to ``s_end``."""

@@ -652,29 +652,46 @@ class Execution:
         self.cfg = dmp.config
         self.phase = dmp.phase
         self.law = dmp.config.resolved_law
-        self.d = dmp.n_dims
-        self.clock = clock = Clock(dmp, deadline)
-        self.position = pos = PositionSystem(dmp, clock, x0, goal)
-        clock.ratio = pos._ratio
-        clock.predictor = pos.predict_finish_time
+        self.d = d = dmp.n_dims
+        x0 = dmp.x0_demo if x0 is None else _vec("x0", x0, d)
+        self.clock = clock = Clock(dmp, deadline, x0)
+        self.position = pos = PositionSystem(dmp, clock, goal)
         if dmp.orientation is None:
             if q0 is not None or goal_orientation is not None:
                 raise ValueError("q0, goal_orientation: this DMP has no orientation (fit it with orientation=...)")
             self.orientation = None
-            self.orientation_reference = None
         else:
             self.orientation = QuaternionSystem(dmp, clock, pos, q0, goal_orientation)
-            self.orientation_reference = self.orientation.out
-        self._core = compiled.bind(self)  # the compiled step (None: the numpy one below)
+        self._bind()
+
+    @property
+    def orientation_reference(self) -> OrientationReference | None:
+        """Full-pose DMPs: q (4,), w (3,) rad/s, wd (3,) rad/s^2 at the end of the last step (None otherwise)."""
+        return None if self.orientation is None else self.orientation.out
+
+    def _bind(self):
+        """The step's module, model and data, bound once (the step reads them every tick)."""
+        clock = self.clock
+        self._core = clock.core
+        self._model = clock.model
+        self._data = clock.data
+        self._baseline = self.law == "forward_simulation"
+        self._eq22 = self.cfg.goal_estimate == "eq22"
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_core"] = self._core is not None  # bound to this object's buffers: a copy binds its own
+        for k in ("_core", "_model", "_data"):
+            state.pop(k)
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self._core = compiled.bind(self) if state["_core"] else None
+        self._bind()
+
+    @property
+    def compiled(self) -> bool:
+        """Whether this execution steps in the compiled :mod:`.core` (else the same code as Python)."""
+        return compiled.is_step_module_compiled(self._core)
 
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)
@@ -689,7 +706,7 @@ class Execution:
     goal = property(lambda self: self.position.goal)
     x0 = property(lambda self: self.position.x0)
     goal_faults = property(lambda self: self.position.goal_faults)
-    last_deadline = property(lambda self: self.clock._last_deadline)
+    last_deadline = property(lambda self: self._data.last_deadline)
     """The deadline (s) the last step was taken with."""
 
     @property
@@ -782,24 +799,17 @@ class Execution:
             if out is not None:
                 raise ValueError(f"out must be a Reference (e.g. Reference.zeros({self.d})), got {type(out).__name__}")
             out = Reference.zeros(self.d)
-        pos = self.position
-        if goal is not None or goal_velocity is not None or (pos._has_gd and pos._eq22):
-            pos.take_goal(dt, deadline, goal, goal_velocity)  # (without new measurements only (22) moves)
+        data = self._data
+        if goal is not None or goal_velocity is not None or (self._eq22 and data.has_gd):
+            self.position.take_goal(dt, deadline, goal, goal_velocity)  # (without new measurements only (22) moves)
         if goal_orientation is not None:
             self.set_goal_orientation(goal_orientation)
-        core = self._core
-        if core is not None:  # the same step compiled (compiled.py); the numpy one below is its reference
-            core.step(dt, deadline, out, orientation_out)
-            return out
-        ori = self.orientation
-        clock = self.clock
-        clock.advance(dt, deadline)
-        done = pos.advance(out)
-        if ori is not None:
-            done = ori.advance() and done
-            if orientation_out is not None:
-                orientation_out.block[:] = ori.out.block
-        # --- convergence and deadline (the clock's bookkeeping, for every system at once)
-        if not clock.converged:
-            clock.finish(done, deadline)
+        if self._baseline:
+            self.clock.baseline(dt, deadline)  # (9): tau from a forward simulation, in Python
+        B = out.block
+        self._core.step(self._model, data, dt, deadline, B)
+        if B is None:
+            out.x[:], out.xd[:], out.xdd[:] = self.position._ref
+        if orientation_out is not None and self.orientation is not None:
+            orientation_out.block[:] = self.orientation.out.block
         return out

@@ -98,34 +98,14 @@ def rotodilation3_values(a, b, a_unit=None):
 
     ``a`` and ``b`` are sequences of three floats (as :func:`rotodilation`); ``a_unit`` is
     :func:`unit3` of ``a`` when the caller keeps it (a moving goal changes only ``b``). Returns
-    None for an antiparallel pair, which the generic path handles. This is the per-tick path of
-    a moving goal: plain floats cost less than numpy's calls for nine numbers.
+    None for an antiparallel pair, which the generic path handles. The closed form is
+    :func:`.core.rotodilation3` (Rodrigues' formula).
     """
+    from . import compiled
+
     u0, u1, u2, ia = unit3(a) if a_unit is None else a_unit
     b0, b1, b2 = b
-    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    if nb == 0.0:
-        return (0.0,) * 9
-    ib = 1.0 / nb
-    w0, w1, w2 = b0 * ib, b1 * ib, b2 * ib
-    c = u0 * w0 + u1 * w1 + u2 * w2
-    k0, k1, k2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0  # sin(th) * axis
-    sn2 = k0 * k0 + k1 * k1 + k2 * k2
-    sc = nb * ia
-    if sn2 < 1e-24:
-        if c > 0.0:
-            return (sc, 0.0, 0.0, 0.0, sc, 0.0, 0.0, 0.0, sc)
+    S = np.empty(9)
+    if not compiled.core.rotodilation3(u0, u1, u2, ia, float(b0), float(b1), float(b2), S):
         return None
-    f = (1.0 - c) / sn2  # (1 - cos) / sin^2
-    # R = c I + [k]x + f k k^T
-    return (
-        sc * (c + f * k0 * k0),
-        sc * (-k2 + f * k0 * k1),
-        sc * (k1 + f * k0 * k2),
-        sc * (k2 + f * k1 * k0),
-        sc * (c + f * k1 * k1),
-        sc * (-k0 + f * k1 * k2),
-        sc * (-k1 + f * k2 * k0),
-        sc * (k0 + f * k2 * k1),
-        sc * (c + f * k2 * k2),
-    )
+    return tuple(S.tolist())

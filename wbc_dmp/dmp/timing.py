@@ -2,19 +2,23 @@
 
 Each law advances tau over one control step and returns the phase-time increment
 ``dtheta = integral dt / tau`` of that step, computed exactly, so the phase and the
-transformation system are integrated without error from the temporal law itself.
+transformation system are integrated without error from the temporal law itself. The laws are
+stated once, in the step (:func:`.core.clock_advance`, with :func:`.core.tau_eq16`,
+:func:`.core.tau_rate_eq16` and :func:`.core.tau_exponential_exact`); this module names them and
+holds the baseline's update:
 
-* :func:`adaptive_control` + :func:`first_order_response`: the adaptive law (10)-(14) for the
-  exponential system.
-* :func:`polynomial_tau`: tau of (16), recomputed whenever the deadline changes (polynomial system).
-* :func:`baseline_update`: the forward-simulation baseline (9) that the paper replaces.
-* :func:`exponential_exact_tau` (``law="exponential_exact"``, beyond the paper): the exponential system's
+* ``"adaptive"``: the adaptive law (10)-(14) for the exponential system: u of (11) with (12)'s
+  spatial ratio and (14)'s tau_hat, clamped, then (10)'s first-order response stepped exactly
+  (``tau_end = u + (tau - u) exp(-k_tau dt)``, ``dtheta = dt/u + ln(tau_end / tau) / (u k_tau)``).
+* ``"polynomial"``: tau of (16), recomputed whenever the deadline changes (polynomial system).
+* ``"forward_simulation"``: the baseline (9) that the paper replaces (:func:`baseline_update`).
+* ``"exponential_exact"`` (beyond the paper): the exponential system's
   own exact deadline law. With ``ds/dt = -alpha s / tau`` and tau held, ``s(t') = s exp(-alpha (t' - t)/tau)``
   reaches the demonstration's end phase ``s_end = exp(-alpha)`` at ``T_hat`` exactly when
   ``tau = alpha (T_hat - t) / ln(s / s_end)``; like (16) it is recomputed when the deadline changes and held
   in between, ``dtau/dt = alpha T_hat' / ln(s / s_end)`` along a moving deadline, held once ``s <= s_end``.
 
-Readings chosen where the printed equations do not hold together (NOTES.md):
+Readings chosen where the printed equations do not hold together:
 
 * (10) with ``k_tau = 1 s^-1`` lags tau by about a second. ``tau_response="first_order"`` is the
   literal law (default); ``"direct"`` sets tau = u every step (no lag), the reading some of the
@@ -38,54 +42,7 @@ Readings chosen where the printed equations do not hold together (NOTES.md):
 
 from __future__ import annotations
 
-import math
-
 LAWS = {"adaptive", "polynomial", "forward_simulation", "constant", "exponential_exact"}
-
-
-def adaptive_control(
-    s: float, s_hat: float, ratio: float, tau_hat: float, delta: float, tau_min: float, tau_max: float
-) -> float:
-    """Control input u of eq. (11), clamped to ``[tau_min, tau_max]``.
-
-    Parameters
-    ----------
-    s, s_hat : float
-        Current and desired phase.
-    ratio : float
-        ``|x_bar| / |x_bar_d|`` of eq. (12).
-    tau_hat : float
-        Desired tau of eq. (14) (s).
-    """
-    u = (s_hat / s) * ratio * tau_hat if s > delta else tau_hat
-    return min(max(u, tau_min), tau_max)
-
-
-def first_order_response(tau: float, u: float, k_tau: float, dt: float):
-    """Exact step of ``dtau/dt = -k_tau (tau - u)`` (eq. 10) with u held over ``dt``.
-
-    Returns
-    -------
-    tau_end : float
-    dtheta : float
-        ``integral_0^dt ds / tau(s) = dt/u + ln(tau_end / tau) / (u k_tau)``.
-    taudot_end : float
-        ``dtau/dt`` at the end of the step.
-    """
-    tau_end = u + (tau - u) * math.exp(-k_tau * dt)
-    dtheta = dt / u + math.log(tau_end / tau) / (u * k_tau)
-    return tau_end, dtheta, -k_tau * (tau_end - u)
-
-
-def polynomial_tau(phase, s: float, t: float, deadline: float, dt: float, tau_min: float, tau_max: float):
-    """tau of eq. (16) for the polynomial system; returns ``(tau, missed)``.
-
-    ``missed`` is True when the deadline is less than one control step ahead (or past).
-    """
-    remaining = deadline - t
-    missed = remaining < dt
-    tau = phase.tau_for_deadline(s, max(remaining, dt))
-    return min(max(tau, tau_min), tau_max), missed
 
 
 def baseline_update(
@@ -95,17 +52,3 @@ def baseline_update(
     p = kp * (t_pred - deadline)
     lam = lam - p if sign == "corrected" else lam + p
     return lam - kd * (t_pred - t_pred_prev)
-
-
-def exponential_exact_tau(
-    alpha: float, s: float, s_end: float, t: float, deadline: float, dt: float, tau_min: float, tau_max: float
-):
-    """tau that brings the exponential phase (2) from ``s`` to ``s_end`` at ``deadline`` (s) exactly:
-    ``alpha (T_hat - t) / ln(s / s_end)``, clamped to ``[tau_min, tau_max]``; returns ``(tau, missed)``.
-
-    ``missed`` is True when the deadline is less than one control step ahead (or past): it is then treated
-    as one step away, as in :func:`polynomial_tau`. Needs ``s > s_end``."""
-    remaining = deadline - t
-    missed = remaining < dt
-    tau = alpha * max(remaining, dt) / math.log(s / s_end)
-    return min(max(tau, tau_min), tau_max), missed
