@@ -1,9 +1,10 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._step``, ``wbc_dmp.dmp._goal`` and ``wbc_dmp.robot._plant``,
-  the compiled modules (the controller's per-tick arithmetic, the DMP step, the goal path: front-end
-  kernels and the goal frame, the plant's per-step arithmetic). All are optional: without a C compiler the install still
-  succeeds and the controller and the DMP use their numpy implementations
+- ``wbc_dmp.control._glue``, ``wbc_dmp.dmp._goal`` and ``wbc_dmp.robot._plant``, the hand-written
+  compiled modules (the controller's per-tick arithmetic, the tracker front-end's kernels, the plant's
+  per-step arithmetic), and the ``PURE_MODE`` modules (the DMP step, ``wbc_dmp.dmp.core``). All are
+  optional: without a C compiler the install still succeeds and the controller uses its numpy
+  implementation and the DMP step runs its ``.py`` as Python
   (``wbc_dmp.control.tsid.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
   robot, controller and demonstration files; ``build_py`` copies them into ``wbc_dmp/_data/`` of
@@ -38,7 +39,7 @@ class build_py_with_data(build_py):
 
 
 #: the compiled modules, each from its one C file (beside its numpy / Python reference), all optional
-COMPILED = ("wbc_dmp.control._glue", "wbc_dmp.dmp._step", "wbc_dmp.dmp._goal", "wbc_dmp.robot._plant")
+COMPILED = ("wbc_dmp.control._glue", "wbc_dmp.dmp._goal", "wbc_dmp.robot._plant")
 
 
 def compiled_module(name):

@@ -32,7 +32,10 @@ from wbc_dmp.sim.demos import REACH_CSV
 assert wbc_dmp.__file__.startswith(sys.argv[1]), wbc_dmp.__file__
 assert "/wbc_dmp/_data/models/" in str(REACH_CSV), REACH_CSV
 # the compiled modules came with the wheel (the CI machine has a compiler) and are in use
-import wbc_dmp.control._glue, wbc_dmp.dmp._step, wbc_dmp.dmp._goal, wbc_dmp.robot._plant  # noqa: E401
+import wbc_dmp.control._glue, wbc_dmp.dmp._goal, wbc_dmp.robot._plant  # noqa: E401
+import wbc_dmp.dmp.core
+from wbc_dmp import _compiled
+assert _compiled.is_compiled(wbc_dmp.dmp.core), wbc_dmp.dmp.core.__file__  # the DMP step, compiled
 from wbc_dmp.control import tsid
 from wbc_dmp.dmp import compiled
 from wbc_dmp.robot import plant

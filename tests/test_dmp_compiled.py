@@ -1,28 +1,35 @@
-"""The compiled DMP step (wbc_dmp.dmp._step) against the numpy reference step: the same states and
-outputs to 1e-11 of each quantity's range over the run (1e-9 for the exponential laws, see TOL_EXP), step after step, over random demonstrations,
-deadline profiles, goal changes, sub-stepping, both phase systems, every law, position and full pose."""
+"""The DMP step, written once (wbc_dmp.dmp.core), against the oracle (tests/oracle/dmp_step.py, the numpy
+step it replaced): the same states and outputs to 1e-11 of each quantity's range over the run (1e-9 for the
+exponential laws, see TOL_EXP), step after step, over random demonstrations, deadline profiles, goal changes,
+sub-stepping, both phase systems, every law, position and full pose.
+
+The path under test is the one this process runs: the compiled module, or, under ``WBC_DMP_PURE_PYTHON=1``
+(or without a compiler), the same ``.py`` run as Python; CI runs the suite both ways.
+"""
 
 from __future__ import annotations
 
 import copy
 import dataclasses
 import os
+import pickle
 import zlib
 
 import numpy as np
 import pytest
+from oracle.dmp_step import OracleExecution
 
+from wbc_dmp import _compiled
 from wbc_dmp.dmp import Dmp, Reference, compiled
 from wbc_dmp.dmp.orientation import OrientationReference, quat_exp
 from wbc_dmp.dmp.timing import LAWS
 from wbc_dmp.studies.cost import demo_pose
 
-needs_step = pytest.mark.skipif(compiled._step is None, reason="wbc_dmp.dmp._step is not built")
 #: of each quantity's range over the run. Over 25 seeds x every law x every profile (plus this file's fixed
-#: seeds) the two paths agreed to <= 1e-12 except where the time scaling is extreme: 1.3e-12 (the acceleration
-#: output, literal reading at a late cut, tau = 0.19 s) and 5.8e-12 (the state, exponential system with the
-#: direct response, tau at its 100x clamp near the end of the phase): round-off amplified by the problem,
-#: the same formulas in another order
+#: seeds) the numpy step and its compiled twin agreed to <= 1e-12 except where the time scaling is extreme:
+#: 1.3e-12 (the acceleration output, literal reading at a late cut, tau = 0.19 s) and 5.8e-12 (the state,
+#: exponential system with the direct response, tau at its 100x clamp near the end of the phase): round-off
+#: amplified by the problem, the same formulas in another order
 TOL = 1e-11
 #: tau relative to itself: over 25 seeds x every law x profile the worst was ~3e-10 (exponential system, direct
 #: response, tau at 200x... near the end of the phase, where the law is ill-conditioned in s)
@@ -46,10 +53,19 @@ LAW_CONFIGS = [
 
 
 def test_ci_builds_the_compiled_step():
-    """In CI the extension must have been built: a silent fallback would hide a missing compiler."""
-    if not os.environ.get("CI") and compiled._step is None:
-        pytest.skip("wbc_dmp.dmp._step is not built here (no C compiler?); outside CI it is optional")
-    assert compiled._step is not None and compiled.ACCELERATED
+    """In CI the extension must have been built: a silent fallback would hide a missing compiler (the
+    pure-Python leg sets WBC_DMP_PURE_PYTHON=1 and gets the .py on purpose)."""
+    built = _compiled.is_compiled(__import__("wbc_dmp.dmp.core", fromlist=["core"]))
+    if not os.environ.get("CI") and not built:
+        pytest.skip("wbc_dmp.dmp.core is not compiled here (no C compiler?); outside CI it is optional")
+    assert built
+    assert compiled.ACCELERATED == (not _compiled.PURE_PYTHON)
+    assert dmp_start_is_compiled() == compiled.ACCELERATED
+
+
+def dmp_start_is_compiled() -> bool:
+    t, Y = _random_demo(np.random.default_rng(0), 2)
+    return Dmp.fit(t, Y).start().compiled
 
 
 def test_every_law_is_covered():
@@ -66,10 +82,11 @@ def _random_demo(rng, d, n=120, duration=None):
     return t, Y
 
 
-def _start(dmp, accelerated, monkeypatch, **kw):
-    monkeypatch.setattr(compiled, "ACCELERATED", accelerated)
-    ex = dmp.start(**kw)
-    return ex
+def _start(dmp, oracle: bool, **kw):
+    """The execution under test (``dmp.start``) or the oracle's."""
+    if oracle:
+        return OracleExecution(dmp, kw.pop("deadline"), **kw)
+    return dmp.start(**kw)
 
 
 def _snapshot(ex, ref, dt) -> dict:
@@ -97,10 +114,9 @@ def _snapshot(ex, ref, dt) -> dict:
     return snap
 
 
-def _run(dmp, accelerated, monkeypatch, dt, n, deadline, goal=None, goal_velocity=None, events=None, start=None):
+def _run(dmp, oracle, dt, n, deadline, goal=None, goal_velocity=None, events=None, start=None):
     """n steps; deadline(k), goal(k), goal_velocity(k) per step; events[k](ex) before step k."""
-    ex = _start(dmp, accelerated, monkeypatch, deadline=deadline(0), **(start or {}))
-    assert (ex._core is not None) == (accelerated and ex.law != "forward_simulation")
+    ex = _start(dmp, oracle, deadline=deadline(0), **(start or {}))
     ref = Reference.zeros(ex.d)
     out = []
     for k in range(n):
@@ -123,16 +139,16 @@ def _assert_same(a: list, b: list, tol: float = TOL):
         assert np.all(np.isfinite(A)), key
         if key == "tau":
             rel = float(np.max(np.abs(A - B) / np.abs(B))) if A.size else 0.0
-            assert rel <= TOL_TAU, f"tau: compiled and numpy differ by {rel:.3g} relative"
+            assert rel <= TOL_TAU, f"tau: the step and the oracle differ by {rel:.3g} relative"
             continue
         scale = max(1.0, float(np.max(np.abs(B))))
         err = float(np.max(np.abs(A - B))) if A.size else 0.0
-        assert err <= tol * scale, f"{key}: compiled and numpy differ by {err:.3g} (scale {scale:.3g})"
+        assert err <= tol * scale, f"{key}: the step and the oracle differ by {err:.3g} (scale {scale:.3g})"
 
 
-def _both(dmp, monkeypatch, *args, tol: float = TOL, **kw):
-    a = _run(dmp, True, monkeypatch, *args, **kw)
-    b = _run(dmp, False, monkeypatch, *args, **kw)
+def _both(dmp, *args, tol: float = TOL, **kw):
+    a = _run(dmp, False, *args, **kw)
+    b = _run(dmp, True, *args, **kw)
     _assert_same(a, b, tol)
     return a
 
@@ -147,10 +163,9 @@ def _profile(kind, T, dt):
     raise ValueError(kind)
 
 
-@needs_step
 @pytest.mark.parametrize("cfg", LAW_CONFIGS, ids=lambda c: "-".join(c.values()))
 @pytest.mark.parametrize("profile", ["static", "ramp", "jumps"])
-def test_random_demos_every_law_every_profile(cfg, profile, monkeypatch):
+def test_random_demos_every_law_every_profile(cfg, profile):
     rng = np.random.default_rng(zlib.crc32(repr((tuple(cfg.values()), profile)).encode()))  # not hash(): salted
     d = int(rng.integers(1, 4))
     t, Y = _random_demo(rng, d)
@@ -158,13 +173,12 @@ def test_random_demos_every_law_every_profile(cfg, profile, monkeypatch):
     T = float(t[-1])
     dt = 0.01 if cfg.get("law") == "forward_simulation" else float(rng.choice([0.002, 0.01]))
     n = int(1.4 * T / dt) if cfg.get("law") != "forward_simulation" else 40
-    _both(dmp, monkeypatch, dt, n, _profile(profile, T, dt), tol=TOL_EXP if cfg["system"] == "exponential" else TOL)
+    _both(dmp, dt, n, _profile(profile, T, dt), tol=TOL_EXP if cfg["system"] == "exponential" else TOL)
 
 
-@needs_step
 @pytest.mark.parametrize("cfg", LAW_CONFIGS[:7], ids=lambda c: "-".join(c.values()))
 @pytest.mark.parametrize("estimate", ["eq22", "external"])
-def test_moving_goal_and_goal_velocity(cfg, estimate, monkeypatch):
+def test_moving_goal_and_goal_velocity(cfg, estimate):
     rng = np.random.default_rng(7)
     t, Y = _random_demo(rng, 3, duration=2.0)
     dmp = Dmp.fit(t, Y, goal_estimate=estimate, **cfg)
@@ -181,22 +195,21 @@ def test_moving_goal_and_goal_velocity(cfg, estimate, monkeypatch):
     def gvel(k):
         return None if k % 8 else 0.1 * w * np.cos(w * k * dt)
 
-    a = _both(dmp, monkeypatch, dt, 1400, _profile("jumps", 2.0, dt), goal, gvel)
+    a = _both(dmp, dt, 1400, _profile("jumps", 2.0, dt), goal, gvel)
     assert a[-1]["clock"][0] > 2.7
 
 
-@needs_step
 @pytest.mark.parametrize("system", ["polynomial", "exponential"])
-def test_substeps_and_many_kernels(system, monkeypatch):
+def test_substeps_and_many_kernels(system):
     """A deadline cut to a fraction of one step (tau near tau_min: many sub-steps), 1000 kernels,
     phases far below every centre: no NaN, the same on both paths."""
     rng = np.random.default_rng(3)
     t, Y = _random_demo(rng, 3, n=400, duration=2.0)
     dmp = Dmp.fit(t, Y, system=system, n_kernels=1000, tau_min_ratio=0.001)
-    a = _both(dmp, monkeypatch, 0.01, 400, lambda k: 2.0 if k < 50 else 0.52)
+    a = _both(dmp, 0.01, 400, lambda k: 2.0 if k < 50 else 0.52)
     assert max(s["clock"][6] for s in a) > 1  # sub-steps were taken
     dmp2 = Dmp.fit(t, Y, system=system, substep_theta=1e-3)
-    _both(dmp2, monkeypatch, 0.01, 300, lambda k: 2.0)
+    _both(dmp2, 0.01, 300, lambda k: 2.0)
 
 
 def _pose_dmp(**cfg):
@@ -204,9 +217,8 @@ def _pose_dmp(**cfg):
     return Dmp.fit(t, Y, orientation=Q, **cfg), Y, Q
 
 
-@needs_step
 @pytest.mark.parametrize("cfg", LAW_CONFIGS[:7], ids=lambda c: "-".join(c.values()))
-def test_full_pose_with_goal_changes(cfg, monkeypatch):
+def test_full_pose_with_goal_changes(cfg):
     dmp, Y, Q = _pose_dmp(**cfg)
     dt = 0.002
     turn = quat_exp((0.3, -0.2, 0.4))
@@ -216,7 +228,6 @@ def test_full_pose_with_goal_changes(cfg, monkeypatch):
 
     _both(
         dmp,
-        monkeypatch,
         dt,
         1400,
         _profile("ramp", 2.0, dt),
@@ -225,10 +236,9 @@ def test_full_pose_with_goal_changes(cfg, monkeypatch):
     )
 
 
-@needs_step
-def test_copies_perturbations_and_switching_paths_mid_run(monkeypatch):
-    """A deep copy keeps its path; a written phase is seen; a run that switches from the compiled
-    step to the numpy one mid-run is the numpy run (the state is the same objects)."""
+def test_copies_and_perturbations_mid_run():
+    """A written phase is seen (the cached inputs dropped); a deep copy and a pickled copy step on as the
+    original would (each bound to its own data)."""
     dmp, Y, Q = _pose_dmp(system="exponential")
     dt = 0.01
 
@@ -237,24 +247,24 @@ def test_copies_perturbations_and_switching_paths_mid_run(monkeypatch):
 
     def deep_copy(ex):
         c = copy.deepcopy(ex)
-        assert (c._core is None) == (ex._core is None)
+        if not isinstance(ex, OracleExecution):
+            assert c.compiled == ex.compiled and c.clock.data is not ex.clock.data
         return c
 
-    def to_numpy(ex):
-        ex._core = None
+    def pickled(ex):
+        return ex if isinstance(ex, OracleExecution) else pickle.loads(pickle.dumps(ex))
 
-    events = {20: perturb, 40: deep_copy, 60: to_numpy}
-    a = _run(dmp, True, monkeypatch, dt, 200, _profile("ramp", 2.0, dt), events=events)
-    b = _run(dmp, False, monkeypatch, dt, 200, _profile("ramp", 2.0, dt), events=events)
+    events = {20: perturb, 40: deep_copy, 60: pickled}
+    a = _run(dmp, False, dt, 200, _profile("ramp", 2.0, dt), events=events)
+    b = _run(dmp, True, dt, 200, _profile("ramp", 2.0, dt), events=events)
     _assert_same(a, b)
 
 
-@needs_step
-def test_outputs_without_a_block_and_orientation_out(monkeypatch):
+def test_outputs_without_a_block_and_orientation_out():
     dmp, Y, Q = _pose_dmp()
     res = []
-    for acc in (True, False):
-        ex = _start(dmp, acc, monkeypatch, deadline=2.0)
+    for oracle in (False, True):
+        ex = _start(dmp, oracle, deadline=2.0)
         ref = dataclasses.replace(Reference.zeros(3), x=np.zeros(3))  # rows no longer of one block
         assert ref.block is None
         oo = OrientationReference()
@@ -267,7 +277,23 @@ def test_outputs_without_a_block_and_orientation_out(monkeypatch):
     np.testing.assert_allclose(res[0], res[1], rtol=0, atol=TOL * max(1.0, float(np.max(np.abs(res[1])))))
 
 
-def test_forced_numpy_path(monkeypatch):
-    dmp, _, _ = _pose_dmp()
-    monkeypatch.setattr(compiled, "ACCELERATED", False)
-    assert dmp.start()._core is None
+@pytest.mark.skipif(not compiled.ACCELERATED, reason="the compiled step is not built or not selected")
+def test_the_python_twin_of_the_compiled_step_is_the_same_step():
+    """Where the module is compiled, its .py run as Python in the same process (compiled.python_step) gives
+    the same run to round-off: one source, two builds."""
+    dmp, _, _ = _pose_dmp(system="exponential")
+    runs = []
+    for accelerated in (True, False):
+        if accelerated:
+            ex = dmp.start(2.0)
+        else:
+            with compiled.python_step():
+                ex = dmp.start(2.0)
+        assert ex.compiled == accelerated
+        ref = Reference.zeros(3)
+        rows = []
+        for k in range(120):
+            ex.step(0.01, 2.0 - 0.004 * k, goal=dmp.goal_demo + 0.01 * np.sin(0.1 * k), out=ref)
+            rows.append(np.concatenate([ref.block.ravel(), ex.orientation_reference.block, [ex.s, ex.tau]]))
+        runs.append(np.array(rows))
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12 * float(np.max(np.abs(runs[1]))))

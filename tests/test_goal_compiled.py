@@ -1,5 +1,7 @@
-"""The compiled goal path (wbc_dmp.dmp._goal) against its Python reference: the goal frame (8) of
-the position system, the front-end's Kalman update and goal governor, on the same inputs."""
+"""The goal path against its references: the goal frame (8) and the goal measurements of the position
+system (in the DMP step, wbc_dmp.dmp.core) against the oracle (tests/oracle/dmp_step.py, the numpy code
+they replaced), and the front-end's compiled Kalman update and goal governor (wbc_dmp.dmp._goal) against
+their Python reference, on the same inputs."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import pickle
 
 import numpy as np
 import pytest
+from oracle.dmp_step import OracleExecution
 
 from wbc_dmp.dmp import Dmp, DmpConfig, compiled
 from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd
@@ -29,14 +32,10 @@ def _demo(n=200, seed=0):
 
 
 def _position_pair(cfg):
-    """(dmp, compiled position system, numpy position system) of one execution each."""
+    """(dmp, the position system of an execution, the oracle's position system) of one execution each."""
     t, x = _demo()
     dmp = Dmp.fit(t, x, cfg)
-    ex = dmp.start(1.0)
-    with compiled.numpy_step():
-        ref = dmp.start(1.0)
-    assert ex.position._frame is not None and ref.position._frame is None
-    return dmp, ex.position, ref.position
+    return dmp, dmp.start(1.0).position, OracleExecution(dmp, 1.0).position
 
 
 def _close(a, b, scale=None):
@@ -51,56 +50,53 @@ def test_the_switch_selects_the_kernels():
     assert (compiled.goal_kernels() is not None) == (compiled._goal is not None and compiled.ACCELERATED)
 
 
-@needs_goal
-def test_goal_frame_matches_the_numpy_frame_on_random_goals():
+def test_goal_frame_matches_the_oracle_on_random_goals():
     dmp, pc, pr = _position_pair(DmpConfig())
     rng = np.random.default_rng(4)
     delta_demo = dmp.goal_demo - dmp.x0_demo
     goals = [pc.x0 + rng.normal(0.0, s, 3) for s in (1e-6, 1e-3, 0.1, 1.0, 100.0) for _ in range(20)]
     goals += [pc.x0 + 2.0 * delta_demo, pc.x0 + 1e-9 * delta_demo, pc.x0.copy()]  # parallel, tiny, zero
-    goals += [pc.x0 - 0.5 * delta_demo]  # antiparallel: the numpy path on both
+    goals += [pc.x0 - 0.5 * delta_demo]  # antiparallel: the generic (8) on both
     for g in goals:
         for p in (pc, pr):
             p.goal[:] = g
             p._set_goal_frame(g.tolist())
         for name in ("_SBT", "_S_aug", "_delta", "_zf"):
             _close(getattr(pc, name), getattr(pr, name))
-        assert pc._tol2 == pr._tol2 and pc._delta_norm == pr._delta_norm
-        assert pc._goal_used_list == pr._goal_used_list and not pc._Fa_valid and not pc._axes_valid
+        _close([pc._tol2, pc._delta_norm], [pr._tol2, pr._delta_norm])
+        assert not pc._Fa_valid and not pr._Fa_valid
 
 
-@needs_goal
 def test_goal_frame_copies_are_bound_to_their_own_arrays():
     t, x = _demo()
     ex = Dmp.fit(t, x, DmpConfig()).start(1.0)
     p = ex.position
     for c in (copy.deepcopy(ex).position, pickle.loads(pickle.dumps(ex)).position):
-        assert c._frame is not None and c._frame is not p._frame
+        assert c.clock.data is not p.clock.data
         before = p._SBT.copy()
         g = (c.goal + 0.05).tolist()
-        c.goal[:] = g
         c._set_goal_frame(g)
         np.testing.assert_array_equal(p._SBT, before)  # the original is untouched
         assert not np.array_equal(c._SBT, before)
 
 
-@needs_goal
-def test_goal_frame_rejects_wrong_arrays():
-    from wbc_dmp.dmp import _goal
+def test_the_step_rejects_a_block_of_the_wrong_shape():
+    t, x = _demo()
+    ex = Dmp.fit(t, x, DmpConfig()).start(1.0)
+    c = ex.clock
+    with pytest.raises(ValueError, match="out"):
+        c.core.position_advance(c.model, c.data, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="out"):
+        c.core.step(c.model, c.data, 0.01, 1.0, np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="law"):
+        c.core.Model(**{**_model_args(c.model), "law": 7})
 
-    def frame(BT, zf):
-        u, z3 = (1.0, 0.0, 0.0, 1.0), np.zeros(3)
-        return _goal.GoalFrame(u, [0.0] * 3, 0.01, z3, z3, np.zeros(12), BT, np.zeros((3, 5)), zf, z3, z3)
 
-    with pytest.raises(ValueError, match="BT"):
-        frame(np.zeros((3, 5)), np.zeros(15))
-    with pytest.raises(ValueError, match="zf"):
-        frame(np.zeros((4, 5)), np.zeros(14))
-    f = _goal.GoalFrame.__new__(_goal.GoalFrame)
-    with pytest.raises(TypeError, match="not bound"):
-        f.set([1.0, 0.0, 0.0], [1.0, 0.0, 0.0])
-    with pytest.raises(TypeError, match="not bound"):
-        f.take(None, None, None)
+def _model_args(m) -> dict:
+    names = ("law", "poly", "literal", "every_step", "analytic", "first_order", "scaled_fb", "roto3", "alpha", "delta")
+    names += ("alpha_prime", "tau_min", "tau_max", "theta_max", "max_rate", "k_tau", "tau_demo", "duration", "K", "D")
+    names += ("mu", "axis_tol", "expo", "BT", "s_table", "r_table", "x0", "demo_unit")
+    return {n: getattr(m, n) for n in names}
 
 
 @needs_goal
@@ -225,12 +221,11 @@ def test_fast_paths_refuse_bad_arguments_or_hand_over_instead_of_crashing():
     assert fe._tick_c(0.002, 0.002, 1.0, None) == -1  # not its state: nothing done
 
 
-@needs_goal
-def test_goal_measurements_taken_in_c_match_the_python_take_goal():
-    """PositionSystem.take_goal's common case in _goal.c (GoalFrame.take) against the Python path,
-    measurement by measurement: new and repeated goals and velocities, a non-finite goal and a
-    non-finite velocity (handed to the Python path, counted), float32 and list inputs (Python path),
-    an antiparallel goal (the generic goal frame)."""
+def test_goal_measurements_match_the_oracle():
+    """PositionSystem.take_goal (the step's take_measurements / use_goal and the goal frame) against the
+    oracle's, measurement by measurement: new and repeated goals and velocities, a non-finite goal and a
+    non-finite velocity (held over, counted), float32 and list inputs, an antiparallel goal (the generic
+    goal frame)."""
     dmp, pc, pr = _position_pair(DmpConfig(goal_estimate="external"))
     rng = np.random.default_rng(8)
     g0, dd = pc.goal.copy(), dmp.goal_demo - dmp.x0_demo
@@ -254,12 +249,12 @@ def test_goal_measurements_taken_in_c_match_the_python_take_goal():
     for g, v in seq:
         for p in (pc, pr):
             p.take_goal(0.002, 1.0, None if g is None else (g.copy() if hasattr(g, "copy") else list(g)), v)
-        for name in ("goal", "_gd", "_SBT", "_S_aug", "_delta", "_zf"):
+        _close(np.asarray(pc.clock.data.gd), pr._gd)
+        for name in ("goal", "_SBT", "_S_aug", "_delta", "_zf"):
             _close(getattr(pc, name), getattr(pr, name))
-        for name in ("_goal_list", "_gd_list", "_goal_used_list", "_has_gd", "_Fa_valid", "_axes_valid", "goal_faults"):
+        for name in ("_has_gd", "_Fa_valid", "goal_faults"):
             assert getattr(pc, name) == getattr(pr, name), name
         _close([pc._tol2, pc._delta_norm], [pr._tol2, pr._delta_norm])
-        assert math.isnan(pc._k_gd) == math.isnan(pr._k_gd)
     assert pc.goal_faults == 2
 
 

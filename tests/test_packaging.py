@@ -185,7 +185,7 @@ def test_sdist_holds_what_the_wheel_is_built_from(built):
         "MANIFEST.in",
         "README.md",
         "wbc_dmp/control/_glue.c",
-        "wbc_dmp/dmp/_step.c",
+        "wbc_dmp/dmp/core.py",
         "wbc_dmp/dmp/_goal.c",
         "wbc_dmp/robot/_plant.c",
         "wbc_dmp/_avx.h",
@@ -208,6 +208,7 @@ def test_wheel_carries_the_data_and_finds_it_from_a_zip(built, tmp_path):
                 assert zf.read(f"wbc_dmp/_data/{folder}/{name}") == (ROOT / folder / name).read_bytes()
         meta = zf.read(f"wbc_dmp-{wbc_dmp.__version__}.dist-info/METADATA").decode()
     assert "wbc_dmp/py.typed" in names and "wbc_dmp/cli.py" in names
+    assert "wbc_dmp/dmp/core.py" in names  # the DMP step's source, run as Python under WBC_DMP_PURE_PYTHON=1
     assert not any(n.startswith(("models/", "controllers/", "tests/")) for n in names)
     assert f"\nVersion: {wbc_dmp.__version__}\n" in meta
     # the wheel itself on sys.path (zipimport): every shipped file is found and read

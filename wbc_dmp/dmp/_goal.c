@@ -1,8 +1,8 @@
 /*
  * The goal path of a control tick, compiled: the common cases of the tracker front-end
- * (frontend.py: a tracked sample, a governed tick) and the goal measurement and goal frame (8) of
- * the position system (position.py), which run in Python on every tick (the governor) or on every
- * new sample or goal (Kalman update, (22), goal frame).
+ * (frontend.py: a tracked sample, a governed tick), which run in Python on every tick (the governor)
+ * or on every new sample (Kalman update, (22)). (The goal frame (8) of the position system is in the
+ * DMP step, wbc_dmp/dmp/core.py.)
  *
  * The Python code is the reference: each function here computes the same quantities with the same
  * formulas in the same order of operations (scalar code, no contraction into fused multiply-adds:
@@ -12,17 +12,6 @@
  * written nothing, for everything else (the fault ladder, jumps, re-acquisition, a lost tracker, the
  * workspace boundary, inputs of another type), which the Python path then runs.
  *
- *   GoalFrame(unit, x0, mu, x, delta, S_aug_flat, BT, SBT_top, zf, goal, gd)
- *        binds a 3-D position system's arrays
- *   .take(pos, goal, goal_velocity) -> int
- *        PositionSystem.take_goal without (22) (goal_estimate != "eq22"): the new measurements into
- *        pos's attributes and arrays, and the goal frame of a new goal; -1 (nothing done) for anything
- *        but float64 3-vectors and usable values, 1 for an antiparallel goal (the caller's generic frame)
- *   .set(dl, goal) -> bool
- *        PositionSystem._set_goal_frame for d = 3 and the roto-dilation: S (eq. 8) in closed
- *        form (spatial.rotodilation3_values), S_aug = [S | -dl], SBT_top = S_aug BT, delta = dl,
- *        zf[4] = goal, zf[0] = x - goal. False (nothing written) for an antiparallel pair, which
- *        the generic numpy path handles.
  *   tracked_sample(fe, consts, t, x) -> 1 / -1
  *        TrackerFrontEnd.sample's common case (a valid, unlost Kalman track, a finite float64 sample
  *        in time, no jump): the jump gate, _SharedKalman._q, _step_cov and update, written into fe and
@@ -84,298 +73,6 @@ get_double(PyObject *o, double *x)
     *x = PyFloat_AsDouble(o);
     return (*x == -1.0 && PyErr_Occurred()) ? -1 : 0;
 }
-
-/* ------------------------------------------------------------------ goal frame (8) */
-typedef struct {
-    PyObject_HEAD
-    PyObject *keep; /* the bound arrays, kept alive (numpy buffers do not move) */
-    double un[4];   /* unit3(g_d - x_d0): u0, u1, u2, 1 / |a| */
-    double x0[3], mu;
-    double *x, *delta, *Sa, *BT, *SBT, *zf, *goal, *gd;
-    Py_ssize_t nk;
-} GoalFrame;
-
-/* interned attribute names of the position system (GoalFrame.take) */
-static PyObject *A_goal_list, *A_gd_list, *A_has_gd, *A_goal_used_list, *A_k_gd, *A_Fa_valid, *A_axes_valid,
-    *A_delta_norm, *A_tol2;
-
-static void
-GoalFrame_dealloc(GoalFrame *self)
-{
-    Py_XDECREF(self->keep);
-    Py_TYPE(self)->tp_free((PyObject *)self);
-}
-
-static int
-GoalFrame_init(GoalFrame *self, PyObject *args, PyObject *kwds)
-{
-    PyObject *unit, *x0, *x, *delta, *Sa, *BT, *SBT, *zf, *goal, *gd;
-    (void)kwds;
-    if (self->keep != NULL) {
-        PyErr_SetString(PyExc_TypeError, "GoalFrame is already bound to its arrays");
-        return -1;
-    }
-    if (!PyArg_ParseTuple(args, "OOdOOOOOOOO", &unit, &x0, &self->mu, &x, &delta, &Sa, &BT, &SBT, &zf, &goal, &gd))
-        return -1;
-    if (read_vec(unit, 4, self->un, "unit") < 0 || read_vec(x0, 3, self->x0, "x0") < 0)
-        return -1;
-    Py_buffer b;
-    if (PyObject_GetBuffer(BT, &b, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0)
-        return -1;
-    int ok = b.itemsize == 8 && b.ndim == 2 && b.shape[0] == 4;
-    self->nk = ok ? b.shape[1] : 0;
-    PyBuffer_Release(&b);
-    if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "BT: expected a C-contiguous float64 array of shape (4, n_kernels)");
-        return -1;
-    }
-    if ((self->BT = bind_array(BT, 4 * self->nk, "BT")) == NULL || (self->x = bind_array(x, 3, "x")) == NULL ||
-        (self->delta = bind_array(delta, 3, "delta")) == NULL || (self->Sa = bind_array(Sa, 12, "S_aug")) == NULL ||
-        (self->SBT = bind_array(SBT, 3 * self->nk, "SBT_top")) == NULL || (self->zf = bind_array(zf, 15, "zf")) == NULL ||
-        (self->goal = bind_array(goal, 3, "goal")) == NULL || (self->gd = bind_array(gd, 3, "gd")) == NULL)
-        return -1;
-    self->keep = PyTuple_Pack(8, x, delta, Sa, BT, SBT, zf, goal, gd);
-    return self->keep == NULL ? -1 : 0;
-}
-
-/* The goal frame for displacement dl and goal: 0 written, 1 antiparallel (nothing written). */
-static int
-frame_set(GoalFrame *self, const double *dl, const double *goal)
-{
-    /* spatial.rotodilation3_values(a, b=dl, a_unit=unit), same operations in the same order */
-    const double u0 = self->un[0], u1 = self->un[1], u2 = self->un[2], ia = self->un[3];
-    const double b0 = dl[0], b1 = dl[1], b2 = dl[2];
-    double nb = sqrt(b0 * b0 + b1 * b1 + b2 * b2);
-    double S[9];
-    if (nb == 0.0) {
-        for (int i = 0; i < 9; i++)
-            S[i] = 0.0;
-    } else {
-        double ib = 1.0 / nb;
-        double w0 = b0 * ib, w1 = b1 * ib, w2 = b2 * ib;
-        double c = u0 * w0 + u1 * w1 + u2 * w2;
-        double k0 = u1 * w2 - u2 * w1, k1 = u2 * w0 - u0 * w2, k2 = u0 * w1 - u1 * w0;
-        double sn2 = k0 * k0 + k1 * k1 + k2 * k2;
-        double sc = nb * ia;
-        if (sn2 < 1e-24) {
-            if (!(c > 0.0))
-                return 1; /* antiparallel: the generic path */
-            for (int i = 0; i < 9; i++)
-                S[i] = (i % 4 == 0) ? sc : 0.0;
-        } else {
-            double f = (1.0 - c) / sn2;
-            S[0] = sc * (c + f * k0 * k0);
-            S[1] = sc * (-k2 + f * k0 * k1);
-            S[2] = sc * (k1 + f * k0 * k2);
-            S[3] = sc * (k2 + f * k1 * k0);
-            S[4] = sc * (c + f * k1 * k1);
-            S[5] = sc * (-k0 + f * k1 * k2);
-            S[6] = sc * (-k1 + f * k2 * k0);
-            S[7] = sc * (k0 + f * k2 * k1);
-            S[8] = sc * (c + f * k2 * k2);
-        }
-    }
-    double *Sa = self->Sa, *zf = self->zf;
-    for (int i = 0; i < 3; i++) {
-        Sa[4 * i] = S[3 * i];
-        Sa[4 * i + 1] = S[3 * i + 1];
-        Sa[4 * i + 2] = S[3 * i + 2];
-        Sa[4 * i + 3] = -dl[i];
-        self->delta[i] = dl[i];
-    }
-    /* SBT_top = S_aug @ BT */
-    const Py_ssize_t nk = self->nk;
-    const double *r0 = self->BT, *r1 = r0 + nk, *r2 = r1 + nk, *r3 = r2 + nk;
-    for (int i = 0; i < 3; i++) {
-        const double s0 = Sa[4 * i], s1 = Sa[4 * i + 1], s2 = Sa[4 * i + 2], s3 = Sa[4 * i + 3];
-        double *row = self->SBT + i * nk;
-        for (Py_ssize_t j = 0; j < nk; j++)
-            row[j] = s0 * r0[j] + s1 * r1[j] + s2 * r2[j] + s3 * r3[j];
-    }
-    for (int i = 0; i < 3; i++) {
-        zf[12 + i] = goal[i];
-        zf[i] = self->x[i] - goal[i];
-    }
-    return 0;
-}
-
-static int
-bound(const GoalFrame *self)
-{
-    CLEAR_UPPER();
-    if (self->keep == NULL) {
-        PyErr_SetString(PyExc_TypeError, "GoalFrame is not bound");
-        return 0;
-    }
-    return 1;
-}
-
-/* GoalFrame.set(dl, goal) -> bool */
-static PyObject *
-GoalFrame_set(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
-{
-    if (!bound(self))
-        return NULL;
-    if (nargs != 2) {
-        PyErr_SetString(PyExc_TypeError, "set(dl, goal)");
-        return NULL;
-    }
-    double dl[3], goal[3];
-    if (read_vec(args[0], 3, dl, "dl") < 0 || read_vec(args[1], 3, goal, "goal") < 0)
-        return NULL;
-    return PyBool_FromLong(frame_set(self, dl, goal) == 0);
-}
-
-/* A native float64 ndarray-like of exactly 3 elements (any whole-element stride) into out: 1, or
-   0 when it is anything else (the Python path then handles it, checks and errors included). */
-static int
-three(PyObject *o, double *out)
-{
-    Py_buffer b;
-    if (PyObject_GetBuffer(o, &b, PyBUF_FORMAT | PyBUF_STRIDES) < 0) {
-        PyErr_Clear();
-        return 0;
-    }
-    int ok = native_float64(&b) && b.ndim == 1 && b.shape[0] == 3;
-    if (ok)
-        for (int i = 0; i < 3; i++)
-            out[i] = *(const double *)((const char *)b.buf + i * b.strides[0]);
-    PyBuffer_Release(&b);
-    return ok;
-}
-
-/* position._usable: a squared norm that is finite */
-static int
-usable3(const double *x)
-{
-    double n = scaled_hypot(x, 3);
-    return isfinite(n * n);
-}
-
-/* the attribute `name` of `pos`, a list of 3 floats, into out: 1, 0 if not such a list (-1: error) */
-static int
-list3_attr(PyObject *pos, PyObject *name, double *out, PyObject **obj)
-{
-    PyObject *l = PyObject_GetAttr(pos, name);
-    if (l == NULL)
-        return -1;
-    int ok = PyList_Check(l) && PyList_GET_SIZE(l) == 3;
-    for (int i = 0; ok && i < 3; i++) {
-        PyObject *f = PyList_GET_ITEM(l, i);
-        ok = PyFloat_CheckExact(f);
-        if (ok)
-            out[i] = PyFloat_AS_DOUBLE(f);
-    }
-    if (obj != NULL && ok)
-        *obj = l; /* a new reference */
-    else
-        Py_DECREF(l);
-    return ok;
-}
-
-static int
-same3(const double *a, const double *b)
-{
-    return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
-}
-
-/* GoalFrame.take(pos, goal, goal_velocity) -> int: PositionSystem.take_goal without (22) */
-static PyObject *
-GoalFrame_take(GoalFrame *self, PyObject *const *args, Py_ssize_t nargs)
-{
-    if (!bound(self))
-        return NULL;
-    if (nargs != 3) {
-        PyErr_SetString(PyExc_TypeError, "take(pos, goal, goal_velocity)");
-        return NULL;
-    }
-    PyObject *pos = args[0];
-    int has_g = args[1] != Py_None, has_v = args[2] != Py_None;
-    double g[3], v[3], gl[3], vl[3], ul[3];
-    if ((has_g && !three(args[1], g)) || (has_v && !three(args[2], v)))
-        return PyLong_FromLong(-1);
-    int r;
-    if ((r = list3_attr(pos, A_goal_list, gl, NULL)) <= 0 || (r = list3_attr(pos, A_gd_list, vl, NULL)) <= 0 ||
-        (r = list3_attr(pos, A_goal_used_list, ul, NULL)) <= 0)
-        return r < 0 ? NULL : PyLong_FromLong(-1);
-    PyObject *hg = PyObject_GetAttr(pos, A_has_gd);
-    if (hg == NULL)
-        return NULL;
-    int has_gd = PyObject_IsTrue(hg);
-    Py_DECREF(hg);
-    if (has_gd < 0)
-        return NULL;
-    int new_goal = has_g && !same3(g, gl), new_vel = has_v && (!same3(v, vl) || !has_gd);
-    if ((new_goal && !usable3(g)) || (has_v && !same3(v, vl) && !usable3(v)))
-        return PyLong_FromLong(-1); /* a faulty measurement: the Python path counts it */
-    /* from here on, the state changes: nothing below falls back */
-    PyObject *tmp;
-    if (new_goal) {
-        if ((tmp = new_list(g, 3)) == NULL || PyObject_SetAttr(pos, A_goal_list, tmp) < 0)
-            goto fail;
-        Py_DECREF(tmp);
-        memcpy(gl, g, sizeof gl);
-    }
-    if (new_vel) {
-        if ((tmp = new_list(v, 3)) == NULL || PyObject_SetAttr(pos, A_gd_list, tmp) < 0)
-            goto fail;
-        Py_DECREF(tmp);
-        memcpy(self->gd, v, 3 * sizeof(double));
-        if ((tmp = PyFloat_FromDouble(NAN)) == NULL || PyObject_SetAttr(pos, A_k_gd, tmp) < 0)
-            goto fail;
-        Py_DECREF(tmp);
-        if (PyObject_SetAttr(pos, A_has_gd, Py_True) < 0 || PyObject_SetAttr(pos, A_Fa_valid, Py_False) < 0)
-            return NULL;
-    }
-    if (!(new_goal || new_vel) || same3(gl, ul))
-        return PyLong_FromLong(0);
-    /* self.goal[:] = self._goal_list; self._set_goal_frame(self._goal_list) */
-    memcpy(self->goal, gl, sizeof gl);
-    double dl[3] = {gl[0] - self->x0[0], gl[1] - self->x0[1], gl[2] - self->x0[2]};
-    if (frame_set(self, dl, gl))
-        return PyLong_FromLong(1); /* antiparallel: the caller runs _set_goal_frame */
-    double nd = scaled_hypot(dl, 3), m = self->mu * nd;
-    PyObject *lg = PyObject_GetAttr(pos, A_goal_list); /* _goal_used_list is _goal_list, as in Python */
-    if (lg == NULL)
-        return NULL;
-    int err = PyObject_SetAttr(pos, A_goal_used_list, lg);
-    Py_DECREF(lg);
-    if (err < 0)
-        return NULL;
-    if ((tmp = PyFloat_FromDouble(nd)) == NULL || PyObject_SetAttr(pos, A_delta_norm, tmp) < 0)
-        goto fail;
-    Py_DECREF(tmp);
-    if ((tmp = PyFloat_FromDouble(m * m)) == NULL || PyObject_SetAttr(pos, A_tol2, tmp) < 0)
-        goto fail;
-    Py_DECREF(tmp);
-    if (PyObject_SetAttr(pos, A_Fa_valid, Py_False) < 0 || PyObject_SetAttr(pos, A_axes_valid, Py_False) < 0)
-        return NULL;
-    return PyLong_FromLong(0);
-fail:
-    Py_XDECREF(tmp);
-    return NULL;
-}
-
-static PyMethodDef GoalFrame_methods[] = {
-    {"set", (PyCFunction)(void (*)(void))GoalFrame_set, METH_FASTCALL,
-     "set(dl, goal) -> bool: S (8), [S | -dl], its product with B^T, delta and zf; False (nothing "
-     "written) for an antiparallel pair"},
-    {"take", (PyCFunction)(void (*)(void))GoalFrame_take, METH_FASTCALL,
-     "take(pos, goal, goal_velocity) -> int: PositionSystem.take_goal without (22); -1 (nothing done: "
-     "the Python path), 0 done, 1 done but for the goal frame of an antiparallel goal"},
-    {NULL, NULL, 0, NULL}};
-
-static PyTypeObject GoalFrameType = {
-    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "wbc_dmp.dmp._goal.GoalFrame",
-    .tp_basicsize = sizeof(GoalFrame),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "GoalFrame(unit, x, delta, S_aug_flat, BT, SBT_top, zf): the goal frame (8) of a 3-D position "
-              "system, bound to its arrays",
-    .tp_new = PyType_GenericNew,
-    .tp_init = (initproc)GoalFrame_init,
-    .tp_dealloc = (destructor)GoalFrame_dealloc,
-    .tp_methods = GoalFrame_methods,
-};
 
 /* ------------------------------------------------------------------ the governed tick */
 static PyObject *F_valid, *F_lost, *F_fresh, *F_t_seen, *F_T_prev, *F_settled, *F_gc, *F_gcd, *F_gh, *F_gdh, *F_t_gh,
@@ -872,24 +569,13 @@ static PyMethodDef goal_methods[] = {
      "(nothing done: the Python path)"},
     {NULL, NULL, 0, NULL}};
 
-static struct PyModuleDef goal_module = {PyModuleDef_HEAD_INIT, "_goal", "Compiled goal path (front-end, goal frame).",
+static struct PyModuleDef goal_module = {PyModuleDef_HEAD_INIT, "_goal", "Compiled goal path (the tracker front-end).",
                                          -1, goal_methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC
 PyInit__goal(void)
 {
     DETECT_AVX();
-    if (PyType_Ready(&GoalFrameType) < 0)
-        return NULL;
-    struct {
-        PyObject **p;
-        const char *s;
-    } names[] = {{&A_goal_list, "_goal_list"},     {&A_gd_list, "_gd_list"},     {&A_has_gd, "_has_gd"},
-                 {&A_goal_used_list, "_goal_used_list"}, {&A_k_gd, "_k_gd"},       {&A_Fa_valid, "_Fa_valid"},
-                 {&A_axes_valid, "_axes_valid"}, {&A_delta_norm, "_delta_norm"}, {&A_tol2, "_tol2"}};
-    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
-        if ((*names[i].p = PyUnicode_InternFromString(names[i].s)) == NULL)
-            return NULL;
     struct {
         PyObject **p;
         const char *s;
@@ -913,12 +599,6 @@ PyInit__goal(void)
     PyObject *m = PyModule_Create(&goal_module);
     if (m == NULL)
         return NULL;
-    Py_INCREF(&GoalFrameType);
-    if (PyModule_AddObject(m, "GoalFrame", (PyObject *)&GoalFrameType) < 0) {
-        Py_DECREF(&GoalFrameType);
-        Py_DECREF(m);
-        return NULL;
-    }
     if (PyModule_AddIntConstant(m, "MAXD", MAXD) < 0) {
         Py_DECREF(m);
         return NULL;

@@ -163,6 +163,8 @@ class Model:
         self.demo_unit = _frozen(demo_unit, 1)
         d = self.x0.shape[0]
         nk = self.expo.shape[1]
+        if self.BT.shape[0] != d + 1 or self.expo.shape[0] != 3:
+            raise ValueError(f"expo / BT: expected shapes (3, n_k) and ({d + 1}, n_k)")
         self.d = d
         self.nk = nk
         self.nt = self.s_table.shape[0]
@@ -291,55 +293,54 @@ class Data:
         self.lam = 1.0
         self.t_pred_prev = float("nan")
         self.tau_cmd = tau0
-        self.s_sub = np.ones(MAX_SUBSTEPS)
-        self.tau_sub = np.full(MAX_SUBSTEPS, tau0)
-        self.zf = np.zeros((5, d))
-        self.x = np.zeros(d)
-        self.goal = np.zeros(d)
-        self.goal_meas = np.zeros(d)
-        self.gd = np.zeros(d)
+        z = np.zeros
+        sbt = z((d + 1, nk))
+        sbt[d] = 1.0
+        sa = z((d, d + 1))
+        sa[:, :d] = np.eye(d)
+        ob = z((4, nk))
+        ob[3] = 1.0
+        self.s_sub = _buf(np.ones(MAX_SUBSTEPS))
+        self.tau_sub = _buf(np.full(MAX_SUBSTEPS, tau0))
+        self.zf = _buf(z((5, d)))
+        self.x = _buf(z(d))
+        self.goal = _buf(z(d))
+        self.goal_meas = _buf(z(d))
+        self.gd = _buf(z(d))
         self.has_gd = False
         self.Fa_valid = False
         self.y_phase = float("nan")
-        self.psi = np.zeros(nk)
-        self.y = np.zeros(d + 1)
-        sbt = np.zeros((d + 1, nk))
-        sbt[d] = 1.0
-        self.SBT = sbt
-        sa = np.zeros((d, d + 1))
-        sa[:, :d] = np.eye(d)
-        self.S_aug = sa
-        self.delta = np.zeros(d)
+        self.psi = _buf(z(nk))
+        self.y = _buf(z(d + 1))
+        self.SBT = _buf(sbt)
+        self.S_aug = _buf(sa)
+        self.delta = _buf(z(d))
         self.delta_norm = 0.0
         self.tol2 = 0.0
         self.axes_valid = False
         self.any_axis = False
-        self.inv_delta = np.zeros(d)
-        self.rd = np.zeros(d)
-        self.M = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+        self.inv_delta = _buf(z(d))
+        self.rd = _buf(z(d))
+        self.M = _buf(np.array([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
         self.M_h = float("nan")
         self.goal_faults = 0
-        self.ref = np.zeros((3, d))
-        self.pz = np.zeros((4, d))
-        self.pM = np.zeros(8)
-        self.S9 = np.zeros(9)
-        self.oz = np.zeros(3)
-        self.zeta = np.zeros(3)
-        self.oFa = np.zeros(3)
-        self.oFb = np.zeros(3)
+        self.ref = _buf(z((3, d)))
+        self.pz = _buf(z((4, d)))
+        self.pM = _buf(z(8))
+        self.S9 = _buf(z(9))
+        self.oz = _buf(z(3))
+        self.zeta = _buf(z(3))
+        self.oFa = _buf(z(3))
+        self.oFb = _buf(z(3))
         self.oFa_valid = False
-        self.ogoal = np.array([1.0, 0.0, 0.0, 0.0])
-        self.e0 = np.zeros(3)
+        self.ogoal = _buf(np.array([1.0, 0.0, 0.0, 0.0]))
+        self.e0 = _buf(z(3))
         self.otol2 = 0.0
-        ob = np.zeros((4, nk))
-        ob[3] = 1.0
-        self.oB = ob
-        self.opsi = np.zeros(nk)
-        self.oy = np.zeros(4)
-        blk = np.zeros(10)
-        blk[0] = 1.0
-        self.oblock = blk
-        self.jr = np.zeros(4)
+        self.oB = _buf(ob)
+        self.opsi = _buf(z(nk))
+        self.oy = _buf(z(4))
+        self.oblock = _buf(np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        self.jr = _buf(z(4))
         self.out_obj = None
         self.out_mv = self.ref
 
@@ -362,12 +363,19 @@ _DATA_FIELDS = (
 )  # fmt: skip
 
 
+def _buf(a):
+    """The buffer a field holds: a Python ``memoryview`` of the float64 array ``a`` (C-contiguous). Compiled,
+    the typed field views the same memory; run as Python, element access through it costs a fraction of
+    numpy's scalar indexing. Either way ``np.asarray(field)`` is a numpy view of it."""
+    return memoryview(np.ascontiguousarray(a, dtype=np.float64))
+
+
 def _frozen(a, ndim: int):
-    """A C-contiguous float64 copy of ``a`` (``ndim`` dimensions), read-only."""
+    """A C-contiguous float64 copy of ``a`` (``ndim`` dimensions) as a field's buffer (:func:`_buf`)."""
     out = np.array(a, dtype=np.float64, order="C", copy=True)
     if out.ndim != ndim:
         raise ValueError(f"expected a {ndim}-D array, got shape {out.shape}")
-    return out
+    return _buf(out)
 
 
 def _state(obj, fields) -> dict:
@@ -388,7 +396,8 @@ def _rebuild_data(state: dict) -> Data:
     zf = state["zf"]
     data = Data(zf.shape[1], state["psi"].shape[0], state["tau0"])
     for name in _DATA_FIELDS:
-        setattr(data, name, state[name])
+        v = state[name]
+        setattr(data, name, _buf(v) if isinstance(v, np.ndarray) else v)
     data.out_mv = data.ref
     return data
 
@@ -1235,7 +1244,7 @@ def step(m: Model, data: Data, dt: cython.double, deadline: cython.double, out: 
     if out is None:
         out = data.ref
     if out is not data.out_obj:  # bind the caller's block once (it is the same object every tick)
-        data.out_mv = out
+        data.out_mv = memoryview(out)
         data.out_obj = out
     clock_advance(m, data, dt, deadline)
     done: cython.bint = position_advance(m, data, data.out_mv)
