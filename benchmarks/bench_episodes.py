@@ -35,12 +35,12 @@ def main() -> None:
     rate: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(a.rounds):
         for name, (dmp_compiled, glue) in variants.items():
-            compiled.ACCELERATED = dmp_compiled and compiled._step is not None
+            compiled.ACCELERATED = dmp_compiled and compiled.is_step_module_compiled(compiled.core)
             t0 = time.perf_counter()
             for s in specs:
                 run_spec(s, accelerated=glue)
             rate[name].append(len(specs) / (time.perf_counter() - t0))
-    compiled.ACCELERATED = compiled._step is not None
+    compiled.ACCELERATED = compiled.is_step_module_compiled(compiled.core)
     base = statistics.median(rate["numpy DMP step"])
     print(f"{a.episodes} episodes ({sim_s:.0f} s simulated) x {a.rounds} interleaved rounds, one process")
     print(f"{'variant':<20}{'episodes/s':>12}{'real-time factor':>18}{'vs numpy DMP step':>20}")

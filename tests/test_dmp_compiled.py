@@ -17,8 +17,8 @@ import zlib
 
 import numpy as np
 import pytest
-from oracle.dmp_step import OracleExecution
 
+from oracle.dmp_step import OracleExecution
 from wbc_dmp import _compiled
 from wbc_dmp.dmp import Dmp, Reference, compiled
 from wbc_dmp.dmp.orientation import OrientationReference, quat_exp

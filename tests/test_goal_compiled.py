@@ -11,8 +11,8 @@ import pickle
 
 import numpy as np
 import pytest
-from oracle.dmp_step import OracleExecution
 
+from oracle.dmp_step import OracleExecution
 from wbc_dmp.dmp import Dmp, DmpConfig, compiled
 from wbc_dmp.dmp.frontend import FrontEndConfig, TrackerFrontEnd
 from wbc_dmp.robot import load_ur5
@@ -45,7 +45,7 @@ def _close(a, b, scale=None):
 
 
 def test_the_switch_selects_the_kernels():
-    with compiled.numpy_step():
+    with compiled.python_step():
         assert compiled.goal_kernels() is None
     assert (compiled.goal_kernels() is not None) == (compiled._goal is not None and compiled.ACCELERATED)
 
@@ -130,7 +130,7 @@ def test_tracked_samples_at_irregular_times_match_the_python_kalman_update(estim
 
 def _frontend_pair(cfg, workspace=None):
     fe = TrackerFrontEnd(3, cfg, workspace=workspace)
-    with compiled.numpy_step():
+    with compiled.python_step():
         ref = TrackerFrontEnd(3, cfg, workspace=workspace)
     assert fe._cc and not ref._cc
     return fe, ref

@@ -1,4 +1,4 @@
-"""The paper's contribution: DMPs whose execution time is controlled in real time (numpy only).
+"""The paper's contribution: DMPs whose execution time is controlled in real time (numpy; the step compiled).
 
 Public API::
 
@@ -10,8 +10,10 @@ Public API::
     pose = Dmp.fit(t, Y, orientation=Q)                # full pose: + unit quaternions (n, 4), w first
     ex = pose.start(); ex.step(...)                    # ex.orientation_reference: q, w, wd (same clock)
 
-Layout: ``clock`` (time: phase, tau law, deadline, sub-steps), ``position`` and ``orientation`` (the
-transformation systems the clock drives), ``primitive`` (Dmp, DmpConfig, Execution), ``demo_file``.
+Layout: ``core`` (the step, written once: the execution's Model and Data and the step over them,
+compiled by Cython where a compiler was there, run as Python otherwise), ``clock`` (time: phase, tau law,
+deadline, sub-steps), ``position`` and ``orientation`` (the transformation systems the clock drives),
+``primitive`` (Dmp, DmpConfig, Execution), ``demo_file``.
 """
 
 from .basis import Forcing, activations, features, fit_weights, kernel_widths

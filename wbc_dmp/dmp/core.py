@@ -29,9 +29,9 @@ model and one data object and show their state as properties.
 
 from __future__ import annotations
 
-import cython
+import cython  # type: ignore[import-untyped]
 import numpy as np
-from cython.cimports.libc.math import ceil, cos, cosh, exp, fabs, log, sin, sinh, sqrt
+from cython.cimports.libc.math import ceil, cos, cosh, exp, fabs, log, sin, sinh, sqrt  # type: ignore[import-untyped]
 
 #: Most sub-steps one control step is split into (a deadline cut to tau ~ 1e-3 s still fits).
 MAX_SUBSTEPS = 1000
@@ -169,7 +169,9 @@ class Model:
         self.nk = nk
         self.nt = self.s_table.shape[0]
         if self.expo.shape[0] != 3 or self.BT.shape[0] != d + 1 or self.BT.shape[1] != nk:
-            raise ValueError(f"expo / BT: expected shapes (3, n_k) and ({d + 1}, n_k), got {np.shape(expo)}, {np.shape(BT)}")
+            raise ValueError(
+                f"expo / BT: expected shapes (3, n_k) and ({d + 1}, n_k), got {np.shape(expo)}, {np.shape(BT)}"
+            )
         if self.r_table.shape[0] != self.nt or self.r_table.shape[1] != d or self.demo_unit.shape[0] != 4:
             raise ValueError("s_table / r_table / demo_unit: shapes disagree with d")
         self.has_ori = oWT is not None
@@ -406,7 +408,12 @@ def _rebuild_data(state: dict) -> Data:
 @cython.ccall
 @cython.inline
 def integrate_phase(
-    poly: cython.bint, alpha: cython.double, delta: cython.double, alpha_prime: cython.double, s: cython.double, dtheta: cython.double
+    poly: cython.bint,
+    alpha: cython.double,
+    delta: cython.double,
+    alpha_prime: cython.double,
+    s: cython.double,
+    dtheta: cython.double,
 ) -> cython.double:
     """Advance the phase ``s`` by the phase-time increment ``dtheta`` exactly: the exponential system (2),
     ``s exp(-alpha dtheta)``, or the polynomial one (15), ``s^2 - 2 dtheta / alpha`` above ``delta`` and
@@ -754,7 +761,9 @@ def kernels(m: Model, s: cython.double, out: cython.double[::1]) -> cython.void:
 
 
 @cython.ccall
-def forcing(m: Model, data: Data, s: cython.double, tau: cython.double, F: cython.double[:, ::1], row: cython.int) -> cython.void:
+def forcing(
+    m: Model, data: Data, s: cython.double, tau: cython.double, F: cython.double[:, ::1], row: cython.int
+) -> cython.void:
     """The input of the phase-time system at phase ``s`` into ``F[row]`` (d,): (7)'s
     ``K f(s) - K (g - x0) s`` in the goal frame, ``F = K (s / sum psi) [S | -delta] [W^T psi; sum psi]``
     (the roto-dilation (8) folded into the weights, :func:`goal_frame`), plus (21)'s goal-velocity feedback
@@ -880,7 +889,9 @@ def _spring_step(m: Model, data: Data, Z: cython.double[:, ::1]) -> cython.void:
 
 
 @cython.cfunc
-def _write_position(m: Model, data: Data, B: cython.double[:, ::1], tau: cython.double, taudot: cython.double) -> cython.void:
+def _write_position(
+    m: Model, data: Data, B: cython.double[:, ::1], tau: cython.double, taudot: cython.double
+) -> cython.void:
     """``B`` (3, d) = ``x``, ``x' = v / tau`` and ``x'' = (dv/dtheta - v tau') / tau^2`` with
     ``dv/dtheta = -K e - D v + F`` (eq. 7 and the tau-dot term), from ``zf`` (F in row 3); x into data.x."""
     i: cython.int
@@ -958,7 +969,14 @@ def goal_frame(m: Model, data: Data) -> cython.bint:
     if not m.roto3:
         return False
     if not rotodilation3(
-        m.demo_unit[0], m.demo_unit[1], m.demo_unit[2], m.demo_unit[3], data.delta[0], data.delta[1], data.delta[2], data.S9
+        m.demo_unit[0],
+        m.demo_unit[1],
+        m.demo_unit[2],
+        m.demo_unit[3],
+        data.delta[0],
+        data.delta[1],
+        data.delta[2],
+        data.S9,
     ):
         return False
     for i in range(3):
@@ -1037,7 +1055,9 @@ def _usable(a: cython.double[:], n: cython.int) -> cython.bint:
 
 
 @cython.ccall
-def take_measurements(m: Model, data: Data, g: cython.double[:], has_g: cython.bint, gv: cython.double[:], has_gv: cython.bint) -> cython.bint:
+def take_measurements(
+    m: Model, data: Data, g: cython.double[:], has_g: cython.bint, gv: cython.double[:], has_gv: cython.bint
+) -> cython.bint:
     """This step's goal measurement ``g`` (d,) and goal velocity ``gv`` (d,) (each used when its flag is set);
     return whether either is new. A changed measurement that is not usable is held over and counted in
     ``goal_faults`` (a goal velocity then counts as zero); a goal velocity (re)arms (21)'s feedback."""
@@ -1244,7 +1264,7 @@ def step(m: Model, data: Data, dt: cython.double, deadline: cython.double, out: 
     if out is None:
         out = data.ref
     if out is not data.out_obj:  # bind the caller's block once (it is the same object every tick)
-        data.out_mv = memoryview(out)
+        data.out_mv = memoryview(out)  # type: ignore[arg-type]
         data.out_obj = out
     clock_advance(m, data, dt, deadline)
     done: cython.bint = position_advance(m, data, data.out_mv)
@@ -1256,7 +1276,9 @@ def step(m: Model, data: Data, dt: cython.double, deadline: cython.double, out: 
 
 # ====================================================================== the baseline's predictor (9)
 @cython.ccall
-def predict_finish_time(m: Model, data: Data, tau: cython.double, dt: cython.double, max_time: cython.double) -> cython.double:
+def predict_finish_time(
+    m: Model, data: Data, tau: cython.double, dt: cython.double, max_time: cython.double
+) -> cython.double:
     """Forward-simulate the rest of the run with constant ``tau`` (s), one sub-step per control step ``dt``
     (s): the predictor of the baseline (9). Returns the predicted time of convergence (s, from the start),
     or ``t + max_time`` when it does not converge within ``max_time``. The state is not changed (the

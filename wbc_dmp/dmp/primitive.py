@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -665,8 +666,9 @@ class Execution:
         self._bind()
 
     @property
-    def orientation_reference(self) -> OrientationReference | None:
-        """Full-pose DMPs: q (4,), w (3,) rad/s, wd (3,) rad/s^2 at the end of the last step (None otherwise)."""
+    def orientation_reference(self) -> Any:
+        """Full-pose DMPs: the :class:`OrientationReference` q (4,), w (3,) rad/s, wd (3,) rad/s^2 at the end
+        of the last step (None otherwise)."""
         return None if self.orientation is None else self.orientation.out
 
     def _bind(self):

@@ -69,7 +69,7 @@ def measure(n_ticks: int = 10000, rate_hz: float = 500.0, seed: int = 0, rounds:
     for _ in range(max(1, int(rounds))):
         for k, (loop, numpy_dmp) in runs.items():
             if numpy_dmp:
-                with compiled.numpy_step():  # read when a run starts its execution and resets its front-end
+                with compiled.python_step():  # read when a run starts its execution and resets its front-end
                     lg = loop.run(e.deadline, t_end)
             else:
                 lg = loop.run(e.deadline, t_end)
@@ -183,7 +183,7 @@ def plot(res: dict, path) -> None:
 
 def format_table(res: dict) -> str:
     path = "compiled glue (wbc_dmp.control._glue)" if res["accelerated"] else "numpy glue (_glue not built)"
-    path += ", compiled DMP step (wbc_dmp.dmp._step)" if res.get("dmp_compiled") else ", numpy DMP step"
+    path += ", compiled DMP step (wbc_dmp.dmp.core)" if res.get("dmp_compiled") else ", DMP step run as Python"
     lines = [
         f"Control tick at {res['rate_hz']:.0f} Hz, E-3 with a moving target, {res['n']} ticks, {path}:",
         "",

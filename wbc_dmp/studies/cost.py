@@ -180,23 +180,23 @@ FAST = 0.002  # the robot's control period of the target rows (500 Hz)
 
 
 def _start(dmp, deadline: float, accelerated: bool = True):
-    """``dmp.start(deadline)`` on the compiled step (when built) or on the numpy reference step."""
+    """``dmp.start(deadline)`` on the compiled step (when built) or on the same step run as Python."""
     if accelerated:
         return dmp.start(deadline)
-    with compiled.numpy_step():
+    with compiled.python_step():
         return dmp.start(deadline)
 
 
 def _target_jobs(t, Y, tq, Yq, Qq, T, reps, n_kernels) -> list[dict]:
     """The rows the targets of :func:`targets` compare, all at 500 Hz, timed interleaved with the rest:
     the 3-D polynomial and the 6-D full-pose step with the deadline changing every step, on the
-    compiled step and on the numpy reference step, against Ruckig's ``update`` on 3 and 6 DOF and
+    compiled step and on the same step run as Python, against Ruckig's ``update`` on 3 and 6 DOF and
     pydmps' step."""
     poly = Dmp.fit(t, Y, system="polynomial", n_kernels=n_kernels)
     pose = Dmp.fit(tq, Yq, orientation=Qq, system="polynomial", n_kernels=n_kernels)
     jobs = []
     for acc in (True, False):
-        tag = "" if acc else " [numpy reference step]"
+        tag = "" if acc else " [the step run as Python]"
         for name, dmp in ((POLY_RAMP, poly), (POSE_RAMP, pose)):
             jobs.append(
                 dict(method=name + tag, t=0.0, ex=_start(dmp, T, acc), reps=reps, window=20, dt=FAST, ramp=RAMP)
@@ -301,8 +301,8 @@ def targets(rows) -> list[tuple[str, float, float]]:
         ("3-D polynomial, deadline changing / Ruckig 3 DOF", POLY_RAMP, RUCKIG_3, 1.0),
         ("6-D full pose, deadline changing / Ruckig 6 DOF", POSE_RAMP, RUCKIG_6, 1.0),
         ("exponential + adaptive / polynomial (3-D, static deadline)", "exponential+adaptive, dt = 2 ms", None, 1.2),
-        ("numpy reference step / compiled, 3-D polynomial", POLY_RAMP + " [numpy reference step]", POLY_RAMP, None),
-        ("numpy reference step / compiled, 6-D full pose", POSE_RAMP + " [numpy reference step]", POSE_RAMP, None),
+        ("the step run as Python / compiled, 3-D polynomial", POLY_RAMP + " [the step run as Python]", POLY_RAMP, None),
+        ("the step run as Python / compiled, 6-D full pose", POSE_RAMP + " [the step run as Python]", POSE_RAMP, None),
     ]
     out = []
     for label, a, b, bound in pairs:
@@ -434,7 +434,7 @@ def format_table(rows) -> str:
         lines += [f"| {label} | {a:.2f}x | {b:.2f}x |" for label, a, b in pr]
     tg = targets(rows)
     if tg:
-        path = "compiled step (wbc_dmp.dmp._step)" if compiled.ACCELERATED else "numpy step (_step not built)"
+        path = "compiled step (wbc_dmp.dmp.core)" if compiled.ACCELERATED else "wbc_dmp.dmp.core run as Python"
         lines += ["", f"| target (same run, 500 Hz, {path}) | ratio of medians | bound | holds |", "|---|---|---|---|"]
         for label, ratio, bound in tg:
             if math.isnan(bound):
