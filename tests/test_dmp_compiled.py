@@ -202,12 +202,15 @@ def test_moving_goal_and_goal_velocity(cfg, estimate):
 @pytest.mark.parametrize("system", ["polynomial", "exponential"])
 def test_substeps_and_many_kernels(system):
     """A deadline cut to a fraction of one step (tau near tau_min: many sub-steps), 1000 kernels,
-    phases far below every centre: no NaN, the same on both paths."""
+    phases far below every centre: no NaN, the same as the oracle. Run as Python (the plain-Python leg),
+    up to 1000 sub-steps of 1000 kernels a step is ~6 s a step: that leg checks 300 kernels, 10 steps past
+    the cut."""
     rng = np.random.default_rng(3)
     t, Y = _random_demo(rng, 3, n=400, duration=2.0)
-    dmp = Dmp.fit(t, Y, system=system, n_kernels=1000, tau_min_ratio=0.001)
-    a = _both(dmp, 0.01, 400, lambda k: 2.0 if k < 50 else 0.52)
-    assert max(s["clock"][6] for s in a) > 1  # sub-steps were taken
+    n_k, n = (1000, 400) if compiled.ACCELERATED else (300, 60)
+    dmp = Dmp.fit(t, Y, system=system, n_kernels=n_k, tau_min_ratio=0.001)
+    a = _both(dmp, 0.01, n, lambda k: 2.0 if k < 50 else 0.52)
+    assert max(s["clock"][4] for s in a) > 1  # sub-steps were taken (n_sub)
     dmp2 = Dmp.fit(t, Y, system=system, substep_theta=1e-3)
     _both(dmp2, 0.01, 300, lambda k: 2.0)
 

@@ -207,6 +207,9 @@ class Data:
     Orientation: ``oz`` (3,) = -e, ``zeta`` (3,), ``oFa`` (3,), ``oFa_valid``, ``ogoal`` (4,) (w, x, y, z),
     ``e0`` (3,), ``otol2``, ``oB`` (4, n_k) = ``[S_o W^T; 1]``, ``opsi`` (n_k,), ``oblock`` (10,) the output
     q, omega, omega'.
+
+    Scratch (no state between steps): ``rd`` (d,), ``pz`` (4, d) and ``pM`` (8,) (the predictor), ``S9`` (9,),
+    ``oFb`` (3,), ``oy`` (4,), ``jr`` (4,); ``out_obj`` / ``out_mv`` the caller's output block, bound once.
     """
 
     t = cython.declare(cython.double, visibility="public")
@@ -1121,6 +1124,32 @@ def use_goal(m: Model, data: Data, k22: cython.double) -> cython.bint:
     for i in range(d):
         data.goal[i] = k22 * data.gd[i] + data.goal_meas[i] if k22 != 0.0 else data.goal_meas[i]
     return True
+
+
+@cython.ccall
+def take_goal(
+    m: Model,
+    data: Data,
+    g: cython.double[:],
+    has_g: cython.bint,
+    gv: cython.double[:],
+    has_gv: cython.bint,
+    eq22: cython.bint,
+    jump: cython.bint,
+) -> cython.int:
+    """This step's goal measurements (:func:`take_measurements`) and the goal they give, in one call.
+
+    With a goal velocity and ``eq22`` (the goal estimate (22) inside the DMP), returns 2 when (22) is due (a new
+    measurement, or ``jump``: the deadline jumped) and leaves it to the caller (its gain, then
+    :func:`use_goal`); otherwise a new goal measurement becomes the goal in use with its frame
+    (:func:`goal_frame`), and 1 is returned when the caller must hand the frame its S (:func:`set_frame`).
+    0: nothing more to do."""
+    new: cython.bint = take_measurements(m, data, g, has_g, gv, has_gv)
+    if data.has_gd and eq22:
+        return 2 if (new or jump) else 0
+    if new and use_goal(m, data, 0.0) and not goal_frame(m, data):
+        return 1
+    return 0
 
 
 # ====================================================================== the quaternion system

@@ -208,9 +208,14 @@ class PositionSystem:
         clock = self.clock
         if goal is not None:
             self._goal[:] = goal
+        if not clock.core.goal_frame(clock.model, clock.data):
+            self._generic_frame()
+
+    def _generic_frame(self) -> None:
+        """The goal frame's S for any case :func:`.core.goal_frame` leaves to its caller: the generic (8)
+        (d other than 3, or an antiparallel goal) or the identity (``spatial="none"``)."""
+        clock = self.clock
         core, m, data = clock.core, clock.model, clock.data
-        if core.goal_frame(m, data):
-            return
         if self.cfg.spatial == "rotodilation":
             S = rotodilation(self.dmp.goal_demo - self.dmp.x0_demo, self._delta)
         else:
@@ -263,16 +268,16 @@ class PositionSystem:
         has_v = goal_velocity is not None
         g = self._vector("goal", goal) if has_g else self._goal
         gv = self._vector("goal_velocity", goal_velocity) if has_v else self._goal
-        new = core.take_measurements(m, data, g, has_g, gv, has_v)
-        if data.has_gd and self._eq22:
+        jump = abs(deadline - data.last_deadline) > m.max_rate * dt
+        r = core.take_goal(m, data, g, has_g, gv, has_v, self._eq22, jump)
+        if r == 2:
             # eq. (22), evaluated when a measurement arrives or the deadline jumps, and held in
             # between (a smoothly moving deadline moves the estimate by far less than the goal's
             # own motion between two measurements)
-            if new or abs(deadline - data.last_deadline) > m.max_rate * dt:
-                if core.use_goal(m, data, goal_estimate_gain(data.t, deadline)):
-                    self._set_goal_frame()
-        elif new and core.use_goal(m, data, 0.0):
-            self._set_goal_frame()
+            if core.use_goal(m, data, goal_estimate_gain(data.t, deadline)):
+                self._set_goal_frame()
+        elif r == 1:
+            self._generic_frame()
 
     def _vector(self, name: str, value) -> np.ndarray:
         """``value`` as a float64 array of shape (d,) (a wrong shape is a ValueError naming ``name``)."""
