@@ -32,7 +32,7 @@ from . import compiled, timing
 from .spatial import unit3
 
 #: Most sub-steps a control step is split into (a deadline cut to tau ~ 1e-3 s still fits).
-MAX_SUBSTEPS = 1000
+MAX_SUBSTEPS = compiled.core.MAX_SUBSTEPS
 
 
 def execution_model(core, dmp, x0: np.ndarray):

@@ -123,14 +123,15 @@ def quat_error(g, q):
 def _jr_coeffs(e0: float, e1: float, e2: float):
     """``(c_inv, c2, c3)`` of the right Jacobian of SO(3) at the rotation vector e:
     ``J_r^-1(e) v = v + 1/2 e x v + c_inv e x (e x v)``,
-    ``J_r(e) v = v - c2 e x v + c3 e x (e x v)`` (series below 1e-4 rad)."""
+    ``J_r(e) v = v - c2 e x v + c3 e x (e x v)`` (c2, c3: :func:`_jr_output_coeffs`; series below 1e-4 rad)."""
     th2 = e0 * e0 + e1 * e1 + e2 * e2
+    c2, c3 = _jr_output_coeffs(th2)[:2]
     if th2 < 1e-8:
-        return 1.0 / 12.0 + th2 / 720.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+        return 1.0 / 12.0 + th2 / 720.0, c2, c3
     th = math.sqrt(th2)
     sn, cs = math.sin(th), math.cos(th)
     c_inv = 1.0 / th2 - (1.0 + cs) / (2.0 * th * sn) if sn > 1e-9 else 1.0 / th2
-    return c_inv, (1.0 - cs) / th2, (th - sn) / (th2 * th)
+    return c_inv, c2, c3
 
 
 def _jr_output_coeffs(th2: float):

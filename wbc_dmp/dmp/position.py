@@ -104,8 +104,10 @@ class PositionSystem:
     dmp : Dmp
         The learned DMP (forcing weights, demonstration, config).
     clock : Clock
-        The run's temporal core: its model and data (the start ``x0`` is the model's) are this
-        system's too.
+        The run's temporal core: its model and data are this system's too.
+    x0 : array, shape (d,), optional
+        The start: a constant of the execution's model, given to the :class:`~.clock.Clock`; another
+        value here is a ValueError.
     goal : array, shape (d,), optional
         Goal (default: the demonstration's).
 
@@ -119,8 +121,10 @@ class PositionSystem:
         Goal measurements that were not finite (the last valid goal was held).
     """
 
-    def __init__(self, dmp, clock, goal=None):
+    def __init__(self, dmp, clock, x0=None, goal=None):
         cfg = dmp.config
+        if x0 is not None and not np.array_equal(_vec("x0", x0, dmp.n_dims), np.asarray(clock.model.x0)):
+            raise ValueError(f"x0: the start is the clock's (Clock(dmp, deadline, x0)), got {x0!r}")
         self.dmp = dmp
         self.cfg = cfg
         self.clock = clock

@@ -656,7 +656,7 @@ class Execution:
         self.d = d = dmp.n_dims
         x0 = dmp.x0_demo if x0 is None else _vec("x0", x0, d)
         self.clock = clock = Clock(dmp, deadline, x0)
-        self.position = pos = PositionSystem(dmp, clock, goal)
+        self.position = pos = PositionSystem(dmp, clock, goal=goal)
         if dmp.orientation is None:
             if q0 is not None or goal_orientation is not None:
                 raise ValueError("q0, goal_orientation: this DMP has no orientation (fit it with orientation=...)")
