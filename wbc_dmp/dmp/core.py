@@ -472,10 +472,11 @@ def _clamp(x: cython.double, lo: cython.double, hi: cython.double) -> cython.dou
 
 @cython.ccall
 def discretise(K: cython.double, D: cython.double, h: cython.double, m: cython.double[::1]) -> cython.void:
-    """The exact discretisation of ``dx/dtheta = v, dv/dtheta = -K x - D v + F`` over phase time ``h``
-    with F linear in phase time (first-order hold): ``m`` (8,) = ``[P | G]`` row by row, ``P = exp(A h)``,
-    ``A = [[0, 1], [-K, -D]]``, and G's columns multiplying ``F_a - F_b`` ... written as
-    ``[e'; v'] = P [e; v] + G_a F_a + G_b F_b`` (``G_a = G0 - G1``, ``G_b = G1``)."""
+    """The exact discretisation of ``dx/dtheta = v, dv/dtheta = -K x - D v + F`` over phase time ``h`` with F
+    linear in phase time between ``F_a`` and ``F_b`` (first-order hold): ``m`` (8,) = ``[P | G_a G_b]`` row by
+    row, so that ``[e'; v'] = P [e; v] + G_a F_a + G_b F_b``, with ``P = exp(A h)``, ``A = [[0, 1], [-K, -D]]``,
+    ``G_a = G0 - G1``, ``G_b = G1``, ``G0 = int_0^h exp(A (h - r)) e2 dr`` and ``G1`` the same weighted by r / h.
+    Closed form of ``exp(A h) = e^{mu h} [(C - mu S) I + S A]``; series below ``h (D + sqrt K) < 0.02``."""
     mu: cython.double = -0.5 * D
     disc: cython.double = 0.25 * D * D - K
     z: cython.double = disc * h * h
