@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 
 from oracle.dmp_step import OracleExecution
+
 from wbc_dmp import _compiled
+from wbc_dmp.bench.dmp_step import demo_pose
 from wbc_dmp.dmp import Dmp, Reference, compiled
 from wbc_dmp.dmp.orientation import OrientationReference, quat_exp
 from wbc_dmp.dmp.timing import LAWS
-from wbc_dmp.studies.cost import demo_pose
 
 #: of each quantity's range over the run. Over 25 seeds x every law x every profile (plus this file's fixed
 #: seeds) the numpy step and its compiled twin agreed to <= 1e-12 except where the time scaling is extreme:

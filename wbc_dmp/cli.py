@@ -341,7 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
         usage="%(prog)s EXPERIMENT [--rate HZ] [options]",
         help="one closed-loop UR5 experiment; prints its summary row",
         description="Run one closed-loop experiment on the simulated UR5 and print its summary row (the columns "
-        "of experiments/summary.csv).",
+        "of experiments/summary.csv, as name-value pairs within 100 columns; --csv writes the full row). "
+        "Your own deadline profile, demonstration and target replace the experiment's; docs/cli.md has an "
+        "example of each option.",
         epilog="experiments:\n  E-1  T_hat 35 -> 50 s over [5, 20] s      E-2  T_hat 50 -> 35 s over [5, 20] s\n"
         "  E-3  T_hat 25 -> 40 s at t = 15 s         E-4  T_hat 50 -> 40 s at t = 20 s\n"
         "  stress  T_hat 40 -> 3 s at t = 15 s (finish as fast as the limits allow)\n\n"
@@ -383,7 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="FILE",
         help="your own demonstration instead of the shipped one: a CSV with header t,x,y,z (s, m) or "
-        "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose "
+        "t,x,y,z,qw,qx,qy,qz (full pose, unit quaternion w first), placed at the tool's start pose; positions in "
+        "metres, robot base frame (one spanning more than 2 m or starting 3 m away is refused: millimetres?) "
         "(default: models/demo_reach_10s.csv)",
     )
     pr.add_argument(
@@ -391,7 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="T:D,...",
         help="piecewise-constant deadline profile, time:deadline pairs (s since the start), "
-        "e.g. 0:40,12:13; overrides the experiment's (default: the experiment's profile)",
+        "e.g. 0:40,12:13; overrides the experiment's, and the summary's desired_time, ideal_final_time and "
+        "arrival_error refer to it (default: the experiment's profile)",
     )
     pr.add_argument(
         "--deadline-policy",
@@ -414,6 +418,47 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="FILE",
         help="write the one-row summary (the columns of summary.csv) to FILE (.csv) (default: none)",
+    )
+    tg = pr.add_mutually_exclusive_group()
+    tg.add_argument(
+        "--target",
+        default=None,
+        metavar="X,Y,Z",
+        help="a target standing still at X,Y,Z (m, robot base frame) instead of the simulated hand, "
+        "e.g. 0.35,-0.1,0.15; sensed by the simulated 60 Hz tracker (default: the simulated hand)",
+    )
+    tg.add_argument(
+        "--target-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a recorded target path instead of the simulated hand: a CSV with header t,x,y,z (s, m, robot "
+        "base frame), replayed from the run's start (its first time is t = 0; interpolated linearly; the end "
+        "positions hold outside it); checked like a demonstration (default: the simulated hand)",
+    )
+    pr.add_argument(
+        "--t-end",
+        type=_positive_float("--t-end", "simulated seconds"),
+        default=None,
+        metavar="S",
+        help="simulated time of the run, s (default: the experiment's end; with --deadline, 3 s after its "
+        "desired time when that is later)",
+    )
+    pr.add_argument(
+        "--log",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the per-tick log (t, q, v, tau, tool, reference, target, goal, deadline, phase, tracking "
+        "error; units in the header) to FILE: .csv, or .npz for NumPy (default: none)",
+    )
+    pr.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="draw the run (paths, deadline, phase, tracking error, distance to the target) to a figure "
+        "FILE such as .png (default: none)",
     )
     return p
 
@@ -486,24 +531,44 @@ def _bench(a) -> int:
                 f"--plot {a.plot}: only the tick benchmark draws a histogram (valid with: bench tick, bench all)"
             )
         check_out_file("--plot", a.plot, _figure_suffixes())
-    from .studies import cost
-
     if a.what in ("dmp", "all"):
-        rows = cost.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
-        print(cost.format_table(rows))
-    if a.what in ("tick", "all"):
-        from .sim import bench_tick
+        from .bench import dmp_step
 
-        res = bench_tick.measure(n_ticks=a.reps)
-        print(bench_tick.format_table(res))
+        rows = dmp_step.measure(reps=a.reps, baseline_reps=max(a.reps // 50, 20))
+        print(dmp_step.format_table(rows))
+    if a.what in ("tick", "all"):
+        from .bench import tick
+
+        res = tick.measure(n_ticks=a.reps)
+        print(tick.format_table(res))
         if a.plot:
-            bench_tick.plot(res, a.plot)
+            tick.plot(res, a.plot)
             print(f"wrote {a.plot}")
     if a.what in ("worst", "all"):
-        from .sim import bench_worst
+        from .bench import worst
 
-        print(bench_worst.format_table(bench_worst.measure(n=min(a.reps, 5000))))
+        print(worst.format_table(worst.measure(n=min(a.reps, 5000))))
     return 0
+
+
+def parse_point(text: str):
+    """``--target X,Y,Z``: three finite numbers (m)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        xyz = [float(p) for p in parts]
+    except ValueError:
+        xyz = []
+    if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
+        raise UsageError(f"--target {text}: expected three finite numbers X,Y,Z in metres, e.g. 0.35,-0.1,0.15")
+    from .dmp.demo_file import metre_problems
+
+    bad = metre_problems([xyz])
+    if bad:
+        msg = bad[0].replace("the file", "the point").replace("its start", "the point")
+        raise UsageError(f"--target {text}: {msg}")
+    from .sim.target import StaticTarget
+
+    return StaticTarget(xyz)
 
 
 def _run(a) -> int:
@@ -520,6 +585,12 @@ def _run(a) -> int:
 
     if a.csv is not None:
         check_out_file("--csv", a.csv, (".csv",))
+    if a.log is not None:
+        from .sim.logfile import LOG_SUFFIXES
+
+        check_out_file("--log", a.log, LOG_SUFFIXES)
+    if a.plot is not None:
+        check_out_file("--plot", a.plot, _figure_suffixes())
     if a.demo is not None:
         try:
             experiments.experiment_dmp(str(a.demo))
@@ -530,7 +601,21 @@ def _run(a) -> int:
             a.deadline = experiments.parse_deadline_profile(a.deadline)
         except ValueError as exc:
             raise UsageError(f"--deadline {a.deadline}: {exc}") from exc
-    return experiments.cli_run(a)
+    if a.target is not None:
+        a.target = parse_point(a.target)
+    elif a.target_file is not None:
+        from .dmp.demo_file import read_target
+        from .sim.target import RecordedTarget
+
+        try:
+            a.target = RecordedTarget(*read_target(a.target_file))
+        except (ValueError, OSError) as exc:
+            raise UsageError(f"--target-file: {str(exc).replace('no demonstration file', 'no target file')}") from exc
+    try:
+        plan = experiments.plan_cli_run(a)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    return experiments.cli_run(a, plan)
 
 
 def _debug(a) -> bool:

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
+from ..validation import choice, positive
 from . import compiled
-from ._validate import choice, positive
 
 
 class ExponentialPhase:

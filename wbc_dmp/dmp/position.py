@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import finite_array, real_array
+from ..validation import finite_array, real_array
 from .goal import goal_estimate_gain
 from .spatial import rotodilation
 
