@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from oracle.dmp_step import OracleExecution
-
 from wbc_dmp import _compiled
 from wbc_dmp.bench.dmp_step import demo_pose
 from wbc_dmp.dmp import Dmp, Reference, compiled
