@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -665,35 +664,23 @@ class Execution:
             self.orientation = QuaternionSystem(dmp, clock, pos, q0, goal_orientation)
         self._bind()
 
-    @property
-    def orientation_reference(self) -> Any:
-        """Full-pose DMPs: the :class:`OrientationReference` q (4,), w (3,) rad/s, wd (3,) rad/s^2 at the end
-        of the last step (None otherwise)."""
-        return None if self.orientation is None else self.orientation.out
+    # full-pose DMPs: the quaternion system's output (OrientationReference), else None
+    orientation_reference = property(lambda self: None if self.orientation is None else self.orientation.out)
 
     def _bind(self):
         """The step's module, model and data, bound once (the step reads them every tick)."""
-        clock = self.clock
-        self._core = clock.core
-        self._model = clock.model
-        self._data = clock.data
-        self._baseline = self.law == "forward_simulation"
-        self._eq22 = self.cfg.goal_estimate == "eq22"
+        self._core, self._model, self._data = self.clock.core, self.clock.model, self.clock.data
+        self._baseline, self._eq22 = self.law == "forward_simulation", self.cfg.goal_estimate == "eq22"
 
     def __getstate__(self):
-        state = self.__dict__.copy()
-        for k in ("_core", "_model", "_data"):
-            state.pop(k)
-        return state
+        return {k: v for k, v in self.__dict__.items() if k not in ("_core", "_model", "_data")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._bind()
 
-    @property
-    def compiled(self) -> bool:
-        """Whether this execution steps in the compiled :mod:`.core` (else the same code as Python)."""
-        return compiled.is_step_module_compiled(self._core)
+    # whether this execution steps in the compiled core (else the same code run as Python)
+    compiled = property(lambda self: compiled.is_step_module_compiled(self._core))
 
     # read-only views of the parts' state, under the names an execution always had
     t = property(lambda self: self.clock.t)
