@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import __version__
 from .sim.faults import fault_help
+from .studies import _limits as lim
 
 #: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
 STUDIES = {
@@ -46,17 +47,10 @@ class UsageError(Exception):
 
 
 def available_studies() -> list[str]:
-    """Studies whose module is present in this install."""
-    out = []
-    for name, mod in STUDIES.items():
-        try:
-            importlib.import_module(f"wbc_dmp.studies.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"wbc_dmp.studies.{mod}":
-                raise
-            continue
-        out.append(name)
-    return out
+    """Studies whose module is present in this install (found, not imported: a study's imports cost seconds)."""
+    from importlib.util import find_spec
+
+    return [name for name, mod in STUDIES.items() if find_spec(f"wbc_dmp.studies.{mod}") is not None]
 
 
 def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool = True, **kwargs):
@@ -102,28 +96,36 @@ def rate_hz(text: str) -> float:
     )
 
 
-def _int_at_least(lo: int, what: str):
+def _int_at_least(lo: int, what: str, hi: int | None = None):
+    """An argparse type: an integer ``lo <= v`` (and ``v <= hi`` when given); ``what`` says so in words."""
+
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             v = None
-        if v is None or v < lo:
+        if v is None or v < lo or (hi is not None and v > hi):
             raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
         return v
 
-    parse.__name__ = f"integer >= {lo}"
+    parse.__name__ = f"integer >= {lo}" if hi is None else f"integer in [{lo}, {hi}]"
     return parse
 
 
-def _positive_float(opt: str, what: str):
+def _int_in(lo: int, hi: int, what: str = ""):
+    """An argparse type: an integer in ``[lo, hi]`` (the error says the range, then ``what``)."""
+    return _int_at_least(lo, f"an integer >= {lo} and <= {hi}" + (f", {what}" if what else ""), hi)
+
+
+def _positive_float(opt: str, what: str, hi: float = math.inf):
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             v = math.nan
-        if not (math.isfinite(v) and v > 0.0):
-            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: a number > 0, {what})")
+        if not (math.isfinite(v) and 0.0 < v <= hi):
+            bound = "a number > 0" if hi == math.inf else f"a number > 0 and <= {hi:g}"
+            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {bound}, {what})")
         return v
 
     parse.__name__ = "number > 0"
@@ -131,7 +133,7 @@ def _positive_float(opt: str, what: str):
 
 
 seed_int = _int_at_least(0, "an integer >= 0")
-reps_int = _int_at_least(1, "an integer >= 1")
+reps_int = _int_in(1, lim.MAX_REPS)
 
 
 def _first_existing(p: Path) -> Path:
@@ -168,6 +170,39 @@ def check_out_file(arg: str, path: Path, suffixes: tuple[str, ...]) -> Path:
     check_out_dir(arg, path.parent, path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
+
+
+#: seconds a --scheduler address has to accept a connection (the robustness study's Dask client waits as long)
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def check_scheduler(arg: str, address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str:
+    """A Dask scheduler address that accepts a TCP connection within ``timeout`` s (``tcp://HOST:PORT`` or
+    ``HOST:PORT``; other schemes, e.g. ``tls://``, are left to the Dask client, which waits as long)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return address
+    try:
+        u = urlsplit("tcp://" + rest)
+        host, port = u.hostname, u.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise UsageError(
+            f"{arg} {address}: not a scheduler address (valid: tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786)"
+        )
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
+        raise UsageError(
+            f"{arg} {address}: no Dask scheduler reachable there within {timeout:g} s ({why}); start one with "
+            "'dask scheduler --host 127.0.0.1', or leave --scheduler out to use a LocalCluster"
+        ) from None
+    return address
 
 
 def _figure_suffixes() -> tuple[str, ...]:
@@ -250,52 +285,56 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="A:B",
         help="experiments (or all) only: run target seeds A..B-1, or A alone (default: seed 0 only); "
-        "0:20 takes ~5 min on 2 cores",
+        f"0 <= A < B <= {lim.SEED_LIMIT}, at most {lim.MAX_SEEDS} seeds; 0:20 takes ~5 min on 2 cores",
     )
 
     ps.add_argument(
         "--episodes",
-        type=_int_at_least(1, "an integer >= 1"),
+        type=_int_in(1, lim.MAX_EPISODES, "the episodes of one campaign"),
         default=None,
         metavar="N",
-        help="robustness (or all) only: number of randomised closed-loop episodes (default: 100; --quick: 12); "
-        "10000 take ~1 h on 2 cores",
+        help="robustness (or all) only: number of randomised closed-loop episodes, 1 to "
+        f"{lim.MAX_EPISODES} (default: 100; --quick: 12); 10000 take ~1 h on 2 cores",
     )
     ps.add_argument(
         "--seed",
-        type=_int_at_least(0, "an integer >= 0"),
+        type=_int_in(0, lim.MAX_CAMPAIGN_SEED),
         default=None,
         metavar="S",
-        help="robustness (or all) only: campaign seed; episode i has seed S*1000000+i (default: 0)",
+        help=f"robustness (or all) only: campaign seed, 0 to {lim.MAX_CAMPAIGN_SEED}; episode i has seed "
+        "S*1000000+i (default: 0)",
     )
     ps.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDRESS",
         help="robustness (or all) only: run the episodes on the Dask cluster whose scheduler is at ADDRESS, "
-        "e.g. tcp://127.0.0.1:8786 (default: a LocalCluster on this machine)",
+        "e.g. tcp://127.0.0.1:8786; one that does not answer within 10 s is an error (default: a LocalCluster "
+        "on this machine)",
     )
     ps.add_argument(
         "--workers",
-        type=_int_at_least(1, "an integer >= 1"),
+        type=_int_in(1, lim.MAX_WORKERS),
         default=None,
         metavar="K",
-        help="robustness (or all) only: worker processes of the LocalCluster (default: the CPU count, at most 8)",
+        help=f"robustness (or all) only: worker processes of the LocalCluster, 1 to {lim.MAX_WORKERS} "
+        "(default: the CPU count, at most 8)",
     )
     ps.add_argument(
         "--hours",
-        type=_positive_float("--hours", "simulated hours"),
+        type=_positive_float("--hours", "simulated hours", lim.MAX_SOAK_HOURS),
         default=None,
         metavar="H",
-        help="robustness (or all) only: also run the soak, H hours simulated at 500 Hz (1 h takes ~5 min) "
-        "(default: no soak)",
+        help="robustness (or all) only: also run the soak, H hours simulated at 500 Hz (1 h takes ~5 min), "
+        f"0 < H <= {lim.MAX_SOAK_HOURS:g} (default: no soak)",
     )
     ps.add_argument(
         "--episode",
-        type=_int_at_least(0, "an integer >= 0"),
+        type=_int_in(0, lim.EPISODE_SEED_LIMIT - 1),
         default=None,
         metavar="SEED",
-        help="robustness only: re-run the one episode of SEED here (no Dask) and print its row (default: none)",
+        help="robustness only: re-run the one episode of SEED here (no Dask) and print its row, "
+        f"0 <= SEED < {lim.EPISODE_SEED_LIMIT} (default: none)",
     )
 
     pb = sub.add_parser(
@@ -322,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=reps_int,
         default=10000,
         metavar="N",
-        help="steps (dmp) or ticks (tick) to time, an integer >= 1 (default: 10000)",
+        help=f"steps (dmp) or ticks (tick) to time, 1 to {lim.MAX_REPS} (default: 10000)",
     )
     pb.add_argument(
         "--plot",
@@ -436,6 +475,8 @@ def _check_study(a) -> dict:
             f"--workers {a.workers}: sets the LocalCluster's size; with --scheduler {a.scheduler} the cluster is "
             "the scheduler's (give one of them)"
         )
+    if a.scheduler is not None and takes_rob and a.episode is None:
+        check_scheduler("--scheduler", a.scheduler)
     takes_exp = a.name in ("all", "experiments")
     for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
         if val is not None and not takes_exp:
@@ -474,7 +515,13 @@ def _study(a) -> int:
     if rob and "robustness" in names:
         extra["robustness"] = rob
     t0 = time.perf_counter()
-    results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+    try:
+        results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+    except Exception as exc:
+        mod = sys.modules.get("wbc_dmp.studies.robustness")  # imported only when the study runs
+        if mod is None or not isinstance(exc, mod.SchedulerUnreachable):
+            raise
+        raise UsageError(str(exc)) from exc
     print(f"wrote {report} ({len(results)} studies run, {time.perf_counter() - t0:.1f} s)")
     return 0
 

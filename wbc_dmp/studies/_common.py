@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import csv
+import itertools
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,3 +73,41 @@ class Progress:
         if self.n == self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int):
+    """A ``ProcessPoolExecutor`` of ``workers`` processes, or ``None`` (run here) for ``workers <= 1``."""
+    if workers <= 1:
+        yield None
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers) as pool:
+        yield pool
+
+
+def map_lazily(pool, fn: Callable, items: Iterable, in_flight: int | None = None) -> Iterator[tuple]:
+    """``(item, fn(item))`` for each of ``items``, in their order.
+
+    ``items`` is drawn lazily: at most ``in_flight`` (default: twice the pool's workers) are
+    submitted at a time, so a long generator of jobs is never built up front (``Executor.map``
+    would submit them all at once). With ``pool=None`` each item runs here.
+    """
+    if pool is None:
+        for item in items:
+            yield item, fn(item)
+        return
+    n = in_flight or 2 * max(int(getattr(pool, "_max_workers", 1)), 1)
+    it = iter(items)
+    queue = collections.deque((item, pool.submit(fn, item)) for item in itertools.islice(it, n))
+    try:
+        while queue:
+            item, fut = queue.popleft()
+            res = fut.result()
+            for nxt in itertools.islice(it, 1):
+                queue.append((nxt, pool.submit(fn, nxt)))
+            yield item, res
+    finally:
+        for _, fut in queue:
+            fut.cancel()

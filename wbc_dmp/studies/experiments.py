@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from ..sim.experiments import RATES_HZ, SUMMARY_HEADER, experiments, summary_row
-from ._common import Progress, StudyResult, study_dir, write_csv
+from . import _experiments_figures as figs
+from ._common import Progress, StudyResult, map_lazily, study_dir, worker_pool, write_csv
+from ._limits import MAX_SEEDS, SEED_LIMIT
 
 FIG_RATE = 60.0
 PAPER_RATE = 125.0
@@ -56,15 +57,20 @@ FAULT_HEADER = [
 
 
 def parse_seeds(text: str) -> range:
-    """``"A:B"`` -> seeds A..B-1, ``"A"`` -> just A; a clear ValueError otherwise."""
+    """``"A:B"`` -> seeds A..B-1, ``"A"`` -> just A, with ``0 <= A < B <= SEED_LIMIT`` and at most
+    ``MAX_SEEDS`` seeds; a clear ValueError otherwise (nothing is allocated: a ``range``)."""
     try:
         parts = [int(p) for p in str(text).split(":")]
     except ValueError:
         raise ValueError(f"seeds must be A:B or A with integers, got {text!r}") from None
     if len(parts) == 1:
         parts.append(parts[0] + 1)
-    if len(parts) != 2 or parts[0] < 0 or parts[1] <= parts[0]:
-        raise ValueError(f"seeds must be A:B with 0 <= A < B, got {text!r}")
+    if len(parts) != 2 or parts[0] < 0 or parts[1] <= parts[0] or parts[1] > SEED_LIMIT:
+        raise ValueError(f"seeds must be A:B with 0 <= A < B <= {SEED_LIMIT}, got {text!r}")
+    if parts[1] - parts[0] > MAX_SEEDS:
+        raise ValueError(
+            f"seeds {text!r} are {parts[1] - parts[0]} seeds, at most {MAX_SEEDS} (20 take ~5 min on 2 cores)"
+        )
     return range(parts[0], parts[1])
 
 
@@ -182,37 +188,6 @@ def _pose_job(args):
     return row, trace
 
 
-def _pose_figure(pose, path):
-    """Orientation over time, DMP reference vs tool: angle to the goal orientation, angular
-    velocity, and the tracking error, one column per full-pose run."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, len(pose), figsize=(4.2 * len(pose), 7.0), squeeze=False, sharex=True)
-    for j, (label, (row, tr)) in enumerate(pose.items()):
-        a = ax[0][j]
-        a.plot(tr["t"], tr["ref_to_goal"], "r", lw=1.5, label="DMP reference")
-        a.plot(tr["t"], tr["tool_to_goal"], "b--", lw=1, label="UR5 tool0")
-        a.axvline(40.0, color="g", ls="--", lw=0.8)
-        a.set_title(f"E-3, {label}: final {row['final_orientation_error_deg']:.2f} deg", fontsize=9)
-        a.set_ylabel("angle to goal orientation (deg)")
-        a = ax[1][j]
-        for i, c in enumerate("xyz"):
-            a.plot(tr["t"], tr["ref_w"][:, i], "rgb"[i], lw=1.5, label=f"DMP w_{c}")
-            a.plot(tr["t"], tr["tool_w"][:, i], "k:", lw=0.8)
-        a.set_ylabel("angular velocity (rad/s; dotted: tool)")
-        a = ax[2][j]
-        a.plot(tr["t"], tr["track"], "k", lw=1)
-        a.set_ylabel("tool vs reference (deg)")
-        a.set_xlabel("t (s)")
-        for r in range(3):
-            ax[r][j].grid(alpha=0.3)
-        ax[0][j].legend(fontsize=7)
-        ax[1][j].legend(fontsize=6, ncol=3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def _rest_demo_job(name):
     """The finding on a demonstration that ends at rest (still goal, DMP alone, seed 0)."""
     from ..dmp import Dmp
@@ -226,24 +201,6 @@ def _rest_demo_job(name):
         f, i = dmp_replay(name, 0, PAPER_RATE, still=True, dmp=dmp)
         out[label] = (f, i)
     return name, out
-
-
-def _time_series(traces, names, key, ylabel, path, title=None, mark=None):
-    """One panel per experiment of ``traces[n][key]`` against time, written to ``path``."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names, strict=True):
-        a.plot(traces[n]["t"], traces[n][key], "k" if mark is None else "b")
-        if mark is not None:
-            a.axvline(mark(n), color="g", ls="--", lw=0.8)
-        a.set_title(title(n) if title else n, fontsize=7 if title else 10)
-        a.set_xlabel("t (s)")
-        a.grid(alpha=0.3)
-    ax[0][0].set_ylabel(ylabel)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _spread(values):
@@ -263,58 +220,40 @@ def _fmt(x, nd=2, signed=True):
 def run(
     out: Path, quick: bool = False, progress: bool = True, html: Path | None = None, rates=None, names=None, seeds=None
 ) -> StudyResult:
-    import matplotlib.pyplot as plt
-
     d = study_dir(out, "experiments")
     exps = experiments()
     names = list(names or (["E-3", "stress"] if quick else exps))
     rates = tuple(rates or ((125.0,) if quick else RATES_HZ))
-    seeds = list(seeds if seeds is not None else range(1))
-    if not seeds:
-        raise ValueError("seeds must hold at least one seed")
+    seeds = seeds if seeds is not None else range(1)
+    if not 1 <= len(seeds) <= MAX_SEEDS:
+        raise ValueError(f"seeds must hold 1 to {MAX_SEEDS} seeds, got {len(seeds)}")
     fig_rate = FIG_RATE if FIG_RATE in rates else rates[0]
     s0 = seeds[0]
-    jobs = [
-        (
-            n,
-            r,
-            sd,
-            "default",
-            r == fig_rate and sd == s0,
-            html is not None and n == names[0] and r == fig_rate and sd == s0,
-        )
-        for n in names
-        for r in rates
-        for sd in seeds
-    ]
     paper_names = [n for n in names if n != "stress"]
-    if not quick:
-        jobs += [(n, PAPER_RATE, sd, "paper", False, False) for n in paper_names for sd in seeds]
+
+    def jobs():  # drawn lazily, a few at a time (the seed range may be long)
+        for n in names:
+            for r in rates:
+                for sd in seeds:
+                    keep = r == fig_rate and sd == s0
+                    yield (n, r, sd, "default", keep, html is not None and keep and n == names[0])
+        if not quick:
+            yield from ((n, PAPER_RATE, sd, "paper", False, False) for n in paper_names for sd in seeds)
+
+    n_jobs = len(names) * len(rates) * len(seeds) + (0 if quick else len(paper_names) * len(seeds))
     faults = [] if quick else ["jump-1m", "reappear", "lost", "unreachable"]
     rest_names = [] if quick else paper_names
-    bar = Progress(len(jobs) + len(faults) + len(rest_names), "experiments", progress)
+    bar = Progress(n_jobs + len(faults) + len(rest_names), "experiments", progress)
     results, fault_rows, rest = {}, [], {}
-    workers = 1 if quick else min(2, os.cpu_count() or 1)
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            for job, res in zip(jobs, pool.map(_job, jobs), strict=True):
-                results[job[:4]] = res
-                bar.update()
-            for res in pool.map(_fault_job, faults):
-                fault_rows.append(res)
-                bar.update()
-            for name, res in pool.map(_rest_demo_job, rest_names):
-                rest[name] = res
-                bar.update()
-    else:
-        for job in jobs:
-            results[job[:4]] = _job(job)
+    with worker_pool(1 if quick else min(2, os.cpu_count() or 1)) as pool:
+        for job, res in map_lazily(pool, _job, jobs()):
+            results[job[:4]] = res
             bar.update()
-        for case in faults:
-            fault_rows.append(_fault_job(case))
+        for _, res in map_lazily(pool, _fault_job, faults):
+            fault_rows.append(res)
             bar.update()
-        for name in rest_names:
-            rest[name] = _rest_demo_job(name)[1]
+        for name, (_, res) in map_lazily(pool, _rest_demo_job, rest_names):
+            rest[name] = res
             bar.update()
     rows = [results[(n, r, sd, "default")][0] for n in names for r in rates for sd in seeds]
     paper_rows = [results[(n, PAPER_RATE, sd, "paper")][0] for n in paper_names for sd in seeds] if not quick else []
@@ -347,50 +286,13 @@ def run(
             [[row["label"], *[row[k] for k in SUMMARY_HEADER]] for row in pose_rows],
         )
     )
-    _pose_figure(pose, d / "orientation.png")
-    files.append(d / "orientation.png")
-
+    figs.pose_figure(pose, d / "orientation.png")
     traces = {n: results[(n, fig_rate, s0, "default")][1] for n in names}
-    # Fig. 8: deadline profiles
-    _time_series(
-        traces, names, "deadline", "T_hat (s)", d / "fig8_deadlines.png", title=lambda n: f"{n}: {exps[n].description}"
-    )
-    # Fig. 9: 3-D paths
-    fig = plt.figure(figsize=(3.6 * len(names), 3.6))
-    for j, n in enumerate(names):
-        tr = traces[n]
-        a = fig.add_subplot(1, len(names), j + 1, projection="3d")
-        a.plot(*tr["ref_x"].T, "r", lw=1.5, label="DMP")
-        a.plot(*tr["tool"].T, "b", lw=0.8, label="UR5 tool0")
-        a.plot(*tr["target"].T, "g:", lw=1, label="target")
-        a.plot(*tr["target"][-1], "g*", ms=10)
-        a.set_title(n, fontsize=9)
-        a.tick_params(labelsize=6)
-        if j == 0:
-            a.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(d / "fig9_paths.png", dpi=110)
-    plt.close(fig)
-    # Fig. 10: phase
-    _time_series(traces, names, "s", "s (polynomial)", d / "fig10_phase.png", mark=lambda n: exps[n].desired)
-    files += [d / "fig8_deadlines.png", d / "fig9_paths.png", d / "fig10_phase.png"]
-    # the goal near the deadline: target, goal used, DMP (distance to the final target position)
-    fig, ax = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
-    for a, n in zip(ax[0], names, strict=True):
-        tr, T = traces[n], exps[n].desired
-        m = (tr["t"] > T - 4.0) & (tr["t"] < T + 1.0)
-        gT = tr["target"][np.argmin(np.abs(tr["t"] - T))]
-        for key, style, lab in (("target", "g:", "target"), ("goal_used", "k", "goal used"), ("ref_x", "r", "DMP")):
-            a.plot(tr["t"][m], 1000 * np.linalg.norm(tr[key][m] - gT, axis=1), style, lw=1, label=lab)
-        a.axvline(T, color="g", ls="--", lw=0.8)
-        a.set_title(n, fontsize=9)
-        a.set_xlabel("t (s)")
-        a.grid(alpha=0.3)
-    ax[0][0].set_ylabel("distance to target at T (mm)")
-    ax[0][0].legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(d / "goal_near_deadline.png", dpi=110)
-    plt.close(fig)
+    figs.deadlines_figure(traces, names, exps, d / "fig8_deadlines.png")
+    figs.paths_figure(traces, names, d / "fig9_paths.png")
+    figs.phase_figure(traces, names, exps, d / "fig10_phase.png")
+    figs.goal_near_deadline_figure(traces, names, exps, d / "goal_near_deadline.png")
+    files += [d / f for f in ("orientation.png", "fig8_deadlines.png", "fig9_paths.png", "fig10_phase.png")]
     files.append(d / "goal_near_deadline.png")
     if html is not None:
         from ..robot import load_ur5

@@ -16,7 +16,10 @@ Writes ``DIR/robustness/episodes.csv``, ``summary.json``, ``robustness.png`` (an
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
+import logging
 import math
 import os
 import time
@@ -28,20 +31,34 @@ import numpy as np
 from ..sim.campaign import EPISODE_COLUMNS, OUTCOMES, episode_seed, run_batch
 from ..sim.faults import FAULT_KINDS
 from ._common import Progress, StudyResult, study_dir, write_csv
+from ._limits import MAX_CAMPAIGN_SEED, MAX_EPISODES, MAX_SOAK_HOURS, MAX_WORKERS, check_count
 
 DEFAULT_EPISODES = 100
 QUICK_EPISODES = 12
 BATCH = 5  # episodes per Dask task
+#: the figure's y axes reach this multiple of their tallest bar (room for the legend)
+HEADROOM = 1.25
 #: the controller's velocity and torque limits are this fraction of the URDF's (controllers/*.toml margins)
 CONTROLLER_FRACTION = 0.9
+#: seconds to wait for a --scheduler to answer, and for its first worker
+SCHEDULER_TIMEOUT_S = 10.0
+WORKER_TIMEOUT_S = 120.0
+#: batches in flight per worker (the rest are drawn lazily as batches finish)
+IN_FLIGHT_PER_WORKER = 4
+
+
+class SchedulerUnreachable(ConnectionError):
+    """The Dask scheduler given does not answer, or has no worker (one line: the address and what failed)."""
 
 
 def _client(scheduler: str | None, workers: int | None):
-    """``(client, cluster or None)``: a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
+    """``(client, cluster or None)``: a client of the scheduler at ``scheduler``, or of a new LocalCluster.
+
+    An unreachable scheduler raises :class:`SchedulerUnreachable` after :data:`SCHEDULER_TIMEOUT_S`."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout="30s"), None
+        return _connect(Client, scheduler), None
     n = workers or max(1, min(os.cpu_count() or 1, 8))
     cluster = LocalCluster(
         n_workers=n,
@@ -49,9 +66,71 @@ def _client(scheduler: str | None, workers: int | None):
         processes=True,
         host="127.0.0.1",
         dashboard_address=None,
-        silence_logs=40,
+        # the workers' own log lines stay below CRITICAL: an episode records its exception in its row, a lost
+        # worker reaches this process as the future's exception, and the shutdown's heartbeat noise is hidden
+        silence_logs=logging.CRITICAL,
     )
     return Client(cluster), cluster
+
+
+def _connect(Client, scheduler: str):
+    """A client of ``scheduler``, or :class:`SchedulerUnreachable` after :data:`SCHEDULER_TIMEOUT_S` (+2 s).
+
+    The client's own ``timeout`` covers the TCP connection but not Dask's handshake: a port that accepts
+    and never answers would hold it for minutes. So it connects in a daemon thread, waited for here."""
+    import threading
+
+    box: dict = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S:g}s")
+        except BaseException as exc:  # handed to the waiting thread
+            box["error"] = exc
+
+    th = threading.Thread(target=connect, name="wbc-dmp-dask-connect", daemon=True)
+    th.start()
+    th.join(SCHEDULER_TIMEOUT_S + 2.0)
+    if "client" in box:
+        return box["client"]
+    exc = box.get("error")
+    if exc is not None and not isinstance(exc, (OSError, TimeoutError, ValueError)):
+        raise exc
+    why = (str(exc).splitlines() or [type(exc).__name__])[0] if exc is not None else "no handshake"
+    raise SchedulerUnreachable(
+        f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s ({why})"
+    )
+
+
+@contextlib.contextmanager
+def _quiet_distributed():
+    """Hold the ``distributed`` loggers of this process at CRITICAL (the shutdown's "failed to communicate
+    with scheduler" lines and their tracebacks are expected there, not errors)."""
+    loggers = [logging.getLogger(n) for n in ("distributed", "tornado")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, levels, strict=True):
+            lg.setLevel(lv)
+
+
+def _close(client, cluster) -> None:
+    """End the client, then the LocalCluster (an existing cluster given by --scheduler is left running)."""
+    with _quiet_distributed():
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+
+
+def episode_batches(n_episodes: int, seed: int, batch: int = BATCH):
+    """The campaign's Dask tasks, drawn lazily: lists of ``(episode seed, episode index)``, ``batch`` each."""
+    for start in range(0, n_episodes, batch):
+        yield [(episode_seed(seed, i), i) for i in range(start, min(start + batch, n_episodes))]
 
 
 def campaign(
@@ -61,32 +140,44 @@ def campaign(
     workers: int | None = None,
     progress: bool = True,
 ) -> tuple[list[dict], dict]:
-    """Run ``n_episodes`` episodes of campaign ``seed`` on Dask; return ``(rows, info)`` with the rows in
-    episode order and ``info``: engine, n_workers, wall time, episodes per second."""
+    """Run ``n_episodes`` (1 to :data:`MAX_EPISODES`) episodes of campaign ``seed`` on Dask; return
+    ``(rows, info)`` with the rows in episode order and ``info``: engine, n_workers, wall time, episodes
+    per second. The batches are submitted a few per worker at a time, drawn lazily as they finish."""
     from distributed import as_completed
 
+    check_count("n_episodes", n_episodes, 1, MAX_EPISODES)
+    check_count("seed", seed, 0, MAX_CAMPAIGN_SEED)
+    if workers is not None:
+        check_count("workers", workers, 1, MAX_WORKERS)
     t0 = time.perf_counter()
     client, cluster = _client(scheduler, workers)
     try:
         if scheduler:
-            client.wait_for_workers(1, timeout=120)  # an existing cluster: at least one worker to run on
+            try:  # an existing cluster: at least one worker to run on
+                client.wait_for_workers(1, timeout=WORKER_TIMEOUT_S)
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerUnreachable(
+                    f"--scheduler {scheduler}: no worker joined within {WORKER_TIMEOUT_S:g} s "
+                    f"({type(exc).__name__}); start one with 'dask worker {scheduler}'"
+                ) from None
         n_workers = len(client.scheduler_info()["workers"])
-        jobs = [(episode_seed(seed, i), i) for i in range(n_episodes)]
-        batches = [jobs[i : i + BATCH] for i in range(0, len(jobs), BATCH)]
+        batches = episode_batches(n_episodes, seed)
         t_start = time.perf_counter()
-        futures = client.map(run_batch, batches, pure=False)
+        first = list(itertools.islice(batches, IN_FLIGHT_PER_WORKER * max(n_workers, 1)))
+        pending = as_completed(client.map(run_batch, first, pure=False))
         bar = Progress(n_episodes, "robustness", progress)
         rows: list[dict] = []
-        for fut in as_completed(futures):
+        for fut in pending:
             got = fut.result()
+            fut.release()
+            for nxt in itertools.islice(batches, 1):
+                pending.add(client.submit(run_batch, nxt, pure=False))
             rows.extend(got)
             bar.update(len(got))
         wall = time.perf_counter() - t_start
         n_workers = max(n_workers, len(client.scheduler_info()["workers"]))
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster)
     rows.sort(key=lambda r: r["episode"])
     info = dict(
         engine="dask.distributed",
@@ -297,12 +388,14 @@ def _figure(path: Path, rows: list[dict], s: dict) -> Path:
             bottom += counts[o]
     a.set_xticks(range(len(kinds)), kinds, rotation=60, ha="right", fontsize=8)
     a.set(ylabel="episodes", title="outcome by fault drawn (an episode may draw several)")
-    a.legend(fontsize=7)
+    a.legend(fontsize=7, loc="upper right")
+    # headroom: the legend sits above the tallest stack, not on it
+    a.set_ylim(0.0, HEADROOM * max(float(bottom.max()), 1.0) + 0.5 * len([o for o in OUTCOMES if counts[o].any()]))
     b = axes[1]
     for key, lab in (("max_velocity_ratio", "|v| / v_max"), ("max_torque_ratio", "|τ| / τ_max")):
         v = [float(r[key]) for r in rows if isinstance(r[key], float) and math.isfinite(r[key])]
         b.hist(v, bins=40, range=(0.0, 1.05), alpha=0.6, label=lab)
-    b.axvline(1.0, color="k", lw=0.8)
+    b.axvline(1.0, color="k", lw=0.8, label="URDF limit")
     b.set(xlabel="largest fraction of the URDF limit in the episode", ylabel="episodes", title="limit used")
     b.legend()
     c = axes[2]
@@ -312,6 +405,9 @@ def _figure(path: Path, rows: list[dict], s: dict) -> Path:
             c.hist(w, bins=30, alpha=0.6, label=f"{rate:g} Hz")
     c.set(xlabel="wall time / simulated time", ylabel="episodes", title="episode cost")
     c.legend()
+    for ax in (b, c):  # histograms: headroom above the tallest bar for the legend
+        top = max((p.get_height() for p in ax.patches), default=1.0)
+        ax.set_ylim(0.0, HEADROOM * max(top, 1.0) + 1.0)
     fig.suptitle(
         f"{s['episodes']} episodes, {s['n_workers']} Dask workers: {s['limit_violations']} limit violations, "
         f"{s['nonfinite']} non-finite, {s['exceptions']} exceptions"
@@ -337,9 +433,13 @@ def run(
     workers: int | None = None,
     hours: float | None = None,
 ) -> StudyResult:
-    """The study (see the module docstring); ``episodes`` default :data:`DEFAULT_EPISODES` (quick: 12)."""
-    d = study_dir(out, "robustness")
+    """The study (see the module docstring); ``episodes`` default :data:`DEFAULT_EPISODES` (quick: 12),
+    at most :data:`MAX_EPISODES`; ``hours`` at most :data:`MAX_SOAK_HOURS` (checked before any work)."""
     n = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
+    check_count("episodes", n, 1, MAX_EPISODES)
+    if hours is not None and not (math.isfinite(hours) and 0.0 <= hours <= MAX_SOAK_HOURS):
+        raise ValueError(f"hours must be in [0, {MAX_SOAK_HOURS:g}], got {hours!r}")
+    d = study_dir(out, "robustness")
     rows, info = campaign(n, seed, scheduler, workers, progress)
     s = summarise(rows, info)
     files = [write_csv(d / "episodes.csv", EPISODE_COLUMNS, [[r.get(k, "") for k in EPISODE_COLUMNS] for r in rows])]
