@@ -153,9 +153,20 @@ def test_a_port_that_is_not_a_scheduler_is_one_line_within_15_s(tmp_path):
 
 @pytest.mark.slow
 def test_the_campaign_s_dask_shutdown_is_quiet(tmp_path):
-    p, _ = _cli(["study", "robustness", "--episodes", "4", "--workers", "2", "--no-progress", "--out", str(tmp_path)],
-                tmp_path, timeout=300)  # fmt: skip
+    """A tiny campaign on a LocalCluster prints nothing on stderr: not the workers' shutdown heartbeat errors,
+    not the scheduler's warning when its default HTTP port 8787 is taken (held here, on 127.0.0.1, if free)."""
+    held = socket.socket()
+    try:
+        held.bind(("127.0.0.1", 8787))
+        held.listen()
+    except OSError:
+        pass  # taken already: the case under test either way
+    try:
+        p, _ = _cli(["study", "robustness", "--episodes", "4", "--workers", "2", "--no-progress", "--out",
+                     str(tmp_path)], tmp_path, timeout=300)  # fmt: skip
+    finally:
+        held.close()
     assert p.returncode == 0, p.stderr
-    for noise in ("ERROR", "Traceback", "distributed.", "Failed to communicate", "WARNING"):
+    for noise in ("ERROR", "Traceback", "distributed.", "Failed to communicate", "WARNING", "Warning"):
         assert noise not in p.stderr, p.stderr
     assert p.stderr.strip() == "", p.stderr

@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["plot_bode_nyquist", "plot_pole_map", "plot_V"]
+__all__ = ["plot_bode_nyquist", "plot_pole_map", "plot_V", "unwrapped_phase_deg"]
 
 
 def _new_figure(figsize) -> Figure:
@@ -39,6 +39,36 @@ def _freq_resp(sys, w):
     if dt is None or dt == 0:
         return np.squeeze(sys(1j * w))
     return np.squeeze(sys(np.exp(1j * w * dt)))
+
+
+def unwrapped_phase_deg(w, H, anchor: tuple[float, float] | None = None) -> np.ndarray:
+    """The phase of ``H`` [deg], unwrapped along ``w`` and placed on the branch that meets ``anchor``.
+
+    Parameters
+    ----------
+    w : array_like, shape (m,)
+        Increasing frequencies [rad/s].
+    H : array_like of complex, shape (m,)
+        Frequency response at ``w``.
+    anchor : (w_a, phase_a), optional
+        A point the curve must pass through, e.g. the gain crossover at ``-180 + phase margin``: the
+        unwrapped curve is shifted by the multiple of 360 deg that puts it closest to ``phase_a`` at
+        ``w_a`` (interpolated in log ``w``). Without one, the curve starts in (-360, 0] deg (a loop
+        with integrators lags).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    w = np.asarray(w, float)
+    ph = np.degrees(np.unwrap(np.angle(np.asarray(H))))
+    if ph.size == 0:
+        return ph
+    if anchor is not None:
+        w_a, p_a = anchor
+        at = float(np.interp(np.log(w_a), np.log(w), ph))
+        return ph + 360.0 * np.round((p_a - at) / 360.0)
+    return ph - 360.0 * np.ceil(ph[0] / 360.0)
 
 
 def plot_bode_nyquist(analyses, path=None, omega=None, title: str = "Loop L = C P") -> Figure:
@@ -72,19 +102,24 @@ def plot_bode_nyquist(analyses, path=None, omega=None, title: str = "Loop L = C 
             w = w[w < np.pi / L.dt]
         H = _freq_resp(L, w)
         (line,) = ax_m.semilogx(w, 20 * np.log10(np.abs(H)), label=label)
-        ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(H))), color=line.get_color())
+        pm, wgc = (getattr(a, k, None) for k in ("phase_margin_deg", "w_gain_cross"))
+        pm, wgc = (np.nan if v is None else float(v) for v in (pm, wgc))
+        marked = bool(np.isfinite(wgc) and np.isfinite(pm))
+        phase = unwrapped_phase_deg(w, H, (wgc, pm - 180.0) if marked else None)
+        ax_p.semilogx(w, phase, color=line.get_color())
         ax_n.plot(H.real, H.imag, color=line.get_color(), label=label)
         ax_n.plot(H.real, -H.imag, color=line.get_color(), ls=":", lw=0.8)
-        pm = getattr(a, "phase_margin_deg", None)
-        wgc = getattr(a, "w_gain_cross", None)
-        if pm is not None and wgc is not None and np.isfinite(wgc):
+        if marked:
             ax_p.plot([wgc], [pm - 180.0], "o", color=line.get_color())
+            ax_m.plot([wgc], [0.0], "o", color=line.get_color())
     ax_m.axhline(0.0, color="k", lw=0.6)
     ax_m.set_ylabel("|L| [dB]")
     ax_m.set_title(title)
     ax_m.legend(fontsize=8)
     ax_m.grid(True, which="both", alpha=0.3)
     ax_p.axhline(-180.0, color="k", lw=0.6)
+    ax_p.plot([], [], "o", color="0.4", label="gain crossover: phase = -180 + phase margin")
+    ax_p.legend(fontsize=8, loc="lower left")
     ax_p.set_ylabel("phase [deg]")
     ax_p.set_xlabel("omega [rad/s]")
     ax_p.grid(True, which="both", alpha=0.3)

@@ -85,7 +85,7 @@ def phase_figure(traces, names, exps, path=None) -> Figure:
 
 def paths_figure(traces, names, path=None) -> Figure:
     """Fig. 9: the 3-D paths (m, base frame) of each experiment, one legend for all panels."""
-    fig = _figure((3.6 * len(names), 4.2))
+    fig = _figure((3.8 * len(names), 4.2))
     for j, n in enumerate(names):
         tr = traces[n]
         a = fig.add_subplot(1, len(names), j + 1, projection="3d")
@@ -98,6 +98,7 @@ def paths_figure(traces, names, path=None) -> Figure:
         a.set_ylabel("y (m)", fontsize=7, labelpad=-2)
         a.set_zlabel("z (m)", fontsize=7, labelpad=-2)
         a.tick_params(labelsize=6, pad=0)
+        a.set_box_aspect(None, zoom=0.82)  # room inside the panel for the z label
     handles = [Line2D([], [], **s) for s in PATH_STYLES.values()]
     handles += [
         Line2D([], [], color="k", marker="o", ls="", ms=4, label=START_LABEL),

@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import time
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -60,16 +61,20 @@ def _client(scheduler: str | None, workers: int | None):
     if scheduler:
         return _connect(Client, scheduler), None
     n = workers or max(1, min(os.cpu_count() or 1, 8))
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        # the workers' own log lines stay below CRITICAL: an episode records its exception in its row, a lost
-        # worker reaches this process as the future's exception, and the shutdown's heartbeat noise is hidden
-        silence_logs=logging.CRITICAL,
-    )
+    with warnings.catch_warnings():
+        # the scheduler's HTTP routes (on 127.0.0.1, no dashboard) move to a free port when 8787 is taken
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            # the workers' own log lines stay below CRITICAL: an episode records its exception in its row, a
+            # lost worker reaches this process as the future's exception, and the shutdown's heartbeat noise
+            # ("Failed to communicate with scheduler") is hidden
+            silence_logs=logging.CRITICAL,
+        )
     return Client(cluster), cluster
 
 
@@ -371,9 +376,19 @@ def _soak_figure(path: Path, rows: list[dict], s: dict) -> Path:
 
 # ---------------------------------------------------------------------------------------------- figure
 def _figure(path: Path, rows: list[dict], s: dict) -> Path:
-    import matplotlib.pyplot as plt
+    robustness_figure(rows, s).savefig(path, dpi=110)
+    return path
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+
+def robustness_figure(rows: list[dict], s: dict):
+    """The campaign's figure (a matplotlib Figure, Agg canvas): outcomes by fault kind, the limits used,
+    the cost per episode; every y axis reaches :data:`HEADROOM` times its tallest bar."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(15, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
     a = axes[0]
     kinds = ["(none)", *FAULT_KINDS]
     bottom = np.zeros(len(kinds))
@@ -412,10 +427,7 @@ def _figure(path: Path, rows: list[dict], s: dict) -> Path:
         f"{s['episodes']} episodes, {s['n_workers']} Dask workers: {s['limit_violations']} limit violations, "
         f"{s['nonfinite']} non-finite, {s['exceptions']} exceptions"
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def replay_command(seed: int) -> str:

@@ -18,6 +18,8 @@ from .setup import DT, demo, dmp, final_time_to_target, fmt
 
 HEADER = ["scenario", "target", "seed", "system", "reading", "desired_time", "final_time"]
 SYSTEMS = [("exponential", "literal"), ("exponential", "direct-tau"), ("polynomial", "consistent")]
+#: Fig. 4's axes: the two DOFs of the demonstration, in its own (unit-free) coordinates
+FIG4_AXES = ("x_1 (DOF 1, demonstration units)", "x_2 (DOF 2, demonstration units)")
 
 
 def simulate(system, reading, scenario, target, seed, keep=False):
@@ -48,6 +50,51 @@ def simulate(system, reading, scenario, target, seed, keep=False):
     k_final = min(int(round(scenario.final / DT)), n - 1)
     ideal = m.rollout(DT, deadline=scenario.final, goal=goal[k_final], t_end=T_end)
     return row, run, goal, ideal
+
+
+def phase_and_path_figures(scen):
+    """Figs. 3 and 4 (moving target, seed 0): the phase s(t) and the 2-D paths of both systems, each
+    with its ideal profile dashed, the target's path and where it is at the desired time (the star).
+    Returns ``(fig3, fig4)``, matplotlib Figures on an Agg canvas (pyplot is not touched)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig3, fig4 = Figure(figsize=(13, 3.0), layout="constrained"), Figure(figsize=(13, 4.0), layout="constrained")
+    for f in (fig3, fig4):
+        FigureCanvasAgg(f)
+    ax3, ax4 = fig3.subplots(1, 4, sharey=True), fig4.subplots(1, 4)
+    for j, sc in enumerate(scen.values()):
+        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb", strict=True):
+            row, run_, goal, ideal = simulate(s, r, sc, "moving", 0, keep=True)
+            ax3[j].plot(run_.t, run_.s, c, label=f"{s}")
+            ax3[j].plot(ideal.t, ideal.s, c + "--", lw=0.8)
+            ax4[j].plot(
+                run_.x[:, 0],
+                run_.x[:, 1],
+                c,
+                lw=1.2,
+                label=f"{s} (final {fmt(row['final_time'])} s)"
+                if np.isfinite(row["final_time"])
+                else f"{s} (never within mu)",
+            )
+            ax4[j].plot(ideal.x[:, 0], ideal.x[:, 1], c + "--", lw=0.8)
+        ax4[j].plot([], [], "k--", lw=0.8, label="ideal profile (dashed)")
+        ax4[j].plot(goal[:, 0], goal[:, 1], "g:", lw=1, label="moving target")
+        kf = min(int(round(sc.final / DT)), len(goal) - 1)
+        ax4[j].plot(goal[kf, 0], goal[kf, 1], "g*", ms=10, label="target at the desired time")
+        ax3[j].set_title(sc.name)
+        ax3[j].set_xlabel("t (s)")
+        ax4[j].set_title(f"{sc.name} (desired {sc.final} s)")
+        ax4[j].set_xlabel(FIG4_AXES[0])
+        ax4[j].set_ylabel(FIG4_AXES[1])
+        ax4[j].legend(fontsize=6, loc="upper left")
+        ax4[j].set_aspect("equal")
+        for a in (ax3[j], ax4[j]):
+            a.grid(alpha=0.3)
+    ax3[0].set_ylabel("phase s")
+    ax3[0].plot([], [], "k--", lw=0.8, label="ideal profile")
+    ax3[0].legend(fontsize=7)
+    return fig3, fig4
 
 
 def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
@@ -83,31 +130,9 @@ def run(out: Path, quick: bool = False, progress: bool = True) -> StudyResult:
     fig.savefig(d / "fig2_deadlines.png", dpi=110)
     plt.close(fig)
     # Figs. 3-4: phase and trajectories, moving target seed 0
-    fig3, ax3 = plt.subplots(1, 4, figsize=(13, 3.0), sharey=True)
-    fig4, ax4 = plt.subplots(1, 4, figsize=(13, 3.6))
-    for j, sc in enumerate(scen.values()):
-        for (s, r), c in zip([("exponential", "literal"), ("polynomial", "consistent")], "rb", strict=True):
-            row, run_, goal, ideal = simulate(s, r, sc, "moving", 0, keep=True)
-            ax3[j].plot(run_.t, run_.s, c, label=f"{s}")
-            ax3[j].plot(ideal.t, ideal.s, c + "--", lw=0.8)
-            ax4[j].plot(run_.x[:, 0], run_.x[:, 1], c, lw=1.2, label=f"{s} ({fmt(row['final_time'])} s)")
-            ax4[j].plot(ideal.x[:, 0], ideal.x[:, 1], c + "--", lw=0.8)
-        ax4[j].plot(goal[:, 0], goal[:, 1], "g:", lw=1)
-        kf = min(int(round(sc.final / DT)), len(goal) - 1)
-        ax4[j].plot(goal[kf, 0], goal[kf, 1], "g*", ms=10)
-        ax3[j].set_title(sc.name)
-        ax3[j].set_xlabel("t (s)")
-        ax4[j].set_title(f"{sc.name} (desired {sc.final} s)")
-        ax4[j].legend(fontsize=6)
-        ax4[j].set_aspect("equal")
-        for a in (ax3[j], ax4[j]):
-            a.grid(alpha=0.3)
-    ax3[0].set_ylabel("s")
-    ax3[0].legend(fontsize=7)
+    fig3, fig4 = phase_and_path_figures(scen)
     for f, name in ((fig3, "fig3_phase.png"), (fig4, "fig4_trajectories.png")):
-        f.tight_layout()
         f.savefig(d / name, dpi=110)
-        plt.close(f)
     files += [d / "fig2_deadlines.png", d / "fig3_phase.png", d / "fig4_trajectories.png"]
 
     def stats(sc, tg, s, r):
