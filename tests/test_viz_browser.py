@@ -143,9 +143,10 @@ def replay(tmp_path_factory, ur5):
     reference = tool + np.outer(np.sin(np.pi * t / t[-1]), [0.0, 0.06, 0.06])
     target = np.c_[0.45 + 0.05 * t, -0.45 + 0 * t, 0.55 - 0.05 * t]
     goal_est = target + np.outer(np.exp(-2 * t), [-0.15, 0.0, 0.15]) + [0.0, 0.0, 0.08]
-    rep = write_replay_html(
-        tmp_path_factory.mktemp("replay") / "replay.html", *ur5, t, q, target, goal_est, reference, tool, fps=30
-    )
+    rep = write_replay_html(  # the renders of configurations use the default camera; so does this replay
+        tmp_path_factory.mktemp("replay") / "replay.html", *ur5, t, q, target, goal_est, reference, tool, fps=30,
+        camera=Camera(),
+    )  # fmt: skip
     return rep, q
 
 

@@ -12,6 +12,14 @@ origin. :func:`apply_camera` therefore keeps ``/Cameras/default`` at the identit
 eye at ``eye - target`` through the camera's ``position`` property (in three.js coordinates:
 ``(dx, dz, -dy)``), sets ``fov``, and shifts ``/meshcat`` (everything this package draws),
 ``/Grid`` and ``/Axes`` by ``-target`` so that the chosen target lands on the origin.
+
+The floor grid. meshcat's ``/Grid`` is a 20 m three.js ``GridHelper``: 82 lines, each one 20 m
+segment. A camera inside its footprint, as ours is (a few metres from the robot), has most of those
+segments pass behind it, and headless Chromium's WebGL (SwiftShader) drops a line segment with an end
+behind the camera whole, so only the far part of the grid is drawn: a band across the top of the
+frame, above and behind the arm. :func:`apply_camera` therefore replaces the grid's object by the
+same grid (same size, spacing and colours) cut into :data:`FLOOR_PIECE` pieces (:func:`floor_grid`):
+only the pieces behind the camera drop out, and the floor is drawn under the robot.
 Pinocchio's ``setCameraTarget``/``setCameraPosition``/``setCameraPreset`` call methods that
 meshcat 0.3.2 does not have, and are not used.
 """
@@ -46,6 +54,8 @@ __all__ = [
     "add_robot",
     "add_markers",
     "apply_camera",
+    "fit_camera",
+    "floor_grid",
     "apply_plain_style",
     "place",
     "polyline",
@@ -298,11 +308,44 @@ def polyline(points, colour: int) -> mg.Line:
     return mg.Line(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=colour, linewidth=2))
 
 
+#: the floor grid's lines are cut into pieces this long (m)
+FLOOR_PIECE = 0.5
+
+
+def floor_grid(size: float = 20.0, divisions: int = 40, piece: float | None = None) -> mg.LineSegments:
+    """meshcat's floor grid (a ``size`` m square at z = 0, ``divisions`` cells a side, its centre lines
+    0x444444 and the others 0x888888, as three.js' ``GridHelper(20, 40)``), with every line cut into
+    pieces of at most ``piece`` m (default :data:`FLOOR_PIECE`; see the module docstring for why)."""
+    piece = FLOOR_PIECE if piece is None else float(piece)
+    half = size / 2.0
+    ticks = np.linspace(-half, half, divisions + 1)
+    n_cut = max(int(np.ceil(size / piece)), 1)
+    cuts = np.linspace(-half, half, n_cut + 1)
+    a, b = cuts[:-1], cuts[1:]
+    segs = []
+    cols = []
+    for i, k in enumerate(ticks):
+        grey = 0x44 / 255.0 if i == divisions // 2 else 0x88 / 255.0
+        for along_x in (True, False):
+            start = np.c_[a, np.full(n_cut, k)] if along_x else np.c_[np.full(n_cut, k), a]
+            end = np.c_[b, np.full(n_cut, k)] if along_x else np.c_[np.full(n_cut, k), b]
+            pts = np.empty((2 * n_cut, 3))
+            pts[0::2, :2], pts[1::2, :2] = start, end
+            pts[:, 2] = 0.0
+            segs.append(pts)
+            cols.append(np.full((2 * n_cut, 3), grey))
+    pos = np.ascontiguousarray(np.concatenate(segs).T, dtype=np.float32)
+    col = np.ascontiguousarray(np.concatenate(cols).T, dtype=np.float32)
+    return mg.LineSegments(mg.PointsGeometry(pos, color=col), mg.LineBasicMaterial(vertexColors=True))
+
+
 def apply_camera(vis: meshcat.Visualizer, camera: Camera = DEFAULT_CAMERA) -> None:
-    """Fix the camera (see the module docstring for why the scene, not the camera, is moved)."""
+    """Fix the camera (see the module docstring for why the scene, not the camera, is moved) and put
+    the floor grid, in pieces, at z = 0 under the robot."""
     shift = tf.translation_matrix(-np.asarray(camera.target, float))
     for node in ("/meshcat", "/Grid", "/Axes"):
         vis[node].set_transform(shift)
+    vis["/Grid"].set_object(floor_grid())
     vis["/Cameras/default"].set_transform(np.eye(4))
     d = camera.offset()
     cam = vis["/Cameras/default/rotated/<object>"]
@@ -319,3 +362,57 @@ def apply_plain_style(vis: meshcat.Visualizer) -> None:
     vis["/Background"].set_property("visible", False)
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
+
+
+def fit_camera(
+    points,
+    direction=None,
+    fov: float = 40.0,
+    aspect: float = 4.0 / 3.0,
+    fill: float = 0.8,
+    pad: float = 0.08,
+) -> Camera:
+    """A camera that frames ``points``: looking along ``-direction`` at their bounding box's centre,
+    from the nearest distance at which every point (grown by ``pad``) lies within ``fill`` of the
+    frame's half-height and half-width.
+
+    Parameters
+    ----------
+    points : array, shape (n, 3)
+        World points to frame (m); rows with NaN are ignored.
+    direction : array, shape (3,), optional
+        From the target towards the eye (any length); default that of :data:`DEFAULT_CAMERA`
+        (front right, 23 deg above the horizon).
+    fov : float
+        Vertical field of view (deg).
+    aspect : float
+        The narrowest width / height the page is expected at (a 4:3 window; wider ones show more).
+    fill : float
+        Fraction of the half-frame the farthest-out point may reach.
+    pad : float
+        Margin added around each point (m): the meshes' extent about their frame origins.
+
+    Returns
+    -------
+    Camera
+    """
+    p = np.asarray(points, float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if p.size == 0:
+        return Camera(fov=fov)
+    d = DEFAULT_CAMERA.offset() if direction is None else np.asarray(direction, float)
+    back = d / np.linalg.norm(d)  # target -> eye
+    fwd = -back
+    up = np.array([0.0, 0.0, 1.0]) - fwd[2] * fwd
+    up /= np.linalg.norm(up)
+    right = np.cross(fwd, up)
+    centre = 0.5 * (p.min(axis=0) + p.max(axis=0))
+    rel = p - centre
+    x, y, z = np.abs(rel @ right) + pad, np.abs(rel @ up) + pad, rel @ fwd
+    k_y = fill * np.tan(np.radians(fov) / 2.0)
+    k_x = k_y * aspect
+    dist = float(np.max(np.maximum(y / k_y, x / k_x) - z))
+    dist = max(dist, 0.3)
+    return Camera(
+        target=tuple(float(v) for v in centre), eye=tuple(float(v) for v in centre + dist * back), fov=float(fov)
+    )

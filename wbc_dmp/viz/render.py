@@ -109,6 +109,7 @@ _PREPARE_JS = """
 ([plain, hide]) => {
   viewer.gui.domElement.style.display = 'none';
   if (plain) {
+    for (const el of document.querySelectorAll('.wbc-hud')) { el.style.display = 'none'; }
     viewer.scene_tree.find(['Background']).object.visible = false;
     viewer.hide_background();
     viewer.scene_tree.find(['Grid']).object.visible = false;
@@ -130,6 +131,20 @@ _SEEK_JS = """
   const time = (t === null) ? a.duration : t;
   a.seek(time);
   return [time, a.duration];
+}
+"""
+
+# Shows every scene path a layer list has hidden before (as it was), then hides this layer's paths.
+_LAYER_JS = """
+(hide) => {
+  window.__wbc_layer_state = window.__wbc_layer_state || new Map();
+  const state = window.__wbc_layer_state;
+  for (const [obj, visible] of state) { obj.visible = visible; }
+  for (const path of hide) {
+    const obj = viewer.scene_tree.find(path.split('/').filter(x => x.length > 0)).object;
+    if (!state.has(obj)) { state.set(obj, obj.visible); }
+    obj.visible = false;
+  }
 }
 """
 
@@ -227,7 +242,7 @@ class Renderer:
             For a page with an animation: the animation time (s) to show, ``"end"`` for the
             last frame. ``None`` leaves the page as loaded.
         plain : bool
-            Hide background, grid and axes (white page).
+            Hide background, grid and axes (white page), and a replay's title, legend and time readout.
         hide : sequence of str
             Scene paths to hide, e.g. ``"meshcat/overlay"``.
         out : path-like, optional
@@ -268,6 +283,33 @@ class Renderer:
         file = Path(name)
         return self._render(file.as_uri(), count_commands(html), list(seeks), plain, hide, remove=file)
 
+    def render_layers(
+        self, page_source: os.PathLike, seeks: Sequence[float | str | None], layers: Sequence[Sequence[str]]
+    ) -> list[list[np.ndarray]]:
+        """Load a page file once (meshcat's look: background, grid, axes) and, at each animation time in
+        ``seeks``, screenshot it once per entry of ``layers`` with those scene paths hidden (e.g.
+        ``[[], ["Grid"]]``): the difference of two shots of one frame is what a hidden part drew.
+
+        Returns ``images[i_seek][i_layer]``, each of shape (height, width, 3), uint8.
+        """
+        file = Path(page_source).resolve()
+        n = count_commands(file.read_text(encoding="utf-8"))
+        flat = self._render(file.as_uri(), n, list(seeks), False, (), layers=[list(map(str, h)) for h in layers])
+        k = len(layers)
+        return [flat[i * k : (i + 1) * k] for i in range(len(seeks))]
+
+    def read_frames(
+        self, page_source: os.PathLike, seeks: Sequence[float | str | None], script: str, *, plain: bool = False
+    ) -> list:
+        """Load a page file once and, at each animation time in ``seeks``, evaluate ``script`` (a
+        JavaScript function of no argument, e.g. ``"() => document.title"``) once the frame is drawn.
+
+        Returns one value per entry of ``seeks`` (what ``script`` returned, JSON-converted).
+        """
+        file = Path(page_source).resolve()
+        n = count_commands(file.read_text(encoding="utf-8"))
+        return self._render(file.as_uri(), n, list(seeks), plain, (), read=script)
+
     def render_url(
         self,
         url: str,
@@ -293,8 +335,16 @@ class Renderer:
         return image
 
     def _render(
-        self, url: str, n_commands: int, seeks: list, plain: bool, hide: Sequence[str], remove: Path | None = None
-    ) -> list[np.ndarray]:
+        self,
+        url: str,
+        n_commands: int,
+        seeks: list,
+        plain: bool,
+        hide: Sequence[str],
+        remove: Path | None = None,
+        read: str | None = None,
+        layers: list[list[str]] | None = None,
+    ) -> list:
         self.requests, self.errors = [], []
         page = self._context.new_page()
         page.on("request", lambda r: self.requests.append(r.url))
@@ -317,8 +367,17 @@ class Renderer:
             for seek in seeks:
                 if seek is not None:
                     page.evaluate(_SEEK_JS, None if seek == "end" else float(seek))
+                if layers is not None:
+                    for hidden in layers:
+                        page.evaluate(_LAYER_JS, hidden)
+                        page.evaluate(_SETTLE_JS)
+                        images.append(_decode_png(page.screenshot(type="png")))
+                    continue
                 page.evaluate(_SETTLE_JS)
-                images.append(_decode_png(page.screenshot(type="png")))
+                if read is not None:
+                    images.append(page.evaluate(read))
+                else:
+                    images.append(_decode_png(page.screenshot(type="png")))
         finally:
             page.close()
         return images

@@ -3,7 +3,10 @@
 The page holds meshcat's viewer (three.js bundled), the robot meshes and one animation; it opens
 from disk with no network and no server. It shows what :class:`~wbc_dmp.viz.viewer.LiveView`
 shows: the robot, the target (red sphere), the goal estimate (small green sphere), the DMP
-reference path (blue) and the executed tool path (orange).
+reference path (blue) and the executed tool path (orange), on meshcat's floor grid, framed by a
+camera fitted to the run (:func:`~wbc_dmp.viz._scene.fit_camera`: the robot's swept meshes and the
+paths), with a title, a legend of the spheres and paths, and a readout of the run's time (and of
+the deadline, when given) over the view (:mod:`wbc_dmp.viz._hud`).
 
 Frames. The log ``t`` (any rate, increasing) is subsampled to ``fps``: frame ``k`` is shown at
 animation time ``k / fps`` and displays the log sample nearest to ``t[0] + k / fps``; the first
@@ -26,6 +29,7 @@ import meshcat.transformations as tf
 import numpy as np
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
+from ._hud import hud_html, inject_hud
 from ._offline import offline_visualizer
 from ._scene import (
     COLORS,
@@ -36,12 +40,15 @@ from ._scene import (
     TARGET_NODE,
     TOOL_FRAME_NODE,
     TOOL_NODE,
+    WORKSPACE_CENTRE,
+    WORKSPACE_RADIUS,
     Camera,
     add_markers,
     add_robot,
     add_triads,
     apply_camera,
     apply_plain_style,
+    fit_camera,
     polyline,
     pose_matrix,
     resolve_models,
@@ -64,12 +71,15 @@ class Replay:
         Log sample shown at each frame.
     chunk_frames : int
         Frames per path piece (progressive paths), 0 when paths are drawn whole.
+    camera : Camera
+        The page's initial camera (the one given, or the one fitted to the run).
     """
 
     path: Path
     fps: float
     frame_index: np.ndarray
     chunk_frames: int
+    camera: Camera = DEFAULT_CAMERA
 
     @property
     def n_frames(self) -> int:
@@ -134,11 +144,13 @@ def write_replay_html(
     tool_q=None,
     reference_q=None,
     fps: float = 30.0,
-    camera: Camera = DEFAULT_CAMERA,
+    camera: Camera | None = None,
     plain: bool = False,
     autoplay: bool = True,
     progressive: bool = True,
     max_chunks: int = 120,
+    title: str | None = None,
+    deadline=None,
 ) -> Replay:
     """Write an offline HTML replay of a run.
 
@@ -162,8 +174,10 @@ def write_replay_html(
         orientation can be watched.
     fps : float
         Replay frame rate; the log is subsampled to it.
-    camera : Camera
-        Initial camera (the page stays interactive).
+    camera : Camera, optional
+        Initial camera (the page stays interactive); default: fitted to the run, the robot's meshes
+        over every frame and the paths (and the spheres within 0.3 m of the robot's reach) within
+        80 % of a 4:3 frame.
     plain : bool
         White background without grid (as the screenshots use); ``False`` keeps meshcat's look.
     autoplay : bool
@@ -172,6 +186,10 @@ def write_replay_html(
         Reveal the paths as the robot goes (see the module docstring).
     max_chunks : int
         Most pieces per progressive path.
+    title : str, optional
+        The page's title, shown over the view (default: "wbc-dmp replay: <robot>, <duration> s").
+    deadline : array, shape (n,), optional
+        The desired deadline T_hat (s) at each log sample, shown beside the time.
 
     Returns
     -------
@@ -192,6 +210,10 @@ def write_replay_html(
             if arr.shape != (n, 3):
                 raise ValueError(f"{name} must have shape ({n}, 3); got {arr.shape}")
             series[name] = arr
+    if deadline is not None:
+        deadline = np.asarray(deadline, dtype=float)
+        if deadline.shape != (n,):
+            raise ValueError(f"deadline must have shape ({n},); got {deadline.shape}")
     index = subsample_indices(t, fps)
     n_frames = index.size
     frames = list(range(n_frames))
@@ -199,7 +221,6 @@ def write_replay_html(
     vis = offline_visualizer()
     if plain:
         apply_plain_style(vis)
-    apply_camera(vis, camera)
     viz = add_robot(vis, model, collision_model, visual_model)
     viz.display(q[index[0]])  # static first frame, with any mesh scale in the matrices
     anim = Animation(default_framerate=fps)
@@ -217,6 +238,9 @@ def write_replay_html(
             pos[j, k] = M.translation
             w, x, y, z = tf.quaternion_from_matrix(M.homogeneous)
             quat[j, k] = (x, y, z, w)
+    if camera is None:
+        camera = fit_camera(_framed_points(pos, series, index))
+    apply_camera(vis, camera)
     for j, obj in enumerate(objs):
         _continuous_quaternions(quat[j])
         node = vis[viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)]
@@ -284,10 +308,32 @@ def write_replay_html(
             )
 
     vis.set_animation(anim, play=autoplay, repetitions=1)
+    if title is None:
+        title = f"wbc-dmp replay: {model.name or 'robot'}, {t[-1] - t[0]:.1f} s"
+    shown = [k for k in ("target", "goal_est", "reference", "tool") if k in series] + (["frames"] if frames_q else [])
+    per_frame = None
+    if deadline is not None:
+        per_frame = [float(v) if np.isfinite(v) else None for v in deadline[index]]
+    hud = hud_html(title, shown, float(t[0]), float(t[-1]), float(fps), per_frame)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(vis.static_html(), encoding="utf-8")
-    return Replay(path=path, fps=float(fps), frame_index=index, chunk_frames=chunk)
+    path.write_text(inject_hud(vis.static_html(), hud, title), encoding="utf-8")
+    return Replay(path=path, fps=float(fps), frame_index=index, chunk_frames=chunk, camera=camera)
+
+
+def _framed_points(pos: np.ndarray, series: dict, index: np.ndarray) -> np.ndarray:
+    """What the fitted camera frames, shape (m, 3): the robot's visual geometry origins over every frame,
+    its base, the DMP and tool paths, and the spheres where they are within 0.3 m of the robot's reach."""
+    parts = [pos.reshape(-1, 3), np.zeros((1, 3))]
+    for key in ("reference", "tool"):
+        if key in series:
+            parts.append(series[key][index])
+    for key in ("target", "goal_est"):
+        if key in series:
+            p = series[key][index]
+            near = np.linalg.norm(p - np.asarray(WORKSPACE_CENTRE), axis=1) <= WORKSPACE_RADIUS + 0.3
+            parts.append(p[near])
+    return np.concatenate(parts)
 
 
 def _continuous_quaternions(quat: np.ndarray) -> None:
