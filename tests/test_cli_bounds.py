@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from wbc_dmp import cli
-from wbc_dmp.studies import _limits as lim
+from wbc_dmp.studies import limits as lim
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}

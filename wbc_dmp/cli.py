@@ -18,7 +18,7 @@ from pathlib import Path
 
 from . import __version__
 from .sim.faults import fault_help
-from .studies import _limits as lim
+from .studies import limits as lim
 
 #: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
 STUDIES = {
@@ -170,39 +170,6 @@ def check_out_file(arg: str, path: Path, suffixes: tuple[str, ...]) -> Path:
     check_out_dir(arg, path.parent, path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
-
-
-#: seconds a --scheduler address has to accept a connection (the robustness study's Dask client waits as long)
-SCHEDULER_TIMEOUT_S = 10.0
-
-
-def check_scheduler(arg: str, address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str:
-    """A Dask scheduler address that accepts a TCP connection within ``timeout`` s (``tcp://HOST:PORT`` or
-    ``HOST:PORT``; other schemes, e.g. ``tls://``, are left to the Dask client, which waits as long)."""
-    import socket
-    from urllib.parse import urlsplit
-
-    scheme, _, rest = address.rpartition("://")
-    if scheme not in ("", "tcp"):
-        return address
-    try:
-        u = urlsplit("tcp://" + rest)
-        host, port = u.hostname, u.port
-    except ValueError:
-        host = port = None
-    if not host or port is None:
-        raise UsageError(
-            f"{arg} {address}: not a scheduler address (valid: tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786)"
-        )
-    try:
-        socket.create_connection((host, port), timeout=timeout).close()
-    except OSError as exc:
-        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
-        raise UsageError(
-            f"{arg} {address}: no Dask scheduler reachable there within {timeout:g} s ({why}); start one with "
-            "'dask scheduler --host 127.0.0.1', or leave --scheduler out to use a LocalCluster"
-        ) from None
-    return address
 
 
 def _figure_suffixes() -> tuple[str, ...]:
@@ -476,7 +443,10 @@ def _check_study(a) -> dict:
             "the scheduler's (give one of them)"
         )
     if a.scheduler is not None and takes_rob and a.episode is None:
-        check_scheduler("--scheduler", a.scheduler)
+        try:
+            lim.check_scheduler(a.scheduler)
+        except ValueError as exc:
+            raise UsageError(f"--scheduler {a.scheduler}: {exc}") from None
     takes_exp = a.name in ("all", "experiments")
     for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
         if val is not None and not takes_exp:

@@ -18,7 +18,7 @@ import numpy as np
 from ..sim.experiments import RATES_HZ, SUMMARY_HEADER, experiments, summary_row
 from . import _experiments_figures as figs
 from ._common import Progress, StudyResult, map_lazily, study_dir, worker_pool, write_csv
-from ._limits import MAX_SEEDS, SEED_LIMIT
+from .limits import MAX_SEEDS, SEED_LIMIT
 
 FIG_RATE = 60.0
 PAPER_RATE = 125.0

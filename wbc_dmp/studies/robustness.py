@@ -32,7 +32,7 @@ import numpy as np
 from ..sim.campaign import EPISODE_COLUMNS, OUTCOMES, episode_seed, run_batch
 from ..sim.faults import FAULT_KINDS
 from ._common import Progress, StudyResult, study_dir, write_csv
-from ._limits import MAX_CAMPAIGN_SEED, MAX_EPISODES, MAX_SOAK_HOURS, MAX_WORKERS, check_count
+from .limits import MAX_CAMPAIGN_SEED, MAX_EPISODES, MAX_SOAK_HOURS, MAX_WORKERS, SCHEDULER_TIMEOUT_S, check_count
 
 DEFAULT_EPISODES = 100
 QUICK_EPISODES = 12
@@ -41,8 +41,7 @@ BATCH = 5  # episodes per Dask task
 HEADROOM = 1.25
 #: the controller's velocity and torque limits are this fraction of the URDF's (controllers/*.toml margins)
 CONTROLLER_FRACTION = 0.9
-#: seconds to wait for a --scheduler to answer, and for its first worker
-SCHEDULER_TIMEOUT_S = 10.0
+#: seconds to wait for a --scheduler's first worker (for the scheduler itself: SCHEDULER_TIMEOUT_S)
 WORKER_TIMEOUT_S = 120.0
 #: batches in flight per worker (the rest are drawn lazily as batches finish)
 IN_FLIGHT_PER_WORKER = 4

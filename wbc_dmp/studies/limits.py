@@ -2,7 +2,8 @@
 
 Each bound keeps a run within hours and memory within a few hundred MB on a 2-core, 8 GB machine,
 and is checked before any work starts (the CLI exits 2 with one line; the library functions raise
-``ValueError`` naming the argument). No imports: the CLI reads these while it builds its parser.
+``ValueError`` naming the argument). Only standard-library imports: the CLI reads these while it builds its parser
+(and checks a ``--scheduler`` address with :func:`check_scheduler` before any work).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ MAX_WORKERS = 64
 MAX_SOAK_HOURS = 1000.0
 #: ``bench --reps N``
 MAX_REPS = 1_000_000
+#: seconds a ``--scheduler`` address has to accept a connection (the robustness study's client waits as long)
+SCHEDULER_TIMEOUT_S = 10.0
 
 
 def check_count(name: str, value, lo: int, hi: int) -> int:
@@ -36,3 +39,31 @@ def check_count(name: str, value, lo: int, hi: int) -> int:
     if v is None or not lo <= v <= hi:
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
     return v
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str:
+    """A Dask scheduler address that accepts a TCP connection within ``timeout`` s (``tcp://HOST:PORT`` or
+    ``HOST:PORT``), else a one-line ValueError; other schemes (``tls://``, ...) are left to the Dask client,
+    which waits as long."""
+    import socket
+    from urllib.parse import urlsplit
+
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return address
+    try:
+        u = urlsplit("tcp://" + rest)
+        host, port = u.hostname, u.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise ValueError("not a scheduler address (valid: tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786)")
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
+        raise ValueError(
+            f"no Dask scheduler reachable there within {timeout:g} s ({why}); start one with "
+            "'dask scheduler --host 127.0.0.1', or leave --scheduler out to use a LocalCluster"
+        ) from None
+    return address
