@@ -28,7 +28,6 @@ OVER_LIMIT = {
     "dmp/frontend.py": 827,
     "dmp/primitive.py": 805,
     "analysis/loop.py": 734,
-    "studies/experiments.py": 689,
     "sim/runner.py": 606,
 }
 
