@@ -136,6 +136,9 @@ def test_the_page_has_a_title_a_legend_and_a_time_readout(renderer, stress_html)
     assert first["time"].startswith("t =") and "0.00 s of 20.00 s" in first["time"], first["time"]
     assert "7.50 s of 20.00 s" in mid["time"], mid["time"]
     assert "20.00 s of 20.00 s" in last["time"], last["time"]
+    # and the deadline of that instant: the stress run's T_hat is cut at t = 15 s
+    dl = [x["time"].split("deadline")[-1] for x in (first, mid, last)]
+    assert all("deadline" in x["time"] for x in (first, mid, last)) and dl[0] == dl[1] != dl[2], dl
     # the plain renders the pixel checks use hide it
     (plain,) = renderer.read_frames(
         stress_html, [0.0], "() => getComputedStyle(document.getElementById('wbc-title')).display", plain=True

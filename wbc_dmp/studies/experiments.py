@@ -298,7 +298,8 @@ def run(
         from ..robot import load_ur5
         from ..viz import replay_from_log
 
-        files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"]))
+        title = f"wbc-dmp replay: {names[0]} at {fig_rate:g} Hz, target seed {s0}"
+        files.append(replay_from_log(Path(html), load_ur5(), traces[names[0]]["log"], title=title))
     return StudyResult(
         "experiments",
         _report(rows, paper_rows, fault_rows, rest, names, rates, seeds, pose_rows),

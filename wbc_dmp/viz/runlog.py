@@ -11,9 +11,10 @@ from .replay import write_replay_html
 from .viewer import LiveView
 
 
-def replay_from_log(path, robot, log, fps: float = 30.0) -> Path:
+def replay_from_log(path, robot, log, fps: float = 30.0, title: str | None = None) -> Path:
     """Write the offline HTML replay of a logged run (robot, target, goal estimate, DMP and tool paths,
-    the tool frame's triad and the DMP's orientation reference turning).
+    the tool frame's triad and the DMP's orientation reference turning; ``title`` over the view, and the
+    run's time and deadline beside it).
 
     ``robot`` is the :class:`~wbc_dmp.robot.Robot` that ran (its pinocchio model is drawn with
     the UR5 meshes of example-robot-data).
@@ -33,6 +34,8 @@ def replay_from_log(path, robot, log, fps: float = 30.0) -> Path:
         tool_q=getattr(log, "tool_q", None),
         reference_q=getattr(log, "ref_q", None),
         fps=fps,
+        title=title,
+        deadline=getattr(log, "deadline", None),
     )
     return path
 
