@@ -96,40 +96,8 @@ def rate_hz(text: str) -> float:
     )
 
 
-def _int_at_least(lo: int, what: str, hi: int | None = None):
-    """An argparse type: an integer ``lo <= v`` (and ``v <= hi`` when given); ``what`` says so in words."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = None
-        if v is None or v < lo or (hi is not None and v > hi):
-            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
-        return v
-
-    parse.__name__ = f"integer >= {lo}" if hi is None else f"integer in [{lo}, {hi}]"
-    return parse
-
-
-def _int_in(lo: int, hi: int, what: str = ""):
-    """An argparse type: an integer in ``[lo, hi]`` (the error says the range, then ``what``)."""
-    return _int_at_least(lo, f"an integer >= {lo} and <= {hi}" + (f", {what}" if what else ""), hi)
-
-
-def _positive_float(opt: str, what: str, hi: float = math.inf):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            v = math.nan
-        if not (math.isfinite(v) and 0.0 < v <= hi):
-            bound = "a number > 0" if hi == math.inf else f"a number > 0 and <= {hi:g}"
-            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {bound}, {what})")
-        return v
-
-    parse.__name__ = "number > 0"
-    return parse
+# argparse types of counts and amounts (their bounds in wbc_dmp.studies.limits)
+_int_at_least, _int_in, _positive_float = lim.int_at_least, lim.int_in, lim.positive_float
 
 
 seed_int = _int_at_least(0, "an integer >= 0")

@@ -8,6 +8,8 @@ and is checked before any work starts (the CLI exits 2 with one line; the librar
 
 from __future__ import annotations
 
+import argparse
+import math
 import operator
 
 #: ``study experiments --seeds A:B``: at most this many target seeds (B - A); 20 seeds take ~5 min on 2 cores
@@ -67,3 +69,42 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str:
             "'dask scheduler --host 127.0.0.1', or leave --scheduler out to use a LocalCluster"
         ) from None
     return address
+
+
+# ---------------------------------------------------------------------- argparse types for the CLI
+def int_at_least(lo: int, what: str, hi: int | None = None):
+    """An argparse type: an integer ``lo <= v`` (and ``v <= hi`` when given); ``what`` says so in words."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
+        return v
+
+    parse.__name__ = f"integer >= {lo}" if hi is None else f"integer in [{lo}, {hi}]"
+    return parse
+
+
+def int_in(lo: int, hi: int, what: str = ""):
+    """An argparse type: an integer in ``[lo, hi]`` (the error says the range, then ``what``)."""
+    return int_at_least(lo, f"an integer >= {lo} and <= {hi}" + (f", {what}" if what else ""), hi)
+
+
+def positive_float(opt: str, what: str, hi: float = math.inf):
+    """An argparse type: a finite number ``0 < v <= hi`` (``opt`` names the option, ``what`` its meaning)."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not (math.isfinite(v) and 0.0 < v <= hi):
+            bound = "a number > 0" if hi == math.inf else f"a number > 0 and <= {hi:g}"
+            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {bound}, {what})")
+        return v
+
+    parse.__name__ = "number > 0"
+    return parse
