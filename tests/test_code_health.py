@@ -30,7 +30,6 @@ OVER_LIMIT = {
     "control/tsid.py": 999,
     "dmp/primitive.py": 805,
     "analysis/loop.py": 734,
-    "studies/experiments.py": 689,
     "sim/runner.py": 606,
 }
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import __version__
 from .sim.faults import fault_help
+from .studies import limits as lim
 
 #: study name -> module under wbc_dmp.studies (each has ``run(out, quick, progress)``)
 STUDIES = {
@@ -46,17 +47,10 @@ class UsageError(Exception):
 
 
 def available_studies() -> list[str]:
-    """Studies whose module is present in this install."""
-    out = []
-    for name, mod in STUDIES.items():
-        try:
-            importlib.import_module(f"wbc_dmp.studies.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"wbc_dmp.studies.{mod}":
-                raise
-            continue
-        out.append(name)
-    return out
+    """Studies whose module is present in this install (found, not imported: a study's imports cost seconds)."""
+    from importlib.util import find_spec
+
+    return [name for name, mod in STUDIES.items() if find_spec(f"wbc_dmp.studies.{mod}") is not None]
 
 
 def run_studies(names: list[str], out: Path, quick: bool = False, progress: bool = True, **kwargs):
@@ -102,36 +96,12 @@ def rate_hz(text: str) -> float:
     )
 
 
-def _int_at_least(lo: int, what: str):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = None
-        if v is None or v < lo:
-            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: {what})")
-        return v
-
-    parse.__name__ = f"integer >= {lo}"
-    return parse
-
-
-def _positive_float(opt: str, what: str):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            v = math.nan
-        if not (math.isfinite(v) and v > 0.0):
-            raise argparse.ArgumentTypeError(f"invalid value {text!r} (valid: a number > 0, {what})")
-        return v
-
-    parse.__name__ = "number > 0"
-    return parse
+# argparse types of counts and amounts (their bounds in wbc_dmp.studies.limits)
+_int_at_least, _int_in, _positive_float = lim.int_at_least, lim.int_in, lim.positive_float
 
 
 seed_int = _int_at_least(0, "an integer >= 0")
-reps_int = _int_at_least(1, "an integer >= 1")
+reps_int = _int_in(1, lim.MAX_REPS)
 
 
 def _first_existing(p: Path) -> Path:
@@ -250,52 +220,56 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="A:B",
         help="experiments (or all) only: run target seeds A..B-1, or A alone (default: seed 0 only); "
-        "0:20 takes ~5 min on 2 cores",
+        f"0 <= A < B <= {lim.SEED_LIMIT}, at most {lim.MAX_SEEDS} seeds; 0:20 takes ~5 min on 2 cores",
     )
 
     ps.add_argument(
         "--episodes",
-        type=_int_at_least(1, "an integer >= 1"),
+        type=_int_in(1, lim.MAX_EPISODES, "the episodes of one campaign"),
         default=None,
         metavar="N",
-        help="robustness (or all) only: number of randomised closed-loop episodes (default: 100; --quick: 12); "
-        "10000 take ~1 h on 2 cores",
+        help="robustness (or all) only: number of randomised closed-loop episodes, 1 to "
+        f"{lim.MAX_EPISODES} (default: 100; --quick: 12); 10000 take ~1 h on 2 cores",
     )
     ps.add_argument(
         "--seed",
-        type=_int_at_least(0, "an integer >= 0"),
+        type=_int_in(0, lim.MAX_CAMPAIGN_SEED),
         default=None,
         metavar="S",
-        help="robustness (or all) only: campaign seed; episode i has seed S*1000000+i (default: 0)",
+        help=f"robustness (or all) only: campaign seed, 0 to {lim.MAX_CAMPAIGN_SEED}; episode i has seed "
+        "S*1000000+i (default: 0)",
     )
     ps.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDRESS",
         help="robustness (or all) only: run the episodes on the Dask cluster whose scheduler is at ADDRESS, "
-        "e.g. tcp://127.0.0.1:8786 (default: a LocalCluster on this machine)",
+        "e.g. tcp://127.0.0.1:8786; one that does not answer within 10 s is an error (default: a LocalCluster "
+        "on this machine)",
     )
     ps.add_argument(
         "--workers",
-        type=_int_at_least(1, "an integer >= 1"),
+        type=_int_in(1, lim.MAX_WORKERS),
         default=None,
         metavar="K",
-        help="robustness (or all) only: worker processes of the LocalCluster (default: the CPU count, at most 8)",
+        help=f"robustness (or all) only: worker processes of the LocalCluster, 1 to {lim.MAX_WORKERS} "
+        "(default: the CPU count, at most 8)",
     )
     ps.add_argument(
         "--hours",
-        type=_positive_float("--hours", "simulated hours"),
+        type=_positive_float("--hours", "simulated hours", lim.MAX_SOAK_HOURS),
         default=None,
         metavar="H",
-        help="robustness (or all) only: also run the soak, H hours simulated at 500 Hz (1 h takes ~5 min) "
-        "(default: no soak)",
+        help="robustness (or all) only: also run the soak, H hours simulated at 500 Hz (1 h takes ~5 min), "
+        f"0 < H <= {lim.MAX_SOAK_HOURS:g} (default: no soak)",
     )
     ps.add_argument(
         "--episode",
-        type=_int_at_least(0, "an integer >= 0"),
+        type=_int_in(0, lim.EPISODE_SEED_LIMIT - 1),
         default=None,
         metavar="SEED",
-        help="robustness only: re-run the one episode of SEED here (no Dask) and print its row (default: none)",
+        help="robustness only: re-run the one episode of SEED here (no Dask) and print its row, "
+        f"0 <= SEED < {lim.EPISODE_SEED_LIMIT} (default: none)",
     )
 
     pb = sub.add_parser(
@@ -322,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=reps_int,
         default=10000,
         metavar="N",
-        help="steps (dmp) or ticks (tick) to time, an integer >= 1 (default: 10000)",
+        help=f"steps (dmp) or ticks (tick) to time, 1 to {lim.MAX_REPS} (default: 10000)",
     )
     pb.add_argument(
         "--plot",
@@ -481,6 +455,11 @@ def _check_study(a) -> dict:
             f"--workers {a.workers}: sets the LocalCluster's size; with --scheduler {a.scheduler} the cluster is "
             "the scheduler's (give one of them)"
         )
+    if a.scheduler is not None and takes_rob and a.episode is None:
+        try:
+            lim.check_scheduler(a.scheduler)
+        except ValueError as exc:
+            raise UsageError(f"--scheduler {a.scheduler}: {exc}") from None
     takes_exp = a.name in ("all", "experiments")
     for opt, val in (("--html", a.html), ("--seeds", a.seeds)):
         if val is not None and not takes_exp:
@@ -519,7 +498,13 @@ def _study(a) -> int:
     if rob and "robustness" in names:
         extra["robustness"] = rob
     t0 = time.perf_counter()
-    results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+    try:
+        results, report = run_studies(names, a.out, quick=a.quick, progress=not a.no_progress, **extra)
+    except Exception as exc:
+        mod = sys.modules.get("wbc_dmp.studies.robustness")  # imported only when the study runs
+        if mod is None or not isinstance(exc, mod.SchedulerUnreachable):
+            raise
+        raise UsageError(str(exc)) from exc
     print(f"wrote {report} ({len(results)} studies run, {time.perf_counter() - t0:.1f} s)")
     return 0
 
