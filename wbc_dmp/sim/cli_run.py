@@ -234,7 +234,7 @@ def cli_run(args, run_plan: RunPlan | None = None) -> int:
     if args.html:
         from ..viz import replay_from_log
 
-        print(f"replay: {replay_from_log(args.html, robot, log)}")
+        print(f"replay: {replay_from_log(args.html, robot, log, title=_plot_title(rp, row))}")
     return 0
 
 
