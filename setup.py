@@ -1,9 +1,9 @@
 """Build steps pyproject.toml cannot declare (everything else is there).
 
-- ``wbc_dmp.dmp._step`` and ``wbc_dmp.dmp._goal``, the hand-written compiled modules (the DMP step, the
-  goal path: front-end kernels and the goal frame), and the single-source modules of ``PURE_MODE`` (the
-  controller's per-tick arithmetic, the plant's per-step arithmetic, the loop's command). All are optional:
-  without a C compiler the install still succeeds and the Python runs (``wbc_dmp.control.tsid.ACCELERATED``,
+- ``wbc_dmp.dmp._goal``, the hand-written compiled module (the tracker front-end's kernels), and the
+  ``PURE_MODE`` modules (the DMP step ``wbc_dmp.dmp.core``, the controller's per-tick arithmetic, the
+  plant's per-step arithmetic, the loop's command). All are optional: without a C compiler the install
+  still succeeds and their ``.py`` runs as Python (``wbc_dmp.control.tsid.ACCELERATED``,
   ``wbc_dmp.robot.plant.ACCELERATED`` and ``wbc_dmp.dmp.compiled.ACCELERATED`` say which is in use).
 - The shipped data. The top-level ``models/`` and ``controllers/`` are the single source of the
   robot, controller and demonstration files; ``build_py`` copies them into ``wbc_dmp/_data/`` of
@@ -38,10 +38,7 @@ class build_py_with_data(build_py):
 
 
 #: the compiled modules, each from its one C file (beside its numpy / Python reference), all optional
-COMPILED = (
-    "wbc_dmp.dmp._step",
-    "wbc_dmp.dmp._goal",
-)
+COMPILED = ("wbc_dmp.dmp._goal",)
 
 
 def compiled_module(name):
@@ -53,6 +50,7 @@ def compiled_module(name):
 #: compiled when Cython and a C compiler are there (and WBC_DMP_NO_COMPILE is unset), and runs as plain Python
 #: otherwise (or under WBC_DMP_PURE_PYTHON=1: ``wbc_dmp._compiled.load``)
 PURE_MODE = (
+    "wbc_dmp.dmp.core",
     "wbc_dmp.robot.plant_step",
     "wbc_dmp.control.tick_step",
     "wbc_dmp.sim.loop_command",

@@ -1,22 +1,34 @@
-"""Moving-goal estimate (eq. 22) and goal velocity from noisy, intermittent position samples."""
+"""The moving-goal estimate (eq. 22): its gain, with the bound on its prediction horizon.
+
+The DMP's own ``goal_estimate="eq22"`` and the tracker front-end (:mod:`wbc_dmp.tracking`, which
+estimates the target from its samples) both use :func:`prediction_gain`; it lives here so that the
+DMP never imports the tracker.
+"""
 
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..validation import positive
+#: Default of (22)'s largest prediction horizon ``k`` (s): T̂ / 4 at a 50 s deadline, the longest of the
+#: paper's experiments, so that (22) is exactly as printed for every deadline up to 50 s (see :func:`prediction_gain`).
+PREDICTION_HORIZON = 12.5
 
-_TWO_PI = 2.0 * math.pi
+#: Readings of (22)'s gain (:func:`prediction_gain`).
+PREDICTION_READINGS = ("eq22", "eq22_smooth", "none")
 
 
 def goal_estimate(
-    x_g: np.ndarray, xd_g: np.ndarray, t: float, deadline: float, out: np.ndarray | None = None
+    x_g: np.ndarray,
+    xd_g: np.ndarray,
+    t: float,
+    deadline: float,
+    out: np.ndarray | None = None,
+    horizon: float = PREDICTION_HORIZON,
 ) -> np.ndarray:
-    """Estimated final goal ``x_g + xd_g (T_hat - t) t / T_hat`` (eq. 22).
+    """Estimated final goal ``x_g + k xd_g`` (eq. 22), ``k = (T_hat - t) t / T_hat`` as printed up to
+    the horizon bound of :func:`prediction_gain`.
 
     Parameters
     ----------
@@ -27,13 +39,15 @@ def goal_estimate(
     deadline : float
         Current desired execution time T_hat (s), > 0.
     out : array, shape (d,), optional
+    horizon : float
+        Largest prediction horizon (s); ``math.inf``: (22) as printed (see :func:`prediction_gain`).
 
     Notes
     -----
     The remaining time ``T_hat - t`` is clamped at zero: past the deadline the printed formula
-    would extrapolate backwards along the goal's path (NOTES.md).
+    would extrapolate backwards along the goal's path.
     """
-    k = goal_estimate_gain(t, deadline)
+    k = goal_estimate_gain(t, deadline, horizon)
     if out is None:
         return x_g + k * xd_g
     np.multiply(xd_g, k, out=out)
@@ -41,176 +55,68 @@ def goal_estimate(
     return out
 
 
-def goal_estimate_gain(t: float, deadline: float) -> float:
-    """The factor ``max(T_hat - t, 0) t / T_hat`` (s) of eq. (22): ``x_g + gain xd_g``."""
-    return max(deadline - t, 0.0) * t / deadline
+def goal_estimate_gain(t: float, deadline: float, horizon: float = PREDICTION_HORIZON) -> float:
+    """The factor ``k`` (s) of eq. (22), ``x_g + k xd_g``: ``max(T_hat - t, 0) t / T_hat`` as printed,
+    bounded by ``horizon`` (s) as :func:`prediction_gain` says (its ``"eq22"`` reading)."""
+    return prediction_gain(t, deadline, "eq22", horizon)[0]
 
 
-def read_sample(t, sample, d: int):
-    """``(t, x, fault)`` of one tracker sample: t as a float, x as a list of d finite floats
-    (None when unusable) and the fault kind (None, "bad_time", "missing" or "nonfinite").
-    Never raises; a sample whose norm overflows counts as non-finite."""
-    if type(t) is not float:
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            t = math.nan
-    if not math.isfinite(t):
-        return t, None, "bad_time"
-    if sample is None:
-        return t, None, "missing"
-    if type(sample) is np.ndarray and sample.shape == (d,) and sample.dtype.kind == "f":
-        x = sample.tolist()
-    else:
-        try:
-            a = np.asarray(sample, dtype=float)
-            x = a.tolist() if a.shape == (d,) else None
-        except (TypeError, ValueError):
-            x = None
-    if x is None or not all(map(math.isfinite, x)) or not math.isfinite(math.hypot(*x)):
-        return t, None, "nonfinite"
-    return t, x, None
+def _bend(x: float, c: float, b: float) -> tuple[float, float]:
+    """``(y, dy/dx)`` of ``y = x`` up to ``c``, then ``c + b (1 - exp(-(x - c) / b))``: continuous with
+    its derivative, increasing, at most ``c + b``; ``b = 0`` gives ``min(x, c)``; ``c = inf`` the identity."""
+    if not x > c:
+        return x, 1.0
+    if not b > 0.0:
+        return c, 0.0
+    e = math.exp(-(x - c) / b)
+    return c + b * (1.0 - e), e
 
 
-@dataclass
-class GoalFaults:
-    """Counts of rejected sensor samples; ``events`` keeps the last 256 ``(t, kind)``."""
+def prediction_gain(
+    t: float,
+    deadline: float,
+    reading: str = "eq22",
+    horizon: float = PREDICTION_HORIZON,
+    smooth_time: float = 2.0,
+) -> tuple[float, float, float]:
+    """(22)'s gain ``k`` (s) and its partial derivatives: ``x̂ = p + k v``, ``dx̂/dt = (1 + ∂k/∂t +
+    ∂k/∂T̂ dT̂/dt) v + k a``. Returns ``(k, ∂k/∂t, ∂k/∂T̂)``; ``(0, 0, 0)`` for a deadline that is past,
+    not finite or not positive, and for ``reading="none"``.
 
-    nonfinite: int = 0
-    missing: int = 0
-    jumps: int = 0
-    dropouts: int = 0
-    bad_time: int = 0
-    events: deque = field(default_factory=lambda: deque(maxlen=256))
+    ``"eq22"``: ``k = r t / T̂`` with ``r = max(T̂ - t, 0)``, as printed; the goal's velocity
+    ``(1 + k̇) v = 2 r v / T̂`` falls to zero at T̂ and jumps back to ``v`` after it.
+    ``"eq22_smooth"``: ``r`` replaced by ``h(r) = r (1 - exp(-r / t_b))`` (``t_b = smooth_time``), equal
+    to r far from the deadline, with ``h(0) = h'(0) = 0``: the goal reaches the target at T̂ already
+    moving with it, so the DMP has no velocity step to catch up with after the deadline.
 
-    @property
-    def total(self) -> int:
-        return self.nonfinite + self.missing + self.jumps + self.dropouts + self.bad_time
-
-
-class GoalEstimator:
-    """Goal position and velocity from a position sensor (an optical tracker at ~60 Hz).
-
-    Position is low-passed lightly; velocity is a first-order filtered finite difference. Bad
-    samples never raise: a NaN/inf sample or one that implies a speed above ``max_speed`` is
-    rejected (the last valid estimate is held) and counted in :attr:`faults`; after
-    ``hold_timeout`` seconds without a valid sample, the velocity estimate decays to zero.
-
-    Parameters
-    ----------
-    d : int
-        Number of coordinates.
-    velocity_cutoff_hz : float
-        Cut-off of the velocity filter (Hz).
-    position_cutoff_hz : float
-        Cut-off of the position filter (Hz); ``inf`` passes samples through.
-    max_speed : float
-        Samples implying a faster motion than this (m/s) are rejected as jumps.
-    hold_timeout : float
-        Time (s) after which a silent sensor is a dropout and the velocity is zeroed.
+    The horizon bound (``horizon`` = H, s; ``math.inf``: none, (22) as printed). As printed, ``k`` grows
+    with the deadline: it peaks at T̂ / 4 (t = T̂ / 2) and for T̂ much longer than the run it is the
+    elapsed time t itself, so (22) extrapolates the velocity estimate over tens of seconds, and its
+    velocity ``(1 + k̇) v + k a`` carries the estimated acceleration times that horizon. A DMP at a
+    long deadline (τ ∝ T̂) follows its goal's motion almost rigidly (its reference forgets a goal
+    velocity only over ``D τ / K``, 7 s at τ = 100 s against 0.3 s at τ = 4 s), so those swings of
+    the predicted goal became swings of the reference, out of the arm's reach. Bounded: the time to
+    go is taken as at most ``4 H`` and ``k`` as at most ``H``, each cap bent smoothly over ``t_b`` in
+    the ``"eq22_smooth"`` reading (at most ``4 H + t_b`` and ``H + t_b``; a plain ``min`` in
+    ``"eq22"``). For every deadline up to ``4 H`` (50 s by default, the paper's longest) both caps are
+    inactive, (22) is exactly as printed; beyond, the prediction never looks further ahead than H
+    and a deadline far away predicts little (``k ≈ 4 H t / T̂`` while ``t`` is far from ``T̂``).
     """
-
-    def __init__(
-        self,
-        d: int,
-        velocity_cutoff_hz: float = 3.0,
-        position_cutoff_hz: float = math.inf,
-        max_speed: float = 3.0,
-        hold_timeout: float = 0.25,
-    ):
-        if int(d) < 1:
-            raise ValueError(f"d must be >= 1, got {d!r}")
-        self.d = int(d)
-        self.velocity_cutoff_hz = (
-            positive("velocity_cutoff_hz", velocity_cutoff_hz) if math.isfinite(velocity_cutoff_hz) else math.inf
-        )
-        self.position_cutoff_hz = (
-            math.inf if position_cutoff_hz == math.inf else positive("position_cutoff_hz", position_cutoff_hz)
-        )
-        self.max_speed = positive("max_speed", max_speed)
-        self.hold_timeout = positive("hold_timeout", hold_timeout)
-        self.position = np.full(self.d, np.nan)
-        """Goal position estimate (m), shape (d,); NaN until the first valid sample. An output:
-        writing it does not change the filter (its state is kept separately)."""
-        self.velocity = np.zeros(self.d)
-        """Goal velocity estimate (m/s), shape (d,). An output, like :attr:`position`."""
-        self.reset()
-
-    @property
-    def valid(self) -> bool:
-        """True once one valid sample has been received."""
-        return self._valid
-
-    def reset(self) -> None:
-        """Forget every sample (a new run)."""
-        self.position[:] = np.nan
-        self.velocity[:] = 0.0
-        self.faults = GoalFaults()
-        # the filter state as lists of floats: for a handful of coordinates scalar arithmetic
-        # costs less than numpy's calls (this runs once per sensor sample, inside the tick)
-        self._valid = False
-        self._pos = [math.nan] * self.d
-        self._vel = [0.0] * self.d
-        self._raw = [math.nan] * self.d
-        self._t_last = -math.inf
-        self._dropout = False
-
-    def _fault(self, t: float, kind: str) -> bool:
-        setattr(self.faults, kind, getattr(self.faults, kind) + 1)
-        self.faults.events.append((t, "jump" if kind == "jumps" else kind))
-        self.check_timeout(t)
-        return False
-
-    def update(self, t: float, sample) -> bool:
-        """Feed one sample taken at time ``t``; return whether it was accepted.
-
-        Never raises: a sample that is missing (None), malformed, not finite or stamped with a
-        non-finite time is counted in :attr:`faults` and ignored.
-        """
-        t, x, kind = read_sample(t, sample, self.d)
-        if kind == "bad_time":
-            self.faults.bad_time += 1
-            self.faults.events.append((t, "bad_time"))
-            return False
-        if kind is not None:
-            return self._fault(t, kind)
-        if not self._valid:
-            self._valid = True
-            self._pos = list(x)
-            self._raw = x
-            self.position[:] = x
-            self._t_last = t
-            return True
-        dt = t - self._t_last
-        if dt <= 0.0:
-            return False
-        raw = self._raw
-        if math.dist(x, raw) > self.max_speed * dt + 1e-3:
-            return self._fault(t, "jumps")
-        a_v = 1.0 - math.exp(-_TWO_PI * self.velocity_cutoff_hz * dt)  # 1 for an infinite cut-off
-        vel = self._vel
-        if self._dropout:
-            vel = [0.0] * self.d
-            a_v = 1.0 if dt < 2 * self.hold_timeout else 0.0
-            self._dropout = False
-        self._vel = vel = [v + a_v * ((xi - r) / dt - v) for xi, r, v in zip(x, raw, vel, strict=True)]
-        self.velocity[:] = vel
-        if self.position_cutoff_hz == math.inf:
-            pos = x  # passed through exactly
-        else:
-            a_p = 1.0 - math.exp(-_TWO_PI * self.position_cutoff_hz * dt)
-            pos = [p + a_p * (xi - p) for xi, p in zip(x, self._pos, strict=True)]
-        self._pos = pos
-        self.position[:] = pos
-        self._raw = x
-        self._t_last = t
-        return True
-
-    def check_timeout(self, t: float) -> None:
-        """Declare a dropout (velocity zeroed, position held) when the sensor has been silent."""
-        if self.valid and not self._dropout and t - self._t_last > self.hold_timeout:
-            self._dropout = True
-            self.velocity[:] = 0.0
-            self._vel = [0.0] * self.d
-            self.faults.dropouts += 1
-            self.faults.events.append((t, "dropout"))
+    r = deadline - t
+    if not (0.0 < deadline < math.inf) or not r > 0.0 or reading == "none":
+        return 0.0, 0.0, 0.0
+    w = t / deadline
+    if reading == "eq22":
+        if not (r > 4.0 * horizon or r * w > horizon):
+            return r * w, 1.0 - 2.0 * w, w * w  # as printed
+        h, dh, b = r, 1.0, 0.0
+    else:
+        b = smooth_time
+        e = math.exp(-r / b)
+        h = r * (1.0 - e)
+        dh = 1.0 - e + (r / b) * e  # dh/dr
+    rho, d_rho = _bend(h, 4.0 * horizon, b)
+    d_rho *= dh  # dρ/dr
+    k, dk = _bend(rho * w, horizon, b)
+    # k = ρ(T̂ - t) t / T̂ (before its cap): ∂/∂t = ρ / T̂ - ρ' w, ∂/∂T̂ = ρ' w - ρ w / T̂
+    return k, dk * (rho / deadline - d_rho * w), dk * (d_rho * w - rho * w / deadline)
