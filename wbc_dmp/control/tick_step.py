@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import math
 
-import cython
+import cython  # type: ignore[import-untyped]
 import numpy as np
-from cython.cimports.libc.math import acos, atan2, isfinite, sin, sqrt
+from cython.cimports.libc.math import acos, atan2, isfinite, sin, sqrt  # type: ignore[import-untyped]
 
 #: A reference farther than this from the measured state, ``|x_r − x|`` (m), ``|ẋ_r − ẋ|`` (m/s) and
 #: ``|ẍ_r|`` (m/s²) per axis, is a fault, treated like a non-finite one (NaN out; the controller brakes).

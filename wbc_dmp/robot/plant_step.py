@@ -19,9 +19,9 @@ violations) is :mod:`wbc_dmp.robot.plant`.
 
 from __future__ import annotations
 
-import cython
+import cython  # type: ignore[import-untyped]
 import numpy as np
-from cython.cimports.libc.math import isfinite
+from cython.cimports.libc.math import isfinite  # type: ignore[import-untyped]
 
 __all__ = ["PlantModel", "PlantData", "command", "euler", "within_limits"]
 

@@ -11,8 +11,8 @@ position at rest, ``[safe; 0; 0]`` (a safe command: the PID brakes the tool onto
 
 from __future__ import annotations
 
-import cython
-from cython.cimports.libc.math import isfinite
+import cython  # type: ignore[import-untyped]
+from cython.cimports.libc.math import isfinite  # type: ignore[import-untyped]
 
 __all__ = ["LoopCommand"]
 
