@@ -21,14 +21,14 @@ def test_no_private_numpy_imports():
 #: one concept per module: no module of the package over this many lines ...
 MAX_LINES = 600
 #: ... except these, each at most as long as listed (the hot-path files being rewritten, and those still
-#: over the limit; cli.py, 573 lines, is within it). The list only shrinks: a file may not grow past its
+#: over the limit). The list only shrinks: a file may not grow past its
 #: entry, and an entry whose file is back within the limit (or gone) must be removed.
 OVER_LIMIT = {
     # the DMP step written once (model, data, every per-step equation): one Cython module until its parts can
     # cimport each other (a .pxd per part); the C and numpy pair it replaced was 1,114 + ~1,000 lines
     "dmp/core.py": 1346,
     "control/tsid.py": 999,
-    "dmp/primitive.py": 805,
+    "dmp/primitive.py": 655,
     "analysis/loop.py": 734,
     "sim/runner.py": 606,
 }
