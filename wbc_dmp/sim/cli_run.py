@@ -234,8 +234,12 @@ def cli_run(args, run_plan: RunPlan | None = None) -> int:
     if args.html:
         from ..viz import replay_from_log
 
-        print(f"replay: {replay_from_log(args.html, robot, log, title=_plot_title(rp, row))}")
+        print(f"replay: {replay_from_log(args.html, robot, log, title=_replay_title(rp, log))}")
     return 0
+
+
+def _replay_title(rp: RunPlan, log) -> str:
+    return f"wbc-dmp replay: {rp.experiment} at {rp.rate_hz:g} Hz, seed {rp.seed}, {float(log.t[-1]):.1f} s"
 
 
 def _plot_title(rp: RunPlan, row: dict) -> str:
