@@ -29,7 +29,6 @@ OVER_LIMIT = {
     "dmp/core.py": 1346,
     "dmp/primitive.py": 655,
     "analysis/loop.py": 734,
-    "sim/runner.py": 606,
 }
 
 

@@ -32,171 +32,31 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from .._compiled import select
-from ..control import STAGES, TickStatus, TsidController
+from ..control import STAGES, TsidController
 from ..dmp import Dmp
 from ..dmp.orientation import matrices_to_quats, matrix_to_quat, quat_conj, quat_mul
 from ..robot import Plant, Robot
-from ..tracking import FrontEndConfig, FrontEndEvents, TrackerFrontEnd
+from ..tracking import FrontEndConfig, TrackerFrontEnd
+from .loop_inputs import (  # noqa: F401 (re-exported)
+    MIN_DEADLINE,
+    PLAUSIBLE_REACH,
+    _check_demo_placement,
+    _check_sensor,
+    _check_type,
+    _deadline_profile,
+    _safe_deadline,
+)
+from .tick_log import RunLog, qp_failures  # noqa: F401 (re-exported)
 
 #: the feedforward acceleration handed to the controller (module docstring): the reference's mean
 #: acceleration over the tick, or its instantaneous acceleration at the tick (the loop before)
 FEEDFORWARDS = ("tick", "sampled")
-
-
-@dataclass
-class RunLog:
-    """Everything one closed-loop run logged, one row per control tick.
-
-    Attributes
-    ----------
-    t : (n,) s             tick time
-    q, v : (n, 6)          joint state at the tick (rad, rad/s)
-    tau : (n, 6)           torque commanded (N·m)
-    tool : (n, 3)          tool0 position at the tick (m)
-    ref_x, ref_xd, ref_xdd : (n, 3)   DMP reference (m, m/s, m/s²) at the tick's time
-    ff_xdd : (n, 3)        feedforward acceleration handed to the controller (m/s²): the reference's
-                           mean acceleration over the tick (``feedforward="tick"``) or ``ref_xdd``
-    target : (n, 3)        true target position
-    goal_meas : (n, 3)     target position estimated from the sensor (before eq. 22)
-    goal_used : (n, 3)     goal used by the DMP (eq. 22, projected, governed)
-    goal_vel : (n, 3)      velocity fed to (21) (m/s)
-    orientation_error_deg : (n,)   angle between the tool orientation and its start orientation (deg)
-    orientation_tracking_error_deg : (n,)   angle between the tool orientation and the orientation
-                           reference of the tick (deg): the DMP's for a full-pose DMP, else the start one
-    ref_q : (n, 4)         orientation reference (w, x, y, z) (full-pose DMP; else the start orientation)
-    ref_w : (n, 3)         reference angular velocity (rad/s, world; zeros without orientation DMP)
-    tool_q : (n, 4)        tool0 orientation (w, x, y, z), same hemisphere as ref_q
-    tool_w : (n, 3)        tool0 angular velocity (rad/s, world)
-    s, tau_dmp, deadline : (n,)
-    status : (n,) int      TickStatus of the QP
-    tick_us : (n,)         wall time of the control tick (estimate -> DMP -> PID -> QP -> torque), µs;
-                           the simulated tracker itself (target motion, noise) is not timed
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    tau: np.ndarray
-    tool: np.ndarray
-    ref_x: np.ndarray
-    ref_xd: np.ndarray
-    ref_xdd: np.ndarray
-    target: np.ndarray
-    goal_meas: np.ndarray
-    goal_used: np.ndarray
-    s: np.ndarray
-    tau_dmp: np.ndarray
-    deadline: np.ndarray
-    status: np.ndarray
-    tick_us: np.ndarray
-    goal_vel: np.ndarray | None = None
-    orientation_error_deg: np.ndarray | None = None
-    orientation_tracking_error_deg: np.ndarray | None = None
-    ref_q: np.ndarray | None = None
-    ref_w: np.ndarray | None = None
-    tool_q: np.ndarray | None = None
-    tool_w: np.ndarray | None = None
-    goal_orientation: np.ndarray | None = None
-    """Goal orientation (w, x, y, z) of the run: the placed demonstration's final one for a
-    full-pose DMP, the start orientation otherwise."""
-    q0_tool: np.ndarray | None = None
-    """Tool orientation (w, x, y, z) at t = 0."""
-    dmp_final_time: float | None = None
-    deadline_missed: bool = False
-    plant_record: dict = field(default_factory=dict)
-    sensor_faults: dict = field(default_factory=dict)
-    frontend: FrontEndEvents | None = None
-    """What the tracker front-end did (lost, re-acquired, projected; fault counts)."""
-    x0: np.ndarray | None = None
-    """Tool position at t = 0 (m), shape (3,)."""
-    control_rate_hz: float = 0.0
-    wall_s: float = 0.0
-    stage_us: np.ndarray | None = None
-    """With ``profile=True``: (n, len(stage_names)) µs per stage of each tick: ``sense`` (the
-    deadline supervisor, the goal from the tracker's new samples), ``dmp`` (the DMP's step and the
-    command made of it), then the controller's stages (:data:`wbc_dmp.control.STAGES`)."""
-    stage_names: tuple = ()
-    deadline_requested: np.ndarray | None = None
-    """(n,) s: the deadline asked for at each tick (``deadline`` is the one the DMP was handed)."""
-    feasibility: list = field(default_factory=list)
-    reference_faults: int = 0
-    """Ticks whose DMP reference was not finite (replaced by the last valid position, at rest)."""
-    deadline_faults: int = 0
-    """Ticks whose requested deadline was not a time > 0: NaN / inf (the last valid one held) or <= 0
-    (already past: handed on as ``MIN_DEADLINE``, which the DMP treats as any past deadline)."""
-    ticks: int = 0
-    """Ticks run (the rows of a full log; a ``record="last"`` log keeps one)."""
-    """With a deadline supervisor: its :class:`~wbc_dmp.sim.feasibility.FeasibilityCheck` records."""
-    deadline_feasible: bool | None = None
-    earliest_feasible_time: float = math.nan
-    flag_time: float = math.nan
-    """First tick time at which a requested deadline was found infeasible (s; nan: never or not checked)."""
-    ff_xdd: np.ndarray | None = None
-    """(n, 3) m/s²: the feedforward acceleration the controller was handed (module docstring)."""
-    feedforward: str = ""
-    """The run's feedforward, one of :data:`FEEDFORWARDS`."""
-
-    @classmethod
-    def empty(cls, n: int) -> RunLog:
-        a = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
-        return cls(
-            a(),
-            a(6),
-            a(6),
-            a(6),
-            a(3),
-            a(3),
-            a(3),
-            a(3),
-            a(3),
-            a(3),
-            a(3),
-            a(),
-            a(),
-            a(),
-            np.zeros(n, dtype=np.int8),
-            a(),
-            a(3),
-            a(),
-            ff_xdd=a(3),
-        )
-
-    #: per-run arrays (not one row per tick), left alone by :meth:`truncate`
-    _PER_RUN = ("x0", "goal_orientation", "q0_tool")
-
-    def truncate(self, n: int) -> None:
-        for k, v in list(self.__dict__.items()):
-            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] > n and k not in self._PER_RUN:
-                setattr(self, k, v[:n])
-
-    # ---------------------------------------------------------------- metrics
-    def tracking_error(self) -> np.ndarray:
-        """|x_ref(t) - x_tool(t)| at each tick (m): the reference the tick tracked, at its own time."""
-        return np.linalg.norm(self.ref_x - self.tool, axis=1)
-
-    def final_orientation_error_deg(self) -> float:
-        """Angle (deg) between the tool orientation and the goal orientation at the final time:
-        the DMP's final time (its first convergence), or the last tick if it never converged."""
-        if self.tool_q is None or self.goal_orientation is None:
-            return math.nan
-        k = len(self.t) - 1
-        if self.dmp_final_time is not None:
-            k = min(int(np.searchsorted(self.t, self.dmp_final_time - 1e-9)), k)
-        d = abs(float(self.tool_q[k] @ self.goal_orientation))
-        return math.degrees(2.0 * math.acos(min(d, 1.0)))
-
-    def robot_final_time(self, mu: float = 0.01) -> float | None:
-        """First tick time with ``|target - tool| < mu |target - tool_0|`` (s), or None."""
-        err = np.linalg.norm(self.target - self.tool, axis=1)
-        ref = mu * np.linalg.norm(self.target - self.tool[0], axis=1)
-        k = np.nonzero(err < ref)[0]
-        return float(self.t[k[0]]) if k.size else None
 
 
 class ClosedLoop:
@@ -654,76 +514,6 @@ class _RunStart:
     T0: float  # the deadline asked for at t = 0 (s)
 
 
-#: how many times the arm's reach a demonstration's start or end may lie from the shoulder (ClosedLoop)
-PLAUSIBLE_REACH = 2.0
-
-
-def _check_demo_placement(dmp: Dmp, shell) -> None:
-    """A ValueError when the demonstration's start or end (its raw coordinates, m) lies farther than
-    :data:`PLAUSIBLE_REACH` times the arm's reach from its shoulder: implausible in metres."""
-    centre, radius = np.asarray(shell.centre, float), float(shell.radius)
-    for what, x in (("start", dmp.x0_demo), ("end", dmp.goal_demo)):
-        d = float(np.linalg.norm(np.asarray(x, float) - centre))
-        if not d <= PLAUSIBLE_REACH * radius:
-            raise ValueError(
-                f"dmp: its demonstration's {what} ({', '.join(f'{v:.4g}' for v in x)}) is {d:.4g} m from the arm's "
-                f"shoulder, more than {PLAUSIBLE_REACH:g} x its reach ({radius:.3g} m): implausible in metres (a "
-                "demonstration in millimetres? positions must be in metres, robot base frame)"
-            )
-
-
-def _check_type(name: str, value, cls, what: str) -> None:
-    if not isinstance(value, cls):
-        raise TypeError(f"{name} must be {what}, got {type(value).__name__}")
-
-
-def _check_sensor(sensor) -> None:
-    """A target sensor has ``poll(t)``, ``reset()``, a sample ``period`` > 0 (s) and a ``target`` with
-    ``position(t)`` (:class:`~wbc_dmp.sim.target.TrackerSensor` has them all)."""
-    missing = [m for m in ("poll", "reset") if not callable(getattr(sensor, m, None))]
-    if not callable(getattr(getattr(sensor, "target", None), "position", None)):
-        missing.append("target.position")
-    if missing:
-        raise TypeError(
-            f"sensor must be a TrackerSensor (poll(t), reset(), period, target.position(t)), got "
-            f"{type(sensor).__name__} without {', '.join(missing)}"
-        )
-    p = getattr(sensor, "period", None)
-    if isinstance(p, bool) or not isinstance(p, (int, float, np.integer, np.floating)) or not 0.0 < p < math.inf:
-        raise ValueError(f"sensor: its period must be a time > 0 (s), got {p!r}")
-
-
-def _deadline_profile(deadline):
-    """``deadline`` as a callable ``t -> T_hat``: a number is a constant deadline (s, finite and > 0)."""
-    if isinstance(deadline, (int, float, np.integer, np.floating)) and not isinstance(deadline, bool):
-        T = float(deadline)
-        if not (math.isfinite(T) and T > 0.0):
-            raise ValueError(f"deadline must be a time > 0 (s) or a callable t -> T_hat, got {deadline!r}")
-
-        def constant(t: float) -> float:
-            return T
-
-        return constant
-    if not callable(deadline):
-        raise TypeError(f"deadline must be a time > 0 (s) or a callable t -> T_hat (s), got {type(deadline).__name__}")
-    return deadline
-
-
-#: what a requested deadline <= 0 s (before the start: already past) is handed on as
-MIN_DEADLINE = 1e-6
-
-
-def _safe_deadline(T_hat, T_last) -> float:
-    """A deadline the DMP accepts for a requested one that is not a time > 0 (see ``RunLog.deadline_faults``)."""
-    try:
-        T = float(T_hat)
-    except (TypeError, ValueError):  # not a real scalar: held like a NaN
-        T = math.nan
-    if math.isnan(T) or T == math.inf:
-        T = T_last if 0.0 < T_last < math.inf else MIN_DEADLINE
-    return max(T, MIN_DEADLINE)
-
-
 #: Ticks a ``record="full"`` run logs at most (~8 h at 60 Hz, 1 h at 500 Hz is 1.8e6: use record="last")
 MAX_LOGGED_TICKS = 2_000_000
 
@@ -744,8 +534,3 @@ def physics_step(control_dt: float, nominal: float = 0.001) -> float:
     (1 ms at 125 and 500 Hz, 16.67 ms / 17 = 0.98 ms at 60 Hz), so every command is held
     for exactly one period."""
     return control_dt / max(1, round(control_dt / nominal))
-
-
-def qp_failures(log: RunLog) -> int:
-    """Ticks on which the QP did not solve at the first attempt (any fallback)."""
-    return int(np.count_nonzero(log.status != int(TickStatus.SOLVED)))
