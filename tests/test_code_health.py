@@ -75,3 +75,14 @@ def test_no_private_module_shared_across_packages():
             if not (pkg == owner or pkg.startswith(owner + ".")):
                 hits.append(f"{p.relative_to(PKG.parent)}:{line}: {dotted}")
     assert not hits, hits
+
+
+def test_no_reference_to_files_outside_the_repository():
+    """Code, tests, docs and CI name only what the repository holds (no design notes kept elsewhere)."""
+    root = PKG.parent
+    outside = re.compile(r"\b(DESIGN|NOTES|STYLE)\.md\b|\.\./shared\b")
+    files = [*PKG.rglob("*.py"), *PKG.rglob("*.c"), *PKG.rglob("*.h"), *(root / "tests").rglob("*.py")]
+    files += [*(root / "docs").glob("*.md"), root / "README.md", *(root / ".ci").glob("*")]
+    this = Path(__file__).resolve()
+    hits = [str(p) for p in files if p.resolve() != this and outside.search(p.read_text(errors="replace"))]
+    assert not hits, hits

@@ -71,7 +71,7 @@ def test_warm_started_proxqp_agrees_with_independent_solver(robot, solver, orien
         p = ctrl.build_problem(q, v, x, xd, xdd).copy()
         st = ctrl.solve()
         # Unrelated consecutive states are the warm start's worst case: ProxQP 0.8 sometimes
-        # reports PRIMAL_INFEASIBLE on these feasible problems (NOTES.md); the cold retry fixes it.
+        # reports PRIMAL_INFEASIBLE on these feasible problems (seen with proxsuite 0.8); the cold retry fixes it.
         assert st in (TickStatus.SOLVED, TickStatus.COLD_RETRY)
         n_warm += st == TickStatus.SOLVED
         ours = ctrl.qdd

@@ -146,7 +146,7 @@ class OrientationConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """ProxQP settings (see NOTES.md, "ProxQP in a control loop").
+    """ProxQP settings for a control loop (warm start, duality-gap check: see the fields).
 
     Attributes
     ----------

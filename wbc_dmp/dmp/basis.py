@@ -3,7 +3,7 @@
 The kernel centres follow the phase system actually used: they are the demonstration's phase
 values at N instants spread uniformly over the demonstration's duration. Eq. (5) as printed,
 ``c_i = exp(-alpha i T / N)`` with T = 2 s, puts half the centres at phases the demonstration
-never reaches (NOTES.md); it is the special case T = 1 of the rule used here for the exponential
+never reaches; it is the special case T = 1 of the rule used here for the exponential
 system, and it is meaningless for the polynomial system.
 """
 
