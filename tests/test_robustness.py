@@ -309,6 +309,7 @@ def test_a_feasibility_check_rollout_is_bounded(monkeypatch):
     """Episode 1043 (a deadline ramp, hand-like target, 500 Hz) asked the check's rollout for ~40,000 steps (its
     finest step, a quarter of tau / sqrt(K), with tau small): one tick took 3.2 s in the campaign. The rollout is
     capped at MAX_ROLL_STEPS (the step coarsened to fit); the episode still crosses no limit."""
+    from wbc_dmp._compiled import PURE_PYTHON
     from wbc_dmp.sim.campaign import run_spec
     from wbc_dmp.sim.feasibility import earliest, path
 
@@ -322,11 +323,12 @@ def test_a_feasibility_check_rollout_is_bounded(monkeypatch):
 
     monkeypatch.setattr(earliest, "remaining_path", recording)  # where the check looks it up
     cap = path.MAX_ROLL_STEPS
-    monkeypatch.setattr(path, "MAX_ROLL_STEPS", 10**9)
-    run_spec(draw_episode(1043))
-    assert max(lengths) > cap  # uncapped, the rollout ran past it
-    lengths.clear()
-    monkeypatch.setattr(path, "MAX_ROLL_STEPS", cap)
+    if not PURE_PYTHON:  # uncapped, the checks roll out ~40,000 DMP steps each: minutes when run as Python
+        monkeypatch.setattr(path, "MAX_ROLL_STEPS", 10**9)
+        run_spec(draw_episode(1043))
+        assert max(lengths) > cap  # uncapped, the rollout ran past it
+        lengths.clear()
+        monkeypatch.setattr(path, "MAX_ROLL_STEPS", cap)
     row = run_spec(draw_episode(1043))
     assert max(lengths) <= cap + 1
     assert row["exception"] == 0 and row["limit_violations"] == 0 and row["nonfinite"] == 0
