@@ -81,7 +81,8 @@ def _open_loop(T, estimator, horizon, seed, t_end=43.0, dt=1 / 125.0):
     """The experiments' DMP driven by a hand-moved target through the 60 Hz sensor, no robot.
     ``estimator``: "frontend" (the default front-end), "paper" (its printed pairing) or "dmp" (the
     DMP's own (22), ``goal_estimate="eq22"``, fed the front-end's plain estimate). Returns
-    (max |goal - target| (m), the target's largest speed (m/s))."""
+    (max |goal - target| (m), the largest of the target's speed and the speed the estimator reported (m/s): a
+    lagging estimate, such as the printed pairing's 1 Hz low-pass, can report more than the target has))."""
     base = experiment_dmp()
     tgt = HandTarget(base.goal_demo, extent=(0.3, 1.0, 0.3), seed=seed, speed_max=0.02)
     sensor = TrackerSensor(tgt, 60.0, noise_std=0.00025, seed=seed)
@@ -96,6 +97,7 @@ def _open_loop(T, estimator, horizon, seed, t_end=43.0, dt=1 / 125.0):
     ref = Reference.zeros(3)
     n = int(t_end / dt)
     goal = np.empty((n, 3))
+    v_est = 0.0  # the largest velocity the estimator reported (m/s): what (22) multiplies by its horizon
     for k in range(n):
         t = k * dt
         while (smp := sensor.poll(t)) is not None:
@@ -105,17 +107,18 @@ def _open_loop(T, estimator, horizon, seed, t_end=43.0, dt=1 / 125.0):
         else:
             ex.step(dt, T, None, None, ref)
         goal[k] = ex.goal
+        v_est = max(v_est, float(np.linalg.norm(fe.velocity)))
     ts = (np.arange(n) + 1) * dt
     x = tgt.positions(ts)
     speed = np.linalg.norm(np.gradient(x, ts, axis=0), axis=1).max()
-    return float(np.linalg.norm(goal - x, axis=1).max()), float(speed)
+    return float(np.linalg.norm(goal - x, axis=1).max()), max(float(speed), v_est)
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(T=LONG, estimator=st.sampled_from(["frontend", "paper", "dmp"]), seed=st.integers(0, 9))
 def test_the_goal_never_leads_the_target_by_more_than_the_horizon(T, estimator, seed):
     """Both estimators, deadlines from the demonstration's length to 1e6 s: the goal the DMP uses
-    stays within (H + t_b) times the target's speed of the target (plus 2 cm for the estimate's
+    stays within (H + t_b) times the target's (or its estimate's) speed of the target (plus 2 cm for the estimate's
     lag and the governor)."""
     lead, speed = _open_loop(T, estimator, H, seed)
     assert lead <= (H + TB) * speed + 0.02, (lead, speed)
