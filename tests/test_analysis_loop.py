@@ -14,14 +14,12 @@ from wbc_dmp.analysis.loop import (
     analyse_loop,
     analyse_rates,
     bandwidth,
-    compare_step,
     loop_transfer,
     plot_bode_nyquist,
     plot_pole_map,
     plot_V,
-    reference_bandwidth,
-    step_metrics,
 )
+from wbc_dmp.analysis.responses import compare_step, reference_bandwidth, step_metrics
 
 RATES = DEFAULT_RATES_HZ  # 60, 125, 500 Hz
 

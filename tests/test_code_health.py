@@ -28,7 +28,6 @@ OVER_LIMIT = {
     # cimport each other (a .pxd per part); the C and numpy pair it replaced was 1,114 + ~1,000 lines
     "dmp/core.py": 1346,
     "dmp/primitive.py": 655,
-    "analysis/loop.py": 734,
 }
 
 

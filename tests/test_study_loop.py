@@ -2,7 +2,8 @@
 
 import pytest
 
-from wbc_dmp.analysis.loop import PIDGains, analyse_loop, compare_step
+from wbc_dmp.analysis.loop import PIDGains, analyse_loop
+from wbc_dmp.analysis.responses import compare_step
 from wbc_dmp.studies import loop
 
 

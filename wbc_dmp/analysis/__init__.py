@@ -19,11 +19,9 @@ from .loop import (  # noqa: F401
     analyse_loop,
     analyse_rates,
     bandwidth,
-    compare_step,
-    reference_bandwidth,
-    step_metrics,
 )
 from .loop_limits import compare_under_limits, design_servo_gain, servo_loop  # noqa: F401
+from .responses import compare_step, reference_bandwidth, step_metrics  # noqa: F401
 from .stability import (  # noqa: F401
     READINGS,
     check_contraction,

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.figures import plot_bode_nyquist, plot_pole_map
-from ..analysis.loop import PIDGains, analyse_loop, compare_step, reference_bandwidth
+from ..analysis.loop import PIDGains, analyse_loop
+from ..analysis.responses import compare_step, reference_bandwidth
 from ._common import StudyResult, study_dir, write_csv
 
 STEP = 0.005  # m, the task-reference step
