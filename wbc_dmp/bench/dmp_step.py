@@ -156,16 +156,7 @@ def measure(
     rows = []
     for j, ts in zip(jobs, time_interleaved(jobs, T), strict=True):
         ts = ts * 1e6
-        rows.append(
-            dict(
-                method=j["method"],
-                t=j["t"],
-                remaining=T - j["t"],
-                median_us=float(np.median(ts)),
-                p99_us=float(np.percentile(ts, 99)),
-                n=len(ts),
-            )
-        )
+        rows.append(_timing_row(j["method"], j["t"], T - j["t"], ts))
     rows.append(_peer_movement_primitives(t, Y, reps, n_kernels))
     rows.append(_peer_cartesian(tq, Yq, Qq, reps, n_kernels))
     return rows
@@ -344,13 +335,19 @@ def _peer_cartesian(t, Y, Q, reps, n_kernels):
     peer.imitate(t, P)
     peer.configure(start_y=P[0], goal_y=P[-1])
     ts = _time_peer(peer, P[0], 6, len(t) - 1, reps)
+    return _timing_row("movement_primitives CartesianDMP.step (6-D, no adaptation)", 0.0, float(t[-1]), ts)
+
+
+def _timing_row(method: str, t: float, remaining: float, ts_us) -> dict:
+    """One row of the step table: ``method``, ``t`` and ``remaining`` (s), median and p99 of ``ts_us`` (µs), n."""
+    ts_us = np.asarray(ts_us)
     return dict(
-        method="movement_primitives CartesianDMP.step (6-D, no adaptation)",
-        t=0.0,
-        remaining=float(t[-1]),
-        median_us=float(np.median(ts)),
-        p99_us=float(np.percentile(ts, 99)),
-        n=reps,
+        method=method,
+        t=t,
+        remaining=remaining,
+        median_us=float(np.median(ts_us)),
+        p99_us=float(np.percentile(ts_us, 99)),
+        n=len(ts_us),
     )
 
 
@@ -385,14 +382,7 @@ def _peer_movement_primitives(t, Y, reps, n_kernels):
     peer.imitate(t, Y)
     peer.configure(start_y=Y[0], goal_y=Y[-1])
     ts = _time_peer(peer, Y[0], Y.shape[1], len(t) - 1, reps)
-    return dict(
-        method="movement_primitives DMP.step (rk4-cython, no adaptation)",
-        t=0.0,
-        remaining=float(t[-1]),
-        median_us=float(np.median(ts)),
-        p99_us=float(np.percentile(ts, 99)),
-        n=reps,
-    )
+    return _timing_row("movement_primitives DMP.step (rk4-cython, no adaptation)", 0.0, float(t[-1]), ts)
 
 
 def ratios(rows) -> list[tuple[str, float, float]]:
